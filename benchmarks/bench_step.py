@@ -1,0 +1,65 @@
+"""Per-step cost of the Lb-KAN closed loop with the built-in plant, and a full paper run.
+
+Prints the median of several repetitions (after a warm-up that compiles or
+loads the JIT cache):
+
+* µs per closed-loop step through the fused compiled loop (``lbkan-fmu run``'s
+  path for the built-in plant);
+* µs per step through the generic Python master (the path FMU plants take),
+  for scale;
+* wall time of ``lbkan-fmu run`` of the full 100-s paper scenario as a user
+  runs it, a fresh process each time (imports, JIT cache load, writing files).
+
+Usage: ``python benchmarks/bench_step.py [--reps 5] [--steps 100000]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+from cosim import scenario as sc
+from cosim.runner import execute
+
+
+def per_step_us(steps: int, fast: bool, reps: int) -> float:
+    scen = sc.Scenario().replace(run__duration=steps * 1e-3)
+    execute(scen.replace(run__duration=0.01), 0, fast=fast)        # warm-up / compile
+    times = []
+    for _ in range(reps):
+        summary, *_ = execute(scen, 0, fast=fast)
+        times.append(summary["wall_s"] / summary["steps"] * 1e6)
+    return statistics.median(times)
+
+
+def cli_wall_s(reps: int) -> float:
+    times = []
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "cosim.cli", "run", "--out", tmp]
+        subprocess.run(cmd, check=True, capture_output=True)       # warm the JIT cache
+        for _ in range(reps):
+            t = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True)
+            times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--steps", type=int, default=100_000)
+    args = ap.parse_args()
+    fused = per_step_us(args.steps, True, args.reps)
+    generic = per_step_us(min(args.steps, 20_000), False, args.reps)
+    print(f"lbkan + four_state, fused loop : {fused:.3f} us/step (median of {args.reps})")
+    print(f"lbkan + four_state, generic    : {generic:.3f} us/step (median of {args.reps})")
+    print(f"generic / fused                : {generic / fused:.1f}")
+    print(f"lbkan-fmu run, 100 s paper run : {cli_wall_s(args.reps):.3f} s wall (median of {args.reps}, warm cache)")
+
+
+if __name__ == "__main__":
+    main()

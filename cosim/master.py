@@ -1,0 +1,81 @@
+"""The fixed-step co-simulation master (SPEC §7).
+
+Each step ``k``: time ``t_k = t_0 + k h`` from the integer step count, the
+reference at ``t_k``, the controller's input from the plant's outputs, the
+observers see the sample, then the plant advances over ``[t_k, t_k + h]``
+with ``u_k`` held.  The run ends *truncated* at the master's end time,
+*terminated* when the plant ends it (:class:`PlantTerminated`), or *failed*
+on a non-finite state or input (divergence).  Plant errors propagate after
+the observers have been told how far the run got.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from lbkan_fmu.errors import PlantTerminated
+
+TRUNCATED, TERMINATED, FAILED = "truncated", "terminated", "failed"
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """How a run ended: ``steps`` completed, the time reached, status and message."""
+
+    steps: int
+    t_end: float
+    status: str
+    message: str = ""
+
+
+def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, observers=(), x0=None) -> Outcome:
+    """Run the closed loop for ``n_steps`` steps of ``h`` from ``t0``.
+
+    Parameters
+    ----------
+    plant : plants.Plant
+    controller : lbkan_fmu.Controller
+        Reset here, before the first step.
+    reference : callable
+        ``reference(t) -> (xd, xd_dot)``.
+    t0, h : float
+    n_steps : int
+    observers : sequence
+    x0 : ndarray, shape (n,), optional
+        Initial state passed to ``plant.reset``.
+
+    Returns
+    -------
+    Outcome
+    """
+    y = plant.reset(x0)
+    controller.reset()
+    k = 0
+    outcome = None
+    try:
+        for k in range(n_steps):
+            t = t0 + k * h
+            xd, xd_dot = reference(t)
+            u = controller.step(t, y, xd, xd_dot)
+            for obs in observers:
+                obs.observe(k, t, y, xd, u, controller)
+            if not math.isfinite(u.sum()):
+                outcome = Outcome(k, t, FAILED, f"non-finite input u at t={t:g}")
+                break
+            try:
+                y = plant.step(t, h, u)
+            except PlantTerminated as exc:
+                outcome = Outcome(k + 1, exc.t, TERMINATED, exc.reason)
+                break
+            if not math.isfinite(y.sum()):
+                outcome = Outcome(k + 1, t0 + (k + 1) * h, FAILED, f"non-finite state at t={t0 + (k + 1) * h:g}")
+                break
+        else:
+            outcome = Outcome(n_steps, t0 + n_steps * h, TRUNCATED)
+    finally:
+        if outcome is None:     # an exception: tell the observers how far we got
+            outcome = Outcome(k, t0 + k * h, FAILED, "plant error")
+        for obs in observers:
+            obs.finish(outcome.steps, outcome.status)
+    return outcome

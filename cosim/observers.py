@@ -1,0 +1,125 @@
+"""Observers: everything that leaves the master loop goes through one of these.
+
+An observer has ``observe(k, t, x, xd, u, controller)``, called once per step
+with the sample at ``t_k`` (before the plant advances; the arrays may be
+reused afterwards, so an observer copies what it keeps), and
+``finish(steps, status)`` after the loop.
+
+:class:`Recorder` keeps decimated time series in arrays allocated up front
+and accumulates the metrics over *every* sample (SPEC §6), left Riemann sums
+over ``k = 0 … N−1``:
+
+    rms_e = sqrt((1/T) Σ_k h ‖e_k‖²),   rms_f = sqrt((1/T) Σ_k h ‖f(x_k) − Φ̂_k‖²)
+
+and the same over the steady window ``t_k − t_0 ≥ steady_from``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Slots of ``Recorder.acc``: sums of ‖e‖², ‖f−Φ̂‖², the same in the steady
+#: window, the number of steady samples, and max ‖θ̂‖ over all steps.
+E2, F2, E2_SS, F2_SS, N_SS, THETA_MAX = range(6)
+
+
+class Recorder:
+    """Preallocated time series and metric sums for one run.
+
+    Parameters
+    ----------
+    n_steps : int
+    every : int
+        Keep samples ``k = 0, every, 2·every, …``.
+    n : int
+        State dimension.
+    h : float
+    steady_from : float
+        Start of the steady-state window, relative to ``t_0`` (s).
+    drift : callable or None
+        ``drift(x) -> f(x)`` of the plant, or None when the plant cannot tell
+        (then ``rms_f`` is NaN and ``f`` is not recorded).
+    """
+
+    def __init__(self, n_steps: int, every: int, n: int, h: float, steady_from: float, drift=None):
+        rows = (n_steps + every - 1) // every
+        self.every = int(every)
+        self.h = float(h)
+        self.k_steady = max(0, math.ceil(steady_from / h - 1e-9))
+        self.drift = drift
+        self.has_drift = drift is not None
+        self.t = np.zeros(rows)
+        self.x, self.xd, self.u, self.e, self.f, self.phi_hat = (np.zeros((rows, n)) for _ in range(6))
+        self.theta_norm = np.zeros(rows)
+        self.acc = np.zeros(6)
+        self.steps = 0
+        self.status = "running"
+
+    def observe(self, k, t, x, xd, u, controller) -> None:
+        e = x - xd
+        e2 = float(e @ e)
+        phi = controller.phi_hat
+        if self.has_drift and phi is not None:
+            f = self.drift(x)
+            r = f - phi
+            f2 = float(r @ r)
+        else:
+            f, f2 = None, math.nan
+        acc = self.acc
+        acc[E2] += e2
+        acc[F2] += f2
+        if k >= self.k_steady:
+            acc[E2_SS] += e2
+            acc[F2_SS] += f2
+            acc[N_SS] += 1
+        tn = getattr(controller, "theta_norm", 0.0)
+        if tn > acc[THETA_MAX]:
+            acc[THETA_MAX] = tn
+        if k % self.every == 0:
+            r = k // self.every
+            self.t[r] = t
+            self.x[r] = x
+            self.xd[r] = xd
+            self.u[r] = u
+            self.e[r] = e
+            self.theta_norm[r] = tn
+            if phi is not None:
+                self.phi_hat[r] = phi
+            if f is not None:
+                self.f[r] = f
+
+    def finish(self, steps: int, status: str) -> None:
+        self.steps = int(steps)
+        self.status = status
+
+    @property
+    def rows(self) -> int:
+        """Samples recorded so far."""
+        return (self.steps + self.every - 1) // self.every
+
+    def metrics(self) -> dict:
+        n, acc = max(self.steps, 1), self.acc
+        n_ss = acc[N_SS]
+        rms = lambda s, m: math.sqrt(s / m) if m > 0 else math.nan
+        return {
+            "rms_e": rms(acc[E2], n),
+            "rms_f": rms(acc[F2], n) if self.has_drift else math.nan,
+            "rms_e_ss": rms(acc[E2_SS], n_ss),
+            "rms_f_ss": rms(acc[F2_SS], n_ss) if self.has_drift else math.nan,
+            "theta_norm_max": float(acc[THETA_MAX]),
+            "theta_norm_final": float(self.theta_norm[self.rows - 1]) if self.rows else math.nan,
+        }
+
+    def arrays(self) -> dict:
+        """The recorded samples (trimmed to what was reached), for ``timeseries.npz``."""
+        r = self.rows
+        out = {"t": self.t[:r], "x": self.x[:r], "xd": self.xd[:r], "u": self.u[:r], "e": self.e[:r],
+               "phi_hat": self.phi_hat[:r], "theta_norm": self.theta_norm[:r]}
+        if self.has_drift:
+            out["f"] = self.f[:r]
+        return out
+
+    def save(self, path) -> None:
+        np.savez_compressed(path, **self.arrays())

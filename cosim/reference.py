@@ -1,0 +1,49 @@
+"""Desired trajectories ``xd(t)`` and ``ẋd(t)`` for the master.
+
+A reference is any callable ``r(t) -> (xd, xd_dot)`` with arrays of shape
+``(n,)``; the returned arrays may be reused at the next call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Sinusoid:
+    """``xd_i(t) = offset + a_i sin(b_i t + c_i)``; ``a, b, c`` of shape ``(n,)``."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    offset: float = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "_xd", np.empty(len(self.a)))
+        object.__setattr__(self, "_xd_dot", np.empty(len(self.a)))
+
+    def __call__(self, t: float):
+        arg = self.b * t + self.c
+        xd, xd_dot = self._xd, self._xd_dot
+        np.sin(arg, out=xd)
+        np.multiply(xd, self.a, out=xd)
+        np.add(xd, self.offset, out=xd)
+        np.cos(arg, out=xd_dot)
+        np.multiply(xd_dot, self.a * self.b, out=xd_dot)
+        return xd, xd_dot
+
+    @classmethod
+    def draw(cls, cfg, n: int, rng: np.random.Generator) -> "Sinusoid":
+        """Draw ``(a, b, c)`` from ``rng`` as ``cfg`` (a ``ReferenceConfig``) says.
+
+        The draws are made in the order a, b, c; one value each broadcast to all
+        components unless ``cfg.per_component``.
+        """
+        size = n if cfg.per_component else 1
+        a = rng.uniform(*cfg.amplitude, size=size)
+        b = rng.uniform(*cfg.frequency, size=size)
+        c = rng.uniform(*cfg.phase, size=size)
+        full = lambda v: np.broadcast_to(v, (n,)).astype(float)
+        return cls(full(a), full(b), full(c), float(cfg.offset))

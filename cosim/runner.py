@@ -1,0 +1,126 @@
+"""One run from (scenario, seed): build the objects, simulate, write the results.
+
+Random draws come from the seed through independent ``numpy.random.Generator``
+streams, ``SeedSequence(seed).spawn(3)`` → (initial state, reference,
+controller initialisation), so that for a given seed ``x(0)`` and the
+trajectory are the same whatever the controller (whose draw count differs)
+and a run is reproducible from (scenario, seed) alone.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cosim import scenario as sc
+from cosim.errors import ConfigError
+from cosim.master import Outcome, simulate
+from cosim.observers import Recorder
+from cosim.reference import Sinusoid
+
+
+@dataclass
+class RunSetup:
+    """The objects of one run and the draws that made them."""
+
+    plant: object
+    controller: object
+    reference: Sinusoid
+    x0: np.ndarray
+
+
+def streams(seed: int):
+    """The three generators of a run: ``(plant, reference, controller)``."""
+    return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)]
+
+
+def build_plant(cfg: sc.PlantConfig):
+    from plants.four_state import FourStatePlant
+
+    return FourStatePlant(integrator=cfg.integrator, n_substeps=cfg.n_substeps, d_amp=cfg.d_amp, d_freq=cfg.d_freq)
+
+
+def build_controller(scenario: sc.Scenario, rng: np.random.Generator, theta0=None):
+    from lbkan_fmu.controller import LawGains, LbKANController
+    from lbkan_fmu.kan import KAN
+
+    c = scenario.controller
+    kc = c.lbkan
+    kan = KAN(kc.widths, kc.grid_size, kc.spline_order, kc.grid_ranges)
+    if theta0 is None:
+        theta0 = kan.init_params(rng, c.init_low, c.init_high)
+    gains = LawGains(k_e=c.k_e, k_s=c.k_s, gamma=kc.gamma, theta_bar=c.theta_bar)
+    return LbKANController(kan, scenario.run.step, theta0, gains)
+
+
+def setup(scenario: sc.Scenario, seed: int) -> RunSetup:
+    plant_rng, ref_rng, ctrl_rng = streams(seed)
+    n = scenario.plant.n
+    p = scenario.plant
+    x0 = np.array(p.x0, dtype=float) if p.x0 else plant_rng.uniform(p.x0_low, p.x0_high, size=n)
+    reference = Sinusoid.draw(scenario.reference, n, ref_rng)
+    return RunSetup(build_plant(p), build_controller(scenario, ctrl_rng), reference, x0)
+
+
+def execute(scenario: sc.Scenario, seed: int, fast: bool = True):
+    """Run one seeded scenario; return ``(summary dict, recorder, outcome)``."""
+    s = setup(scenario, seed)
+    r = scenario.run
+    rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=s.plant.drift)
+    start = time.perf_counter()
+    try:
+        outcome = None
+        if fast:
+            from cosim.fastpath import try_fused
+
+            outcome = try_fused(s.plant, s.controller, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0)
+        if outcome is None:
+            outcome = simulate(s.plant, s.controller, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0)
+    finally:
+        s.plant.close()
+    wall = time.perf_counter() - start
+    summary = {
+        "controller": s.controller.name,
+        "seed": int(seed),
+        "status": outcome.status,
+        "message": outcome.message,
+        "steps": outcome.steps,
+        "t_end": outcome.t_end,
+        **rec.metrics(),
+        "wall_s": wall,
+        "steps_per_s": outcome.steps / wall if wall > 0 else float("inf"),
+        "x0": s.x0.tolist(),
+        "reference": {"a": s.reference.a.tolist(), "b": s.reference.b.tolist(), "c": s.reference.c.tolist()},
+        "scenario": scenario.source,
+    }
+    return summary, rec, outcome, s
+
+
+def write_results(out: Path, scenario: sc.Scenario, summary: dict, rec: Recorder) -> None:
+    """``summary.json``, ``timeseries.npz`` and ``scenario.toml`` (the resolved scenario) in ``out``."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"{out}: cannot create output folder ({exc.strerror})") from None
+    (out / "scenario.toml").write_text(sc.dumps(scenario), encoding="utf-8")
+    rec.save(out / "timeseries.npz")
+    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n", encoding="utf-8")
+
+
+def _jsonable(obj):
+    """NaN is not JSON: write it as null."""
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_jsonable(v) for v in obj]
+    return obj
+
+
+def outcome_ok(outcome: Outcome) -> bool:
+    return outcome.status != "failed"

@@ -1,0 +1,326 @@
+"""Scenario files: frozen dataclasses loaded from TOML with strict validation.
+
+A scenario is everything a run needs except the seed's draws.  The defaults of
+every dataclass here *are* the paper scenario (SPEC §6), so ``Scenario()`` is
+the embedded default the CLI runs with no file; ``scenarios/paper.toml``
+spells the same values out (a test checks they agree).
+
+Validation happens once, here, at the boundary: an unknown key, a wrong type
+or an out-of-range value raises :class:`ConfigError` with one line naming the
+file, the table and key, and what was expected.  Everything downstream trusts
+the dataclasses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lbkan_fmu.errors import ConfigError
+
+
+class _FieldError(ValueError):
+    """A value is out of range; carries the key so the loader can name it."""
+
+    def __init__(self, key: str, message: str):
+        super().__init__(message)
+        self.key = key
+
+
+def _need(ok: bool, key: str, message: str) -> None:
+    if not ok:
+        raise _FieldError(key, message)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """``[run]``: timing, seed and recording.
+
+    ``duration`` T (s); ``step`` h, the communication and control step (s);
+    ``t0`` start time; ``seed`` the run's seed (overridden by ``--seed``);
+    ``steady_from`` start of the window of the steady-state metrics (s);
+    ``record_every`` keep every N-th sample in the time series (metrics use
+    every sample).
+    """
+
+    duration: float = 100.0
+    step: float = 0.001
+    t0: float = 0.0
+    seed: int = 0
+    steady_from: float = 10.0
+    record_every: int = 10
+
+    def __post_init__(self):
+        _need(self.step > 0 and math.isfinite(self.step), "step", f"expected a number > 0, got {self.step}")
+        _need(self.duration > 0 and math.isfinite(self.duration), "duration",
+              f"expected a number > 0, got {self.duration}")
+        _need(self.duration >= self.step, "duration", f"must be at least one step ({self.step}), got {self.duration}")
+        _need(math.isfinite(self.t0), "t0", f"expected a finite number, got {self.t0}")
+        _need(self.seed >= 0, "seed", f"expected an integer >= 0, got {self.seed}")
+        _need(self.steady_from >= 0, "steady_from", f"expected a number >= 0, got {self.steady_from}")
+        _need(self.record_every >= 1, "record_every", f"expected an integer >= 1, got {self.record_every}")
+
+    @property
+    def n_steps(self) -> int:
+        """Number of steps, ``round(T / h)`` (T need not be an exact multiple)."""
+        return max(1, round(self.duration / self.step))
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """``[plant]``: the plant and its initial state.
+
+    ``kind``: ``"four_state"`` (the paper plant).  ``integrator``: ``"euler"``
+    or ``"rk4"``; ``n_substeps`` per communication step.  ``d_amp``,
+    ``d_freq``: disturbance ``d_amp cos(d_freq t)``.  ``x0``: a fixed initial
+    state, or empty to draw ``x(0) ~ U(x0_low, x0_high)^n`` from the seed.
+    """
+
+    kind: str = "four_state"
+    integrator: str = "rk4"
+    n_substeps: int = 1
+    d_amp: float = 0.1
+    d_freq: float = 0.5
+    x0: tuple[float, ...] = ()
+    x0_low: float = -8.0
+    x0_high: float = 8.0
+
+    def __post_init__(self):
+        _need(self.kind in ("four_state",), "kind", f"expected \"four_state\", got {self.kind!r}")
+        _need(self.integrator in ("euler", "rk4"), "integrator",
+              f"expected \"euler\" or \"rk4\", got {self.integrator!r}")
+        _need(self.n_substeps >= 1, "n_substeps", f"expected an integer >= 1, got {self.n_substeps}")
+        _need(self.x0_low < self.x0_high, "x0_low", f"must be below x0_high ({self.x0_high}), got {self.x0_low}")
+        _need(all(math.isfinite(v) for v in self.x0), "x0", "expected finite numbers")
+
+    @property
+    def n(self) -> int:
+        return 4
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """``[reference]``: ``xd(t) = offset + a sin(b t + c)``.
+
+    ``a ~ U(amplitude)``, ``b ~ U(frequency)`` (rad/s), ``c ~ U(phase)`` (rad),
+    each a ``[low, high]`` pair.  ``per_component = false`` draws one
+    ``(a, b, c)`` for all components (the paper), ``true`` one per component.
+    """
+
+    kind: str = "sinusoid"
+    amplitude: tuple[float, float] = (0.5, 1.5)
+    frequency: tuple[float, float] = (0.2, 0.5)
+    phase: tuple[float, float] = (0.0, math.pi)
+    per_component: bool = False
+    offset: float = 0.0
+
+    def __post_init__(self):
+        _need(self.kind == "sinusoid", "kind", f"expected \"sinusoid\", got {self.kind!r}")
+        for key in ("amplitude", "frequency", "phase"):
+            lo, hi = getattr(self, key)
+            _need(lo <= hi, key, f"expected [low, high] with low <= high, got [{lo}, {hi}]")
+
+
+@dataclass(frozen=True)
+class KANConfig:
+    """``[controller.lbkan]``: the KAN and its adaptation gain ``Γ = gamma·I``.
+
+    ``widths`` first and last must equal the plant's state dimension.
+    ``grid_ranges``: one ``[low, high]`` per layer (default ±8 first, ±2 hidden).
+    """
+
+    widths: tuple[int, ...] = (4, 6, 4, 4)
+    grid_size: int = 5
+    spline_order: int = 3
+    grid_ranges: tuple[tuple[float, float], ...] = ((-8.0, 8.0), (-2.0, 2.0), (-2.0, 2.0))
+    gamma: float = 4.2
+
+    def __post_init__(self):
+        _need(len(self.widths) >= 2 and min(self.widths) >= 1, "widths",
+              f"expected at least two positive integers, got {list(self.widths)}")
+        _need(self.grid_size >= 1, "grid_size", f"expected an integer >= 1, got {self.grid_size}")
+        _need(0 <= self.spline_order <= 10, "spline_order", f"expected an integer in [0, 10], got {self.spline_order}")
+        _need(len(self.grid_ranges) == len(self.widths) - 1, "grid_ranges",
+              f"expected one [low, high] per layer ({len(self.widths) - 1}), got {len(self.grid_ranges)}")
+        _need(all(lo < hi for lo, hi in self.grid_ranges), "grid_ranges", "expected [low, high] with low < high")
+        _need(self.gamma > 0, "gamma", f"expected a number > 0, got {self.gamma}")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """``[controller]``: which controller ``run`` uses and the shared law gains.
+
+    ``kind``: ``"lbkan"``.  ``k_e``, ``k_s``: feedback and sliding gains;
+    ``theta_bar``: projection radius; ``init_low``, ``init_high``:
+    ``θ̂(0) ~ U(init_low, init_high)``.
+    """
+
+    kind: str = "lbkan"
+    k_e: float = 11.0
+    k_s: float = 0.01
+    theta_bar: float = 5.0
+    init_low: float = -0.1
+    init_high: float = 0.1
+    lbkan: KANConfig = field(default_factory=KANConfig)
+
+    def __post_init__(self):
+        _need(self.kind in ("lbkan",), "kind", f"expected \"lbkan\", got {self.kind!r}")
+        _need(self.k_e > 0, "k_e", f"expected a number > 0, got {self.k_e}")
+        _need(self.k_s >= 0, "k_s", f"expected a number >= 0, got {self.k_s}")
+        _need(self.theta_bar > 0, "theta_bar", f"expected a number > 0, got {self.theta_bar}")
+        _need(self.init_low <= self.init_high, "init_low", f"must not exceed init_high ({self.init_high})")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole scenario file; ``source`` is where it was read from (not a TOML key)."""
+
+    run: RunConfig = field(default_factory=RunConfig)
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    source: str = field(default="<paper default>", compare=False, metadata={"toml": False})
+
+    def __post_init__(self):
+        n = self.plant.n
+        w = self.controller.lbkan.widths
+        _need(w[0] == n and w[-1] == n, "controller.lbkan.widths",
+              f"first and last width must equal the plant's state dimension {n}, got {list(w)}")
+        _need(len(self.plant.x0) in (0, n), "plant.x0", f"expected {n} values or none, got {len(self.plant.x0)}")
+
+    def replace(self, **sections) -> "Scenario":
+        """A copy with whole sections, or ``section__key`` values, replaced (validated again)."""
+        changes = {}
+        for name, value in sections.items():
+            if "__" in name:
+                sec, key = name.split("__", 1)
+                base = changes.get(sec, getattr(self, sec))
+                changes[sec] = dataclasses.replace(base, **{key: value})
+            else:
+                changes[name] = value
+        return dataclasses.replace(self, **changes)
+
+
+# -- loading ------------------------------------------------------------------
+
+def _describe(tp) -> str:
+    origin = typing.get_origin(tp)
+    if tp is float:
+        return "a number"
+    if tp is int:
+        return "an integer"
+    if tp is bool:
+        return "true or false"
+    if tp is str:
+        return "a string"
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"an array of {_describe(args[0]).removeprefix('a ').removeprefix('an ')}s"
+        return f"an array of {len(args)} values"
+    return str(tp)
+
+
+def _convert(value, tp, key: str):
+    """Check ``value`` against the annotation ``tp``; return it in the dataclass's form."""
+    origin = typing.get_origin(tp)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise _FieldError(key, f"expected a number, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise _FieldError(key, f"expected an integer, got {value!r}")
+        return value
+    if tp is bool or tp is str:
+        if not isinstance(value, tp):
+            raise _FieldError(key, f"expected {_describe(tp)}, got {value!r}")
+        return value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list):
+            raise _FieldError(key, f"expected {_describe(tp)}, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(v, args[0], key) for v in value)
+        if len(value) != len(args):
+            raise _FieldError(key, f"expected {_describe(tp)}, got {len(value)}")
+        return tuple(_convert(v, a, key) for v, a in zip(value, args))
+    if origin in (typing.Union, types.UnionType):
+        inner = [a for a in typing.get_args(tp) if a is not type(None)]
+        return _convert(value, inner[0], key)
+    raise TypeError(f"unsupported field type {tp}")
+
+
+def _build(cls, table: dict, path: str):
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.metadata.get("toml", True)}
+    kwargs = {}
+    for key, value in table.items():
+        where = f"{path}.{key}" if path else key
+        if key not in fields:
+            close = difflib.get_close_matches(key, fields, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise _FieldError(where, f"unknown key{hint}; valid keys: {', '.join(fields)}")
+        tp = hints[key]
+        if dataclasses.is_dataclass(tp):
+            if not isinstance(value, dict):
+                raise _FieldError(where, f"expected a table, got {value!r}")
+            kwargs[key] = _build(tp, value, where)
+        else:
+            kwargs[key] = _convert(value, tp, where)
+    try:
+        return cls(**kwargs)
+    except _FieldError as exc:
+        key = exc.key if "." in exc.key or not path else f"{path}.{exc.key}"
+        raise _FieldError(key, str(exc)) from None
+
+
+def from_dict(data: dict, source: str = "<dict>") -> Scenario:
+    """Build and validate a :class:`Scenario` from a parsed TOML table."""
+    try:
+        scenario = _build(Scenario, data, "")
+    except _FieldError as exc:
+        raise ConfigError(f"{source}: {exc.key}: {exc}") from None
+    return dataclasses.replace(scenario, source=source)
+
+
+def load(path) -> Scenario:
+    """Read a scenario file; every problem is a one-line :class:`ConfigError`."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: scenario file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read scenario file ({exc.__class__.__name__}: {exc})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    return from_dict(data, source=str(path))
+
+
+def to_dict(scenario: Scenario) -> dict:
+    """The scenario as a TOML-ready table (``source`` left out)."""
+
+    def conv(obj):
+        if dataclasses.is_dataclass(obj):
+            return {f.name: conv(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.metadata.get("toml", True)}
+        if isinstance(obj, tuple):
+            return [conv(v) for v in obj]
+        return obj
+
+    return conv(scenario)
+
+
+def dumps(scenario: Scenario) -> str:
+    """The resolved scenario as TOML text; ``load`` of it gives an equal scenario."""
+    import tomli_w
+
+    return tomli_w.dumps(to_dict(scenario))

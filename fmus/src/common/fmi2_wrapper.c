@@ -1,0 +1,362 @@
+/*
+ * Generic FMI 2.0 wrapper (co-simulation and model exchange) over the model
+ * interface in model.h. Every function of fmi2Functions.h is exported, since
+ * importers such as fmpy bind the full API when they load the library.
+ */
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "model.h"
+
+typedef struct {
+    ModelInstance m;                /* first member: a ModelInstance* is an Fmi2Instance* */
+    fmi2CallbackFunctions cb;       /* copied: the master need not keep its struct alive */
+} Fmi2Instance;
+
+#define M ((ModelInstance *)c)
+#define CHECK(c, modes, fn) \
+    do { if (!(c)) return fmi2Error; if (!core_check_mode(M, (modes), fn)) return fmi2Error; } while (0)
+
+static void sink(ModelInstance *m, Status status, const char *category, const char *message)
+{
+    Fmi2Instance *inst = (Fmi2Instance *)m;
+    if (inst->cb.logger)   /* message is pre-formatted, no varargs follow */
+        inst->cb.logger(inst->cb.componentEnvironment, m->name, (fmi2Status)status, category, message);
+}
+
+/* ---- common functions ---- */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[])
+{
+    (void)nCategories; (void)categories;   /* categories are informative only */
+    if (!c) return fmi2Error;
+    M->logging_on = loggingOn;
+    return fmi2OK;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn)
+{
+    Fmi2Instance *inst;
+    const char *problem = NULL;
+    (void)fmuResourceLocation; (void)visible;
+    if (!functions || !functions->allocateMemory || !functions->freeMemory) return NULL;
+    if (!fmuGUID || strcmp(fmuGUID, INSTANTIATION_TOKEN) != 0)
+        problem = "GUID does not match modelDescription.xml";
+    else if (fmuType == fmi2CoSimulation && !MODEL_HAS_CS)
+        problem = "this FMU does not support co-simulation";
+    else if (fmuType == fmi2ModelExchange && !MODEL_HAS_ME)
+        problem = "this FMU does not support model exchange";
+    if (problem) {
+        if (functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName ? instanceName : "", fmi2Error,
+                              "logStatusError", problem);
+        return NULL;
+    }
+    inst = (Fmi2Instance *)core_instantiate(sizeof(Fmi2Instance), instanceName, fmuType == fmi2CoSimulation,
+                                            loggingOn, functions->allocateMemory, functions->freeMemory, sink);
+    if (!inst) return NULL;
+    inst->cb = *functions;
+    return inst;
+}
+
+void fmi2FreeInstance(fmi2Component c) { core_free(M); }
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
+    CHECK(c, MODE_INSTANTIATED, "fmi2SetupExperiment");
+    M->s.time = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{
+    CHECK(c, MODE_INSTANTIATED, "fmi2EnterInitializationMode");
+    M->s.mode = MODE_INITIALIZATION;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    if (!c) return fmi2Error;
+    return (fmi2Status)core_exit_initialization(M);
+}
+
+fmi2Status fmi2Terminate(fmi2Component c)
+{
+    /* Lenient: also from the error state, so a master's cleanup path cannot fail. */
+    CHECK(c, MODES_RUNNING | MODE_ERROR, "fmi2Terminate");
+    M->s.mode = MODE_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    if (!c) return fmi2Error;
+    core_reset(M);
+    return fmi2OK;
+}
+
+/* ---- getting and setting variables ---- */
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
+{
+    size_t k;
+    if (!c) return fmi2Error;
+    for (k = 0; k < nvr; k++)
+        if (core_get_real(M, vr[k], &value[k]) != STATUS_OK) return fmi2Error;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
+{
+    size_t k;
+    if (!c) return fmi2Error;
+    for (k = 0; k < nvr; k++)
+        if (core_get_int(M, vr[k], &value[k]) != STATUS_OK) return fmi2Error;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
+{
+    size_t k;
+    if (!c) return fmi2Error;
+    for (k = 0; k < nvr; k++)
+        if (core_set_real(M, vr[k], value[k]) != STATUS_OK) return fmi2Error;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[])
+{
+    size_t k;
+    if (!c) return fmi2Error;
+    for (k = 0; k < nvr; k++)
+        if (core_set_int(M, vr[k], value[k]) != STATUS_OK) return fmi2Error;
+    return fmi2OK;
+}
+
+/* The models have no Boolean or String variables. */
+static fmi2Status no_such_type(fmi2Component c, size_t nvr, const char *function)
+{
+    if (!c) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    core_log(M, STATUS_ERROR, "logStatusError", "%s: this FMU has no variables of that type.", function);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
+{ (void)vr; (void)value; return no_such_type(c, nvr, "fmi2GetBoolean"); }
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
+{ (void)vr; (void)value; return no_such_type(c, nvr, "fmi2GetString"); }
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[])
+{ (void)vr; (void)value; return no_such_type(c, nvr, "fmi2SetBoolean"); }
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
+{ (void)vr; (void)value; return no_such_type(c, nvr, "fmi2SetString"); }
+
+/* ---- FMU state ---- */
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    if (!c || !FMUstate) return fmi2Error;
+    return (fmi2Status)core_get_snapshot(M, FMUstate);
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
+{
+    if (!c) return fmi2Error;
+    return (fmi2Status)core_set_snapshot(M, FMUstate);
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    if (!c || !FMUstate) return fmi2Error;
+    core_free_snapshot(M, FMUstate);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
+{
+    (void)FMUstate;
+    if (!c || !size) return fmi2Error;
+    *size = core_serialized_size();
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
+                                 size_t size)
+{
+    if (!c) return fmi2Error;
+    return (fmi2Status)core_serialize(M, FMUstate, (unsigned char *)serializedState, size);
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate)
+{
+    if (!c || !FMUstate) return fmi2Error;
+    return (fmi2Status)core_deserialize(M, (const unsigned char *)serializedState, size, FMUstate);
+}
+
+static fmi2Status unsupported(fmi2Component c, const char *function)
+{
+    if (!c) return fmi2Error;
+    core_log(M, STATUS_ERROR, "logStatusError", "%s is not supported by this FMU.", function);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
+                                        size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[])
+{
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
+    return unsupported(c, "fmi2GetDirectionalDerivative");
+}
+
+/* ---- model exchange ---- */
+
+fmi2Status fmi2EnterEventMode(fmi2Component c)
+{
+    CHECK(c, MODE_EVENT | MODE_CONTINUOUS_TIME, "fmi2EnterEventMode");
+    M->s.mode = MODE_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
+{
+    CHECK(c, MODE_EVENT, "fmi2NewDiscreteStates");
+    memset(eventInfo, 0, sizeof(*eventInfo));   /* no events, no discrete states */
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
+{
+    CHECK(c, MODE_EVENT, "fmi2EnterContinuousTimeMode");
+    M->s.mode = MODE_CONTINUOUS_TIME;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation)
+{
+    (void)noSetFMUStatePriorToCurrentPoint;
+    CHECK(c, MODE_CONTINUOUS_TIME, "fmi2CompletedIntegratorStep");
+    *enterEventMode = fmi2False;
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
+{
+    CHECK(c, MODE_EVENT | MODE_CONTINUOUS_TIME, "fmi2SetTime");
+    M->s.time = time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
+{
+    CHECK(c, MODE_EVENT | MODE_CONTINUOUS_TIME, "fmi2SetContinuousStates");
+    return (fmi2Status)core_set_states(M, x, nx);
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
+{
+    if (!c || core_check_nx(M, nx, "fmi2GetDerivatives") != STATUS_OK) return fmi2Error;
+    core_rhs(&M->s, M->s.time, M->s.x, derivatives);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
+{
+    (void)eventIndicators;
+    return ni == 0 ? fmi2OK : unsupported(c, "fmi2GetEventIndicators with ni > 0");
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
+{
+    int i;
+    if (!c || core_check_nx(M, nx, "fmi2GetContinuousStates") != STATUS_OK) return fmi2Error;
+    for (i = 0; i < N_STATES; i++) x[i] = M->s.x[i];
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
+{
+    int i;
+    if (!c || core_check_nx(M, nx, "fmi2GetNominalsOfContinuousStates") != STATUS_OK) return fmi2Error;
+    for (i = 0; i < N_STATES; i++) x_nominal[i] = 1.0;
+    return fmi2OK;
+}
+
+/* ---- co-simulation ---- */
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[])
+{
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return unsupported(c, "fmi2SetRealInputDerivatives");
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[])
+{
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return unsupported(c, "fmi2GetRealOutputDerivatives");
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentCommunicationPoint)
+{
+    (void)noSetFMUStatePriorToCurrentCommunicationPoint;
+    if (!c) return fmi2Error;
+    return (fmi2Status)core_do_step(M, currentCommunicationPoint, communicationStepSize);
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "fmi2CancelStep"); }
+
+/* FMI 2.0 (4.2.3): status kinds an FMU does not provide answer fmi2Discard. */
+static fmi2Status no_status(fmi2Component c, const char *function)
+{
+    if (!c) return fmi2Error;
+    core_log(M, STATUS_DISCARD, "logStatusDiscard", "%s: status kind not provided.", function);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
+{
+    (void)s; (void)value;
+    return no_status(c, "fmi2GetStatus");   /* only meaningful after fmi2Pending, never returned */
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
+{
+    if (!c || s != fmi2LastSuccessfulTime) return no_status(c, "fmi2GetRealStatus");
+    *value = M->s.last_successful_time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
+{
+    (void)s; (void)value;
+    return no_status(c, "fmi2GetIntegerStatus");
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
+{
+    if (!c || s != fmi2Terminated) return no_status(c, "fmi2GetBooleanStatus");
+    *value = M->s.terminated ? fmi2True : fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
+{
+    (void)s; (void)value;
+    return no_status(c, "fmi2GetStringStatus");
+}

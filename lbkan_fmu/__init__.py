@@ -1,0 +1,25 @@
+"""lbkan_fmu: the Lb-KAN adaptive controller, its baselines and their maths.
+
+Names are imported lazily so that ``import lbkan_fmu`` (and the CLI's start-up)
+does not pay for numba compilation or cache loading until a kernel is needed.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "KAN": "lbkan_fmu.kan",
+    "LbKANController": "lbkan_fmu.controller",
+    "Controller": "lbkan_fmu.protocol",
+    "check_controller": "lbkan_fmu.protocol",
+    "project": "lbkan_fmu.law",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'lbkan_fmu' has no attribute {name!r}")

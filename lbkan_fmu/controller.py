@@ -1,0 +1,146 @@
+"""Stateful shells over the compiled step kernel: one class for every Lyapunov-based network.
+
+:class:`LyapunovController` holds ``θ̂``, the recurrent state and the scratch
+arrays; the maths is :func:`lbkan_fmu.lyapunov.lb_step`.  ``LbKANController``
+is the paper's controller (a KAN network); the Lb-DNN and Lb-LSTM baselines
+are the same class with another network description.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lbkan_fmu.errors import ConfigError
+from lbkan_fmu.kan import KAN
+from lbkan_fmu.lyapunov import lb_step
+
+
+@dataclass(frozen=True)
+class LawGains:
+    """Gains of the control and update laws (paper values by default).
+
+    ``k_e`` feedback gain, ``k_s`` sliding gain, ``gamma`` adaptation gain
+    (``Γ = γ I``), ``theta_bar`` radius of the projection ball.
+    """
+
+    k_e: float = 11.0
+    k_s: float = 0.01
+    gamma: float = 4.2
+    theta_bar: float = 5.0
+
+    def __post_init__(self):
+        for name in ("k_e", "gamma", "theta_bar"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"gain {name} must be > 0, got {getattr(self, name)}")
+        if not self.k_s >= 0:
+            raise ConfigError(f"gain k_s must be >= 0, got {self.k_s}")
+
+    def array(self) -> np.ndarray:
+        return np.array([self.k_e, self.k_s, self.gamma, self.theta_bar])
+
+
+class LyapunovController:
+    """Adaptive controller ``u = −Φ̂ − k_e e − k_s sgn(e) + ẋd``, ``θ̂̇ = proj(Γ Φ̂'ᵀ e)``.
+
+    Parameters
+    ----------
+    network
+        A network description with ``kind``, ``num_params``, ``state_size``,
+        ``packed()`` and ``work()`` (e.g. :class:`lbkan_fmu.KAN`); input and
+        output width must be equal (``n``).
+    dt : float
+        The control step, over which ``θ̂`` is integrated by forward Euler.
+    theta0 : ndarray, shape (num_params,)
+        Initial parameters ``θ̂(0)``.
+    gains : LawGains
+    name : str
+    """
+
+    def __init__(self, network, dt: float, theta0, gains: LawGains, name: str):
+        if network.widths[0] != network.widths[-1]:
+            raise ConfigError(
+                f"network input width {network.widths[0]} and output width {network.widths[-1]} must be equal (n)"
+            )
+        if not dt > 0:
+            raise ConfigError(f"control step dt must be > 0, got {dt}")
+        self.network = network
+        self.name = name
+        self.n = int(network.widths[0])
+        self.dt = float(dt)
+        self.gains = gains
+        self.kind = int(network.kind)
+        self._ip, self._fp = network.packed()
+        self._gains = gains.array()
+        self._theta0 = self._checked(theta0)
+        # θ̂, the gradient scratch and the work array in one block with a fixed
+        # layout: separately allocated arrays land at random relative offsets,
+        # and when θ̂ and g happen to be 4 KiB apart the step runs ~30 % slower
+        # (store/load aliasing), so timings would depend on the allocator.
+        p, w = network.num_params, network.work().size
+        pad = 8
+        arena = np.zeros(2 * p + w + 2 * pad)
+        self._theta = arena[:p]
+        self._g = arena[p + pad:2 * p + pad]
+        self._work = arena[2 * p + 2 * pad:]
+        self._theta[:] = self._theta0
+        self._state = np.zeros(network.state_size)
+        self._e = np.empty(self.n)
+        self._u = np.empty(self.n)
+        self._phi = np.empty(self.n)
+        self._ready = False
+        self.theta_norm = float(np.linalg.norm(self._theta))
+
+    def _checked(self, theta) -> np.ndarray:
+        theta = np.array(theta, dtype=float, copy=True)
+        if theta.shape != (self.network.num_params,):
+            raise ConfigError(f"{self.name}: parameters must have shape ({self.network.num_params},), got {theta.shape}")
+        return theta
+
+    def reset(self, theta0=None) -> None:
+        if theta0 is not None:
+            self._theta0 = self._checked(theta0)
+        self._theta[:] = self._theta0
+        self._state[:] = 0.0
+        self.theta_norm = float(np.linalg.norm(self._theta))
+        self._ready = True
+        self._stepped = False
+
+    def step(self, t, x, xd, xd_dot) -> np.ndarray:
+        if not self._ready:
+            raise RuntimeError(f"{self.name}: step() called before reset()")
+        self.theta_norm = lb_step(self.kind, x, xd, xd_dot, self._theta, self._state, self._ip, self._fp,
+                                  self._work, self._g, self._e, self._gains, self.dt, self._u, self._phi)
+        self._stepped = True
+        return self._u
+
+    @property
+    def phi_hat(self):
+        return self._phi if self._ready and self._stepped else None
+
+    def get_params(self) -> np.ndarray:
+        return self._theta.copy()
+
+    def set_params(self, theta) -> None:
+        self._theta[:] = self._checked(theta)
+        self.theta_norm = float(np.linalg.norm(self._theta))
+
+    def kernel_arrays(self):
+        """The arrays a compiled loop drives directly: ``(kind, theta, state, ip, fp, work, g, gains, phi)``.
+
+        Call :meth:`sync_after_kernel` when the loop is done.
+        """
+        if not self._ready:
+            raise RuntimeError(f"{self.name}: kernel_arrays() called before reset()")
+        return self.kind, self._theta, self._state, self._ip, self._fp, self._work, self._g, self._gains, self._phi
+
+    def sync_after_kernel(self) -> None:
+        """Refresh derived state after a compiled loop advanced ``θ̂`` in place."""
+        self.theta_norm = float(np.linalg.norm(self._theta))
+        self._stepped = True
+
+
+def LbKANController(kan: KAN, dt: float, theta0, gains: LawGains = LawGains()) -> LyapunovController:
+    """The Lb-KAN controller of the paper (``Γ = 4.2 I`` by default)."""
+    return LyapunovController(kan, dt, theta0, gains, name="lbkan")

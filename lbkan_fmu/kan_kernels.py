@@ -1,0 +1,174 @@
+"""Compiled KAN kernels: forward pass and the product ``Φ̂'ᵀ e`` (SPEC §3).
+
+Everything here is a pure function of packed arrays so that it can run inside
+any compiled loop (the controller's step, the fused fast path, the Monte Carlo
+batch).  The packing is done once, in :mod:`lbkan_fmu.kan`:
+
+``ip`` (int64) = ``[L, G, k, n_1, …, n_{L+1}]``;
+``fp`` (float64) = ``[a_1, h_1, a_2, h_2, …]`` (grid start and knot spacing
+per layer).
+
+Parameter layout: layer ``l`` holds ``θ_l ∈ R^{n_{l+1} × n_l(M+1)}`` and the
+global vector is ``[vec(θ_1); …]`` with ``vec`` stacking columns.  Column
+``c = i(M+1) + m`` of ``θ_l`` multiplies feature ``m`` of input ``i``
+(``m = 0`` SiLU, ``m = 1 … M`` the B-splines), so entry ``(j, c)`` sits at
+``offset_l + c·n_{l+1} + j``: for a fixed feature the ``n_{l+1}`` outputs are
+contiguous, which is what the inner loops below run over.
+
+Only the ``k + 1`` B-splines of the current knot span are non-zero, so the
+forward pass costs ``O(Σ n_l n_{l+1} (k + 2))`` instead of
+``O(Σ n_l n_{l+1} (M + 1))``, and so does the vector–Jacobian product, which is
+the closed form ``Ψ̂'_lᵀ e = Λ_lᵀ (Ξ_L ⋯ Ξ_{l+1})ᵀ e = vec(δ_{l+1} X_lᵀ)``
+evaluated right to left (``δ_{L+1} = e``, ``δ_l = Ξ_lᵀ δ_{l+1}``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from lbkan_fmu.jit import inline_kernel, kernel
+
+from lbkan_fmu.bspline import local_basis
+
+
+@inline_kernel
+def silu(x):
+    """``b(x) = x / (1 + e^{-x})`` and its derivative."""
+    sig = 1.0 / (1.0 + np.exp(-x))
+    return x * sig, sig * (1.0 + x * (1.0 - sig))
+
+
+@kernel
+def kan_work_size(ip):
+    """Length of the float64 work array the kernels need."""
+    L, k = ip[0], ip[2]
+    slot = 3 + 2 * (k + 1)
+    total = 0
+    for l in range(L):
+        total += ip[3 + l] * slot
+    for l in range(L + 1):
+        total += 2 * ip[3 + l]          # activations and back-propagated deltas
+    return total
+
+
+@kernel
+def kan_forward(x, theta, ip, fp, work, out):
+    """``out = Φ̂(x, θ)``; caches each node's features in ``work`` for :func:`kan_vjp`.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n_1,)
+    theta : ndarray, shape (num_params,)
+    ip, fp : ndarray
+        Packed architecture (module docstring).
+    work : ndarray, shape (kan_work_size(ip),)
+    out : ndarray, shape (n_{L+1},)
+    """
+    L, G, k = ip[0], ip[1], ip[2]
+    M = G + k
+    M1 = M + 1
+    slot = 3 + 2 * (k + 1)
+    act = 0
+    for l in range(L):
+        act += ip[3 + l] * slot
+    for i in range(ip[3]):
+        work[act + i] = x[i]
+    cache = 0
+    toff = 0
+    for l in range(L):
+        n_in, n_out = ip[3 + l], ip[4 + l]
+        lo, hh = fp[2 * l], fp[2 * l + 1]
+        # Features of every input node first: they are shared by its n_out edges.
+        for i in range(n_in):
+            c = cache + i * slot
+            eta = work[act + i]
+            b, db = silu(eta)
+            work[c] = local_basis(eta, lo, hh, G, k, work, c + 3)
+            work[c + 1] = b
+            work[c + 2] = db
+        # Then each output as one scalar sum (no stores inside the loop).
+        for j in range(n_out):
+            acc = 0.0
+            for i in range(n_in):
+                c = cache + i * slot
+                base = toff + i * M1 * n_out + j
+                acc += theta[base] * work[c + 1]
+                col = base + (1 + int(work[c])) * n_out
+                for r in range(k + 1):
+                    acc += theta[col + r * n_out] * work[c + 3 + r]
+            work[act + n_in + j] = acc
+        cache += n_in * slot
+        act += n_in
+        toff += n_in * M1 * n_out
+    for j in range(ip[3 + L]):
+        out[j] = work[act + j]
+
+
+@kernel
+def kan_vjp(e, theta, ip, fp, work, g):
+    """``g = Φ̂'(x, θ)ᵀ e`` for the ``x`` of the last :func:`kan_forward` call.
+
+    Parameters
+    ----------
+    e : ndarray, shape (n_{L+1},)
+    theta : ndarray, shape (num_params,)
+    work : ndarray
+        The work array filled by :func:`kan_forward` at the same ``θ``.
+    g : ndarray, shape (num_params,)
+        Output; entries of inactive B-splines are zero.
+    """
+    L, G, k = ip[0], ip[1], ip[2]
+    M = G + k
+    M1 = M + 1
+    slot = 3 + 2 * (k + 1)
+    cache_end = 0
+    n_act = 0
+    for l in range(L):
+        cache_end += ip[3 + l] * slot
+    for l in range(L + 1):
+        n_act += ip[3 + l]
+    dlt = cache_end + n_act         # deltas, laid out like the activations
+    toff = 0
+    a_off = 0
+    c_off = 0
+    for l in range(L - 1):          # offsets of the last layer
+        toff += ip[3 + l] * M1 * ip[4 + l]
+        a_off += ip[3 + l]
+        c_off += ip[3 + l] * slot
+    d_out = dlt + a_off + ip[2 + L]
+    for j in range(ip[3 + L]):
+        work[d_out + j] = e[j]
+    for l in range(L - 1, -1, -1):
+        n_in, n_out = ip[3 + l], ip[4 + l]
+        d_in = dlt + a_off
+        for i in range(n_in):
+            c = c_off + i * slot
+            col0 = toff + i * M1 * n_out + (1 + int(work[c])) * n_out
+            base = toff + i * M1 * n_out
+            # δ_in = Ξ_lᵀ δ_out, one scalar sum per input (reads only).
+            acc = 0.0
+            for j in range(n_out):
+                acc += theta[base + j] * work[d_out + j]
+            acc *= work[c + 2]
+            for r in range(k + 1):
+                col = col0 + r * n_out
+                s = 0.0
+                for j in range(n_out):
+                    s += theta[col + j] * work[d_out + j]
+                acc += s * work[c + 4 + k + r]
+            work[d_in + i] = acc
+            # g block of this node's edges: vec(δ_out X_iᵀ), zero on inactive splines.
+            for q in range(M1 * n_out):
+                g[base + q] = 0.0
+            b = work[c + 1]
+            for j in range(n_out):
+                g[base + j] = work[d_out + j] * b
+            for r in range(k + 1):
+                v = work[c + 3 + r]
+                col = col0 + r * n_out
+                for j in range(n_out):
+                    g[col + j] = work[d_out + j] * v
+        if l > 0:
+            d_out = d_in
+            toff -= ip[2 + l] * M1 * ip[3 + l]
+            a_off -= ip[2 + l]
+            c_off -= ip[2 + l] * slot

@@ -1,0 +1,142 @@
+"""The paper's four-state plant (SPEC §2): pure compiled right-hand side, thin stateful shell.
+
+``ẋ = f(x) + u + d(t)`` with
+
+    f1 = 4 tanh(x1 + sin(π x2))
+    f2 = 5 exp(−(x2² + x3²)) − 2
+    f3 = 3 sin(π (x1 + x4)) + 2 cos(π (x3 + x2))
+    f4 = 4 / (1 + exp(−(x1 − x2))) + sin(2 x4) − 2
+    d(t) = d_amp cos(d_freq t) on every component (paper: 0.1, 0.5)
+
+The input is held over each step.  ``integrator`` is ``"euler"`` (one forward
+Euler step) or ``"rk4"`` (classical Runge–Kutta, ``d`` evaluated at the stage
+times); ``n_substeps`` splits a communication step into equal substeps.  The
+project's four-state FMUs implement the same formulas in the same order, so
+the two plants agree to rounding.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from lbkan_fmu.jit import inline_kernel, kernel
+
+from lbkan_fmu.errors import ConfigError
+
+EULER, RK4 = 0, 1
+INTEGRATORS = {"euler": EULER, "rk4": RK4}
+
+
+@inline_kernel
+def drift(x, out):
+    """The true drift ``f(x)`` of the paper plant, into ``out`` (shape (4,))."""
+    pi = np.pi
+    out[0] = 4.0 * np.tanh(x[0] + np.sin(pi * x[1]))
+    out[1] = 5.0 * np.exp(-(x[1] * x[1] + x[2] * x[2])) - 2.0
+    out[2] = 3.0 * np.sin(pi * (x[0] + x[3])) + 2.0 * np.cos(pi * (x[2] + x[1]))
+    out[3] = 4.0 / (1.0 + np.exp(-(x[0] - x[1]))) + np.sin(2.0 * x[3]) - 2.0
+
+
+@inline_kernel
+def rhs(t, x, u, d_amp, d_freq, out):
+    """``out = f(x) + u + d(t)``."""
+    drift(x, out)
+    d = d_amp * np.cos(d_freq * t)
+    for i in range(4):
+        out[i] = out[i] + u[i] + d      # (f + u) + d: the FMUs' order, for bitwise agreement
+
+
+@kernel
+def advance(t, h, x, u, d_amp, d_freq, integrator, n_substeps, work):
+    """Advance ``x`` in place from ``t`` to ``t + h`` with ``u`` held.
+
+    ``work`` is scratch of shape (5, 4).  Substep times are ``t + s·hs`` from
+    the substep index, not accumulated.
+    """
+    hs = h / n_substeps
+    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
+    for s in range(n_substeps):
+        ts = t + s * hs
+        rhs(ts, x, u, d_amp, d_freq, k1)
+        if integrator == EULER:
+            for i in range(4):
+                x[i] += hs * k1[i]
+            continue
+        for i in range(4):
+            xs[i] = x[i] + hs / 2 * k1[i]
+        rhs(ts + hs / 2, xs, u, d_amp, d_freq, k2)
+        for i in range(4):
+            xs[i] = x[i] + hs / 2 * k2[i]
+        rhs(ts + hs / 2, xs, u, d_amp, d_freq, k3)
+        for i in range(4):
+            xs[i] = x[i] + hs * k3[i]
+        rhs(ts + hs, xs, u, d_amp, d_freq, k4)
+        for i in range(4):
+            x[i] += hs / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
+
+
+class FourStatePlant:
+    """The paper plant behind the :class:`plants.Plant` contract.
+
+    Parameters
+    ----------
+    x0 : array_like, shape (4,)
+        Default initial state for ``reset()``.
+    integrator : {"euler", "rk4"}
+    n_substeps : int
+    d_amp, d_freq : float
+        Disturbance ``d(t) = d_amp cos(d_freq t)``.
+    """
+
+    input_names = ("u1", "u2", "u3", "u4")
+    output_names = ("x1", "x2", "x3", "x4")
+
+    def __init__(self, x0=(0.0, 0.0, 0.0, 0.0), integrator: str = "rk4", n_substeps: int = 1,
+                 d_amp: float = 0.1, d_freq: float = 0.5):
+        if integrator not in INTEGRATORS:
+            raise ConfigError(f"plant integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
+        if int(n_substeps) < 1:
+            raise ConfigError(f"plant n_substeps must be >= 1, got {n_substeps}")
+        self.x0 = self._state(x0)
+        self.integrator = integrator
+        self.n_substeps = int(n_substeps)
+        self.d_amp = float(d_amp)
+        self.d_freq = float(d_freq)
+        self._x = np.zeros(4)
+        self._work = np.zeros((5, 4))
+        self._f = np.zeros(4)
+        self._live = False
+        self._closed = False
+
+    @staticmethod
+    def _state(x0) -> np.ndarray:
+        x0 = np.array(x0, dtype=float, copy=True)
+        if x0.shape != (4,) or not np.all(np.isfinite(x0)):
+            raise ConfigError(f"four-state plant x0 must be 4 finite numbers, got {x0.tolist()}")
+        return x0
+
+    def reset(self, x0=None) -> np.ndarray:
+        if self._closed:
+            raise RuntimeError("FourStatePlant: reset() after close()")
+        self._x[:] = self.x0 if x0 is None else self._state(x0)
+        self._live = True
+        return self._x.copy()
+
+    def step(self, t: float, h: float, u) -> np.ndarray:
+        if not self._live:
+            raise RuntimeError("FourStatePlant: step() before reset() or after close()")
+        advance(t, h, self._x, u, self.d_amp, self.d_freq, INTEGRATORS[self.integrator], self.n_substeps,
+                self._work)
+        return self._x
+
+    def set_state(self, x) -> None:
+        """Overwrite the current state (after a compiled loop advanced a copy of it)."""
+        self._x[:] = x
+
+    def drift(self, y) -> np.ndarray:
+        out = np.empty(4)
+        drift(np.asarray(y, dtype=float), out)
+        return out
+
+    def close(self) -> None:
+        self._live = False
+        self._closed = True
