@@ -66,7 +66,7 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
             try:
                 y = plant.step(t, h, u)
             except PlantTerminated as exc:
-                outcome = Outcome(k + 1, exc.t, TERMINATED, exc.reason)
+                outcome = Outcome(k, exc.t, TERMINATED, exc.reason)
                 break
             if not math.isfinite(y.sum()):
                 outcome = Outcome(k + 1, t0 + (k + 1) * h, FAILED, f"non-finite state at t={t0 + (k + 1) * h:g}")

@@ -109,7 +109,6 @@ class Recorder:
             "rms_e_ss": rms(acc[E2_SS], n_ss),
             "rms_f_ss": rms(acc[F2_SS], n_ss) if self.has_drift else math.nan,
             "theta_norm_max": float(acc[THETA_MAX]),
-            "theta_norm_final": float(self.theta_norm[self.rows - 1]) if self.rows else math.nan,
         }
 
     def arrays(self) -> dict:

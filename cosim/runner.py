@@ -91,6 +91,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True):
         "steps": outcome.steps,
         "t_end": outcome.t_end,
         **rec.metrics(),
+        "theta_norm_final": float(getattr(s.controller, "theta_norm", float("nan"))),
         "wall_s": wall,
         "steps_per_s": outcome.steps / wall if wall > 0 else float("inf"),
         "x0": s.x0.tolist(),

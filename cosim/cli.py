@@ -1,0 +1,125 @@
+"""The ``lbkan-fmu`` console script.
+
+Exit codes: 0 success; 2 usage or configuration error (a one-line message
+naming the file, key or argument); 1 a run that failed (divergence, a plant
+error or crash).  Heavy modules are imported inside the subcommands so that
+``--help`` and start-up stay fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+EXIT_OK, EXIT_RUN_FAILED, EXIT_CONFIG = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):          # argparse's own usage errors: one line, exit 2
+        self.exit(EXIT_CONFIG, f"{self.prog}: error: {message}\n")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return value
+
+
+def load_scenario(path: str | None, duration: float | None = None, decimate: int | None = None):
+    """The scenario file (or the embedded paper default) with command-line overrides applied."""
+    from cosim import scenario as sc
+
+    scen = sc.Scenario() if path is None else sc.load(path)
+    if duration is not None:
+        scen = scen.replace(run__duration=duration)
+    if decimate is not None:
+        scen = scen.replace(run__record_every=decimate)
+    return scen
+
+
+def _default_out(kind: str) -> Path:
+    return Path("results") / f"{kind}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def cmd_run(args) -> int:
+    from cosim.runner import execute, write_results
+
+    scen = load_scenario(args.scenario, args.duration, args.decimate)
+    seed = scen.run.seed if args.seed is None else args.seed
+    out = Path(args.out) if args.out else _default_out(f"run-seed{seed}")
+    summary, rec, outcome, _ = execute(scen, seed)
+    write_results(out, scen, summary, rec)
+    m = summary
+    how = {"truncated": "reached the end time", "terminated": "ended by the plant", "failed": "FAILED"}
+    print(f"{m['controller']} on {scen.plant.kind}, seed {seed}: {how[outcome.status]} after {m['steps']} steps "
+          f"(t = {m['t_end']:g} s){': ' + outcome.message if outcome.message else ''}")
+    print(f"  rms_e     {m['rms_e']:.4f}   (t >= {scen.run.steady_from:g} s: {m['rms_e_ss']:.4f})")
+    print(f"  rms_f     {m['rms_f']:.4f}   (t >= {scen.run.steady_from:g} s: {m['rms_f_ss']:.4f})")
+    print(f"  |theta|   {m['theta_norm_final']:.4f} final, {m['theta_norm_max']:.4f} max "
+          f"(bound {scen.controller.theta_bar:g})")
+    print(f"  speed     {m['steps_per_s']:,.0f} steps/s ({m['wall_s']:.3f} s)")
+    print(f"  results   {out}/")
+    return EXIT_RUN_FAILED if outcome.status == "failed" else EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="lbkan-fmu", description="Lyapunov-based KAN adaptive control in fixed-step co-simulation.")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="run one seeded scenario and write its results",
+                         description="Run one scenario (default: the paper's) with one seed; write summary.json, "
+                                     "timeseries.npz and the resolved scenario.toml to --out.")
+    run.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
+    run.add_argument("--seed", type=_nonneg_int, help="the run's seed (default: [run] seed of the scenario)")
+    run.add_argument("--duration", type=_positive_float, metavar="S", help="override [run] duration (s)")
+    run.add_argument("--decimate", type=_positive_int, metavar="N", help="keep every N-th sample in timeseries.npz")
+    run.add_argument("--out", metavar="DIR", help="output folder (default: results/run-seedN-<time>)")
+    run.set_defaults(func=cmd_run)
+    return ap
+
+
+def main(argv=None) -> int:
+    from lbkan_fmu.errors import ConfigError, RunError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as exc:
+        print(f"lbkan-fmu: error: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    except RunError as exc:
+        print(f"lbkan-fmu: run failed: {exc}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    except KeyboardInterrupt:
+        print("lbkan-fmu: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,37 @@
+"""The fused compiled loop gives the same numbers as the generic master."""
+
+import numpy as np
+import pytest
+
+from cosim import scenario as sc
+from cosim.runner import execute
+
+
+@pytest.mark.parametrize("changes", [
+    {},
+    {"plant__integrator": "euler"},
+    {"reference": sc.ReferenceConfig(per_component=True, offset=0.3)},
+    {"plant__n_substeps": 3, "run__record_every": 7, "run__steady_from": 0.5},
+], ids=["paper", "euler", "per-component", "substeps"])
+def test_fused_equals_generic(changes):
+    scen = sc.Scenario().replace(run__duration=2.0, **changes)
+    fast, rec_f, out_f, s_f = execute(scen, 4, fast=True)
+    slow, rec_s, out_s, s_s = execute(scen, 4, fast=False)
+    assert (out_f.steps, out_f.status) == (out_s.steps, out_s.status)
+    a, b = rec_f.arrays(), rec_s.arrays()
+    assert a.keys() == b.keys()
+    for key in a:
+        assert np.allclose(a[key], b[key], rtol=1e-12, atol=1e-12), key
+    for key in ("rms_e", "rms_f", "rms_e_ss", "rms_f_ss", "theta_norm_max", "theta_norm_final"):
+        assert fast[key] == pytest.approx(slow[key], rel=1e-12, nan_ok=True), key
+    assert np.allclose(s_f.controller.get_params(), s_s.controller.get_params(), rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_fused_detects_divergence():
+    # k_e h = 50: the sampled loop is unstable; the run is failed, not silently continued.
+    scen = sc.Scenario().replace(run__step=0.5, run__duration=500.0, controller__k_e=100.0)
+    summary, rec, outcome, _ = execute(scen, 0, fast=True)
+    slow, _, outcome_slow, _ = execute(scen, 0, fast=False)
+    assert outcome.status == outcome_slow.status == "failed"
+    assert outcome.steps == outcome_slow.steps < 1000
