@@ -103,30 +103,42 @@ def kan_forward(x, theta, ip, fp, work, out):
         out[j] = work[act + j]
 
 
+@inline_kernel
+def _delta_base(ip):
+    """Start of the delta region in ``work`` (after the feature cache and activations)."""
+    L, k = ip[0], ip[2]
+    slot = 3 + 2 * (k + 1)
+    off = 0
+    for l in range(L):
+        off += ip[3 + l] * slot
+    for l in range(L + 1):
+        off += ip[3 + l]
+    return off
+
+
 @kernel
-def kan_vjp(e, theta, ip, fp, work, g):
-    """``g = Φ̂'(x, θ)ᵀ e`` for the ``x`` of the last :func:`kan_forward` call.
+def kan_backward(e, theta, ip, fp, work):
+    """Back-propagate ``e``: the deltas ``δ_l = Ξ_lᵀ δ_{l+1}`` into ``work``; return ``θᵀ Φ̂'ᵀ e``.
+
+    Together with :func:`kan_add_vjp` this is ``Φ̂'ᵀ e`` without a dense
+    vector: the loop needs only ``θᵀ(Φ̂'ᵀ e)`` (for the projection) and the
+    update ``θ += α Φ̂'ᵀ e``, whose non-zeros are the active features.
 
     Parameters
     ----------
     e : ndarray, shape (n_{L+1},)
     theta : ndarray, shape (num_params,)
     work : ndarray
-        The work array filled by :func:`kan_forward` at the same ``θ``.
-    g : ndarray, shape (num_params,)
-        Output; entries of inactive B-splines are zero.
+        Filled by :func:`kan_forward` at the same ``θ``; deltas are added.
+
+    Returns
+    -------
+    float
     """
     L, G, k = ip[0], ip[1], ip[2]
-    M = G + k
-    M1 = M + 1
+    M1 = G + k + 1
     slot = 3 + 2 * (k + 1)
-    cache_end = 0
-    n_act = 0
-    for l in range(L):
-        cache_end += ip[3 + l] * slot
-    for l in range(L + 1):
-        n_act += ip[3 + l]
-    dlt = cache_end + n_act         # deltas, laid out like the activations
+    dlt = _delta_base(ip)
     toff = 0
     a_off = 0
     c_off = 0
@@ -137,38 +149,85 @@ def kan_vjp(e, theta, ip, fp, work, g):
     d_out = dlt + a_off + ip[2 + L]
     for j in range(ip[3 + L]):
         work[d_out + j] = e[j]
+    tg = 0.0
     for l in range(L - 1, -1, -1):
         n_in, n_out = ip[3 + l], ip[4 + l]
         d_in = dlt + a_off
         for i in range(n_in):
             c = c_off + i * slot
-            col0 = toff + i * M1 * n_out + (1 + int(work[c])) * n_out
             base = toff + i * M1 * n_out
-            # δ_in = Ξ_lᵀ δ_out, one scalar sum per input (reads only).
-            acc = 0.0
+            col0 = base + (1 + int(work[c])) * n_out
+            # Σ_j θ δ_j per feature gives both δ_in (with the feature
+            # derivatives) and θᵀg (with the feature values).
+            s = 0.0
             for j in range(n_out):
-                acc += theta[base + j] * work[d_out + j]
-            acc *= work[c + 2]
+                s += theta[base + j] * work[d_out + j]
+            acc = s * work[c + 2]
+            tg += s * work[c + 1]
             for r in range(k + 1):
                 col = col0 + r * n_out
                 s = 0.0
                 for j in range(n_out):
                     s += theta[col + j] * work[d_out + j]
                 acc += s * work[c + 4 + k + r]
+                tg += s * work[c + 3 + r]
             work[d_in + i] = acc
-            # g block of this node's edges: vec(δ_out X_iᵀ), zero on inactive splines.
-            for q in range(M1 * n_out):
-                g[base + q] = 0.0
-            b = work[c + 1]
-            for j in range(n_out):
-                g[base + j] = work[d_out + j] * b
-            for r in range(k + 1):
-                v = work[c + 3 + r]
-                col = col0 + r * n_out
-                for j in range(n_out):
-                    g[col + j] = work[d_out + j] * v
         if l > 0:
             d_out = d_in
             toff -= ip[2 + l] * M1 * ip[3 + l]
             a_off -= ip[2 + l]
             c_off -= ip[2 + l] * slot
+    return tg
+
+
+@kernel
+def kan_add_vjp(alpha, target, ip, fp, work):
+    """``target += α Φ̂'ᵀ e`` touching only the non-zeros (after :func:`kan_backward`).
+
+    Block ``l`` of ``Φ̂'ᵀ e`` is ``vec(δ_{l+1} X_lᵀ)``: entry ``(j, c)`` is
+    ``δ_{l+1,j} X_{l,c}``, non-zero only for the SiLU feature and the
+    ``k + 1`` B-splines of each node's span.
+    """
+    L, G, k = ip[0], ip[1], ip[2]
+    M1 = G + k + 1
+    slot = 3 + 2 * (k + 1)
+    dlt = _delta_base(ip)
+    toff = 0
+    a_off = 0
+    c_off = 0
+    for l in range(L):
+        n_in, n_out = ip[3 + l], ip[4 + l]
+        d_out = dlt + a_off + n_in
+        for i in range(n_in):
+            c = c_off + i * slot
+            base = toff + i * M1 * n_out
+            col0 = base + (1 + int(work[c])) * n_out
+            b = alpha * work[c + 1]
+            for j in range(n_out):
+                target[base + j] += work[d_out + j] * b
+            for r in range(k + 1):
+                v = alpha * work[c + 3 + r]
+                col = col0 + r * n_out
+                for j in range(n_out):
+                    target[col + j] += work[d_out + j] * v
+        toff += n_in * M1 * n_out
+        a_off += n_in
+        c_off += n_in * slot
+
+
+@kernel
+def kan_vjp(e, theta, ip, fp, work, g):
+    """``g = Φ̂'(x, θ)ᵀ e`` as a dense vector, for the ``x`` of the last :func:`kan_forward`.
+
+    Parameters
+    ----------
+    e : ndarray, shape (n_{L+1},)
+    theta : ndarray, shape (num_params,)
+    work : ndarray
+        The work array filled by :func:`kan_forward` at the same ``θ``.
+    g : ndarray, shape (num_params,)
+        Output; entries of inactive B-splines are zero.
+    """
+    kan_backward(e, theta, ip, fp, work)
+    g[:] = 0.0
+    kan_add_vjp(1.0, g, ip, fp, work)

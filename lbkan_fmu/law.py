@@ -9,9 +9,7 @@ against.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
-
-from lbkan_fmu.jit import inline_kernel
+from lbkan_fmu.jit import inline_kernel, kernel, vector_kernel
 
 
 def project(theta: np.ndarray, tau: np.ndarray, theta_bar: float) -> np.ndarray:
@@ -45,16 +43,65 @@ def control_law(phi, e, xd_dot, k_e, k_s, u):
         u[i] = -phi[i] - k_e * e[i] - k_s * np.sign(e[i]) + xd_dot[i]
 
 
-# Relaxed FP (reassociation, FMA, reciprocals) lets LLVM vectorise the
-# reductions over θ̂, the only long loops of a step; NaN and infinity
-# semantics are kept so divergence is still seen.
-@njit(cache=True, error_model="numpy", fastmath={"reassoc", "nsz", "arcp", "contract", "afn"})
-def projected_euler_update(theta, g, gamma, h, theta_bar):
-    """``θ̂ ← θ̂ + h·proj(Γ g)`` with ``Γ = γ I``, then rescale onto the ball.
+@vector_kernel
+def dot(a, b):
+    """``aᵀb`` of two vectors of equal length."""
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i] * b[i]
+    return s
 
-    In place.  The rescale by ``min(1, θ̄/‖θ̂‖)`` makes the bound hold at every
-    sample, which the continuous-time projection alone does not guarantee
-    after an Euler step (SPEC §4).
+
+#: Entries shrunk below this are set to zero.  On the ball every step scales
+#: θ̂ by a factor just below one, so entries that never get a gradient (the
+#: B-splines of regions the state never visits) decay geometrically into
+#: subnormal numbers, whose arithmetic is 10-100x slower; far below any
+#: meaningful parameter, flushing them changes nothing else.
+TINY = 1e-150
+
+
+@vector_kernel
+def scale(theta, factor):
+    """``θ̂ ← factor · θ̂`` in place, flushing entries below :data:`TINY` to zero."""
+    for i in range(theta.shape[0]):
+        v = theta[i] * factor
+        theta[i] = v if abs(v) >= TINY else 0.0
+
+
+@inline_kernel
+def projection_coefficient(n2, tg, theta_bar):
+    """``c`` with ``proj(τ) = τ − c θ̂`` for ``τ = Γ g``, ``Γ = γ I`` (γ cancels).
+
+    ``n2 = ‖θ̂‖²`` and ``tg = θ̂ᵀ g``: ``c = tg / n2`` when ``‖θ̂‖ ≥ θ̄`` and
+    ``θ̂ᵀτ > 0``, else 0.
+    """
+    if n2 >= theta_bar * theta_bar and tg > 0.0:
+        return tg / n2
+    return 0.0
+
+
+@vector_kernel
+def rescale_to_ball(theta, theta_bar):
+    """``θ̂ ← min(1, θ̄/‖θ̂‖) θ̂`` in place; return the new ``‖θ̂‖``.
+
+    After an Euler step the continuous-time projection alone does not keep
+    ``‖θ̂‖ ≤ θ̄``; this makes the bound hold at every sample (SPEC §4).
+    """
+    m2 = 0.0
+    for i in range(theta.shape[0]):
+        m2 += theta[i] * theta[i]
+    if m2 > theta_bar * theta_bar:
+        scale(theta, theta_bar / np.sqrt(m2))
+        return theta_bar
+    return np.sqrt(m2)
+
+
+@kernel
+def projected_euler_update(theta, g, gamma, h, theta_bar):
+    """``θ̂ ← θ̂ + h·proj(Γ g)`` with ``Γ = γ I``, then :func:`rescale_to_ball`.
+
+    In place, for a dense ``g``; the step kernels use the same three pieces
+    (coefficient, scale, add) with a sparse add where the network allows.
 
     Parameters
     ----------
@@ -69,24 +116,10 @@ def projected_euler_update(theta, g, gamma, h, theta_bar):
     float
         ``‖θ̂‖`` after the update.
     """
-    n = theta.shape[0]
-    n2 = 0.0
-    tg = 0.0
-    for i in range(n):
-        n2 += theta[i] * theta[i]
-        tg += theta[i] * g[i]
-    c = 0.0
-    if n2 >= theta_bar * theta_bar and tg > 0.0:
-        c = tg / n2
+    c = projection_coefficient(dot(theta, theta), dot(theta, g), theta_bar)
     hg = h * gamma
-    m2 = 0.0
-    for i in range(n):
-        v = theta[i] + hg * (g[i] - c * theta[i])
-        theta[i] = v
-        m2 += v * v
-    if m2 > theta_bar * theta_bar:
-        s = theta_bar / np.sqrt(m2)
-        for i in range(n):
-            theta[i] *= s
-        return theta_bar
-    return np.sqrt(m2)
+    if c != 0.0:
+        scale(theta, 1.0 - hg * c)
+    for i in range(theta.shape[0]):
+        theta[i] += hg * g[i]
+    return rescale_to_ball(theta, theta_bar)

@@ -1,25 +1,36 @@
 """One control step of any Lyapunov-based network controller, compiled.
 
 ``lb_step`` is the whole per-sample algorithm of SPEC §4 for every network
-kind: evaluate ``Φ̂``, apply the control law, form ``Φ̂'ᵀ e`` and take the
-projected Euler step of ``θ̂``.  Only the network kernels differ between
+kind: evaluate ``Φ̂``, apply the control law, back-propagate ``e`` and take
+the projected Euler step of ``θ̂``.  Only the network kernels differ between
 kinds, selected by an integer so that a single compiled loop (the fused fast
 path, the Monte Carlo batch) can drive any of them.
 
 Kernel ABI shared by every network kind: ``ip`` (int64) and ``fp``
 (float64) describe the architecture, ``work`` is scratch the forward pass
 fills for the backward pass, ``state`` holds recurrent state carried between
-steps (empty for feed-forward networks).  ``gains = [k_e, k_s, γ, θ̄]``.
+steps (empty for feed-forward networks), ``g`` is scratch for a dense
+``Φ̂'ᵀ e``.  ``gains = [k_e, k_s, γ, θ̄]``.
+
+The update is written as ``θ̂ ← (1 − hγc) θ̂ + hγ Φ̂'ᵀe`` (the projected Euler
+step, :func:`lbkan_fmu.law.projected_euler_update`, with the projection
+coefficient ``c``), then the rescale onto the ball.  It needs ``Φ̂'ᵀe`` only
+through ``θ̂ᵀΦ̂'ᵀe`` and the add, so the KAN never forms the dense vector:
+only the SiLU and ``k + 1`` B-spline entries of each node are non-zero.
 """
 
 from __future__ import annotations
 
+from lbkan_fmu.dnn_kernels import dnn_forward, dnn_vjp
 from lbkan_fmu.jit import inline_kernel, kernel
+from lbkan_fmu.kan_kernels import kan_add_vjp, kan_backward, kan_forward
+from lbkan_fmu.law import control_law, dot, projection_coefficient, rescale_to_ball, scale
+from lbkan_fmu.lstm_kernels import lstm_commit, lstm_forward, lstm_vjp
 
-from lbkan_fmu.kan_kernels import kan_forward, kan_vjp
-from lbkan_fmu.law import control_law, projected_euler_update
-
+#: Network kinds (``network.kind``): the paper's KAN and the two baselines of SPEC §5.
 KIND_KAN = 0
+KIND_DNN = 1
+KIND_LSTM = 2
 
 #: Index of each gain in the ``gains`` array.
 K_E, K_S, GAMMA, THETA_BAR = 0, 1, 2, 3
@@ -30,23 +41,46 @@ def net_forward(kind, x, theta, state, ip, fp, work, phi):
     """``phi = Φ̂(x, θ)`` for the network ``kind``; fills ``work``."""
     if kind == KIND_KAN:
         kan_forward(x, theta, ip, fp, work, phi)
+    elif kind == KIND_DNN:
+        dnn_forward(x, theta, ip, fp, work, phi)
+    elif kind == KIND_LSTM:
+        lstm_forward(x, theta, state, ip, fp, work, phi)
     else:
         raise ValueError("unknown network kind")
 
 
 @inline_kernel
-def net_vjp(kind, e, theta, state, ip, fp, work, g):
-    """``g = Φ̂'ᵀ e`` at the point of the last :func:`net_forward`."""
+def net_backward(kind, e, theta, state, ip, fp, work, g):
+    """Back-propagate ``e`` at the point of the last :func:`net_forward`; return ``θᵀ Φ̂'ᵀ e``.
+
+    The KAN keeps its deltas in ``work``; the others fill ``g = Φ̂'ᵀ e``.
+    """
     if kind == KIND_KAN:
-        kan_vjp(e, theta, ip, fp, work, g)
+        return kan_backward(e, theta, ip, fp, work)
+    if kind == KIND_DNN:
+        dnn_vjp(e, theta, ip, fp, work, g)
+    elif kind == KIND_LSTM:
+        lstm_vjp(e, theta, state, ip, fp, work, g)
     else:
         raise ValueError("unknown network kind")
+    return dot(theta, g)
+
+
+@inline_kernel
+def net_add_update(kind, alpha, theta, ip, fp, work, g):
+    """``θ += α Φ̂'ᵀ e`` after :func:`net_backward` (sparse for the KAN)."""
+    if kind == KIND_KAN:
+        kan_add_vjp(alpha, theta, ip, fp, work)
+    else:
+        for i in range(theta.shape[0]):
+            theta[i] += alpha * g[i]
 
 
 @inline_kernel
 def net_commit(kind, state, work):
     """Carry recurrent state to the next step (no-op for feed-forward kinds)."""
-    return
+    if kind == KIND_LSTM:
+        lstm_commit(state, work)
 
 
 @kernel
@@ -63,7 +97,7 @@ def lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, 
     state, ip, fp, work : ndarray
         Network kernel arrays (module docstring).
     g : ndarray, shape (p,)
-        Scratch for ``Φ̂'ᵀ e``.
+        Scratch for a dense ``Φ̂'ᵀ e``.
     e : ndarray, shape (n,)
         Output: the tracking error ``x − xd``.
     gains : ndarray, shape (4,)
@@ -81,6 +115,12 @@ def lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, 
     for i in range(x.shape[0]):
         e[i] = x[i] - xd[i]
     control_law(phi, e, xd_dot, gains[K_E], gains[K_S], u)
-    net_vjp(kind, e, theta, state, ip, fp, work, g)
+    tg = net_backward(kind, e, theta, state, ip, fp, work, g)
+    theta_bar = gains[THETA_BAR]
+    hg = h * gains[GAMMA]
+    c = projection_coefficient(dot(theta, theta), tg, theta_bar)
+    if c != 0.0:
+        scale(theta, 1.0 - hg * c)
+    net_add_update(kind, hg, theta, ip, fp, work, g)
     net_commit(kind, state, work)
-    return projected_euler_update(theta, g, gains[GAMMA], h, gains[THETA_BAR])
+    return rescale_to_ball(theta, theta_bar)
