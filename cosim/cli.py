@@ -88,6 +88,33 @@ def cmd_run(args) -> int:
     return EXIT_RUN_FAILED if outcome.status == "failed" else EXIT_OK
 
 
+def cmd_fmu_build(args) -> int:
+    from fmus import FMU_NAMES, build_all, build_fmu
+
+    out = Path(args.out)
+    names = args.names or list(FMU_NAMES)
+    unknown = [n for n in names if n not in FMU_NAMES]
+    if unknown:
+        raise _usage(f"unknown FMU {unknown[0]!r}; the project's FMUs are: {', '.join(FMU_NAMES)}")
+    try:
+        built = build_all(out, cc=args.cc, force=args.force) if not args.names else \
+            {n: build_fmu(n, out, cc=args.cc, force=args.force) for n in names}
+    except FileNotFoundError as exc:
+        raise _usage(str(exc)) from None
+    except RuntimeError as exc:            # the compiler failed: its output follows the first line
+        print(f"lbkan-fmu: FMU build failed: {exc}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    for name, path in built.items():
+        print(f"{name:18s} {path}")
+    return EXIT_OK
+
+
+def _usage(message: str):
+    from cosim.errors import UsageError
+
+    return UsageError(message)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="lbkan-fmu", description="Lyapunov-based KAN adaptive control in fixed-step co-simulation.")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -101,6 +128,17 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--decimate", type=_positive_int, metavar="N", help="keep every N-th sample in timeseries.npz")
     run.add_argument("--out", metavar="DIR", help="output folder (default: results/run-seedN-<time>)")
     run.set_defaults(func=cmd_run)
+
+    fmu = sub.add_parser("fmu", help="build and inspect FMUs", description="Build the project's FMUs; inspect FMUs.")
+    fsub = fmu.add_subparsers(dest="fmu_command", required=True, parser_class=_Parser)
+    build = fsub.add_parser("build", help="compile the project's plant FMUs with the system C compiler",
+                            description="Compile the project's FMUs (C sources shipped in the package, FMI headers "
+                                        "from fmpy) with the system C compiler and zip them into DIR.")
+    build.add_argument("names", nargs="*", help="FMUs to build (default: all)")
+    build.add_argument("--out", metavar="DIR", default="fmus-build", help="output folder (default: ./fmus-build)")
+    build.add_argument("--cc", help="C compiler command (default: $CC, else cc/gcc/clang)")
+    build.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    build.set_defaults(func=cmd_fmu_build)
     return ap
 
 
