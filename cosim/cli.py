@@ -88,6 +88,35 @@ def cmd_run(args) -> int:
     return EXIT_RUN_FAILED if outcome.status == "failed" else EXIT_OK
 
 
+def _controller_list(text: str) -> list[str]:
+    from cosim.scenario import CONTROLLER_KINDS
+
+    kinds = [k.strip() for k in text.split(",") if k.strip()]
+    for k in kinds:
+        if k not in CONTROLLER_KINDS:
+            raise argparse.ArgumentTypeError(f"unknown controller {k!r}; valid: {', '.join(CONTROLLER_KINDS)}")
+    if not kinds or len(set(kinds)) != len(kinds):
+        raise argparse.ArgumentTypeError(f"expected distinct names from {', '.join(CONTROLLER_KINDS)}, got {text!r}")
+    return kinds
+
+
+def cmd_compare(args) -> int:
+    import os
+
+    from cosim.batch import compare, format_table
+
+    scen = load_scenario(args.scenario, args.duration, args.decimate)
+    seed = scen.run.seed if args.seed is None else args.seed
+    out = Path(args.out) if args.out else _default_out("compare")
+    workers = args.workers or os.cpu_count() or 1
+    result = compare(scen, args.controllers, args.runs, seed, workers, out)
+    print(f"{args.runs} runs (seeds {seed}..{seed + args.runs - 1}) x {len(args.controllers)} controllers, "
+          f"{workers} workers, {result.wall_s:.1f} s")
+    print(format_table(result, scen.run.steady_from))
+    print(f"results   {out}/")
+    return EXIT_RUN_FAILED if any(r["status"] == "failed" for r in result.runs) else EXIT_OK
+
+
 def cmd_fmu_build(args) -> int:
     from fmus import FMU_NAMES, build_all, build_fmu
 
@@ -128,6 +157,22 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--decimate", type=_positive_int, metavar="N", help="keep every N-th sample in timeseries.npz")
     run.add_argument("--out", metavar="DIR", help="output folder (default: results/run-seedN-<time>)")
     run.set_defaults(func=cmd_run)
+
+    cmp_ = sub.add_parser("compare", help="run several controllers on the same seeded scenarios",
+                          description="Run every controller on the same N seeded scenarios (same x(0) and "
+                                      "trajectory per seed), spread over processes; print mean ± std per "
+                                      "controller and write summary.csv, summary.json and one folder per run.")
+    cmp_.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
+    cmp_.add_argument("--runs", type=_positive_int, default=20, metavar="N", help="number of seeds (default 20)")
+    cmp_.add_argument("--controllers", type=_controller_list, default=["lbkan", "lbdnn", "lblstm", "lqr"],
+                      metavar="A,B,..", help="controllers, the first compared with the others "
+                                             "(default lbkan,lbdnn,lblstm,lqr)")
+    cmp_.add_argument("--seed", type=_nonneg_int, help="first seed (default: [run] seed)")
+    cmp_.add_argument("--duration", type=_positive_float, metavar="S", help="override [run] duration (s)")
+    cmp_.add_argument("--decimate", type=_positive_int, metavar="N", help="keep every N-th sample in timeseries.npz")
+    cmp_.add_argument("--workers", type=_positive_int, metavar="W", help="processes (default: the number of CPUs)")
+    cmp_.add_argument("--out", metavar="DIR", help="output folder (default: results/compare-<time>)")
+    cmp_.set_defaults(func=cmd_compare)
 
     fmu = sub.add_parser("fmu", help="build and inspect FMUs", description="Build the project's FMUs; inspect FMUs.")
     fsub = fmu.add_subparsers(dest="fmu_command", required=True, parser_class=_Parser)

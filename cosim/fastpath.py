@@ -104,7 +104,7 @@ def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, o
         reference.a, reference.b, reference.c, float(reference.offset),
         plant.d_amp, plant.d_freq, INTEGRATORS[plant.integrator], plant.n_substeps, rec.every, rec.k_steady,
         rec.t, rec.x, rec.xd, rec.u, rec.e, rec.f, rec.phi_hat, rec.theta_norm, rec.acc)
-    plant.set_state(x)
+    plant.set_x(x)
     controller.sync_after_kernel()
     t_end = t0 + steps * h
     if diverged:

@@ -44,42 +44,94 @@ def build_plant(cfg: sc.PlantConfig):
     return FourStatePlant(integrator=cfg.integrator, n_substeps=cfg.n_substeps, d_amp=cfg.d_amp, d_freq=cfg.d_freq)
 
 
-def build_controller(scenario: sc.Scenario, rng: np.random.Generator, theta0=None):
-    from lbkan_fmu.controller import LawGains, LbKANController
-    from lbkan_fmu.kan import KAN
+def build_controller(scenario: sc.Scenario, rng: np.random.Generator, kind: str | None = None,
+                     theta0=None, plant=None):
+    """The controller ``kind`` (default ``[controller] kind``) as the scenario configures it.
+
+    ``θ̂(0)`` is drawn from ``rng`` unless given.  ``plant`` is needed only by
+    an LQR on a plant that must be linearised by finite differences.
+    """
+    from lbkan_fmu.controller import LawGains, LyapunovController
 
     c = scenario.controller
-    kc = c.lbkan
-    kan = KAN(kc.widths, kc.grid_size, kc.spline_order, kc.grid_ranges)
+    kind = kind or c.kind
+    h = scenario.run.step
+    if kind == "lqr":
+        return _build_lqr(scenario, plant)
+    if kind == "lbkan":
+        from lbkan_fmu.kan import KAN
+
+        cfg = c.lbkan
+        net = KAN(cfg.widths, cfg.grid_size, cfg.spline_order, cfg.grid_ranges)
+    elif kind == "lbdnn":
+        from lbkan_fmu.dnn import DNN
+
+        cfg = c.lbdnn
+        net = DNN(cfg.widths)
+    elif kind == "lblstm":
+        from lbkan_fmu.lstm import LSTM
+
+        cfg = c.lblstm
+        net = LSTM(scenario.plant.n, cfg.units)
+    else:
+        raise ConfigError(f"unknown controller {kind!r}; valid: {', '.join(sc.CONTROLLER_KINDS)}")
     if theta0 is None:
-        theta0 = kan.init_params(rng, c.init_low, c.init_high)
-    gains = LawGains(k_e=c.k_e, k_s=c.k_s, gamma=kc.gamma, theta_bar=c.theta_bar)
-    return LbKANController(kan, scenario.run.step, theta0, gains)
+        theta0 = net.init_params(rng, c.init_low, c.init_high)
+    gains = LawGains(k_e=c.k_e, k_s=c.k_s, gamma=cfg.gamma, theta_bar=c.theta_bar)
+    return LyapunovController(net, h, theta0, gains, name=kind)
 
 
-def setup(scenario: sc.Scenario, seed: int) -> RunSetup:
+def _build_lqr(scenario: sc.Scenario, plant):
+    from lbkan_fmu import linear
+
+    q = scenario.controller.lqr
+    n = scenario.plant.n
+    Q, R = np.array(q.q), np.array(q.r)
+    x_op = np.array(q.x_op) if q.x_op else None
+    common = dict(design=q.design, feedforward=q.feedforward, x_op=x_op)
+    h = scenario.run.step
+    if q.a:
+        return linear.lqr_for_model(np.array(q.a), np.array(q.b), h, Q if Q.size > 1 else Q[0],
+                                    R if R.size > 1 else R[0], **common)
+    Q = Q if Q.size == n else Q[0]
+    R = R if R.size == n else R[0]
+    if scenario.plant.kind == "four_state":
+        return linear.lqr_for_builtin(h, Q, R, **common)
+    return linear.lqr_for_plant_fd(plant, h, Q, R, **common)
+
+
+def setup(scenario: sc.Scenario, seed: int, kind: str | None = None) -> RunSetup:
     plant_rng, ref_rng, ctrl_rng = streams(seed)
     n = scenario.plant.n
     p = scenario.plant
     x0 = np.array(p.x0, dtype=float) if p.x0 else plant_rng.uniform(p.x0_low, p.x0_high, size=n)
     reference = Sinusoid.draw(scenario.reference, n, ref_rng)
-    return RunSetup(build_plant(p), build_controller(scenario, ctrl_rng), reference, x0)
+    plant = build_plant(p)
+    try:
+        controller = build_controller(scenario, ctrl_rng, kind, plant=plant)
+    except BaseException:
+        plant.close()
+        raise
+    return RunSetup(plant, controller, reference, x0)
 
 
-def execute(scenario: sc.Scenario, seed: int, fast: bool = True):
-    """Run one seeded scenario; return ``(summary dict, recorder, outcome)``."""
-    s = setup(scenario, seed)
+def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | None = None, observers=()):
+    """Run one seeded scenario with the controller ``kind``; return ``(summary, recorder, outcome, setup)``.
+
+    ``observers`` are extra observers (they make the run take the generic loop).
+    """
+    s = setup(scenario, seed, kind)
     r = scenario.run
     rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=s.plant.drift)
     start = time.perf_counter()
     try:
         outcome = None
-        if fast:
+        if fast and not observers:
             from cosim.fastpath import try_fused
 
             outcome = try_fused(s.plant, s.controller, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0)
         if outcome is None:
-            outcome = simulate(s.plant, s.controller, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0)
+            outcome = simulate(s.plant, s.controller, s.reference, r.t0, r.step, r.n_steps, [rec, *observers], s.x0)
     finally:
         s.plant.close()
     wall = time.perf_counter() - start
@@ -109,17 +161,17 @@ def write_results(out: Path, scenario: sc.Scenario, summary: dict, rec: Recorder
         raise ConfigError(f"{out}: cannot create output folder ({exc.strerror})") from None
     (out / "scenario.toml").write_text(sc.dumps(scenario), encoding="utf-8")
     rec.save(out / "timeseries.npz")
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n", encoding="utf-8")
+    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2) + "\n", encoding="utf-8")
 
 
-def _jsonable(obj):
+def jsonable(obj):
     """NaN is not JSON: write it as null."""
     if isinstance(obj, float) and not np.isfinite(obj):
         return None
     if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
+        return {k: jsonable(v) for k, v in obj.items()}
     if isinstance(obj, list):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     return obj
 
 

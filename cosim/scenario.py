@@ -14,28 +14,13 @@ the dataclasses.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import tomllib
-import types
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from cosim.schema import FieldError, build, need
 from lbkan_fmu.errors import ConfigError
-
-
-class _FieldError(ValueError):
-    """A value is out of range; carries the key so the loader can name it."""
-
-    def __init__(self, key: str, message: str):
-        super().__init__(message)
-        self.key = key
-
-
-def _need(ok: bool, key: str, message: str) -> None:
-    if not ok:
-        raise _FieldError(key, message)
 
 
 @dataclass(frozen=True)
@@ -57,14 +42,14 @@ class RunConfig:
     record_every: int = 10
 
     def __post_init__(self):
-        _need(self.step > 0 and math.isfinite(self.step), "step", f"expected a number > 0, got {self.step}")
-        _need(self.duration > 0 and math.isfinite(self.duration), "duration",
+        need(self.step > 0 and math.isfinite(self.step), "step", f"expected a number > 0, got {self.step}")
+        need(self.duration > 0 and math.isfinite(self.duration), "duration",
               f"expected a number > 0, got {self.duration}")
-        _need(self.duration >= self.step, "duration", f"must be at least one step ({self.step}), got {self.duration}")
-        _need(math.isfinite(self.t0), "t0", f"expected a finite number, got {self.t0}")
-        _need(self.seed >= 0, "seed", f"expected an integer >= 0, got {self.seed}")
-        _need(self.steady_from >= 0, "steady_from", f"expected a number >= 0, got {self.steady_from}")
-        _need(self.record_every >= 1, "record_every", f"expected an integer >= 1, got {self.record_every}")
+        need(self.duration >= self.step, "duration", f"must be at least one step ({self.step}), got {self.duration}")
+        need(math.isfinite(self.t0), "t0", f"expected a finite number, got {self.t0}")
+        need(self.seed >= 0, "seed", f"expected an integer >= 0, got {self.seed}")
+        need(self.steady_from >= 0, "steady_from", f"expected a number >= 0, got {self.steady_from}")
+        need(self.record_every >= 1, "record_every", f"expected an integer >= 1, got {self.record_every}")
 
     @property
     def n_steps(self) -> int:
@@ -92,12 +77,12 @@ class PlantConfig:
     x0_high: float = 8.0
 
     def __post_init__(self):
-        _need(self.kind in ("four_state",), "kind", f"expected \"four_state\", got {self.kind!r}")
-        _need(self.integrator in ("euler", "rk4"), "integrator",
+        need(self.kind in ("four_state",), "kind", f"expected \"four_state\", got {self.kind!r}")
+        need(self.integrator in ("euler", "rk4"), "integrator",
               f"expected \"euler\" or \"rk4\", got {self.integrator!r}")
-        _need(self.n_substeps >= 1, "n_substeps", f"expected an integer >= 1, got {self.n_substeps}")
-        _need(self.x0_low < self.x0_high, "x0_low", f"must be below x0_high ({self.x0_high}), got {self.x0_low}")
-        _need(all(math.isfinite(v) for v in self.x0), "x0", "expected finite numbers")
+        need(self.n_substeps >= 1, "n_substeps", f"expected an integer >= 1, got {self.n_substeps}")
+        need(self.x0_low < self.x0_high, "x0_low", f"must be below x0_high ({self.x0_high}), got {self.x0_low}")
+        need(all(math.isfinite(v) for v in self.x0), "x0", "expected finite numbers")
 
     @property
     def n(self) -> int:
@@ -121,10 +106,10 @@ class ReferenceConfig:
     offset: float = 0.0
 
     def __post_init__(self):
-        _need(self.kind == "sinusoid", "kind", f"expected \"sinusoid\", got {self.kind!r}")
+        need(self.kind == "sinusoid", "kind", f"expected \"sinusoid\", got {self.kind!r}")
         for key in ("amplitude", "frequency", "phase"):
             lo, hi = getattr(self, key)
-            _need(lo <= hi, key, f"expected [low, high] with low <= high, got [{lo}, {hi}]")
+            need(lo <= hi, key, f"expected [low, high] with low <= high, got [{lo}, {hi}]")
 
 
 @dataclass(frozen=True)
@@ -142,23 +127,84 @@ class KANConfig:
     gamma: float = 4.2
 
     def __post_init__(self):
-        _need(len(self.widths) >= 2 and min(self.widths) >= 1, "widths",
+        need(len(self.widths) >= 2 and min(self.widths) >= 1, "widths",
               f"expected at least two positive integers, got {list(self.widths)}")
-        _need(self.grid_size >= 1, "grid_size", f"expected an integer >= 1, got {self.grid_size}")
-        _need(0 <= self.spline_order <= 10, "spline_order", f"expected an integer in [0, 10], got {self.spline_order}")
-        _need(len(self.grid_ranges) == len(self.widths) - 1, "grid_ranges",
+        need(self.grid_size >= 1, "grid_size", f"expected an integer >= 1, got {self.grid_size}")
+        need(0 <= self.spline_order <= 10, "spline_order", f"expected an integer in [0, 10], got {self.spline_order}")
+        need(len(self.grid_ranges) == len(self.widths) - 1, "grid_ranges",
               f"expected one [low, high] per layer ({len(self.widths) - 1}), got {len(self.grid_ranges)}")
-        _need(all(lo < hi for lo, hi in self.grid_ranges), "grid_ranges", "expected [low, high] with low < high")
-        _need(self.gamma > 0, "gamma", f"expected a number > 0, got {self.gamma}")
+        need(all(lo < hi for lo, hi in self.grid_ranges), "grid_ranges", "expected [low, high] with low < high")
+        need(self.gamma > 0, "gamma", f"expected a number > 0, got {self.gamma}")
+
+
+@dataclass(frozen=True)
+class DNNConfig:
+    """``[controller.lbdnn]``: the Lb-DNN baseline (Patil et al. 2022), ``tanh``, bias-augmented."""
+
+    widths: tuple[int, ...] = (4, 5, 5, 5, 4)
+    gamma: float = 6.0
+
+    def __post_init__(self):
+        need(len(self.widths) >= 2 and min(self.widths) >= 1, "widths",
+              f"expected at least two positive integers, got {list(self.widths)}")
+        need(self.gamma > 0, "gamma", f"expected a number > 0, got {self.gamma}")
+
+
+@dataclass(frozen=True)
+class LSTMConfig:
+    """``[controller.lblstm]``: the Lb-LSTM baseline (Griffis et al. 2023), one cell."""
+
+    units: int = 5
+    gamma: float = 20.0
+
+    def __post_init__(self):
+        need(self.units >= 1, "units", f"expected an integer >= 1, got {self.units}")
+        need(self.gamma > 0, "gamma", f"expected a number > 0, got {self.gamma}")
+
+
+@dataclass(frozen=True)
+class LQRConfig:
+    """``[controller.lqr]``: a linear-quadratic regulator designed with python-control.
+
+    ``q``, ``r``: one value (times the identity) or ``n`` values (a diagonal).
+    ``design``: ``"continuous"`` (``control.lqr`` on the linearisation) or
+    ``"discrete"`` (``control.dlqr`` at the communication step).
+    ``feedforward``: ``"xd_dot"`` (``u = ẋd − K e``) or ``"model"`` (also
+    cancels the linearised drift at ``xd``).  ``x_op``: the operating point
+    (empty: the origin, ``u = 0``).  ``a``, ``b``: a model given directly
+    (for an FMU plant that cannot be linearised by finite differences).
+    """
+
+    q: tuple[float, ...] = (1.0,)
+    r: tuple[float, ...] = (0.01,)
+    design: str = "continuous"
+    feedforward: str = "xd_dot"
+    x_op: tuple[float, ...] = ()
+    a: tuple[tuple[float, ...], ...] = ()
+    b: tuple[tuple[float, ...], ...] = ()
+
+    def __post_init__(self):
+        need(len(self.q) >= 1 and min(self.q) >= 0, "q", f"expected values >= 0, got {list(self.q)}")
+        need(len(self.r) >= 1 and min(self.r) > 0, "r", f"expected values > 0, got {list(self.r)}")
+        need(self.design in ("continuous", "discrete"), "design",
+              f"expected \"continuous\" or \"discrete\", got {self.design!r}")
+        need(self.feedforward in ("xd_dot", "model"), "feedforward",
+              f"expected \"xd_dot\" or \"model\", got {self.feedforward!r}")
+        need(bool(self.a) == bool(self.b), "a", "give both a and b, or neither")
+
+
+#: The controllers a scenario can name, in the order ``compare`` lists them by default.
+CONTROLLER_KINDS = ("lbkan", "lbdnn", "lblstm", "lqr")
 
 
 @dataclass(frozen=True)
 class ControllerConfig:
     """``[controller]``: which controller ``run`` uses and the shared law gains.
 
-    ``kind``: ``"lbkan"``.  ``k_e``, ``k_s``: feedback and sliding gains;
-    ``theta_bar``: projection radius; ``init_low``, ``init_high``:
-    ``θ̂(0) ~ U(init_low, init_high)``.
+    ``kind``: one of :data:`CONTROLLER_KINDS`.  ``k_e``, ``k_s``: feedback
+    and sliding gains (shared by the Lyapunov-based controllers, as in the
+    paper's comparison); ``theta_bar``: projection radius; ``init_low``,
+    ``init_high``: ``θ̂(0) ~ U(init_low, init_high)``.
     """
 
     kind: str = "lbkan"
@@ -168,13 +214,17 @@ class ControllerConfig:
     init_low: float = -0.1
     init_high: float = 0.1
     lbkan: KANConfig = field(default_factory=KANConfig)
+    lbdnn: DNNConfig = field(default_factory=DNNConfig)
+    lblstm: LSTMConfig = field(default_factory=LSTMConfig)
+    lqr: LQRConfig = field(default_factory=LQRConfig)
 
     def __post_init__(self):
-        _need(self.kind in ("lbkan",), "kind", f"expected \"lbkan\", got {self.kind!r}")
-        _need(self.k_e > 0, "k_e", f"expected a number > 0, got {self.k_e}")
-        _need(self.k_s >= 0, "k_s", f"expected a number >= 0, got {self.k_s}")
-        _need(self.theta_bar > 0, "theta_bar", f"expected a number > 0, got {self.theta_bar}")
-        _need(self.init_low <= self.init_high, "init_low", f"must not exceed init_high ({self.init_high})")
+        need(self.kind in CONTROLLER_KINDS, "kind",
+              f"expected one of {', '.join(CONTROLLER_KINDS)}, got {self.kind!r}")
+        need(self.k_e > 0, "k_e", f"expected a number > 0, got {self.k_e}")
+        need(self.k_s >= 0, "k_s", f"expected a number >= 0, got {self.k_s}")
+        need(self.theta_bar > 0, "theta_bar", f"expected a number > 0, got {self.theta_bar}")
+        need(self.init_low <= self.init_high, "init_low", f"must not exceed init_high ({self.init_high})")
 
 
 @dataclass(frozen=True)
@@ -189,10 +239,21 @@ class Scenario:
 
     def __post_init__(self):
         n = self.plant.n
-        w = self.controller.lbkan.widths
-        _need(w[0] == n and w[-1] == n, "controller.lbkan.widths",
-              f"first and last width must equal the plant's state dimension {n}, got {list(w)}")
-        _need(len(self.plant.x0) in (0, n), "plant.x0", f"expected {n} values or none, got {len(self.plant.x0)}")
+        for name in ("lbkan", "lbdnn"):
+            w = getattr(self.controller, name).widths
+            need(w[0] == n and w[-1] == n, f"controller.{name}.widths",
+                  f"first and last width must equal the plant's state dimension {n}, got {list(w)}")
+        lqr = self.controller.lqr
+        for key in ("q", "r", "x_op"):
+            v = getattr(lqr, key)
+            need(len(v) in ((0, n) if key == "x_op" else (1, n)), f"controller.lqr.{key}",
+                  f"expected {'1 or ' if key != 'x_op' else 'none or '}{n} values, got {len(v)}")
+        if lqr.a:
+            need(len(lqr.a) == n and all(len(row) == n for row in lqr.a), "controller.lqr.a",
+                  f"expected an {n}x{n} matrix")
+            need(len(lqr.b) == n and all(len(row) == n for row in lqr.b), "controller.lqr.b",
+                  f"expected an {n}x{n} matrix")
+        need(len(self.plant.x0) in (0, n), "plant.x0", f"expected {n} values or none, got {len(self.plant.x0)}")
 
     def replace(self, **sections) -> "Scenario":
         """A copy with whole sections, or ``section__key`` values, replaced (validated again)."""
@@ -207,85 +268,11 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
 
-# -- loading ------------------------------------------------------------------
-
-def _describe(tp) -> str:
-    origin = typing.get_origin(tp)
-    if tp is float:
-        return "a number"
-    if tp is int:
-        return "an integer"
-    if tp is bool:
-        return "true or false"
-    if tp is str:
-        return "a string"
-    if origin is tuple:
-        args = typing.get_args(tp)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return f"an array of {_describe(args[0]).removeprefix('a ').removeprefix('an ')}s"
-        return f"an array of {len(args)} values"
-    return str(tp)
-
-
-def _convert(value, tp, key: str):
-    """Check ``value`` against the annotation ``tp``; return it in the dataclass's form."""
-    origin = typing.get_origin(tp)
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise _FieldError(key, f"expected a number, got {value!r}")
-        return float(value)
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise _FieldError(key, f"expected an integer, got {value!r}")
-        return value
-    if tp is bool or tp is str:
-        if not isinstance(value, tp):
-            raise _FieldError(key, f"expected {_describe(tp)}, got {value!r}")
-        return value
-    if origin is tuple:
-        args = typing.get_args(tp)
-        if not isinstance(value, list):
-            raise _FieldError(key, f"expected {_describe(tp)}, got {value!r}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(v, args[0], key) for v in value)
-        if len(value) != len(args):
-            raise _FieldError(key, f"expected {_describe(tp)}, got {len(value)}")
-        return tuple(_convert(v, a, key) for v, a in zip(value, args))
-    if origin in (typing.Union, types.UnionType):
-        inner = [a for a in typing.get_args(tp) if a is not type(None)]
-        return _convert(value, inner[0], key)
-    raise TypeError(f"unsupported field type {tp}")
-
-
-def _build(cls, table: dict, path: str):
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.metadata.get("toml", True)}
-    kwargs = {}
-    for key, value in table.items():
-        where = f"{path}.{key}" if path else key
-        if key not in fields:
-            close = difflib.get_close_matches(key, fields, n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise _FieldError(where, f"unknown key{hint}; valid keys: {', '.join(fields)}")
-        tp = hints[key]
-        if dataclasses.is_dataclass(tp):
-            if not isinstance(value, dict):
-                raise _FieldError(where, f"expected a table, got {value!r}")
-            kwargs[key] = _build(tp, value, where)
-        else:
-            kwargs[key] = _convert(value, tp, where)
-    try:
-        return cls(**kwargs)
-    except _FieldError as exc:
-        key = exc.key if "." in exc.key or not path else f"{path}.{exc.key}"
-        raise _FieldError(key, str(exc)) from None
-
-
 def from_dict(data: dict, source: str = "<dict>") -> Scenario:
     """Build and validate a :class:`Scenario` from a parsed TOML table."""
     try:
-        scenario = _build(Scenario, data, "")
-    except _FieldError as exc:
+        scenario = build(Scenario, data, "")
+    except FieldError as exc:
         raise ConfigError(f"{source}: {exc.key}: {exc}") from None
     return dataclasses.replace(scenario, source=source)
 

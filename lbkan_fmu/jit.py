@@ -8,7 +8,8 @@ for small helpers inlined into their callers; ``vector_kernel`` for the
 loops over the whole parameter vector.
 
 The cache lives in a folder named after a hash of every kernel source file
-(``$LBKAN_FMU_CACHE_DIR``, default ``~/.cache/lbkan-fmu``).  numba checks a
+(those that import this module; ``$LBKAN_FMU_CACHE_DIR``, default
+``~/.cache/lbkan-fmu``).  numba checks a
 cached function only against its *own* file, so a change to a kernel it
 calls in another module (or an upgrade of the package) would otherwise load
 stale machine code; with the hash in the path any source change starts a
@@ -32,8 +33,10 @@ def _cache_dir() -> Path:
     digest = hashlib.sha256()
     for pkg in _PACKAGES:
         for path in sorted((root / pkg).glob("*.py")):
-            digest.update(path.name.encode())
-            digest.update(path.read_bytes())
+            text = path.read_bytes()
+            if b"lbkan_fmu.jit import" in text or path.name == "jit.py":   # the compiled modules
+                digest.update(path.name.encode())
+                digest.update(text)
     base = os.environ.get("LBKAN_FMU_CACHE_DIR") or Path(
         os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "lbkan-fmu"
     return Path(base) / f"numba-{digest.hexdigest()[:16]}"

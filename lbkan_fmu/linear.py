@@ -41,16 +41,24 @@ FEEDFORWARDS = ("xd_dot", "model")
 DESIGNS = ("continuous", "discrete")
 
 
+def _floats(v, name: str) -> np.ndarray:
+    """A float array copy of ``v``; anything that is not numbers is a ConfigError naming ``name``."""
+    try:
+        return np.array(v, dtype=float, copy=True)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be numbers, got {v!r}") from None
+
+
 def _vector(v, n: int, name: str) -> np.ndarray:
     """``v`` as a finite float vector of shape ``(n,)``; ``None`` means zeros."""
-    out = np.zeros(n) if v is None else np.array(v, dtype=float, copy=True).reshape(-1)
+    out = np.zeros(n) if v is None else _floats(v, name).reshape(-1)
     if out.shape != (n,) or not np.all(np.isfinite(out)):
         raise ConfigError(f"{name} must be {n} finite numbers, got {np.asarray(v).tolist()}")
     return out
 
 
 def _matrix(M, shape: tuple, name: str) -> np.ndarray:
-    out = np.array(M, dtype=float, copy=True)
+    out = _floats(M, name)
     if out.shape != shape or not np.all(np.isfinite(out)):
         raise ConfigError(f"{name} must be a finite {shape[0]}x{shape[1]} matrix, got shape {out.shape}")
     return out
@@ -263,7 +271,7 @@ def weight_matrix(W, n: int, name: str, definite: bool) -> np.ndarray:
     -------
     ndarray, shape (n, n)
     """
-    arr = np.array(W, dtype=float)
+    arr = _floats(W, name)
     if arr.ndim == 0:
         arr = float(arr) * np.eye(n)
     elif arr.shape == (n,):

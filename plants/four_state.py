@@ -128,7 +128,7 @@ class FourStatePlant:
                 self._work)
         return self._x
 
-    def set_state(self, x) -> None:
+    def set_x(self, x) -> None:
         """Overwrite the current state (after a compiled loop advanced a copy of it)."""
         self._x[:] = x
 

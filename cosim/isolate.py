@@ -1,0 +1,145 @@
+"""Run whole simulations in child processes, so that a plant that crashes its process
+(an FMU calling ``abort()``, a segfault in a binary) takes down only its own run.
+
+The unit of isolation is a whole run, not a step: the child builds the plant,
+runs the master loop and writes its results; the parent only waits.  The one
+thing shared per step is the time reached, a raw shared double the child's
+:class:`ProgressObserver` stores into (no lock, no message), so a crash can be
+reported with the time it happened at.
+
+:func:`run_many` keeps up to ``workers`` children alive at once; the results
+come back in task order whatever the worker count, and every task is
+deterministic, so the numbers never depend on it.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import signal
+import traceback
+from dataclasses import dataclass
+from multiprocessing.connection import wait
+
+
+@dataclass(frozen=True)
+class ChildResult:
+    """What came back from one child.
+
+    ``status``: ``"ok"`` (``value`` holds the function's return), ``"error"``
+    (a project error: ``error_type`` is ``"config"`` or ``"run"``),
+    ``"exception"`` (a bug: ``message`` holds the traceback) or ``"crashed"``
+    (the process died: ``signal_name``); ``t_reached`` is the last time the
+    child reported.
+    """
+
+    status: str
+    value: object = None
+    message: str = ""
+    error_type: str = ""
+    signal_name: str = ""
+    t_reached: float = float("nan")
+
+
+class ProgressObserver:
+    """Stores ``t_k`` into a shared double every step (for crash reports)."""
+
+    def __init__(self, shared):
+        self.shared = shared
+
+    def observe(self, k, t, x, xd, u, controller):
+        self.shared.value = t
+
+    def finish(self, steps, status):
+        pass
+
+
+def _context():
+    # fork: children inherit the already-loaded compiled kernels (no JIT start-up
+    # per run); spawn where fork is unavailable.
+    methods = mp.get_all_start_methods()
+    return mp.get_context("fork" if "fork" in methods else "spawn")
+
+
+def _child(conn, fn, args, shared):
+    from lbkan_fmu.errors import ConfigError, LbkanError
+
+    try:
+        value = fn(*args, progress=shared)
+        conn.send(("ok", value, "", ""))
+    except LbkanError as exc:
+        conn.send(("error", None, str(exc), "config" if isinstance(exc, ConfigError) else "run"))
+    except BaseException:                 # a bug, not the user's input: keep the traceback
+        conn.send(("exception", None, traceback.format_exc(), ""))
+    finally:
+        conn.close()
+
+
+class _Running:
+    def __init__(self, ctx, fn, args):
+        self.shared = ctx.RawValue("d", float("nan"))
+        self.recv, send = ctx.Pipe(duplex=False)
+        self.proc = ctx.Process(target=_child, args=(send, fn, args, self.shared), daemon=True)
+        self.proc.start()
+        send.close()
+
+    def collect(self) -> ChildResult:
+        """Called when the pipe is readable: a message, or end-of-file because the child died."""
+        try:
+            message = self.recv.recv()
+        except (EOFError, OSError):
+            message = None
+        self.proc.join()
+        self.recv.close()
+        t = self.shared.value
+        if message is not None:
+            status, value, text, kind = message
+            return ChildResult(status, value, text, kind, t_reached=t)
+        code = self.proc.exitcode
+        if code is not None and code < 0:
+            name = signal.Signals(-code).name
+        else:
+            name = f"exit code {code}"
+        return ChildResult("crashed", signal_name=name, t_reached=t)
+
+
+def run_many(fn, arg_list, workers: int):
+    """``[fn(*args, progress=shared) for args in arg_list]``, each in its own child process.
+
+    Parameters
+    ----------
+    fn : callable
+        Must accept the keyword ``progress`` (a shared double, or pass it to a
+        :class:`ProgressObserver`) and return something picklable.
+    arg_list : sequence of tuple
+    workers : int
+        At most this many children at once.
+
+    Returns
+    -------
+    list of ChildResult, in the order of ``arg_list``.
+    """
+    ctx = _context()
+    pending = list(enumerate(arg_list))[::-1]
+    running: dict[object, tuple[int, _Running]] = {}
+    results: list[ChildResult | None] = [None] * len(arg_list)
+    try:
+        while pending or running:
+            while pending and len(running) < workers:
+                i, args = pending.pop()
+                child = _Running(ctx, fn, args)
+                running[child.recv] = (i, child)
+            # Wait on the pipes, not the processes: a child blocked sending a large
+            # result would otherwise never exit.
+            for conn in wait(list(running)):
+                i, child = running.pop(conn)
+                results[i] = child.collect()
+    finally:
+        for _, child in running.values():       # interrupted: leave no orphans
+            child.proc.terminate()
+            child.proc.join()
+    return results
+
+
+def run_one(fn, args) -> ChildResult:
+    """:func:`run_many` for a single task."""
+    return run_many(fn, [args], 1)[0]

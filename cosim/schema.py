@@ -1,0 +1,103 @@
+"""Typed construction of frozen dataclasses from parsed TOML tables.
+
+:func:`build` walks a dataclass's fields and their annotations (float, int,
+bool, str, ``tuple[T, ...]``, fixed tuples, nested dataclasses), rejects
+unknown keys (suggesting a close match) and wrong types, and lets each
+dataclass's ``__post_init__`` check ranges with :func:`need`.  Every failure is
+a :class:`FieldError` carrying the dotted key, which the caller turns into a
+one-line message naming the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import types
+import typing
+
+
+class FieldError(ValueError):
+    """A value is out of range; carries the key so the loader can name it."""
+
+    def __init__(self, key: str, message: str):
+        super().__init__(message)
+        self.key = key
+
+
+def need(ok: bool, key: str, message: str) -> None:
+    if not ok:
+        raise FieldError(key, message)
+
+
+def _describe(tp) -> str:
+    origin = typing.get_origin(tp)
+    if tp is float:
+        return "a number"
+    if tp is int:
+        return "an integer"
+    if tp is bool:
+        return "true or false"
+    if tp is str:
+        return "a string"
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"an array of {_describe(args[0]).removeprefix('a ').removeprefix('an ')}s"
+        return f"an array of {len(args)} values"
+    return str(tp)
+
+
+def _convert(value, tp, key: str):
+    """Check ``value`` against the annotation ``tp``; return it in the dataclass's form."""
+    origin = typing.get_origin(tp)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise FieldError(key, f"expected a number, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise FieldError(key, f"expected an integer, got {value!r}")
+        return value
+    if tp is bool or tp is str:
+        if not isinstance(value, tp):
+            raise FieldError(key, f"expected {_describe(tp)}, got {value!r}")
+        return value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list):
+            raise FieldError(key, f"expected {_describe(tp)}, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(v, args[0], key) for v in value)
+        if len(value) != len(args):
+            raise FieldError(key, f"expected {_describe(tp)}, got {len(value)}")
+        return tuple(_convert(v, a, key) for v, a in zip(value, args))
+    if origin in (typing.Union, types.UnionType):
+        inner = [a for a in typing.get_args(tp) if a is not type(None)]
+        return _convert(value, inner[0], key)
+    raise TypeError(f"unsupported field type {tp}")
+
+
+def build(cls, table: dict, path: str):
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.metadata.get("toml", True)}
+    kwargs = {}
+    for key, value in table.items():
+        where = f"{path}.{key}" if path else key
+        if key not in fields:
+            close = difflib.get_close_matches(key, fields, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise FieldError(where, f"unknown key{hint}; valid keys: {', '.join(fields)}")
+        tp = hints[key]
+        if dataclasses.is_dataclass(tp):
+            if not isinstance(value, dict):
+                raise FieldError(where, f"expected a table, got {value!r}")
+            kwargs[key] = build(tp, value, where)
+        else:
+            kwargs[key] = _convert(value, tp, where)
+    try:
+        return cls(**kwargs)
+    except FieldError as exc:
+        key = exc.key if "." in exc.key or not path else f"{path}.{exc.key}"
+        raise FieldError(key, str(exc)) from None
+
+
