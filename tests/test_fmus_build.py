@@ -1,6 +1,6 @@
 """Build the project's own FMUs (fmus/) and check them against independent references.
 
-Every FMU is built once per module into a temporary folder; instances are
+Every FMU is built once per session into a temporary folder; instances are
 always freed and extraction folders removed.
 """
 
@@ -32,7 +32,7 @@ from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.validation import validate_fmu
 
 import fmus
-from fmus import FMU_NAMES, build_all, build_fmu
+from fmus import FMU_NAMES, build_fmu
 
 X0 = (1.0, -2.0, 0.5, 3.0)
 U = (0.3, -0.7, 1.1, -0.2)
@@ -40,8 +40,8 @@ _ids = count()
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory) -> dict[str, Path]:
-    return build_all(tmp_path_factory.mktemp("fmus"))
+def built(fmu_dir) -> dict[str, Path]:
+    return fmu_dir      # built once per session (tests/conftest.py)
 
 
 # ---------------------------------------------------------------- references

@@ -1,0 +1,590 @@
+"""An FMU (FMI 2.0 / 3.0, co-simulation or model exchange) behind the :class:`plants.Plant` contract.
+
+Validated once, at construction (in the manner of python-control: check at
+the boundary, run unchecked inside): the file, the archive, the model
+description, the requested interface, every named variable, the binary for
+this platform.  Every problem is a one-line :class:`ConfigError` naming the
+file and the variable.  Names are resolved to value references once; the
+FMI version and interface are chosen once (a :mod:`plants.fmi` binding and a
+step closure built for them), so :meth:`FMUPlant.step` has no version test
+and makes no Python list: it copies ``u`` into a preallocated ctypes array,
+calls the raw ctypes functions and returns a numpy view of the output array.
+
+FMI status policy (SPEC §7): ``Warning`` is logged; ``Discard`` (or a
+``terminateSimulation`` request) during a step raises
+:class:`PlantTerminated` with the last successful time; ``Error`` frees the
+instance (never ``terminate``) and raises :class:`RunError`; ``Fatal`` makes
+no further call on the instance and raises :class:`RunError`.  In every case
+the extraction folder is removed; ``reset()`` starts over with a fresh copy
+and ``close()`` still works.
+
+Model exchange: the plant integrates the FMU itself with a fixed-step
+classical RK4 (or forward Euler), ``n_substeps`` solver steps per
+communication step, stage times ``ts + hs/2``, ``ts + hs`` with
+``ts = t + s*hs`` from the substep index (never accumulated) and ``u`` held,
+exactly the arithmetic of :class:`plants.FourStatePlant`.  After each solver
+step it calls ``completedIntegratorStep`` and handles events at the end of
+that solver step: a time event (``nextEventTime``) that falls *inside* the
+step is not stepped to — the solver steps to the end and handles it there
+(logged once per run); an event-indicator sign change cannot be located by a
+fixed-step solver either: it is logged as a warning with the time, counted in
+``unlocated_state_events`` and handled at the end of the solver step.  Event
+iteration (``newDiscreteStates``/``updateDiscreteStates`` until no more) then
+re-reads the continuous states.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import shutil
+from ctypes import c_double, c_uint32
+from itertools import count
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from lbkan_fmu.errors import ConfigError, PlantTerminated, RunError
+from plants import fmi
+from plants.archive import ArchiveLimits, extract_fmu
+from plants.fmu_info import PlantSpec, fmu_info, format_fmu_info, read_description, validate
+
+__all__ = ["FMUPlant", "fmu_info", "format_fmu_info"]
+
+log = logging.getLogger("plants.fmu")
+_instances = count(1)
+
+
+class FMUPlant:
+    """An FMU as a plant: ``u`` -> the FMU's inputs, outputs = the named state variables.
+
+    Parameters
+    ----------
+    path : path-like
+        The ``.fmu`` file.
+    inputs : sequence of str, length n
+        Input variables (causality ``input``, Real/Float64) receiving ``u``.
+    states : sequence of str, length n
+        Real/Float64 variables read as the plant outputs ``x``; their start
+        values receive ``x0`` in :meth:`reset`.  For model exchange they must
+        be continuous states (ModelStructure ``<Derivatives>``).
+    drift : sequence of str, length n, optional
+        Variables holding the true drift ``f(x)`` (for the metrics).
+    kind : {"auto", "cs", "me"}
+        Co-simulation, model exchange, or co-simulation when offered.
+    start_values : mapping of str to float, int or bool
+        Start values and parameters applied before every initialisation.
+    integrator : {"rk4", "euler"}
+        Model exchange only: the plant's fixed-step solver.
+    n_substeps : int
+        Model exchange only: solver steps per communication step.
+    log_file : path-like, optional
+        Where the FMU's own log messages go (``loggingOn`` is then true).
+    limits : ArchiveLimits
+        Caps for the extraction.
+    t0 : float
+        Start time for :meth:`reset` (``reset(t0=...)`` overrides it).
+
+    Attributes
+    ----------
+    input_names, output_names, drift_names : tuple of str
+    fmi_version : str
+        ``"2.0"`` or ``"3.0"``.
+    kind : str
+        ``"cs"`` or ``"me"`` (resolved).
+    model_identifier : str
+    unlocated_state_events : int
+        Model exchange: event-indicator sign changes the fixed-step solver
+        could not locate (each logged as a warning and handled at the end of
+        the solver step).
+    """
+
+    def __init__(self, path, inputs: Sequence[str], states: Sequence[str], drift: Sequence[str] | None = None,
+                 kind: str = "auto", start_values: Mapping[str, float | int | bool] | None = None,
+                 integrator: str = "rk4", n_substeps: int = 1, log_file=None,
+                 limits: ArchiveLimits = ArchiveLimits(), t0: float = 0.0):
+        self._b = None
+        self._dir: Path | None = None
+        self._log_fh = None
+        self._closed = False
+        self._initialized = False
+        self._stepper = self._not_ready
+        self._last_problem: str | None = None
+        self._ended: str | None = None
+        self.unlocated_state_events = 0
+        self.path = Path(path)
+        self.limits = limits
+        self._me = None
+        self._get_f = None
+        md, names = read_description(self.path, limits)
+        spec = validate(self.path, md, names, inputs, states, drift, kind, start_values or {}, integrator,
+                        n_substeps)
+        if not (isinstance(t0, (int, float)) and math.isfinite(t0)):
+            raise ConfigError(f"FMU plant {self.path}: t0 must be a finite number, got {t0!r}")
+        self._spec: PlantSpec = spec
+        self.t0 = float(t0)
+        self.model_description = md
+        self.fmi_version, self.kind, self.model_identifier = spec.fmi_version, spec.kind, spec.model_identifier
+        self.input_names, self.output_names, self.drift_names = spec.inputs, spec.states, spec.drift
+        self.integrator, self.n_substeps = integrator, int(n_substeps)
+        self.log_file = None if log_file is None else Path(log_file)
+        self._binding_cls = fmi.binding_class(spec.fmi_version)
+        n = len(spec.inputs)
+        self._vr_u = (c_uint32 * n)(*spec.vr_inputs)
+        self._vr_x = (c_uint32 * n)(*spec.vr_states)
+        self._vr_f = (c_uint32 * n)(*spec.vr_drift) if spec.drift else None
+        self._u_c, self._x_c, self._f_c = (c_double * n)(), (c_double * n)(), (c_double * n)()
+        self._u = np.ctypeslib.as_array(self._u_c)
+        self._y = np.ctypeslib.as_array(self._x_c)   # CS: getReal writes the outputs straight into it
+        self._f = np.ctypeslib.as_array(self._f_c)
+        try:
+            if self.log_file is not None:
+                try:
+                    self._log_fh = open(self.log_file, "a", buffering=1, encoding="utf-8")
+                except OSError as exc:
+                    raise ConfigError(f"FMU plant {self.path}: cannot open log file {self.log_file} "
+                                      f"({exc.strerror})") from None
+            self._open()
+        except BaseException:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------ life cycle
+
+    def _open(self) -> None:
+        """Extract, load the binary and instantiate (at construction, and in reset after a failure)."""
+        self._dir = extract_fmu(self.path, self.limits)
+        name = f"{self.model_identifier}-{next(_instances)}"
+        try:
+            b = self._binding_cls(self.model_description, self.kind, self._dir, name)
+        except Exception as exc:
+            self._remove_dir()
+            raise ConfigError(f"FMU {self.path}: cannot load its binary ({_one_line(exc)})") from None
+        try:
+            b.instantiate(self._log_fh is not None, self._on_fmu_log)
+        except Exception as exc:
+            b.unload()
+            self._remove_dir()
+            why = f": {self._last_problem}" if self._last_problem else ""
+            raise ConfigError(f"FMU {self.path}: {_one_line(exc)}{why}") from None
+        self._b = b
+        self._initialized = False
+
+    def reset(self, x0=None, *, t0: float | None = None) -> np.ndarray:
+        """Initialise the FMU and return the initial outputs.
+
+        Instantiates again if a previous run failed; otherwise terminates and
+        resets the instance (``fmi2Reset``/``fmi3Reset``).  Applies
+        ``start_values``, then ``x0`` to the states' start values, then runs
+        the initialisation at ``t0`` (default: the constructor's).
+
+        Parameters
+        ----------
+        x0 : array_like, shape (n,), optional
+        t0 : float, optional
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            A new array.
+        """
+        if self._closed:
+            raise RuntimeError(f"FMUPlant {self.path.name}: reset() after close()")
+        t0 = self.t0 if t0 is None else float(t0)
+        x0 = None if x0 is None else self._checked_x0(x0)
+        self._stepper = self._not_ready
+        self._ended = None
+        if self._b is None:
+            self._open()
+        b, check = self._b, self._check_setup
+        self._last_problem = None
+        if self._initialized:
+            self._initialized = False
+            check(b.terminate(), b.name("terminate"), t0)
+            check(b.reset(), b.name("reset"), t0)
+        for type_name, vrs, values in self._spec.start_groups:
+            check(*b.set_values(type_name, vrs, values), t0)
+        if x0 is not None:
+            check(*b.set_values(self._spec.real_type, self._spec.vr_states, x0.tolist()), t0)
+        check(*b.enter_initialization(t0), t0)
+        check(b.exit_initialization(), b.name("exit_init"), t0)
+        self._initialized = True
+        if self.kind == "me":   # once per run, not per step
+            self._me = _ModelExchange(self, b, t0)
+            self._stepper = self._me.step
+            y0 = self._me.outputs()
+        else:
+            self._stepper = self._make_cs_step(b)
+            check(b.real_getter(self._vr_x, len(self._y), self._x_c)(), b.name("get_real"), t0)
+            y0 = self._y
+        self._get_f = (b.real_getter(self._vr_f, len(self._f), self._f_c) if self._vr_f is not None else None)
+        return np.array(y0, copy=True)
+
+    def _checked_x0(self, x0) -> np.ndarray:
+        x = np.array(x0, dtype=float, copy=True).reshape(-1)
+        if x.shape != (len(self.output_names),) or not np.all(np.isfinite(x)):
+            raise ConfigError(f"FMU plant {self.path}: x0 must be {len(self.output_names)} finite numbers for "
+                              f"{', '.join(self.output_names)}, got {np.asarray(x0).tolist()}")
+        if self._spec.x0_problem:
+            raise ConfigError(f"FMU plant {self.path}: {self._spec.x0_problem}")
+        return x
+
+    def step(self, t: float, h: float, u: np.ndarray) -> np.ndarray:
+        """Advance from ``t`` to ``t + h`` with ``u`` (shape (n,)) held; return the outputs (shape (n,)).
+
+        The returned array is reused by the next step.  Raises
+        :class:`PlantTerminated` or :class:`RunError` as the module docstring
+        says, and ``RuntimeError`` before :meth:`reset` or after :meth:`close`.
+        """
+        return self._stepper(t, h, u)
+
+    def _make_cs_step(self, b):
+        """The co-simulation step: three raw calls with preallocated buffers, statuses tested as ints."""
+        n = len(self._u)
+        u_view, y = self._u, self._y
+        set_u = b.real_setter(self._vr_u, n, self._u_c)
+        get_x = b.real_getter(self._vr_x, n, self._x_c)
+        do_step = b.do_step()
+        on_status = self._on_status
+        set_name, step_name, get_name = b.name("set_real"), b.name("do_step"), b.name("get_real")
+
+        def step(t, h, u):
+            u_view[:] = u
+            s = set_u()
+            if s:
+                on_status(s, set_name, t)
+            s = do_step(t, h)
+            if s:
+                on_status(s, step_name, t, from_step=True)
+            s = get_x()
+            if s:
+                on_status(s, get_name, t + h)
+            return y
+
+        return step
+
+    def drift(self, y=None) -> np.ndarray | None:
+        """The drift variables' current values (shape (n,), a new array), or None if none were named.
+
+        ``y`` is ignored: the FMU reports ``f`` at its own current state.
+        """
+        if self._vr_f is None:
+            return None
+        if not self._initialized or self._b is None:
+            raise RuntimeError(f"FMUPlant {self.path.name}: drift() needs a running FMU (call reset())")
+        s = self._get_f()
+        if s:
+            self._on_status(s, self._b.name("get_real"), math.nan)
+        return self._f.copy()
+
+    def close(self) -> None:
+        """Terminate and free the instance, remove the extraction folder; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._stepper = self._not_ready
+        try:
+            self._release("ok")
+        finally:
+            if self._log_fh is not None:
+                self._log_fh.close()
+                self._log_fh = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        # A safety net only (the instance is freed and the folder removed even if
+        # the user forgot close()); never raise from a finaliser.
+        try:
+            if not getattr(self, "_closed", True):
+                self.close()
+        except Exception:
+            pass
+
+    def _release(self, how: str) -> None:
+        """Let go of the instance: ``"ok"`` terminate + free, ``"error"`` free only, ``"fatal"`` no call."""
+        b, self._b = self._b, None
+        initialized, self._initialized = self._initialized, False
+        self._me = None
+        self._get_f = None
+        try:
+            if b is not None:
+                if how == "fatal":
+                    b.abandon()
+                else:
+                    if how == "ok" and initialized:
+                        s = b.terminate()
+                        if s > fmi.WARNING:
+                            log.warning("FMU %s: %s returned %s while closing", self.path, b.name("terminate"),
+                                        fmi.LABELS.get(s, s))
+                    b.free()
+        finally:
+            self._remove_dir()
+
+    def _remove_dir(self) -> None:
+        d, self._dir = self._dir, None
+        if d is not None:
+            shutil.rmtree(d, ignore_errors=True)
+
+    def _not_ready(self, t, h, u):
+        if self._closed:
+            what = "after close()"
+        elif self._ended:
+            what = f"after the run ended ({self._ended}); call reset() to start a new one"
+        else:
+            what = "before reset()"
+        raise RuntimeError(f"FMUPlant {self.path.name}: step() {what}")
+
+    # ------------------------------------------------------------ statuses and logging
+
+    def _on_fmu_log(self, status: int, category: str, message: str) -> None:
+        label = fmi.LABELS.get(status, str(status))
+        if status >= fmi.DISCARD:
+            self._last_problem = message
+        log.debug("FMU %s [%s] %s: %s", self.path.name, label, category, message)
+        if self._log_fh is not None:
+            self._log_fh.write(f"[{label}] {category}: {message}\n")
+
+    def _warn(self, text: str) -> None:
+        log.warning("FMU %s: %s", self.path, text)
+        if self._log_fh is not None:
+            self._log_fh.write(f"[Warning] plants.fmu: {text}\n")
+
+    def _on_status(self, status: int, call: str, t: float, from_step: bool = False, in_run: bool = True) -> None:
+        """Apply the status policy to a non-OK status of ``call`` at time ``t`` (returns on Warning).
+
+        ``in_run`` False (set-up calls, FMU state): a Discard there is a failure, there is no run to end.
+        """
+        if status == fmi.WARNING:
+            self._warn(f"{call} returned Warning at t={t:g}")
+            return
+        detail = f" ({self._last_problem})" if self._last_problem else ""
+        if in_run and status in (fmi.DISCARD, fmi.TERMINATE):
+            t_reached = self._b.last_successful_time() if from_step else None
+            if t_reached is None or not math.isfinite(t_reached):
+                t_reached = t
+            what = "asked to terminate (terminateSimulation)" if status == fmi.TERMINATE else "returned Discard"
+            self.terminated(t_reached, f"{call} {what} at t={t:g}{detail}")
+        label = fmi.LABELS.get(status, f"status {status}")
+        message = f"{call} returned {label} at t={t:g}{detail}"
+        self._end(message, "fatal" if status == fmi.FATAL else "error")
+        raise RunError(f"FMU {self.path}: {message}")
+
+    def _end(self, why: str, how: str) -> None:
+        self._stepper = self._not_ready
+        self._ended = why
+        self._release(how)
+
+    def terminated(self, t_reached: float, reason: str):
+        """End the run cleanly at ``t_reached``: terminate, free, raise :class:`PlantTerminated`."""
+        self._end(reason, "ok")
+        raise PlantTerminated(t_reached, reason)
+
+    def abort(self, message: str):
+        """End a run the FMU itself did not fail: terminate, free, raise :class:`RunError`."""
+        self._end(message, "ok")
+        raise RunError(f"FMU {self.path}: {message}")
+
+    def _check_setup(self, status: int, call: str, t: float) -> None:
+        """Statuses outside a step: Discard there is a failure too (nothing to end cleanly)."""
+        if status:
+            self._on_status(status, call, t, in_run=False)
+
+    # ------------------------------------------------------------ FMU state (linearisation)
+
+    @property
+    def can_get_set_state(self) -> bool:
+        """Whether the FMU declares ``canGetAndSetFMUstate`` for the interface in use."""
+        return self._spec.can_get_set_state
+
+    def _state_call(self, what: str):
+        if not self._spec.can_get_set_state:
+            raise ConfigError(f"FMU {self.path} does not support get/set FMU state (canGetAndSetFMUstate is "
+                              f"false for {self.kind}); {what} needs it, e.g. for linearisation by finite "
+                              "differences")
+        if self._b is None or not (self._initialized or what == "free_state()"):
+            # Only snapshots of a running FMU: restoring one keeps the plant's own view (initialised,
+            # the step closure armed) true.
+            raise RuntimeError(f"FMUPlant {self.path.name}: {what} needs a running FMU (call reset())")
+        return self._b
+
+    def get_state(self):
+        """Snapshot the whole FMU state; an opaque handle for :meth:`set_state` / :meth:`free_state`."""
+        b = self._state_call("get_state()")
+        s, state = b.get_fmu_state()
+        self._check_setup(s, b.name("get_state"), math.nan)
+        return state
+
+    def set_state(self, state) -> None:
+        """Restore a snapshot taken by :meth:`get_state` on this plant."""
+        b = self._state_call("set_state()")
+        self._check_setup(b.set_fmu_state(state), b.name("set_state"), math.nan)
+        if self._me is not None:    # the solver keeps x on the Python side
+            self._me.refresh()
+
+    def free_state(self, state) -> None:
+        """Free a snapshot (a no-op once the instance is gone: freeing it freed the snapshots)."""
+        if self._b is None or not state:
+            return
+        b = self._state_call("free_state()")
+        self._check_setup(b.free_fmu_state(state), b.name("free_state"), math.nan)
+
+
+_MAX_EVENT_ITERATIONS = 1000
+
+
+class _ModelExchange:
+    """The fixed-step solver of a model-exchange FMU for one run (built by :meth:`FMUPlant.reset`).
+
+    Holds the continuous state vector ``x`` (shape (nx,), the FMU's order) in
+    ctypes arrays with numpy views; the stage arithmetic runs in place with
+    ``out=`` ufuncs, as :func:`plants.four_state.advance` spells it.
+    """
+
+    def __init__(self, plant: FMUPlant, b, t0: float):
+        spec = plant._spec
+        self.plant, self.ops = plant, b.me_ops()
+        self.names = {op: b.name(op) for op in fmi.MEOps._fields}
+        self.nx, self.nz = nx, nz = spec.n_continuous, spec.n_event_indicators
+        self._c = {k: (c_double * nx)() for k in ("x", "xs", "k1", "k2", "k3", "k4")}
+        self._zc = {k: (c_double * max(nz, 1))() for k in ("z", "zn")}
+        self.v = {k: np.ctypeslib.as_array(a) for k, a in self._c.items()}
+        self.z, self.zn = (np.ctypeslib.as_array(a)[:nz] for a in self._zc.values())
+        self.y = np.empty(len(spec.states))
+        self.idx = np.array(spec.state_index, dtype=np.intp)
+        self.next_event = math.inf
+        self.time_event_logged = False
+        self.set_u = b.real_setter(plant._vr_u, len(plant._u), plant._u_c)
+        self.set_name = b.name("set_real")
+        self.step = self._make_step(plant.integrator, plant.n_substeps)
+        self.event_iteration(t0)    # exitInitializationMode leaves the FMU in event mode
+
+    def _check(self, s: int, op: str, t: float) -> None:
+        if s:
+            self.plant._on_status(s, self.names[op], t)
+
+    def outputs(self) -> np.ndarray:
+        np.take(self.v["x"], self.idx, out=self.y)
+        return self.y
+
+    def refresh(self, t: float = math.nan) -> None:
+        """Re-read x and the event indicators from the FMU (after an event, or a restored FMU state)."""
+        self._check(self.ops.get_states(self._c["x"], self.nx), "get_states", t)
+        if self.nz:
+            self._check(self.ops.get_event_indicators(self._zc["z"], self.nz), "get_event_indicators", t)
+
+    def _make_step(self, integrator: str, n_sub: int):
+        ops, nx, on_status = self.ops, self.nx, self.plant._on_status
+        set_time, set_states, get_der = ops.set_time, ops.set_states, ops.get_derivatives
+        n_time, n_states, n_der = (self.names[k] for k in ("set_time", "set_states", "get_derivatives"))
+        c, v = self._c, self.v
+        x_c, xs_c, k1_c, k2_c, k3_c, k4_c = (c[k] for k in ("x", "xs", "k1", "k2", "k3", "k4"))
+        x, xs, k1, k2, k3, k4 = (v[k] for k in ("x", "xs", "k1", "k2", "k3", "k4"))
+        tmp, acc = np.empty(nx), np.empty(nx)
+        mul, add = np.multiply, np.add
+        u_view, set_u, set_name = self.plant._u, self.set_u, self.set_name
+        after, y, idx, take = self._after_substep, self.y, self.idx, np.take
+
+        def rhs(t, state_c, k_c):
+            s = set_time(t)
+            if s:
+                on_status(s, n_time, t)
+            s = set_states(state_c, nx)
+            if s:
+                on_status(s, n_states, t)
+            s = get_der(k_c, nx)
+            if s:
+                on_status(s, n_der, t)
+
+        def euler(ts, hs):
+            rhs(ts, x_c, k1_c)
+            mul(k1, hs, out=tmp)
+            add(x, tmp, out=x)
+
+        def rk4(ts, hs):
+            half = hs / 2
+            rhs(ts, x_c, k1_c)
+            add(x, mul(k1, half, out=tmp), out=xs)
+            rhs(ts + half, xs_c, k2_c)
+            add(x, mul(k2, half, out=tmp), out=xs)
+            rhs(ts + half, xs_c, k3_c)
+            add(x, mul(k3, hs, out=tmp), out=xs)
+            rhs(ts + hs, xs_c, k4_c)
+            add(k1, mul(k2, 2.0, out=acc), out=acc)         # ((k1 + 2 k2) + 2 k3) + k4, then * hs/6
+            add(acc, mul(k3, 2.0, out=tmp), out=acc)
+            add(acc, k4, out=acc)
+            add(x, mul(acc, hs / 6, out=acc), out=x)
+
+        substep = rk4 if integrator == "rk4" else euler
+
+        def step(t, h, u):
+            u_view[:] = u
+            s = set_u()
+            if s:
+                on_status(s, set_name, t)
+            hs = h / n_sub
+            for i in range(n_sub):
+                ts = t + i * hs         # from the index, never accumulated
+                substep(ts, hs)
+                after(ts, ts + hs)
+            take(x, idx, out=y)
+            return y
+
+        return step
+
+    def _after_substep(self, ts: float, te: float) -> None:
+        """Accept the solver step at ``te``: completedIntegratorStep, then time/state events."""
+        ops, plant, check = self.ops, self.plant, self._check
+        check(ops.set_time(te), "set_time", te)
+        check(ops.set_states(self._c["x"], self.nx), "set_states", te)
+        s, enter, terminate = ops.completed_integrator_step()
+        check(s, "completed_integrator_step", te)
+        if terminate:
+            plant.terminated(te, f"{self.names['completed_integrator_step']} asked to terminate at t={te:g}")
+        event = bool(enter)
+        slack = 1e-9 * (te - ts)
+        if te + slack >= self.next_event:
+            if self.next_event < te - slack and not self.time_event_logged:
+                self.time_event_logged = True
+                plant._warn(f"time event at t={self.next_event:g} falls inside the solver step [{ts:g}, {te:g}]; "
+                            "the fixed-step solver handles it at the end of the step (logged once)")
+            event = True
+        if self.nz:
+            check(ops.get_event_indicators(self._zc["zn"], self.nz), "get_event_indicators", te)
+            crossed = np.flatnonzero((self.z > 0) != (self.zn > 0))
+            self.z[:] = self.zn
+            if crossed.size:
+                plant.unlocated_state_events += int(crossed.size)
+                plant._warn(f"state event (event indicator {', '.join(map(str, crossed))} changed sign) in "
+                            f"[{ts:g}, {te:g}] cannot be located by the fixed-step solver; handled at t={te:g}")
+                event = True
+        if event:
+            check(ops.enter_event_mode(), "enter_event_mode", te)
+            self.event_iteration(te)
+
+    def event_iteration(self, t: float) -> None:
+        """Event mode at ``t``: new discrete states until no more, back to continuous time, re-read x."""
+        ops, check = self.ops, self._check
+        for _ in range(_MAX_EVENT_ITERATIONS):
+            s, again, terminate, _x_changed, defined, next_time = ops.new_discrete_states()
+            check(s, "new_discrete_states", t)
+            if terminate:
+                self.plant.terminated(t, f"{self.names['new_discrete_states']} asked to terminate at t={t:g}")
+            if not again:
+                break
+        else:
+            self.plant.abort(f"event iteration at t={t:g} did not converge after {_MAX_EVENT_ITERATIONS} "
+                             f"{self.names['new_discrete_states']} calls")
+        check(ops.enter_continuous_time_mode(), "enter_continuous_time_mode", t)
+        self.next_event = float(next_time) if defined else math.inf
+        self.refresh(t)
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__

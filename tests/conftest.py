@@ -1,0 +1,15 @@
+"""Shared fixtures: the project's FMUs, built once per test session into a temporary folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from fmus import build_all
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory) -> dict[str, Path]:
+    """``{name: path}`` of every FMU of :mod:`fmus`, built once (never inside the repository)."""
+    return build_all(tmp_path_factory.mktemp("fmus"))
