@@ -25,7 +25,8 @@ from plants.four_state import INTEGRATORS, FourStatePlant, advance, drift
 @kernel
 def fused_loop(kind, theta, state, ip, fp, work, g, gains, phi, x, t0, h, n_steps, ra, rb, rc, roff,
                d_amp, d_freq, integrator, n_sub, every, k_ss,
-               rec_t, rec_x, rec_xd, rec_u, rec_e, rec_f, rec_phi, rec_tn, acc):
+               rec_t, rec_x, rec_xd, rec_u, rec_e, rec_f, rec_phi, rec_tn, acc,
+               ranges, snap_every, snap_t, snap_theta, snap_ranges):
     """Run up to ``n_steps``; return ``(steps completed, 0 if finite else 1)``.
 
     Arguments are the arrays of the objects :func:`try_fused` takes apart;
@@ -45,7 +46,7 @@ def fused_loop(kind, theta, state, ip, fp, work, g, gains, phi, x, t0, h, n_step
             arg = rb[i] * t + rc[i]
             xd[i] = ra[i] * np.sin(arg) + roff
             xd_dot[i] = ra[i] * rb[i] * np.cos(arg)
-        tn = lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi)
+        tn = lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges)
         drift(x, f)
         e2 = 0.0
         f2 = 0.0
@@ -63,6 +64,11 @@ def fused_loop(kind, theta, state, ip, fp, work, g, gains, phi, x, t0, h, n_step
             acc[N_SS] += 1
         if tn > acc[THETA_MAX]:
             acc[THETA_MAX] = tn
+        if k % snap_every == 0 or k == n_steps - 1:
+            s = k // snap_every if k % snap_every == 0 else snap_t.shape[0] - 1
+            snap_t[s] = t
+            snap_theta[s, :] = theta
+            snap_ranges[s, :, :] = ranges
         if k % every == 0:
             r = k // every
             rec_t[r] = t
@@ -98,12 +104,13 @@ def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, o
     rec = observers[0]
     x = plant.reset(x0)
     controller.reset()
-    kind, theta, state, ip, fp, work, g, gains, phi = controller.kernel_arrays()
+    kind, theta, state, ip, fp, work, g, gains, phi, ranges = controller.kernel_arrays()
     steps, diverged = fused_loop(
         kind, theta, state, ip, fp, work, g, gains, phi, x, float(t0), float(h), int(n_steps),
         reference.a, reference.b, reference.c, float(reference.offset),
         plant.d_amp, plant.d_freq, INTEGRATORS[plant.integrator], plant.n_substeps, rec.every, rec.k_steady,
-        rec.t, rec.x, rec.xd, rec.u, rec.e, rec.f, rec.phi_hat, rec.theta_norm, rec.acc)
+        rec.t, rec.x, rec.xd, rec.u, rec.e, rec.f, rec.phi_hat, rec.theta_norm, rec.acc,
+        ranges, rec.snapshot_every, rec.snap_t, rec.snap_theta, rec.snap_ranges)
     plant.set_x(x)
     controller.sync_after_kernel()
     t_end = t0 + steps * h

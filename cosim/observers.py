@@ -41,10 +41,22 @@ class Recorder:
     drift : callable or None
         ``drift(x) -> f(x)`` of the plant, or None when the plant cannot tell
         (then ``rms_f`` is NaN and ``f`` is not recorded).
+    snapshot_every : int
+        Keep ``θ̂`` (after the update) and the node input ranges at steps
+        ``k = 0, snapshot_every, …`` and at the last step.
+    n_params, n_nodes : int
+        Sizes of the controller's parameter vector and node ranges.
     """
 
-    def __init__(self, n_steps: int, every: int, n: int, h: float, steady_from: float, drift=None):
+    def __init__(self, n_steps: int, every: int, n: int, h: float, steady_from: float, drift=None,
+                 snapshot_every: int | None = None, n_params: int = 0, n_nodes: int = 0):
         rows = (n_steps + every - 1) // every
+        self.n_steps = int(n_steps)
+        self.snapshot_every = int(snapshot_every or n_steps)
+        snaps = (n_steps - 1) // self.snapshot_every + 2     # the regular ones and the last step
+        self.snap_t = np.full(snaps, np.nan)
+        self.snap_theta = np.zeros((snaps, n_params))
+        self.snap_ranges = np.zeros((snaps, 2, n_nodes))
         self.every = int(every)
         self.h = float(h)
         self.k_steady = max(0, math.ceil(steady_from / h - 1e-9))
@@ -77,6 +89,13 @@ class Recorder:
         tn = getattr(controller, "theta_norm", 0.0)
         if tn > acc[THETA_MAX]:
             acc[THETA_MAX] = tn
+        if k % self.snapshot_every == 0 or k == self.n_steps - 1:
+            s = k // self.snapshot_every if k % self.snapshot_every == 0 else self.snap_t.size - 1
+            self.snap_t[s] = t
+            if self.snap_theta.shape[1]:
+                self.snap_theta[s] = controller.get_params()
+            if self.snap_ranges.shape[2]:
+                self.snap_ranges[s] = controller.node_ranges
         if k % self.every == 0:
             r = k // self.every
             self.t[r] = t
@@ -120,5 +139,16 @@ class Recorder:
             out["f"] = self.f[:r]
         return out
 
-    def save(self, path) -> None:
-        np.savez_compressed(path, **self.arrays())
+    def snapshots(self) -> dict:
+        """θ̂ snapshots taken so far (and the KAN node input ranges), for ``snapshots.npz``."""
+        kept = np.isfinite(self.snap_t)
+        out = {"t": self.snap_t[kept], "theta": self.snap_theta[kept]}
+        if self.snap_ranges.shape[2]:
+            out["eta_min"] = self.snap_ranges[kept, 0]
+            out["eta_max"] = self.snap_ranges[kept, 1]
+        return out
+
+    def save(self, folder) -> None:
+        """``timeseries.npz`` and ``snapshots.npz`` in ``folder``."""
+        np.savez_compressed(folder / "timeseries.npz", **self.arrays())
+        np.savez_compressed(folder / "snapshots.npz", **self.snapshots())

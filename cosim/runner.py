@@ -122,7 +122,10 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     """
     s = setup(scenario, seed, kind)
     r = scenario.run
-    rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=s.plant.drift)
+    ctrl = s.controller
+    rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=s.plant.drift,
+                   snapshot_every=max(1, round(r.snapshot_every / r.step)), n_params=ctrl.get_params().size,
+                   n_nodes=getattr(ctrl, "node_ranges", np.empty((2, 0))).shape[1])
     start = time.perf_counter()
     try:
         outcome = None
@@ -154,13 +157,13 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
 
 
 def write_results(out: Path, scenario: sc.Scenario, summary: dict, rec: Recorder) -> None:
-    """``summary.json``, ``timeseries.npz`` and ``scenario.toml`` (the resolved scenario) in ``out``."""
+    """``summary.json``, ``timeseries.npz``, ``snapshots.npz`` and ``scenario.toml`` (resolved) in ``out``."""
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(f"{out}: cannot create output folder ({exc.strerror})") from None
     (out / "scenario.toml").write_text(sc.dumps(scenario), encoding="utf-8")
-    rec.save(out / "timeseries.npz")
+    rec.save(out)
     (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2) + "\n", encoding="utf-8")
 
 

@@ -31,7 +31,8 @@ class RunConfig:
     ``t0`` start time; ``seed`` the run's seed (overridden by ``--seed``);
     ``steady_from`` start of the window of the steady-state metrics (s);
     ``record_every`` keep every N-th sample in the time series (metrics use
-    every sample).
+    every sample); ``snapshot_every`` interval of the θ̂ snapshots (s; the
+    first and the last step are always kept).
     """
 
     duration: float = 100.0
@@ -40,6 +41,7 @@ class RunConfig:
     seed: int = 0
     steady_from: float = 10.0
     record_every: int = 10
+    snapshot_every: float = 10.0
 
     def __post_init__(self):
         need(self.step > 0 and math.isfinite(self.step), "step", f"expected a number > 0, got {self.step}")
@@ -50,6 +52,7 @@ class RunConfig:
         need(self.seed >= 0, "seed", f"expected an integer >= 0, got {self.seed}")
         need(self.steady_from >= 0, "steady_from", f"expected a number >= 0, got {self.steady_from}")
         need(self.record_every >= 1, "record_every", f"expected an integer >= 1, got {self.record_every}")
+        need(self.snapshot_every > 0, "snapshot_every", f"expected a number > 0, got {self.snapshot_every}")
 
     @property
     def n_steps(self) -> int:

@@ -49,7 +49,8 @@ class LyapunovController:
     network
         A network description with ``kind``, ``num_params``, ``state_size``,
         ``packed()`` and ``work()`` (e.g. :class:`lbkan_fmu.KAN`); input and
-        output width must be equal (``n``).
+        output width must be equal (``n``).  A network with ``n_nodes``
+        (the KAN) also gets the running input range of each node tracked.
     dt : float
         The control step, over which ``θ̂`` is integrated by forward Euler.
     theta0 : ndarray, shape (num_params,)
@@ -86,6 +87,7 @@ class LyapunovController:
         self._work = arena[2 * p + 2 * pad:]
         self._theta[:] = self._theta0
         self._state = np.zeros(network.state_size)
+        self._ranges = np.empty((2, getattr(network, "n_nodes", 0)))
         self._e = np.empty(self.n)
         self._u = np.empty(self.n)
         self._phi = np.empty(self.n)
@@ -103,6 +105,8 @@ class LyapunovController:
             self._theta0 = self._checked(theta0)
         self._theta[:] = self._theta0
         self._state[:] = 0.0
+        self._ranges[0] = np.inf
+        self._ranges[1] = -np.inf
         self.theta_norm = float(np.linalg.norm(self._theta))
         self._ready = True
         self._stepped = False
@@ -111,7 +115,8 @@ class LyapunovController:
         if not self._ready:
             raise RuntimeError(f"{self.name}: step() called before reset()")
         self.theta_norm = lb_step(self.kind, x, xd, xd_dot, self._theta, self._state, self._ip, self._fp,
-                                  self._work, self._g, self._e, self._gains, self.dt, self._u, self._phi)
+                                  self._work, self._g, self._e, self._gains, self.dt, self._u, self._phi,
+                                  self._ranges)
         self._stepped = True
         return self._u
 
@@ -122,18 +127,24 @@ class LyapunovController:
     def get_params(self) -> np.ndarray:
         return self._theta.copy()
 
+    @property
+    def node_ranges(self) -> np.ndarray:
+        """``(2, n_nodes)``: min and max of each network node's input since ``reset`` (KAN only)."""
+        return self._ranges
+
     def set_params(self, theta) -> None:
         self._theta[:] = self._checked(theta)
         self.theta_norm = float(np.linalg.norm(self._theta))
 
     def kernel_arrays(self):
-        """The arrays a compiled loop drives directly: ``(kind, theta, state, ip, fp, work, g, gains, phi)``.
+        """The arrays a compiled loop drives directly: ``(kind, theta, state, ip, fp, work, g, gains, phi, ranges)``.
 
         Call :meth:`sync_after_kernel` when the loop is done.
         """
         if not self._ready:
             raise RuntimeError(f"{self.name}: kernel_arrays() called before reset()")
-        return self.kind, self._theta, self._state, self._ip, self._fp, self._work, self._g, self._gains, self._phi
+        return (self.kind, self._theta, self._state, self._ip, self._fp, self._work, self._g, self._gains, self._phi,
+                self._ranges)
 
     def sync_after_kernel(self) -> None:
         """Refresh derived state after a compiled loop advanced ``θ̂`` in place."""

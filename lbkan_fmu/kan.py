@@ -83,6 +83,11 @@ class KAN:
         return self.grid_size + self.spline_order
 
     @property
+    def n_nodes(self) -> int:
+        """Number of edge-input nodes, ``Σ_{l≤L} n_l`` (the rows of ``node_ranges``)."""
+        return sum(self.widths[:-1])
+
+    @property
     def num_params(self) -> int:
         w = self.widths
         return sum(w[l] * w[l + 1] for l in range(self.n_layers)) * (self.n_basis + 1)

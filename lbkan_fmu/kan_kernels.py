@@ -103,6 +103,26 @@ def kan_forward(x, theta, ip, fp, work, out):
         out[j] = work[act + j]
 
 
+@kernel
+def kan_track_ranges(ip, work, ranges):
+    """Widen ``ranges`` (2, n_nodes) to the node inputs of the last :func:`kan_forward`.
+
+    Nodes are the inputs of layers 1 … L in order (layer 1's are the state);
+    ``ranges[0]`` holds the running minima and ``ranges[1]`` the maxima.
+    They show which part of each edge's grid the run actually visited.
+    """
+    L, k = ip[0], ip[2]
+    act = 0
+    for l in range(L):
+        act += ip[3 + l] * (3 + 2 * (k + 1))
+    for q in range(ranges.shape[1]):
+        v = work[act + q]
+        if v < ranges[0, q]:
+            ranges[0, q] = v
+        if v > ranges[1, q]:
+            ranges[1, q] = v
+
+
 @inline_kernel
 def _delta_base(ip):
     """Start of the delta region in ``work`` (after the feature cache and activations)."""

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from lbkan_fmu.dnn_kernels import dnn_forward, dnn_vjp
 from lbkan_fmu.jit import inline_kernel, kernel
-from lbkan_fmu.kan_kernels import kan_add_vjp, kan_backward, kan_forward
+from lbkan_fmu.kan_kernels import kan_add_vjp, kan_backward, kan_forward, kan_track_ranges
 from lbkan_fmu.law import control_law, dot, projection_coefficient, rescale_to_ball, scale
 from lbkan_fmu.lstm_kernels import lstm_commit, lstm_forward, lstm_vjp
 
@@ -77,6 +77,13 @@ def net_add_update(kind, alpha, theta, ip, fp, work, g):
 
 
 @inline_kernel
+def net_track_ranges(kind, ip, work, ranges):
+    """Widen the running input ranges of the network's nodes (KAN only; others keep none)."""
+    if kind == KIND_KAN:
+        kan_track_ranges(ip, work, ranges)
+
+
+@inline_kernel
 def net_commit(kind, state, work):
     """Carry recurrent state to the next step (no-op for feed-forward kinds)."""
     if kind == KIND_LSTM:
@@ -84,7 +91,7 @@ def net_commit(kind, state, work):
 
 
 @kernel
-def lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi):
+def lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges):
     """One sample of the adaptive controller; updates ``theta`` and ``state`` in place.
 
     Parameters
@@ -105,6 +112,9 @@ def lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, 
         Control step.
     u, phi : ndarray, shape (n,)
         Outputs: the control input and ``Φ̂(x_k, θ̂_k)``.
+    ranges : ndarray, shape (2, n_nodes)
+        Running minima and maxima of the node inputs, widened in place
+        (``n_nodes = 0`` for networks that keep none).
 
     Returns
     -------
@@ -112,6 +122,7 @@ def lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, 
         ``‖θ̂_{k+1}‖``.
     """
     net_forward(kind, x, theta, state, ip, fp, work, phi)
+    net_track_ranges(kind, ip, work, ranges)
     for i in range(x.shape[0]):
         e[i] = x[i] - xd[i]
     control_law(phi, e, xd_dot, gains[K_E], gains[K_S], u)

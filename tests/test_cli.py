@@ -30,6 +30,11 @@ def test_run_writes_summary_timeseries_and_resolved_scenario(tmp_path, capsys):
         assert key in data
     assert data["x"].shape == (600, 4) and np.allclose(np.diff(data["t"]), 0.005)
     assert np.allclose(data["e"], data["x"] - data["xd"])
+    snaps = np.load(out / "snapshots.npz")
+    assert np.allclose(snaps["t"], [0.0, 2.999])          # every 10 s: the first and the last step
+    assert snaps["theta"].shape == (2, 576) and snaps["eta_min"].shape == (2, 14)
+    x = data["x"]
+    assert np.all(snaps["eta_min"][-1, :4] <= x.min(axis=0)) and np.all(snaps["eta_max"][-1, :4] >= x.max(axis=0))
     resolved = sc.load(out / "scenario.toml")
     assert resolved.run.duration == 3.0 and resolved.run.record_every == 5
 

@@ -28,7 +28,7 @@ def test_results_do_not_depend_on_the_worker_count(short, tmp_path):
     for kind in kinds:
         for seed in (10, 11, 12):
             folder = tmp_path / "w1" / "runs" / kind / f"seed{seed}"
-            assert {p.name for p in folder.iterdir()} == {"summary.json", "timeseries.npz", "scenario.toml"}
+            assert {p.name for p in folder.iterdir()} == {"summary.json", "timeseries.npz", "snapshots.npz", "scenario.toml"}
             assert sc.load(folder / "scenario.toml").controller.kind == kind
 
 

@@ -22,6 +22,10 @@ def test_fused_equals_generic(changes):
     assert a.keys() == b.keys()
     for key in a:
         assert np.allclose(a[key], b[key], rtol=1e-12, atol=1e-12), key
+    sa, sb = rec_f.snapshots(), rec_s.snapshots()
+    assert sa.keys() == sb.keys() == {"t", "theta", "eta_min", "eta_max"}
+    for key in sa:
+        assert np.allclose(sa[key], sb[key], rtol=1e-12, atol=1e-14), key
     for key in ("rms_e", "rms_f", "rms_e_ss", "rms_f_ss", "theta_norm_max", "theta_norm_final"):
         assert fast[key] == pytest.approx(slow[key], rel=1e-12, nan_ok=True), key
     assert np.allclose(s_f.controller.get_params(), s_s.controller.get_params(), rtol=1e-12, atol=1e-14)
