@@ -29,8 +29,12 @@ METRICS = ("rms_e", "rms_f", "rms_e_ss", "rms_f_ss")
 def run_task(scenario: sc.Scenario, kind: str, seed: int, out: Path, progress=None) -> dict:
     """One run of a batch, executed in a child process; writes ``out`` and returns the summary."""
     scenario = scenario.replace(controller__kind=kind)
-    observers = [ProgressObserver(progress)] if progress is not None and scenario.plant.kind != "four_state" else []
-    summary, rec, _, _ = execute(scenario, seed, kind=kind, observers=observers)
+    fmu = scenario.plant.kind == "fmu"
+    observers = [ProgressObserver(progress)] if progress is not None and fmu else []
+    if fmu:
+        out.mkdir(parents=True, exist_ok=True)
+    summary, rec, _, _ = execute(scenario, seed, kind=kind, observers=observers,
+                                 log_file=out / "fmu.log" if fmu else None)
     write_results(out, scenario, summary, rec)
     return summary
 
@@ -65,6 +69,24 @@ def failed_summary(kind: str, seed: int, result) -> dict:
         message = result.message.strip().splitlines()[-1] if result.message else result.status
     return {"controller": kind, "seed": seed, "status": "failed", "message": message,
             **{m: math.nan for m in METRICS}}
+
+
+def run_batch(tasks, workers: int) -> list[dict]:
+    """Run ``(scenario, kind, seed, folder)`` tasks in child processes; one summary per task.
+
+    A task whose process fails or crashes gets a failed summary (also written
+    to its folder); the others are unaffected.
+    """
+    summaries = []
+    for (_, kind, seed, folder), res in zip(tasks, run_many(run_task, tasks, workers)):
+        if res.status == "ok":
+            summaries.append(res.value)
+            continue
+        s = failed_summary(kind, seed, res)
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "summary.json").write_text(json.dumps(jsonable(s), indent=2) + "\n", encoding="utf-8")
+        summaries.append(s)
+    return summaries
 
 
 @dataclass(frozen=True)
@@ -105,17 +127,8 @@ def compare(scenario: sc.Scenario, kinds, runs: int, seed0: int, workers: int, o
     tasks = [(scenario, kind, seed, out / "runs" / kind / f"seed{seed}") for kind in kinds for seed in seeds]
     warm_up(scenario, kinds)
     start = time.perf_counter()
-    results = run_many(run_task, tasks, workers)
+    summaries = run_batch(tasks, workers)
     wall = time.perf_counter() - start
-    summaries = []
-    for (_, kind, seed, folder), res in zip(tasks, results):
-        if res.status == "ok":
-            summaries.append(res.value)
-        else:
-            s = failed_summary(kind, seed, res)
-            folder.mkdir(parents=True, exist_ok=True)
-            (folder / "summary.json").write_text(json.dumps(jsonable(s), indent=2) + "\n", encoding="utf-8")
-            summaries.append(s)
     table, improvement = aggregate(kinds, summaries)
     write_batch(out, scenario, table, improvement, summaries, wall, workers)
     return BatchResult(summaries, table, improvement, wall)

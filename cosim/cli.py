@@ -67,17 +67,40 @@ def _default_out(kind: str) -> Path:
     return Path("results") / f"{kind}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
+def _run_isolated(scen, seed: int, out: Path) -> dict:
+    """An FMU plant's run in a child process: a crash of the FMU cannot take this one down."""
+    from cosim.batch import run_task
+    from cosim.isolate import run_one
+    from lbkan_fmu.errors import ConfigError, RunError
+
+    res = run_one(run_task, (scen, scen.controller.kind, seed, out))
+    if res.status == "ok":
+        return res.value
+    if res.status == "error":
+        raise (ConfigError if res.error_type == "config" else RunError)(res.message)
+    if res.status == "crashed":
+        raise RunError(f"{scen.plant.fmu}: the simulation process crashed ({res.signal_name}) at "
+                       f"t = {res.t_reached:g} s; the FMU's log is in {out / 'fmu.log'}")
+    raise RunError(res.message)
+
+
 def cmd_run(args) -> int:
+    from cosim.master import Outcome
     from cosim.runner import execute, write_results
 
     scen = load_scenario(args.scenario, args.duration, args.decimate)
     seed = scen.run.seed if args.seed is None else args.seed
     out = Path(args.out) if args.out else _default_out(f"run-seed{seed}")
-    summary, rec, outcome, _ = execute(scen, seed)
-    write_results(out, scen, summary, rec)
+    if scen.plant.kind == "fmu":
+        summary = _run_isolated(scen, seed, out)
+    else:
+        summary, rec, _, _ = execute(scen, seed)
+        write_results(out, scen, summary, rec)
     m = summary
+    outcome = Outcome(m["steps"], m["t_end"], m["status"], m["message"])
     how = {"truncated": "reached the end time", "terminated": "ended by the plant", "failed": "FAILED"}
-    print(f"{m['controller']} on {scen.plant.kind}, seed {seed}: {how[outcome.status]} after {m['steps']} steps "
+    plant = Path(scen.plant.fmu).name if scen.plant.kind == "fmu" else scen.plant.kind
+    print(f"{m['controller']} on {plant}, seed {seed}: {how[outcome.status]} after {m['steps']} steps "
           f"(t = {m['t_end']:g} s){': ' + outcome.message if outcome.message else ''}")
     print(f"  rms_e     {m['rms_e']:.4f}   (t >= {scen.run.steady_from:g} s: {m['rms_e_ss']:.4f})")
     print(f"  rms_f     {m['rms_f']:.4f}   (t >= {scen.run.steady_from:g} s: {m['rms_f_ss']:.4f})")
@@ -138,6 +161,13 @@ def cmd_fmu_build(args) -> int:
     return EXIT_OK
 
 
+def cmd_fmu_info(args) -> int:
+    from plants.fmu_info import fmu_info, format_fmu_info
+
+    print(format_fmu_info(fmu_info(args.file)))
+    return EXIT_OK
+
+
 def _usage(message: str):
     from cosim.errors import UsageError
 
@@ -184,6 +214,11 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--cc", help="C compiler command (default: $CC, else cc/gcc/clang)")
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
     build.set_defaults(func=cmd_fmu_build)
+    info = fsub.add_parser("info", help="describe an FMU: version, interfaces, platforms, capabilities, variables",
+                           description="Print an FMU's FMI version, co-simulation / model exchange, model "
+                                       "identifiers, platforms with binaries, capability flags and variables.")
+    info.add_argument("file", help="the .fmu file")
+    info.set_defaults(func=cmd_fmu_info)
     return ap
 
 

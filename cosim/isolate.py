@@ -15,7 +15,9 @@ deterministic, so the numbers never depend on it.
 from __future__ import annotations
 
 import multiprocessing as mp
+import shutil
 import signal
+import tempfile
 import traceback
 from dataclasses import dataclass
 from multiprocessing.connection import wait
@@ -60,9 +62,16 @@ def _context():
     return mp.get_context("fork" if "fork" in methods else "spawn")
 
 
-def _child(conn, fn, args, shared):
+def _child(conn, fn, args, shared, tmp):
+    import os
+    import tempfile
+
     from lbkan_fmu.errors import ConfigError, LbkanError
 
+    # The child's temporary files (an FMU's extraction folder) go into a folder
+    # the parent removes, so that even a crashed run leaves nothing behind.
+    os.environ["TMPDIR"] = tmp
+    tempfile.tempdir = tmp
     try:
         value = fn(*args, progress=shared)
         conn.send(("ok", value, "", ""))
@@ -77,8 +86,9 @@ def _child(conn, fn, args, shared):
 class _Running:
     def __init__(self, ctx, fn, args):
         self.shared = ctx.RawValue("d", float("nan"))
+        self.tmp = tempfile.mkdtemp(prefix="lbkan-fmu-run-")
         self.recv, send = ctx.Pipe(duplex=False)
-        self.proc = ctx.Process(target=_child, args=(send, fn, args, self.shared), daemon=True)
+        self.proc = ctx.Process(target=_child, args=(send, fn, args, self.shared, self.tmp), daemon=True)
         self.proc.start()
         send.close()
 
@@ -90,6 +100,7 @@ class _Running:
             message = None
         self.proc.join()
         self.recv.close()
+        shutil.rmtree(self.tmp, ignore_errors=True)
         t = self.shared.value
         if message is not None:
             status, value, text, kind = message
@@ -137,6 +148,7 @@ def run_many(fn, arg_list, workers: int):
         for _, child in running.values():       # interrupted: leave no orphans
             child.proc.terminate()
             child.proc.join()
+            shutil.rmtree(child.tmp, ignore_errors=True)
     return results
 
 

@@ -38,10 +38,20 @@ def streams(seed: int):
     return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)]
 
 
-def build_plant(cfg: sc.PlantConfig):
-    from plants.four_state import FourStatePlant
+def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
+    """The plant the scenario names; an FMU is checked and instantiated here (SPEC §8 errors)."""
+    if cfg.kind == "four_state":
+        from plants.four_state import FourStatePlant
 
-    return FourStatePlant(integrator=cfg.integrator, n_substeps=cfg.n_substeps, d_amp=cfg.d_amp, d_freq=cfg.d_freq)
+        return FourStatePlant(integrator=cfg.integrator, n_substeps=cfg.n_substeps, d_amp=cfg.d_amp,
+                              d_freq=cfg.d_freq)
+    from plants.archive import ArchiveLimits
+    from plants.fmu import FMUPlant
+
+    limits = ArchiveLimits(max_total_bytes=int(cfg.max_archive_mib * 2**20), max_members=cfg.max_archive_members)
+    return FMUPlant(cfg.fmu, cfg.inputs, cfg.states, cfg.drift or None, kind=cfg.interface,
+                    start_values=cfg.start_values, integrator=cfg.integrator, n_substeps=cfg.n_substeps,
+                    log_file=log_file, limits=limits, t0=t0)
 
 
 def build_controller(scenario: sc.Scenario, rng: np.random.Generator, kind: str | None = None,
@@ -100,13 +110,13 @@ def _build_lqr(scenario: sc.Scenario, plant):
     return linear.lqr_for_plant_fd(plant, h, Q, R, **common)
 
 
-def setup(scenario: sc.Scenario, seed: int, kind: str | None = None) -> RunSetup:
+def setup(scenario: sc.Scenario, seed: int, kind: str | None = None, log_file=None) -> RunSetup:
     plant_rng, ref_rng, ctrl_rng = streams(seed)
     n = scenario.plant.n
     p = scenario.plant
     x0 = np.array(p.x0, dtype=float) if p.x0 else plant_rng.uniform(p.x0_low, p.x0_high, size=n)
     reference = Sinusoid.draw(scenario.reference, n, ref_rng)
-    plant = build_plant(p)
+    plant = build_plant(p, scenario.run.t0, log_file)
     try:
         controller = build_controller(scenario, ctrl_rng, kind, plant=plant)
     except BaseException:
@@ -115,12 +125,14 @@ def setup(scenario: sc.Scenario, seed: int, kind: str | None = None) -> RunSetup
     return RunSetup(plant, controller, reference, x0)
 
 
-def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | None = None, observers=()):
+def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | None = None, observers=(),
+            log_file=None):
     """Run one seeded scenario with the controller ``kind``; return ``(summary, recorder, outcome, setup)``.
 
-    ``observers`` are extra observers (they make the run take the generic loop).
+    ``observers`` are extra observers (they make the run take the generic
+    loop); ``log_file`` receives an FMU plant's log messages.
     """
-    s = setup(scenario, seed, kind)
+    s = setup(scenario, seed, kind, log_file)
     r = scenario.run
     ctrl = s.controller
     rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=s.plant.drift,

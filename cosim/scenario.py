@@ -64,10 +64,20 @@ class RunConfig:
 class PlantConfig:
     """``[plant]``: the plant and its initial state.
 
-    ``kind``: ``"four_state"`` (the paper plant).  ``integrator``: ``"euler"``
-    or ``"rk4"``; ``n_substeps`` per communication step.  ``d_amp``,
-    ``d_freq``: disturbance ``d_amp cos(d_freq t)``.  ``x0``: a fixed initial
-    state, or empty to draw ``x(0) ~ U(x0_low, x0_high)^n`` from the seed.
+    ``kind``: ``"four_state"`` (the paper plant, built in) or ``"fmu"``.
+    ``integrator``: ``"euler"`` or ``"rk4"`` with ``n_substeps`` per
+    communication step (the built-in plant, and model-exchange FMUs, which
+    the master integrates).  ``d_amp``, ``d_freq``: the built-in plant's
+    disturbance ``d_amp cos(d_freq t)``.  ``x0``: a fixed initial state, or
+    empty to draw ``x(0) ~ U(x0_low, x0_high)^n`` from the seed.
+
+    For ``kind = "fmu"``: ``fmu`` the file (relative to the scenario file);
+    ``inputs`` the FMU variables the controller drives (u), ``states`` the
+    variables it measures (x), as many as inputs; ``drift`` optional FMU
+    outputs giving the true f(x) (for ``rms_f``); ``interface``: ``"cs"``,
+    ``"me"`` or ``"auto"`` (co-simulation when offered); ``start_values``
+    a table of parameters and start values by variable name;
+    ``max_archive_mib``, ``max_archive_members``: extraction caps.
     """
 
     kind: str = "four_state"
@@ -78,18 +88,38 @@ class PlantConfig:
     x0: tuple[float, ...] = ()
     x0_low: float = -8.0
     x0_high: float = 8.0
+    fmu: str = ""
+    inputs: tuple[str, ...] = ()
+    states: tuple[str, ...] = ()
+    drift: tuple[str, ...] = ()
+    interface: str = "auto"
+    start_values: dict[str, float] = field(default_factory=dict)
+    max_archive_mib: float = 1024.0
+    max_archive_members: int = 10_000
 
     def __post_init__(self):
-        need(self.kind in ("four_state",), "kind", f"expected \"four_state\", got {self.kind!r}")
+        need(self.kind in ("four_state", "fmu"), "kind", f"expected \"four_state\" or \"fmu\", got {self.kind!r}")
         need(self.integrator in ("euler", "rk4"), "integrator",
-              f"expected \"euler\" or \"rk4\", got {self.integrator!r}")
+             f"expected \"euler\" or \"rk4\", got {self.integrator!r}")
         need(self.n_substeps >= 1, "n_substeps", f"expected an integer >= 1, got {self.n_substeps}")
         need(self.x0_low < self.x0_high, "x0_low", f"must be below x0_high ({self.x0_high}), got {self.x0_low}")
         need(all(math.isfinite(v) for v in self.x0), "x0", "expected finite numbers")
+        need(self.interface in ("auto", "cs", "me"), "interface",
+             f"expected \"auto\", \"cs\" or \"me\", got {self.interface!r}")
+        need(self.max_archive_mib > 0 and self.max_archive_members > 0, "max_archive_mib", "expected limits > 0")
+        if self.kind == "fmu":
+            need(bool(self.fmu), "fmu", "expected the path of the FMU file for kind = \"fmu\"")
+            need(len(self.states) >= 1, "states", "expected the names of the FMU variables the controller measures")
+            need(len(self.inputs) == len(self.states), "inputs",
+                 f"expected one input per state ({len(self.states)}): the controller is fully actuated, "
+                 f"got {len(self.inputs)}")
+            need(len(self.drift) in (0, len(self.states)), "drift",
+                 f"expected none or one per state ({len(self.states)}), got {len(self.drift)}")
 
     @property
     def n(self) -> int:
-        return 4
+        """The state (and input) dimension."""
+        return 4 if self.kind == "four_state" else len(self.states)
 
 
 @dataclass(frozen=True)
@@ -271,10 +301,41 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
 
-def from_dict(data: dict, source: str = "<dict>") -> Scenario:
-    """Build and validate a :class:`Scenario` from a parsed TOML table."""
+def _follow_plant(data: dict, base: Path | None) -> dict:
+    """Fill in what follows from the plant: the FMU path relative to the file, network end widths.
+
+    A network whose widths the file does not give takes the default hidden
+    widths between the plant's dimension n at both ends (``[n, 6, 4, n]`` for
+    the KAN), so a scenario for a 3-state FMU needs no widths; widths that are
+    given are checked against n as they are.
+    """
+    plant = data.get("plant")
+    if not isinstance(plant, dict) or plant.get("kind") != "fmu":
+        return data
+    data = {**data, "plant": dict(plant)}
+    fmu = data["plant"].get("fmu")
+    if isinstance(fmu, str) and fmu and base is not None and not Path(fmu).is_absolute():
+        data["plant"]["fmu"] = str((base / fmu).resolve())
+    states = data["plant"].get("states")
+    n = len(states) if isinstance(states, list) and states else None
+    ctrl = data.get("controller", {})
+    if n is None or not isinstance(ctrl, dict):
+        return data
+    ctrl = data["controller"] = dict(ctrl)
+    for name, cfg in (("lbkan", KANConfig()), ("lbdnn", DNNConfig())):
+        table = ctrl.get(name, {})
+        if isinstance(table, dict) and "widths" not in table:
+            ctrl[name] = {**table, "widths": [n, *cfg.widths[1:-1], n]}
+    return data
+
+
+def from_dict(data: dict, source: str = "<dict>", base: Path | None = None) -> Scenario:
+    """Build and validate a :class:`Scenario` from a parsed TOML table.
+
+    ``base``: the folder relative FMU paths are resolved against.
+    """
     try:
-        scenario = build(Scenario, data, "")
+        scenario = build(Scenario, _follow_plant(data, base), "")
     except FieldError as exc:
         raise ConfigError(f"{source}: {exc.key}: {exc}") from None
     return dataclasses.replace(scenario, source=source)
@@ -293,7 +354,7 @@ def load(path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    return from_dict(data, source=str(path))
+    return from_dict(data, source=str(path), base=path.parent)
 
 
 def to_dict(scenario: Scenario) -> dict:

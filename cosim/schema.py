@@ -71,6 +71,10 @@ def _convert(value, tp, key: str):
         if len(value) != len(args):
             raise FieldError(key, f"expected {_describe(tp)}, got {len(value)}")
         return tuple(_convert(v, a, key) for v, a in zip(value, args))
+    if origin is dict:          # a table of scalars, e.g. FMU start values by variable name
+        if not isinstance(value, dict) or not all(isinstance(v, (bool, int, float, str)) for v in value.values()):
+            raise FieldError(key, f"expected a table of numbers, booleans or strings, got {value!r}")
+        return dict(value)
     if origin in (typing.Union, types.UnionType):
         inner = [a for a in typing.get_args(tp) if a is not type(None)]
         return _convert(value, inner[0], key)
