@@ -14,6 +14,13 @@ _EXPORTS = {
     "Controller": "lbkan_fmu.protocol",
     "check_controller": "lbkan_fmu.protocol",
     "project": "lbkan_fmu.law",
+    "LyapunovController": "lbkan_fmu.controller",
+    "LawGains": "lbkan_fmu.controller",
+    "DNN": "lbkan_fmu.dnn",
+    "LbDNNController": "lbkan_fmu.dnn",
+    "LSTM": "lbkan_fmu.lstm",
+    "LbLSTMController": "lbkan_fmu.lstm",
+    "LinearController": "lbkan_fmu.linear",
 }
 
 __all__ = sorted(_EXPORTS)

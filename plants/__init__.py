@@ -1,10 +1,18 @@
 """Plant models behind one contract (see :mod:`plants.protocol`).
 
-``plants`` never imports ``cosim``; heavy modules (the FMU adapter) load on
-first use so that importing the package stays cheap.
+``plants`` never imports ``cosim``; the FMU adapter (and fmpy) load on first
+use of ``plants.FMUPlant``, so importing the package stays cheap.
 """
 
 from plants.protocol import Plant, check_plant
 from plants.four_state import FourStatePlant
 
-__all__ = ["Plant", "check_plant", "FourStatePlant"]
+__all__ = ["Plant", "check_plant", "FourStatePlant", "FMUPlant"]
+
+
+def __getattr__(name):
+    if name == "FMUPlant":
+        from plants.fmu import FMUPlant
+
+        return FMUPlant
+    raise AttributeError(f"module 'plants' has no attribute {name!r}")
