@@ -85,17 +85,23 @@ def kan_forward(x, theta, ip, fp, work, out):
             work[c] = local_basis(eta, lo, hh, G, k, work, c + 3)
             work[c + 1] = b
             work[c + 2] = db
-        # Then each output as one scalar sum (no stores inside the loop).
+        # Then the outputs, feature by feature: the inner loops run over the
+        # n_out contiguous parameters of one feature.
+        a_out = act + n_in
         for j in range(n_out):
-            acc = 0.0
-            for i in range(n_in):
-                c = cache + i * slot
-                base = toff + i * M1 * n_out + j
-                acc += theta[base] * work[c + 1]
-                col = base + (1 + int(work[c])) * n_out
-                for r in range(k + 1):
-                    acc += theta[col + r * n_out] * work[c + 3 + r]
-            work[act + n_in + j] = acc
+            work[a_out + j] = 0.0
+        for i in range(n_in):
+            c = cache + i * slot
+            base = toff + i * M1 * n_out
+            b = work[c + 1]
+            for j in range(n_out):
+                work[a_out + j] += theta[base + j] * b
+            col = base + (1 + int(work[c])) * n_out
+            for r in range(k + 1):
+                v = work[c + 3 + r]
+                cr = col + r * n_out
+                for j in range(n_out):
+                    work[a_out + j] += theta[cr + j] * v
         cache += n_in * slot
         act += n_in
         toff += n_in * M1 * n_out
