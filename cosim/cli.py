@@ -161,6 +161,24 @@ def cmd_fmu_build(args) -> int:
     return EXIT_OK
 
 
+def cmd_plot(args) -> int:
+    from cosim.plots import plot_folder
+
+    for path in plot_folder(Path(args.dir), Path(args.out) if args.out else None):
+        print(path)
+    return EXIT_OK
+
+
+def cmd_explain(args) -> int:
+    from cosim.explain import explain_folder, format_explanation, write_explanation
+
+    result = explain_folder(Path(args.dir), r2_threshold=args.r2, prune=args.prune)
+    print(format_explanation(result))
+    for path in write_explanation(result, Path(args.out) if args.out else Path(args.dir)):
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
 def cmd_fmu_info(args) -> int:
     from plants.fmu_info import fmu_info, format_fmu_info
 
@@ -203,6 +221,26 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--workers", type=_positive_int, metavar="W", help="processes (default: the number of CPUs)")
     cmp_.add_argument("--out", metavar="DIR", help="output folder (default: results/compare-<time>)")
     cmp_.set_defaults(func=cmd_compare)
+
+    plot = sub.add_parser("plot", help="draw a run or a batch: errors, states, inputs, the KAN's decomposition",
+                          description="Draw PNGs for a run folder (run) or a batch folder (compare, reproduce): "
+                                      "||e(t)||, ||f(x) - phi_hat(t)||, states against references, u(t), and "
+                                      "for Lb-KAN the learned edge functions (the paper's Fig. 4).")
+    plot.add_argument("dir", help="a folder written by run, compare or reproduce")
+    plot.add_argument("--out", metavar="OUTDIR", help="where to write the PNGs (default: DIR/plots)")
+    plot.set_defaults(func=cmd_plot)
+
+    expl = sub.add_parser("explain", help="fit symbolic formulas to a Lb-KAN run's learned edges",
+                          description="Fit a*g(b*x + c) + d to every edge of a Lb-KAN run for a small library of "
+                                      "g, rank the edges, assemble a compact formula per output and report its "
+                                      "error against the learned phi_hat and the true f; writes explain.json and "
+                                      "explain.md.")
+    expl.add_argument("dir", help="a Lb-KAN run folder (e.g. DIR/runs/lbkan/seed0 of a compare)")
+    expl.add_argument("--r2", type=float, default=0.99, help="R^2 an edge fit must reach to enter the formula")
+    expl.add_argument("--prune", type=float, default=0.02,
+                      help="edges below this fraction of their layer's largest magnitude become constants")
+    expl.add_argument("--out", metavar="OUTDIR", help="where to write explain.json/.md (default: DIR)")
+    expl.set_defaults(func=cmd_explain)
 
     fmu = sub.add_parser("fmu", help="build and inspect FMUs", description="Build the project's FMUs; inspect FMUs.")
     fsub = fmu.add_subparsers(dest="fmu_command", required=True, parser_class=_Parser)

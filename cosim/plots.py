@@ -1,0 +1,652 @@
+"""Figures of a run folder or a batch (compare / reproduce) folder, as PNG files.
+
+``plot_folder(folder, out=None)`` looks at what the folder holds and draws:
+
+* a **run folder** (``summary.json``, ``timeseries.npz``, ``scenario.toml``
+  as ``lbkan-fmu run`` writes them): ``error_norm.png`` (‖e(t)‖, the paper's
+  Fig. 2), ``approx_error.png`` (‖f(x) − Φ̂(t)‖, Fig. 3, when the plant
+  reports its drift), ``states.png`` (each x_i against x_{d,i}),
+  ``control.png`` (u(t)), ``theta_norm.png`` (‖θ̂(t)‖ and the projection
+  bound) and, for an Lb-KAN run with ``snapshots.npz``, the functional
+  decomposition (Fig. 4, :mod:`cosim.decomposition`) at an early, a middle
+  and the final snapshot;
+* a **batch folder** (``summary.json`` with a ``runs`` list and
+  ``runs/<controller>/seed<N>/`` run folders): ``error_norm.png`` and
+  ``approx_error.png`` with the mean over the completed runs of each
+  controller and a min–max band, on a common time grid; ``theta_norm.png``
+  likewise; ``metrics.png`` (the summary table as bars, mean ± std);
+  and for one *representative* seed (the one whose first controller's
+  ``rms_f`` is the median, as the paper shows "one representative run"):
+  ``error_norm_seed<N>.png``, ``approx_error_seed<N>.png``,
+  ``states_seed<N>.png``, ``control_seed<N>.png`` with every controller on
+  the same axes, and the decomposition of its Lb-KAN run.
+
+Choices: norms are drawn on a log scale (the first second's transient is two
+orders of magnitude above the steady part), each as a thin instantaneous
+trace under a bold centred moving RMS over 1 % of the record (1 s of the
+paper's 100 s), which keeps four controllers apart where the raw norms
+cross every few seconds; batch means and min–max bands are of that moving
+RMS, and the y range starts just below the lines (a single run's dip at a
+zero crossing does not set the scale).  u(t) is on a symmetric-log scale
+whose linear part covers the inputs after the first tenth of the run.  The
+dotted vertical line is ``steady_from``, the start of the steady metrics.  Colours are fixed per
+controller (:data:`COLOURS`) in every figure.  Failed runs are left out of
+the means and named in the legend and title.  Figures are drawn on
+:class:`matplotlib.figure.Figure` objects with the Agg canvas, never through
+pyplot, so no display and no global state is involved; every figure is
+``SIZES[name]`` inches at :data:`DPI`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from lbkan_fmu.errors import ConfigError
+
+#: Fixed colour of each controller (matplotlib's tab10 blue, red, green, grey).
+COLOURS = {"lbkan": "#1f77b4", "lbdnn": "#d62728", "lblstm": "#2ca02c", "lqr": "#7f7f7f"}
+#: Display names.
+LABELS = {"lbkan": "Lb-KAN", "lbdnn": "Lb-DNN", "lblstm": "Lb-LSTM", "lqr": "LQR"}
+_EXTRA_COLOURS = ("#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#17becf")
+
+DPI = 100
+#: Figure size (inches) of every figure kind; the PNG is ``DPI`` times this in pixels.
+SIZES = {
+    "error_norm": (8.0, 4.5),
+    "approx_error": (8.0, 4.5),
+    "theta_norm": (8.0, 4.5),
+    "metrics": (8.0, 4.5),
+    "states": (8.0, 8.0),
+    "control": (8.0, 8.0),
+}
+
+E_LABEL = r"$\Vert e(t)\Vert$"
+F_LABEL = r"$\Vert f(x)-\hat{\Phi}(t)\Vert$"
+T_LABEL = r"$t$ [s]"
+
+
+# --------------------------------------------------------------------------- reading folders
+def colour(kind: str) -> str:
+    """The colour of controller ``kind`` (fixed for the known ones, stable for others)."""
+    if kind in COLOURS:
+        return COLOURS[kind]
+    return _EXTRA_COLOURS[sum(map(ord, kind)) % len(_EXTRA_COLOURS)]
+
+
+def label(kind: str) -> str:
+    return LABELS.get(kind, kind)
+
+
+def _check_dir(folder: Path) -> Path:
+    folder = Path(folder)
+    if not folder.exists():
+        raise ConfigError(f"{folder}: no such folder")
+    if not folder.is_dir():
+        raise ConfigError(f"{folder}: not a folder (expected a run or compare folder)")
+    return folder
+
+
+def read_json(path: Path) -> dict:
+    """A JSON file; a missing or broken one is a ConfigError naming it."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{path.parent}: no {path.name}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.__class__.__name__}: {exc})") from None
+    if not isinstance(doc, dict):
+        raise ConfigError(f"{path}: expected a JSON object, got {type(doc).__name__}")
+    return doc
+
+
+def read_npz(path: Path, required=(), what: str = "a run folder") -> dict:
+    """The arrays of an ``.npz`` file as a dict; missing file or keys → ConfigError naming them."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path.parent}: no {path.name} (is this {what}?)")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: np.asarray(data[k]) for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.__class__.__name__}: {exc})") from None
+    missing = [k for k in required if k not in arrays]
+    if missing:
+        raise ConfigError(f"{path}: no array {', '.join(missing)} (written by another version?)")
+    return arrays
+
+
+def is_batch(folder: Path) -> bool:
+    """A compare/reproduce folder: a ``runs/`` subfolder or a summary with a ``runs`` list."""
+    folder = Path(folder)
+    if (folder / "runs").is_dir():
+        return True
+    summary = folder / "summary.json"
+    if summary.is_file() and not (folder / "timeseries.npz").is_file():
+        try:
+            return isinstance(json.loads(summary.read_text(encoding="utf-8")).get("runs"), list)
+        except (OSError, ValueError, AttributeError):
+            return False
+    return False
+
+
+def is_run(folder: Path) -> bool:
+    return (Path(folder) / "timeseries.npz").is_file()
+
+
+class Run:
+    """One run folder: its summary (may be empty), its time series (loaded on first use)."""
+
+    TIMESERIES = ("t", "x", "xd", "u", "e")
+
+    def __init__(self, folder: Path, summary: dict | None = None):
+        self.folder = Path(folder)
+        if summary is None:
+            path = self.folder / "summary.json"
+            summary = read_json(path) if path.is_file() else {}
+        self.summary = summary
+        self._ts = None
+
+    @property
+    def controller(self) -> str:
+        kind = self.summary.get("controller")
+        if not kind:
+            kind = scenario_controller(self.folder) or self.folder.parent.name
+        return kind
+
+    @property
+    def seed(self):
+        return self.summary.get("seed")
+
+    @property
+    def status(self) -> str:
+        return self.summary.get("status") or "unknown"
+
+    @property
+    def failed(self) -> bool:
+        return self.status == "failed"
+
+    @property
+    def ts(self) -> dict:
+        if self._ts is None:
+            self._ts = read_npz(self.folder / "timeseries.npz", self.TIMESERIES)
+        return self._ts
+
+    @property
+    def has_estimate(self) -> bool:
+        """The run recorded f(x) and its controller reported Φ̂ (``rms_f`` finite)."""
+        rms_f = self.summary.get("rms_f", 0.0)
+        return "f" in self.ts and "phi_hat" in self.ts and rms_f is not None and math.isfinite(rms_f)
+
+    def e_norm(self) -> np.ndarray:
+        return np.linalg.norm(self.ts["e"], axis=1)
+
+    def f_norm(self) -> np.ndarray:
+        return np.linalg.norm(self.ts["f"] - self.ts["phi_hat"], axis=1)
+
+    def name(self) -> str:
+        return f"{label(self.controller)}" + (f", seed {self.seed}" if self.seed is not None else "")
+
+
+def scenario_controller(folder: Path) -> str | None:
+    """``[controller] kind`` of ``folder/scenario.toml`` read as plain TOML (None when absent)."""
+    import tomllib
+
+    path = Path(folder) / "scenario.toml"
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8")).get("controller", {}).get("kind")
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, AttributeError):
+        return None
+
+
+def batch_runs(folder: Path) -> list[Run]:
+    """The run folders of a batch, in the order of its ``summary.json`` (or sorted, without one)."""
+    folder = _check_dir(folder)
+    summary_path = folder / "summary.json"
+    runs = []
+    if summary_path.is_file():
+        doc = read_json(summary_path)
+        for entry in doc.get("runs") or []:
+            kind, seed = entry.get("controller"), entry.get("seed")
+            if kind is None or seed is None:
+                continue
+            sub = folder / "runs" / str(kind) / f"seed{seed}"
+            path = sub / "summary.json"
+            full = read_json(path) if path.is_file() else {}
+            runs.append(Run(sub, {**entry, **full, "status": entry.get("status") or full.get("status")}))
+    if not runs:
+        if not (folder / "runs").is_dir():
+            raise ConfigError(f"{folder}: no runs/ folder and no runs in summary.json (is this a compare folder?)")
+        for sub in sorted((folder / "runs").glob("*/seed*")):
+            if sub.is_dir():
+                runs.append(Run(sub))
+        runs.sort(key=lambda r: (r.controller, r.seed if isinstance(r.seed, int) else 0))
+    if not runs:
+        raise ConfigError(f"{folder}/runs: no run folders (expected runs/<controller>/seed<N>/)")
+    return runs
+
+
+def controller_order(runs) -> list[str]:
+    """Controllers in order of first appearance (the batch's order)."""
+    order = []
+    for r in runs:
+        if r.controller not in order:
+            order.append(r.controller)
+    return order
+
+
+# --------------------------------------------------------------------------- figure helpers
+def new_figure(size, layout: str = "constrained"):
+    """A figure on the Agg canvas, independent of pyplot (and of any display or global backend)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size, dpi=DPI, layout=layout)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _figure(kind: str, nrows: int = 1, ncols: int = 1, sharex: bool = True):
+    fig = new_figure(SIZES[kind])
+    axes = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False).ravel()
+    for ax in axes:
+        ax.grid(True, which="major", alpha=0.3)
+    return fig, axes
+
+
+def _save(fig, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI)
+    return path
+
+
+def _positive(v: np.ndarray) -> np.ndarray:
+    """Values for a log axis: non-positive ones become NaN (gaps) rather than warnings."""
+    v = np.asarray(v, dtype=float)
+    return np.where(v > 0, v, np.nan)
+
+
+def _steady_line(ax, t0: float, steady_from: float | None, t_end: float):
+    if steady_from is not None and t0 + steady_from < t_end:
+        ax.axvline(t0 + steady_from, color="k", lw=0.8, ls=":", alpha=0.6,
+                   label=f"t = {t0 + steady_from:g} s: start of the steady-state metrics")
+
+
+#: Width of the moving-RMS window as a fraction of the record.
+RMS_WINDOW = 0.01
+
+
+def moving_rms(v: np.ndarray, n: int) -> np.ndarray:
+    """Centred moving RMS of ``v`` over ``n`` samples (fewer at the ends)."""
+    v = np.asarray(v, dtype=float)
+    if n <= 1 or v.size == 0:
+        return np.abs(v)
+    c = np.concatenate([[0.0], np.cumsum(np.where(np.isfinite(v), v * v, 0.0))])
+    k = np.concatenate([[0], np.cumsum(np.isfinite(v))])
+    idx = np.arange(v.size)
+    lo, hi = np.maximum(idx - n // 2, 0), np.minimum(idx + (n - n // 2), v.size)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.sqrt((c[hi] - c[lo]) / (k[hi] - k[lo]))
+    out[~np.isfinite(v)] = np.nan
+    return out
+
+
+def window(t: np.ndarray) -> tuple[int, float]:
+    """``(samples, seconds)`` of the moving-RMS window for the time vector ``t``."""
+    n = max(1, round(RMS_WINDOW * t.size))
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+    return n, n * dt
+
+
+def _norm_figure(name: str, path: Path, title: str, ylabel: str, curves: list[dict], t0, steady, t_end,
+                 legend_title: str | None = None) -> Path:
+    """A log-scale norm plot: per curve an optional band, an optional thin raw trace and a bold line."""
+    fig, (ax,) = _figure(name)
+    floor = []
+    for c in curves:
+        if c.get("lo") is not None:
+            ax.fill_between(c["t"], _positive(c["lo"]), _positive(c["hi"]), color=c["colour"], alpha=0.18, lw=0)
+        if c.get("raw") is not None:
+            ax.plot(c["t"], _positive(c["raw"]), color=c["colour"], lw=0.5, alpha=0.35)
+        line = _positive(c["line"])
+        ax.plot(c["t"], line, color=c["colour"], lw=1.5, label=c["label"])
+        if np.isfinite(line).any():
+            floor.append(np.nanpercentile(line, 1))
+    _steady_line(ax, t0, steady, t_end)
+    ax.set(yscale="log", xlabel=T_LABEL, ylabel=ylabel, title=title)
+    if floor:                                   # dips of single runs (zero crossings) must not set the scale
+        ax.set_ylim(bottom=0.5 * min(floor))
+    handles = ax.get_legend_handles_labels()[0]
+    fig.legend(loc="outside lower center", ncol=2 if len(handles) > 2 else len(handles), fontsize="small",
+               title=legend_title, title_fontsize="small")
+    return _save(fig, path)
+
+
+def scenario_values(folder: Path) -> dict:
+    """``steady_from``, ``t0`` and ``theta_bar`` of the folder's scenario, where readable."""
+    import tomllib
+
+    try:
+        data = tomllib.loads((Path(folder) / "scenario.toml").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return {}
+    run, ctrl = data.get("run", {}), data.get("controller", {})
+    return {"steady_from": run.get("steady_from"), "t0": run.get("t0", 0.0), "theta_bar": ctrl.get("theta_bar")}
+
+
+def _fmt(v) -> str:
+    return "n/a" if v is None or not math.isfinite(v) else f"{v:.3g}"
+
+
+def _nice_ceil(v: float) -> float:
+    """The smallest of 1, 2, 5 × 10^k that is >= v."""
+    if not (v > 0 and math.isfinite(v)):
+        return 1.0
+    k = math.floor(math.log10(v))
+    for m in (1, 2, 5, 10):
+        if m * 10 ** k >= v * (1 - 1e-12):
+            return float(m * 10 ** k)
+    return float(10 ** (k + 1))
+
+
+def _symlog_threshold(t: np.ndarray, u: np.ndarray) -> float:
+    """Linear part of the u axis: the largest |u| after the first tenth of the run (the transient)."""
+    late = np.abs(u[t >= t[0] + 0.1 * (t[-1] - t[0])]) if t.size > 1 else np.abs(u)
+    v = float(np.nanmax(late)) if late.size and np.isfinite(late).any() else 1.0
+    return _nice_ceil(v)
+
+
+def _symlog_axis(ax, thr: float, vmax: float) -> None:
+    """Symmetric-log y axis, linear within ±thr (most of the height), with ticks in both parts."""
+    from matplotlib.ticker import NullLocator
+
+    ax.set_yscale("symlog", linthresh=thr, linscale=2.0)
+    pos = [thr / 2, thr]
+    m = 10 ** math.ceil(math.log10(thr * 1.0001))
+    while m <= vmax * 1.0001:
+        if m >= 3 * thr:
+            pos.append(m)
+        m *= 10
+    ticks = [-v for v in reversed(pos)] + [0.0] + pos
+    ax.set_yticks(ticks, [f"{v:g}" for v in ticks])
+    ax.yaxis.set_minor_locator(NullLocator())
+
+
+# --------------------------------------------------------------------------- run folder
+def plot_run(folder: Path, out: Path) -> list[Path]:
+    """The figures of one run folder (see the module docstring)."""
+    run = Run(folder)
+    ts = run.ts
+    t = ts["t"]
+    sv = scenario_values(folder)
+    t0, steady = sv.get("t0") or 0.0, sv.get("steady_from")
+    status = "" if run.status in ("truncated", "unknown") else f" [{run.status}]"
+    title_run = f"{run.name()}{status}"
+    written = []
+
+    s = run.summary
+    n_w, w = window(t)
+    how = f"thin: instantaneous; bold: moving RMS over {w:.3g} s"
+    for key, norm, name, ylabel, what in (("rms_e", run.e_norm, "error_norm", E_LABEL, "Tracking error norm"),
+                                          ("rms_f", run.f_norm, "approx_error", F_LABEL,
+                                           "Function approximation error")):
+        if key == "rms_f" and not run.has_estimate:
+            continue
+        v = norm()
+        curve = {"t": t, "raw": v, "line": moving_rms(v, n_w), "colour": colour(run.controller),
+                 "label": f"{label(run.controller)}: rms {_fmt(s.get(key))} (steady part {_fmt(s.get(key + '_ss'))})"}
+        written.append(_norm_figure(name, out / f"{name}.png", f"{what} — {title_run}", ylabel, [curve], t0, steady,
+                                    t[-1] if t.size else t0, how))
+
+    written.append(_states_figure([run], out / "states.png", f"States and desired trajectory — {title_run}"))
+    written.append(_control_figure([run], out / "control.png", f"Control input — {title_run}"))
+
+    if "theta_norm" in ts and np.any(ts["theta_norm"]):
+        fig, (ax,) = _figure("theta_norm")
+        ax.plot(t, ts["theta_norm"], color=colour(run.controller), lw=1.2, label=label(run.controller))
+        if sv.get("theta_bar"):
+            ax.axhline(sv["theta_bar"], color="k", ls="--", lw=0.9, label=r"bound $\bar{\theta}$")
+        ax.set(xlabel=T_LABEL, ylabel=r"$\Vert\hat{\theta}(t)\Vert$", title=f"Parameter norm — {title_run}")
+        ax.set_ylim(bottom=0)
+        ax.legend(loc="lower right")
+        written.append(_save(fig, out / "theta_norm.png"))
+
+    if run.controller == "lbkan" and (Path(folder) / "snapshots.npz").is_file():
+        from cosim.decomposition import plot_decomposition
+
+        written += plot_decomposition(folder, out)
+    return written
+
+
+def _states_figure(runs, path: Path, title: str) -> Path:
+    ref = runs[0].ts
+    n = ref["x"].shape[1]
+    fig, axes = _figure("states", n)
+    for i, ax in enumerate(axes):
+        for run in runs:
+            ax.plot(run.ts["t"], run.ts["x"][:, i], color=colour(run.controller), lw=1.1, label=label(run.controller))
+        ax.plot(ref["t"], ref["xd"][:, i], color="k", ls="--", lw=1.0, label="desired $x_d$")
+        ax.set_ylabel(f"$x_{{{i + 1}}}$")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=len(runs) + 1,
+               fontsize="small")
+    axes[-1].set_xlabel(T_LABEL)
+    axes[0].set_title(title)
+    return _save(fig, path)
+
+
+def _control_figure(runs, path: Path, title: str) -> Path:
+    ref = runs[0].ts
+    n = ref["u"].shape[1]
+    fig, axes = _figure("control", n)
+    for i, ax in enumerate(axes):
+        thr = max(_symlog_threshold(run.ts["t"], run.ts["u"][:, i]) for run in runs)
+        for run in runs:
+            ax.plot(run.ts["t"], run.ts["u"][:, i], color=colour(run.controller), lw=1.0, label=label(run.controller))
+        _symlog_axis(ax, thr, max(float(np.nanmax(np.abs(run.ts["u"][:, i]))) for run in runs))
+        ax.set_ylabel(f"$u_{{{i + 1}}}$")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=len(runs), fontsize="small")
+    axes[-1].set_xlabel(T_LABEL)
+    axes[0].set_title(f"{title}\n(y: symmetric log scale, linear up to the largest |u| after the first tenth of the run)",
+                      fontsize="medium")
+    return _save(fig, path)
+
+
+# --------------------------------------------------------------------------- batch folder
+def common_grid(runs) -> np.ndarray:
+    """The longest time vector among ``runs`` (all runs of a batch share the step and decimation)."""
+    return max((r.ts["t"] for r in runs), key=lambda t: (t[-1] - t[0]) if t.size else -np.inf)
+
+
+def on_grid(t_grid: np.ndarray, t: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``v(t)`` on ``t_grid``, NaN outside the run's time span (a run that ended early)."""
+    if t.size == 0:
+        return np.full(t_grid.shape, np.nan)
+    if t.shape == t_grid.shape and np.array_equal(t, t_grid):
+        return np.asarray(v, dtype=float)
+    out = np.interp(t_grid, t, v)
+    out[(t_grid < t[0]) | (t_grid > t[-1] + 1e-12)] = np.nan
+    return out
+
+
+def band(runs, values, t_grid):
+    """Mean, min and max of ``values(run)`` over ``runs`` on ``t_grid`` (NaN-aware)."""
+    import warnings
+
+    stack = np.vstack([on_grid(t_grid, r.ts["t"], values(r)) for r in runs])
+    with warnings.catch_warnings():              # columns where every run has ended are NaN, silently
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(stack, axis=0), np.nanmin(stack, axis=0), np.nanmax(stack, axis=0)
+
+
+def representative_seed(runs):
+    """The seed whose first controller's ``rms_f`` (else ``rms_e``) is the median among seeds
+    where every controller completed (else among those where the first one did)."""
+    kinds = controller_order(runs)
+    first = kinds[0]
+    ok = {}
+    for r in runs:
+        ok.setdefault(r.seed, {})[r.controller] = r
+    complete = [s for s, d in ok.items() if all(k in d and not d[k].failed for k in kinds)]
+    candidates = complete or [s for s, d in ok.items() if first in d and not d[first].failed]
+    if not candidates:
+        return None
+
+    def metric(seed):
+        s = ok[seed][first].summary
+        for key in ("rms_f", "rms_e"):
+            v = s.get(key)
+            if v is not None and math.isfinite(v):
+                return v
+        return 0.0
+
+    ranked = sorted(candidates, key=lambda s: (metric(s), s))
+    return ranked[(len(ranked) - 1) // 2]
+
+
+def plot_batch(folder: Path, out: Path) -> list[Path]:
+    """The figures of a compare/reproduce folder (see the module docstring)."""
+    runs = batch_runs(folder)
+    kinds = controller_order(runs)
+    by_kind = {k: [r for r in runs if r.controller == k] for k in kinds}
+    usable = {k: [r for r in rs if not r.failed and (r.folder / "timeseries.npz").is_file()] for k, rs in by_kind.items()}
+    skipped = {k: len(by_kind[k]) - len(usable[k]) for k in kinds}
+    if not any(usable.values()):
+        raise ConfigError(f"{folder}: no completed run with a timeseries.npz under runs/ (every run failed?)")
+    sv = scenario_values(folder)
+    t0, steady = sv.get("t0") or 0.0, sv.get("steady_from")
+    n_skipped = sum(skipped.values())
+    note = f" ({n_skipped} failed run{'s' if n_skipped != 1 else ''} left out)" if n_skipped else ""
+    all_ok = [r for rs in usable.values() for r in rs]
+    t_grid = common_grid(all_ok)
+    written = []
+
+    def legend_label(kind, key):
+        rs = usable[kind]
+        vals = [r.summary.get(key) for r in rs]
+        vals = [v for v in vals if v is not None and math.isfinite(v)]
+        mean = f", mean rms {np.mean(vals):.3g}" if vals else ""
+        fail = f", {skipped[kind]} failed" if skipped[kind] else ""
+        zero = "; no estimate, Φ̂ = 0" if key == "rms_f" and all(not np.any(r.ts["phi_hat"]) for r in rs) else ""
+        return f"{label(kind)} (n={len(rs)}{fail}{mean}{zero})"
+
+    n_w, w = window(t_grid)
+
+    def mean_band(kind_list, values, key, name, ylabel, title):
+        curves = []
+        for kind in kind_list:
+            rs = usable[kind]
+            if not rs:
+                continue
+            mean, lo, hi = band(rs, lambda r: moving_rms(values(r), n_w), t_grid)
+            curves.append({"t": t_grid, "line": mean, "lo": lo, "hi": hi, "colour": colour(kind),
+                           "label": legend_label(kind, key)})
+        failed = [k for k in kind_list if not usable[k]]
+        more = f"; all runs failed: {', '.join(label(k) for k in failed)}" if failed else ""
+        return _norm_figure(name, out / f"{name}.png", title + note, ylabel, curves, t0, steady, t_grid[-1],
+                            f"moving RMS over {w:.3g} s: mean over runs, band min–max{more}")
+
+    def theta_band(kind_list):
+        fig, (ax,) = _figure("theta_norm")
+        for kind in kind_list:
+            mean, lo, hi = band(usable[kind], lambda r: r.ts["theta_norm"], t_grid)
+            ax.fill_between(t_grid, lo, hi, color=colour(kind), alpha=0.18, lw=0)
+            ax.plot(t_grid, mean, color=colour(kind), lw=1.3, label=f"{label(kind)} (n={len(usable[kind])})")
+        if sv.get("theta_bar"):
+            ax.axhline(sv["theta_bar"], color="k", ls="--", lw=0.9, label=r"projection bound $\bar{\theta}$")
+        ax.set(xlabel=T_LABEL, ylabel=r"$\Vert\hat{\theta}(t)\Vert$", title="Parameter norm" + note)
+        ax.set_ylim(bottom=0)
+        fig.legend(loc="outside lower center", ncol=3, fontsize="small", title="mean over runs, band min–max",
+                   title_fontsize="small")
+        return _save(fig, out / "theta_norm.png")
+
+    written.append(mean_band(kinds, Run.e_norm, "rms_e", "error_norm", E_LABEL, "Tracking error norm"))
+    est = [k for k in kinds if usable[k] and all(r.has_estimate for r in usable[k])]
+    if est:
+        written.append(mean_band(est, Run.f_norm, "rms_f", "approx_error", F_LABEL, "Function approximation error"))
+    adaptive = [k for k in kinds if usable[k] and any(np.any(r.ts.get("theta_norm", 0)) for r in usable[k])]
+    if adaptive:
+        written.append(theta_band(adaptive))
+    written.append(_metrics_figure(folder, kinds, usable, skipped, out / "metrics.png", note))
+
+    seed = representative_seed(runs)
+    if seed is not None:
+        rep = [r for k in kinds for r in usable[k] if r.seed == seed]
+        tag = f"seed{seed}"
+        desc = f"representative run (seed {seed}, median {label(kinds[0])} rms)"
+        how = f"thin: instantaneous; bold: moving RMS over {w:.3g} s"
+        for key, norm, name, ylabel, what in (("rms_e", Run.e_norm, "error_norm", E_LABEL, "Tracking error norm"),
+                                              ("rms_f", Run.f_norm, "approx_error", F_LABEL,
+                                               "Function approximation error")):
+            members = [r for r in rep if key == "rms_e" or r.has_estimate]
+            if not members:
+                continue
+            curves = [{"t": r.ts["t"], "raw": norm(r), "line": moving_rms(norm(r), n_w), "colour": colour(r.controller),
+                       "label": f"{label(r.controller)}: rms {_fmt(r.summary.get(key))}"} for r in members]
+            written.append(_norm_figure(name, out / f"{name}_{tag}.png", f"{what} — {desc}", ylabel, curves, t0,
+                                        steady, t_grid[-1], how))
+        written.append(_states_figure(rep, out / f"states_{tag}.png", f"States — {desc}"))
+        written.append(_control_figure(rep, out / f"control_{tag}.png", f"Control input — {desc}"))
+        kan = [r for r in rep if r.controller == "lbkan" and (r.folder / "snapshots.npz").is_file()]
+        if kan:
+            from cosim.decomposition import plot_decomposition, read_snapshots
+
+            t_final = float(read_snapshots(kan[0].folder)["t"][-1])
+            written += plot_decomposition(kan[0].folder, out, times=[t_final], prefix=f"decomposition_lbkan_{tag}")
+    return [p for p in written if p is not None]
+
+
+def _metrics_figure(folder, kinds, usable, skipped, path: Path, note: str) -> Path:
+    fig, axes = _figure("metrics", 1, 2, sharex=False)
+    groups = [("rms_e", "rms_e_ss", r"rms $\Vert e\Vert$"), ("rms_f", "rms_f_ss", r"rms $\Vert f-\hat{\Phi}\Vert$")]
+    sv = scenario_values(folder)
+    steady = sv.get("steady_from")
+    width = 0.8 / max(1, len(kinds))
+
+    def values(kind, k):
+        vals = [r.summary.get(k) for r in usable[kind]]
+        return np.array([v for v in vals if v is not None and math.isfinite(v)])
+
+    for ax, (key, key_ss, ylabel) in zip(axes, groups):
+        ax.grid(False)
+        ax.grid(True, axis="y", alpha=0.3)
+        keys = [k for k in (key, key_ss) if any(values(kind, k).size for kind in kinds)]
+        names = {key: "whole run", key_ss: f"t ≥ {steady:g} s" if steady is not None else "steady part"}
+        for c, kind in enumerate(kinds):
+            for g, k in enumerate(keys):
+                vals = values(kind, k)
+                if not vals.size:
+                    continue
+                ax.bar(g + (c - (len(kinds) - 1) / 2) * width, vals.mean(), width * 0.95,
+                       yerr=vals.std(ddof=1) if vals.size > 1 else None, capsize=3, color=colour(kind),
+                       label=label(kind) if g == 0 else None)
+        ax.set_xticks(range(len(keys)), [names[k] for k in keys])
+        ax.set_xlim(-0.6, max(len(keys), 1) - 0.4)
+        ax.set_ylabel(ylabel)
+        if not keys:
+            ax.text(0.5, 0.5, "no values", ha="center", va="center", transform=ax.transAxes)
+    axes[0].legend(fontsize="small")
+    fig.suptitle(f"Metrics per controller, mean ± std over completed runs{note}")
+    return _save(fig, path)
+
+
+# --------------------------------------------------------------------------- entry point
+def plot_folder(folder: Path, out: Path | None = None) -> list[Path]:
+    """Draw every figure for a run folder or a compare/reproduce folder; return the PNG paths.
+
+    ``out`` defaults to ``folder/plots``.  A folder that is neither is a
+    :class:`ConfigError` naming the file that is missing.
+    """
+    folder = _check_dir(folder)
+    out = Path(out) if out is not None else folder / "plots"
+    if is_run(folder):
+        return plot_run(folder, out)
+    if is_batch(folder):
+        return plot_batch(folder, out)
+    if (folder / "summary.json").is_file():
+        raise ConfigError(f"{folder}: no timeseries.npz (is this a run folder? a failed run writes only summary.json)")
+    raise ConfigError(f"{folder}: no timeseries.npz and no runs/ (is this a run or compare folder?)")
