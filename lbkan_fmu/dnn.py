@@ -27,11 +27,12 @@ import numpy as np
 from lbkan_fmu.controller import LawGains, LyapunovController
 from lbkan_fmu.dnn_kernels import dnn_forward, dnn_vjp, dnn_work_size
 from lbkan_fmu.errors import ConfigError
+from lbkan_fmu.network import KernelNetwork
 from lbkan_fmu.lyapunov import KIND_DNN
 
 
 @dataclass(frozen=True)
-class DNN:
+class DNN(KernelNetwork):
     """A fully connected ``tanh`` network ``[n_0, …, n_L]`` with bias-augmented layers.
 
     Parameters
@@ -45,6 +46,7 @@ class DNN:
 
     #: Network kind for the compiled step kernel; a DNN carries no recurrent state.
     kind: ClassVar[int] = KIND_DNN
+    label: ClassVar[str] = "DNN"
     state_size: ClassVar[int] = 0
 
     def __post_init__(self):
@@ -85,36 +87,8 @@ class DNN:
         return np.asarray(theta)[self.layer_slices()[j]].reshape(self.widths[j] + 1, -1, order="F")
 
     # -- evaluation ----------------------------------------------------------
-    def init_params(self, rng: np.random.Generator, low: float = -0.1, high: float = 0.1) -> np.ndarray:
-        """``θ̂(0) ~ U(low, high)^num_params`` drawn from ``rng``."""
-        return rng.uniform(low, high, size=self.num_params)
-
-    def _check(self, x, theta):
-        x = np.asarray(x, dtype=float)
-        theta = np.asarray(theta, dtype=float)
-        if x.shape != (self.widths[0],):
-            raise ConfigError(f"DNN input must have shape ({self.widths[0]},), got {x.shape}")
-        if theta.shape != (self.num_params,):
-            raise ConfigError(f"DNN theta must have shape ({self.num_params},), got {theta.shape}")
-        return x, theta
-
-    def forward(self, x, theta) -> np.ndarray:
-        """``Φ̂(x, θ)`` by the compiled kernel, shape ``(n_L,)``."""
-        x, theta = self._check(x, theta)
-        ip, fp = self.packed()
-        out = np.empty(self.widths[-1])
-        dnn_forward(x, theta, ip, fp, self.work(), out)
-        return out
-
-    def vjp(self, x, theta, e) -> np.ndarray:
-        """``Φ̂'(x, θ)ᵀ e`` by reverse accumulation (no Jacobian formed), shape ``(num_params,)``."""
-        x, theta = self._check(x, theta)
-        ip, fp = self.packed()
-        work = self.work()
-        dnn_forward(x, theta, ip, fp, work, np.empty(self.widths[-1]))
-        g = np.empty(self.num_params)
-        dnn_vjp(np.asarray(e, dtype=float), theta, ip, fp, work, g)
-        return g
+    def _kernels(self):
+        return dnn_forward, dnn_vjp
 
     def param_jacobian(self, x, theta) -> np.ndarray:
         """``Φ̂' = ∂Φ̂/∂θ`` in closed form, shape ``(n_L, num_params)``.

@@ -18,6 +18,7 @@ import numpy as np
 
 from lbkan_fmu.bspline import basis
 from lbkan_fmu.errors import ConfigError
+from lbkan_fmu.network import KernelNetwork
 from lbkan_fmu.kan_kernels import kan_forward, kan_vjp, kan_work_size, silu
 from lbkan_fmu.lyapunov import KIND_KAN
 
@@ -28,7 +29,7 @@ HIDDEN_LAYER_RANGE = (-2.0, 2.0)
 
 
 @dataclass(frozen=True)
-class KAN:
+class KAN(KernelNetwork):
     """A KAN architecture ``[n_1, …, n_{L+1}]`` with B-spline edges.
 
     Parameters
@@ -51,6 +52,7 @@ class KAN:
 
     #: Network kind for the compiled step kernel; a KAN carries no recurrent state.
     kind: ClassVar[int] = KIND_KAN
+    label: ClassVar[str] = "KAN"
     state_size: ClassVar[int] = 0
 
     def __post_init__(self):
@@ -116,36 +118,8 @@ class KAN:
         return np.asarray(theta)[self.layer_slices()[l]].reshape(n_out, -1, order="F")
 
     # -- evaluation ----------------------------------------------------------
-    def init_params(self, rng: np.random.Generator, low: float = -0.1, high: float = 0.1) -> np.ndarray:
-        """``θ̂(0) ~ U(low, high)^num_params`` drawn from ``rng``."""
-        return rng.uniform(low, high, size=self.num_params)
-
-    def _check(self, x, theta):
-        x = np.asarray(x, dtype=float)
-        theta = np.asarray(theta, dtype=float)
-        if x.shape != (self.widths[0],):
-            raise ConfigError(f"KAN input must have shape ({self.widths[0]},), got {x.shape}")
-        if theta.shape != (self.num_params,):
-            raise ConfigError(f"KAN theta must have shape ({self.num_params},), got {theta.shape}")
-        return x, theta
-
-    def forward(self, x, theta) -> np.ndarray:
-        """``Φ̂(x, θ)``, shape ``(n_{L+1},)``."""
-        x, theta = self._check(x, theta)
-        ip, fp = self.packed()
-        out = np.empty(self.widths[-1])
-        kan_forward(x, theta, ip, fp, np.zeros(kan_work_size(ip)), out)
-        return out
-
-    def vjp(self, x, theta, e) -> np.ndarray:
-        """``Φ̂'(x, θ)ᵀ e`` without forming the Jacobian, shape ``(num_params,)``."""
-        x, theta = self._check(x, theta)
-        ip, fp = self.packed()
-        work = np.zeros(kan_work_size(ip))
-        kan_forward(x, theta, ip, fp, work, np.empty(self.widths[-1]))
-        g = np.empty(self.num_params)
-        kan_vjp(np.asarray(e, dtype=float), theta, ip, fp, work, g)
-        return g
+    def _kernels(self):
+        return kan_forward, kan_vjp
 
     def features(self, eta: np.ndarray, l: int) -> tuple[np.ndarray, np.ndarray]:
         """Layer ``l``'s feature vector ``X_l`` and its derivative blocks.
