@@ -30,7 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.plots import DPI, is_batch, new_figure, read_json, read_npz, scenario_controller
+from cosim.plots import DPI, new_figure
+from cosim.run_files import is_batch, read_json, read_npz, scenario_controller
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.kan import KAN
 

@@ -13,7 +13,8 @@ import tomli_w
 
 from cosim import scenario as sc
 from cosim.decomposition import node_values
-from cosim.explain import (evaluate_formula, explain_folder, fit_edge, format_explanation, write_explanation)
+from cosim.explain import explain_folder, format_explanation, write_explanation
+from cosim.symbolic import evaluate_formula, fit_edge
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.kan import KAN
 

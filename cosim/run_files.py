@@ -1,0 +1,205 @@
+"""Reading the folders run, compare and reproduce write.
+
+A **run folder** (``lbkan-fmu run``) holds ``summary.json``,
+``timeseries.npz`` and ``scenario.toml`` (and, for an Lb-KAN run,
+``snapshots.npz``); a **batch folder** (``lbkan-fmu compare`` /
+``reproduce``) holds a ``summary.json`` with a ``runs`` list and the run
+folders ``runs/<controller>/seed<N>/``.  Here: :func:`is_run` and
+:func:`is_batch` tell them apart; :func:`read_json` and :func:`read_npz`
+read one file, a missing or broken one being a
+:class:`~lbkan_fmu.errors.ConfigError` that names it; :class:`Run` is one
+run folder (its summary, its time series loaded on first use, the norms the
+figures draw); :func:`batch_runs` lists a batch's runs in its order and
+:func:`controller_order` their controllers; :func:`scenario_controller` and
+:func:`scenario_values` read what the figures need of ``scenario.toml`` as
+plain TOML (a scenario that no longer loads as a whole still gives them);
+:data:`LABELS` and :func:`label` are the controllers' display names.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from lbkan_fmu.errors import ConfigError
+
+#: Display names.
+LABELS = {"lbkan": "Lb-KAN", "lbdnn": "Lb-DNN", "lblstm": "Lb-LSTM", "lqr": "LQR"}
+
+
+def label(kind: str) -> str:
+    return LABELS.get(kind, kind)
+
+
+def _check_dir(folder: Path) -> Path:
+    folder = Path(folder)
+    if not folder.exists():
+        raise ConfigError(f"{folder}: no such folder")
+    if not folder.is_dir():
+        raise ConfigError(f"{folder}: not a folder (expected a run or compare folder)")
+    return folder
+
+
+def read_json(path: Path) -> dict:
+    """A JSON file; a missing or broken one is a ConfigError naming it."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{path.parent}: no {path.name}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.__class__.__name__}: {exc})") from None
+    if not isinstance(doc, dict):
+        raise ConfigError(f"{path}: expected a JSON object, got {type(doc).__name__}")
+    return doc
+
+
+def read_npz(path: Path, required=(), what: str = "a run folder") -> dict:
+    """The arrays of an ``.npz`` file as a dict; missing file or keys → ConfigError naming them."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path.parent}: no {path.name} (is this {what}?)")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: np.asarray(data[k]) for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.__class__.__name__}: {exc})") from None
+    missing = [k for k in required if k not in arrays]
+    if missing:
+        raise ConfigError(f"{path}: no array {', '.join(missing)} (written by another version?)")
+    return arrays
+
+
+def is_batch(folder: Path) -> bool:
+    """A compare/reproduce folder: a ``runs/`` subfolder or a summary with a ``runs`` list."""
+    folder = Path(folder)
+    if (folder / "runs").is_dir():
+        return True
+    summary = folder / "summary.json"
+    if summary.is_file() and not (folder / "timeseries.npz").is_file():
+        try:
+            return isinstance(json.loads(summary.read_text(encoding="utf-8")).get("runs"), list)
+        except (OSError, ValueError, AttributeError):
+            return False
+    return False
+
+
+def is_run(folder: Path) -> bool:
+    return (Path(folder) / "timeseries.npz").is_file()
+
+
+class Run:
+    """One run folder: its summary (may be empty), its time series (loaded on first use)."""
+
+    TIMESERIES = ("t", "x", "xd", "u", "e")
+
+    def __init__(self, folder: Path, summary: dict | None = None):
+        self.folder = Path(folder)
+        if summary is None:
+            path = self.folder / "summary.json"
+            summary = read_json(path) if path.is_file() else {}
+        self.summary = summary
+        self._ts = None
+
+    @property
+    def controller(self) -> str:
+        kind = self.summary.get("controller")
+        if not kind:
+            kind = scenario_controller(self.folder) or self.folder.parent.name
+        return kind
+
+    @property
+    def seed(self):
+        return self.summary.get("seed")
+
+    @property
+    def status(self) -> str:
+        return self.summary.get("status") or "unknown"
+
+    @property
+    def failed(self) -> bool:
+        return self.status == "failed"
+
+    @property
+    def ts(self) -> dict:
+        if self._ts is None:
+            self._ts = read_npz(self.folder / "timeseries.npz", self.TIMESERIES)
+        return self._ts
+
+    @property
+    def has_estimate(self) -> bool:
+        """The run recorded f(x) and its controller reported Φ̂ (``rms_f`` finite)."""
+        rms_f = self.summary.get("rms_f", 0.0)
+        return "f" in self.ts and "phi_hat" in self.ts and rms_f is not None and math.isfinite(rms_f)
+
+    def e_norm(self) -> np.ndarray:
+        return np.linalg.norm(self.ts["e"], axis=1)
+
+    def f_norm(self) -> np.ndarray:
+        return np.linalg.norm(self.ts["f"] - self.ts["phi_hat"], axis=1)
+
+    def name(self) -> str:
+        return f"{label(self.controller)}" + (f", seed {self.seed}" if self.seed is not None else "")
+
+
+def scenario_controller(folder: Path) -> str | None:
+    """``[controller] kind`` of ``folder/scenario.toml`` read as plain TOML (None when absent)."""
+    import tomllib
+
+    path = Path(folder) / "scenario.toml"
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8")).get("controller", {}).get("kind")
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, AttributeError):
+        return None
+
+
+def scenario_values(folder: Path) -> dict:
+    """``steady_from``, ``t0`` and ``theta_bar`` of the folder's scenario, where readable."""
+    import tomllib
+
+    try:
+        data = tomllib.loads((Path(folder) / "scenario.toml").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return {}
+    run, ctrl = data.get("run", {}), data.get("controller", {})
+    return {"steady_from": run.get("steady_from"), "t0": run.get("t0", 0.0), "theta_bar": ctrl.get("theta_bar")}
+
+
+def batch_runs(folder: Path) -> list[Run]:
+    """The run folders of a batch, in the order of its ``summary.json`` (or sorted, without one)."""
+    folder = _check_dir(folder)
+    summary_path = folder / "summary.json"
+    runs = []
+    if summary_path.is_file():
+        doc = read_json(summary_path)
+        for entry in doc.get("runs") or []:
+            kind, seed = entry.get("controller"), entry.get("seed")
+            if kind is None or seed is None:
+                continue
+            sub = folder / "runs" / str(kind) / f"seed{seed}"
+            path = sub / "summary.json"
+            full = read_json(path) if path.is_file() else {}
+            runs.append(Run(sub, {**entry, **full, "status": entry.get("status") or full.get("status")}))
+    if not runs:
+        if not (folder / "runs").is_dir():
+            raise ConfigError(f"{folder}: no runs/ folder and no runs in summary.json (is this a compare folder?)")
+        for sub in sorted((folder / "runs").glob("*/seed*")):
+            if sub.is_dir():
+                runs.append(Run(sub))
+        runs.sort(key=lambda r: (r.controller, r.seed if isinstance(r.seed, int) else 0))
+    if not runs:
+        raise ConfigError(f"{folder}/runs: no run folders (expected runs/<controller>/seed<N>/)")
+    return runs
+
+
+def controller_order(runs) -> list[str]:
+    """Controllers in order of first appearance (the batch's order)."""
+    order = []
+    for r in runs:
+        if r.controller not in order:
+            order.append(r.controller)
+    return order
