@@ -48,8 +48,12 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def load_scenario(path: str | None, duration: float | None = None, decimate: int | None = None):
-    """The scenario file (or the embedded paper default) with command-line overrides applied."""
+def load_scenario(path: str | None, duration: float | None = None, decimate: int | None = None, inits=()):
+    """The scenario file (or the embedded paper default) with command-line overrides applied.
+
+    ``inits``: files of ``init-search``, each applied to the network it is for
+    (and checked against it here, before anything runs).
+    """
     from cosim import scenario as sc
 
     scen = sc.Scenario() if path is None else sc.load(path)
@@ -57,7 +61,34 @@ def load_scenario(path: str | None, duration: float | None = None, decimate: int
         scen = scen.replace(run__duration=duration)
     if decimate is not None:
         scen = scen.replace(run__record_every=decimate)
+    if inits:
+        from cosim.init_search import load_init, read_init
+        from cosim.reproduce import with_inits
+
+        files = {read_init(f).kind: Path(f).resolve() for f in inits}
+        scen = with_inits(scen, files)
+        for kind, f in files.items():
+            load_init(f, scen, kind)
     return scen
+
+
+def _progress_bar(label: str):
+    """A tqdm bar with an ETA on a terminal; nothing when the output is not one."""
+    if not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    bar = None
+
+    def update(done: int, total: int) -> None:
+        nonlocal bar
+        if bar is None:
+            bar = tqdm(total=total, desc=label, unit="cand", leave=True)
+        bar.update(done - bar.n)
+        if done >= total:
+            bar.close()
+
+    return update
 
 
 def _default_out(kind: str) -> Path:
@@ -85,7 +116,7 @@ def cmd_run(args) -> int:
     from cosim.master import Outcome
     from cosim.runner import execute, write_results
 
-    scen = load_scenario(args.scenario, args.duration, args.decimate)
+    scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or ())
     seed = scen.run.seed if args.seed is None else args.seed
     out = Path(args.out) if args.out else _default_out(f"run-seed{seed}")
     if scen.plant.kind == "fmu":
@@ -125,7 +156,7 @@ def cmd_compare(args) -> int:
 
     from cosim.batch import compare, format_table
 
-    scen = load_scenario(args.scenario, args.duration, args.decimate)
+    scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or ())
     seed = scen.run.seed if args.seed is None else args.seed
     out = Path(args.out) if args.out else _default_out("compare")
     workers = args.workers or os.cpu_count() or 1
@@ -135,6 +166,42 @@ def cmd_compare(args) -> int:
     print(format_table(result, scen.run.steady_from))
     print(f"results   {out}/")
     return EXIT_RUN_FAILED if any(r["status"] == "failed" for r in result.runs) else EXIT_OK
+
+
+def cmd_init_search(args) -> int:
+    import os
+
+    from cosim.init_search import DEFAULT_SEARCH_SEED, format_summary, save_init, search
+
+    scen = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("results") / f"init-{args.controller}.npz"
+    seed = DEFAULT_SEARCH_SEED if args.seed is None else args.seed
+    result = search(scen, args.controller, args.candidates, args.horizon, seed, args.workers or os.cpu_count() or 1,
+                    _progress_bar(f"{args.controller} candidates"))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_init(out, result)
+    print(format_summary(result))
+    print(f"  wrote     {out}  (use: lbkan-fmu run --init {out})")
+    return EXIT_OK
+
+
+def cmd_reproduce(args) -> int:
+    import os
+
+    from cosim.reproduce import Settings, format_table, reproduce
+
+    workers = args.workers or os.cpu_count() or 1
+    settings = Settings.quick(workers) if args.quick else Settings(args.runs, args.candidates, args.horizon, workers)
+    out = Path(args.out) if args.out else _default_out("reproduce")
+    start = time.perf_counter()
+    batch, rows, _ = reproduce(load_scenario(args.scenario), settings, out,
+                               progress=lambda kind: _progress_bar(f"{kind} init-search"))
+    print(format_table(rows, batch.improvement, settings, time.perf_counter() - start))
+    for r in batch.runs:
+        if r["status"] == "failed":
+            print(f"failed: {r['controller']} seed {r['seed']}: {r['message']}")
+    print(f"results   {out}/  (table1.md, table1.csv, summary.csv, runs/, init-*.npz)")
+    return EXIT_RUN_FAILED if any(r["status"] == "failed" for r in batch.runs) else EXIT_OK
 
 
 def cmd_fmu_build(args) -> int:
@@ -200,6 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=_nonneg_int, help="the run's seed (default: [run] seed of the scenario)")
     run.add_argument("--duration", type=_positive_float, metavar="S", help="override [run] duration (s)")
     run.add_argument("--decimate", type=_positive_int, metavar="N", help="keep every N-th sample in timeseries.npz")
+    run.add_argument("--init", action="append", metavar="FILE.npz",
+                     help="start θ̂(0) from an init-search file (for the network it was made for)")
     run.add_argument("--out", metavar="DIR", help="output folder (default: results/run-seedN-<time>)")
     run.set_defaults(func=cmd_run)
 
@@ -216,8 +285,37 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--duration", type=_positive_float, metavar="S", help="override [run] duration (s)")
     cmp_.add_argument("--decimate", type=_positive_int, metavar="N", help="keep every N-th sample in timeseries.npz")
     cmp_.add_argument("--workers", type=_positive_int, metavar="W", help="processes (default: the number of CPUs)")
+    cmp_.add_argument("--init", action="append", metavar="FILE.npz",
+                      help="start a network from an init-search file (repeat for several networks)")
     cmp_.add_argument("--out", metavar="DIR", help="output folder (default: results/compare-<time>)")
     cmp_.set_defaults(func=cmd_compare)
+
+    ins = sub.add_parser("init-search", help="Monte Carlo initialisation: the best of many random θ̂(0)",
+                         description="Score candidates θ̂(0) ~ U(init_low, init_high) by J = ∫ ||f(x) - phi_hat||² "
+                                     "dt over the horizon of the closed loop on one search scenario (its own "
+                                     "seed); write the best θ̂(0) for run/compare --init.")
+    ins.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
+    ins.add_argument("--controller", required=True, choices=("lbkan", "lbdnn", "lblstm"))
+    ins.add_argument("--candidates", type=_positive_int, default=1000, metavar="N")
+    ins.add_argument("--horizon", type=_positive_float, default=60.0, metavar="S", help="seconds scored (default 60)")
+    ins.add_argument("--seed", type=_nonneg_int, help="search seed (default 1000000, never an evaluation seed)")
+    ins.add_argument("--workers", type=_positive_int, metavar="W", help="threads (default: the number of CPUs)")
+    ins.add_argument("--out", metavar="FILE.npz", help="output file (default: results/init-<controller>.npz)")
+    ins.set_defaults(func=cmd_init_search)
+
+    rep = sub.add_parser("reproduce", help="the paper's Table I: a search per network, then the comparison",
+                         description="For Lb-KAN, Lb-DNN and Lb-LSTM: the best of --candidates θ̂(0) on the search "
+                                     "seed, then --runs evaluation runs of the three from those; prints our "
+                                     "Table I beside the paper's and writes table1.md, table1.csv and what "
+                                     "compare writes.")
+    rep.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
+    rep.add_argument("--runs", type=_positive_int, default=20, metavar="N")
+    rep.add_argument("--candidates", type=_positive_int, default=1000, metavar="N")
+    rep.add_argument("--horizon", type=_positive_float, default=60.0, metavar="S")
+    rep.add_argument("--workers", type=_positive_int, metavar="W", help="(default: the number of CPUs)")
+    rep.add_argument("--quick", action="store_true", help="50 candidates, 10-s horizon, 3 runs: under a minute")
+    rep.add_argument("--out", metavar="DIR", help="output folder (default: results/reproduce-<time>)")
+    rep.set_defaults(func=cmd_reproduce)
 
     plot = sub.add_parser("plot", help="draw a run or a batch: errors, states, inputs, the KAN's decomposition",
                           description="Draw PNGs for a run folder (run) or a batch folder (compare, reproduce): "

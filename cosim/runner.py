@@ -18,7 +18,7 @@ import numpy as np
 
 from cosim import scenario as sc
 from cosim.errors import ConfigError
-from cosim.master import Outcome, simulate
+from cosim.master import simulate
 from cosim.observers import Recorder
 from cosim.reference import Sinusoid
 
@@ -54,41 +54,49 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
                     log_file=log_file, limits=limits, t0=t0)
 
 
+def build_network(scenario: sc.Scenario, kind: str):
+    """The network description of the Lyapunov-based controller ``kind`` and its config table."""
+    c = scenario.controller
+    if kind == "lbkan":
+        from lbkan_fmu.kan import KAN
+
+        cfg = c.lbkan
+        return KAN(cfg.widths, cfg.grid_size, cfg.spline_order, cfg.grid_ranges), cfg
+    if kind == "lbdnn":
+        from lbkan_fmu.dnn import DNN
+
+        return DNN(c.lbdnn.widths), c.lbdnn
+    if kind == "lblstm":
+        from lbkan_fmu.lstm import LSTM
+
+        return LSTM(scenario.plant.n, c.lblstm.units), c.lblstm
+    raise ConfigError(f"unknown controller {kind!r}; valid: {', '.join(sc.CONTROLLER_KINDS)}")
+
+
 def build_controller(scenario: sc.Scenario, rng: np.random.Generator, kind: str | None = None,
                      theta0=None, plant=None):
     """The controller ``kind`` (default ``[controller] kind``) as the scenario configures it.
 
-    ``θ̂(0)`` is drawn from ``rng`` unless given.  ``plant`` is needed only by
-    an LQR on a plant that must be linearised by finite differences.
+    ``θ̂(0)``: ``theta0`` if given, else the network's ``init`` file, else a
+    draw from ``rng`` (the controller's own stream: x(0) and the reference
+    are the same either way).  ``plant`` is needed only by an LQR on a plant
+    that must be linearised by finite differences.
     """
     from lbkan_fmu.controller import LawGains, LyapunovController
 
     c = scenario.controller
     kind = kind or c.kind
-    h = scenario.run.step
     if kind == "lqr":
         return _build_lqr(scenario, plant)
-    if kind == "lbkan":
-        from lbkan_fmu.kan import KAN
+    net, cfg = build_network(scenario, kind)
+    if theta0 is None and cfg.init:
+        from cosim.init_search import load_init
 
-        cfg = c.lbkan
-        net = KAN(cfg.widths, cfg.grid_size, cfg.spline_order, cfg.grid_ranges)
-    elif kind == "lbdnn":
-        from lbkan_fmu.dnn import DNN
-
-        cfg = c.lbdnn
-        net = DNN(cfg.widths)
-    elif kind == "lblstm":
-        from lbkan_fmu.lstm import LSTM
-
-        cfg = c.lblstm
-        net = LSTM(scenario.plant.n, cfg.units)
-    else:
-        raise ConfigError(f"unknown controller {kind!r}; valid: {', '.join(sc.CONTROLLER_KINDS)}")
+        theta0 = load_init(cfg.init, scenario, kind)
     if theta0 is None:
         theta0 = net.init_params(rng, c.init_low, c.init_high)
     gains = LawGains(k_e=c.k_e, k_s=c.k_s, gamma=cfg.gamma, theta_bar=c.theta_bar)
-    return LyapunovController(net, h, theta0, gains, name=kind)
+    return LyapunovController(net, scenario.run.step, theta0, gains, name=kind)
 
 
 def _build_lqr(scenario: sc.Scenario, plant):
@@ -180,15 +188,14 @@ def write_results(out: Path, scenario: sc.Scenario, summary: dict, rec: Recorder
 
 
 def jsonable(obj):
-    """NaN is not JSON: write it as null."""
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
+    """``obj`` ready for ``json.dumps``: NaN and infinities as null (they are not JSON), tuples
+    as lists, NumPy scalars as Python numbers."""
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        obj = obj.item()
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
     if isinstance(obj, dict):
         return {k: jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list):
+    if isinstance(obj, (list, tuple)):
         return [jsonable(v) for v in obj]
     return obj
-
-
-def outcome_ok(outcome: Outcome) -> bool:
-    return outcome.status != "failed"

@@ -151,6 +151,9 @@ class KANConfig:
 
     ``widths`` first and last must equal the plant's state dimension.
     ``grid_ranges``: one ``[low, high]`` per layer (default ±8 first, ±2 hidden).
+    ``init``: a file written by ``lbkan-fmu init-search`` whose ``θ̂(0)`` every
+    run starts from (relative to the scenario file; empty: draw ``θ̂(0)``).
+    The baselines' tables take ``init`` too.
     """
 
     widths: tuple[int, ...] = (4, 6, 4, 4)
@@ -158,6 +161,7 @@ class KANConfig:
     spline_order: int = 3
     grid_ranges: tuple[tuple[float, float], ...] = ((-8.0, 8.0), (-2.0, 2.0), (-2.0, 2.0))
     gamma: float = 4.2
+    init: str = ""
 
     def __post_init__(self):
         need(len(self.widths) >= 2 and min(self.widths) >= 1, "widths",
@@ -176,6 +180,7 @@ class DNNConfig:
 
     widths: tuple[int, ...] = (4, 5, 5, 5, 4)
     gamma: float = 6.0
+    init: str = ""
 
     def __post_init__(self):
         need(len(self.widths) >= 2 and min(self.widths) >= 1, "widths",
@@ -189,6 +194,7 @@ class LSTMConfig:
 
     units: int = 5
     gamma: float = 20.0
+    init: str = ""
 
     def __post_init__(self):
         need(self.units >= 1, "units", f"expected an integer >= 1, got {self.units}")
@@ -302,13 +308,21 @@ class Scenario:
 
 
 def _follow_plant(data: dict, base: Path | None) -> dict:
-    """Fill in what follows from the plant: the FMU path relative to the file, network end widths.
+    """Fill in what follows from the file and the plant: relative paths, network end widths.
 
     A network whose widths the file does not give takes the default hidden
     widths between the plant's dimension n at both ends (``[n, 6, 4, n]`` for
     the KAN), so a scenario for a 3-state FMU needs no widths; widths that are
     given are checked against n as they are.
     """
+    ctrl = data.get("controller")
+    if isinstance(ctrl, dict) and base is not None:
+        ctrl = data["controller"] = dict(ctrl)
+        for name in ("lbkan", "lbdnn", "lblstm"):
+            table = ctrl.get(name)
+            if isinstance(table, dict) and isinstance(table.get("init"), str) and table["init"]:
+                if not Path(table["init"]).is_absolute():
+                    ctrl[name] = {**table, "init": str((base / table["init"]).resolve())}
     plant = data.get("plant")
     if not isinstance(plant, dict) or plant.get("kind") != "fmu":
         return data

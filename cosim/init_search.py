@@ -1,0 +1,575 @@
+"""Monte Carlo initialisation (SPEC §6): the best of many random ``θ̂(0)`` on one search scenario.
+
+:func:`search` scores each candidate by the closed loop of ``lbkan-fmu run``
+(plant, reference, control law, online update) started from it:
+
+    J = ∫_0^horizon ‖f(x) − Φ̂‖² dt ≈ h Σ_{k=0}^{N−1} ‖f(x_k) − Φ̂_k‖²,  N = round(horizon / h),
+
+the left Riemann sum of the Recorder's ``rms_f`` (``J = rms_f² · horizon``).
+A candidate whose loop diverges (non-finite ``u`` or ``x``) gets ``J = inf``.
+
+Seeding.  The search scenario is the run with seed ``search_seed``: ``x(0)``
+and the reference are drawn by :func:`cosim.runner.setup` from
+:func:`cosim.runner.streams` exactly as for that run.  The candidates are
+one ``(C, p)`` draw ``U(init_low, init_high)`` from
+``default_rng(SeedSequence([search_seed, 1]))``; candidate ``i`` is row
+``i``, whatever the worker count or block size.  The default
+:data:`DEFAULT_SEARCH_SEED` (10⁶) is far from the evaluation seeds
+``0 … N−1`` of ``compare``; a seed in ``eval_seeds`` is refused.
+
+Evaluation.  ``lbkan``: blocks of 32 … 64 candidates advance together
+through :func:`kan_block_costs` (candidate index innermost, each lane bitwise
+equal to the per-sample kernels, :mod:`lbkan_fmu.kan_batch`).  ``lbdnn``,
+``lblstm``: one candidate after the other through :func:`serial_costs`, the
+fused loop of :mod:`cosim.fastpath` keeping only the cost.  The tasks go to
+``workers`` threads (the kernels release the GIL); a candidate's cost
+depends on nothing but its ``θ̂(0)``.
+
+Files: :func:`save_init` (format), :func:`read_init`, :func:`load_init`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+import zipfile
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from cosim import scenario as sc
+from cosim.errors import ConfigError, RunError
+from lbkan_fmu.jit import inline_kernel
+from lbkan_fmu.kan_batch import V_ERR, V_N2, kan_batch_arrays, kan_batch_lb_step, kan_batch_norm_sync
+from lbkan_fmu.lyapunov import KIND_KAN, lb_step
+from plants.four_state import EULER, INTEGRATORS, advance, drift
+
+#: Search seed used when none is given: never one of compare's default seeds 0 … N−1.
+DEFAULT_SEARCH_SEED = 10**6
+#: Controllers that have a parameter vector to initialise.
+KINDS = ("lbkan", "lbdnn", "lblstm")
+#: KAN candidates per block to choose from, :func:`block_size` (measured, one thread, 30 s:
+#: 16 → 1.12, 24 → 1.01, 32 → 0.98, 48 → 0.91 µs per candidate-step; 8 lanes are 2x slower).
+BLOCK_SIZES = (32, 40, 48, 56, 64)
+#: Candidates per task of the serial path (granularity of progress and load balance).
+CHUNK = 8
+#: Steps between re-sums of the batched ``‖θ̂‖²`` estimates (keeps their error bounds tight).
+SYNC_EVERY = 256
+#: ``format`` entry of an initialisation file and the layout version written and read here.
+FILE_FORMAT, FILE_VERSION = "lbkan-fmu init", 1
+
+# Entry points called from worker threads: released GIL.
+_loop_kernel = njit(cache=True, error_model="numpy", nogil=True)
+
+
+@inline_kernel
+def _drift_lanes(x, f, xs, fs):
+    """``f[:, c] = drift(x[:, c])`` for every lane, through the plant's own kernel."""
+    for c in range(x.shape[1]):
+        for i in range(4):
+            xs[i] = x[i, c]
+        drift(xs, fs)
+        for i in range(4):
+            f[i, c] = fs[i]
+
+
+@inline_kernel
+def _advance_lanes(t, h, x, u, f, d_amp, d_freq, integrator, n_sub, k1, k2, k3, k4, xs, x1, f1):
+    """:func:`plants.four_state.advance`, term for term, for every lane; ``f`` holds ``f(x)`` on entry.
+
+    ``d(t)`` is computed once for all lanes and the given ``f(x_k)`` is the
+    first stage's drift.
+    """
+    n, C = x.shape
+    hs = h / n_sub
+    for s in range(n_sub):
+        ts = t + s * hs
+        if s > 0:
+            _drift_lanes(x, f, x1, f1)
+        d = d_amp * np.cos(d_freq * ts)
+        for i in range(n):
+            for c in range(C):
+                k1[i, c] = f[i, c] + u[i, c] + d
+        if integrator == EULER:
+            for i in range(n):
+                for c in range(C):
+                    x[i, c] += hs * k1[i, c]
+            continue
+        for i in range(n):
+            for c in range(C):
+                xs[i, c] = x[i, c] + hs / 2 * k1[i, c]
+        _drift_lanes(xs, k2, x1, f1)
+        d = d_amp * np.cos(d_freq * (ts + hs / 2))
+        for i in range(n):
+            for c in range(C):
+                k2[i, c] = k2[i, c] + u[i, c] + d
+                xs[i, c] = x[i, c] + hs / 2 * k2[i, c]
+        _drift_lanes(xs, k3, x1, f1)
+        for i in range(n):
+            for c in range(C):
+                k3[i, c] = k3[i, c] + u[i, c] + d
+                xs[i, c] = x[i, c] + hs * k3[i, c]
+        _drift_lanes(xs, k4, x1, f1)
+        d = d_amp * np.cos(d_freq * (ts + hs))
+        for i in range(n):
+            for c in range(C):
+                k4[i, c] = k4[i, c] + u[i, c] + d
+                x[i, c] += hs / 6 * (k1[i, c] + 2 * k2[i, c] + 2 * k3[i, c] + k4[i, c])
+
+
+@_loop_kernel
+def kan_block_costs(thT, x0, t0, h, n_steps, ra, rb, rc, roff, d_amp, d_freq, integrator, n_sub, ip, fp, gains):
+    """``J`` of each candidate of a block (KAN, built-in plant); ``thT`` (p, C) is advanced in place.
+
+    :func:`cosim.fastpath.fused_loop` with the per-candidate arrays widened
+    to ``(·, C)`` and the reference computed once for all lanes.
+
+    Returns
+    -------
+    ndarray, shape (C,)
+        ``h Σ_k ‖f(x_k) − Φ̂_k‖²``, ``inf`` where the loop diverged.
+    """
+    n, C = x0.shape[0], thT.shape[1]
+    act, dlt, X, dX, span, tmp, cols, vec = kan_batch_arrays(ip, C)
+    x = np.empty((n, C))
+    for i in range(n):
+        for c in range(C):
+            x[i, c] = x0[i]
+    e, u, phi, f = np.empty((n, C)), np.empty((n, C)), np.empty((n, C)), np.empty((n, C))
+    k1, k2, k3, k4, xs = np.empty((n, C)), np.empty((n, C)), np.empty((n, C)), np.empty((n, C)), np.empty((n, C))
+    x1, f1 = np.empty(4), np.empty(4)
+    xd, xd_dot = np.empty(n), np.empty(n)
+    acc = np.zeros(C)
+    alive = np.ones(C, dtype=np.bool_)
+    for k in range(n_steps):
+        t = t0 + k * h
+        for i in range(n):
+            arg = rb[i] * t + rc[i]
+            xd[i] = ra[i] * np.sin(arg) + roff
+            xd_dot[i] = ra[i] * rb[i] * np.cos(arg)
+        if k % SYNC_EVERY == 0:
+            kan_batch_norm_sync(thT, vec)
+        kan_batch_lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, act, dlt, X, dX, span, tmp, cols, vec, e, u, phi)
+        _drift_lanes(x, f, x1, f1)
+        for c in range(C):
+            f2 = 0.0
+            usum = 0.0
+            for i in range(n):
+                r = f[i, c] - phi[i, c]
+                f2 += r * r
+                usum += u[i, c]
+            acc[c] += f2
+            alive[c] = alive[c] and np.isfinite(usum)
+        _advance_lanes(t, h, x, u, f, d_amp, d_freq, integrator, n_sub, k1, k2, k3, k4, xs, x1, f1)
+        for c in range(C):
+            sx = 0.0
+            for i in range(n):
+                sx += x[i, c]
+            if not (alive[c] and np.isfinite(sx)):
+                # Park a diverged lane at zero, so that non-finite or huge
+                # values cannot slow the block down; its cost is inf.
+                alive[c] = False
+                for i in range(n):
+                    x[i, c] = 0.0
+                for r in range(thT.shape[0]):
+                    thT[r, c] = 0.0
+                vec[V_N2, c] = 0.0
+                vec[V_ERR, c] = 0.0
+    out = np.empty(C)
+    for c in range(C):
+        out[c] = h * acc[c] if alive[c] else np.inf
+    return out
+
+
+@_loop_kernel
+def serial_costs(kind, thetas, x0, t0, h, n_steps, ra, rb, rc, roff, d_amp, d_freq, integrator, n_sub,
+                 ip, fp, gains, state_size, work_size, n_nodes):
+    """``J`` of each row of ``thetas`` (C, p), one candidate after the other, for any network kind.
+
+    The loop of :func:`cosim.fastpath.fused_loop` (same kernels, same order)
+    keeping only the cost.  Returns shape (C,), ``inf`` where it diverged.
+    """
+    C, p = thetas.shape
+    n = x0.shape[0]
+    pad = 8
+    arena = np.zeros(2 * p + work_size + 2 * pad)   # θ̂, g, work laid out as LyapunovController does
+    theta, g, work = arena[:p], arena[p + pad:2 * p + pad], arena[2 * p + 2 * pad:]
+    state = np.zeros(state_size)
+    ranges = np.empty((2, n_nodes))
+    x, e, u, phi, f = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    xd, xd_dot = np.empty(n), np.empty(n)
+    pw = np.zeros((5, 4))
+    out = np.empty(C)
+    for q in range(C):
+        arena[:] = 0.0
+        theta[:] = thetas[q]
+        state[:] = 0.0
+        ranges[0, :] = np.inf
+        ranges[1, :] = -np.inf
+        x[:] = x0
+        acc = 0.0
+        ok = True
+        for k in range(n_steps):
+            t = t0 + k * h
+            for i in range(n):
+                arg = rb[i] * t + rc[i]
+                xd[i] = ra[i] * np.sin(arg) + roff
+                xd_dot[i] = ra[i] * rb[i] * np.cos(arg)
+            lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges)
+            drift(x, f)
+            f2 = 0.0
+            usum = 0.0
+            for i in range(n):
+                r = f[i] - phi[i]
+                f2 += r * r
+                usum += u[i]
+            acc += f2
+            if not np.isfinite(usum):
+                ok = False
+                break
+            advance(t, h, x, u, d_amp, d_freq, integrator, n_sub, pw)
+            if not np.isfinite(x.sum()):
+                ok = False
+                break
+        out[q] = h * acc if ok else np.inf
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class SearchResult:
+    """Outcome of :func:`search`.
+
+    ``theta0`` (p,) the best candidate, ``cost`` its ``J``, ``index`` its row
+    in the draw; ``costs`` (C,) every candidate's ``J`` (``inf``: diverged);
+    ``kind`` and ``architecture`` (:func:`architecture`); ``scenario_hash``
+    and ``scenario_toml`` of the :func:`normalised` scenario; ``search_seed``,
+    ``candidates``, ``horizon`` (s); ``wall_s`` the search's wall time;
+    ``init_range`` ``(init_low, init_high)``; ``step`` the control step (s).
+    """
+
+    theta0: np.ndarray
+    cost: float
+    index: int
+    costs: np.ndarray
+    kind: str
+    architecture: dict
+    scenario_hash: str
+    search_seed: int
+    candidates: int
+    horizon: float
+    wall_s: float
+    init_range: tuple[float, float] = (-0.1, 0.1)
+    step: float = 0.001
+    scenario_toml: str = ""
+
+    @property
+    def num_params(self) -> int:
+        return int(self.theta0.size)
+
+
+def architecture(scenario: sc.Scenario, kind: str) -> dict:
+    """The scenario's network ``kind`` as a JSON-ready dict (what an initialisation file must match)."""
+    c = scenario.controller
+    if kind == "lbkan":
+        k = c.lbkan
+        return {"widths": list(k.widths), "grid_size": k.grid_size, "spline_order": k.spline_order,
+                "grid_ranges": [list(r) for r in k.grid_ranges]}
+    if kind == "lbdnn":
+        return {"widths": list(c.lbdnn.widths)}
+    if kind == "lblstm":
+        return {"n": scenario.plant.n, "units": c.lblstm.units}
+    raise ConfigError(f"controller {kind!r} has no parameters to initialise; valid: {', '.join(KINDS)}")
+
+
+def without_init(scenario: sc.Scenario) -> sc.Scenario:
+    """The scenario with no ``[controller.<network>] init`` files: a search draws its own ``θ̂(0)``
+    (and must not need, or read, the file it may be about to write)."""
+    import dataclasses
+
+    c = scenario.controller
+    tables = {k: dataclasses.replace(getattr(c, k), init="") for k in KINDS if getattr(getattr(c, k), "init", "")}
+    return scenario.replace(controller=dataclasses.replace(c, **tables)) if tables else scenario
+
+
+def _num_params(scenario: sc.Scenario, kind: str) -> int:
+    from cosim.runner import build_controller
+
+    return build_controller(without_init(scenario), np.random.default_rng(0), kind).get_params().size
+
+
+def normalised(scenario: sc.Scenario) -> sc.Scenario:
+    """The scenario without what cannot change a search: run seed and ``[controller] kind`` fixed,
+    no ``init`` files."""
+    return without_init(scenario).replace(run__seed=0, controller__kind=KINDS[0])
+
+
+def scenario_hash(scenario: sc.Scenario) -> str:
+    """sha256 (hex) of :func:`cosim.scenario.dumps` of the :func:`normalised` scenario."""
+    return hashlib.sha256(sc.dumps(normalised(scenario)).encode("utf-8")).hexdigest()
+
+
+def check_search_seed(search_seed, eval_seeds=None) -> int:
+    """``search_seed`` as an int; :class:`ConfigError` if negative or one of ``eval_seeds`` (e.g. a range)."""
+    if isinstance(search_seed, bool) or int(search_seed) != search_seed or search_seed < 0:
+        raise ConfigError(f"search seed must be an integer >= 0, got {search_seed!r}")
+    search_seed = int(search_seed)
+    if eval_seeds is not None and search_seed in eval_seeds:
+        seeds = (f"{eval_seeds.start}..{eval_seeds.stop - 1}" if isinstance(eval_seeds, range)
+                 else ", ".join(map(str, eval_seeds)))
+        raise ConfigError(f"search seed {search_seed} is one of the evaluation seeds ({seeds}); the search "
+                          f"scenario must differ from every evaluated one (default {DEFAULT_SEARCH_SEED})")
+    return search_seed
+
+
+def draw_candidates(scenario: sc.Scenario, kind: str, candidates: int, search_seed: int) -> np.ndarray:
+    """The candidates ``U(init_low, init_high)``, shape ``(candidates, p)`` (module docstring)."""
+    c = scenario.controller
+    rng = np.random.default_rng(np.random.SeedSequence([search_seed, 1]))
+    return rng.uniform(c.init_low, c.init_high, size=(candidates, _num_params(scenario, kind)))
+
+
+def search_problem(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int) -> dict:
+    """The search scenario's kernel arguments (for :func:`evaluate`), from the objects a run with
+    ``search_seed`` and duration ``horizon`` builds (:func:`cosim.runner.setup`)."""
+    from cosim.runner import setup
+
+    scen = without_init(scenario).replace(run__duration=horizon)
+    s = setup(scen, search_seed, kind)
+    s.plant.close()
+    net, pl, ref, r = s.controller.network, s.plant, s.reference, scen.run
+    ip, fp = net.packed()
+    return {"kind": int(net.kind), "x0": np.array(s.x0, dtype=float), "t0": float(r.t0), "h": float(r.step),
+            "n_steps": int(r.n_steps), "ra": ref.a, "rb": ref.b, "rc": ref.c, "roff": float(ref.offset),
+            "d_amp": pl.d_amp, "d_freq": pl.d_freq, "integrator": INTEGRATORS[pl.integrator],
+            "n_sub": pl.n_substeps, "ip": ip, "fp": fp, "gains": s.controller.gains.array(),
+            "state_size": int(net.state_size), "work_size": int(net.work().size),
+            "n_nodes": int(getattr(net, "n_nodes", 0))}
+
+
+_LOOP_ARGS = ("x0", "t0", "h", "n_steps", "ra", "rb", "rc", "roff", "d_amp", "d_freq", "integrator", "n_sub",
+              "ip", "fp", "gains")
+
+
+def block_size(candidates: int, workers: int) -> int:
+    """KAN candidates per block: the size of :data:`BLOCK_SIZES` that ends soonest on ``workers`` threads.
+
+    Padding and a last round with idle workers both cost; ties go to the
+    larger block (cheaper per candidate).  Few candidates: one block per worker.
+    """
+    if candidates <= BLOCK_SIZES[0] * workers:
+        return max(1, -(-candidates // workers))
+    rounds = lambda b: -(-(-(-candidates // b)) // workers)        # ceil(ceil(C / b) / workers)
+    return min(BLOCK_SIZES, key=lambda b: (rounds(b) * b, -b))
+
+
+def evaluate(problem: dict, thetas: np.ndarray, workers: int = 1, progress=None, block: int | None = None):
+    """``J`` (C,) of every row of ``thetas`` (C, p) on ``problem`` (:func:`search_problem`).
+
+    KAN: blocks of ``block`` candidates (default :func:`block_size`; the
+    last block is padded with copies of its first row); others: chunks of
+    :data:`CHUNK`.  ``progress(done, total)`` is called in this thread after
+    each task.
+    """
+    C = thetas.shape[0]
+    args = tuple(problem[k] for k in _LOOP_ARGS)
+    if problem["kind"] == KIND_KAN:
+        size = block or block_size(C, max(1, workers))
+
+        def task(lo):
+            rows = thetas[lo:lo + size]
+            thT = np.empty((thetas.shape[1], size))
+            thT[:, :len(rows)] = rows.T
+            thT[:, len(rows):] = rows[:1].T
+            return kan_block_costs(thT, *args)[:len(rows)]
+    else:
+        size = CHUNK
+        extra = (problem["state_size"], problem["work_size"], problem["n_nodes"])
+
+        def task(lo):
+            return serial_costs(problem["kind"], np.ascontiguousarray(thetas[lo:lo + size]), *args, *extra)
+    costs = np.empty(C)
+    done = 0
+    pool = ThreadPoolExecutor(max_workers=max(1, min(workers, -(-C // size))))
+    try:
+        futures = {pool.submit(task, lo): lo for lo in range(0, C, size)}
+        for fut in as_completed(futures):
+            lo = futures[fut]
+            costs[lo:lo + size] = fut.result()
+            done += min(size, C - lo)
+            if progress is not None:
+                progress(done, C)
+    finally:
+        # Interrupted (Ctrl-C, an error in progress): drop the queued tasks; the
+        # running ones cannot be stopped and end within a block.
+        pool.shutdown(wait=True, cancel_futures=True)
+    return costs
+
+
+def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: float = 60.0,
+           search_seed: int = DEFAULT_SEARCH_SEED, workers: int | None = 1, progress=None, *, eval_seeds=None,
+           block: int | None = None) -> SearchResult:
+    """Score ``candidates`` random ``θ̂(0)`` of controller ``kind`` on the search scenario; keep the best.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Built-in plant only (``J`` needs the true drift ``f``).
+    kind : {"lbkan", "lbdnn", "lblstm"}
+    candidates : int
+    horizon : float
+        Length of each scored run (s).
+    search_seed : int
+        Seed of the search scenario and of the candidates (module docstring).
+    workers : int or None
+        Threads (None: one per CPU); the result does not depend on it.
+    progress : callable, optional
+        ``progress(done, total)``, in the calling thread, as candidates finish.
+    eval_seeds : container of int, optional
+        The seeds the initialisation will be evaluated on; ``search_seed`` must not be one.
+    block : int, optional
+        KAN candidates per compiled block (the result does not depend on it).
+
+    Returns
+    -------
+    SearchResult
+        The first candidate of least ``J`` (ties: lowest index).
+    """
+    start = time.perf_counter()
+    if kind not in KINDS:
+        raise ConfigError(f"init-search: controller {kind!r} has no parameters to initialise; "
+                          f"valid: {', '.join(KINDS)}")
+    if scenario.plant.kind != "four_state":
+        raise ConfigError(f"init-search: needs the built-in four_state plant (J uses the true drift f(x)), "
+                          f"got plant kind {scenario.plant.kind!r}")
+    if isinstance(candidates, bool) or int(candidates) != candidates or candidates < 1:
+        raise ConfigError(f"init-search: candidates must be an integer >= 1, got {candidates!r}")
+    if not (np.isfinite(horizon) and horizon >= scenario.run.step):
+        raise ConfigError(f"init-search: horizon must be a finite number >= the step {scenario.run.step:g} s, "
+                          f"got {horizon!r}")
+    if block is not None and int(block) < 1:
+        raise ConfigError(f"init-search: block must be >= 1, got {block!r}")
+    search_seed = check_search_seed(search_seed, eval_seeds)
+    problem = search_problem(scenario, kind, float(horizon), search_seed)
+    thetas = draw_candidates(scenario, kind, int(candidates), search_seed)
+    workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
+    costs = evaluate(problem, thetas, workers, progress, block and int(block))
+    if not np.isfinite(costs).any():
+        raise RunError(f"init-search: all {candidates} {kind} candidates diverged on search seed {search_seed}")
+    best = int(np.argmin(costs))
+    c = scenario.controller
+    return SearchResult(
+        theta0=thetas[best].copy(), cost=float(costs[best]), index=best, costs=costs, kind=kind,
+        architecture=architecture(scenario, kind), scenario_hash=scenario_hash(scenario),
+        search_seed=search_seed, candidates=int(candidates), horizon=float(horizon),
+        wall_s=time.perf_counter() - start, init_range=(c.init_low, c.init_high), step=problem["h"],
+        scenario_toml=sc.dumps(normalised(scenario)))
+
+
+def format_summary(result: SearchResult) -> str:
+    """A few lines for the terminal: the best candidate and the distribution of ``J``."""
+    costs = result.costs
+    ok = costs[np.isfinite(costs)]
+    lo, hi = result.init_range
+    steps = result.candidates * max(1, round(result.horizon / result.step))
+    diverged = f"; {costs.size - ok.size} diverged" if ok.size < costs.size else ""
+    return "\n".join([
+        f"{result.kind} init-search: {result.candidates} candidates θ̂(0) ~ U({lo:g}, {hi:g})^{result.num_params}, "
+        f"J = ∫_0^{result.horizon:g} ‖f(x) − Φ̂‖² dt, search seed {result.search_seed}",
+        f"  best      candidate {result.index}: J = {result.cost:.6g} "
+        f"(rms_f {np.sqrt(result.cost / result.horizon):.4f})",
+        f"  J         min {ok.min():.6g}, median {np.median(ok):.6g}, max {ok.max():.6g}{diverged}",
+        f"  speed     {result.wall_s:.1f} s ({result.wall_s / steps * 1e6:.3f} µs per candidate-step)"])
+
+
+def save_init(path, result: SearchResult) -> None:
+    """Write ``result`` as an ``.npz`` initialisation file (written whole, then renamed into place).
+
+    Entries, all readable with ``numpy.load(path, allow_pickle=False)`` (text
+    as numpy strings): ``format`` = ``"lbkan-fmu init"``, ``version`` = 1,
+    ``kind``, ``architecture`` (JSON, :func:`architecture`), ``theta0`` (p,),
+    ``costs`` (C,), ``best_index``, ``best_cost``, ``scenario_hash``,
+    ``scenario_toml``, ``search_seed``, ``candidates``, ``horizon``, ``step``,
+    ``init_range`` (2,), ``wall_s``.  The name is used as given (no ``.npz`` added).
+    """
+    path = Path(path)
+    entries = {
+        "format": np.str_(FILE_FORMAT), "version": np.int64(FILE_VERSION), "kind": np.str_(result.kind),
+        "architecture": np.str_(json.dumps(result.architecture)), "theta0": np.asarray(result.theta0, float),
+        "costs": np.asarray(result.costs, float), "best_index": np.int64(result.index),
+        "best_cost": np.float64(result.cost), "scenario_hash": np.str_(result.scenario_hash),
+        "scenario_toml": np.str_(result.scenario_toml), "search_seed": np.int64(result.search_seed),
+        "candidates": np.int64(result.candidates), "horizon": np.float64(result.horizon),
+        "step": np.float64(result.step), "init_range": np.asarray(result.init_range, float),
+        "wall_s": np.float64(result.wall_s)}
+    part = path.with_name(path.name + ".part")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(part, "wb") as fh:
+            np.savez(fh, **entries)
+        os.replace(part, path)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot write initialisation file ({exc.strerror or exc})") from None
+
+
+def read_init(path) -> SearchResult:
+    """The :class:`SearchResult` stored by :func:`save_init`; one-line :class:`ConfigError` otherwise."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"{path}: initialisation file not found")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise ConfigError(f"{path}: not an lbkan-fmu initialisation file ({exc.__class__.__name__})") from None
+    if str(data.get("format", "")) != FILE_FORMAT:
+        raise ConfigError(f"{path}: not an lbkan-fmu initialisation file (no format entry {FILE_FORMAT!r})")
+    if int(data.get("version", -1)) != FILE_VERSION:
+        raise ConfigError(f"{path}: initialisation file version {data.get('version')} is not supported "
+                          f"(this lbkan-fmu reads version {FILE_VERSION})")
+    try:
+        result = SearchResult(
+            theta0=np.asarray(data["theta0"], dtype=float), cost=float(data["best_cost"]),
+            index=int(data["best_index"]), costs=np.asarray(data["costs"], dtype=float), kind=str(data["kind"]),
+            architecture=json.loads(str(data["architecture"])), scenario_hash=str(data["scenario_hash"]),
+            search_seed=int(data["search_seed"]), candidates=int(data["candidates"]),
+            horizon=float(data["horizon"]), wall_s=float(data["wall_s"]),
+            init_range=tuple(float(v) for v in data["init_range"]), step=float(data["step"]),
+            scenario_toml=str(data["scenario_toml"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"{path}: damaged initialisation file ({exc.__class__.__name__}: {exc})") from None
+    if result.theta0.ndim != 1 or not np.all(np.isfinite(result.theta0)):
+        raise ConfigError(f"{path}: damaged initialisation file (theta0 is not a vector of finite numbers)")
+    return result
+
+
+def _describe(kind: str, arch: dict, other_kind: str, other: dict) -> str:
+    """``lbkan [4, 6, 4, 4]``, with the grid when only the grid differs from ``other``."""
+    if kind == "lblstm":
+        return f"lblstm {arch.get('units')} units (n = {arch.get('n')})"
+    extra = [f"{key} {arch.get(key)}" for key in ("grid_size", "spline_order", "grid_ranges")
+             if kind == other_kind and arch.get(key) != other.get(key)]
+    return f"{kind} {arch.get('widths')}" + (f" ({', '.join(extra)})" if extra else "")
+
+
+def load_init(path, scenario: sc.Scenario, kind: str) -> np.ndarray:
+    """``θ̂(0)`` (p,) from an initialisation file, checked against the scenario's controller ``kind``.
+
+    :class:`ConfigError` naming the file when it is missing, is not an
+    initialisation file, or was searched for another kind or architecture.
+    """
+    result = read_init(path)
+    want, have = architecture(scenario, kind), result.architecture
+    p = _num_params(scenario, kind)
+    if result.kind != kind or have != want:
+        mine = _describe(kind, want, result.kind, have).split(" ", 1)[1]
+        raise ConfigError(f"{path}: initialisation is for {_describe(result.kind, have, kind, want)} "
+                          f"({result.num_params} parameters), the scenario's {kind} is {mine} ({p})")
+    if result.num_params != p:
+        raise ConfigError(f"{path}: damaged initialisation file ({result.num_params} parameters, "
+                          f"{_describe(kind, want, kind, want)} has {p})")
+    return result.theta0.copy()

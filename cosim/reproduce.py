@@ -1,0 +1,108 @@
+"""``lbkan-fmu reproduce``: the paper's Table I end to end — a Monte Carlo search per network, then the comparison.
+
+For each of Lb-KAN, Lb-DNN and Lb-LSTM: :func:`cosim.init_search.search`
+picks the best of ``candidates`` random ``θ̂(0)`` on the search scenario
+(its own seed, never an evaluation seed); then :func:`cosim.batch.compare`
+runs the three networks from those initialisations on the evaluation seeds
+``0 … runs−1``.  The result is printed beside the paper's Table I and
+written as ``table1.md`` and ``table1.csv``, next to everything ``compare``
+writes and the three ``init-<network>.npz`` files.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import time
+from pathlib import Path
+
+from cosim import scenario as sc
+
+NETWORKS = ("lbkan", "lbdnn", "lblstm")
+#: Paper Table I (20 runs, mean ± std): ``(‖e‖, ‖f − Φ̂‖)`` per network (SPEC §6).
+PAPER = {"lbkan": ((0.288, 0.0169), (1.04, 0.139)),
+         "lblstm": ((0.292, 0.0176), (1.31, 0.195)),
+         "lbdnn": ((0.293, 0.0167), (1.27, 0.189))}
+PAPER_IMPROVEMENT = {"lblstm": 20.2, "lbdnn": 18.0}
+LABEL = {"lbkan": "KAN", "lblstm": "LSTM", "lbdnn": "DNN"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """What ``reproduce`` runs; ``quick()`` is the under-a-minute version."""
+
+    runs: int = 20
+    candidates: int = 1000
+    horizon: float = 60.0
+    workers: int = 2
+
+    @classmethod
+    def quick(cls, workers: int) -> "Settings":
+        return cls(runs=3, candidates=50, horizon=10.0, workers=workers)
+
+
+def with_inits(scenario: sc.Scenario, files: dict) -> sc.Scenario:
+    """The scenario with ``[controller.<network>] init`` set to each file."""
+    c = scenario.controller
+    changes = {k: dataclasses.replace(getattr(c, k), init=str(path)) for k, path in files.items()}
+    return scenario.replace(controller=dataclasses.replace(c, **changes))
+
+
+def reproduce(scenario: sc.Scenario, settings: Settings, out: Path, progress=None, log=print):
+    """Search, compare, tabulate; return ``(batch result, table rows, search results)``."""
+    from cosim.batch import compare
+    from cosim.init_search import DEFAULT_SEARCH_SEED, format_summary, save_init, search
+
+    out.mkdir(parents=True, exist_ok=True)
+    files, searches = {}, {}
+    start = time.perf_counter()
+    for kind in NETWORKS:
+        res = search(scenario, kind, settings.candidates, settings.horizon, DEFAULT_SEARCH_SEED,
+                     settings.workers, progress(kind) if progress else None, eval_seeds=range(settings.runs))
+        files[kind] = out / f"init-{kind}.npz"
+        save_init(files[kind], res)
+        searches[kind] = res
+        log(format_summary(res))
+    batch = compare(with_inits(scenario, files), list(NETWORKS), settings.runs, 0, settings.workers, out)
+    rows = table_rows(batch)
+    write_table(out, rows, batch.improvement, settings, time.perf_counter() - start)
+    return batch, rows, searches
+
+
+def table_rows(batch) -> list[dict]:
+    rows = []
+    for r in batch.table:
+        k = r["controller"]
+        (pe, pes), (pf, pfs) = PAPER[k]
+        rows.append({"network": LABEL[k], "controller": k, "runs": r["completed"],
+                     "rms_e": r["rms_e_mean"], "rms_e_std": r["rms_e_std"],
+                     "rms_f": r["rms_f_mean"], "rms_f_std": r["rms_f_std"],
+                     "rms_e_ss": r["rms_e_ss_mean"], "rms_f_ss": r["rms_f_ss_mean"],
+                     "paper_e": pe, "paper_e_std": pes, "paper_f": pf, "paper_f_std": pfs})
+    return rows
+
+
+def format_table(rows, improvement, settings: Settings, wall_s: float) -> str:
+    """Our Table I beside the paper's, as Markdown."""
+    lines = [f"Table I, reproduced: {settings.runs} runs, best of {settings.candidates} θ̂(0) per network "
+             f"(J over {settings.horizon:g} s), {wall_s:.0f} s wall",
+             "",
+             "| network | ‖e‖ ours | ‖e‖ paper | ‖f − Φ̂‖ ours | ‖f − Φ̂‖ paper | ‖e‖ ours, t ≥ 10 s | ‖f − Φ̂‖ ours, t ≥ 10 s |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['network']} | {r['rms_e']:.3f} ± {r['rms_e_std']:.4f} | {r['paper_e']} ± {r['paper_e_std']}"
+                     f" | {r['rms_f']:.3f} ± {r['rms_f_std']:.3f} | {r['paper_f']} ± {r['paper_f_std']}"
+                     f" | {r['rms_e_ss']:.3f} | {r['rms_f_ss']:.3f} |")
+    lines.append("")
+    for k, pct in improvement.items():
+        lines.append(f"KAN's ‖f − Φ̂‖ vs {LABEL[k]}: {pct:+.1f} % better (paper: {PAPER_IMPROVEMENT[k]:+.1f} %)")
+    return "\n".join(lines)
+
+
+def write_table(out: Path, rows, improvement, settings: Settings, wall_s: float) -> None:
+    (out / "table1.md").write_text(format_table(rows, improvement, settings, wall_s) + "\n", encoding="utf-8")
+    with open(out / "table1.csv", "w", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]) + ["rms_f_improvement_percent"])
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({**r, "rms_f_improvement_percent": improvement.get(r["controller"], "")})

@@ -1,0 +1,402 @@
+"""Batched compiled KAN step: one control sample for a block of ``C`` parameter vectors at once.
+
+The Monte Carlo initialisation (SPEC §6) runs the same closed loop for many
+candidate ``θ̂(0)``.  Here the candidate index is the innermost, contiguous
+dimension of the arrays — ``θ̂`` is ``thT`` of shape ``(p, C)``, states and
+errors ``(n, C)``, features ``(n_nodes, M+1, C)`` — so that the loops over
+candidates are straight SIMD loops.  :func:`kan_batch_lb_step` is
+:func:`lbkan_fmu.lyapunov.lb_step` for ``kind = KAN`` applied to each column
+and gives the *same numbers*, bit for bit:
+
+* Dense features.  The candidates' states lie in different knot spans, so
+  instead of gathering the ``k + 1`` active splines per candidate, the
+  feature rows of all ``M = G + k`` bases are stored, zeros included (rows
+  that are zero for every candidate are skipped).  A product with an exact
+  zero adds nothing to a sum, so forward pass, back-propagation and update
+  see the non-zero terms of :mod:`lbkan_fmu.kan_kernels` in the same order.
+  The active values come from the same closed-form cubic (and, off the
+  interior spans or for ``k ≠ 3``, from :func:`~lbkan_fmu.bspline.local_basis`).
+* No ``fastmath``: without contraction or reassociation a SIMD lane rounds
+  exactly like the scalar code, and NaN/inf propagate as there.
+* One pass for back-propagation and update.  ``θ̂ += hγ Φ̂'ᵀe`` is applied
+  while ``θ̂`` is read for the deltas; it is the whole update wherever the
+  projection is inactive.
+* ``‖θ̂‖²`` only where it matters.  ``lb_step`` sums ``θ̂ᵀθ̂`` with a
+  vectorised, reassociated loop (:func:`~lbkan_fmu.law.dot`) whose rounding
+  no other order reproduces, and near the ball ``‖θ̂‖ = θ̄`` the projection
+  and the rescale switch on that rounding (a flip changes ``θ̂`` at
+  ``O((hγ)²)``).  Away from the ball the value is not used.  So every
+  candidate carries a running estimate of ``‖θ̂‖²`` with a rigorous error
+  bound (advanced in closed form from ``θ̂ᵀΦ̂'ᵀe`` and ``‖Φ̂'ᵀe‖²``, re-summed
+  now and then by :func:`kan_batch_norm_sync`); a candidate that may be
+  within ``NEAR`` of the ball has its column copied out and its update
+  redone by the very kernels ``lb_step`` uses (:func:`kan_batch_finish`).
+
+Arrays of a block (:func:`kan_batch_arrays`; ``n_act = Σ_l n_l`` over all
+layers, ``n_nodes = Σ_{l<L} n_l`` edge inputs): ``act``, ``dlt`` (n_act, C)
+activations and back-propagated deltas; ``X``, ``dX`` (n_nodes, M+1, C)
+features ``[b, B_0 … B_{M−1}]`` and derivatives; ``span`` (n_nodes, 2) int,
+the rows of ``X`` in use; ``tmp`` (10, C) scratch; ``cols`` (C, p) copies of
+the candidates near the ball; ``vec`` (8, C) per-candidate scalars (rows ``V_*``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lbkan_fmu.bspline import local_basis
+from lbkan_fmu.jit import inline_kernel, kernel
+from lbkan_fmu.law import dot, projection_coefficient, rescale_to_ball, scale
+from lbkan_fmu.lyapunov import GAMMA, K_E, K_S, THETA_BAR
+
+#: Safety band: a candidate whose ``‖θ̂‖²`` may be above ``θ̄²(1 − NEAR)`` gets
+#: the exact reduction.  It covers the difference between the exact sum and
+#: ``dot``'s rounded one (at most about ``p·2⁻⁵³`` relatively).
+NEAR = 1e-9
+
+#: Rows of ``vec``: ``θ̂ᵀΦ̂'ᵀe``; estimate of ``‖θ̂‖²`` and its error bound;
+#: ``‖Φ̂'ᵀe‖²``; the near-the-ball flag; scratch.
+V_TG, V_N2, V_ERR, V_G2, V_NEAR, V_T1, V_T2, V_DD = range(8)
+
+
+@kernel
+def kan_batch_arrays(ip, n_cand):
+    """Zeroed scratch of one block of ``n_cand`` candidates: ``(act, dlt, X, dX, span, tmp, cols, vec)``."""
+    L, G, k = ip[0], ip[1], ip[2]
+    n_act = ip[3]
+    n_nodes = 0
+    p = 0
+    for l in range(L):
+        n_act += ip[4 + l]
+        n_nodes += ip[3 + l]
+        p += ip[3 + l] * ip[4 + l] * (G + k + 1)
+    m1 = G + k + 1
+    return (np.zeros((n_act, n_cand)), np.zeros((n_act, n_cand)), np.zeros((n_nodes, m1, n_cand)),
+            np.zeros((n_nodes, m1, n_cand)), np.zeros((n_nodes, 2), dtype=np.int64), np.zeros((10, n_cand)),
+            np.zeros((n_cand, p)), np.zeros((8, n_cand)))
+
+
+@inline_kernel
+def _node_features(act, node, lo, hh, G, k, X, dX, span, tmp, buf):
+    """``X[node], dX[node]`` (M+1, C) from the node's inputs ``act[node]`` (C,), every candidate.
+
+    The expressions are those of :func:`lbkan_fmu.kan_kernels.silu` and of
+    the cubic branch of :func:`lbkan_fmu.bspline.local_basis`.  Only rows
+    ``span[node, 0] … span[node, 1]`` of the splines (and row 0, SiLU) can be
+    non-zero; the rows outside are left as they are and must not be read.
+    """
+    C = act.shape[1]
+    M = G + k
+    for c in range(C):
+        tmp[0, c] = np.exp(-act[node, c])       # libm, one call per lane: outside the SIMD loop
+    ih = 1.0 / hh
+    for c in range(C):
+        x = act[node, c]
+        sig = 1.0 / (1.0 + tmp[0, c])
+        X[node, 0, c] = x * sig
+        dX[node, 0, c] = sig * (1.0 + x * (1.0 - sig))
+        z = (x - lo) / hh + k
+        interior = k == 3 and z >= k and z < M  # local_basis's closed-form case (false for NaN)
+        mu = np.floor(z) if interior else k - 1.0
+        s = z - mu
+        r_ = 1.0 - s
+        s2 = s * s
+        tmp[1, c] = mu - k                      # first active basis; -1 marks the general case
+        tmp[2, c] = r_ * r_ * r_ / 6.0
+        tmp[3, c] = (3.0 * s2 * s - 6.0 * s2 + 4.0) / 6.0
+        tmp[4, c] = (-3.0 * s2 * s + 3.0 * s2 + 3.0 * s + 1.0) / 6.0
+        tmp[5, c] = s2 * s / 6.0
+        tmp[6, c] = -0.5 * r_ * r_ * ih
+        tmp[7, c] = (1.5 * s2 - 2.0 * s) * ih
+        tmp[8, c] = (-1.5 * s2 + s + 0.5) * ih
+        tmp[9, c] = 0.5 * s2 * ih
+    # Rows of X[node] that are zero for every lane are skipped by all the
+    # loops over features (exact zeros add nothing): the candidates track
+    # the same reference, so their spans are close and most rows are.
+    fmin, fmax = tmp[1, 0], tmp[1, 0]
+    for c in range(1, C):
+        fmin = min(fmin, tmp[1, c])
+        fmax = max(fmax, tmp[1, c])
+    qlo, qhi = (1 + int(fmin), 4 + int(fmax)) if fmin >= 0.0 else (1, M)
+    span[node, 0] = qlo
+    span[node, 1] = qhi
+    for m in range(qlo, qhi + 1):
+        for c in range(C):
+            X[node, m, c] = 0.0
+            dX[node, m, c] = 0.0
+    # Scatter each lane's k + 1 active values (a select per row and lane is slower).
+    for c in range(C):
+        f = int(tmp[1, c])
+        if f >= 0:
+            for r in range(4):
+                X[node, 1 + f + r, c] = tmp[2 + r, c]
+                dX[node, 1 + f + r, c] = tmp[6 + r, c]
+        else:
+            m0 = local_basis(act[node, c], lo, hh, G, k, buf, 0)
+            for r in range(k + 1):
+                X[node, 1 + m0 + r, c] = buf[r]
+                dX[node, 1 + m0 + r, c] = buf[k + 1 + r]
+
+
+@kernel
+def kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, phi):
+    """``phi[:, c] = Φ̂(x[:, c], thT[:, c])`` for every candidate ``c``; fills ``act``, ``X``, ``dX``.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n_1, C)
+    thT : ndarray, shape (p, C)
+    ip, fp : ndarray
+        Packed architecture (:mod:`lbkan_fmu.kan_kernels`).
+    act, X, dX, span, tmp : ndarray
+        Block arrays (module docstring).
+    phi : ndarray, shape (n_{L+1}, C)
+    """
+    L, G, k = ip[0], ip[1], ip[2]
+    M1 = G + k + 1
+    C = thT.shape[1]
+    buf = np.empty(2 * (k + 1))
+    for i in range(ip[3]):
+        for c in range(C):
+            act[i, c] = x[i, c]
+    a_off = 0
+    toff = 0
+    for l in range(L):
+        n_in, n_out = ip[3 + l], ip[4 + l]
+        for i in range(n_in):
+            _node_features(act, a_off + i, fp[2 * l], fp[2 * l + 1], G, k, X, dX, span, tmp, buf)
+        for j in range(n_out):
+            o = a_off + n_in + j
+            for c in range(C):
+                act[o, c] = 0.0
+            for i in range(n_in):
+                a = a_off + i
+                base = toff + i * M1 * n_out + j
+                for q in range(M1):             # q = 0 SiLU, then the bases in order
+                    if q > 0 and (q < span[a, 0] or q > span[a, 1]):
+                        continue
+                    r = base + q * n_out
+                    for c in range(C):
+                        act[o, c] += thT[r, c] * X[a, q, c]
+        a_off += n_in
+        toff += n_in * M1 * n_out
+    for j in range(ip[3 + L]):
+        for c in range(C):
+            phi[j, c] = act[a_off + j, c]
+
+
+@kernel
+def kan_batch_backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec):
+    """Back-propagate ``e`` (n_{L+1}, C) and take the step ``thT += α Φ̂'ᵀe``, in one pass over ``θ̂``.
+
+    Fills ``dlt``, ``vec[V_TG] = θ̂ᵀΦ̂'ᵀe`` (of the θ̂ before the step) and
+    ``vec[V_G2] = ‖Φ̂'ᵀe‖²``.  The sums run in the order of
+    :func:`lbkan_fmu.kan_kernels.kan_backward`; each entry of ``θ̂`` gets its
+    one product after it has been read, as :func:`~lbkan_fmu.kan_kernels.kan_add_vjp`
+    adds it (dense: inactive features add exact zeros).  Block ``l`` of
+    ``Φ̂'ᵀe`` is ``vec(δ_{l+1} X_lᵀ)``: its squared norm is
+    ``Σ_i ‖X_{l,i}‖² ‖δ_{l+1}‖²`` (used only for the norm estimate).
+
+    Fusing the update into the backward pass is right for every candidate
+    the projection leaves alone; :func:`kan_batch_finish` redoes the others.
+    """
+    L, G, k = ip[0], ip[1], ip[2]
+    M1 = G + k + 1
+    C = thT.shape[1]
+    tg, g2, s, v, dd = vec[V_TG], vec[V_G2], vec[V_T1], vec[V_T2], vec[V_DD]
+    a_off = 0
+    toff = 0
+    for l in range(L - 1):
+        toff += ip[3 + l] * M1 * ip[4 + l]
+        a_off += ip[3 + l]
+    for j in range(ip[3 + L]):
+        for c in range(C):
+            dlt[a_off + ip[2 + L] + j, c] = e[j, c]
+    for c in range(C):
+        tg[c] = 0.0
+        g2[c] = 0.0
+    for l in range(L - 1, -1, -1):
+        n_in, n_out = ip[3 + l], ip[4 + l]
+        d0 = a_off + n_in
+        for c in range(C):
+            dd[c] = 0.0
+        for j in range(n_out):
+            for c in range(C):
+                dd[c] += dlt[d0 + j, c] * dlt[d0 + j, c]
+        for i in range(n_in):
+            a = a_off + i
+            base = toff + i * M1 * n_out
+            for q in range(M1):
+                if q > 0 and (q < span[a, 0] or q > span[a, 1]):
+                    continue
+                for c in range(C):
+                    s[c] = 0.0
+                    v[c] = alpha * X[a, q, c]
+                    g2[c] += X[a, q, c] * X[a, q, c] * dd[c]
+                for j in range(n_out):
+                    r = base + q * n_out + j
+                    for c in range(C):
+                        th = thT[r, c]
+                        s[c] += th * dlt[d0 + j, c]
+                        thT[r, c] = th + dlt[d0 + j, c] * v[c]
+                if q == 0:
+                    for c in range(C):
+                        dlt[a, c] = s[c] * dX[a, 0, c]
+                        tg[c] += s[c] * X[a, 0, c]
+                else:
+                    for c in range(C):
+                        dlt[a, c] += s[c] * dX[a, q, c]
+                        tg[c] += s[c] * X[a, q, c]
+        if l > 0:
+            toff -= ip[2 + l] * M1 * ip[3 + l]
+            a_off -= ip[2 + l]
+
+
+@inline_kernel
+def _rel_rounding(p):
+    """Relative error bound of one ``‖θ̂‖²`` update or sum of ``p`` terms (generous)."""
+    return 4.0 * (p + 64) * 2.0 ** -53
+
+
+@kernel
+def kan_batch_norm_sync(thT, vec):
+    """Re-sum the ``‖θ̂‖²`` estimates (any order) and reset their error bounds."""
+    C = thT.shape[1]
+    n2, err = vec[V_N2], vec[V_ERR]
+    for c in range(C):
+        n2[c] = 0.0
+    for r in range(thT.shape[0]):
+        for c in range(C):
+            n2[c] += thT[r, c] * thT[r, c]
+    rel = _rel_rounding(thT.shape[0])
+    for c in range(C):
+        err[c] = rel * n2[c]
+
+
+@kernel
+def kan_batch_gather_near(thT, theta_bar, vec, cols):
+    """Copy ``θ̂_k`` of every candidate that may be on the ball into ``cols[c]`` (C, p); flag it.
+
+    Only these can have a non-zero projection coefficient (``dot(θ̂, θ̂) ≥ θ̄²``).
+    """
+    near = theta_bar * theta_bar * (1.0 - NEAR)
+    n2, err, flag = vec[V_N2], vec[V_ERR], vec[V_NEAR]
+    for c in range(thT.shape[1]):
+        flag[c] = 1.0 if n2[c] + err[c] >= near else 0.0
+        if flag[c] != 0.0:
+            for r in range(thT.shape[0]):
+                cols[c, r] = thT[r, c]
+
+
+@inline_kernel
+def _lane_add(alpha, col, ip, X, span, dlt, c):
+    """``col += α Φ̂'ᵀe`` for candidate ``c`` alone, as kan_add_vjp adds it.
+
+    Zero features are skipped: adding ``δ·0`` changes no value (kan_add_vjp
+    adds it only inside the active window, the dense pass everywhere).
+    """
+    L, G, k = ip[0], ip[1], ip[2]
+    M1 = G + k + 1
+    a_off = 0
+    toff = 0
+    for l in range(L):
+        n_in, n_out = ip[3 + l], ip[4 + l]
+        d0 = a_off + n_in
+        for i in range(n_in):
+            base = toff + i * M1 * n_out
+            for q in range(M1):
+                if (q == 0 or span[a_off + i, 0] <= q <= span[a_off + i, 1]) and X[a_off + i, q, c] != 0.0:
+                    b = alpha * X[a_off + i, q, c]
+                    for j in range(n_out):
+                        col[base + q * n_out + j] += dlt[d0 + j, c] * b
+        toff += n_in * M1 * n_out
+        a_off += n_in
+
+
+@kernel
+def kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols):
+    """Complete ``lb_step``'s update after :func:`kan_batch_backward_add`, and the norm estimates.
+
+    Candidates flagged by :func:`kan_batch_gather_near` are redone on their
+    copy with the very kernels of ``lb_step`` — ``dot``, the projection
+    coefficient, ``scale``, the update, ``rescale_to_ball`` — and copied back
+    when that changed anything.  For the others the projection coefficient
+    is 0 and ``‖θ̂‖²`` advances in closed form, ``‖θ̂ + hγg‖² = ‖θ̂‖² + 2hγ θ̂ᵀg
+    + (hγ)²‖g‖²``; one that may now be at ``θ̄`` goes through
+    ``rescale_to_ball`` too.
+    """
+    C, p = thT.shape[1], thT.shape[0]
+    near = theta_bar * theta_bar * (1.0 - NEAR)
+    tg, n2, err, g2, flag = vec[V_TG], vec[V_N2], vec[V_ERR], vec[V_G2], vec[V_NEAR]
+    rel = _rel_rounding(p)
+    n_copy = 0
+    for c in range(C):
+        if flag[c] == 0.0:
+            scale_ = np.sqrt(n2[c]) + hg * np.sqrt(g2[c])       # bounds every term of the sum
+            n2[c] = n2[c] + 2.0 * hg * tg[c] + hg * hg * g2[c]
+            err[c] = err[c] + rel * scale_ * scale_
+            if not (n2[c] + err[c] >= near or not np.isfinite(n2[c])):
+                continue
+            for r in range(p):                               # crossed into the band
+                cols[c, r] = thT[r, c]
+            changed = rescale_to_ball(cols[c], theta_bar) == theta_bar
+        else:
+            col = cols[c]
+            coef = projection_coefficient(dot(col, col), tg[c], theta_bar)
+            if coef != 0.0:
+                scale(col, 1.0 - hg * coef)
+            _lane_add(hg, col, ip, X, span, dlt, c)
+            changed = rescale_to_ball(col, theta_bar) == theta_bar or coef != 0.0
+        n2[c] = dot(cols[c], cols[c])
+        err[c] = rel * n2[c]
+        flag[c] = 2.0 if changed else 0.0
+        n_copy += changed
+    if n_copy == 0:
+        return
+    lanes = np.empty(n_copy, dtype=np.int64)
+    n_copy = 0
+    for c in range(C):
+        if flag[c] == 2.0:
+            lanes[n_copy] = c
+            n_copy += 1
+    # Row by row for all of them: each row of thT is touched once.
+    for r in range(p):
+        for c in lanes:
+            thT[r, c] = cols[c, r]
+
+
+@kernel
+def kan_batch_lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, act, dlt, X, dX, span, tmp, cols, vec, e, u, phi):
+    """:func:`lbkan_fmu.lyapunov.lb_step` (KAN) for every candidate of a block; updates ``thT``.
+
+    Call :func:`kan_batch_norm_sync` before the first step (and every few
+    hundred steps, to keep the norm estimates' error bounds tight).
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, C)
+        Each candidate's measured state.
+    xd, xd_dot : ndarray, shape (n,)
+        Desired state and its derivative (shared by all candidates).
+    thT : ndarray, shape (p, C)
+        ``θ̂_k`` on entry, ``θ̂_{k+1}`` on return.
+    ip, fp, gains, h
+        As for ``lb_step``.
+    act, dlt, X, dX, span, tmp, cols, vec : ndarray
+        Block arrays (:func:`kan_batch_arrays`).
+    e, u, phi : ndarray, shape (n, C)
+        Outputs: tracking error, control input and ``Φ̂(x_k, θ̂_k)``.
+    """
+    C = thT.shape[1]
+    kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, phi)
+    k_e, k_s = gains[K_E], gains[K_S]
+    for i in range(x.shape[0]):
+        for c in range(C):
+            e[i, c] = x[i, c] - xd[i]
+            # lbkan_fmu.law.control_law, term for term
+            u[i, c] = -phi[i, c] - k_e * e[i, c] - k_s * np.sign(e[i, c]) + xd_dot[i]
+    theta_bar = gains[THETA_BAR]
+    hg = h * gains[GAMMA]
+    kan_batch_gather_near(thT, theta_bar, vec, cols)
+    kan_batch_backward_add(hg, e, thT, ip, X, dX, span, dlt, vec)
+    kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols)
