@@ -95,7 +95,8 @@ def format_table(rows, improvement, settings: Settings, wall_s: float) -> str:
                      f" | {r['rms_e_ss']:.3f} | {r['rms_f_ss']:.3f} |")
     lines.append("")
     for k, pct in improvement.items():
-        lines.append(f"KAN's ‖f − Φ̂‖ vs {LABEL[k]}: {pct:+.1f} % better (paper: {PAPER_IMPROVEMENT[k]:+.1f} %)")
+        lines.append(f"KAN's ‖f − Φ̂‖ is {abs(pct):.1f} % {'lower' if pct >= 0 else 'higher'} than {LABEL[k]}'s "
+                     f"(paper: {PAPER_IMPROVEMENT[k]:.1f} % lower)")
     return "\n".join(lines)
 
 
