@@ -256,6 +256,16 @@ def _usage(message: str):
     return UsageError(message)
 
 
+def _scenario_arguments(parser, seed_help: str) -> None:
+    """SCENARIO and the overrides ``run`` and ``compare`` share."""
+    parser.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
+    parser.add_argument("--seed", type=_nonneg_int, help=seed_help)
+    parser.add_argument("--duration", type=_positive_float, metavar="S", help="override [run] duration (s)")
+    parser.add_argument("--decimate", type=_positive_int, metavar="N", help="keep every N-th sample in timeseries.npz")
+    parser.add_argument("--init", action="append", metavar="FILE.npz",
+                        help="start a network's θ̂(0) from an init-search file (repeat for several networks)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="lbkan-fmu", description="Lyapunov-based KAN adaptive control in fixed-step co-simulation.")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -263,12 +273,7 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run one seeded scenario and write its results",
                          description="Run one scenario (default: the paper's) with one seed; write summary.json, "
                                      "timeseries.npz and the resolved scenario.toml to --out.")
-    run.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
-    run.add_argument("--seed", type=_nonneg_int, help="the run's seed (default: [run] seed of the scenario)")
-    run.add_argument("--duration", type=_positive_float, metavar="S", help="override [run] duration (s)")
-    run.add_argument("--decimate", type=_positive_int, metavar="N", help="keep every N-th sample in timeseries.npz")
-    run.add_argument("--init", action="append", metavar="FILE.npz",
-                     help="start θ̂(0) from an init-search file (for the network it was made for)")
+    _scenario_arguments(run, "the run's seed (default: [run] seed of the scenario)")
     run.add_argument("--out", metavar="DIR", help="output folder (default: results/run-seedN-<time>)")
     run.set_defaults(func=cmd_run)
 
@@ -276,17 +281,12 @@ def build_parser() -> argparse.ArgumentParser:
                           description="Run every controller on the same N seeded scenarios (same x(0) and "
                                       "trajectory per seed), spread over processes; print mean ± std per "
                                       "controller and write summary.csv, summary.json and one folder per run.")
-    cmp_.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
+    _scenario_arguments(cmp_, "first seed (default: [run] seed)")
     cmp_.add_argument("--runs", type=_positive_int, default=20, metavar="N", help="number of seeds (default 20)")
     cmp_.add_argument("--controllers", type=_controller_list, default=["lbkan", "lbdnn", "lblstm", "lqr"],
                       metavar="A,B,..", help="controllers, the first compared with the others "
                                              "(default lbkan,lbdnn,lblstm,lqr)")
-    cmp_.add_argument("--seed", type=_nonneg_int, help="first seed (default: [run] seed)")
-    cmp_.add_argument("--duration", type=_positive_float, metavar="S", help="override [run] duration (s)")
-    cmp_.add_argument("--decimate", type=_positive_int, metavar="N", help="keep every N-th sample in timeseries.npz")
     cmp_.add_argument("--workers", type=_positive_int, metavar="W", help="processes (default: the number of CPUs)")
-    cmp_.add_argument("--init", action="append", metavar="FILE.npz",
-                      help="start a network from an init-search file (repeat for several networks)")
     cmp_.add_argument("--out", metavar="DIR", help="output folder (default: results/compare-<time>)")
     cmp_.set_defaults(func=cmd_compare)
 

@@ -12,7 +12,7 @@ numbers.  :func:`try_fused` runs it when the objects allow and returns
 from __future__ import annotations
 
 import numpy as np
-from lbkan_fmu.jit import kernel
+from lbkan_fmu.jit import inline_kernel, kernel
 
 from cosim.master import FAILED, TRUNCATED, Outcome
 from cosim.observers import E2, E2_SS, F2, F2_SS, N_SS, THETA_MAX, Recorder
@@ -20,6 +20,15 @@ from cosim.reference import Sinusoid
 from lbkan_fmu.controller import LyapunovController
 from lbkan_fmu.lyapunov import lb_step
 from plants.four_state import INTEGRATORS, FourStatePlant, advance, drift
+
+
+@inline_kernel
+def sinusoid_into(t, a, b, c, offset, xd, xd_dot):
+    """``xd = offset + a sin(b t + c)`` and ``ẋd = a b cos(b t + c)`` (:class:`cosim.reference.Sinusoid`)."""
+    for i in range(xd.shape[0]):
+        arg = b[i] * t + c[i]
+        xd[i] = a[i] * np.sin(arg) + offset
+        xd_dot[i] = a[i] * b[i] * np.cos(arg)
 
 
 @kernel
@@ -42,10 +51,7 @@ def fused_loop(kind, theta, state, ip, fp, work, g, gains, phi, x, t0, h, n_step
     pw = np.zeros((5, 4))
     for k in range(n_steps):
         t = t0 + k * h
-        for i in range(n):
-            arg = rb[i] * t + rc[i]
-            xd[i] = ra[i] * np.sin(arg) + roff
-            xd_dot[i] = ra[i] * rb[i] * np.cos(arg)
+        sinusoid_into(t, ra, rb, rc, roff, xd, xd_dot)
         tn = lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges)
         drift(x, f)
         e2 = 0.0

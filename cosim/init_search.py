@@ -44,6 +44,7 @@ from numba import njit
 
 from cosim import scenario as sc
 from cosim.errors import ConfigError, RunError
+from cosim.fastpath import sinusoid_into
 from lbkan_fmu.jit import inline_kernel
 from lbkan_fmu.kan_batch import V_ERR, V_N2, kan_batch_arrays, kan_batch_lb_step, kan_batch_norm_sync
 from lbkan_fmu.lyapunov import KIND_KAN, lb_step
@@ -148,10 +149,7 @@ def kan_block_costs(thT, x0, t0, h, n_steps, ra, rb, rc, roff, d_amp, d_freq, in
     alive = np.ones(C, dtype=np.bool_)
     for k in range(n_steps):
         t = t0 + k * h
-        for i in range(n):
-            arg = rb[i] * t + rc[i]
-            xd[i] = ra[i] * np.sin(arg) + roff
-            xd_dot[i] = ra[i] * rb[i] * np.cos(arg)
+        sinusoid_into(t, ra, rb, rc, roff, xd, xd_dot)
         if k % SYNC_EVERY == 0:
             kan_batch_norm_sync(thT, vec)
         kan_batch_lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, act, dlt, X, dX, span, tmp, cols, vec, e, u, phi)
@@ -216,10 +214,7 @@ def serial_costs(kind, thetas, x0, t0, h, n_steps, ra, rb, rc, roff, d_amp, d_fr
         ok = True
         for k in range(n_steps):
             t = t0 + k * h
-            for i in range(n):
-                arg = rb[i] * t + rc[i]
-                xd[i] = ra[i] * np.sin(arg) + roff
-                xd_dot[i] = ra[i] * rb[i] * np.cos(arg)
+            sinusoid_into(t, ra, rb, rc, roff, xd, xd_dot)
             lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges)
             drift(x, f)
             f2 = 0.0
