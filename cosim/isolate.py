@@ -63,6 +63,7 @@ def _context():
 
 
 def _child(conn, fn, args, shared, tmp):
+    import faulthandler
     import os
     import tempfile
 
@@ -72,6 +73,10 @@ def _child(conn, fn, args, shared, tmp):
     # the parent removes, so that even a crashed run leaves nothing behind.
     os.environ["TMPDIR"] = tmp
     tempfile.tempdir = tmp
+    # A crash is reported by the parent (signal, time reached); a fault handler
+    # inherited from the parent (pytest enables one) would only add a Python
+    # stack dump of the dying child to the output.
+    faulthandler.disable()
     try:
         value = fn(*args, progress=shared)
         conn.send(("ok", value, "", ""))
