@@ -266,6 +266,14 @@ def _scenario_arguments(parser, seed_help: str) -> None:
                         help="start a network's θ̂(0) from an init-search file (repeat for several networks)")
 
 
+def _search_arguments(parser) -> None:
+    """The Monte Carlo search's size and parallelism, shared by init-search and reproduce."""
+    parser.add_argument("--candidates", type=_positive_int, default=1000, metavar="N", help="(default 1000)")
+    parser.add_argument("--horizon", type=_positive_float, default=60.0, metavar="S",
+                        help="seconds each candidate is scored over (default 60)")
+    parser.add_argument("--workers", type=_positive_int, metavar="W", help="(default: the number of CPUs)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="lbkan-fmu", description="Lyapunov-based KAN adaptive control in fixed-step co-simulation.")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -296,10 +304,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      "seed); write the best θ̂(0) for run/compare --init.")
     ins.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
     ins.add_argument("--controller", required=True, choices=("lbkan", "lbdnn", "lblstm"))
-    ins.add_argument("--candidates", type=_positive_int, default=1000, metavar="N")
-    ins.add_argument("--horizon", type=_positive_float, default=60.0, metavar="S", help="seconds scored (default 60)")
+    _search_arguments(ins)
     ins.add_argument("--seed", type=_nonneg_int, help="search seed (default 1000000, never an evaluation seed)")
-    ins.add_argument("--workers", type=_positive_int, metavar="W", help="threads (default: the number of CPUs)")
     ins.add_argument("--out", metavar="FILE.npz", help="output file (default: results/init-<controller>.npz)")
     ins.set_defaults(func=cmd_init_search)
 
@@ -310,9 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      "compare writes.")
     rep.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
     rep.add_argument("--runs", type=_positive_int, default=20, metavar="N")
-    rep.add_argument("--candidates", type=_positive_int, default=1000, metavar="N")
-    rep.add_argument("--horizon", type=_positive_float, default=60.0, metavar="S")
-    rep.add_argument("--workers", type=_positive_int, metavar="W", help="(default: the number of CPUs)")
+    _search_arguments(rep)
     rep.add_argument("--quick", action="store_true", help="50 candidates, 10-s horizon, 3 runs: under a minute")
     rep.add_argument("--out", metavar="DIR", help="output folder (default: results/reproduce-<time>)")
     rep.set_defaults(func=cmd_reproduce)

@@ -37,16 +37,31 @@ def silu(x):
     return x * sig, sig * (1.0 + x * (1.0 - sig))
 
 
+@inline_kernel
+def _cache_size(ip):
+    """Length of the feature cache at the start of ``work``: one slot per node of layers 1 … L."""
+    slot = 3 + 2 * (ip[2] + 1)
+    total = 0
+    for l in range(ip[0]):
+        total += ip[3 + l] * slot
+    return total
+
+
+@inline_kernel
+def _delta_base(ip):
+    """Start of the delta region in ``work`` (after the feature cache and the activations)."""
+    off = _cache_size(ip)
+    for l in range(ip[0] + 1):
+        off += ip[3 + l]
+    return off
+
+
 @kernel
 def kan_work_size(ip):
-    """Length of the float64 work array the kernels need."""
-    L, k = ip[0], ip[2]
-    slot = 3 + 2 * (k + 1)
-    total = 0
-    for l in range(L):
-        total += ip[3 + l] * slot
-    for l in range(L + 1):
-        total += 2 * ip[3 + l]          # activations and back-propagated deltas
+    """Length of the float64 work array the kernels need: cache, activations, deltas."""
+    total = _delta_base(ip)
+    for l in range(ip[0] + 1):
+        total += ip[3 + l]
     return total
 
 
@@ -67,9 +82,7 @@ def kan_forward(x, theta, ip, fp, work, out):
     M = G + k
     M1 = M + 1
     slot = 3 + 2 * (k + 1)
-    act = 0
-    for l in range(L):
-        act += ip[3 + l] * slot
+    act = _cache_size(ip)
     for i in range(ip[3]):
         work[act + i] = x[i]
     cache = 0
@@ -117,29 +130,13 @@ def kan_track_ranges(ip, work, ranges):
     ``ranges[0]`` holds the running minima and ``ranges[1]`` the maxima.
     They show which part of each edge's grid the run actually visited.
     """
-    L, k = ip[0], ip[2]
-    act = 0
-    for l in range(L):
-        act += ip[3 + l] * (3 + 2 * (k + 1))
+    act = _cache_size(ip)
     for q in range(ranges.shape[1]):
         v = work[act + q]
         if v < ranges[0, q]:
             ranges[0, q] = v
         if v > ranges[1, q]:
             ranges[1, q] = v
-
-
-@inline_kernel
-def _delta_base(ip):
-    """Start of the delta region in ``work`` (after the feature cache and activations)."""
-    L, k = ip[0], ip[2]
-    slot = 3 + 2 * (k + 1)
-    off = 0
-    for l in range(L):
-        off += ip[3 + l] * slot
-    for l in range(L + 1):
-        off += ip[3 + l]
-    return off
 
 
 @kernel
