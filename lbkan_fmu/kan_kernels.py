@@ -48,21 +48,24 @@ def _cache_size(ip):
 
 
 @inline_kernel
+def _n_activations(ip):
+    """Σ n_l over all L + 1 layers: the length of the activation (and of the delta) region."""
+    total = 0
+    for l in range(ip[0] + 1):
+        total += ip[3 + l]
+    return total
+
+
+@inline_kernel
 def _delta_base(ip):
     """Start of the delta region in ``work`` (after the feature cache and the activations)."""
-    off = _cache_size(ip)
-    for l in range(ip[0] + 1):
-        off += ip[3 + l]
-    return off
+    return _cache_size(ip) + _n_activations(ip)
 
 
 @kernel
 def kan_work_size(ip):
     """Length of the float64 work array the kernels need: cache, activations, deltas."""
-    total = _delta_base(ip)
-    for l in range(ip[0] + 1):
-        total += ip[3 + l]
-    return total
+    return _delta_base(ip) + _n_activations(ip)
 
 
 @kernel

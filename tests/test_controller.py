@@ -3,10 +3,13 @@
 import numpy as np
 import pytest
 
-from cosim.master import simulate
+from cosim.master import TRUNCATED, simulate
+from cosim.observers import Recorder
 from cosim.reference import Sinusoid
 from lbkan_fmu import KAN, LbKANController, check_controller
 from lbkan_fmu.controller import LawGains
+from lbkan_fmu.dnn import DNN, LbDNNController
+from lbkan_fmu.lstm import LSTM, LbLSTMController
 from lbkan_fmu.errors import ConfigError
 from plants import FourStatePlant
 from tests.mocks import ConstantController, OracleController, TrajectoryObserver
@@ -65,3 +68,26 @@ def test_bad_construction():
         LbKANController(kan, 0.0, np.zeros(kan.num_params))
     with pytest.raises(ConfigError, match="gamma"):
         LawGains(gamma=-1.0)
+
+
+@pytest.mark.parametrize("make", [lambda rng, h: LbKANController(KAN((4, 6, 4, 4)), h, KAN((4, 6, 4, 4)).init_params(rng)),
+                                  lambda rng, h: LbDNNController(DNN(), h, DNN().init_params(rng)),
+                                  lambda rng, h: LbLSTMController(LSTM(), h, LSTM().init_params(rng))],
+                         ids=["lbkan", "lbdnn", "lblstm"])
+def test_closed_loop_smoke(make):
+    h, n_steps = 1e-3, 10_000
+    rng = np.random.default_rng(0)
+    x0 = rng.uniform(-8, 8, 4)
+    ctrl = make(rng, h)
+    plant = FourStatePlant()
+    ref = Sinusoid(np.full(4, 1.0), np.full(4, 0.35), np.full(4, np.pi / 4))
+    rec = Recorder(n_steps, 10, 4, h, steady_from=2.0, drift=plant.drift)
+    outcome = simulate(plant, ctrl, ref, 0.0, h, n_steps, [rec], x0=x0)
+    assert outcome.status == TRUNCATED and outcome.steps == n_steps
+    m = rec.metrics()
+    # rms_e over 10 s is dominated by the transient from x(0) (≈ ‖e(0)‖² / (2 k_e T), SPEC §6):
+    # ≈ 0.8 for this draw, so the 0.5 level is asked of the tracking after it.
+    e0 = x0 - ref(0.0)[0]
+    assert m["rms_e"] < np.sqrt(e0 @ e0 / (2 * ctrl.gains.k_e * n_steps * h) + 0.5**2)
+    assert m["rms_e_ss"] < 0.5
+    assert m["theta_norm_max"] <= ctrl.gains.theta_bar + 1e-12

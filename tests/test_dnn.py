@@ -7,14 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cosim.master import TRUNCATED, simulate
-from cosim.observers import Recorder
-from cosim.reference import Sinusoid
 from lbkan_fmu.controller import LyapunovController
 from lbkan_fmu.dnn import DNN, LbDNNController
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.protocol import check_controller
-from plants.four_state import FourStatePlant
 
 widths_st = st.lists(st.integers(1, 5), min_size=2, max_size=5).map(tuple)
 bounded = settings(max_examples=30, deadline=None)
@@ -108,23 +104,3 @@ def test_controller_contract():
     net = DNN()
     theta0 = net.init_params(np.random.default_rng(0))
     check_controller(lambda: LbDNNController(net, 1e-3, theta0))
-
-
-def test_closed_loop_smoke():
-    h, n_steps = 1e-3, 10_000
-    rng = np.random.default_rng(0)
-    x0 = rng.uniform(-8, 8, 4)
-    net = DNN()
-    ctrl = LbDNNController(net, h, net.init_params(rng, -0.1, 0.1))
-    plant = FourStatePlant()
-    ref = Sinusoid(np.full(4, 1.0), np.full(4, 0.35), np.full(4, np.pi / 4))
-    rec = Recorder(n_steps, 10, 4, h, steady_from=2.0, drift=plant.drift)
-    outcome = simulate(plant, ctrl, ref, 0.0, h, n_steps, [rec], x0=x0)
-    assert outcome.status == TRUNCATED and outcome.steps == n_steps
-    m = rec.metrics()
-    # rms_e over 10 s is dominated by the transient from x(0) (≈ ‖e(0)‖² / (2 k_e T), SPEC §6):
-    # ≈ 0.8 for this draw, so the 0.5 level is asked of the tracking after it.
-    e0 = x0 - ref(0.0)[0]
-    assert m["rms_e"] < np.sqrt(e0 @ e0 / (2 * ctrl.gains.k_e * n_steps * h) + 0.5**2)
-    assert m["rms_e_ss"] < 0.5
-    assert m["theta_norm_max"] <= ctrl.gains.theta_bar + 1e-12
