@@ -18,9 +18,9 @@ import statistics
 import tempfile
 from pathlib import Path
 
-from cosim import scenario as sc
-from cosim.batch import compare
-from cosim.runner import execute
+from cosim.config import scenario as sc
+from cosim.studies.compare import compare
+from cosim.run.runner import execute
 
 KINDS = ("lbkan", "lbdnn", "lblstm", "lqr")
 

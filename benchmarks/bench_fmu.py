@@ -2,15 +2,15 @@
 
 Prints (medians of ``--reps`` repetitions, after a warm-up):
 
-(a) µs per step of ``cosim.master.simulate`` driving the ``four_state_fmi2``
-    co-simulation FMU through :class:`plants.fmu.FMUPlant` with a trivial
+(a) µs per step of ``cosim.loop.master.simulate`` driving the ``four_state_fmi2``
+    co-simulation FMU through :class:`plants.fmu.plant.FMUPlant` with a trivial
     controller (``u = -x``) and a constant reference, divided by a bare fmpy
     loop on the same FMU in the same run (``FMU2Slave.setReal``, ``doStep``,
     ``getReal``, and the same ``u = -x``).  Target: ratio <= 1.3.
     ``FMUPlant.step`` in a plain loop (no master) and the model-exchange
     path (the plant's own RK4) are printed for scale.
 (b) µs per step of the full closed loop: ``LbKANController(KAN((4,6,4,4)))``,
-    ``cosim.reference.Sinusoid`` and the FMU plant (fmi2 CS), next to the
+    ``cosim.loop.reference.Sinusoid`` and the FMU plant (fmi2 CS), next to the
     built-in plant through the same generic master.
 (c) 1000 consecutive create / reset / run(100 steps) / close cycles of
     ``FMUPlant`` in this process: resident memory after cycle 50 and after
@@ -35,14 +35,14 @@ import numpy as np
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from cosim.master import simulate
-from cosim.reference import Sinusoid
+from cosim.loop.master import simulate
+from cosim.loop.reference import Sinusoid
 from fmus import build_all
 from lbkan_fmu.controller import LbKANController
-from lbkan_fmu.kan import KAN
+from lbkan_fmu.networks.kan import KAN
 from plants import FourStatePlant
-from plants.archive import extract_fmu
-from plants.fmu import FMUPlant
+from plants.fmu.archive import extract_fmu
+from plants.fmu.plant import FMUPlant
 
 X, U, F = ["x1", "x2", "x3", "x4"], ["u1", "u2", "u3", "u4"], ["f1", "f2", "f3", "f4"]
 H = 1e-3

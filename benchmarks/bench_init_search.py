@@ -27,8 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from cosim import scenario as sc
-from cosim.init_search import _LOOP_ARGS, draw_candidates, evaluate, search, search_problem, serial_costs
+from cosim.config import scenario as sc
+from cosim.studies.init_search import _LOOP_ARGS, draw_candidates, evaluate, search, search_problem, serial_costs
 
 KINDS = ("lbkan", "lbdnn", "lblstm")
 
@@ -54,7 +54,7 @@ def search_wall(scen, kind: str, n: int, horizon: float, workers: int, reps: int
 
 
 def compare_wall(workers: int) -> float:
-    from cosim.batch import compare
+    from cosim.studies.compare import compare
 
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()

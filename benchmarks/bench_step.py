@@ -22,8 +22,8 @@ import sys
 import tempfile
 import time
 
-from cosim import scenario as sc
-from cosim.runner import execute
+from cosim.config import scenario as sc
+from cosim.run.runner import execute
 
 
 def per_step_us(steps: int, fast: bool, reps: int) -> float:

@@ -54,7 +54,7 @@ def load_scenario(path: str | None, duration: float | None = None, decimate: int
     ``inits``: files of ``init-search``, each applied to the network it is for
     (and checked against it here, before anything runs).
     """
-    from cosim import scenario as sc
+    from cosim.config import scenario as sc
 
     scen = sc.Scenario() if path is None else sc.load(path)
     if duration is not None:
@@ -62,8 +62,8 @@ def load_scenario(path: str | None, duration: float | None = None, decimate: int
     if decimate is not None:
         scen = scen.replace(run__record_every=decimate)
     if inits:
-        from cosim.init_search import load_init, read_init
-        from cosim.reproduce import with_inits
+        from cosim.studies.init_search import load_init, read_init
+        from cosim.studies.reproduce import with_inits
 
         files = {read_init(f).kind: Path(f).resolve() for f in inits}
         scen = with_inits(scen, files)
@@ -97,8 +97,8 @@ def _default_out(kind: str) -> Path:
 
 def _run_isolated(scen, seed: int, out: Path) -> dict:
     """An FMU plant's run in a child process: a crash of the FMU cannot take this one down."""
-    from cosim.batch import run_task
-    from cosim.isolate import run_one
+    from cosim.studies.compare import run_task
+    from cosim.run.isolate import run_one
     from lbkan_fmu.errors import ConfigError, RunError
 
     res = run_one(run_task, (scen, scen.controller.kind, seed, out))
@@ -113,8 +113,8 @@ def _run_isolated(scen, seed: int, out: Path) -> dict:
 
 
 def cmd_run(args) -> int:
-    from cosim.master import Outcome
-    from cosim.runner import execute, write_results
+    from cosim.loop.master import Outcome
+    from cosim.run.runner import execute, write_results
 
     scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or ())
     seed = scen.run.seed if args.seed is None else args.seed
@@ -140,7 +140,7 @@ def cmd_run(args) -> int:
 
 
 def _controller_list(text: str) -> list[str]:
-    from cosim.scenario import CONTROLLER_KINDS
+    from cosim.config.scenario import CONTROLLER_KINDS
 
     kinds = [k.strip() for k in text.split(",") if k.strip()]
     for k in kinds:
@@ -154,7 +154,7 @@ def _controller_list(text: str) -> list[str]:
 def cmd_compare(args) -> int:
     import os
 
-    from cosim.batch import compare, format_table
+    from cosim.studies.compare import compare, format_table
 
     scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or ())
     seed = scen.run.seed if args.seed is None else args.seed
@@ -171,7 +171,7 @@ def cmd_compare(args) -> int:
 def cmd_init_search(args) -> int:
     import os
 
-    from cosim.init_search import DEFAULT_SEARCH_SEED, format_summary, save_init, search
+    from cosim.studies.init_search import DEFAULT_SEARCH_SEED, format_summary, save_init, search
 
     scen = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("results") / f"init-{args.controller}.npz"
@@ -188,7 +188,7 @@ def cmd_init_search(args) -> int:
 def cmd_reproduce(args) -> int:
     import os
 
-    from cosim.reproduce import Settings, format_table, reproduce
+    from cosim.studies.reproduce import Settings, format_table, reproduce
 
     workers = args.workers or os.cpu_count() or 1
     settings = Settings.quick(workers) if args.quick else Settings(args.runs, args.candidates, args.horizon, workers)
@@ -226,7 +226,7 @@ def cmd_fmu_build(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from cosim.plots import plot_folder
+    from cosim.analysis.plots import plot_folder
 
     for path in plot_folder(Path(args.dir), Path(args.out) if args.out else None):
         print(path)
@@ -234,7 +234,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_explain(args) -> int:
-    from cosim.explain import explain_folder, format_explanation, write_explanation
+    from cosim.analysis.explain import explain_folder, format_explanation, write_explanation
 
     result = explain_folder(Path(args.dir), r2_threshold=args.r2, prune=args.prune)
     print(format_explanation(result))
@@ -244,7 +244,7 @@ def cmd_explain(args) -> int:
 
 
 def cmd_fmu_info(args) -> int:
-    from plants.fmu_info import fmu_info, format_fmu_info
+    from plants.fmu.description import fmu_info, format_fmu_info
 
     print(format_fmu_info(fmu_info(args.file)))
     return EXIT_OK

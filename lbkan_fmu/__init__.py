@@ -9,17 +9,17 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS = {
-    "KAN": "lbkan_fmu.kan",
+    "KAN": "lbkan_fmu.networks.kan",
     "LbKANController": "lbkan_fmu.controller",
     "Controller": "lbkan_fmu.protocol",
     "check_controller": "lbkan_fmu.protocol",
     "project": "lbkan_fmu.law",
     "LyapunovController": "lbkan_fmu.controller",
     "LawGains": "lbkan_fmu.controller",
-    "DNN": "lbkan_fmu.dnn",
-    "LbDNNController": "lbkan_fmu.dnn",
-    "LSTM": "lbkan_fmu.lstm",
-    "LbLSTMController": "lbkan_fmu.lstm",
+    "DNN": "lbkan_fmu.networks.dnn",
+    "LbDNNController": "lbkan_fmu.controller",
+    "LSTM": "lbkan_fmu.networks.lstm",
+    "LbLSTMController": "lbkan_fmu.controller",
     "LinearController": "lbkan_fmu.linear",
 }
 

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from lbkan_fmu.errors import ConfigError
-from lbkan_fmu.kan import KAN
 from lbkan_fmu.lyapunov import lb_step
 
 
@@ -152,6 +151,16 @@ class LyapunovController:
         self._stepped = True
 
 
-def LbKANController(kan: KAN, dt: float, theta0, gains: LawGains = LawGains()) -> LyapunovController:
+def LbKANController(kan, dt: float, theta0, gains: LawGains = LawGains()) -> LyapunovController:
     """The Lb-KAN controller of the paper (``Γ = 4.2 I`` by default)."""
     return LyapunovController(kan, dt, theta0, gains, name="lbkan")
+
+
+def LbDNNController(dnn, dt: float, theta0, gains: LawGains = LawGains(gamma=6.0)) -> LyapunovController:
+    """The Lb-DNN baseline controller of the paper (``Γ = 6.0 I`` by default)."""
+    return LyapunovController(dnn, dt, theta0, gains, name="lbdnn")
+
+
+def LbLSTMController(lstm, dt: float, theta0, gains: LawGains = LawGains(gamma=20.0)) -> LyapunovController:
+    """The Lb-LSTM baseline controller of the paper (``Γ = 20.0 I`` by default)."""
+    return LyapunovController(lstm, dt, theta0, gains, name="lblstm")

@@ -8,7 +8,7 @@ for small helpers inlined into their callers; ``vector_kernel`` for the
 loops over the whole parameter vector.
 
 The cache lives in a folder named after a hash of every kernel source file
-(those that import this module; ``$LBKAN_FMU_CACHE_DIR``, default
+(those that import this module or numba, in every sub-package; ``$LBKAN_FMU_CACHE_DIR``, default
 ``~/.cache/lbkan-fmu``).  numba checks a
 cached function only against its *own* file, so a change to a kernel it
 calls in another module (or an upgrade of the package) would otherwise load
@@ -32,10 +32,10 @@ def _cache_dir() -> Path:
     root = Path(__file__).resolve().parent.parent
     digest = hashlib.sha256()
     for pkg in _PACKAGES:
-        for path in sorted((root / pkg).glob("*.py")):
+        for path in sorted((root / pkg).rglob("*.py")):
             text = path.read_bytes()
-            if b"lbkan_fmu.jit import" in text or path.name == "jit.py":   # the compiled modules
-                digest.update(path.name.encode())
+            if b"lbkan_fmu.jit import" in text or b"numba" in text:   # the compiled modules, in any sub-package
+                digest.update(path.relative_to(root).as_posix().encode())
                 digest.update(text)
     base = os.environ.get("LBKAN_FMU_CACHE_DIR") or Path(
         os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "lbkan-fmu"

@@ -11,6 +11,9 @@ from __future__ import annotations
 import numpy as np
 from lbkan_fmu.jit import inline_kernel, kernel, vector_kernel
 
+#: Index of each gain in the ``gains`` array the kernels take: ``[k_e, k_s, γ, θ̄]``.
+K_E, K_S, GAMMA, THETA_BAR = 0, 1, 2, 3
+
 
 def project(theta: np.ndarray, tau: np.ndarray, theta_bar: float) -> np.ndarray:
     """Projection of the update direction onto the ball ``‖θ̂‖ ≤ θ̄``.

@@ -72,7 +72,7 @@ def _model(A, B, square_B: bool = False):
 
 
 def _plant_label(plant) -> str:
-    """``FMU <path>`` for an FMU plant (as plants.fmu words it), else the plant's name or class."""
+    """``FMU <path>`` for an FMU plant (as plants.fmu.plant words it), else the plant's name or class."""
     if getattr(plant, "path", None) is not None:
         return f"FMU {plant.path}"
     name = getattr(plant, "name", None)

@@ -21,19 +21,13 @@ only the SiLU and ``k + 1`` B-spline entries of each node are non-zero.
 
 from __future__ import annotations
 
-from lbkan_fmu.dnn_kernels import dnn_forward, dnn_vjp
+from lbkan_fmu.networks.dnn_kernels import dnn_forward, dnn_vjp
 from lbkan_fmu.jit import inline_kernel, kernel
-from lbkan_fmu.kan_kernels import kan_add_vjp, kan_backward, kan_forward, kan_track_ranges
-from lbkan_fmu.law import control_law, dot, projection_coefficient, rescale_to_ball, scale
-from lbkan_fmu.lstm_kernels import lstm_commit, lstm_forward, lstm_vjp
+from lbkan_fmu.networks.kan_kernels import kan_add_vjp, kan_backward, kan_forward, kan_track_ranges
+from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
+from lbkan_fmu.law import GAMMA, K_E, K_S, THETA_BAR, control_law, dot, projection_coefficient, rescale_to_ball, scale
+from lbkan_fmu.networks.lstm_kernels import lstm_commit, lstm_forward, lstm_vjp
 
-#: Network kinds (``network.kind``): the paper's KAN and the two baselines of SPEC §5.
-KIND_KAN = 0
-KIND_DNN = 1
-KIND_LSTM = 2
-
-#: Index of each gain in the ``gains`` array.
-K_E, K_S, GAMMA, THETA_BAR = 0, 1, 2, 3
 
 
 @inline_kernel

@@ -12,7 +12,7 @@ __all__ = ["Plant", "check_plant", "FourStatePlant", "FMUPlant"]
 
 def __getattr__(name):
     if name == "FMUPlant":
-        from plants.fmu import FMUPlant
+        from plants.fmu.plant import FMUPlant
 
         return FMUPlant
     raise AttributeError(f"module 'plants' has no attribute {name!r}")

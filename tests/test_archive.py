@@ -1,4 +1,4 @@
-"""Safe extraction of FMU archives (plants/archive.py): crafted zips, caps, clean failure."""
+"""Safe extraction of FMU archives (plants/fmu/archive.py): crafted zips, caps, clean failure."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from lbkan_fmu.errors import ConfigError
-from plants.archive import ArchiveLimits, check_archive, extract_fmu
+from plants.fmu.archive import ArchiveLimits, check_archive, extract_fmu
 
 
 @pytest.fixture

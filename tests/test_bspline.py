@@ -4,7 +4,7 @@ import numpy as np
 from hypothesis import given, settings, strategies as st
 from scipy.interpolate import BSpline
 
-from lbkan_fmu.bspline import basis, knots
+from lbkan_fmu.networks.bspline import basis, knots
 
 grids = st.tuples(st.integers(1, 8), st.integers(0, 5), st.floats(-10, 5), st.floats(0.5, 10))
 

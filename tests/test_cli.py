@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from cosim import scenario as sc
+from cosim.config import scenario as sc
 from cosim.cli import main
 
 

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from cosim import scenario as sc
-from cosim.batch import compare
+from cosim.config import scenario as sc
+from cosim.studies.compare import compare
 
 
 @pytest.fixture(scope="module")

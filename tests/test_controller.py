@@ -3,13 +3,15 @@
 import numpy as np
 import pytest
 
-from cosim.master import TRUNCATED, simulate
-from cosim.observers import Recorder
-from cosim.reference import Sinusoid
+from cosim.loop.master import TRUNCATED, simulate
+from cosim.loop.observers import Recorder
+from cosim.loop.reference import Sinusoid
 from lbkan_fmu import KAN, LbKANController, check_controller
 from lbkan_fmu.controller import LawGains
-from lbkan_fmu.dnn import DNN, LbDNNController
-from lbkan_fmu.lstm import LSTM, LbLSTMController
+from lbkan_fmu.controller import LbDNNController
+from lbkan_fmu.networks.dnn import DNN
+from lbkan_fmu.controller import LbLSTMController
+from lbkan_fmu.networks.lstm import LSTM
 from lbkan_fmu.errors import ConfigError
 from plants import FourStatePlant
 from tests.mocks import ConstantController, OracleController, TrajectoryObserver

@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from lbkan_fmu.controller import LyapunovController
-from lbkan_fmu.dnn import DNN, LbDNNController
+from lbkan_fmu.controller import LbDNNController
+from lbkan_fmu.networks.dnn import DNN
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.protocol import check_controller
 

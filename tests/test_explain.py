@@ -1,4 +1,4 @@
-"""cosim.explain: planted primitives are recovered, formulas compose and evaluate, files are written."""
+"""cosim.analysis.explain: planted primitives are recovered, formulas compose and evaluate, files are written."""
 
 from __future__ import annotations
 
@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 import tomli_w
 
-from cosim import scenario as sc
-from cosim.decomposition import node_values
-from cosim.explain import explain_folder, format_explanation, write_explanation
-from cosim.symbolic import evaluate_formula, fit_edge
+from cosim.config import scenario as sc
+from cosim.analysis.decomposition import node_values
+from cosim.analysis.explain import explain_folder, format_explanation, write_explanation
+from cosim.analysis.symbolic import evaluate_formula, fit_edge
 from lbkan_fmu.errors import ConfigError
-from lbkan_fmu.kan import KAN
+from lbkan_fmu.networks.kan import KAN
 
 PRIMITIVES = {
     "x": lambda z: z, "x^2": lambda z: z ** 2, "x^3": lambda z: z ** 3, "sin": np.sin, "tanh": np.tanh,
@@ -211,7 +211,7 @@ def test_written_files(planted, tmp_path):
 
 
 def test_explain_a_real_run(tmp_path):
-    from cosim.runner import execute, write_results
+    from cosim.run.runner import execute, write_results
 
     s = sc.Scenario().replace(run__duration=2.0, run__steady_from=1.0)
     summary, rec, _, _ = execute(s, 0)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from cosim import scenario as sc
-from cosim.runner import execute
+from cosim.config import scenario as sc
+from cosim.run.runner import execute
 
 
 @pytest.mark.parametrize("changes", [

@@ -1,4 +1,4 @@
-"""FMUPlant (plants/fmu.py): the Plant contract, agreement with the built-in plant, bad input, FMI faults.
+"""FMUPlant (plants/fmu/plant.py): the Plant contract, agreement with the built-in plant, bad input, FMI faults.
 
 Temporary folders are redirected to a per-test folder (``tempfile.tempdir``)
 so that every test can check that no extraction folder is left behind.
@@ -21,14 +21,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.master import FAILED, TERMINATED, TRUNCATED, simulate
-from cosim.reference import Sinusoid
+from cosim.loop.master import FAILED, TERMINATED, TRUNCATED, simulate
+from cosim.loop.reference import Sinusoid
 from lbkan_fmu.controller import LbKANController
 from lbkan_fmu.errors import ConfigError, PlantTerminated, RunError
-from lbkan_fmu.kan import KAN
-from plants import FourStatePlant, Plant, check_plant, fmi
-from plants.archive import ArchiveLimits
-from plants.fmu import FMUPlant, fmu_info, format_fmu_info
+from lbkan_fmu.networks.kan import KAN
+from plants import FourStatePlant, Plant, check_plant
+from plants.fmu import binding as fmi
+from plants.fmu.archive import ArchiveLimits
+from plants.fmu.plant import FMUPlant, fmu_info, format_fmu_info
 
 X, U, F = ("x1", "x2", "x3", "x4"), ("u1", "u2", "u3", "u4"), ("f1", "f2", "f3", "f4")
 W, U3 = ("w1", "w2", "w3"), ("u1", "u2", "u3")
@@ -408,7 +409,7 @@ ABORT_CHILD = textwrap.dedent("""
     import resource, sys
     import numpy as np
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))    # no core file
-    from plants.fmu import FMUPlant
+    from plants.fmu.plant import FMUPlant
     plant = FMUPlant(sys.argv[1], ["u1", "u2", "u3", "u4"], ["x1", "x2", "x3", "x4"],
                      start_values={"fault_mode": 5, "fault_time": 0.5})
     plant.reset()
@@ -446,7 +447,7 @@ def test_warning_is_logged_and_the_run_goes_on(fmu_dir, monkeypatch, caplog):
             return step(t, h) or (fmi.WARNING if n[0] == 2 else fmi.OK)
         return do_step
     monkeypatch.setattr(fmi.Fmi2Binding, "do_step", warn_at_second_step)
-    with caplog.at_level(logging.WARNING, logger="plants.fmu"), four_state(fmu_dir) as plant:
+    with caplog.at_level(logging.WARNING, logger="plants.fmu.plant"), four_state(fmu_dir) as plant:
         plant.reset(X0)
         for k in range(4):
             plant.step(k * 0.01, 0.01, np.zeros(4))
@@ -484,7 +485,7 @@ def test_me_events(fmu_dir, monkeypatch, caplog):
                             get_event_indicators=indicators)
     monkeypatch.setattr(fmi.Fmi2Binding, "me_ops", me_ops)
     ref = FourStatePlant()
-    with caplog.at_level(logging.WARNING, logger="plants.fmu"), four_state(fmu_dir, kind="me") as plant:
+    with caplog.at_level(logging.WARNING, logger="plants.fmu.plant"), four_state(fmu_dir, kind="me") as plant:
         plant._spec = dataclasses.replace(plant._spec, n_event_indicators=1)
         plant.reset(X0)
         ref.reset(X0)

@@ -9,9 +9,9 @@ import zipfile
 import numpy as np
 import pytest
 
-from cosim import scenario as sc
-from cosim.batch import compare, run_batch
-from cosim.runner import execute
+from cosim.config import scenario as sc
+from cosim.studies.compare import compare, run_batch
+from cosim.run.runner import execute
 
 PAPER_FMU = """
 [run]

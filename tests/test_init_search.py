@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from cosim import scenario as sc
+from cosim.config import scenario as sc
 from cosim.errors import ConfigError, RunError
-from cosim.init_search import (DEFAULT_SEARCH_SEED, draw_candidates, evaluate, format_summary, load_init,
+from cosim.studies.init_search import (DEFAULT_SEARCH_SEED, draw_candidates, evaluate, format_summary, load_init,
                                read_init, save_init, scenario_hash, search, search_problem)
-from cosim.master import simulate
-from cosim.observers import F2, Recorder
-from cosim.runner import setup
+from cosim.loop.master import simulate
+from cosim.loop.observers import F2, Recorder
+from cosim.run.runner import setup
 
 SEED = DEFAULT_SEARCH_SEED
 

@@ -3,8 +3,8 @@
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from cosim import scenario as sc
-from cosim.runner import execute
+from cosim.config import scenario as sc
+from cosim.run.runner import execute
 from lbkan_fmu import project
 from lbkan_fmu.law import projected_euler_update
 

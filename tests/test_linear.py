@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from cosim.master import TRUNCATED, simulate
-from cosim.observers import Recorder
-from cosim.reference import Sinusoid
+from cosim.loop.master import TRUNCATED, simulate
+from cosim.loop.observers import Recorder
+from cosim.loop.reference import Sinusoid
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.linear import (LinearController, builtin_drift, design_dlqr, design_dlqr_sampled, design_lqr,
                               euler_equivalent, linearize_builtin, linearize_discrete_fd, linearize_nonlinear,
@@ -188,7 +188,7 @@ def test_fd_needs_get_set_state():
 @pytest.mark.parametrize("name, kind", [("four_state_fmi2", "cs"), ("four_state_fmi3", "me")])
 def test_fd_of_the_project_fmus(fmu_dir, name, kind):
     """On a real FMU (get/set FMU state): the same step model as the built-in plant, and a bitwise restore."""
-    from plants.fmu import FMUPlant
+    from plants.fmu.plant import FMUPlant
 
     runs = []
     for linearise in (False, True):

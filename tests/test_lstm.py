@@ -9,7 +9,8 @@ from hypothesis import strategies as st
 
 from lbkan_fmu.controller import LyapunovController
 from lbkan_fmu.errors import ConfigError
-from lbkan_fmu.lstm import LSTM, LbLSTMController
+from lbkan_fmu.controller import LbLSTMController
+from lbkan_fmu.networks.lstm import LSTM
 from lbkan_fmu.protocol import check_controller
 
 shape_st = st.tuples(st.integers(1, 5), st.integers(1, 6))         # (n, units)

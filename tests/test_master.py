@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from cosim.master import FAILED, TERMINATED, TRUNCATED, simulate
+from cosim.loop.master import FAILED, TERMINATED, TRUNCATED, simulate
 from lbkan_fmu.errors import RunError
 from tests.mocks import ConstantController, IntegratorPlant, TrajectoryObserver
 

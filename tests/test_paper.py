@@ -2,8 +2,8 @@
 
 import pytest
 
-from cosim import scenario as sc
-from cosim.runner import execute
+from cosim.config import scenario as sc
+from cosim.run.runner import execute
 
 
 @pytest.mark.slow

@@ -1,4 +1,4 @@
-"""Figures of run and compare folders (cosim.plots) and the KAN decomposition (cosim.decomposition)."""
+"""Figures of run and compare folders (cosim.analysis.plots) and the KAN decomposition (cosim.analysis.decomposition)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from cosim import scenario as sc
-from cosim.decomposition import edge_curves, figure_size, kan_run, node_values, plot_decomposition
-from cosim.plots import DPI, SIZES, plot_folder
+from cosim.config import scenario as sc
+from cosim.analysis.decomposition import edge_curves, figure_size, kan_run, node_values, plot_decomposition
+from cosim.analysis.plots import DPI, SIZES, plot_folder
 from lbkan_fmu.errors import ConfigError
 
 SCENARIO = sc.Scenario().replace(run__duration=3.0, run__snapshot_every=1.0)
@@ -21,7 +21,7 @@ KINDS = ["lbkan", "lbdnn", "lblstm", "lqr"]
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
-    from cosim.runner import execute, write_results
+    from cosim.run.runner import execute, write_results
 
     folder = tmp_path_factory.mktemp("plots") / "run"
     summary, rec, _, _ = execute(SCENARIO, 0)
@@ -31,7 +31,7 @@ def run_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def compare_dir(tmp_path_factory) -> Path:
-    from cosim.batch import compare
+    from cosim.studies.compare import compare
 
     folder = tmp_path_factory.mktemp("plots") / "compare"
     compare(SCENARIO, KINDS, 2, 0, 2, folder)

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim import scenario as sc
+from cosim.config import scenario as sc
 from lbkan_fmu.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -21,7 +21,7 @@ the grid range (grey) with the seen range in it (colour); the number in the
 corner is the edge's max |φ| over the seen range.  Panels have no ticks —
 the curves' shapes are the point, as in the paper's figure.  Indices in the figure are
 the paper's (1-based, layer 1 = the input layer); the data use 0-based
-``l, j, i`` as :meth:`lbkan_fmu.kan.KAN.edge_function` does.
+``l, j, i`` as :meth:`lbkan_fmu.networks.kan.KAN.edge_function` does.
 """
 
 from __future__ import annotations
@@ -30,10 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.plots import DPI, new_figure
-from cosim.run_files import is_batch, read_json, read_npz, scenario_controller
+from cosim.analysis.plots import DPI, new_figure
+from cosim.results.files import is_batch, read_json, read_npz, scenario_controller
 from lbkan_fmu.errors import ConfigError
-from lbkan_fmu.kan import KAN
+from lbkan_fmu.networks.kan import KAN
 
 
 # --------------------------------------------------------------------------- reading a run
@@ -55,7 +55,7 @@ def load_kan(folder: Path) -> KAN:
     If the scenario no longer loads as a whole (e.g. its FMU was moved), the
     ``[controller.lbkan]`` table is read on its own.
     """
-    from cosim import scenario as sc
+    from cosim.config import scenario as sc
 
     path = Path(folder) / "scenario.toml"
     if not path.is_file():

@@ -2,7 +2,7 @@
 
 :class:`LSTM` is an immutable description (state dimension and units); it
 holds neither parameters nor recurrent state, every method takes ``theta``
-and ``state`` explicitly.  The hot path is in :mod:`lbkan_fmu.lstm_kernels`;
+and ``state`` explicitly.  The hot path is in :mod:`lbkan_fmu.networks.lstm_kernels`;
 :meth:`LSTM.param_jacobian` is the dense closed form in NumPy, an independent
 check of the kernels.
 
@@ -30,10 +30,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from lbkan_fmu.controller import LawGains, LyapunovController
 from lbkan_fmu.errors import ConfigError
-from lbkan_fmu.lstm_kernels import lstm_commit, lstm_forward, lstm_vjp, lstm_work_size
-from lbkan_fmu.lyapunov import KIND_LSTM
+from lbkan_fmu.networks.base import KIND_LSTM
+from lbkan_fmu.networks.lstm_kernels import lstm_commit, lstm_forward, lstm_vjp, lstm_work_size
 
 #: Order of the gate matrices in θ.
 GATES = ("f", "i", "o", "c")
@@ -163,8 +162,3 @@ class LSTM:
         blocks = [W["h"][:U].T @ np.diag(dh_dz[q]) @ lam for q in GATES]
         blocks.append(np.kron(np.eye(self.n), np.append(h, 1.0)[None, :]))
         return np.hstack(blocks)
-
-
-def LbLSTMController(lstm: LSTM, dt: float, theta0, gains: LawGains = LawGains(gamma=20.0)) -> LyapunovController:
-    """The Lb-LSTM baseline controller of the paper (``Γ = 20.0 I`` by default)."""
-    return LyapunovController(lstm, dt, theta0, gains, name="lblstm")

@@ -9,8 +9,8 @@ the left Riemann sum of the Recorder's ``rms_f`` (``J = rms_f² · horizon``).
 A candidate whose loop diverges (non-finite ``u`` or ``x``) gets ``J = inf``.
 
 Seeding.  The search scenario is the run with seed ``search_seed``: ``x(0)``
-and the reference are drawn by :func:`cosim.runner.setup` from
-:func:`cosim.runner.streams` exactly as for that run.  The candidates are
+and the reference are drawn by :func:`cosim.run.runner.setup` from
+:func:`cosim.run.runner.streams` exactly as for that run.  The candidates are
 one ``(C, p)`` draw ``U(init_low, init_high)`` from
 ``default_rng(SeedSequence([search_seed, 1]))``; candidate ``i`` is row
 ``i``, whatever the worker count or block size.  The default
@@ -18,10 +18,10 @@ one ``(C, p)`` draw ``U(init_low, init_high)`` from
 ``0 … N−1`` of ``compare``; a seed in ``eval_seeds`` is refused.
 
 Evaluation.  ``lbkan``: blocks of 32 … 64 candidates advance together
-through :func:`cosim.search_kernels.kan_block_costs` (candidate index innermost, each lane bitwise
-equal to the per-sample kernels, :mod:`lbkan_fmu.kan_batch`).  ``lbdnn``,
+through :func:`cosim.loop.search_lanes.kan_block_costs` (candidate index innermost, each lane bitwise
+equal to the per-sample kernels, :mod:`lbkan_fmu.networks.kan_batch`).  ``lbdnn``,
 ``lblstm``: one candidate after the other through :func:`serial_costs`, the
-fused loop of :mod:`cosim.fastpath` keeping only the cost.  The tasks go to
+fused loop of :mod:`cosim.loop.fused` keeping only the cost.  The tasks go to
 ``workers`` threads (the kernels release the GIL); a candidate's cost
 depends on nothing but its ``θ̂(0)``.
 
@@ -41,10 +41,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import scenario as sc
+from cosim.config import scenario as sc
 from cosim.errors import ConfigError, RunError
-from cosim.search_kernels import kan_block_costs, serial_costs
-from lbkan_fmu.lyapunov import KIND_KAN
+from cosim.loop.search_lanes import kan_block_costs, serial_costs
+from lbkan_fmu.networks.base import KIND_KAN
 from plants.four_state import INTEGRATORS
 
 #: Search seed used when none is given: never one of compare's default seeds 0 … N−1.
@@ -116,7 +116,7 @@ def without_init(scenario: sc.Scenario) -> sc.Scenario:
 
 
 def _num_params(scenario: sc.Scenario, kind: str) -> int:
-    from cosim.runner import build_controller
+    from cosim.run.runner import build_controller
 
     return build_controller(without_init(scenario), np.random.default_rng(0), kind).get_params().size
 
@@ -128,7 +128,7 @@ def normalised(scenario: sc.Scenario) -> sc.Scenario:
 
 
 def scenario_hash(scenario: sc.Scenario) -> str:
-    """sha256 (hex) of :func:`cosim.scenario.dumps` of the :func:`normalised` scenario."""
+    """sha256 (hex) of :func:`cosim.config.scenario.dumps` of the :func:`normalised` scenario."""
     return hashlib.sha256(sc.dumps(normalised(scenario)).encode("utf-8")).hexdigest()
 
 
@@ -154,8 +154,8 @@ def draw_candidates(scenario: sc.Scenario, kind: str, candidates: int, search_se
 
 def search_problem(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int) -> dict:
     """The search scenario's kernel arguments (for :func:`evaluate`), from the objects a run with
-    ``search_seed`` and duration ``horizon`` builds (:func:`cosim.runner.setup`)."""
-    from cosim.runner import setup
+    ``search_seed`` and duration ``horizon`` builds (:func:`cosim.run.runner.setup`)."""
+    from cosim.run.runner import setup
 
     scen = without_init(scenario).replace(run__duration=horizon)
     s = setup(scen, search_seed, kind)

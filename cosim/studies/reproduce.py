@@ -1,8 +1,8 @@
 """``lbkan-fmu reproduce``: the paper's Table I end to end — a Monte Carlo search per network, then the comparison.
 
-For each of Lb-KAN, Lb-DNN and Lb-LSTM: :func:`cosim.init_search.search`
+For each of Lb-KAN, Lb-DNN and Lb-LSTM: :func:`cosim.studies.init_search.search`
 picks the best of ``candidates`` random ``θ̂(0)`` on the search scenario
-(its own seed, never an evaluation seed); then :func:`cosim.batch.compare`
+(its own seed, never an evaluation seed); then :func:`cosim.studies.compare.compare`
 runs the three networks from those initialisations on the evaluation seeds
 ``0 … runs−1``.  The result is printed beside the paper's Table I and
 written as ``table1.md`` and ``table1.csv``, next to everything ``compare``
@@ -16,7 +16,7 @@ import dataclasses
 import time
 from pathlib import Path
 
-from cosim import scenario as sc
+from cosim.config import scenario as sc
 
 NETWORKS = ("lbkan", "lbdnn", "lblstm")
 #: Paper Table I (20 runs, mean ± std): ``(‖e‖, ‖f − Φ̂‖)`` per network (SPEC §6).
@@ -50,8 +50,8 @@ def with_inits(scenario: sc.Scenario, files: dict) -> sc.Scenario:
 
 def reproduce(scenario: sc.Scenario, settings: Settings, out: Path, progress=None, log=print):
     """Search, compare, tabulate; return ``(batch result, table rows, search results)``."""
-    from cosim.batch import compare
-    from cosim.init_search import DEFAULT_SEARCH_SEED, format_summary, save_init, search
+    from cosim.studies.compare import compare
+    from cosim.studies.init_search import DEFAULT_SEARCH_SEED, format_summary, save_init, search
 
     out.mkdir(parents=True, exist_ok=True)
     files, searches = {}, {}

@@ -4,20 +4,20 @@
 (the last row of ``snapshots.npz``) and
 
 1. fits every edge ``φ_{l,j,i}`` with ``a·g(b·η + c) + d`` for ``g`` in
-   :data:`cosim.symbolic.LIBRARY` (:func:`cosim.symbolic.fit_edge`: least
+   :data:`cosim.analysis.symbolic.LIBRARY` (:func:`cosim.analysis.symbolic.fit_edge`: least
    squares, variable projection for ``(a, d)``) on a uniform grid of
    :data:`FIT_POINTS` inputs over the range that edge saw: the recorded
    running ``[eta_min, eta_max]`` joined with the range its input takes on
    the run's recorded states under the final ``θ̂`` (so that the formula is
    never evaluated outside what was fitted);
-2. picks per edge the candidate :func:`cosim.symbolic.choose` reports for
+2. picks per edge the candidate :func:`cosim.analysis.symbolic.choose` reports for
    ``r2_threshold``: among those whose ``R²`` reaches it, the best trade of
    fit and simplicity, and, when none reaches it, the highest ``R²``;
 3. measures each edge's *magnitude* (std of ``φ`` over its range, as in
-   :mod:`cosim.decomposition`), ranks the edges by it, and prunes the edges
+   :mod:`cosim.analysis.decomposition`), ranks the edges by it, and prunes the edges
    below ``prune`` × the largest magnitude in their layer: a pruned edge is
    replaced by its mean value, a constant;
-4. composes (:func:`cosim.symbolic.compose`), for each output ``Φ̂_j``, the
+4. composes (:func:`cosim.analysis.symbolic.compose`), for each output ``Φ̂_j``, the
    *compact formula* through the layers: pruned edges as constants, edges
    whose fit passes the threshold as their primitive, the others kept as
    their spline (written ``S<l>_<j>_<i>(…)``, paper indices); linear edges
@@ -35,10 +35,10 @@
 The output: :func:`write_explanation` writes the result as ``explain.json``
 and ``explain.md`` (:func:`markdown`); :func:`format_explanation` is the
 summary printed on the terminal.  The fitting and the formulas themselves
-are :mod:`cosim.symbolic`.
+are :mod:`cosim.analysis.symbolic`.
 
 Indices: ``l, j, i`` in the result are 0-based as in
-:meth:`lbkan_fmu.kan.KAN.edge_function`; the ``label`` (``φ_{1,2,3}``) and
+:meth:`lbkan_fmu.networks.kan.KAN.edge_function`; the ``label`` (``φ_{1,2,3}``) and
 the names inside formulas are the paper's 1-based ones.
 """
 
@@ -50,10 +50,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.decomposition import kan_run, node_offsets, node_values
-from cosim.run_files import read_json, read_npz, scenario_values
-from cosim.runner import jsonable
-from cosim.symbolic import LIBRARY, choose, compose, evaluate_formula, fit_edge, fit_text
+from cosim.analysis.decomposition import kan_run, node_offsets, node_values
+from cosim.results.files import read_json, read_npz, scenario_values
+from cosim.run.runner import jsonable
+from cosim.analysis.symbolic import LIBRARY, choose, compose, evaluate_formula, fit_edge, fit_text
 from lbkan_fmu.errors import ConfigError
 
 FIT_POINTS = 200

@@ -8,7 +8,7 @@
   reports its drift), ``states.png`` (each x_i against x_{d,i}),
   ``control.png`` (u(t)), ``theta_norm.png`` (‖θ̂(t)‖ and the projection
   bound) and, for an Lb-KAN run with ``snapshots.npz``, the functional
-  decomposition (Fig. 4, :mod:`cosim.decomposition`) at an early, a middle
+  decomposition (Fig. 4, :mod:`cosim.analysis.decomposition`) at an early, a middle
   and the final snapshot;
 * a **batch folder** (``summary.json`` with a ``runs`` list and
   ``runs/<controller>/seed<N>/`` run folders): ``error_norm.png`` and
@@ -21,7 +21,7 @@
   ``states_seed<N>.png``, ``control_seed<N>.png`` with every controller on
   the same axes, and the decomposition of its Lb-KAN run.
 
-Reading the folders is :mod:`cosim.run_files`; this module draws.
+Reading the folders is :mod:`cosim.results.files`; this module draws.
 
 Choices: norms are drawn on a log scale (the first second's transient is two
 orders of magnitude above the steady part), each as a thin instantaneous
@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.run_files import Run, _check_dir, batch_runs, controller_order, is_batch, is_run, label, scenario_values
+from cosim.results.files import Run, _check_dir, batch_runs, controller_order, is_batch, is_run, label, scenario_values
 from lbkan_fmu.errors import ConfigError
 
 #: Fixed colour of each controller (matplotlib's tab10 blue, red, green, grey).
@@ -242,7 +242,7 @@ def plot_run(folder: Path, out: Path) -> list[Path]:
         written.append(_save(fig, out / "theta_norm.png"))
 
     if run.controller == "lbkan" and (Path(folder) / "snapshots.npz").is_file():
-        from cosim.decomposition import plot_decomposition
+        from cosim.analysis.decomposition import plot_decomposition
 
         written += plot_decomposition(folder, out)
     return written
@@ -418,7 +418,7 @@ def plot_batch(folder: Path, out: Path) -> list[Path]:
         written.append(_control_figure(rep, out / f"control_{tag}.png", f"Control input — {desc}"))
         kan = [r for r in rep if r.controller == "lbkan" and (r.folder / "snapshots.npz").is_file()]
         if kan:
-            from cosim.decomposition import plot_decomposition, read_snapshots
+            from cosim.analysis.decomposition import plot_decomposition, read_snapshots
 
             t_final = float(read_snapshots(kan[0].folder)["t"][-1])
             written += plot_decomposition(kan[0].folder, out, times=[t_final], prefix=f"decomposition_lbkan_{tag}")

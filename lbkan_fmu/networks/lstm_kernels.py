@@ -1,7 +1,7 @@
 """Compiled Lb-LSTM kernels: one LSTM cell, its forward pass and ``Φ̂'ᵀ e`` (SPEC §5).
 
-Pure functions of packed arrays, like :mod:`lbkan_fmu.kan_kernels`.  The
-packing is done once, in :mod:`lbkan_fmu.lstm`:
+Pure functions of packed arrays, like :mod:`lbkan_fmu.networks.kan_kernels`.  The
+packing is done once, in :mod:`lbkan_fmu.networks.lstm`:
 
 ``ip`` (int64) = ``[n, U]`` (state dimension and number of units);
 ``fp`` (float64) is empty.

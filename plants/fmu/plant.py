@@ -5,7 +5,7 @@ the boundary, run unchecked inside): the file, the archive, the model
 description, the requested interface, every named variable, the binary for
 this platform.  Every problem is a one-line :class:`ConfigError` naming the
 file and the variable.  Names are resolved to value references once; the
-FMI version and interface are chosen once (a :mod:`plants.fmi` binding and a
+FMI version and interface are chosen once (a :mod:`plants.fmu.binding` binding and a
 step closure built for them), so :meth:`FMUPlant.step` has no version test
 and makes no Python list: it copies ``u`` into a preallocated ctypes array,
 calls the raw ctypes functions and returns a numpy view of the output array.
@@ -46,14 +46,14 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from lbkan_fmu.errors import ConfigError, PlantTerminated, RunError
-from plants import fmi
-from plants.archive import ArchiveLimits, extract_fmu
-from plants.fmu_me import ModelExchange
-from plants.fmu_info import PlantSpec, fmu_info, format_fmu_info, read_description, validate
+from plants.fmu import binding as fmi
+from plants.fmu.archive import ArchiveLimits, extract_fmu
+from plants.fmu.model_exchange import ModelExchange
+from plants.fmu.description import PlantSpec, fmu_info, format_fmu_info, read_description, validate
 
 __all__ = ["FMUPlant", "fmu_info", "format_fmu_info"]
 
-log = logging.getLogger("plants.fmu")
+log = logging.getLogger("plants.fmu.plant")
 _instances = count(1)
 
 
@@ -354,7 +354,7 @@ class FMUPlant:
     def _warn(self, text: str) -> None:
         log.warning("FMU %s: %s", self.path, text)
         if self._log_fh is not None:
-            self._log_fh.write(f"[Warning] plants.fmu: {text}\n")
+            self._log_fh.write(f"[Warning] plants.fmu.plant: {text}\n")
 
     def _on_status(self, status: int, call: str, t: float, from_step: bool = False, in_run: bool = True) -> None:
         """Apply the status policy to a non-OK status of ``call`` at time ``t`` (returns on Warning).

@@ -2,7 +2,7 @@
 
 Pure functions of packed arrays, so they run inside any compiled loop (the
 controller's step, the fused fast path, the Monte Carlo batch).  The packing
-is done once, in :mod:`lbkan_fmu.dnn`:
+is done once, in :mod:`lbkan_fmu.networks.dnn`:
 
 ``ip`` (int64) = ``[L, n_0, …, n_L]`` (``L`` weight matrices, input width
 first); ``fp`` (float64) is empty (a ``tanh`` network has no real-valued

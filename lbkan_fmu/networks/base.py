@@ -12,6 +12,12 @@ import numpy as np
 
 from lbkan_fmu.errors import ConfigError
 
+#: Network kinds (``network.kind``): the paper's KAN and the two baselines of SPEC §5;
+#: the step kernel (:mod:`lbkan_fmu.lyapunov`) dispatches on them.
+KIND_KAN = 0
+KIND_DNN = 1
+KIND_LSTM = 2
+
 
 class KernelNetwork:
     """Mixin for frozen network descriptions; ``label`` names the network in messages."""

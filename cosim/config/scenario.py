@@ -19,7 +19,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cosim.schema import FieldError, build, need
+from cosim.config.schema import FieldError, build, need
 from lbkan_fmu.errors import ConfigError
 
 

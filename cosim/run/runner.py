@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import scenario as sc
+from cosim.config import scenario as sc
 from cosim.errors import ConfigError
-from cosim.master import simulate
-from cosim.observers import Recorder
-from cosim.reference import Sinusoid
+from cosim.loop.master import simulate
+from cosim.loop.observers import Recorder
+from cosim.loop.reference import Sinusoid
 
 
 @dataclass
@@ -45,8 +45,8 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
 
         return FourStatePlant(integrator=cfg.integrator, n_substeps=cfg.n_substeps, d_amp=cfg.d_amp,
                               d_freq=cfg.d_freq)
-    from plants.archive import ArchiveLimits
-    from plants.fmu import FMUPlant
+    from plants.fmu.archive import ArchiveLimits
+    from plants.fmu.plant import FMUPlant
 
     limits = ArchiveLimits(max_total_bytes=int(cfg.max_archive_mib * 2**20), max_members=cfg.max_archive_members)
     return FMUPlant(cfg.fmu, cfg.inputs, cfg.states, cfg.drift or None, kind=cfg.interface,
@@ -58,16 +58,16 @@ def build_network(scenario: sc.Scenario, kind: str):
     """The network description of the Lyapunov-based controller ``kind`` and its config table."""
     c = scenario.controller
     if kind == "lbkan":
-        from lbkan_fmu.kan import KAN
+        from lbkan_fmu.networks.kan import KAN
 
         cfg = c.lbkan
         return KAN(cfg.widths, cfg.grid_size, cfg.spline_order, cfg.grid_ranges), cfg
     if kind == "lbdnn":
-        from lbkan_fmu.dnn import DNN
+        from lbkan_fmu.networks.dnn import DNN
 
         return DNN(c.lbdnn.widths), c.lbdnn
     if kind == "lblstm":
-        from lbkan_fmu.lstm import LSTM
+        from lbkan_fmu.networks.lstm import LSTM
 
         return LSTM(scenario.plant.n, c.lblstm.units), c.lblstm
     raise ConfigError(f"unknown controller {kind!r}; valid: {', '.join(sc.CONTROLLER_KINDS)}")
@@ -90,7 +90,7 @@ def build_controller(scenario: sc.Scenario, rng: np.random.Generator, kind: str 
         return _build_lqr(scenario, plant)
     net, cfg = build_network(scenario, kind)
     if theta0 is None and cfg.init:
-        from cosim.init_search import load_init
+        from cosim.studies.init_search import load_init
 
         theta0 = load_init(cfg.init, scenario, kind)
     if theta0 is None:
@@ -150,7 +150,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     try:
         outcome = None
         if fast and not observers:
-            from cosim.fastpath import try_fused
+            from cosim.loop.fused import try_fused
 
             outcome = try_fused(s.plant, s.controller, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0)
         if outcome is None:

@@ -1,8 +1,8 @@
-"""The compiled loops of the Monte Carlo search (:mod:`cosim.init_search`).
+"""The compiled loops of the Monte Carlo search (:mod:`cosim.studies.init_search`).
 
 :func:`kan_block_costs` advances a block of KAN candidates together through
-the closed loop of :func:`cosim.fastpath.fused_loop` (candidate index
-innermost, :mod:`lbkan_fmu.kan_batch`), keeping only each candidate's cost
+the closed loop of :func:`cosim.loop.fused.fused_loop` (candidate index
+innermost, :mod:`lbkan_fmu.networks.kan_batch`), keeping only each candidate's cost
 ``J``; :func:`serial_costs` runs candidates of any network one after the
 other through the per-sample kernels.  Both release the GIL so that the
 search can spread blocks over threads.
@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from cosim.fastpath import sinusoid_into
+from cosim.loop.fused import sinusoid_into
 from lbkan_fmu.jit import inline_kernel
-from lbkan_fmu.kan_batch import V_ERR, V_N2, kan_batch_arrays, kan_batch_lb_step, kan_batch_norm_sync
+from lbkan_fmu.networks.kan_batch import V_ERR, V_N2, kan_batch_arrays, kan_batch_lb_step, kan_batch_norm_sync
 from lbkan_fmu.lyapunov import lb_step
 from plants.four_state import EULER, advance, drift
 
@@ -85,7 +85,7 @@ def _advance_lanes(t, h, x, u, f, d_amp, d_freq, integrator, n_sub, k1, k2, k3, 
 def kan_block_costs(thT, x0, t0, h, n_steps, ra, rb, rc, roff, d_amp, d_freq, integrator, n_sub, ip, fp, gains):
     """``J`` of each candidate of a block (KAN, built-in plant); ``thT`` (p, C) is advanced in place.
 
-    :func:`cosim.fastpath.fused_loop` with the per-candidate arrays widened
+    :func:`cosim.loop.fused.fused_loop` with the per-candidate arrays widened
     to ``(·, C)`` and the reference computed once for all lanes.
 
     Returns
@@ -147,7 +147,7 @@ def serial_costs(kind, thetas, x0, t0, h, n_steps, ra, rb, rc, roff, d_amp, d_fr
                  ip, fp, gains, state_size, work_size, n_nodes):
     """``J`` of each row of ``thetas`` (C, p), one candidate after the other, for any network kind.
 
-    The loop of :func:`cosim.fastpath.fused_loop` (same kernels, same order)
+    The loop of :func:`cosim.loop.fused.fused_loop` (same kernels, same order)
     keeping only the cost.  Returns shape (C,), ``inf`` where it diverged.
     """
     C, p = thetas.shape

@@ -13,9 +13,9 @@ and gives the *same numbers*, bit for bit:
   feature rows of all ``M = G + k`` bases are stored, zeros included (rows
   that are zero for every candidate are skipped).  A product with an exact
   zero adds nothing to a sum, so forward pass, back-propagation and update
-  see the non-zero terms of :mod:`lbkan_fmu.kan_kernels` in the same order.
+  see the non-zero terms of :mod:`lbkan_fmu.networks.kan_kernels` in the same order.
   The active values come from the same closed-form cubic (and, off the
-  interior spans or for ``k ≠ 3``, from :func:`~lbkan_fmu.bspline.local_basis`).
+  interior spans or for ``k ≠ 3``, from :func:`~lbkan_fmu.networks.bspline.local_basis`).
 * No ``fastmath``: without contraction or reassociation a SIMD lane rounds
   exactly like the scalar code, and NaN/inf propagate as there.
 * One pass for back-propagation and update.  ``θ̂ += hγ Φ̂'ᵀe`` is applied
@@ -44,10 +44,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from lbkan_fmu.bspline import local_basis
+from lbkan_fmu.networks.bspline import local_basis
 from lbkan_fmu.jit import inline_kernel, kernel
-from lbkan_fmu.law import dot, projection_coefficient, rescale_to_ball, scale
-from lbkan_fmu.lyapunov import GAMMA, K_E, K_S, THETA_BAR
+from lbkan_fmu.law import GAMMA, K_E, K_S, THETA_BAR, dot, projection_coefficient, rescale_to_ball, scale
 
 #: Safety band: a candidate whose ``‖θ̂‖²`` may be above ``θ̄²(1 − NEAR)`` gets
 #: the exact reduction.  It covers the difference between the exact sum and
@@ -80,8 +79,8 @@ def kan_batch_arrays(ip, n_cand):
 def _node_features(act, node, lo, hh, G, k, X, dX, span, tmp, buf):
     """``X[node], dX[node]`` (M+1, C) from the node's inputs ``act[node]`` (C,), every candidate.
 
-    The expressions are those of :func:`lbkan_fmu.kan_kernels.silu` and of
-    the cubic branch of :func:`lbkan_fmu.bspline.local_basis`.  Only rows
+    The expressions are those of :func:`lbkan_fmu.networks.kan_kernels.silu` and of
+    the cubic branch of :func:`lbkan_fmu.networks.bspline.local_basis`.  Only rows
     ``span[node, 0] … span[node, 1]`` of the splines (and row 0, SiLU) can be
     non-zero; the rows outside are left as they are and must not be read.
     """
@@ -147,7 +146,7 @@ def kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, phi):
     x : ndarray, shape (n_1, C)
     thT : ndarray, shape (p, C)
     ip, fp : ndarray
-        Packed architecture (:mod:`lbkan_fmu.kan_kernels`).
+        Packed architecture (:mod:`lbkan_fmu.networks.kan_kernels`).
     act, X, dX, span, tmp : ndarray
         Block arrays (module docstring).
     phi : ndarray, shape (n_{L+1}, C)
@@ -191,8 +190,8 @@ def kan_batch_backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec):
 
     Fills ``dlt``, ``vec[V_TG] = θ̂ᵀΦ̂'ᵀe`` (of the θ̂ before the step) and
     ``vec[V_G2] = ‖Φ̂'ᵀe‖²``.  The sums run in the order of
-    :func:`lbkan_fmu.kan_kernels.kan_backward`; each entry of ``θ̂`` gets its
-    one product after it has been read, as :func:`~lbkan_fmu.kan_kernels.kan_add_vjp`
+    :func:`lbkan_fmu.networks.kan_kernels.kan_backward`; each entry of ``θ̂`` gets its
+    one product after it has been read, as :func:`~lbkan_fmu.networks.kan_kernels.kan_add_vjp`
     adds it (dense: inactive features add exact zeros).  Block ``l`` of
     ``Φ̂'ᵀe`` is ``vec(δ_{l+1} X_lᵀ)``: its squared norm is
     ``Σ_i ‖X_{l,i}‖² ‖δ_{l+1}‖²`` (used only for the norm estimate).

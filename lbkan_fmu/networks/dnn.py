@@ -2,7 +2,7 @@
 
 :class:`DNN` is an immutable description of the architecture (its widths);
 it holds no parameters, every method takes ``theta`` explicitly, as
-:class:`lbkan_fmu.KAN` does.  The hot path is in :mod:`lbkan_fmu.dnn_kernels`;
+:class:`lbkan_fmu.KAN` does.  The hot path is in :mod:`lbkan_fmu.networks.dnn_kernels`;
 :meth:`DNN.param_jacobian` states the closed form of the paper's baseline
 literally (``∂(Vᵀφ)/∂vec(V) = I ⊗ φᵀ`` chained through
 ``Σ'_j = [diag(tanh'(·)); 0]``) in NumPy, which makes it an independent check
@@ -24,11 +24,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from lbkan_fmu.controller import LawGains, LyapunovController
-from lbkan_fmu.dnn_kernels import dnn_forward, dnn_vjp, dnn_work_size
+from lbkan_fmu.networks.dnn_kernels import dnn_forward, dnn_vjp, dnn_work_size
 from lbkan_fmu.errors import ConfigError
-from lbkan_fmu.network import KernelNetwork
-from lbkan_fmu.lyapunov import KIND_DNN
+from lbkan_fmu.networks.base import KIND_DNN, KernelNetwork
 
 
 @dataclass(frozen=True)
@@ -110,8 +108,3 @@ class DNN(KernelNetwork):
             if j > 0:
                 left = left @ self.layer_matrix(theta, j).T @ sigmas[j]
         return np.hstack(blocks[::-1])
-
-
-def LbDNNController(dnn: DNN, dt: float, theta0, gains: LawGains = LawGains(gamma=6.0)) -> LyapunovController:
-    """The Lb-DNN baseline controller of the paper (``Γ = 6.0 I`` by default)."""
-    return LyapunovController(dnn, dt, theta0, gains, name="lbdnn")

@@ -4,7 +4,7 @@
   readable ``modelDescription.xml`` (else a one-line :class:`ConfigError`);
 * :func:`validate` — the requested interface, variables, start values and
   the binary for this platform, resolved once into a :class:`PlantSpec`
-  (value references, types) for :class:`plants.fmu.FMUPlant`;
+  (value references, types) for :class:`plants.fmu.plant.FMUPlant`;
 * :func:`fmu_info` / :func:`format_fmu_info` — the summary behind
   ``lbkan-fmu fmu info FILE.fmu``.
 """
@@ -20,7 +20,7 @@ from pathlib import Path
 import fmpy
 
 from lbkan_fmu.errors import ConfigError
-from plants.archive import ArchiveLimits, check_archive
+from plants.fmu.archive import ArchiveLimits, check_archive
 
 _KINDS = ("auto", "cs", "me")
 _INTEGRATORS = ("euler", "rk4")
@@ -133,7 +133,7 @@ def _check_value(path, v, value, real_types) -> object:
 
 def validate(path, md, names, inputs, states, drift, kind, start_values, integrator, n_substeps) -> PlantSpec:
     """Check a plant request against the FMU; every problem is a one-line :class:`ConfigError`."""
-    from plants.fmi import binding_class   # fmpy's ctypes layer, only when a plant is built
+    from plants.fmu.binding import binding_class   # fmpy's ctypes layer, only when a plant is built
 
     version = _version(md)
     real = binding_class(version).REAL_TYPES

@@ -1,8 +1,8 @@
 """Compiled fast path: the master loop fused with the built-in plant and a Lyapunov controller.
 
-Same algorithm and order of operations as :func:`cosim.master.simulate` with a
+Same algorithm and order of operations as :func:`cosim.loop.master.simulate` with a
 :class:`plants.FourStatePlant`, a :class:`lbkan_fmu.controller.LyapunovController`,
-a :class:`cosim.reference.Sinusoid` and a :class:`cosim.observers.Recorder` —
+a :class:`cosim.loop.reference.Sinusoid` and a :class:`cosim.loop.observers.Recorder` —
 the kernels are the very functions those objects call — but with no Python
 between steps.  ``tests/test_fastpath.py`` checks that both give the same
 numbers.  :func:`try_fused` runs it when the objects allow and returns
@@ -14,9 +14,9 @@ from __future__ import annotations
 import numpy as np
 from lbkan_fmu.jit import inline_kernel, kernel
 
-from cosim.master import FAILED, TRUNCATED, Outcome
-from cosim.observers import E2, E2_SS, F2, F2_SS, N_SS, THETA_MAX, Recorder
-from cosim.reference import Sinusoid
+from cosim.loop.master import FAILED, TRUNCATED, Outcome
+from cosim.loop.observers import E2, E2_SS, F2, F2_SS, N_SS, THETA_MAX, Recorder
+from cosim.loop.reference import Sinusoid
 from lbkan_fmu.controller import LyapunovController
 from lbkan_fmu.lyapunov import lb_step
 from plants.four_state import INTEGRATORS, FourStatePlant, advance, drift
@@ -24,7 +24,7 @@ from plants.four_state import INTEGRATORS, FourStatePlant, advance, drift
 
 @inline_kernel
 def sinusoid_into(t, a, b, c, offset, xd, xd_dot):
-    """``xd = offset + a sin(b t + c)`` and ``ẋd = a b cos(b t + c)`` (:class:`cosim.reference.Sinusoid`)."""
+    """``xd = offset + a sin(b t + c)`` and ``ẋd = a b cos(b t + c)`` (:class:`cosim.loop.reference.Sinusoid`)."""
     for i in range(xd.shape[0]):
         arg = b[i] * t + c[i]
         xd[i] = a[i] * np.sin(arg) + offset
@@ -100,7 +100,7 @@ def fused_loop(kind, theta, state, ip, fp, work, g, gains, phi, x, t0, h, n_step
 def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, observers, x0=None):
     """Run the fused loop if the objects are the built-in kinds; else return ``None``.
 
-    Resets the plant and the controller like :func:`cosim.master.simulate`
+    Resets the plant and the controller like :func:`cosim.loop.master.simulate`
     and leaves them in the state the generic loop would (``θ̂``, ``x``).
     """
     if not (type(plant) is FourStatePlant and isinstance(controller, LyapunovController)

@@ -2,7 +2,7 @@
 
 :class:`Fmi2Binding` and :class:`Fmi3Binding` wrap one fmpy object
 (``FMU2Slave``/``FMU2Model``/``FMU3Slave``/``FMU3Model``) and expose the same
-small vocabulary, so that :class:`plants.fmu.FMUPlant` never asks which FMI
+small vocabulary, so that :class:`plants.fmu.plant.FMUPlant` never asks which FMI
 version it drives:
 
 * cold-path calls (instantiate, initialise, terminate, reset, start values,

@@ -1,9 +1,9 @@
 """Batches of seeded runs: several controllers on the same scenarios, spread over processes.
 
 Every (controller, seed) pair is one task, run in its own child process
-(:mod:`cosim.isolate`), writing its own folder ``runs/<controller>/seed<N>/``
+(:mod:`cosim.run.isolate`), writing its own folder ``runs/<controller>/seed<N>/``
 with the files of ``lbkan-fmu run``.  For a given seed every controller sees
-the same ``x(0)`` and the same trajectory (:func:`cosim.runner.streams`), and
+the same ``x(0)`` and the same trajectory (:func:`cosim.run.runner.streams`), and
 the results do not depend on the number of workers.  A run that fails — a
 divergence, a plant error, a crash of the process — is marked failed and the
 others go on.
@@ -19,9 +19,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from cosim import scenario as sc
-from cosim.isolate import ProgressObserver, run_many, run_one
-from cosim.runner import jsonable, execute, setup, write_results
+from cosim.config import scenario as sc
+from cosim.run.isolate import ProgressObserver, run_many, run_one
+from cosim.run.runner import jsonable, execute, setup, write_results
 
 METRICS = ("rms_e", "rms_f", "rms_e_ss", "rms_f_ss")
 

@@ -4,7 +4,7 @@
 spline degree and per-layer grid ranges.  It holds no parameters; every method
 takes ``theta`` explicitly, so the same object serves the controller, the
 tests and the Monte Carlo search.  The hot path (forward pass and ``Φ̂'ᵀ e``)
-is in :mod:`lbkan_fmu.kan_kernels`; the dense Jacobians here follow the
+is in :mod:`lbkan_fmu.networks.kan_kernels`; the dense Jacobians here follow the
 paper's closed form (``Λ_l = X_lᵀ ⊗ I``, ``Ξ_l = θ̂_l X'_l``) literally, which
 makes them an independent check of the kernels as well as a public API.
 """
@@ -16,11 +16,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from lbkan_fmu.bspline import basis
+from lbkan_fmu.networks.bspline import basis
 from lbkan_fmu.errors import ConfigError
-from lbkan_fmu.network import KernelNetwork
-from lbkan_fmu.kan_kernels import kan_forward, kan_vjp, kan_work_size, silu
-from lbkan_fmu.lyapunov import KIND_KAN
+from lbkan_fmu.networks.base import KIND_KAN, KernelNetwork
+from lbkan_fmu.networks.kan_kernels import kan_forward, kan_vjp, kan_work_size, silu
 
 #: Default grid range of the first layer: it must cover x(0) ~ U(-8, 8) (SPEC §6).
 FIRST_LAYER_RANGE = (-8.0, 8.0)

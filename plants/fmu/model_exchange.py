@@ -1,10 +1,10 @@
-"""The fixed-step solver that advances a model-exchange FMU for :class:`plants.fmu.FMUPlant`.
+"""The fixed-step solver that advances a model-exchange FMU for :class:`plants.fmu.plant.FMUPlant`.
 
 Classical RK4 (or forward Euler), ``n_substeps`` solver steps per
 communication step, stage times ``ts + hs/2``, ``ts + hs`` with
 ``ts = t + s*hs`` from the substep index (never accumulated) and ``u`` held —
 the arithmetic of :func:`plants.four_state.advance`.  Events are handled at
-the end of each solver step (see :mod:`plants.fmu`).
+the end of each solver step (see :mod:`plants.fmu.plant`).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from ctypes import c_double
 
 import numpy as np
 
-from plants import fmi
+from plants.fmu import binding as fmi
 
 _MAX_EVENT_ITERATIONS = 1000
 

@@ -2,7 +2,7 @@
 
 Everything here is a pure function of packed arrays so that it can run inside
 any compiled loop (the controller's step, the fused fast path, the Monte Carlo
-batch).  The packing is done once, in :mod:`lbkan_fmu.kan`:
+batch).  The packing is done once, in :mod:`lbkan_fmu.networks.kan`:
 
 ``ip`` (int64) = ``[L, G, k, n_1, …, n_{L+1}]``;
 ``fp`` (float64) = ``[a_1, h_1, a_2, h_2, …]`` (grid start and knot spacing
@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from lbkan_fmu.jit import inline_kernel, kernel
 
-from lbkan_fmu.bspline import local_basis
+from lbkan_fmu.networks.bspline import local_basis
 
 
 @inline_kernel

@@ -1,0 +1,1 @@
+"""Configuration: the scenario dataclasses and their strict construction from TOML."""
