@@ -52,6 +52,25 @@ def write(tmp_path, text):
     ("[reference]\namplitude = [2, 1]\n", "reference.amplitude"),
     ("[reference]\nphase = 1.0\n", "reference.phase: expected an array of 2 values"),
     ("[run\n", "not valid TOML"),
+    # Non-finite, huge and overflowing values are refused before any work (issue 14).
+    ("[plant]\nx0_low = -inf\nx0_high = inf\n", "plant.x0_low: expected a finite number, got -inf"),
+    ("[plant]\nx0_low = -1e308\nx0_high = 1e308\n", "plant.x0_low: expected a range of finite width"),
+    ("[plant]\nd_amp = nan\n", "plant.d_amp: expected a finite number, got nan"),
+    ("[plant]\nn_substeps = 1000000000\n", "plant.n_substeps: expected an integer in [1, 10000]"),
+    ("[controller]\ninit_low = -inf\n", "controller.init_low: expected a finite number"),
+    ("[controller]\ntheta_bar = inf\n", "controller.theta_bar: expected a finite number"),
+    ("[controller]\nk_e = inf\n", "controller.k_e: expected a finite number"),
+    ("[controller.lbkan]\ngamma = inf\n", "controller.lbkan.gamma: expected a finite number"),
+    ("[controller.lbkan]\ngrid_size = 100000000\n", "controller.lbkan.grid_size: expected an integer in [1, 10000]"),
+    ("[controller.lbkan]\nwidths = [4, 100000000, 4]\ngrid_ranges = [[-8, 8], [-2, 2]]\n", "controller.lbkan.widths"),
+    ("[controller.lbkan]\nwidths = [4, 4000, 4000, 4]\n", "controller.lbkan.grid_size: widths [4, 4000, 4000, 4]"),
+    ("[controller.lblstm]\nunits = 100000000\n", "controller.lblstm.units"),
+    ("[reference]\namplitude = [0.5, inf]\n", "reference.amplitude: expected a finite number"),
+    ("[reference]\noffset = nan\n", "reference.offset: expected a finite number"),
+    ("[run]\nsteady_from = inf\n", "run.steady_from: expected a finite number"),
+    ("[run]\nsnapshot_every = inf\n", "run.snapshot_every: expected a finite number"),
+    ("[run]\nsnapshot_every = 1e-9\n", "run.snapshot_every: expected a number >= the step"),
+    ("[run]\nt0 = 1e300\n", "run.t0: too large for the step"),
 ])
 def test_bad_scenarios_are_one_line_errors_naming_file_and_key(tmp_path, text, fragment):
     path = write(tmp_path, text)
@@ -72,3 +91,15 @@ def test_missing_and_unreadable_files(tmp_path):
     binary.write_bytes(b"\xff\xfe\x00garbage")
     with pytest.raises(ConfigError, match="cannot read"):
         sc.load(binary)
+
+
+@pytest.mark.parametrize("override,fragment", [
+    ({"run__duration": 0.0001}, "run.duration: must be at least one step"),
+    ({"run__duration": float("inf")}, "run.duration: expected a finite number"),
+    ({"run__record_every": 0}, "run.record_every: expected an integer >= 1"),
+    ({"controller__kind": "pid"}, "controller.kind: expected one of"),
+])
+def test_overrides_go_through_the_same_checks_as_files(override, fragment):
+    with pytest.raises(ConfigError) as info:
+        sc.Scenario().replace(**override)
+    assert str(info.value).startswith("<paper default>: ") and fragment in str(info.value)

@@ -22,6 +22,27 @@ from pathlib import Path
 from cosim.config.schema import FieldError, build, need
 from lbkan_fmu.errors import ConfigError
 
+#: Size limits, far above any real use, that keep a typo from asking for
+#: terabytes or hours before the first step: substeps per communication step,
+#: network widths and depth, spline grid intervals and order, parameters.
+MAX_SUBSTEPS = 10_000
+MAX_WIDTH = 4096
+MAX_LAYERS = 64
+MAX_GRID = 10_000
+MAX_PARAMS = 10_000_000
+
+
+def need_span(lo: float, hi: float, key: str, strict: bool = True) -> None:
+    """``[lo, hi]`` ordered and of finite width (a draw ``U(lo, hi)`` overflows past ~1.8e308)."""
+    need(lo < hi if strict else lo <= hi, key,
+         f"expected [low, high] with low {'<' if strict else '<='} high, got [{lo}, {hi}]")
+    need(math.isfinite(hi - lo), key, f"expected a range of finite width, got [{lo}, {hi}]")
+
+
+def need_widths(widths, key: str = "widths") -> None:
+    need(2 <= len(widths) <= MAX_LAYERS and min(widths) >= 1 and max(widths) <= MAX_WIDTH, key,
+         f"expected 2 to {MAX_LAYERS} integers in [1, {MAX_WIDTH}], got {list(widths)}")
+
 
 @dataclass(frozen=True)
 class RunConfig:
@@ -48,11 +69,14 @@ class RunConfig:
         need(self.duration > 0 and math.isfinite(self.duration), "duration",
               f"expected a number > 0, got {self.duration}")
         need(self.duration >= self.step, "duration", f"must be at least one step ({self.step}), got {self.duration}")
-        need(math.isfinite(self.t0), "t0", f"expected a finite number, got {self.t0}")
+        # Time is t0 + k h: past ~1e9 h / 1e-16 the sum no longer moves by h.
+        need(math.ulp(abs(self.t0) + self.duration) <= 1e-6 * self.step, "t0",
+             f"too large for the step {self.step}: t0 + k*h would not advance by h, got {self.t0}")
         need(self.seed >= 0, "seed", f"expected an integer >= 0, got {self.seed}")
         need(self.steady_from >= 0, "steady_from", f"expected a number >= 0, got {self.steady_from}")
         need(self.record_every >= 1, "record_every", f"expected an integer >= 1, got {self.record_every}")
-        need(self.snapshot_every > 0, "snapshot_every", f"expected a number > 0, got {self.snapshot_every}")
+        need(self.snapshot_every >= self.step, "snapshot_every",
+             f"expected a number >= the step ({self.step}), got {self.snapshot_every}")
 
     @property
     def n_steps(self) -> int:
@@ -101,9 +125,10 @@ class PlantConfig:
         need(self.kind in ("four_state", "fmu"), "kind", f"expected \"four_state\" or \"fmu\", got {self.kind!r}")
         need(self.integrator in ("euler", "rk4"), "integrator",
              f"expected \"euler\" or \"rk4\", got {self.integrator!r}")
-        need(self.n_substeps >= 1, "n_substeps", f"expected an integer >= 1, got {self.n_substeps}")
+        need(1 <= self.n_substeps <= MAX_SUBSTEPS, "n_substeps",
+             f"expected an integer in [1, {MAX_SUBSTEPS}], got {self.n_substeps}")
         need(self.x0_low < self.x0_high, "x0_low", f"must be below x0_high ({self.x0_high}), got {self.x0_low}")
-        need(all(math.isfinite(v) for v in self.x0), "x0", "expected finite numbers")
+        need_span(self.x0_low, self.x0_high, "x0_low")
         need(self.interface in ("auto", "cs", "me"), "interface",
              f"expected \"auto\", \"cs\" or \"me\", got {self.interface!r}")
         need(self.max_archive_mib > 0 and self.max_archive_members > 0, "max_archive_mib", "expected limits > 0")
@@ -141,8 +166,7 @@ class ReferenceConfig:
     def __post_init__(self):
         need(self.kind == "sinusoid", "kind", f"expected \"sinusoid\", got {self.kind!r}")
         for key in ("amplitude", "frequency", "phase"):
-            lo, hi = getattr(self, key)
-            need(lo <= hi, key, f"expected [low, high] with low <= high, got [{lo}, {hi}]")
+            need_span(*getattr(self, key), key, strict=False)
 
 
 @dataclass(frozen=True)
@@ -164,13 +188,16 @@ class KANConfig:
     init: str = ""
 
     def __post_init__(self):
-        need(len(self.widths) >= 2 and min(self.widths) >= 1, "widths",
-              f"expected at least two positive integers, got {list(self.widths)}")
-        need(self.grid_size >= 1, "grid_size", f"expected an integer >= 1, got {self.grid_size}")
+        need_widths(self.widths)
+        need(1 <= self.grid_size <= MAX_GRID, "grid_size", f"expected an integer in [1, {MAX_GRID}], got {self.grid_size}")
         need(0 <= self.spline_order <= 10, "spline_order", f"expected an integer in [0, 10], got {self.spline_order}")
         need(len(self.grid_ranges) == len(self.widths) - 1, "grid_ranges",
               f"expected one [low, high] per layer ({len(self.widths) - 1}), got {len(self.grid_ranges)}")
-        need(all(lo < hi for lo, hi in self.grid_ranges), "grid_ranges", "expected [low, high] with low < high")
+        for lo, hi in self.grid_ranges:
+            need_span(lo, hi, "grid_ranges")
+        edges = sum(a * b for a, b in zip(self.widths, self.widths[1:]))
+        need(edges * (self.grid_size + self.spline_order + 1) <= MAX_PARAMS, "grid_size",
+             f"widths {list(self.widths)} with grid_size {self.grid_size} give more than {MAX_PARAMS} parameters")
         need(self.gamma > 0, "gamma", f"expected a number > 0, got {self.gamma}")
 
 
@@ -183,8 +210,7 @@ class DNNConfig:
     init: str = ""
 
     def __post_init__(self):
-        need(len(self.widths) >= 2 and min(self.widths) >= 1, "widths",
-              f"expected at least two positive integers, got {list(self.widths)}")
+        need_widths(self.widths)
         need(self.gamma > 0, "gamma", f"expected a number > 0, got {self.gamma}")
 
 
@@ -197,7 +223,7 @@ class LSTMConfig:
     init: str = ""
 
     def __post_init__(self):
-        need(self.units >= 1, "units", f"expected an integer >= 1, got {self.units}")
+        need(1 <= self.units <= MAX_WIDTH, "units", f"expected an integer in [1, {MAX_WIDTH}], got {self.units}")
         need(self.gamma > 0, "gamma", f"expected a number > 0, got {self.gamma}")
 
 
@@ -264,6 +290,7 @@ class ControllerConfig:
         need(self.k_s >= 0, "k_s", f"expected a number >= 0, got {self.k_s}")
         need(self.theta_bar > 0, "theta_bar", f"expected a number > 0, got {self.theta_bar}")
         need(self.init_low <= self.init_high, "init_low", f"must not exceed init_high ({self.init_high})")
+        need_span(self.init_low, self.init_high, "init_low", strict=False)
 
 
 @dataclass(frozen=True)
@@ -295,16 +322,20 @@ class Scenario:
         need(len(self.plant.x0) in (0, n), "plant.x0", f"expected {n} values or none, got {len(self.plant.x0)}")
 
     def replace(self, **sections) -> "Scenario":
-        """A copy with whole sections, or ``section__key`` values, replaced (validated again)."""
-        changes = {}
+        """A copy with whole sections, or ``section__key`` values, replaced.
+
+        The result goes through the same checks as a file (types, ranges,
+        one-line :class:`ConfigError` naming ``source`` and the key), so a
+        command-line override cannot slip past them.
+        """
+        data = to_dict(self)
         for name, value in sections.items():
-            if "__" in name:
-                sec, key = name.split("__", 1)
-                base = changes.get(sec, getattr(self, sec))
-                changes[sec] = dataclasses.replace(base, **{key: value})
+            sec, _, key = name.partition("__")
+            if key:
+                data[sec] = {**data[sec], key: _plain(value)}
             else:
-                changes[name] = value
-        return dataclasses.replace(self, **changes)
+                data[sec] = _plain(value)
+        return from_dict(data, source=self.source)
 
 
 def _follow_plant(data: dict, base: Path | None) -> dict:
@@ -371,17 +402,18 @@ def load(path) -> Scenario:
     return from_dict(data, source=str(path), base=path.parent)
 
 
+def _plain(obj):
+    """Dataclasses as tables and tuples as lists: the form TOML parsing gives."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.metadata.get("toml", True)}
+    if isinstance(obj, (tuple, list)):
+        return [_plain(v) for v in obj]
+    return obj
+
+
 def to_dict(scenario: Scenario) -> dict:
     """The scenario as a TOML-ready table (``source`` left out)."""
-
-    def conv(obj):
-        if dataclasses.is_dataclass(obj):
-            return {f.name: conv(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.metadata.get("toml", True)}
-        if isinstance(obj, tuple):
-            return [conv(v) for v in obj]
-        return obj
-
-    return conv(scenario)
+    return _plain(scenario)
 
 
 def dumps(scenario: Scenario) -> str:

@@ -2,7 +2,8 @@
 
 :func:`build` walks a dataclass's fields and their annotations (float, int,
 bool, str, ``tuple[T, ...]``, fixed tuples, nested dataclasses), rejects
-unknown keys (suggesting a close match) and wrong types, and lets each
+unknown keys (suggesting a close match), wrong types and non-finite
+numbers, and lets each
 dataclass's ``__post_init__`` check ranges with :func:`need`.  Every failure is
 a :class:`FieldError` carrying the dotted key, which the caller turns into a
 one-line message naming the file.
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 import types
 import typing
 
@@ -53,7 +55,15 @@ def _convert(value, tp, key: str):
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise FieldError(key, f"expected a number, got {value!r}")
-        return float(value)
+        # Every number of a scenario is finite: nan and ±inf (TOML has both)
+        # would only fail later, inside a draw or at step 0.
+        try:
+            value = float(value)
+        except OverflowError:           # an integer beyond the float range
+            value = math.inf
+        if not math.isfinite(value):
+            raise FieldError(key, f"expected a finite number, got {value!r}")
+        return value
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise FieldError(key, f"expected an integer, got {value!r}")
