@@ -11,9 +11,9 @@ from cosim.loop.master import TRUNCATED, simulate
 from cosim.loop.observers import Recorder
 from cosim.loop.reference import Sinusoid
 from lbkan_fmu.errors import ConfigError
-from lbkan_fmu.linear import (LinearController, builtin_drift, design_dlqr, design_dlqr_sampled, design_lqr,
-                              euler_equivalent, linearize_builtin, linearize_discrete_fd, linearize_nonlinear,
-                              lqr_for_builtin, lqr_for_model, lqr_for_plant_fd, weight_matrix)
+from lbkan_fmu.linear import (LinearController, design_dlqr, design_dlqr_sampled, design_lqr, euler_equivalent,
+                              linearize_discrete_fd, linearize_nonlinear, lqr_for_drift, lqr_for_model, lqr_for_plant,
+                              lqr_for_plant_fd, weight_matrix)
 from lbkan_fmu.protocol import check_controller
 from plants.four_state import FourStatePlant
 
@@ -35,6 +35,20 @@ def jacobian(x):
         [3 * pi * c14, -2 * pi * s23, -2 * pi * s23, 3 * pi * c14],
         [4 * sg * (1 - sg), -4 * sg * (1 - sg), 0.0, 2 * np.cos(2 * x4)],
     ])
+
+
+def builtin_drift(x):
+    """The paper plant's drift f(x), shape (4,), as the built-in plant gives it."""
+    return FourStatePlant().drift(x)
+
+
+def linearize_builtin(x_op=None, u_op=None):
+    return linearize_nonlinear(builtin_drift, 4, x_op, u_op)
+
+
+def lqr_for_builtin(dt, Q, R, design="continuous", feedforward="xd_dot", x_op=None):
+    """The LQR of the built-in plant, from the model it provides (its drift function)."""
+    return lqr_for_plant(FourStatePlant(), dt, Q, R, design, feedforward, x_op)
 
 
 def expm_step(A, B, h):
@@ -183,6 +197,23 @@ def test_fd_needs_get_set_state():
     assert "FourStatePlant" in msg or "mock" in msg
     with pytest.raises(ConfigError, match="FourStatePlant"):
         lqr_for_plant_fd(FourStatePlant(), H, 1.0, 0.01)
+
+
+def test_the_plant_chooses_its_model():
+    """A plant that declares save/restore of its state is linearised by finite differences of one step,
+    one that does not by its drift function."""
+    x_op = np.array([0.1, -0.2, 0.3, 0.0])
+    by_drift = lqr_for_plant(FourStatePlant(), H, 1.0, 0.01, "discrete", "model", x_op)
+    ref = lqr_for_drift(builtin_drift, 4, H, 1.0, 0.01, "discrete", "model", x_op)
+    np.testing.assert_array_equal(by_drift.K, ref.K)
+    stateful = StatefulPlant(FourStatePlant(d_amp=0.0))
+    stateful.reset()
+    by_step = lqr_for_plant(stateful, H, 1.0, 0.01, "discrete", "model", x_op)
+    np.testing.assert_array_equal(by_step.K, lqr_for_plant_fd(stateful, H, 1.0, 0.01, "discrete", "model", x_op).K)
+    assert not np.array_equal(by_step.K, ref.K)          # a different model: not the drift path
+    no_state = type("NoState", (StatefulPlant,), {"can_get_set_state": False})(FourStatePlant())
+    with pytest.raises(ConfigError, match="cannot be linearised"):
+        lqr_for_plant(no_state, H, 1.0, 0.01, "discrete")
 
 
 @pytest.mark.parametrize("name, kind", [("four_state_fmi2", "cs"), ("four_state_fmi3", "me")])

@@ -79,8 +79,8 @@ def build_controller(scenario: sc.Scenario, rng: np.random.Generator, kind: str 
 
     ``θ̂(0)``: ``theta0`` if given, else the network's ``init`` file, else a
     draw from ``rng`` (the controller's own stream: x(0) and the reference
-    are the same either way).  ``plant`` is needed only by an LQR on a plant
-    that must be linearised by finite differences.
+    are the same either way).  ``plant`` is needed only by an LQR without a
+    model in the scenario: it is linearised from the model the plant provides.
     """
     from lbkan_fmu.controller import LawGains, LyapunovController
 
@@ -113,9 +113,7 @@ def _build_lqr(scenario: sc.Scenario, plant):
                                     R if R.size > 1 else R[0], **common)
     Q = Q if Q.size == n else Q[0]
     R = R if R.size == n else R[0]
-    if scenario.plant.kind == "four_state":
-        return linear.lqr_for_builtin(h, Q, R, **common)
-    return linear.lqr_for_plant_fd(plant, h, Q, R, **common)
+    return linear.lqr_for_plant(plant, h, Q, R, **common)
 
 
 def setup(scenario: sc.Scenario, seed: int, kind: str | None = None, log_file=None) -> RunSetup:
