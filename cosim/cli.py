@@ -69,7 +69,11 @@ def load_scenario(path: str | None, duration: float | None = None, decimate: int
         scen = with_inits(scen, files)
         for kind, f in files.items():
             load_init(f, scen, kind)
-    return scen
+    from cosim.config.unused import unused_settings, without_unused
+
+    for _, line in unused_settings(scen):
+        print(f"lbkan-fmu: warning: {scen.source}: {line}", file=sys.stderr)
+    return without_unused(scen)
 
 
 def _progress_bar(label: str):
