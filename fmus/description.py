@@ -200,6 +200,7 @@ def model_config_header(spec: ModelSpec) -> str:
         "#ifndef LBKAN_MODEL_CONFIG_H",
         "#define LBKAN_MODEL_CONFIG_H",
         f'#define MODEL_IDENTIFIER "{spec.name}"',
+        '#define COMPONENT_HEADER "model.h"',
         f'#define INSTANTIATION_TOKEN "{instantiation_token(spec)}"',
         f"#define MODEL_HAS_CS {int(spec.co_simulation)}",
         f"#define MODEL_HAS_ME {int(spec.model_exchange)}",

@@ -119,8 +119,12 @@ class ModelSpec:
         """Files under fmus/src compiled into (and shipped with) this FMU."""
         wrapper = ("common/fmi2_wrapper.c",) if self.fmi_version == "2.0" else (
             "common/fmi3_wrapper.c", "common/fmi3_stubs.c")
-        return ("common/model.h", "common/model_core.c", *wrapper, *self.headers, f"{self.model_dir}/model.c")
+        return (*COMMON_SOURCES, "common/model.h", "common/model_core.c", *wrapper, *self.headers,
+                f"{self.model_dir}/model.c")
 
+
+#: The component-independent part of the C code (fmu_core.h), compiled into every FMU built here.
+COMMON_SOURCES = ("common/fmu_types.h", "common/fmu_core.h", "common/fmu_core.c")
 
 _X = ("x1", "x2", "x3", "x4")
 _PAPER_DEPS = ((0, 1), (1, 2), (0, 1, 2, 3), (0, 1, 3))

@@ -1,12 +1,12 @@
 /*
- * Generic FMI 2.0 wrapper (co-simulation and model exchange) over the model
- * interface in model.h. Every function of fmi2Functions.h is exported, since
+ * Generic FMI 2.0 wrapper (co-simulation and model exchange) over the
+ * component interface in fmu_core.h (a plant model or the exported controller). Every function of fmi2Functions.h is exported, since
  * importers such as fmpy bind the full API when they load the library.
  */
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "model.h"
+#include "fmu_core.h"
 
 typedef struct {
     ModelInstance m;                /* first member: a ModelInstance* is an Fmi2Instance* */
@@ -143,7 +143,29 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     return fmi2OK;
 }
 
-/* The models have no Boolean or String variables. */
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
+{
+    size_t k;
+    int v;
+    if (!c) return fmi2Error;
+    for (k = 0; k < nvr; k++) {
+        if (core_get_bool(M, vr[k], &v) != STATUS_OK) return fmi2Error;
+        value[k] = v ? fmi2True : fmi2False;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[])
+{
+    size_t k;
+    if (!c) return fmi2Error;
+    for (k = 0; k < nvr; k++)
+        if (core_set_bool(M, vr[k], value[k] != fmi2False) != STATUS_OK) return fmi2Error;
+    return fmi2OK;
+}
+
+/* No component has String variables. */
 static fmi2Status no_such_type(fmi2Component c, size_t nvr, const char *function)
 {
     if (!c) return fmi2Error;
@@ -152,13 +174,8 @@ static fmi2Status no_such_type(fmi2Component c, size_t nvr, const char *function
     return fmi2Error;
 }
 
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
-{ (void)vr; (void)value; return no_such_type(c, nvr, "fmi2GetBoolean"); }
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
 { (void)vr; (void)value; return no_such_type(c, nvr, "fmi2GetString"); }
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[])
-{ (void)vr; (void)value; return no_such_type(c, nvr, "fmi2SetBoolean"); }
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
 { (void)vr; (void)value; return no_such_type(c, nvr, "fmi2SetString"); }
 
@@ -268,9 +285,8 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
 {
-    if (!c || core_check_nx(M, nx, "fmi2GetDerivatives") != STATUS_OK) return fmi2Error;
-    core_rhs(&M->s, M->s.time, M->s.x, derivatives);
-    return fmi2OK;
+    if (!c) return fmi2Error;
+    return (fmi2Status)core_get_derivatives(M, derivatives, nx);
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
@@ -281,18 +297,14 @@ fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], s
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
 {
-    int i;
-    if (!c || core_check_nx(M, nx, "fmi2GetContinuousStates") != STATUS_OK) return fmi2Error;
-    for (i = 0; i < N_STATES; i++) x[i] = M->s.x[i];
-    return fmi2OK;
+    if (!c) return fmi2Error;
+    return (fmi2Status)core_get_states(M, x, nx);
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
 {
-    int i;
-    if (!c || core_check_nx(M, nx, "fmi2GetNominalsOfContinuousStates") != STATUS_OK) return fmi2Error;
-    for (i = 0; i < N_STATES; i++) x_nominal[i] = 1.0;
-    return fmi2OK;
+    if (!c) return fmi2Error;
+    return (fmi2Status)core_get_nominals(M, x_nominal, nx);
 }
 
 /* ---- co-simulation ---- */

@@ -1,11 +1,11 @@
 /*
- * The part of the FMI 3.0 API the models have no use for: variable types
- * other than Float64/Int32, clocks, scheduled execution, configuration mode,
+ * The part of the FMI 3.0 API the components have no use for: variable types
+ * other than Float64/Int32/Boolean, clocks, scheduled execution, configuration mode,
  * partial derivatives. They exist because an importer binds every function;
  * empty requests succeed, anything else is refused with a logged reason.
  */
 #include "fmi3Functions.h"
-#include "model.h"
+#include "fmu_core.h"
 
 fmi3Status fmi3_unsupported(fmi3Instance instance, const char *function)
 {
@@ -46,7 +46,6 @@ NO_TYPE_ACCESS(UInt16, fmi3UInt16)
 NO_TYPE_ACCESS(UInt32, fmi3UInt32)
 NO_TYPE_ACCESS(Int64, fmi3Int64)
 NO_TYPE_ACCESS(UInt64, fmi3UInt64)
-NO_TYPE_ACCESS(Boolean, fmi3Boolean)
 NO_TYPE_ACCESS(String, fmi3String)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],

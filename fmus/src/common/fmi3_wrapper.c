@@ -1,14 +1,15 @@
 /*
- * Generic FMI 3.0 wrapper (co-simulation and model exchange) over the model
- * interface in model.h. Functions for variable types, clocks and features the
- * models do not have are in fmi3_stubs.c; both files together export the
+ * Generic FMI 3.0 wrapper (co-simulation and model exchange) over the
+ * component interface in fmu_core.h (a plant model or the exported
+ * controller). Functions for variable types, clocks and features the
+ * components do not have are in fmi3_stubs.c; both files together export the
  * complete fmi3Functions.h API, which importers such as fmpy bind at load.
  */
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi3Functions.h"
-#include "model.h"
+#include "fmu_core.h"
 
 typedef struct {
     ModelInstance m;                /* first member: a ModelInstance* is an Fmi3Instance* */
@@ -130,7 +131,7 @@ fmi3Status fmi3Reset(fmi3Instance instance)
     return fmi3OK;
 }
 
-/* ---- Float64 and Int32: the only variable types the models use ---- */
+/* ---- Float64, Int32 and Boolean: the only variable types the components use ---- */
 
 static fmi3Status check_scalars(fmi3Instance instance, size_t nvr, size_t nValues, const char *function)
 {
@@ -141,23 +142,47 @@ static fmi3Status check_scalars(fmi3Instance instance, size_t nvr, size_t nValue
     return fmi3Error;
 }
 
+/* Float64 variables may be arrays: values[] holds them back to back, and
+ * nValues must be their total size. */
+static fmi3Status float64_layout(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, size_t nValues,
+                                 const char *function)
+{
+    size_t k, total = 0, count;
+    if (!instance) return fmi3Error;
+    for (k = 0; k < nvr; k++) {
+        count = core_real_count(M, vr[k]);
+        if (count == 0) return (fmi3Status)core_unknown_vr(M, vr[k], function);
+        total += count;
+    }
+    if (total == nValues) return fmi3OK;
+    core_log(M, STATUS_ERROR, "logStatusError", "%s: the variables hold %u values, nValues is %u.", function,
+             (unsigned)total, (unsigned)nValues);
+    return fmi3Error;
+}
+
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues)
 {
-    size_t k;
-    if (check_scalars(instance, nValueReferences, nValues, "fmi3GetFloat64") != fmi3OK) return fmi3Error;
-    for (k = 0; k < nValueReferences; k++)
-        if (core_get_real(M, valueReferences[k], &values[k]) != STATUS_OK) return fmi3Error;
+    size_t k, at = 0;
+    if (float64_layout(instance, valueReferences, nValueReferences, nValues, "fmi3GetFloat64") != fmi3OK)
+        return fmi3Error;
+    for (k = 0; k < nValueReferences; k++) {
+        if (core_get_reals(M, valueReferences[k], &values[at]) != STATUS_OK) return fmi3Error;
+        at += core_real_count(M, valueReferences[k]);
+    }
     return fmi3OK;
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Float64 values[], size_t nValues)
 {
-    size_t k;
-    if (check_scalars(instance, nValueReferences, nValues, "fmi3SetFloat64") != fmi3OK) return fmi3Error;
-    for (k = 0; k < nValueReferences; k++)
-        if (core_set_real(M, valueReferences[k], values[k]) != STATUS_OK) return fmi3Error;
+    size_t k, at = 0;
+    if (float64_layout(instance, valueReferences, nValueReferences, nValues, "fmi3SetFloat64") != fmi3OK)
+        return fmi3Error;
+    for (k = 0; k < nValueReferences; k++) {
+        if (core_set_reals(M, valueReferences[k], &values[at]) != STATUS_OK) return fmi3Error;
+        at += core_real_count(M, valueReferences[k]);
+    }
     return fmi3OK;
 }
 
@@ -181,6 +206,29 @@ fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueRef
     if (check_scalars(instance, nValueReferences, nValues, "fmi3SetInt32") != fmi3OK) return fmi3Error;
     for (k = 0; k < nValueReferences; k++)
         if (core_set_int(M, valueReferences[k], (int)values[k]) != STATUS_OK) return fmi3Error;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, fmi3Boolean values[], size_t nValues)
+{
+    size_t k;
+    int v;
+    if (check_scalars(instance, nValueReferences, nValues, "fmi3GetBoolean") != fmi3OK) return fmi3Error;
+    for (k = 0; k < nValueReferences; k++) {
+        if (core_get_bool(M, valueReferences[k], &v) != STATUS_OK) return fmi3Error;
+        values[k] = v ? fmi3True : fmi3False;
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, const fmi3Boolean values[], size_t nValues)
+{
+    size_t k;
+    if (check_scalars(instance, nValueReferences, nValues, "fmi3SetBoolean") != fmi3OK) return fmi3Error;
+    for (k = 0; k < nValueReferences; k++)
+        if (core_set_bool(M, valueReferences[k], values[k] ? 1 : 0) != STATUS_OK) return fmi3Error;
     return fmi3OK;
 }
 
@@ -287,10 +335,8 @@ fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 cont
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates)
 {
-    if (!instance || core_check_nx(M, nContinuousStates, "fmi3GetContinuousStateDerivatives") != STATUS_OK)
-        return fmi3Error;
-    core_rhs(&M->s, M->s.time, M->s.x, derivatives);
-    return fmi3OK;
+    if (!instance) return fmi3Error;
+    return (fmi3Status)core_get_derivatives(M, derivatives, nContinuousStates);
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators)
@@ -302,21 +348,15 @@ fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndica
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
                                    size_t nContinuousStates)
 {
-    int i;
-    if (!instance || core_check_nx(M, nContinuousStates, "fmi3GetContinuousStates") != STATUS_OK)
-        return fmi3Error;
-    for (i = 0; i < N_STATES; i++) continuousStates[i] = M->s.x[i];
-    return fmi3OK;
+    if (!instance) return fmi3Error;
+    return (fmi3Status)core_get_states(M, continuousStates, nContinuousStates);
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates)
 {
-    int i;
-    if (!instance || core_check_nx(M, nContinuousStates, "fmi3GetNominalsOfContinuousStates") != STATUS_OK)
-        return fmi3Error;
-    for (i = 0; i < N_STATES; i++) nominals[i] = 1.0;
-    return fmi3OK;
+    if (!instance) return fmi3Error;
+    return (fmi3Status)core_get_nominals(M, nominals, nContinuousStates);
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
@@ -329,7 +369,7 @@ fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventI
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
 {
     if (!instance) return fmi3Error;
-    *nContinuousStates = N_STATES;
+    *nContinuousStates = core_n_states();
     return fmi3OK;
 }
 

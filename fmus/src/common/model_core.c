@@ -1,55 +1,15 @@
 /*
- * FMI-agnostic core shared by the FMI 2.0 and 3.0 wrappers: instance life
- * cycle, variable access by value reference, the fixed-step co-simulation
- * integrators and FMU-state snapshots.
+ * The plant half of the component interface (fmu_core.h), shared by every
+ * plant model: variable access by value reference, the fixed-step
+ * co-simulation integrators and the continuous states of model exchange.
  */
 #include <math.h>
-#include <stdarg.h>
-#include <stdio.h>
 #include <string.h>
 
 #include "model.h"
 
 static const VarInfo VARIABLES[] = { MODEL_VARIABLES };
 static const size_t N_VARIABLES = sizeof(VARIABLES) / sizeof(VARIABLES[0]);
-
-/* Serialized snapshots start with this tag so a buffer from another model
- * (or another build with a different layout) is refused, not misread. */
-#define SNAPSHOT_MAGIC 0x4c424b53u  /* "LBKS" */
-
-typedef struct {
-    unsigned magic;
-    unsigned size;
-} SnapshotHeader;
-
-ModelInstance *core_instantiate(size_t instance_size, const char *name, int is_cosim, int logging_on,
-                                void *(*alloc)(size_t, size_t), void (*dealloc)(void *), LogSink sink)
-{
-    ModelInstance *m;
-    if (!name) name = "";
-    m = (ModelInstance *)alloc(1, instance_size);   /* alloc is calloc-like: zeroed */
-    if (!m) return NULL;
-    m->name = (char *)alloc(strlen(name) + 1, 1);
-    if (!m->name) {
-        dealloc(m);
-        return NULL;
-    }
-    strcpy(m->name, name);
-    m->is_cosim = is_cosim;
-    m->logging_on = logging_on;
-    m->alloc = alloc;
-    m->dealloc = dealloc;
-    m->sink = sink;
-    core_reset(m);
-    return m;
-}
-
-void core_free(ModelInstance *m)
-{
-    if (!m) return;
-    m->dealloc(m->name);
-    m->dealloc(m);
-}
 
 void core_reset(ModelInstance *m)
 {
@@ -66,46 +26,6 @@ void core_reset(ModelInstance *m)
         }
     }
     m->s.mode = MODE_INSTANTIATED;
-}
-
-/*
- * Error and Fatal are always reported so a master learns why a run ended even
- * with logging off; everything else (Discard reasons, Warnings, events) only
- * when the master switched logging on.
- */
-void core_log(ModelInstance *m, Status status, const char *category, const char *fmt, ...)
-{
-    char message[512];
-    va_list args;
-    if (!m || !m->sink) return;
-    if (status < STATUS_ERROR && !m->logging_on) return;
-    va_start(args, fmt);
-    vsnprintf(message, sizeof(message), fmt, args);
-    va_end(args);
-    m->sink(m, status, category, message);
-}
-
-static const char *mode_name(Mode mode)
-{
-    switch (mode) {
-    case MODE_INSTANTIATED: return "Instantiated";
-    case MODE_INITIALIZATION: return "Initialization Mode";
-    case MODE_EVENT: return "Event Mode";
-    case MODE_CONTINUOUS_TIME: return "Continuous-Time Mode";
-    case MODE_STEP: return "Step Mode";
-    case MODE_TERMINATED: return "Terminated";
-    default: return "Error";
-    }
-}
-
-/* Returns 1 if the call is legal now; otherwise logs why and returns 0. */
-int core_check_mode(ModelInstance *m, int allowed, const char *function)
-{
-    if (!m) return 0;
-    if (m->s.mode & allowed) return 1;
-    core_log(m, STATUS_ERROR, "logStatusError", "%s must not be called in %s.", function,
-             mode_name(m->s.mode));
-    return 0;
 }
 
 static const VarInfo *find_variable(unsigned vr)
@@ -184,27 +104,11 @@ Status core_do_step(ModelInstance *m, double t, double h)
     return status;
 }
 
-Status core_exit_initialization(ModelInstance *m)
-{
-    Status status;
-    if (!core_check_mode(m, MODE_INITIALIZATION, "exitInitializationMode")) return STATUS_ERROR;
-    status = model_validate(m);
-    if (status >= STATUS_ERROR) return status;
-    m->s.mode = m->is_cosim ? MODE_STEP : MODE_EVENT;
-    return status;
-}
-
-static Status unknown_vr(ModelInstance *m, unsigned vr, const char *what)
-{
-    core_log(m, STATUS_ERROR, "logStatusError", "%s: unknown value reference %u.", what, vr);
-    return STATUS_ERROR;
-}
-
 Status core_get_real(ModelInstance *m, unsigned vr, double *value)
 {
     const VarInfo *v = find_variable(vr);
     double buf[N_STATES];
-    if (!v || v->kind == VAR_INT_PARAM) return unknown_vr(m, vr, "get Real/Float64");
+    if (!v || v->kind == VAR_INT_PARAM) return core_unknown_vr(m, vr, "get Real/Float64");
     switch (v->kind) {
     case VAR_TIME: *value = m->s.time; break;
     case VAR_STATE: *value = m->s.x[v->index]; break;
@@ -218,7 +122,7 @@ Status core_get_real(ModelInstance *m, unsigned vr, double *value)
         core_rhs(&m->s, m->s.time, m->s.x, buf);
         *value = buf[v->index];
         break;
-    default: return unknown_vr(m, vr, "get Real/Float64");
+    default: return core_unknown_vr(m, vr, "get Real/Float64");
     }
     return STATUS_OK;
 }
@@ -226,7 +130,7 @@ Status core_get_real(ModelInstance *m, unsigned vr, double *value)
 Status core_set_real(ModelInstance *m, unsigned vr, double value)
 {
     const VarInfo *v = find_variable(vr);
-    if (!v || v->kind == VAR_INT_PARAM) return unknown_vr(m, vr, "set Real/Float64");
+    if (!v || v->kind == VAR_INT_PARAM) return core_unknown_vr(m, vr, "set Real/Float64");
     switch (v->kind) {
     case VAR_INPUT:
         if (!core_check_mode(m, MODES_SETUP | MODES_RUNNING, "set input")) return STATUS_ERROR;
@@ -246,10 +150,21 @@ Status core_set_real(ModelInstance *m, unsigned vr, double value)
     }
 }
 
+/* Every plant variable is a scalar. */
+size_t core_real_count(ModelInstance *m, unsigned vr)
+{
+    const VarInfo *v = find_variable(vr);
+    (void)m;
+    return v && v->kind != VAR_INT_PARAM ? 1 : 0;
+}
+
+Status core_get_reals(ModelInstance *m, unsigned vr, double *values) { return core_get_real(m, vr, values); }
+Status core_set_reals(ModelInstance *m, unsigned vr, const double *values) { return core_set_real(m, vr, *values); }
+
 Status core_get_int(ModelInstance *m, unsigned vr, int *value)
 {
     const VarInfo *v = find_variable(vr);
-    if (!v || v->kind != VAR_INT_PARAM) return unknown_vr(m, vr, "get Integer/Int32");
+    if (!v || v->kind != VAR_INT_PARAM) return core_unknown_vr(m, vr, "get Integer/Int32");
     *value = m->s.ip[v->index];
     return STATUS_OK;
 }
@@ -257,7 +172,7 @@ Status core_get_int(ModelInstance *m, unsigned vr, int *value)
 Status core_set_int(ModelInstance *m, unsigned vr, int value)
 {
     const VarInfo *v = find_variable(vr);
-    if (!v || v->kind != VAR_INT_PARAM) return unknown_vr(m, vr, "set Integer/Int32");
+    if (!v || v->kind != VAR_INT_PARAM) return core_unknown_vr(m, vr, "set Integer/Int32");
     if (!core_check_mode(m, MODES_SETUP, v->name)) return STATUS_ERROR;
     if (value < v->min || value > v->max) {
         core_log(m, STATUS_ERROR, "logStatusError", "%s = %d is outside [%d, %d].", v->name, value, v->min,
@@ -268,14 +183,6 @@ Status core_set_int(ModelInstance *m, unsigned vr, int value)
     return STATUS_OK;
 }
 
-Status core_check_nx(ModelInstance *m, size_t nx, const char *function)
-{
-    if (nx == N_STATES) return STATUS_OK;
-    core_log(m, STATUS_ERROR, "logStatusError", "%s: expected %d continuous states, got %u.", function,
-             N_STATES, (unsigned)nx);
-    return STATUS_ERROR;
-}
-
 Status core_set_states(ModelInstance *m, const double *x, size_t nx)
 {
     int i;
@@ -284,68 +191,45 @@ Status core_set_states(ModelInstance *m, const double *x, size_t nx)
     return STATUS_OK;
 }
 
-/* ---- FMU state snapshots: the whole ModelState, nothing else ---- */
 
-Status core_get_snapshot(ModelInstance *m, void **snapshot)
+/* The plants have no Boolean variables. */
+Status core_get_bool(ModelInstance *m, unsigned vr, int *value)
 {
-    if (!*snapshot) *snapshot = m->alloc(1, sizeof(ModelState));
-    if (!*snapshot) {
-        core_log(m, STATUS_ERROR, "logStatusError", "getFMUState: out of memory.");
-        return STATUS_ERROR;
-    }
-    memcpy(*snapshot, &m->s, sizeof(ModelState));
+    (void)value;
+    return core_unknown_vr(m, vr, "get Boolean");
+}
+
+Status core_set_bool(ModelInstance *m, unsigned vr, int value)
+{
+    (void)value;
+    return core_unknown_vr(m, vr, "set Boolean");
+}
+
+Status core_validate(ModelInstance *m) { return model_validate(m); }
+
+/* ---- continuous states (model exchange) ---- */
+
+size_t core_n_states(void) { return N_STATES; }
+
+Status core_get_states(ModelInstance *m, double *x, size_t nx)
+{
+    int i;
+    if (core_check_nx(m, nx, "getContinuousStates") != STATUS_OK) return STATUS_ERROR;
+    for (i = 0; i < N_STATES; i++) x[i] = m->s.x[i];
     return STATUS_OK;
 }
 
-Status core_set_snapshot(ModelInstance *m, const void *snapshot)
+Status core_get_nominals(ModelInstance *m, double *nominals, size_t nx)
 {
-    if (!snapshot) {
-        core_log(m, STATUS_ERROR, "logStatusError", "setFMUState: NULL state.");
-        return STATUS_ERROR;
-    }
-    memcpy(&m->s, snapshot, sizeof(ModelState));
+    int i;
+    if (core_check_nx(m, nx, "getNominalsOfContinuousStates") != STATUS_OK) return STATUS_ERROR;
+    for (i = 0; i < N_STATES; i++) nominals[i] = 1.0;
     return STATUS_OK;
 }
 
-void core_free_snapshot(ModelInstance *m, void **snapshot)
+Status core_get_derivatives(ModelInstance *m, double *dx, size_t nx)
 {
-    if (*snapshot) m->dealloc(*snapshot);
-    *snapshot = NULL;
-}
-
-size_t core_serialized_size(void)
-{
-    return sizeof(SnapshotHeader) + sizeof(ModelState);
-}
-
-Status core_serialize(ModelInstance *m, const void *snapshot, unsigned char *buffer, size_t size)
-{
-    SnapshotHeader header;
-    if (!snapshot || size < core_serialized_size()) {
-        core_log(m, STATUS_ERROR, "logStatusError", "serializeFMUState: bad state or buffer too small.");
-        return STATUS_ERROR;
-    }
-    header.magic = SNAPSHOT_MAGIC;
-    header.size = (unsigned)sizeof(ModelState);
-    memcpy(buffer, &header, sizeof(header));
-    memcpy(buffer + sizeof(header), snapshot, sizeof(ModelState));
+    if (core_check_nx(m, nx, "getDerivatives") != STATUS_OK) return STATUS_ERROR;
+    core_rhs(&m->s, m->s.time, m->s.x, dx);
     return STATUS_OK;
-}
-
-Status core_deserialize(ModelInstance *m, const unsigned char *buffer, size_t size, void **snapshot)
-{
-    SnapshotHeader header;
-    if (size != core_serialized_size()) goto bad;
-    memcpy(&header, buffer, sizeof(header));
-    if (header.magic != SNAPSHOT_MAGIC || header.size != sizeof(ModelState)) goto bad;
-    if (!*snapshot) *snapshot = m->alloc(1, sizeof(ModelState));
-    if (!*snapshot) {
-        core_log(m, STATUS_ERROR, "logStatusError", "deserializeFMUState: out of memory.");
-        return STATUS_ERROR;
-    }
-    memcpy(*snapshot, buffer + sizeof(header), sizeof(ModelState));
-    return STATUS_OK;
-bad:
-    core_log(m, STATUS_ERROR, "logStatusError", "deserializeFMUState: not a state of %s.", MODEL_IDENTIFIER);
-    return STATUS_ERROR;
 }

@@ -1,0 +1,178 @@
+/*
+ * The component-independent half of fmu_core.h: instance life cycle,
+ * logging, FMI mode checks and FMU-state snapshots (the whole ModelState,
+ * nothing else). Compiled into every FMU, plant or controller.
+ */
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "fmu_core.h"
+
+/* Serialized snapshots start with this tag so a buffer from another model
+ * (or another build with a different layout) is refused, not misread. */
+#define SNAPSHOT_MAGIC 0x4c424b53u  /* "LBKS" */
+
+typedef struct {
+    unsigned magic;
+    unsigned size;
+} SnapshotHeader;
+
+ModelInstance *core_instantiate(size_t instance_size, const char *name, int is_cosim, int logging_on,
+                                void *(*alloc)(size_t, size_t), void (*dealloc)(void *), LogSink sink)
+{
+    ModelInstance *m;
+    if (!name) name = "";
+    m = (ModelInstance *)alloc(1, instance_size);   /* alloc is calloc-like: zeroed */
+    if (!m) return NULL;
+    m->name = (char *)alloc(strlen(name) + 1, 1);
+    if (!m->name) {
+        dealloc(m);
+        return NULL;
+    }
+    strcpy(m->name, name);
+    m->is_cosim = is_cosim;
+    m->logging_on = logging_on;
+    m->alloc = alloc;
+    m->dealloc = dealloc;
+    m->sink = sink;
+    core_reset(m);
+    return m;
+}
+
+void core_free(ModelInstance *m)
+{
+    if (!m) return;
+    m->dealloc(m->name);
+    m->dealloc(m);
+}
+
+/*
+ * Error and Fatal are always reported so a master learns why a run ended even
+ * with logging off; everything else (Discard reasons, Warnings, events) only
+ * when the master switched logging on.
+ */
+void core_log(ModelInstance *m, Status status, const char *category, const char *fmt, ...)
+{
+    char message[512];
+    va_list args;
+    if (!m || !m->sink) return;
+    if (status < STATUS_ERROR && !m->logging_on) return;
+    va_start(args, fmt);
+    vsnprintf(message, sizeof(message), fmt, args);
+    va_end(args);
+    m->sink(m, status, category, message);
+}
+
+static const char *mode_name(Mode mode)
+{
+    switch (mode) {
+    case MODE_INSTANTIATED: return "Instantiated";
+    case MODE_INITIALIZATION: return "Initialization Mode";
+    case MODE_EVENT: return "Event Mode";
+    case MODE_CONTINUOUS_TIME: return "Continuous-Time Mode";
+    case MODE_STEP: return "Step Mode";
+    case MODE_TERMINATED: return "Terminated";
+    default: return "Error";
+    }
+}
+
+/* Returns 1 if the call is legal now; otherwise logs why and returns 0. */
+int core_check_mode(ModelInstance *m, int allowed, const char *function)
+{
+    if (!m) return 0;
+    if (m->s.mode & allowed) return 1;
+    core_log(m, STATUS_ERROR, "logStatusError", "%s must not be called in %s.", function,
+             mode_name(m->s.mode));
+    return 0;
+}
+
+Status core_exit_initialization(ModelInstance *m)
+{
+    Status status;
+    if (!core_check_mode(m, MODE_INITIALIZATION, "exitInitializationMode")) return STATUS_ERROR;
+    status = core_validate(m);
+    if (status >= STATUS_ERROR) return status;
+    m->s.mode = m->is_cosim ? MODE_STEP : MODE_EVENT;
+    return status;
+}
+
+Status core_unknown_vr(ModelInstance *m, unsigned vr, const char *what)
+{
+    core_log(m, STATUS_ERROR, "logStatusError", "%s: unknown value reference %u.", what, vr);
+    return STATUS_ERROR;
+}
+
+Status core_check_nx(ModelInstance *m, size_t nx, const char *function)
+{
+    if (nx == core_n_states()) return STATUS_OK;
+    core_log(m, STATUS_ERROR, "logStatusError", "%s: expected %u continuous states, got %u.", function,
+             (unsigned)core_n_states(), (unsigned)nx);
+    return STATUS_ERROR;
+}
+
+/* ---- FMU state snapshots ---- */
+
+Status core_get_snapshot(ModelInstance *m, void **snapshot)
+{
+    if (!*snapshot) *snapshot = m->alloc(1, sizeof(ModelState));
+    if (!*snapshot) {
+        core_log(m, STATUS_ERROR, "logStatusError", "getFMUState: out of memory.");
+        return STATUS_ERROR;
+    }
+    memcpy(*snapshot, &m->s, sizeof(ModelState));
+    return STATUS_OK;
+}
+
+Status core_set_snapshot(ModelInstance *m, const void *snapshot)
+{
+    if (!snapshot) {
+        core_log(m, STATUS_ERROR, "logStatusError", "setFMUState: NULL state.");
+        return STATUS_ERROR;
+    }
+    memcpy(&m->s, snapshot, sizeof(ModelState));
+    return STATUS_OK;
+}
+
+void core_free_snapshot(ModelInstance *m, void **snapshot)
+{
+    if (*snapshot) m->dealloc(*snapshot);
+    *snapshot = NULL;
+}
+
+size_t core_serialized_size(void)
+{
+    return sizeof(SnapshotHeader) + sizeof(ModelState);
+}
+
+Status core_serialize(ModelInstance *m, const void *snapshot, unsigned char *buffer, size_t size)
+{
+    SnapshotHeader header;
+    if (!snapshot || size < core_serialized_size()) {
+        core_log(m, STATUS_ERROR, "logStatusError", "serializeFMUState: bad state or buffer too small.");
+        return STATUS_ERROR;
+    }
+    header.magic = SNAPSHOT_MAGIC;
+    header.size = (unsigned)sizeof(ModelState);
+    memcpy(buffer, &header, sizeof(header));
+    memcpy(buffer + sizeof(header), snapshot, sizeof(ModelState));
+    return STATUS_OK;
+}
+
+Status core_deserialize(ModelInstance *m, const unsigned char *buffer, size_t size, void **snapshot)
+{
+    SnapshotHeader header;
+    if (size != core_serialized_size()) goto bad;
+    memcpy(&header, buffer, sizeof(header));
+    if (header.magic != SNAPSHOT_MAGIC || header.size != sizeof(ModelState)) goto bad;
+    if (!*snapshot) *snapshot = m->alloc(1, sizeof(ModelState));
+    if (!*snapshot) {
+        core_log(m, STATUS_ERROR, "logStatusError", "deserializeFMUState: out of memory.");
+        return STATUS_ERROR;
+    }
+    memcpy(*snapshot, buffer + sizeof(header), sizeof(ModelState));
+    return STATUS_OK;
+bad:
+    core_log(m, STATUS_ERROR, "logStatusError", "deserializeFMUState: not a state of %s.", MODEL_IDENTIFIER);
+    return STATUS_ERROR;
+}

@@ -1,0 +1,81 @@
+/*
+ * The interface between the generic FMI wrappers (fmi2_wrapper.c,
+ * fmi3_wrapper.c, fmi3_stubs.c) and one component: a plant model
+ * (model.h + model_core.c) or the exported controller (fmus/export).
+ *
+ * model_config.h, generated per FMU, names the component's header in
+ * COMPONENT_HEADER. That header defines ModelState, which must begin with
+ * the fields the FMI state machine needs (mode, time, terminated,
+ * last_successful_time) and is plain data: an FMU-state snapshot is a struct
+ * copy, so it can never forget a field that is added later.
+ *
+ * fmu_core.c implements the component-independent half (instance life
+ * cycle, logging, mode checks, snapshots); each component implements the
+ * rest (variables, doStep, reset, validation, continuous states).
+ */
+#ifndef LBKAN_FMU_CORE_H
+#define LBKAN_FMU_CORE_H
+
+#include "fmu_types.h"
+#include "model_config.h"
+#include COMPONENT_HEADER
+
+struct ModelInstance {
+    ModelState s;
+    int is_cosim;
+    int logging_on;
+    char *name;
+    LogSink sink;
+    void *(*alloc)(size_t nobj, size_t size);   /* FMI 2.0 wants the master's allocator */
+    void (*dealloc)(void *p);
+};
+
+/* ---- fmu_core.c: the same for every component ---- */
+
+ModelInstance *core_instantiate(size_t instance_size, const char *name, int is_cosim, int logging_on,
+                                void *(*alloc)(size_t, size_t), void (*dealloc)(void *), LogSink sink);
+void core_free(ModelInstance *m);
+void core_log(ModelInstance *m, Status status, const char *category, const char *fmt, ...);
+int core_check_mode(ModelInstance *m, int allowed, const char *function);
+Status core_exit_initialization(ModelInstance *m);
+Status core_unknown_vr(ModelInstance *m, unsigned vr, const char *what);
+/* Log and refuse unless nx equals core_n_states(). */
+Status core_check_nx(ModelInstance *m, size_t nx, const char *function);
+
+Status core_get_snapshot(ModelInstance *m, void **snapshot);
+Status core_set_snapshot(ModelInstance *m, const void *snapshot);
+void core_free_snapshot(ModelInstance *m, void **snapshot);
+size_t core_serialized_size(void);
+Status core_serialize(ModelInstance *m, const void *snapshot, unsigned char *buffer, size_t size);
+Status core_deserialize(ModelInstance *m, const unsigned char *buffer, size_t size, void **snapshot);
+
+/* ---- implemented by the component ---- */
+
+/* Start values of every variable, mode Instantiated. */
+void core_reset(ModelInstance *m);
+/* Parameter checks at the end of initialisation; log and return STATUS_ERROR to refuse. */
+Status core_validate(ModelInstance *m);
+Status core_do_step(ModelInstance *m, double t, double h);
+
+/* Real / Float64 access. core_get_real / core_set_real take one scalar (FMI 2.0,
+ * and FMI 3.0 scalars); core_real_count says how many values a value reference
+ * stands for (FMI 3.0 arrays; 0 if it is no Real variable), and
+ * core_get_reals / core_set_reals move them all. */
+Status core_get_real(ModelInstance *m, unsigned vr, double *value);
+Status core_set_real(ModelInstance *m, unsigned vr, double value);
+size_t core_real_count(ModelInstance *m, unsigned vr);
+Status core_get_reals(ModelInstance *m, unsigned vr, double *values);
+Status core_set_reals(ModelInstance *m, unsigned vr, const double *values);
+Status core_get_int(ModelInstance *m, unsigned vr, int *value);
+Status core_set_int(ModelInstance *m, unsigned vr, int value);
+Status core_get_bool(ModelInstance *m, unsigned vr, int *value);
+Status core_set_bool(ModelInstance *m, unsigned vr, int value);
+
+/* Continuous states (model exchange). */
+size_t core_n_states(void);
+Status core_get_states(ModelInstance *m, double *x, size_t nx);
+Status core_set_states(ModelInstance *m, const double *x, size_t nx);
+Status core_get_nominals(ModelInstance *m, double *nominals, size_t nx);
+Status core_get_derivatives(ModelInstance *m, double *dx, size_t nx);
+
+#endif
