@@ -62,13 +62,14 @@ def load_scenario(path: str | None, duration: float | None = None, decimate: int
     if decimate is not None:
         scen = scen.replace(run__record_every=decimate)
     if inits:
-        from cosim.studies.init_search import load_init, read_init
+        from cosim.results.init_files import read_init
+        from cosim.run.runner import load_init_for
         from cosim.studies.reproduce import with_inits
 
         files = {read_init(f).kind: Path(f).resolve() for f in inits}
         scen = with_inits(scen, files)
         for kind, f in files.items():
-            load_init(f, scen, kind)
+            load_init_for(f, scen, kind)
     from cosim.config.unused import unused_settings, without_unused
 
     for _, line in unused_settings(scen):
@@ -175,7 +176,8 @@ def cmd_compare(args) -> int:
 def cmd_init_search(args) -> int:
     import os
 
-    from cosim.studies.init_search import DEFAULT_SEARCH_SEED, format_summary, save_init, search
+    from cosim.results.init_files import save_init
+    from cosim.studies.init_search import DEFAULT_SEARCH_SEED, format_summary, search
 
     scen = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("results") / f"init-{args.controller}.npz"

@@ -8,11 +8,12 @@ import pytest
 
 from cosim.config import scenario as sc
 from cosim.errors import ConfigError, RunError
-from cosim.studies.init_search import (DEFAULT_SEARCH_SEED, draw_candidates, evaluate, format_summary, load_init,
-                               read_init, save_init, scenario_hash, search, search_problem)
+from cosim.results.init_files import read_init, save_init
+from cosim.studies.init_search import (DEFAULT_SEARCH_SEED, draw_candidates, evaluate, format_summary, scenario_hash,
+                                       search, search_problem)
 from cosim.loop.master import simulate
 from cosim.loop.observers import F2, Recorder
-from cosim.run.runner import setup
+from cosim.run.runner import load_init_for, setup
 
 SEED = DEFAULT_SEARCH_SEED
 
@@ -132,7 +133,7 @@ def test_init_file_round_trip(tmp_path, kan_result):
                   "horizon", "init_range", "step", "scenario_toml"):
         assert getattr(back, field) == getattr(kan_result, field), field
     assert np.array_equal(back.costs, kan_result.costs)
-    theta0 = load_init(path, sc.Scenario(), "lbkan")
+    theta0 = load_init_for(path, sc.Scenario(), "lbkan")
     assert np.array_equal(theta0, kan_result.theta0)
     with np.load(path, allow_pickle=False) as z:
         assert str(z["format"]) == "lbkan-fmu init"
@@ -143,26 +144,26 @@ def test_init_file_errors(tmp_path, kan_result):
     save_init(path, kan_result)
     with pytest.raises(ConfigError, match=r"init\.npz: initialisation is for lbkan \[4, 6, 4, 4\] \(576 "
                                           r"parameters\), the scenario's lbdnn is \[4, 5, 5, 5, 4\] \(109\)"):
-        load_init(path, sc.Scenario(), "lbdnn")
+        load_init_for(path, sc.Scenario(), "lbdnn")
     wider = sc.Scenario().replace(controller__lbkan=sc.KANConfig(widths=(4, 8, 4),
                                                                grid_ranges=((-8.0, 8.0), (-2.0, 2.0))))
     with pytest.raises(ConfigError, match=r"for lbkan \[4, 6, 4, 4\] .*the scenario's lbkan is \[4, 8, 4\]"):
-        load_init(path, wider, "lbkan")
+        load_init_for(path, wider, "lbkan")
     finer = sc.Scenario().replace(controller__lbkan=sc.KANConfig(grid_size=7))
     with pytest.raises(ConfigError, match=r"grid_size 5.*grid_size 7"):
-        load_init(path, finer, "lbkan")
+        load_init_for(path, finer, "lbkan")
     with pytest.raises(ConfigError, match=r"missing\.npz: initialisation file not found"):
-        load_init(tmp_path / "missing.npz", sc.Scenario(), "lbkan")
+        load_init_for(tmp_path / "missing.npz", sc.Scenario(), "lbkan")
     junk = tmp_path / "junk.npz"
     junk.write_text("not a zip")
     with pytest.raises(ConfigError, match=r"junk\.npz: not an lbkan-fmu initialisation file"):
-        load_init(junk, sc.Scenario(), "lbkan")
+        load_init_for(junk, sc.Scenario(), "lbkan")
     other = tmp_path / "other.npz"
     np.savez(other, theta0=np.zeros(576))
     with pytest.raises(ConfigError, match=r"other\.npz: not an lbkan-fmu initialisation file"):
-        load_init(other, sc.Scenario(), "lbkan")
+        load_init_for(other, sc.Scenario(), "lbkan")
     with pytest.raises(ConfigError, match="not an lbkan-fmu initialisation file"):
-        load_init(tmp_path, sc.Scenario(), "lbkan")
+        load_init_for(tmp_path, sc.Scenario(), "lbkan")
 
 
 def test_scenario_init_files_neither_recurse_nor_change_the_search(tmp_path, kan_result):
@@ -173,7 +174,7 @@ def test_scenario_init_files_neither_recurse_nor_change_the_search(tmp_path, kan
     path = tmp_path / "init.npz"
     save_init(path, kan_result)
     with_file = sc.Scenario().replace(controller__lbkan=dataclasses.replace(sc.KANConfig(), init=str(path)))
-    assert np.array_equal(load_init(path, with_file, "lbkan"), kan_result.theta0)
+    assert np.array_equal(load_init_for(path, with_file, "lbkan"), kan_result.theta0)
     # a search on a scenario naming a file it has yet to write
     later = sc.Scenario().replace(controller__lbkan=dataclasses.replace(sc.KANConfig(), init=str(tmp_path / "x")))
     again = search(later, "lbkan", 4, 0.05)

@@ -12,7 +12,8 @@ from matplotlib.image import imread
 
 from cosim.config import scenario as sc
 from cosim.analysis.decomposition import edge_curves, figure_size, kan_run, node_values, plot_decomposition
-from cosim.analysis.plots import DPI, SIZES, plot_folder
+from cosim.analysis.figures import DPI, SIZES
+from cosim.analysis.plots import plot_folder
 from lbkan_fmu.errors import ConfigError
 
 SCENARIO = sc.Scenario().replace(run__duration=3.0, run__snapshot_every=1.0)

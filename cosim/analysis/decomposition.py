@@ -30,8 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.analysis.plots import DPI, new_figure
-from cosim.results.files import is_batch, read_json, read_npz, scenario_controller
+from cosim.analysis.figures import DPI, new_figure, save
+from cosim.results.batch import is_batch
+from cosim.results.names import SCENARIO, SNAPSHOTS, SUMMARY
+from cosim.results.run_folder import read_json, read_npz, scenario_controller
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.networks.kan import KAN
 
@@ -40,7 +42,7 @@ from lbkan_fmu.networks.kan import KAN
 def run_controller(folder: Path) -> str | None:
     """The controller of a run folder, from ``summary.json`` or else ``scenario.toml``."""
     folder = Path(folder)
-    path = folder / "summary.json"
+    path = folder / SUMMARY
     if path.is_file():
         kind = read_json(path).get("controller")
         if kind:
@@ -57,7 +59,7 @@ def load_kan(folder: Path) -> KAN:
     """
     from cosim.config import scenario as sc
 
-    path = Path(folder) / "scenario.toml"
+    path = Path(folder) / SCENARIO
     if not path.is_file():
         raise ConfigError(f"{folder}: no scenario.toml (is this a run folder?)")
     try:
@@ -78,7 +80,7 @@ def load_kan(folder: Path) -> KAN:
 
 def read_snapshots(folder: Path) -> dict:
     """``snapshots.npz`` of a run folder (``t``, ``theta`` and, for a KAN, ``eta_min``, ``eta_max``)."""
-    return read_npz(Path(folder) / "snapshots.npz", ("t", "theta"), what="a run folder written by lbkan-fmu run")
+    return read_npz(Path(folder) / SNAPSHOTS, ("t", "theta"), what="a run folder written by lbkan-fmu run")
 
 
 def kan_run(folder: Path) -> tuple[KAN, dict]:
@@ -90,7 +92,7 @@ def kan_run(folder: Path) -> tuple[KAN, dict]:
     folder = Path(folder)
     if not folder.is_dir():
         raise ConfigError(f"{folder}: no such folder")
-    if is_batch(folder) and not (folder / "snapshots.npz").is_file():
+    if is_batch(folder) and not (folder / SNAPSHOTS).is_file():
         kan_runs = sorted((folder / "runs" / "lbkan").glob("seed*"))
         hint = f", e.g. {kan_runs[0]}" if kan_runs else " (it has no runs/lbkan/)"
         raise ConfigError(f"{folder}: a compare folder; give one of its Lb-KAN run folders{hint}")
@@ -102,7 +104,7 @@ def kan_run(folder: Path) -> tuple[KAN, dict]:
                           "(controller lbkan)")
     kan = load_kan(folder)
     snaps = read_snapshots(folder)
-    path = folder / "snapshots.npz"
+    path = folder / SNAPSHOTS
     missing = [k for k in ("eta_min", "eta_max") if k not in snaps]
     if missing:
         raise ConfigError(f"{path}: no array {', '.join(missing)} (the KAN node input ranges; written by an "
@@ -287,9 +289,7 @@ def draw_decomposition(kan: KAN, theta, eta_min, eta_max, title: str, path: Path
              "number: max |φ|.  Bar under each curve: the grid range (grey) and the seen inputs within it (colour); "
              "grey background: inside the grid range, white: outside.",
              ha="center", va="bottom", fontsize=7, alpha=0.85, wrap=True)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
-    return path
+    return save(fig, path)
 
 
 def _panel(ax, edge, colour):
@@ -346,7 +346,7 @@ def plot_decomposition(folder: Path, out: Path | None = None, times=None, prefix
     out = Path(out) if out is not None else folder / "plots"
     t = snaps["t"]
     times = default_times(t) if times is None else [float(v) for v in np.atleast_1d(times)]
-    summary_path = folder / "summary.json"
+    summary_path = folder / SUMMARY
     seed = read_json(summary_path).get("seed") if summary_path.is_file() else None
     written, done = [], set()
     for time in times:

@@ -44,15 +44,14 @@ the names inside formulas are the paper's 1-based ones.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
 from cosim.analysis.decomposition import kan_run, node_offsets, node_values
-from cosim.results.files import read_json, read_npz, scenario_values
-from cosim.run.runner import jsonable
+from cosim.results.names import EXPLAIN_JSON, EXPLAIN_MD, SNAPSHOTS, SUMMARY, TIMESERIES, make_dir, write_json
+from cosim.results.run_folder import read_json, read_npz, scenario_values
 from cosim.analysis.symbolic import LIBRARY, choose, compose, evaluate_formula, fit_edge, fit_text
 from lbkan_fmu.errors import ConfigError
 
@@ -86,15 +85,15 @@ def explain_folder(folder, r2_threshold: float = 0.99, prune: float = 0.02, snap
     if not 0.0 < r2_threshold <= 1.0:
         raise ConfigError(f"r2_threshold must be in (0, 1], got {r2_threshold}")
     kan, snaps = kan_run(folder)
-    ts = read_npz(folder / "timeseries.npz", ("t", "x"))
+    ts = read_npz(folder / TIMESERIES, ("t", "x"))
     X = np.asarray(ts["x"], dtype=float)
     if X.ndim != 2 or X.shape[1] != kan.widths[0]:
-        raise ConfigError(f"{folder / 'timeseries.npz'}: x has shape {X.shape}, expected (R, {kan.widths[0]})")
+        raise ConfigError(f"{folder / TIMESERIES}: x has shape {X.shape}, expected (R, {kan.widths[0]})")
     valid = np.all(np.isfinite(X), axis=1)
     X = X[valid]
     k = snapshot if snapshot >= 0 else snaps["t"].shape[0] + snapshot
     if not 0 <= k < snaps["t"].shape[0]:
-        raise ConfigError(f"{folder / 'snapshots.npz'}: no snapshot {snapshot} (it has {snaps['t'].shape[0]})")
+        raise ConfigError(f"{folder / SNAPSHOTS}: no snapshot {snapshot} (it has {snaps['t'].shape[0]})")
     theta = snaps["theta"][k]
     values = node_values(kan, theta, X) if X.size else None
     phi_learned = values[-1] if values is not None else np.empty((0, kan.widths[-1]))
@@ -163,7 +162,7 @@ def explain_folder(folder, r2_threshold: float = 0.99, prune: float = 0.02, snap
         entry["complete"] = not entry["spline_edges"]
         outputs.append(entry)
 
-    summary_path = folder / "summary.json"
+    summary_path = folder / SUMMARY
     summary = read_json(summary_path) if summary_path.is_file() else {}
     P = {mode: np.column_stack(pred[mode]) if X.size else np.empty((0, kan.widths[-1])) for mode in pred}
 
@@ -232,13 +231,8 @@ def _e(v) -> str:
 
 def write_explanation(result: dict, folder) -> tuple[Path, Path]:
     """Write ``explain.json`` and ``explain.md`` into ``folder``; return their paths."""
-    folder = Path(folder)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"{folder}: cannot create output folder ({exc.strerror})") from None
-    json_path, md_path = folder / "explain.json", folder / "explain.md"
-    json_path.write_text(json.dumps(jsonable(result), indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
+    folder = make_dir(folder)
+    json_path, md_path = write_json(folder / EXPLAIN_JSON, result, ensure_ascii=False), folder / EXPLAIN_MD
     md_path.write_text(markdown(result), encoding="utf-8")
     return json_path, md_path
 

@@ -21,7 +21,7 @@
   ``states_seed<N>.png``, ``control_seed<N>.png`` with every controller on
   the same axes, and the decomposition of its Lb-KAN run.
 
-Reading the folders is :mod:`cosim.results.files`; this module draws.
+Reading the folders is :mod:`cosim.results`; this module draws.
 
 Choices: norms are drawn on a log scale (the first second's transient is two
 orders of magnitude above the steady part), each as a thin instantaneous
@@ -32,11 +32,11 @@ RMS, and the y range starts just below the lines (a single run's dip at a
 zero crossing does not set the scale).  u(t) is on a symmetric-log scale
 whose linear part covers the inputs after the first tenth of the run.  The
 dotted vertical line is ``steady_from``, the start of the steady metrics.  Colours are fixed per
-controller (:data:`COLOURS`) in every figure.  Failed runs are left out of
+controller (:data:`cosim.analysis.figures.COLOURS`) in every figure.  Failed runs are left out of
 the means and named in the legend and title.  Figures are drawn on
 :class:`matplotlib.figure.Figure` objects with the Agg canvas, never through
 pyplot, so no display and no global state is involved; every figure is
-``SIZES[name]`` inches at :data:`DPI`.
+``SIZES[name]`` inches at ``DPI`` (:mod:`cosim.analysis.figures`).
 """
 
 from __future__ import annotations
@@ -46,160 +46,37 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.results.files import Run, _check_dir, batch_runs, controller_order, is_batch, is_run, label, scenario_values
+from cosim.analysis.figures import (E_LABEL, F_LABEL, T_LABEL, colour, figure, fmt, moving_rms, positive, save,
+                                     steady_line, symlog_axis, symlog_threshold, window)
+from cosim.results.batch import batch_runs, controller_order, is_batch
+from cosim.results.names import SNAPSHOTS, SUMMARY, TIMESERIES
+from cosim.results.run_folder import Run, check_dir, is_run, label, scenario_values
 from lbkan_fmu.errors import ConfigError
-
-#: Fixed colour of each controller (matplotlib's tab10 blue, red, green, grey).
-COLOURS = {"lbkan": "#1f77b4", "lbdnn": "#d62728", "lblstm": "#2ca02c", "lqr": "#7f7f7f"}
-_EXTRA_COLOURS = ("#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#17becf")
-
-DPI = 100
-#: Figure size (inches) of every figure kind; the PNG is ``DPI`` times this in pixels.
-SIZES = {
-    "error_norm": (8.0, 4.5),
-    "approx_error": (8.0, 4.5),
-    "theta_norm": (8.0, 4.5),
-    "metrics": (8.0, 4.5),
-    "states": (8.0, 8.0),
-    "control": (8.0, 8.0),
-}
-
-E_LABEL = r"$\Vert e(t)\Vert$"
-F_LABEL = r"$\Vert f(x)-\hat{\Phi}(t)\Vert$"
-T_LABEL = r"$t$ [s]"
-
-
-# --------------------------------------------------------------------------- controller colours
-def colour(kind: str) -> str:
-    """The colour of controller ``kind`` (fixed for the known ones, stable for others)."""
-    if kind in COLOURS:
-        return COLOURS[kind]
-    return _EXTRA_COLOURS[sum(map(ord, kind)) % len(_EXTRA_COLOURS)]
-
-
-# --------------------------------------------------------------------------- figure helpers
-def new_figure(size, layout: str = "constrained"):
-    """A figure on the Agg canvas, independent of pyplot (and of any display or global backend)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=size, dpi=DPI, layout=layout)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _figure(kind: str, nrows: int = 1, ncols: int = 1, sharex: bool = True):
-    fig = new_figure(SIZES[kind])
-    axes = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False).ravel()
-    for ax in axes:
-        ax.grid(True, which="major", alpha=0.3)
-    return fig, axes
-
-
-def _save(fig, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
-    return path
-
-
-def _positive(v: np.ndarray) -> np.ndarray:
-    """Values for a log axis: non-positive ones become NaN (gaps) rather than warnings."""
-    v = np.asarray(v, dtype=float)
-    return np.where(v > 0, v, np.nan)
-
-
-def _steady_line(ax, t0: float, steady_from: float | None, t_end: float):
-    if steady_from is not None and t0 + steady_from < t_end:
-        ax.axvline(t0 + steady_from, color="k", lw=0.8, ls=":", alpha=0.6,
-                   label=f"t = {t0 + steady_from:g} s: start of the steady-state metrics")
-
-
-#: Width of the moving-RMS window as a fraction of the record.
-RMS_WINDOW = 0.01
-
-
-def moving_rms(v: np.ndarray, n: int) -> np.ndarray:
-    """Centred moving RMS of ``v`` over ``n`` samples (fewer at the ends)."""
-    v = np.asarray(v, dtype=float)
-    if n <= 1 or v.size == 0:
-        return np.abs(v)
-    c = np.concatenate([[0.0], np.cumsum(np.where(np.isfinite(v), v * v, 0.0))])
-    k = np.concatenate([[0], np.cumsum(np.isfinite(v))])
-    idx = np.arange(v.size)
-    lo, hi = np.maximum(idx - n // 2, 0), np.minimum(idx + (n - n // 2), v.size)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = np.sqrt((c[hi] - c[lo]) / (k[hi] - k[lo]))
-    out[~np.isfinite(v)] = np.nan
-    return out
-
-
-def window(t: np.ndarray) -> tuple[int, float]:
-    """``(samples, seconds)`` of the moving-RMS window for the time vector ``t``."""
-    n = max(1, round(RMS_WINDOW * t.size))
-    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
-    return n, n * dt
 
 
 def _norm_figure(name: str, path: Path, title: str, ylabel: str, curves: list[dict], t0, steady, t_end,
                  legend_title: str | None = None) -> Path:
     """A log-scale norm plot: per curve an optional band, an optional thin raw trace and a bold line."""
-    fig, (ax,) = _figure(name)
+    fig, (ax,) = figure(name)
     floor = []
     for c in curves:
         if c.get("lo") is not None:
-            ax.fill_between(c["t"], _positive(c["lo"]), _positive(c["hi"]), color=c["colour"], alpha=0.18, lw=0)
+            ax.fill_between(c["t"], positive(c["lo"]), positive(c["hi"]), color=c["colour"], alpha=0.18, lw=0)
         if c.get("raw") is not None:
-            ax.plot(c["t"], _positive(c["raw"]), color=c["colour"], lw=0.5, alpha=0.35)
-        line = _positive(c["line"])
+            ax.plot(c["t"], positive(c["raw"]), color=c["colour"], lw=0.5, alpha=0.35)
+        line = positive(c["line"])
         ax.plot(c["t"], line, color=c["colour"], lw=1.5, label=c["label"])
         if np.isfinite(line).any():
             floor.append(np.nanpercentile(line, 1))
-    _steady_line(ax, t0, steady, t_end)
+    steady_line(ax, t0, steady, t_end)
     ax.set(yscale="log", xlabel=T_LABEL, ylabel=ylabel, title=title)
     if floor:                                   # dips of single runs (zero crossings) must not set the scale
         ax.set_ylim(bottom=0.5 * min(floor))
     handles = ax.get_legend_handles_labels()[0]
     fig.legend(loc="outside lower center", ncol=2 if len(handles) > 2 else len(handles), fontsize="small",
                title=legend_title, title_fontsize="small")
-    return _save(fig, path)
+    return save(fig, path)
 
-
-def _fmt(v) -> str:
-    return "n/a" if v is None or not math.isfinite(v) else f"{v:.3g}"
-
-
-def _nice_ceil(v: float) -> float:
-    """The smallest of 1, 2, 5 × 10^k that is >= v."""
-    if not (v > 0 and math.isfinite(v)):
-        return 1.0
-    k = math.floor(math.log10(v))
-    for m in (1, 2, 5, 10):
-        if m * 10 ** k >= v * (1 - 1e-12):
-            return float(m * 10 ** k)
-    return float(10 ** (k + 1))
-
-
-def _symlog_threshold(t: np.ndarray, u: np.ndarray) -> float:
-    """Linear part of the u axis: the largest |u| after the first tenth of the run (the transient)."""
-    late = np.abs(u[t >= t[0] + 0.1 * (t[-1] - t[0])]) if t.size > 1 else np.abs(u)
-    v = float(np.nanmax(late)) if late.size and np.isfinite(late).any() else 1.0
-    return _nice_ceil(v)
-
-
-def _symlog_axis(ax, thr: float, vmax: float) -> None:
-    """Symmetric-log y axis, linear within ±thr (most of the height), with ticks in both parts."""
-    from matplotlib.ticker import NullLocator
-
-    ax.set_yscale("symlog", linthresh=thr, linscale=2.0)
-    pos = [thr / 2, thr]
-    m = 10 ** math.ceil(math.log10(thr * 1.0001))
-    while m <= vmax * 1.0001:
-        if m >= 3 * thr:
-            pos.append(m)
-        m *= 10
-    ticks = [-v for v in reversed(pos)] + [0.0] + pos
-    ax.set_yticks(ticks, [f"{v:g}" for v in ticks])
-    ax.yaxis.set_minor_locator(NullLocator())
 
 
 # --------------------------------------------------------------------------- run folder
@@ -224,7 +101,7 @@ def plot_run(folder: Path, out: Path) -> list[Path]:
             continue
         v = norm()
         curve = {"t": t, "raw": v, "line": moving_rms(v, n_w), "colour": colour(run.controller),
-                 "label": f"{label(run.controller)}: rms {_fmt(s.get(key))} (steady part {_fmt(s.get(key + '_ss'))})"}
+                 "label": f"{label(run.controller)}: rms {fmt(s.get(key))} (steady part {fmt(s.get(key + '_ss'))})"}
         written.append(_norm_figure(name, out / f"{name}.png", f"{what} — {title_run}", ylabel, [curve], t0, steady,
                                     t[-1] if t.size else t0, how))
 
@@ -232,16 +109,16 @@ def plot_run(folder: Path, out: Path) -> list[Path]:
     written.append(_control_figure([run], out / "control.png", f"Control input — {title_run}"))
 
     if "theta_norm" in ts and np.any(ts["theta_norm"]):
-        fig, (ax,) = _figure("theta_norm")
+        fig, (ax,) = figure("theta_norm")
         ax.plot(t, ts["theta_norm"], color=colour(run.controller), lw=1.2, label=label(run.controller))
         if sv.get("theta_bar"):
             ax.axhline(sv["theta_bar"], color="k", ls="--", lw=0.9, label=r"bound $\bar{\theta}$")
         ax.set(xlabel=T_LABEL, ylabel=r"$\Vert\hat{\theta}(t)\Vert$", title=f"Parameter norm — {title_run}")
         ax.set_ylim(bottom=0)
         ax.legend(loc="lower right")
-        written.append(_save(fig, out / "theta_norm.png"))
+        written.append(save(fig, out / "theta_norm.png"))
 
-    if run.controller == "lbkan" and (Path(folder) / "snapshots.npz").is_file():
+    if run.controller == "lbkan" and (Path(folder) / SNAPSHOTS).is_file():
         from cosim.analysis.decomposition import plot_decomposition
 
         written += plot_decomposition(folder, out)
@@ -251,7 +128,7 @@ def plot_run(folder: Path, out: Path) -> list[Path]:
 def _states_figure(runs, path: Path, title: str) -> Path:
     ref = runs[0].ts
     n = ref["x"].shape[1]
-    fig, axes = _figure("states", n)
+    fig, axes = figure("states", n)
     for i, ax in enumerate(axes):
         for run in runs:
             ax.plot(run.ts["t"], run.ts["x"][:, i], color=colour(run.controller), lw=1.1, label=label(run.controller))
@@ -261,24 +138,24 @@ def _states_figure(runs, path: Path, title: str) -> Path:
                fontsize="small")
     axes[-1].set_xlabel(T_LABEL)
     axes[0].set_title(title)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def _control_figure(runs, path: Path, title: str) -> Path:
     ref = runs[0].ts
     n = ref["u"].shape[1]
-    fig, axes = _figure("control", n)
+    fig, axes = figure("control", n)
     for i, ax in enumerate(axes):
-        thr = max(_symlog_threshold(run.ts["t"], run.ts["u"][:, i]) for run in runs)
+        thr = max(symlog_threshold(run.ts["t"], run.ts["u"][:, i]) for run in runs)
         for run in runs:
             ax.plot(run.ts["t"], run.ts["u"][:, i], color=colour(run.controller), lw=1.0, label=label(run.controller))
-        _symlog_axis(ax, thr, max(float(np.nanmax(np.abs(run.ts["u"][:, i]))) for run in runs))
+        symlog_axis(ax, thr, max(float(np.nanmax(np.abs(run.ts["u"][:, i]))) for run in runs))
         ax.set_ylabel(f"$u_{{{i + 1}}}$")
     fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=len(runs), fontsize="small")
     axes[-1].set_xlabel(T_LABEL)
     axes[0].set_title(f"{title}\n(y: symmetric log scale, linear up to the largest |u| after the first tenth of the run)",
                       fontsize="medium")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 # --------------------------------------------------------------------------- batch folder
@@ -338,7 +215,7 @@ def plot_batch(folder: Path, out: Path) -> list[Path]:
     runs = batch_runs(folder)
     kinds = controller_order(runs)
     by_kind = {k: [r for r in runs if r.controller == k] for k in kinds}
-    usable = {k: [r for r in rs if not r.failed and (r.folder / "timeseries.npz").is_file()] for k, rs in by_kind.items()}
+    usable = {k: [r for r in rs if not r.failed and (r.folder / TIMESERIES).is_file()] for k, rs in by_kind.items()}
     skipped = {k: len(by_kind[k]) - len(usable[k]) for k in kinds}
     if not any(usable.values()):
         raise ConfigError(f"{folder}: no completed run with a timeseries.npz under runs/ (every run failed?)")
@@ -376,7 +253,7 @@ def plot_batch(folder: Path, out: Path) -> list[Path]:
                             f"moving RMS over {w:.3g} s: mean over runs, band min–max{more}")
 
     def theta_band(kind_list):
-        fig, (ax,) = _figure("theta_norm")
+        fig, (ax,) = figure("theta_norm")
         for kind in kind_list:
             mean, lo, hi = band(usable[kind], lambda r: r.ts["theta_norm"], t_grid)
             ax.fill_between(t_grid, lo, hi, color=colour(kind), alpha=0.18, lw=0)
@@ -387,7 +264,7 @@ def plot_batch(folder: Path, out: Path) -> list[Path]:
         ax.set_ylim(bottom=0)
         fig.legend(loc="outside lower center", ncol=3, fontsize="small", title="mean over runs, band min–max",
                    title_fontsize="small")
-        return _save(fig, out / "theta_norm.png")
+        return save(fig, out / "theta_norm.png")
 
     written.append(mean_band(kinds, Run.e_norm, "rms_e", "error_norm", E_LABEL, "Tracking error norm"))
     est = [k for k in kinds if usable[k] and all(r.has_estimate for r in usable[k])]
@@ -411,12 +288,12 @@ def plot_batch(folder: Path, out: Path) -> list[Path]:
             if not members:
                 continue
             curves = [{"t": r.ts["t"], "raw": norm(r), "line": moving_rms(norm(r), n_w), "colour": colour(r.controller),
-                       "label": f"{label(r.controller)}: rms {_fmt(r.summary.get(key))}"} for r in members]
+                       "label": f"{label(r.controller)}: rms {fmt(r.summary.get(key))}"} for r in members]
             written.append(_norm_figure(name, out / f"{name}_{tag}.png", f"{what} — {desc}", ylabel, curves, t0,
                                         steady, t_grid[-1], how))
         written.append(_states_figure(rep, out / f"states_{tag}.png", f"States — {desc}"))
         written.append(_control_figure(rep, out / f"control_{tag}.png", f"Control input — {desc}"))
-        kan = [r for r in rep if r.controller == "lbkan" and (r.folder / "snapshots.npz").is_file()]
+        kan = [r for r in rep if r.controller == "lbkan" and (r.folder / SNAPSHOTS).is_file()]
         if kan:
             from cosim.analysis.decomposition import plot_decomposition, read_snapshots
 
@@ -426,7 +303,7 @@ def plot_batch(folder: Path, out: Path) -> list[Path]:
 
 
 def _metrics_figure(folder, kinds, usable, skipped, path: Path, note: str) -> Path:
-    fig, axes = _figure("metrics", 1, 2, sharex=False)
+    fig, axes = figure("metrics", 1, 2, sharex=False)
     groups = [("rms_e", "rms_e_ss", r"rms $\Vert e\Vert$"), ("rms_f", "rms_f_ss", r"rms $\Vert f-\hat{\Phi}\Vert$")]
     sv = scenario_values(folder)
     steady = sv.get("steady_from")
@@ -456,7 +333,7 @@ def _metrics_figure(folder, kinds, usable, skipped, path: Path, note: str) -> Pa
             ax.text(0.5, 0.5, "no values", ha="center", va="center", transform=ax.transAxes)
     axes[0].legend(fontsize="small")
     fig.suptitle(f"Metrics per controller, mean ± std over completed runs{note}")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 # --------------------------------------------------------------------------- entry point
@@ -466,12 +343,12 @@ def plot_folder(folder: Path, out: Path | None = None) -> list[Path]:
     ``out`` defaults to ``folder/plots``.  A folder that is neither is a
     :class:`ConfigError` naming the file that is missing.
     """
-    folder = _check_dir(folder)
+    folder = check_dir(folder)
     out = Path(out) if out is not None else folder / "plots"
     if is_run(folder):
         return plot_run(folder, out)
     if is_batch(folder):
         return plot_batch(folder, out)
-    if (folder / "summary.json").is_file():
+    if (folder / SUMMARY).is_file():
         raise ConfigError(f"{folder}: no timeseries.npz (is this a run folder? a failed run writes only summary.json)")
     raise ConfigError(f"{folder}: no timeseries.npz and no runs/ (is this a run or compare folder?)")

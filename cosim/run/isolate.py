@@ -22,6 +22,8 @@ import traceback
 from dataclasses import dataclass
 from multiprocessing.connection import wait
 
+from cosim.results.names import RUN_TMP_PREFIX
+
 
 @dataclass(frozen=True)
 class ChildResult:
@@ -91,7 +93,7 @@ def _child(conn, fn, args, shared, tmp):
 class _Running:
     def __init__(self, ctx, fn, args):
         self.shared = ctx.RawValue("d", float("nan"))
-        self.tmp = tempfile.mkdtemp(prefix="lbkan-fmu-run-")
+        self.tmp = tempfile.mkdtemp(prefix=RUN_TMP_PREFIX)
         self.recv, send = ctx.Pipe(duplex=False)
         self.proc = ctx.Process(target=_child, args=(send, fn, args, self.shared, self.tmp), daemon=True)
         self.proc.start()

@@ -9,8 +9,6 @@ and a run is reproducible from (scenario, seed) alone.
 
 from __future__ import annotations
 
-import json
-import logging
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,13 +20,8 @@ from cosim.errors import ConfigError
 from cosim.loop.master import simulate
 from cosim.loop.observers import Recorder
 from cosim.loop.reference import Sinusoid
-
-
-#: Names of the loops a run can take (summary.json ``"loop"``).
-FUSED, GENERIC = "fused", "generic"
-LOOPS = (FUSED, GENERIC)
-
-_log = logging.getLogger(__name__)
+from cosim.results.init_files import load_init
+from cosim.results.run_folder import write_run
 
 
 @dataclass
@@ -81,6 +74,30 @@ def build_network(scenario: sc.Scenario, kind: str):
     raise ConfigError(f"unknown controller {kind!r}; valid: {', '.join(sc.CONTROLLER_KINDS)}")
 
 
+#: Controllers that have a parameter vector to initialise.
+NETWORK_KINDS = ("lbkan", "lbdnn", "lblstm")
+
+
+def architecture(scenario: sc.Scenario, kind: str) -> dict:
+    """The scenario's network ``kind`` as a JSON-ready dict (what an initialisation file must match)."""
+    c = scenario.controller
+    if kind == "lbkan":
+        k = c.lbkan
+        return {"widths": list(k.widths), "grid_size": k.grid_size, "spline_order": k.spline_order,
+                "grid_ranges": [list(r) for r in k.grid_ranges]}
+    if kind == "lbdnn":
+        return {"widths": list(c.lbdnn.widths)}
+    if kind == "lblstm":
+        return {"n": scenario.plant.n, "units": c.lblstm.units}
+    raise ConfigError(f"controller {kind!r} has no parameters to initialise; valid: {', '.join(NETWORK_KINDS)}")
+
+
+def load_init_for(path, scenario: sc.Scenario, kind: str) -> np.ndarray:
+    """``θ̂(0)`` from the initialisation file ``path``, checked against the scenario's network ``kind``."""
+    arch = architecture(scenario, kind)
+    return load_init(path, kind, arch, build_network(scenario, kind)[0].num_params)
+
+
 def build_controller(scenario: sc.Scenario, rng: np.random.Generator, kind: str | None = None,
                      theta0=None, plant=None):
     """The controller ``kind`` (default ``[controller] kind``) as the scenario configures it.
@@ -98,9 +115,7 @@ def build_controller(scenario: sc.Scenario, rng: np.random.Generator, kind: str 
         return _build_lqr(scenario, plant)
     net, cfg = build_network(scenario, kind)
     if theta0 is None and cfg.init:
-        from cosim.studies.init_search import load_init
-
-        theta0 = load_init(cfg.init, scenario, kind)
+        theta0 = load_init(cfg.init, kind, architecture(scenario, kind), net.num_params)
     if theta0 is None:
         theta0 = net.init_params(rng, c.init_low, c.init_high)
     gains = LawGains(k_e=c.k_e, k_s=c.k_s, gamma=cfg.gamma, theta_bar=c.theta_bar)
@@ -145,54 +160,34 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
 
     ``observers`` are extra observers (they make the run take the generic
     loop); ``log_file`` receives an FMU plant's log messages.
-
-    The summary's ``"loop"`` names the loop that ran (:data:`LOOPS`):
-    ``"fused"`` (:func:`cosim.loop.fused.try_fused`, the built-in plant with a
-    Lyapunov-based controller) or ``"generic"`` (:func:`cosim.loop.master.simulate`);
-    ``"loop_reason"`` says why the generic one ran (``""`` for the fused
-    loop).  When the objects would fit the fused loop and it still did not
-    run (extra observers, ``try_fused`` declining), the reason is also
-    logged as a warning on this module's logger; ``fast=False`` and objects
-    that do not fit (an FMU plant, the LQR) are expected and not logged.
     """
-    from cosim.loop.fused import fused_unfit, try_fused
-
     s = setup(scenario, seed, kind, log_file)
     r = scenario.run
     ctrl = s.controller
-    declared = ctrl.sample
     rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=s.plant.drift,
-                   snapshot_every=max(1, round(r.snapshot_every / r.step)), n_params=declared.theta.size,
-                   n_nodes=declared.node_ranges.shape[1])
-    reason = "fast path off (fast=False)" if not fast else fused_unfit(s.plant, ctrl, s.reference, [rec])
+                   snapshot_every=max(1, round(r.snapshot_every / r.step)), n_params=ctrl.get_params().size,
+                   n_nodes=getattr(ctrl, "node_ranges", np.empty((2, 0))).shape[1])
     start = time.perf_counter()
     try:
         outcome = None
-        if not reason:
-            if observers:
-                reason = f"extra observers ({', '.join(type(o).__name__ for o in observers)})"
-            else:
-                outcome = try_fused(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0)
-                reason = "" if outcome is not None else "try_fused declined"
-            if reason:
-                _log.warning("%s on %s: generic loop, not the fused one: %s", ctrl.name, scenario.plant.kind,
-                             reason)
+        if fast and not observers:
+            from cosim.loop.fused import try_fused
+
+            outcome = try_fused(s.plant, s.controller, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0)
         if outcome is None:
-            outcome = simulate(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec, *observers], s.x0)
+            outcome = simulate(s.plant, s.controller, s.reference, r.t0, r.step, r.n_steps, [rec, *observers], s.x0)
     finally:
         s.plant.close()
     wall = time.perf_counter() - start
     summary = {
-        "controller": ctrl.name,
+        "controller": s.controller.name,
         "seed": int(seed),
         "status": outcome.status,
         "message": outcome.message,
         "steps": outcome.steps,
         "t_end": outcome.t_end,
-        "loop": GENERIC if reason else FUSED,
-        "loop_reason": reason,
         **rec.metrics(),
-        "theta_norm_final": float(ctrl.sample.theta_norm),
+        "theta_norm_final": float(getattr(s.controller, "theta_norm", float("nan"))),
         "wall_s": wall,
         "steps_per_s": outcome.steps / wall if wall > 0 else float("inf"),
         "x0": s.x0.tolist(),
@@ -203,25 +198,5 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
 
 
 def write_results(out: Path, scenario: sc.Scenario, summary: dict, rec: Recorder) -> None:
-    """``summary.json``, ``timeseries.npz``, ``snapshots.npz`` and ``scenario.toml`` (resolved) in ``out``."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"{out}: cannot create output folder ({exc.strerror})") from None
-    (out / "scenario.toml").write_text(sc.dumps(scenario), encoding="utf-8")
-    rec.save(out)
-    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2) + "\n", encoding="utf-8")
-
-
-def jsonable(obj):
-    """``obj`` ready for ``json.dumps``: NaN and infinities as null (they are not JSON), tuples
-    as lists, NumPy scalars as Python numbers."""
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        obj = obj.item()
-    if isinstance(obj, float):
-        return obj if np.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    return obj
+    """The run folder ``out`` (:func:`cosim.results.run_folder.write_run`) of a run and its Recorder."""
+    write_run(out, scenario, summary, rec.arrays(), rec.snapshots())

@@ -11,8 +11,6 @@ others go on.
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 import statistics
 import time
@@ -20,10 +18,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cosim.config import scenario as sc
+from cosim.results.batch import METRICS, write_batch
+from cosim.results.names import FMU_LOG, run_dir
+from cosim.results.run_folder import write_summary
 from cosim.run.isolate import ProgressObserver, run_many, run_one
-from cosim.run.runner import jsonable, execute, setup, write_results
-
-METRICS = ("rms_e", "rms_f", "rms_e_ss", "rms_f_ss")
+from cosim.run.runner import execute, setup, write_results
 
 
 def run_task(scenario: sc.Scenario, kind: str, seed: int, out: Path, progress=None) -> dict:
@@ -34,7 +33,7 @@ def run_task(scenario: sc.Scenario, kind: str, seed: int, out: Path, progress=No
     if fmu:
         out.mkdir(parents=True, exist_ok=True)
     summary, rec, _, _ = execute(scenario, seed, kind=kind, observers=observers,
-                                 log_file=out / "fmu.log" if fmu else None)
+                                 log_file=out / FMU_LOG if fmu else None)
     write_results(out, scenario, summary, rec)
     return summary
 
@@ -83,8 +82,7 @@ def run_batch(tasks, workers: int) -> list[dict]:
             summaries.append(res.value)
             continue
         s = failed_summary(kind, seed, res)
-        folder.mkdir(parents=True, exist_ok=True)
-        (folder / "summary.json").write_text(json.dumps(jsonable(s), indent=2) + "\n", encoding="utf-8")
+        write_summary(folder, s)
         summaries.append(s)
     return summaries
 
@@ -124,7 +122,7 @@ def compare(scenario: sc.Scenario, kinds, runs: int, seed0: int, workers: int, o
         from lbkan_fmu.errors import ConfigError, RunError
 
         raise (ConfigError if check.error_type == "config" else RunError)(check.message)
-    tasks = [(scenario, kind, seed, out / "runs" / kind / f"seed{seed}") for kind in kinds for seed in seeds]
+    tasks = [(scenario, kind, seed, run_dir(out, kind, seed)) for kind in kinds for seed in seeds]
     warm_up(scenario, kinds)
     start = time.perf_counter()
     summaries = run_batch(tasks, workers)
@@ -132,19 +130,6 @@ def compare(scenario: sc.Scenario, kinds, runs: int, seed0: int, workers: int, o
     table, improvement = aggregate(kinds, summaries)
     write_batch(out, scenario, table, improvement, summaries, wall, workers)
     return BatchResult(summaries, table, improvement, wall)
-
-
-def write_batch(out: Path, scenario, table, improvement, runs, wall, workers) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "scenario.toml").write_text(sc.dumps(scenario), encoding="utf-8")
-    with open(out / "summary.csv", "w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(table[0]))
-        writer.writeheader()
-        writer.writerows(table)
-    doc = {"controllers": table, "rms_f_improvement_percent": improvement, "wall_s": wall, "workers": workers,
-           "runs": [{k: r.get(k) for k in ("controller", "seed", "status", "message", *METRICS, "steps", "wall_s")}
-                    for r in runs]}
-    (out / "summary.json").write_text(json.dumps(jsonable(doc), indent=2) + "\n", encoding="utf-8")
 
 
 def format_table(result: BatchResult, steady_from: float) -> str:

@@ -25,83 +25,36 @@ fused loop of :mod:`cosim.loop.fused` keeping only the cost.  The tasks go to
 ``workers`` threads (the kernels release the GIL); a candidate's cost
 depends on nothing but its ``θ̂(0)``.
 
-Files: :func:`save_init` (format), :func:`read_init`, :func:`load_init`.
+The result, :class:`~cosim.results.init_files.SearchResult`, is written as an
+initialisation file by :func:`cosim.results.init_files.save_init`.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import time
-import zipfile
 from concurrent.futures import ThreadPoolExecutor, as_completed
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from cosim.config import scenario as sc
 from cosim.errors import ConfigError, RunError
-from cosim.loop.search_lanes import SearchLoop, kan_block_costs, serial_costs
+from cosim.loop.search_lanes import kan_block_costs, serial_costs
+from cosim.results.init_files import SearchResult
+from cosim.run.runner import NETWORK_KINDS, architecture, build_network
 from lbkan_fmu.networks.base import KIND_KAN
+from plants.four_state import INTEGRATORS
 
 #: Search seed used when none is given: never one of compare's default seeds 0 … N−1.
 DEFAULT_SEARCH_SEED = 10**6
 #: Controllers that have a parameter vector to initialise.
-KINDS = ("lbkan", "lbdnn", "lblstm")
+KINDS = NETWORK_KINDS
 #: KAN candidates per block to choose from, :func:`block_size` (measured, one thread, 30 s:
 #: 16 → 1.12, 24 → 1.01, 32 → 0.98, 48 → 0.91 µs per candidate-step; 8 lanes are 2x slower).
 BLOCK_SIZES = (32, 40, 48, 56, 64)
 #: Candidates per task of the serial path (granularity of progress and load balance).
 CHUNK = 8
-#: ``format`` entry of an initialisation file and the layout version written and read here.
-FILE_FORMAT, FILE_VERSION = "lbkan-fmu init", 1
-
-@dataclass(frozen=True, eq=False)
-class SearchResult:
-    """Outcome of :func:`search`.
-
-    ``theta0`` (p,) the best candidate, ``cost`` its ``J``, ``index`` its row
-    in the draw; ``costs`` (C,) every candidate's ``J`` (``inf``: diverged);
-    ``kind`` and ``architecture`` (:func:`architecture`); ``scenario_hash``
-    and ``scenario_toml`` of the :func:`normalised` scenario; ``search_seed``,
-    ``candidates``, ``horizon`` (s); ``wall_s`` the search's wall time;
-    ``init_range`` ``(init_low, init_high)``; ``step`` the control step (s).
-    """
-
-    theta0: np.ndarray
-    cost: float
-    index: int
-    costs: np.ndarray
-    kind: str
-    architecture: dict
-    scenario_hash: str
-    search_seed: int
-    candidates: int
-    horizon: float
-    wall_s: float
-    init_range: tuple[float, float] = (-0.1, 0.1)
-    step: float = 0.001
-    scenario_toml: str = ""
-
-    @property
-    def num_params(self) -> int:
-        return int(self.theta0.size)
-
-
-def architecture(scenario: sc.Scenario, kind: str) -> dict:
-    """The scenario's network ``kind`` as a JSON-ready dict (what an initialisation file must match)."""
-    c = scenario.controller
-    if kind == "lbkan":
-        k = c.lbkan
-        return {"widths": list(k.widths), "grid_size": k.grid_size, "spline_order": k.spline_order,
-                "grid_ranges": [list(r) for r in k.grid_ranges]}
-    if kind == "lbdnn":
-        return {"widths": list(c.lbdnn.widths)}
-    if kind == "lblstm":
-        return {"n": scenario.plant.n, "units": c.lblstm.units}
-    raise ConfigError(f"controller {kind!r} has no parameters to initialise; valid: {', '.join(KINDS)}")
 
 
 def without_init(scenario: sc.Scenario) -> sc.Scenario:
@@ -112,12 +65,6 @@ def without_init(scenario: sc.Scenario) -> sc.Scenario:
     c = scenario.controller
     tables = {k: dataclasses.replace(getattr(c, k), init="") for k in KINDS if getattr(getattr(c, k), "init", "")}
     return scenario.replace(controller=dataclasses.replace(c, **tables)) if tables else scenario
-
-
-def _num_params(scenario: sc.Scenario, kind: str) -> int:
-    from cosim.run.runner import build_controller
-
-    return build_controller(without_init(scenario), np.random.default_rng(0), kind).get_params().size
 
 
 def normalised(scenario: sc.Scenario) -> sc.Scenario:
@@ -151,19 +98,32 @@ def draw_candidates(scenario: sc.Scenario, kind: str, candidates: int, search_se
     return rng.uniform(c.init_low, c.init_high, size=(candidates, _num_params(scenario, kind)))
 
 
-def search_problem(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int) -> SearchLoop:
-    """The search scenario as the compiled loops take it (for :func:`evaluate`), from the objects a run
-    with ``search_seed`` and duration ``horizon`` builds (:func:`cosim.run.runner.setup`)."""
+def _num_params(scenario: sc.Scenario, kind: str) -> int:
+    """``p`` of the scenario's network ``kind``, from its description (no controller is built)."""
+    architecture(scenario, kind)                  # a kind without parameters: that error, not build_network's
+    return build_network(scenario, kind)[0].num_params
+
+
+def search_problem(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int) -> dict:
+    """The search scenario's kernel arguments (for :func:`evaluate`), from the objects a run with
+    ``search_seed`` and duration ``horizon`` builds (:func:`cosim.run.runner.setup`)."""
     from cosim.run.runner import setup
 
     scen = without_init(scenario).replace(run__duration=horizon)
     s = setup(scen, search_seed, kind)
     s.plant.close()
-    net, r = s.controller.network, scen.run
+    net, pl, ref, r = s.controller.network, s.plant, s.reference, scen.run
     ip, fp = net.packed()
-    return SearchLoop(np.array(s.x0, dtype=float), float(r.t0), float(r.step), int(r.n_steps),
-                      s.reference.params(), s.plant.params, int(net.kind), ip, fp, s.controller.gains.array(),
-                      int(net.state_size), int(net.work().size), int(getattr(net, "n_nodes", 0)))
+    return {"kind": int(net.kind), "x0": np.array(s.x0, dtype=float), "t0": float(r.t0), "h": float(r.step),
+            "n_steps": int(r.n_steps), "ra": ref.a, "rb": ref.b, "rc": ref.c, "roff": float(ref.offset),
+            "d_amp": pl.d_amp, "d_freq": pl.d_freq, "integrator": INTEGRATORS[pl.integrator],
+            "n_sub": pl.n_substeps, "ip": ip, "fp": fp, "gains": s.controller.gains.array(),
+            "state_size": int(net.state_size), "work_size": int(net.work().size),
+            "n_nodes": int(getattr(net, "n_nodes", 0))}
+
+
+_LOOP_ARGS = ("x0", "t0", "h", "n_steps", "ra", "rb", "rc", "roff", "d_amp", "d_freq", "integrator", "n_sub",
+              "ip", "fp", "gains")
 
 
 def block_size(candidates: int, workers: int) -> int:
@@ -187,7 +147,8 @@ def evaluate(problem: dict, thetas: np.ndarray, workers: int = 1, progress=None,
     each task.
     """
     C = thetas.shape[0]
-    if problem.kind == KIND_KAN:
+    args = tuple(problem[k] for k in _LOOP_ARGS)
+    if problem["kind"] == KIND_KAN:
         size = block or block_size(C, max(1, workers))
 
         def task(lo):
@@ -195,12 +156,13 @@ def evaluate(problem: dict, thetas: np.ndarray, workers: int = 1, progress=None,
             thT = np.empty((thetas.shape[1], size))
             thT[:, :len(rows)] = rows.T
             thT[:, len(rows):] = rows[:1].T
-            return kan_block_costs(thT, problem)[:len(rows)]
+            return kan_block_costs(thT, *args)[:len(rows)]
     else:
         size = CHUNK
+        extra = (problem["state_size"], problem["work_size"], problem["n_nodes"])
 
         def task(lo):
-            return serial_costs(np.ascontiguousarray(thetas[lo:lo + size]), problem)
+            return serial_costs(problem["kind"], np.ascontiguousarray(thetas[lo:lo + size]), *args, *extra)
     costs = np.empty(C)
     done = 0
     pool = ThreadPoolExecutor(max_workers=max(1, min(workers, -(-C // size))))
@@ -275,7 +237,7 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
         theta0=thetas[best].copy(), cost=float(costs[best]), index=best, costs=costs, kind=kind,
         architecture=architecture(scenario, kind), scenario_hash=scenario_hash(scenario),
         search_seed=search_seed, candidates=int(candidates), horizon=float(horizon),
-        wall_s=time.perf_counter() - start, init_range=(c.init_low, c.init_high), step=problem.h,
+        wall_s=time.perf_counter() - start, init_range=(c.init_low, c.init_high), step=problem["h"],
         scenario_toml=sc.dumps(normalised(scenario)))
 
 
@@ -293,92 +255,3 @@ def format_summary(result: SearchResult) -> str:
         f"(rms_f {np.sqrt(result.cost / result.horizon):.4f})",
         f"  J         min {ok.min():.6g}, median {np.median(ok):.6g}, max {ok.max():.6g}{diverged}",
         f"  speed     {result.wall_s:.1f} s ({result.wall_s / steps * 1e6:.3f} µs per candidate-step)"])
-
-
-def save_init(path, result: SearchResult) -> None:
-    """Write ``result`` as an ``.npz`` initialisation file (written whole, then renamed into place).
-
-    Entries, all readable with ``numpy.load(path, allow_pickle=False)`` (text
-    as numpy strings): ``format`` = ``"lbkan-fmu init"``, ``version`` = 1,
-    ``kind``, ``architecture`` (JSON, :func:`architecture`), ``theta0`` (p,),
-    ``costs`` (C,), ``best_index``, ``best_cost``, ``scenario_hash``,
-    ``scenario_toml``, ``search_seed``, ``candidates``, ``horizon``, ``step``,
-    ``init_range`` (2,), ``wall_s``.  The name is used as given (no ``.npz`` added).
-    """
-    path = Path(path)
-    entries = {
-        "format": np.str_(FILE_FORMAT), "version": np.int64(FILE_VERSION), "kind": np.str_(result.kind),
-        "architecture": np.str_(json.dumps(result.architecture)), "theta0": np.asarray(result.theta0, float),
-        "costs": np.asarray(result.costs, float), "best_index": np.int64(result.index),
-        "best_cost": np.float64(result.cost), "scenario_hash": np.str_(result.scenario_hash),
-        "scenario_toml": np.str_(result.scenario_toml), "search_seed": np.int64(result.search_seed),
-        "candidates": np.int64(result.candidates), "horizon": np.float64(result.horizon),
-        "step": np.float64(result.step), "init_range": np.asarray(result.init_range, float),
-        "wall_s": np.float64(result.wall_s)}
-    part = path.with_name(path.name + ".part")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(part, "wb") as fh:
-            np.savez(fh, **entries)
-        os.replace(part, path)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot write initialisation file ({exc.strerror or exc})") from None
-
-
-def read_init(path) -> SearchResult:
-    """The :class:`SearchResult` stored by :func:`save_init`; one-line :class:`ConfigError` otherwise."""
-    path = Path(path)
-    if not path.exists():
-        raise ConfigError(f"{path}: initialisation file not found")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise ConfigError(f"{path}: not an lbkan-fmu initialisation file ({exc.__class__.__name__})") from None
-    if str(data.get("format", "")) != FILE_FORMAT:
-        raise ConfigError(f"{path}: not an lbkan-fmu initialisation file (no format entry {FILE_FORMAT!r})")
-    if int(data.get("version", -1)) != FILE_VERSION:
-        raise ConfigError(f"{path}: initialisation file version {data.get('version')} is not supported "
-                          f"(this lbkan-fmu reads version {FILE_VERSION})")
-    try:
-        result = SearchResult(
-            theta0=np.asarray(data["theta0"], dtype=float), cost=float(data["best_cost"]),
-            index=int(data["best_index"]), costs=np.asarray(data["costs"], dtype=float), kind=str(data["kind"]),
-            architecture=json.loads(str(data["architecture"])), scenario_hash=str(data["scenario_hash"]),
-            search_seed=int(data["search_seed"]), candidates=int(data["candidates"]),
-            horizon=float(data["horizon"]), wall_s=float(data["wall_s"]),
-            init_range=tuple(float(v) for v in data["init_range"]), step=float(data["step"]),
-            scenario_toml=str(data["scenario_toml"]))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ConfigError(f"{path}: damaged initialisation file ({exc.__class__.__name__}: {exc})") from None
-    if result.theta0.ndim != 1 or not np.all(np.isfinite(result.theta0)):
-        raise ConfigError(f"{path}: damaged initialisation file (theta0 is not a vector of finite numbers)")
-    return result
-
-
-def _describe(kind: str, arch: dict, other_kind: str, other: dict) -> str:
-    """``lbkan [4, 6, 4, 4]``, with the grid when only the grid differs from ``other``."""
-    if kind == "lblstm":
-        return f"lblstm {arch.get('units')} units (n = {arch.get('n')})"
-    extra = [f"{key} {arch.get(key)}" for key in ("grid_size", "spline_order", "grid_ranges")
-             if kind == other_kind and arch.get(key) != other.get(key)]
-    return f"{kind} {arch.get('widths')}" + (f" ({', '.join(extra)})" if extra else "")
-
-
-def load_init(path, scenario: sc.Scenario, kind: str) -> np.ndarray:
-    """``θ̂(0)`` (p,) from an initialisation file, checked against the scenario's controller ``kind``.
-
-    :class:`ConfigError` naming the file when it is missing, is not an
-    initialisation file, or was searched for another kind or architecture.
-    """
-    result = read_init(path)
-    want, have = architecture(scenario, kind), result.architecture
-    p = _num_params(scenario, kind)
-    if result.kind != kind or have != want:
-        mine = _describe(kind, want, result.kind, have).split(" ", 1)[1]
-        raise ConfigError(f"{path}: initialisation is for {_describe(result.kind, have, kind, want)} "
-                          f"({result.num_params} parameters), the scenario's {kind} is {mine} ({p})")
-    if result.num_params != p:
-        raise ConfigError(f"{path}: damaged initialisation file ({result.num_params} parameters, "
-                          f"{_describe(kind, want, kind, want)} has {p})")
-    return result.theta0.copy()

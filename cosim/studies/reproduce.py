@@ -11,12 +11,14 @@ writes and the three ``init-<network>.npz`` files.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import time
 from pathlib import Path
 
 from cosim.config import scenario as sc
+from cosim.results.batch import write_table
+from cosim.results.init_files import save_init
+from cosim.results.names import init_file
 
 NETWORKS = ("lbkan", "lbdnn", "lblstm")
 #: Paper Table I (20 runs, mean ± std): ``(‖e‖, ‖f − Φ̂‖)`` per network (SPEC §6).
@@ -51,7 +53,7 @@ def with_inits(scenario: sc.Scenario, files: dict) -> sc.Scenario:
 def reproduce(scenario: sc.Scenario, settings: Settings, out: Path, progress=None, log=print):
     """Search, compare, tabulate; return ``(batch result, table rows, search results)``."""
     from cosim.studies.compare import compare
-    from cosim.studies.init_search import DEFAULT_SEARCH_SEED, format_summary, save_init, search
+    from cosim.studies.init_search import DEFAULT_SEARCH_SEED, format_summary, search
 
     out.mkdir(parents=True, exist_ok=True)
     files, searches = {}, {}
@@ -59,13 +61,14 @@ def reproduce(scenario: sc.Scenario, settings: Settings, out: Path, progress=Non
     for kind in NETWORKS:
         res = search(scenario, kind, settings.candidates, settings.horizon, DEFAULT_SEARCH_SEED,
                      settings.workers, progress(kind) if progress else None, eval_seeds=range(settings.runs))
-        files[kind] = out / f"init-{kind}.npz"
+        files[kind] = init_file(out, kind)
         save_init(files[kind], res)
         searches[kind] = res
         log(format_summary(res))
     batch = compare(with_inits(scenario, files), list(NETWORKS), settings.runs, 0, settings.workers, out)
     rows = table_rows(batch)
-    write_table(out, rows, batch.improvement, settings, time.perf_counter() - start)
+    write_table(out, format_table(rows, batch.improvement, settings, time.perf_counter() - start), rows,
+                batch.improvement)
     return batch, rows, searches
 
 
@@ -98,12 +101,3 @@ def format_table(rows, improvement, settings: Settings, wall_s: float) -> str:
         lines.append(f"KAN's ‖f − Φ̂‖ is {abs(pct):.1f} % {'lower' if pct >= 0 else 'higher'} than {LABEL[k]}'s "
                      f"(paper: {PAPER_IMPROVEMENT[k]:.1f} % lower)")
     return "\n".join(lines)
-
-
-def write_table(out: Path, rows, improvement, settings: Settings, wall_s: float) -> None:
-    (out / "table1.md").write_text(format_table(rows, improvement, settings, wall_s) + "\n", encoding="utf-8")
-    with open(out / "table1.csv", "w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]) + ["rms_f_improvement_percent"])
-        writer.writeheader()
-        for r in rows:
-            writer.writerow({**r, "rms_f_improvement_percent": improvement.get(r["controller"], "")})

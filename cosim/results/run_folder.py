@@ -1,19 +1,14 @@
-"""Reading the folders run, compare and reproduce write.
+"""The run folder (:mod:`cosim.results.names`): :func:`write_run` writes it, the rest reads it.
 
-A **run folder** (``lbkan-fmu run``) holds ``summary.json``,
-``timeseries.npz`` and ``scenario.toml`` (and, for an Lb-KAN run,
-``snapshots.npz``); a **batch folder** (``lbkan-fmu compare`` /
-``reproduce``) holds a ``summary.json`` with a ``runs`` list and the run
-folders ``runs/<controller>/seed<N>/``.  Here: :func:`is_run` and
-:func:`is_batch` tell them apart; :func:`read_json` and :func:`read_npz`
-read one file, a missing or broken one being a
-:class:`~lbkan_fmu.errors.ConfigError` that names it; :class:`Run` is one
-run folder (its summary, its time series loaded on first use, the norms the
-figures draw); :func:`batch_runs` lists a batch's runs in its order and
-:func:`controller_order` their controllers; :func:`scenario_controller` and
-:func:`scenario_values` read what the figures need of ``scenario.toml`` as
-plain TOML (a scenario that no longer loads as a whole still gives them);
-:data:`LABELS` and :func:`label` are the controllers' display names.
+:func:`write_run` writes a run's four files, :func:`write_summary` only the
+summary (a run whose process did not return one).  Reading: :func:`is_run`;
+:func:`read_json` and :func:`read_npz` read one file, a missing or broken one
+being a :class:`~lbkan_fmu.errors.ConfigError` that names it; :class:`Run` is
+one run folder (its summary, its time series loaded on first use, the norms
+the figures draw); :func:`scenario_controller` and :func:`scenario_values`
+read what the figures need of ``scenario.toml`` as plain TOML (a scenario
+that no longer loads as a whole still gives them); :data:`LABELS` and
+:func:`label` are the controllers' display names.
 """
 
 from __future__ import annotations
@@ -25,17 +20,35 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.config import scenario as sc
+from cosim.results.names import SCENARIO, SNAPSHOTS, SUMMARY, TIMESERIES, make_dir, write_json
 from lbkan_fmu.errors import ConfigError
 
 #: Display names.
 LABELS = {"lbkan": "Lb-KAN", "lbdnn": "Lb-DNN", "lblstm": "Lb-LSTM", "lqr": "LQR"}
 
 
+def write_run(out: Path, scenario: sc.Scenario, summary: dict, arrays: dict, snapshots: dict) -> None:
+    """A run folder: ``scenario.toml`` (resolved), ``timeseries.npz`` (``arrays``), ``snapshots.npz``
+    (``snapshots``, possibly empty) and ``summary.json``, in ``out`` (created)."""
+    out = make_dir(out)
+    (out / SCENARIO).write_text(sc.dumps(scenario), encoding="utf-8")
+    np.savez_compressed(out / TIMESERIES, **arrays)
+    np.savez_compressed(out / SNAPSHOTS, **snapshots)
+    write_json(out / SUMMARY, summary)
+
+
+def write_summary(out: Path, summary: dict) -> None:
+    """Only ``summary.json`` in ``out`` (created): a run that left no results."""
+    write_json(make_dir(out) / SUMMARY, summary)
+
+
 def label(kind: str) -> str:
     return LABELS.get(kind, kind)
 
 
-def _check_dir(folder: Path) -> Path:
+def check_dir(folder: Path) -> Path:
+    """``folder`` as a Path; a ConfigError unless it is an existing folder."""
     folder = Path(folder)
     if not folder.exists():
         raise ConfigError(f"{folder}: no such folder")
@@ -74,22 +87,8 @@ def read_npz(path: Path, required=(), what: str = "a run folder") -> dict:
     return arrays
 
 
-def is_batch(folder: Path) -> bool:
-    """A compare/reproduce folder: a ``runs/`` subfolder or a summary with a ``runs`` list."""
-    folder = Path(folder)
-    if (folder / "runs").is_dir():
-        return True
-    summary = folder / "summary.json"
-    if summary.is_file() and not (folder / "timeseries.npz").is_file():
-        try:
-            return isinstance(json.loads(summary.read_text(encoding="utf-8")).get("runs"), list)
-        except (OSError, ValueError, AttributeError):
-            return False
-    return False
-
-
 def is_run(folder: Path) -> bool:
-    return (Path(folder) / "timeseries.npz").is_file()
+    return (Path(folder) / TIMESERIES).is_file()
 
 
 class Run:
@@ -100,7 +99,7 @@ class Run:
     def __init__(self, folder: Path, summary: dict | None = None):
         self.folder = Path(folder)
         if summary is None:
-            path = self.folder / "summary.json"
+            path = self.folder / SUMMARY
             summary = read_json(path) if path.is_file() else {}
         self.summary = summary
         self._ts = None
@@ -127,7 +126,7 @@ class Run:
     @property
     def ts(self) -> dict:
         if self._ts is None:
-            self._ts = read_npz(self.folder / "timeseries.npz", self.TIMESERIES)
+            self._ts = read_npz(self.folder / TIMESERIES, self.TIMESERIES)
         return self._ts
 
     @property
@@ -150,7 +149,7 @@ def scenario_controller(folder: Path) -> str | None:
     """``[controller] kind`` of ``folder/scenario.toml`` read as plain TOML (None when absent)."""
     import tomllib
 
-    path = Path(folder) / "scenario.toml"
+    path = Path(folder) / SCENARIO
     try:
         return tomllib.loads(path.read_text(encoding="utf-8")).get("controller", {}).get("kind")
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, AttributeError):
@@ -162,44 +161,8 @@ def scenario_values(folder: Path) -> dict:
     import tomllib
 
     try:
-        data = tomllib.loads((Path(folder) / "scenario.toml").read_text(encoding="utf-8"))
+        data = tomllib.loads((Path(folder) / SCENARIO).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
         return {}
     run, ctrl = data.get("run", {}), data.get("controller", {})
     return {"steady_from": run.get("steady_from"), "t0": run.get("t0", 0.0), "theta_bar": ctrl.get("theta_bar")}
-
-
-def batch_runs(folder: Path) -> list[Run]:
-    """The run folders of a batch, in the order of its ``summary.json`` (or sorted, without one)."""
-    folder = _check_dir(folder)
-    summary_path = folder / "summary.json"
-    runs = []
-    if summary_path.is_file():
-        doc = read_json(summary_path)
-        for entry in doc.get("runs") or []:
-            kind, seed = entry.get("controller"), entry.get("seed")
-            if kind is None or seed is None:
-                continue
-            sub = folder / "runs" / str(kind) / f"seed{seed}"
-            path = sub / "summary.json"
-            full = read_json(path) if path.is_file() else {}
-            runs.append(Run(sub, {**entry, **full, "status": entry.get("status") or full.get("status")}))
-    if not runs:
-        if not (folder / "runs").is_dir():
-            raise ConfigError(f"{folder}: no runs/ folder and no runs in summary.json (is this a compare folder?)")
-        for sub in sorted((folder / "runs").glob("*/seed*")):
-            if sub.is_dir():
-                runs.append(Run(sub))
-        runs.sort(key=lambda r: (r.controller, r.seed if isinstance(r.seed, int) else 0))
-    if not runs:
-        raise ConfigError(f"{folder}/runs: no run folders (expected runs/<controller>/seed<N>/)")
-    return runs
-
-
-def controller_order(runs) -> list[str]:
-    """Controllers in order of first appearance (the batch's order)."""
-    order = []
-    for r in runs:
-        if r.controller not in order:
-            order.append(r.controller)
-    return order
