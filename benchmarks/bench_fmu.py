@@ -40,6 +40,7 @@ from cosim.loop.reference import Sinusoid
 from fmus import build_all
 from lbkan_fmu.controller import LbKANController
 from lbkan_fmu.networks.kan import KAN
+from lbkan_fmu.protocol import Sample
 from plants import FourStatePlant
 from plants.fmu.archive import extract_fmu
 from plants.fmu.plant import FMUPlant
@@ -63,6 +64,10 @@ class NegX:
     @property
     def phi_hat(self):
         return self._phi
+
+    @property
+    def sample(self):
+        return Sample.estimate_only(self._phi)
 
     def get_params(self):
         return np.zeros(0)

@@ -28,7 +28,8 @@ import time
 from pathlib import Path
 
 from cosim.config import scenario as sc
-from cosim.studies.init_search import _LOOP_ARGS, draw_candidates, evaluate, search, search_problem, serial_costs
+from cosim.loop.search_lanes import serial_costs
+from cosim.studies.init_search import draw_candidates, evaluate, search, search_problem
 
 KINDS = ("lbkan", "lbdnn", "lblstm")
 
@@ -39,11 +40,10 @@ def us_per_candidate_step(scen, kind: str, n: int, horizon: float, serial: bool 
     thetas = draw_candidates(scen, kind, n, 10**6)
     start = time.perf_counter()
     if serial:
-        serial_costs(problem["kind"], thetas, *(problem[k] for k in _LOOP_ARGS), problem["state_size"],
-                     problem["work_size"], problem["n_nodes"])
+        serial_costs(thetas, problem)
     else:
         evaluate(problem, thetas, workers=1)
-    return (time.perf_counter() - start) / (n * problem["n_steps"]) * 1e6
+    return (time.perf_counter() - start) / (n * problem.n_steps) * 1e6
 
 
 def search_wall(scen, kind: str, n: int, horizon: float, workers: int, reps: int) -> list[float]:

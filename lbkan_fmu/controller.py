@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from lbkan_fmu.errors import ConfigError
-from lbkan_fmu.lyapunov import lb_step
+from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step
+from lbkan_fmu.protocol import Sample
 
 
 @dataclass(frozen=True)
@@ -75,15 +76,10 @@ class LyapunovController:
         self._gains = gains.array()
         self._theta0 = self._checked(theta0)
         # θ̂, the gradient scratch and the work array in one block with a fixed
-        # layout: separately allocated arrays land at random relative offsets,
-        # and when θ̂ and g happen to be 4 KiB apart the step runs ~30 % slower
-        # (store/load aliasing), so timings would depend on the allocator.
-        p, w = network.num_params, network.work().size
-        pad = 8
-        arena = np.zeros(2 * p + w + 2 * pad)
-        self._theta = arena[:p]
-        self._g = arena[p + pad:2 * p + pad]
-        self._work = arena[2 * p + 2 * pad:]
+        # layout (lbkan_fmu.lyapunov.arena_views says why).
+        p = network.num_params
+        self._arena = np.zeros(arena_size(p, network.work().size))
+        self._theta, self._g, self._work = arena_views(self._arena, p)
         self._theta[:] = self._theta0
         self._state = np.zeros(network.state_size)
         self._ranges = np.empty((2, getattr(network, "n_nodes", 0)))
@@ -123,6 +119,11 @@ class LyapunovController:
     def phi_hat(self):
         return self._phi if self._ready and self._stepped else None
 
+    @property
+    def sample(self) -> Sample:
+        """The declared sample (:class:`lbkan_fmu.protocol.Sample`): live ``θ̂`` and node ranges, no copy."""
+        return Sample(self.phi_hat, self.theta_norm, self._theta, self._ranges)
+
     def get_params(self) -> np.ndarray:
         return self._theta.copy()
 
@@ -135,15 +136,15 @@ class LyapunovController:
         self._theta[:] = self._checked(theta)
         self.theta_norm = float(np.linalg.norm(self._theta))
 
-    def kernel_arrays(self):
-        """The arrays a compiled loop drives directly: ``(kind, theta, state, ip, fp, work, g, gains, phi, ranges)``.
+    def kernel_arrays(self) -> KernelState:
+        """The arrays a compiled loop drives directly (:class:`lbkan_fmu.lyapunov.KernelState`).
 
         Call :meth:`sync_after_kernel` when the loop is done.
         """
         if not self._ready:
             raise RuntimeError(f"{self.name}: kernel_arrays() called before reset()")
-        return (self.kind, self._theta, self._state, self._ip, self._fp, self._work, self._g, self._gains, self._phi,
-                self._ranges)
+        return KernelState(self.kind, self._theta, self._state, self._ip, self._fp, self._work, self._g, self._gains,
+                           self._phi, self._ranges)
 
     def sync_after_kernel(self) -> None:
         """Refresh derived state after a compiled loop advanced ``θ̂`` in place."""

@@ -21,6 +21,10 @@ only the SiLU and ``k + 1`` B-spline entries of each node are non-zero.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import numpy as np
+
 from lbkan_fmu.networks.dnn_kernels import dnn_forward, dnn_vjp
 from lbkan_fmu.jit import inline_kernel, kernel
 from lbkan_fmu.networks.kan_kernels import kan_add_vjp, kan_backward, kan_forward, kan_track_ranges
@@ -28,6 +32,45 @@ from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
 from lbkan_fmu.law import GAMMA, K_E, K_S, THETA_BAR, control_law, dot, projection_coefficient, rescale_to_ball, scale
 from lbkan_fmu.networks.lstm_kernels import lstm_commit, lstm_forward, lstm_vjp
 
+#: Gap (floats) between the blocks of an arena, :func:`arena_views`.
+ARENA_PAD = 8
+
+
+class KernelState(NamedTuple):
+    """The arrays one controller's compiled step drives (module docstring), as a compiled loop takes them.
+
+    ``kind`` (int), ``theta`` (p,), ``state``, ``ip``, ``fp``, ``work``,
+    ``g`` (p,), ``gains`` (4,), ``phi`` (n,) and ``ranges`` (2, n_nodes).
+    """
+
+    kind: int
+    theta: np.ndarray
+    state: np.ndarray
+    ip: np.ndarray
+    fp: np.ndarray
+    work: np.ndarray
+    g: np.ndarray
+    gains: np.ndarray
+    phi: np.ndarray
+    ranges: np.ndarray
+
+
+@inline_kernel
+def arena_size(p, w):
+    """Length of the block that holds ``θ̂`` (p,), ``g`` (p,) and ``work`` (w,), :func:`arena_views`."""
+    return 2 * p + w + 2 * ARENA_PAD
+
+
+@inline_kernel
+def arena_views(arena, p):
+    """``(theta, g, work)``: the views of ``arena`` (:func:`arena_size`) in their fixed layout.
+
+    Separately allocated arrays land at random relative offsets, and when
+    ``θ̂`` and ``g`` happen to be 4 KiB apart the step runs ~30 % slower
+    (store/load aliasing), so timings would depend on the allocator; one
+    block with gaps fixes the offsets.  Callable from Python and from kernels.
+    """
+    return arena[:p], arena[p + ARENA_PAD:2 * p + ARENA_PAD], arena[2 * p + 2 * ARENA_PAD:]
 
 
 @inline_kernel
@@ -129,3 +172,10 @@ def lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, 
     net_add_update(kind, hg, theta, ip, fp, work, g)
     net_commit(kind, state, work)
     return rescale_to_ball(theta, theta_bar)
+
+
+@inline_kernel
+def lb_step_state(s, x, xd, xd_dot, e, h, u):
+    """:func:`lb_step` on a :class:`KernelState`; fills ``s.phi``, returns ``‖θ̂_{k+1}‖``."""
+    return lb_step(s.kind, x, xd, xd_dot, s.theta, s.state, s.ip, s.fp, s.work, s.g, e, s.gains, h, u, s.phi,
+                   s.ranges)

@@ -13,8 +13,12 @@ Contract:
    ``(n,)``, the input to hold over the next communication step; it may
    update internal state (``θ̂``).  The returned array may be reused at the
    next call.  Stepping before ``reset`` raises ``RuntimeError``.
-4. ``phi_hat`` is the controller's estimate ``Φ̂`` of the drift used at the
-   last step (shape ``(n,)``), or ``None`` before the first step.
+4. ``sample`` is what the controller exposes after each step, a
+   :class:`Sample`: its estimate ``Φ̂`` of the drift used at the last step
+   (shape ``(n,)``, ``None`` before the first step), ``‖θ̂‖``, and the live
+   parameter vector and node input ranges (no copy: the master hands the
+   sample to the observers, which copy what they keep, e.g. only at
+   snapshot steps).  Its ``theta`` equals ``get_params()``.
 5. ``get_params()`` returns a copy of the current parameter vector (shape
    ``(p,)``, possibly empty); ``set_params(theta)`` replaces it (checkpoint
    restore, warm start) and raises ``ValueError`` on a wrong shape.
@@ -22,9 +26,32 @@ Contract:
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
+
+
+class Sample(NamedTuple):
+    """What a controller exposes per step (contract item 4); arrays valid until its next step.
+
+    ``phi_hat`` (n,) or None before the first step; ``theta_norm`` ``‖θ̂‖``
+    after the step (0 without parameters); ``theta`` (p,) the current
+    parameters; ``node_ranges`` (2, n_nodes) the running min and max of each
+    network node's input (KAN; ``n_nodes = 0`` otherwise).
+    """
+
+    phi_hat: np.ndarray | None
+    theta_norm: float
+    theta: np.ndarray
+    node_ranges: np.ndarray
+
+    @classmethod
+    def estimate_only(cls, phi_hat) -> "Sample":
+        """The sample of a controller without parameters."""
+        return cls(phi_hat, 0.0, _NO_PARAMS, _NO_RANGES)
+
+
+_NO_PARAMS, _NO_RANGES = np.empty(0), np.empty((2, 0))
 
 
 @runtime_checkable
@@ -37,7 +64,7 @@ class Controller(Protocol):
     def step(self, t: float, x: np.ndarray, xd: np.ndarray, xd_dot: np.ndarray) -> np.ndarray: ...
 
     @property
-    def phi_hat(self) -> np.ndarray | None: ...
+    def sample(self) -> Sample: ...
 
     def get_params(self) -> np.ndarray: ...
 
@@ -75,11 +102,17 @@ def check_controller(make, h: float = 1e-3, n_steps: int = 20) -> None:
             u = ctrl.step(t, xs[k], xd, xd_dot)
             assert isinstance(u, np.ndarray) and u.shape == (n,), f"step returned {np.shape(u)}, expected {(n,)}"
             assert np.all(np.isfinite(u)), "step returned a non-finite input"
-            assert ctrl.phi_hat is not None and np.shape(ctrl.phi_hat) == (n,)
+            s = ctrl.sample
+            assert isinstance(s, Sample), f"sample is {type(s).__name__}, expected lbkan_fmu.protocol.Sample"
+            assert s.phi_hat is not None and np.shape(s.phi_hat) == (n,)
+            assert np.array_equal(s.theta, ctrl.get_params()), "sample.theta must be the current parameters"
+            assert abs(s.theta_norm - np.linalg.norm(s.theta)) <= 1e-12 * (1 + s.theta_norm), "sample.theta_norm != ‖θ̂‖"
+            assert np.ndim(s.node_ranges) == 2 and np.shape(s.node_ranges)[0] == 2
             us.append(u.copy())
         return np.array(us)
 
     ctrl.reset()
+    assert ctrl.sample.phi_hat is None, "sample.phi_hat must be None before the first step"
     p0 = ctrl.get_params()
     assert isinstance(p0, np.ndarray) and p0.ndim == 1
     first = rollout()

@@ -17,7 +17,10 @@ the two plants agree to rounding.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
+
 from lbkan_fmu.jit import inline_kernel, kernel
 
 from lbkan_fmu.errors import ConfigError
@@ -36,42 +39,108 @@ def drift(x, out):
     out[3] = 4.0 / (1.0 + np.exp(-(x[0] - x[1]))) + np.sin(2.0 * x[3]) - 2.0
 
 
+class PlantParams(NamedTuple):
+    """The plant's numbers a compiled loop needs (``integrator``: :data:`EULER` or :data:`RK4`)."""
+
+    d_amp: float
+    d_freq: float
+    integrator: int
+    n_sub: int
+
+
 @inline_kernel
-def rhs(t, x, u, d_amp, d_freq, out):
-    """``out = f(x) + u + d(t)``."""
-    drift(x, out)
-    d = d_amp * np.cos(d_freq * t)
-    for i in range(4):
-        out[i] = out[i] + u[i] + d      # (f + u) + d: the FMUs' order, for bitwise agreement
+def scratch(C):
+    """Scratch of :func:`advance_lanes` for ``C`` lanes: ``work`` (5, 4, C) and ``pt`` (3, 4)."""
+    return np.zeros((5, 4, C)), np.zeros((3, 4))
+
+
+@inline_kernel
+def drift_lanes(x, f, pt):
+    """``f[:, c] = f(x[:, c])`` for every lane ``c`` (x, f shape (4, C)), through :func:`drift`.
+
+    Each lane is copied into ``pt[0]`` (``pt[1]`` receives its drift): the
+    one-lane kernel then runs on contiguous arrays.
+    """
+    xs, fs = pt[0], pt[1]
+    for c in range(x.shape[1]):
+        for i in range(4):
+            xs[i] = x[i, c]
+        drift(xs, fs)
+        for i in range(4):
+            f[i, c] = fs[i]
+
+
+@inline_kernel
+def _slope(t, k, u, pp):
+    """``k = (f + u) + d(t)`` in place, ``k`` holding ``f``: the FMUs' order, for bitwise agreement."""
+    d = pp.d_amp * np.cos(pp.d_freq * t)
+    for i in range(k.shape[0]):
+        for c in range(k.shape[1]):
+            k[i, c] = k[i, c] + u[i, c] + d
+
+
+@inline_kernel
+def _stage_point(x, a, k, xs):
+    """``xs = x + a k`` (the point of the next stage)."""
+    for i in range(x.shape[0]):
+        for c in range(x.shape[1]):
+            xs[i, c] = x[i, c] + a * k[i, c]
+
+
+@inline_kernel
+def advance_lanes(t, h, x, u, f, pp, work, pt):
+    """Advance every lane of ``x`` (4, C) in place from ``t`` to ``t + h`` with ``u`` (4, C) held.
+
+    The one definition of the plant's integrator, for one state (``C = 1``,
+    :func:`advance`) and for a block of candidates.  ``f`` (4, C) holds
+    ``f(x)`` on entry (the caller has it for its cost) and is scratch
+    afterwards; ``work``, ``pt`` come from :func:`scratch`.  ``d(t)`` is
+    computed once for all lanes; substep times are ``t + s·hs`` from the
+    substep index, not accumulated.
+    """
+    hs = h / pp.n_sub
+    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
+    for s in range(pp.n_sub):
+        ts = t + s * hs
+        if s > 0:
+            drift_lanes(x, f, pt)
+        k1[:, :] = f
+        _slope(ts, k1, u, pp)
+        if pp.integrator == EULER:
+            for i in range(x.shape[0]):
+                for c in range(x.shape[1]):
+                    x[i, c] += hs * k1[i, c]
+            continue
+        _stage_point(x, hs / 2, k1, xs)
+        drift_lanes(xs, k2, pt)
+        _slope(ts + hs / 2, k2, u, pp)
+        _stage_point(x, hs / 2, k2, xs)
+        drift_lanes(xs, k3, pt)
+        _slope(ts + hs / 2, k3, u, pp)
+        _stage_point(x, hs, k3, xs)
+        drift_lanes(xs, k4, pt)
+        _slope(ts + hs, k4, u, pp)
+        for i in range(x.shape[0]):
+            for c in range(x.shape[1]):
+                x[i, c] += hs / 6 * (k1[i, c] + 2 * k2[i, c] + 2 * k3[i, c] + k4[i, c])
+
+
+@inline_kernel
+def advance_known(t, h, x, u, f, pp, work, pt):
+    """:func:`advance_lanes` for one state ``x`` (4,), ``u`` (4,), with ``f = f(x)`` (4,) known."""
+    advance_lanes(t, h, x[:, np.newaxis], u[:, np.newaxis], f[:, np.newaxis], pp, work, pt)
 
 
 @kernel
-def advance(t, h, x, u, d_amp, d_freq, integrator, n_substeps, work):
-    """Advance ``x`` in place from ``t`` to ``t + h`` with ``u`` held.
+def advance(t, h, x, u, pp, work, pt):
+    """Advance one state ``x`` (4,) in place from ``t`` to ``t + h`` with ``u`` (4,) held.
 
-    ``work`` is scratch of shape (5, 4).  Substep times are ``t + s·hs`` from
-    the substep index, not accumulated.
+    :func:`advance_known` with ``f(x)`` computed here, into ``pt[2]``;
+    ``work, pt = scratch(1)``.
     """
-    hs = h / n_substeps
-    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
-    for s in range(n_substeps):
-        ts = t + s * hs
-        rhs(ts, x, u, d_amp, d_freq, k1)
-        if integrator == EULER:
-            for i in range(4):
-                x[i] += hs * k1[i]
-            continue
-        for i in range(4):
-            xs[i] = x[i] + hs / 2 * k1[i]
-        rhs(ts + hs / 2, xs, u, d_amp, d_freq, k2)
-        for i in range(4):
-            xs[i] = x[i] + hs / 2 * k2[i]
-        rhs(ts + hs / 2, xs, u, d_amp, d_freq, k3)
-        for i in range(4):
-            xs[i] = x[i] + hs * k3[i]
-        rhs(ts + hs, xs, u, d_amp, d_freq, k4)
-        for i in range(4):
-            x[i] += hs / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
+    f = pt[2]
+    drift(x, f)
+    advance_known(t, h, x, u, f, pp, work, pt)
 
 
 class FourStatePlant:
@@ -101,9 +170,9 @@ class FourStatePlant:
         self.n_substeps = int(n_substeps)
         self.d_amp = float(d_amp)
         self.d_freq = float(d_freq)
+        self.params = PlantParams(self.d_amp, self.d_freq, INTEGRATORS[integrator], self.n_substeps)
         self._x = np.zeros(4)
-        self._work = np.zeros((5, 4))
-        self._f = np.zeros(4)
+        self._work, self._pt = scratch(1)
         self._live = False
         self._closed = False
 
@@ -124,8 +193,7 @@ class FourStatePlant:
     def step(self, t: float, h: float, u) -> np.ndarray:
         if not self._live:
             raise RuntimeError("FourStatePlant: step() before reset() or after close()")
-        advance(t, h, self._x, u, self.d_amp, self.d_freq, INTEGRATORS[self.integrator], self.n_substeps,
-                self._work)
+        advance(t, h, self._x, u, self.params, self._work, self._pt)
         return self._x
 
     def set_x(self, x) -> None:

@@ -6,6 +6,7 @@ import numpy as np
 
 from lbkan_fmu.errors import PlantTerminated
 from lbkan_fmu.law import control_law
+from lbkan_fmu.protocol import Sample
 
 
 class IntegratorPlant:
@@ -61,12 +62,17 @@ class ConstantController:
 
     def reset(self, theta0=None):
         self._ready = True
+        self.phi_hat = None
 
     def step(self, t, x, xd, xd_dot):
         if not self._ready:
             raise RuntimeError("step before reset")
         self.phi_hat = np.zeros(self.n)
         return self._u
+
+    @property
+    def sample(self):
+        return Sample.estimate_only(self.phi_hat)
 
     def get_params(self):
         return np.zeros(0)
@@ -103,7 +109,7 @@ class TrajectoryObserver:
         self.t, self.x, self.u = [], [], []
         self.finished = None
 
-    def observe(self, k, t, x, xd, u, controller):
+    def observe(self, k, t, x, xd, u, sample):
         self.t.append(t)
         self.x.append(np.array(x, copy=True))
         self.u.append(np.array(u, copy=True))

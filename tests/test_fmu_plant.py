@@ -26,6 +26,7 @@ from cosim.loop.reference import Sinusoid
 from lbkan_fmu.controller import LbKANController
 from lbkan_fmu.errors import ConfigError, PlantTerminated, RunError
 from lbkan_fmu.networks.kan import KAN
+from lbkan_fmu.protocol import Sample
 from plants import FourStatePlant, Plant, check_plant
 from plants.fmu import binding as fmi
 from plants.fmu.archive import ArchiveLimits
@@ -80,6 +81,10 @@ class NegX:
     @property
     def phi_hat(self):
         return np.zeros(self.n)
+
+    @property
+    def sample(self):
+        return Sample.estimate_only(self.phi_hat)
 
     def get_params(self):
         return np.zeros(0)

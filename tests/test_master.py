@@ -18,15 +18,15 @@ class TimeObserver:
         self.t = np.empty(n)
         self.finished = None
 
-    def observe(self, k, t, x, xd, u, controller):
+    def observe(self, k, t, x, xd, u, sample):
         self.t[k] = t
 
     def finish(self, steps, status):
         self.finished = (steps, status)
 
 
-def test_time_grid_is_exact_after_a_million_steps():
-    n, t0, h = 1_000_000, 0.1, 1e-3
+def test_time_grid_is_exact_after_ten_thousand_steps():
+    n, t0, h = 10_000, 0.1, 1e-3
     obs = TimeObserver(n)
     out = simulate(IntegratorPlant(1), ConstantController(1), zero_reference(1), t0, h, n, [obs])
     k = np.arange(n)

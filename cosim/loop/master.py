@@ -2,7 +2,8 @@
 
 Each step ``k``: time ``t_k = t_0 + k h`` from the integer step count, the
 reference at ``t_k``, the controller's input from the plant's outputs, the
-observers see the sample, then the plant advances over ``[t_k, t_k + h]``
+observers see the sample (with the controller's declared
+:class:`lbkan_fmu.protocol.Sample`), then the plant advances over ``[t_k, t_k + h]``
 with ``u_k`` held.  The run ends *truncated* at the master's end time,
 *terminated* when the plant ends it (:class:`PlantTerminated`), or *failed*
 on a non-finite state or input (divergence).  Plant errors propagate after
@@ -58,8 +59,10 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
             t = t0 + k * h
             xd, xd_dot = reference(t)
             u = controller.step(t, y, xd, xd_dot)
-            for obs in observers:
-                obs.observe(k, t, y, xd, u, controller)
+            if observers:
+                sample = controller.sample
+                for obs in observers:
+                    obs.observe(k, t, y, xd, u, sample)
             if not math.isfinite(u.sum()):
                 outcome = Outcome(k, t, FAILED, f"non-finite input u at t={t:g}")
                 break

@@ -1,8 +1,9 @@
 """Observers: everything that leaves the master loop goes through one of these.
 
-An observer has ``observe(k, t, x, xd, u, controller)``, called once per step
-with the sample at ``t_k`` (before the plant advances; the arrays may be
-reused afterwards, so an observer copies what it keeps), and
+An observer has ``observe(k, t, x, xd, u, sample)``, called once per step
+with the sample at ``t_k`` (before the plant advances) and what the
+controller declared after its step (a :class:`lbkan_fmu.protocol.Sample`);
+the arrays may be reused afterwards, so an observer copies what it keeps; and
 ``finish(steps, status)`` after the loop.
 
 :class:`Recorder` keeps decimated time series in arrays allocated up front
@@ -17,12 +18,38 @@ and the same over the steady window ``t_k − t_0 ≥ steady_from``.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 #: Slots of ``Recorder.acc``: sums of ‖e‖², ‖f−Φ̂‖², the same in the steady
 #: window, the number of steady samples, and max ‖θ̂‖ over all steps.
 E2, F2, E2_SS, F2_SS, N_SS, THETA_MAX = range(6)
+
+
+class RecorderArrays(NamedTuple):
+    """A :class:`Recorder`'s arrays and strides, as a compiled loop fills them (same meaning as there).
+
+    ``every`` and ``k_steady`` (int); rows ``t``, ``theta_norm`` (R,) and
+    ``x, xd, u, e, f, phi_hat`` (R, n); ``acc`` (6,); ``snapshot_every``;
+    ``snap_t`` (S,), ``snap_theta`` (S, p), ``snap_ranges`` (S, 2, n_nodes).
+    """
+
+    every: int
+    k_steady: int
+    t: np.ndarray
+    x: np.ndarray
+    xd: np.ndarray
+    u: np.ndarray
+    e: np.ndarray
+    f: np.ndarray
+    phi_hat: np.ndarray
+    theta_norm: np.ndarray
+    acc: np.ndarray
+    snapshot_every: int
+    snap_t: np.ndarray
+    snap_theta: np.ndarray
+    snap_ranges: np.ndarray
 
 
 class Recorder:
@@ -69,10 +96,15 @@ class Recorder:
         self.steps = 0
         self.status = "running"
 
-    def observe(self, k, t, x, xd, u, controller) -> None:
+    def kernel_arrays(self) -> RecorderArrays:
+        return RecorderArrays(self.every, self.k_steady, self.t, self.x, self.xd, self.u, self.e, self.f,
+                              self.phi_hat, self.theta_norm, self.acc, self.snapshot_every, self.snap_t,
+                              self.snap_theta, self.snap_ranges)
+
+    def observe(self, k, t, x, xd, u, sample) -> None:
         e = x - xd
         e2 = float(e @ e)
-        phi = controller.phi_hat
+        phi = sample.phi_hat
         if self.has_drift and phi is not None:
             f = self.drift(x)
             r = f - phi
@@ -86,16 +118,16 @@ class Recorder:
             acc[E2_SS] += e2
             acc[F2_SS] += f2
             acc[N_SS] += 1
-        tn = getattr(controller, "theta_norm", 0.0)
+        tn = sample.theta_norm
         if tn > acc[THETA_MAX]:
             acc[THETA_MAX] = tn
         if k % self.snapshot_every == 0 or k == self.n_steps - 1:
             s = k // self.snapshot_every if k % self.snapshot_every == 0 else self.snap_t.size - 1
             self.snap_t[s] = t
             if self.snap_theta.shape[1]:
-                self.snap_theta[s] = controller.get_params()
+                self.snap_theta[s] = sample.theta
             if self.snap_ranges.shape[2]:
-                self.snap_ranges[s] = controller.node_ranges
+                self.snap_ranges[s] = sample.node_ranges
         if k % self.every == 0:
             r = k // self.every
             self.t[r] = t

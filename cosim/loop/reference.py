@@ -7,8 +7,29 @@ A reference is any callable ``r(t) -> (xd, xd_dot)`` with arrays of shape
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+
+from lbkan_fmu.jit import inline_kernel
+
+
+class SinusoidParams(NamedTuple):
+    """A :class:`Sinusoid`'s numbers for a compiled loop: ``a, b, c`` (n,) and ``offset``."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    offset: float
+
+
+@inline_kernel
+def sinusoid_into(t, ref, xd, xd_dot):
+    """``xd = offset + a sin(b t + c)`` and ``ẋd = a b cos(b t + c)`` of ``ref`` (:class:`SinusoidParams`)."""
+    for i in range(xd.shape[0]):
+        arg = ref.b[i] * t + ref.c[i]
+        xd[i] = ref.a[i] * np.sin(arg) + ref.offset
+        xd_dot[i] = ref.a[i] * ref.b[i] * np.cos(arg)
 
 
 @dataclass(frozen=True)
@@ -33,6 +54,9 @@ class Sinusoid:
         np.cos(arg, out=xd_dot)
         np.multiply(xd_dot, self.a * self.b, out=xd_dot)
         return xd, xd_dot
+
+    def params(self) -> SinusoidParams:
+        return SinusoidParams(self.a, self.b, self.c, float(self.offset))
 
     @classmethod
     def draw(cls, cfg, n: int, rng: np.random.Generator) -> "Sinusoid":

@@ -10,14 +10,15 @@ search can spread blocks over threads.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
-from cosim.loop.fused import sinusoid_into
-from lbkan_fmu.jit import inline_kernel
+from cosim.loop.reference import SinusoidParams, sinusoid_into
+from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step_state
 from lbkan_fmu.networks.kan_batch import V_ERR, V_N2, kan_batch_arrays, kan_batch_lb_step, kan_batch_norm_sync
-from lbkan_fmu.lyapunov import lb_step
-from plants.four_state import EULER, advance, drift
+from plants.four_state import PlantParams, advance_known, advance_lanes, drift, drift_lanes, scratch
 
 #: Steps between re-sums of the batched ``‖θ̂‖²`` estimates (keeps their error bounds tight).
 SYNC_EVERY = 256
@@ -26,64 +27,34 @@ SYNC_EVERY = 256
 _loop_kernel = njit(cache=True, error_model="numpy", nogil=True)
 
 
-@inline_kernel
-def _drift_lanes(x, f, xs, fs):
-    """``f[:, c] = drift(x[:, c])`` for every lane, through the plant's own kernel."""
-    for c in range(x.shape[1]):
-        for i in range(4):
-            xs[i] = x[i, c]
-        drift(xs, fs)
-        for i in range(4):
-            f[i, c] = fs[i]
+class SearchLoop(NamedTuple):
+    """The search scenario as the compiled loops take it.
 
-
-@inline_kernel
-def _advance_lanes(t, h, x, u, f, d_amp, d_freq, integrator, n_sub, k1, k2, k3, k4, xs, x1, f1):
-    """:func:`plants.four_state.advance`, term for term, for every lane; ``f`` holds ``f(x)`` on entry.
-
-    ``d(t)`` is computed once for all lanes and the given ``f(x_k)`` is the
-    first stage's drift.
+    ``x0`` (n,), ``t0``, ``h``, ``n_steps``; ``ref``
+    (:class:`cosim.loop.reference.SinusoidParams`), ``plant``
+    (:class:`plants.four_state.PlantParams`); the network: ``kind``, ``ip``,
+    ``fp``, ``gains`` (4,), ``state_size``, ``work_size``, ``n_nodes``.
     """
-    n, C = x.shape
-    hs = h / n_sub
-    for s in range(n_sub):
-        ts = t + s * hs
-        if s > 0:
-            _drift_lanes(x, f, x1, f1)
-        d = d_amp * np.cos(d_freq * ts)
-        for i in range(n):
-            for c in range(C):
-                k1[i, c] = f[i, c] + u[i, c] + d
-        if integrator == EULER:
-            for i in range(n):
-                for c in range(C):
-                    x[i, c] += hs * k1[i, c]
-            continue
-        for i in range(n):
-            for c in range(C):
-                xs[i, c] = x[i, c] + hs / 2 * k1[i, c]
-        _drift_lanes(xs, k2, x1, f1)
-        d = d_amp * np.cos(d_freq * (ts + hs / 2))
-        for i in range(n):
-            for c in range(C):
-                k2[i, c] = k2[i, c] + u[i, c] + d
-                xs[i, c] = x[i, c] + hs / 2 * k2[i, c]
-        _drift_lanes(xs, k3, x1, f1)
-        for i in range(n):
-            for c in range(C):
-                k3[i, c] = k3[i, c] + u[i, c] + d
-                xs[i, c] = x[i, c] + hs * k3[i, c]
-        _drift_lanes(xs, k4, x1, f1)
-        d = d_amp * np.cos(d_freq * (ts + hs))
-        for i in range(n):
-            for c in range(C):
-                k4[i, c] = k4[i, c] + u[i, c] + d
-                x[i, c] += hs / 6 * (k1[i, c] + 2 * k2[i, c] + 2 * k3[i, c] + k4[i, c])
+
+    x0: np.ndarray
+    t0: float
+    h: float
+    n_steps: int
+    ref: SinusoidParams
+    plant: PlantParams
+    kind: int
+    ip: np.ndarray
+    fp: np.ndarray
+    gains: np.ndarray
+    state_size: int
+    work_size: int
+    n_nodes: int
 
 
 @_loop_kernel
-def kan_block_costs(thT, x0, t0, h, n_steps, ra, rb, rc, roff, d_amp, d_freq, integrator, n_sub, ip, fp, gains):
-    """``J`` of each candidate of a block (KAN, built-in plant); ``thT`` (p, C) is advanced in place.
+def kan_block_costs(thT, loop):
+    """``J`` of each candidate of a block (KAN, built-in plant) on ``loop`` (:class:`SearchLoop`);
+    ``thT`` (p, C) is advanced in place.
 
     :func:`cosim.loop.fused.fused_loop` with the per-candidate arrays widened
     to ``(·, C)`` and the reference computed once for all lanes.
@@ -93,6 +64,7 @@ def kan_block_costs(thT, x0, t0, h, n_steps, ra, rb, rc, roff, d_amp, d_freq, in
     ndarray, shape (C,)
         ``h Σ_k ‖f(x_k) − Φ̂_k‖²``, ``inf`` where the loop diverged.
     """
+    x0, h, ip, fp, gains = loop.x0, loop.h, loop.ip, loop.fp, loop.gains
     n, C = x0.shape[0], thT.shape[1]
     act, dlt, X, dX, span, tmp, cols, vec = kan_batch_arrays(ip, C)
     x = np.empty((n, C))
@@ -100,18 +72,17 @@ def kan_block_costs(thT, x0, t0, h, n_steps, ra, rb, rc, roff, d_amp, d_freq, in
         for c in range(C):
             x[i, c] = x0[i]
     e, u, phi, f = np.empty((n, C)), np.empty((n, C)), np.empty((n, C)), np.empty((n, C))
-    k1, k2, k3, k4, xs = np.empty((n, C)), np.empty((n, C)), np.empty((n, C)), np.empty((n, C)), np.empty((n, C))
-    x1, f1 = np.empty(4), np.empty(4)
+    work, pt = scratch(C)
     xd, xd_dot = np.empty(n), np.empty(n)
     acc = np.zeros(C)
     alive = np.ones(C, dtype=np.bool_)
-    for k in range(n_steps):
-        t = t0 + k * h
-        sinusoid_into(t, ra, rb, rc, roff, xd, xd_dot)
+    for k in range(loop.n_steps):
+        t = loop.t0 + k * h
+        sinusoid_into(t, loop.ref, xd, xd_dot)
         if k % SYNC_EVERY == 0:
             kan_batch_norm_sync(thT, vec)
         kan_batch_lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, act, dlt, X, dX, span, tmp, cols, vec, e, u, phi)
-        _drift_lanes(x, f, x1, f1)
+        drift_lanes(x, f, pt)
         for c in range(C):
             f2 = 0.0
             usum = 0.0
@@ -121,7 +92,7 @@ def kan_block_costs(thT, x0, t0, h, n_steps, ra, rb, rc, roff, d_amp, d_freq, in
                 usum += u[i, c]
             acc[c] += f2
             alive[c] = alive[c] and np.isfinite(usum)
-        _advance_lanes(t, h, x, u, f, d_amp, d_freq, integrator, n_sub, k1, k2, k3, k4, xs, x1, f1)
+        advance_lanes(t, h, x, u, f, loop.plant, work, pt)
         for c in range(C):
             sx = 0.0
             for i in range(n):
@@ -143,49 +114,49 @@ def kan_block_costs(thT, x0, t0, h, n_steps, ra, rb, rc, roff, d_amp, d_freq, in
 
 
 @_loop_kernel
-def serial_costs(kind, thetas, x0, t0, h, n_steps, ra, rb, rc, roff, d_amp, d_freq, integrator, n_sub,
-                 ip, fp, gains, state_size, work_size, n_nodes):
-    """``J`` of each row of ``thetas`` (C, p), one candidate after the other, for any network kind.
+def serial_costs(thetas, loop):
+    """``J`` of each row of ``thetas`` (C, p) on ``loop`` (:class:`SearchLoop`), one candidate after
+    the other, for any network kind.
 
     The loop of :func:`cosim.loop.fused.fused_loop` (same kernels, same order)
     keeping only the cost.  Returns shape (C,), ``inf`` where it diverged.
     """
     C, p = thetas.shape
+    x0, h = loop.x0, loop.h
     n = x0.shape[0]
-    pad = 8
-    arena = np.zeros(2 * p + work_size + 2 * pad)   # θ̂, g, work laid out as LyapunovController does
-    theta, g, work = arena[:p], arena[p + pad:2 * p + pad], arena[2 * p + 2 * pad:]
-    state = np.zeros(state_size)
-    ranges = np.empty((2, n_nodes))
-    x, e, u, phi, f = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    arena = np.zeros(arena_size(p, loop.work_size))     # θ̂, g, work laid out as LyapunovController does
+    theta, g, work = arena_views(arena, p)
+    ctrl = KernelState(loop.kind, theta, np.zeros(loop.state_size), loop.ip, loop.fp, work, g, loop.gains,
+                       np.empty(n), np.empty((2, loop.n_nodes)))
+    x, e, u, f = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     xd, xd_dot = np.empty(n), np.empty(n)
-    pw = np.zeros((5, 4))
+    pw, pt = scratch(1)
     out = np.empty(C)
     for q in range(C):
         arena[:] = 0.0
         theta[:] = thetas[q]
-        state[:] = 0.0
-        ranges[0, :] = np.inf
-        ranges[1, :] = -np.inf
+        ctrl.state[:] = 0.0
+        ctrl.ranges[0, :] = np.inf
+        ctrl.ranges[1, :] = -np.inf
         x[:] = x0
         acc = 0.0
         ok = True
-        for k in range(n_steps):
-            t = t0 + k * h
-            sinusoid_into(t, ra, rb, rc, roff, xd, xd_dot)
-            lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges)
+        for k in range(loop.n_steps):
+            t = loop.t0 + k * h
+            sinusoid_into(t, loop.ref, xd, xd_dot)
+            lb_step_state(ctrl, x, xd, xd_dot, e, h, u)
             drift(x, f)
             f2 = 0.0
             usum = 0.0
             for i in range(n):
-                r = f[i] - phi[i]
+                r = f[i] - ctrl.phi[i]
                 f2 += r * r
                 usum += u[i]
             acc += f2
             if not np.isfinite(usum):
                 ok = False
                 break
-            advance(t, h, x, u, d_amp, d_freq, integrator, n_sub, pw)
+            advance_known(t, h, x, u, f, loop.plant, pw, pt)
             if not np.isfinite(x.sum()):
                 ok = False
                 break

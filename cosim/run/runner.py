@@ -9,6 +9,7 @@ and a run is reproducible from (scenario, seed) alone.
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +23,13 @@ from cosim.loop.observers import Recorder
 from cosim.loop.reference import Sinusoid
 from cosim.results.init_files import load_init
 from cosim.results.run_folder import write_run
+
+
+#: Names of the loops a run can take (summary.json ``"loop"``).
+FUSED, GENERIC = "fused", "generic"
+LOOPS = (FUSED, GENERIC)
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -160,34 +168,54 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
 
     ``observers`` are extra observers (they make the run take the generic
     loop); ``log_file`` receives an FMU plant's log messages.
+
+    The summary's ``"loop"`` names the loop that ran (:data:`LOOPS`):
+    ``"fused"`` (:func:`cosim.loop.fused.try_fused`, the built-in plant with a
+    Lyapunov-based controller) or ``"generic"`` (:func:`cosim.loop.master.simulate`);
+    ``"loop_reason"`` says why the generic one ran (``""`` for the fused
+    loop).  When the objects would fit the fused loop and it still did not
+    run (extra observers, ``try_fused`` declining), the reason is also
+    logged as a warning on this module's logger; ``fast=False`` and objects
+    that do not fit (an FMU plant, the LQR) are expected and not logged.
     """
+    from cosim.loop.fused import fused_unfit, try_fused
+
     s = setup(scenario, seed, kind, log_file)
     r = scenario.run
     ctrl = s.controller
+    declared = ctrl.sample
     rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=s.plant.drift,
-                   snapshot_every=max(1, round(r.snapshot_every / r.step)), n_params=ctrl.get_params().size,
-                   n_nodes=getattr(ctrl, "node_ranges", np.empty((2, 0))).shape[1])
+                   snapshot_every=max(1, round(r.snapshot_every / r.step)), n_params=declared.theta.size,
+                   n_nodes=declared.node_ranges.shape[1])
+    reason = "fast path off (fast=False)" if not fast else fused_unfit(s.plant, ctrl, s.reference, [rec])
     start = time.perf_counter()
     try:
         outcome = None
-        if fast and not observers:
-            from cosim.loop.fused import try_fused
-
-            outcome = try_fused(s.plant, s.controller, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0)
+        if not reason:
+            if observers:
+                reason = f"extra observers ({', '.join(type(o).__name__ for o in observers)})"
+            else:
+                outcome = try_fused(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0)
+                reason = "" if outcome is not None else "try_fused declined"
+            if reason:
+                _log.warning("%s on %s: generic loop, not the fused one: %s", ctrl.name, scenario.plant.kind,
+                             reason)
         if outcome is None:
-            outcome = simulate(s.plant, s.controller, s.reference, r.t0, r.step, r.n_steps, [rec, *observers], s.x0)
+            outcome = simulate(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec, *observers], s.x0)
     finally:
         s.plant.close()
     wall = time.perf_counter() - start
     summary = {
-        "controller": s.controller.name,
+        "controller": ctrl.name,
         "seed": int(seed),
         "status": outcome.status,
         "message": outcome.message,
         "steps": outcome.steps,
         "t_end": outcome.t_end,
+        "loop": GENERIC if reason else FUSED,
+        "loop_reason": reason,
         **rec.metrics(),
-        "theta_norm_final": float(getattr(s.controller, "theta_norm", float("nan"))),
+        "theta_norm_final": float(ctrl.sample.theta_norm),
         "wall_s": wall,
         "steps_per_s": outcome.steps / wall if wall > 0 else float("inf"),
         "x0": s.x0.tolist(),

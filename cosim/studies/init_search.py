@@ -40,11 +40,10 @@ import numpy as np
 
 from cosim.config import scenario as sc
 from cosim.errors import ConfigError, RunError
-from cosim.loop.search_lanes import kan_block_costs, serial_costs
+from cosim.loop.search_lanes import SearchLoop, kan_block_costs, serial_costs
 from cosim.results.init_files import SearchResult
 from cosim.run.runner import NETWORK_KINDS, architecture, build_network
 from lbkan_fmu.networks.base import KIND_KAN
-from plants.four_state import INTEGRATORS
 
 #: Search seed used when none is given: never one of compare's default seeds 0 … N−1.
 DEFAULT_SEARCH_SEED = 10**6
@@ -104,26 +103,19 @@ def _num_params(scenario: sc.Scenario, kind: str) -> int:
     return build_network(scenario, kind)[0].num_params
 
 
-def search_problem(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int) -> dict:
-    """The search scenario's kernel arguments (for :func:`evaluate`), from the objects a run with
-    ``search_seed`` and duration ``horizon`` builds (:func:`cosim.run.runner.setup`)."""
+def search_problem(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int) -> SearchLoop:
+    """The search scenario as the compiled loops take it (for :func:`evaluate`), from the objects a run
+    with ``search_seed`` and duration ``horizon`` builds (:func:`cosim.run.runner.setup`)."""
     from cosim.run.runner import setup
 
     scen = without_init(scenario).replace(run__duration=horizon)
     s = setup(scen, search_seed, kind)
     s.plant.close()
-    net, pl, ref, r = s.controller.network, s.plant, s.reference, scen.run
+    net, r = s.controller.network, scen.run
     ip, fp = net.packed()
-    return {"kind": int(net.kind), "x0": np.array(s.x0, dtype=float), "t0": float(r.t0), "h": float(r.step),
-            "n_steps": int(r.n_steps), "ra": ref.a, "rb": ref.b, "rc": ref.c, "roff": float(ref.offset),
-            "d_amp": pl.d_amp, "d_freq": pl.d_freq, "integrator": INTEGRATORS[pl.integrator],
-            "n_sub": pl.n_substeps, "ip": ip, "fp": fp, "gains": s.controller.gains.array(),
-            "state_size": int(net.state_size), "work_size": int(net.work().size),
-            "n_nodes": int(getattr(net, "n_nodes", 0))}
-
-
-_LOOP_ARGS = ("x0", "t0", "h", "n_steps", "ra", "rb", "rc", "roff", "d_amp", "d_freq", "integrator", "n_sub",
-              "ip", "fp", "gains")
+    return SearchLoop(np.array(s.x0, dtype=float), float(r.t0), float(r.step), int(r.n_steps),
+                      s.reference.params(), s.plant.params, int(net.kind), ip, fp, s.controller.gains.array(),
+                      int(net.state_size), int(net.work().size), int(getattr(net, "n_nodes", 0)))
 
 
 def block_size(candidates: int, workers: int) -> int:
@@ -147,8 +139,7 @@ def evaluate(problem: dict, thetas: np.ndarray, workers: int = 1, progress=None,
     each task.
     """
     C = thetas.shape[0]
-    args = tuple(problem[k] for k in _LOOP_ARGS)
-    if problem["kind"] == KIND_KAN:
+    if problem.kind == KIND_KAN:
         size = block or block_size(C, max(1, workers))
 
         def task(lo):
@@ -156,13 +147,12 @@ def evaluate(problem: dict, thetas: np.ndarray, workers: int = 1, progress=None,
             thT = np.empty((thetas.shape[1], size))
             thT[:, :len(rows)] = rows.T
             thT[:, len(rows):] = rows[:1].T
-            return kan_block_costs(thT, *args)[:len(rows)]
+            return kan_block_costs(thT, problem)[:len(rows)]
     else:
         size = CHUNK
-        extra = (problem["state_size"], problem["work_size"], problem["n_nodes"])
 
         def task(lo):
-            return serial_costs(problem["kind"], np.ascontiguousarray(thetas[lo:lo + size]), *args, *extra)
+            return serial_costs(np.ascontiguousarray(thetas[lo:lo + size]), problem)
     costs = np.empty(C)
     done = 0
     pool = ThreadPoolExecutor(max_workers=max(1, min(workers, -(-C // size))))
@@ -237,7 +227,7 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
         theta0=thetas[best].copy(), cost=float(costs[best]), index=best, costs=costs, kind=kind,
         architecture=architecture(scenario, kind), scenario_hash=scenario_hash(scenario),
         search_seed=search_seed, candidates=int(candidates), horizon=float(horizon),
-        wall_s=time.perf_counter() - start, init_range=(c.init_low, c.init_high), step=problem["h"],
+        wall_s=time.perf_counter() - start, init_range=(c.init_low, c.init_high), step=problem.h,
         scenario_toml=sc.dumps(normalised(scenario)))
 
 

@@ -12,6 +12,7 @@ import numpy as np
 
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.linear.checks import matrix as _matrix, vector as _vector
+from lbkan_fmu.protocol import Sample
 
 FEEDFORWARDS = ("xd_dot", "model")
 
@@ -98,6 +99,10 @@ class LinearController:
     @property
     def phi_hat(self):
         return self._phi if self._ready and self._stepped else None
+
+    @property
+    def sample(self) -> Sample:
+        return Sample.estimate_only(self.phi_hat)
 
     def get_params(self) -> np.ndarray:
         return np.empty(0)
