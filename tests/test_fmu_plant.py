@@ -294,9 +294,11 @@ def test_unknown_variables_suggest_close_matches(fmu_dir, tmp_root):
 def test_wrong_variables(fmu_dir, tmp_root):
     path = fmu_dir["four_state_fmi2"]
     bad(lambda: FMUPlant(path, X, X), tmp_root, "input 'x1' has causality 'output'")
-    bad(lambda: FMUPlant(path, U, X[:3]), tmp_root, "4 inputs and 3 states", "fully actuated")
+    FMUPlant(path, U, X[:3]).close()     # a plant may have more inputs than measured states (observe-only)
     bad(lambda: FMUPlant(path, U, ("x1", "x1", "x2", "x3")), tmp_root, "names 'x1' twice")
-    bad(lambda: FMUPlant(path, U, F, kind="me"), tmp_root, "'f1' is not a continuous state")
+    # model exchange reads a state that is no continuous state from the FMU; x(0) cannot go there
+    with FMUPlant(path, U, F, kind="me") as plant, pytest.raises(ConfigError, match="'f1' cannot receive x0"):
+        plant.reset(X0)
     bad(lambda: FMUPlant(path, U, ("x1", "x2", "x3", "integrator")), tmp_root, "'integrator' is Integer")
     bad(lambda: FMUPlant(path, U, X, start_values={"integrator": 0.5}), tmp_root, "'integrator'", "int")
     bad(lambda: FMUPlant(path, U, X, start_values={"f1": 1.0}), tmp_root, "'f1' cannot be given a start value")
@@ -463,13 +465,16 @@ def test_warning_is_logged_and_the_run_goes_on(fmu_dir, monkeypatch, caplog):
 # ---------------------------------------------------------------- model-exchange events
 
 def test_me_events(fmu_dir, monkeypatch, caplog):
-    """Event logic on an FMU without events: fake enterEventMode, a time event and a sign change."""
+    """Event logic on an FMU without events: a faked enterEventMode request, a time event inside a step
+    (stepped to), and an event indicator ``z = x1 - 1.03`` whose sign change is located."""
     original = fmi.Fmi2Binding.me_ops
     log: list[str] = []
+    level = 1.03
 
     def me_ops(self):
         ops = original(self)
-        state = {"completed": 0, "z": 0}
+        state = {"completed": 0}
+        xs = (fmi.c_double * 4)()
 
         def completed():
             s, enter, term = ops.completed_integrator_step()
@@ -479,31 +484,40 @@ def test_me_events(fmu_dir, monkeypatch, caplog):
         def new_discrete_states():
             s, again, term, changed, defined, nxt = ops.new_discrete_states()
             log.append("nds")
-            # a time event inside step 10, until it has been handled (the 4th event iteration)
+            # a time event inside step 10, until it has been handled
             return s, again, term, changed, len(log) < 4, 0.01055
 
         def indicators(buf, nz):
-            state["z"] += 1
-            buf[0] = 1.0 if state["z"] < 6 else -1.0
+            ops.get_states(xs, 4)
+            buf[0] = xs[0] - level
             return fmi.OK
         return ops._replace(completed_integrator_step=completed, new_discrete_states=new_discrete_states,
                             get_event_indicators=indicators)
     monkeypatch.setattr(fmi.Fmi2Binding, "me_ops", me_ops)
     ref = FourStatePlant()
-    with caplog.at_level(logging.WARNING, logger="plants.fmu.plant"), four_state(fmu_dir, kind="me") as plant:
+    u = np.ones(4)
+    with caplog.at_level(logging.WARNING, logger="plants.fmu.plant"), \
+            four_state(fmu_dir, kind="me", event_tolerance=1e-12) as plant:
         plant._spec = dataclasses.replace(plant._spec, n_event_indicators=1)
         plant.reset(X0)
         ref.reset(X0)
+        xs = [X0.copy()]
         for k in range(15):
-            y, r = plant.step(k * 1e-3, 1e-3, np.ones(4)), ref.step(k * 1e-3, 1e-3, np.ones(4))
-        assert np.array_equal(y, r)      # events without discrete changes leave x untouched
-        assert plant.unlocated_state_events == 1
-    # after initialisation, enterEventMode asked at step 3, the state event (z's 6th read: the initial
-    # one, steps 1-3, the refresh after step 3's event, step 4), the time event at the end of step 11
-    assert len(log) == 4
-    texts = [r.getMessage() for r in caplog.records]
-    assert sum("time event at t=0.01055" in m and "[0.01, 0.011]" in m for m in texts) == 1
-    assert sum("state event" in m and "[0.003, 0.004]" in m for m in texts) == 1
+            xs.append(plant.step(k * 1e-3, 1e-3, u).copy())
+        events = plant.event_times
+    assert not caplog.records        # nothing is left unlocated or deferred any more
+    # initialisation, the enterEventMode request (step 3), the time event (step 11), the state event
+    assert len(log) == 4 and len(events) == 1
+    (t_ev,) = events
+    k = int(t_ev / 1e-3)
+    assert 0 < k < 15 and k != 10
+    # independent check: one RK4 step of the built-in plant from that step's start to t_ev reaches the
+    # level, two tolerances earlier it does not
+
+    def x1_at(t):
+        ref.reset(xs[k])
+        return ref.step(k * 1e-3, t - k * 1e-3, u)[0]
+    assert x1_at(t_ev) >= level > x1_at(t_ev - 2e-12)
 
 
 # ---------------------------------------------------------------- resources and info

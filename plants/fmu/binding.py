@@ -127,12 +127,33 @@ class _Binding:
         return self.NAMES[op]
 
     def set_values(self, type_name: str, vrs, values) -> tuple[int, str]:
-        """Set scalars of one type (start values, parameters); returns ``(status, function)``."""
+        """Set variables of one type (start values, parameters; arrays flattened row-major in
+        ``values``); returns ``(status, function)``."""
         ctype, fname = self.SETTERS[type_name]
         n = len(vrs)
         vr = (c_uint32 * n)(*vrs)
-        val = (ctype * n)(*values)
-        return self._set(getattr(self.dll, fname), vr, n, val), fname
+        val = (ctype * len(values))(*values)
+        if len(values) == n:
+            return self._set(getattr(self.dll, fname), vr, n, val), fname
+        return self._bind(getattr(self.dll, fname), vr, n, val, len(values))(), fname
+
+    def typed_io(self, op: str, sel) -> tuple[Callable[[], int], object, str]:
+        """Get or set (``op``) the values of one :class:`plants.fmu.variables.Selection`.
+
+        Returns the bound call (status ``int``), its value buffer (ctypes, the
+        type's C type, ``sel.n_values`` long) and the FMI function's name.
+        """
+        ctype, setter = self.SETTERS[sel.type]
+        fname = setter if op == "set" else setter.replace("Set", "Get", 1)
+        vr = (c_uint32 * len(sel.vrs))(*sel.vrs)
+        buf = (ctype * sel.n_values)()
+        self._keep += [vr, buf]
+        return self._bind(getattr(self.dll, fname), vr, len(sel.vrs), buf, sel.n_values), buf, fname
+
+    def get_text(self, type_name: str, vrs) -> list:
+        """String or Binary values through fmpy's wrappers (which raise on a non-OK status)."""
+        self.fmu.component = self.c
+        return self.fmu.getString(list(vrs)) if type_name == "String" else self.fmu.getBinary(list(vrs))
 
     def free(self) -> None:
         """freeInstance, then unload the library (after an Error too, never after Fatal)."""
@@ -215,6 +236,9 @@ class Fmi2Binding(_Binding):
 
     def _set(self, f, vr, n, val):
         return f(self.c, vr, n, val)
+
+    def _bind(self, f, vr, n_vr, buf, n_values):
+        return partial(f, self.c, vr, n_vr, buf)
 
     def enter_initialization(self, t0: float) -> tuple[int, str]:
         s = self.dll.fmi2SetupExperiment(self.c, 0, 0.0, t0, 0, 0.0)
@@ -313,6 +337,9 @@ class Fmi3Binding(_Binding):
 
     def _set(self, f, vr, n, val):
         return f(self.c, vr, n, val, n)
+
+    def _bind(self, f, vr, n_vr, buf, n_values):
+        return partial(f, self.c, vr, n_vr, buf, n_values)
 
     def enter_initialization(self, t0: float) -> tuple[int, str]:
         return self.dll.fmi3EnterInitializationMode(self.c, False, 0.0, t0, False, 0.0), \

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import difflib
+import math
 import numbers
 import zipfile
 from dataclasses import dataclass
@@ -21,6 +22,8 @@ import fmpy
 
 from lbkan_fmu.errors import ConfigError
 from plants.fmu.archive import ArchiveLimits, check_archive
+from plants.fmu.variables import (FLOAT_TYPES, INT_TYPES, TEXT_TYPES, Resolver, Selection, check_vr, select,
+                                  structural_values)
 
 _KINDS = ("auto", "cs", "me")
 _INTEGRATORS = ("euler", "rk4")
@@ -70,7 +73,13 @@ def binary_platforms(names) -> list[str]:
 
 @dataclass(frozen=True)
 class PlantSpec:
-    """A plant request resolved against one FMU: names, value references, types."""
+    """A plant request resolved against one FMU: element labels and typed selections.
+
+    ``inputs`` / ``states`` / ``drift`` / ``observe`` are element labels
+    (``y[2]`` for an array element); the ``sel_*`` fields are the
+    :class:`plants.fmu.variables.Selection` of each role, grouped by FMI type
+    (inputs and observe may mix types; states, drift and x0 are real).
+    """
 
     fmi_version: str
     kind: str
@@ -78,16 +87,21 @@ class PlantSpec:
     inputs: tuple[str, ...]
     states: tuple[str, ...]
     drift: tuple[str, ...]
-    vr_inputs: tuple[int, ...]
-    vr_states: tuple[int, ...]
-    vr_drift: tuple[int, ...]
+    observe: tuple[str, ...]
+    sel_inputs: tuple[Selection, ...]
+    sel_states: Selection | None
+    sel_drift: Selection | None
+    sel_observe: tuple[Selection, ...]
+    sel_x0: Selection | None        # where x(0) goes: the states' start values or x0_parameters
+    x0_base: tuple[float, ...]      # sel_x0's values before x(0) is placed (start values)
     real_type: str
-    start_groups: tuple[tuple[str, tuple[int, ...], tuple], ...]   # (type, vrs, values) per type
+    start_groups: tuple[tuple[str, tuple[int, ...], tuple, int], ...]   # (type, vrs, values, n_values)
     x0_problem: str | None
+    x0_default: str                 # "fmu" when the measured outputs are calculated, else "draw"
     can_get_set_state: bool
     n_continuous: int
     n_event_indicators: int
-    state_index: tuple[int, ...]    # model exchange: position of each named state in the state vector
+    state_index: tuple[int, ...] | None   # ME: each state's place in the state vector (None: read by get)
 
 
 def _settable(v) -> bool:
@@ -131,7 +145,18 @@ def _check_value(path, v, value, real_types) -> object:
                       f"got {value!r}")
 
 
-def validate(path, md, names, inputs, states, drift, kind, start_values, integrator, n_substeps) -> PlantSpec:
+def _names(path, role, given) -> tuple:
+    if isinstance(given, str):
+        raise ConfigError(f"FMU plant {path}: {role} must be a sequence of names, got the string {given!r}")
+    given = tuple(given)
+    dup = next((n for i, n in enumerate(given) if n in given[:i]), None)
+    if dup is not None:
+        raise ConfigError(f"FMU plant {path}: {role} names {dup!r} twice")
+    return given
+
+
+def validate(path, md, names, inputs, states, drift, kind, start_values, integrator, n_substeps,
+             observe=(), x0_parameters=()) -> PlantSpec:
     """Check a plant request against the FMU; every problem is a one-line :class:`ConfigError`."""
     from plants.fmu.binding import binding_class   # fmpy's ctypes layer, only when a plant is built
 
@@ -155,64 +180,85 @@ def validate(path, md, names, inputs, states, drift, kind, start_values, integra
         raise ConfigError(f"FMU plant {path}: n_substeps must be an int >= 1, got {n_substeps!r}")
     iface = md.coSimulation if kind == "cs" else md.modelExchange
     mid = iface.modelIdentifier
+    for v in md.modelVariables:
+        check_vr(path, v)
 
-    by_name = {v.name: v for v in md.modelVariables}
-    raw = {"inputs": inputs, "states": states, "drift": drift or ()}
-    for role, given in raw.items():
-        if isinstance(given, str):
-            raise ConfigError(f"FMU plant {path}: {role} must be a sequence of names, got the string {given!r}")
-    groups = {role: tuple(given) for role, given in raw.items()}
-    for role, given in groups.items():
-        dup = next((n for i, n in enumerate(given) if n in given[:i]), None)
-        if dup is not None:
-            raise ConfigError(f"FMU plant {path}: {role} names {dup!r} twice")
-    cands = {"inputs": [v.name for v in md.modelVariables if v.causality == "input"],
-             "states": [v.name for v in md.modelVariables if v.type in real and v.causality != "input"]}
+    start_values = dict(start_values)
+    res = Resolver(path, md, structural_values(md, start_values), _lookup)
+    mv = md.modelVariables
+    numeric = (*FLOAT_TYPES, *INT_TYPES, "Boolean")
+    cands = {"inputs": [v.name for v in mv if v.causality == "input"],
+             "states": [v.name for v in mv if v.type in real and v.causality != "input"],
+             "observe": [v.name for v in mv if v.causality != "independent"],
+             "x0_parameters": [v.name for v in mv if v.type in real and _settable(v)]}
     cands["drift"] = cands["states"]
-    one = {"inputs": "input", "states": "state", "drift": "drift"}
-    resolved = {role: [_lookup(path, by_name, n, f"{'an' if role == 'inputs' else 'a'} {one[role]}", cands[role])
-                       for n in given] for role, given in groups.items()}
-    for role, vs in resolved.items():
-        for v in vs:
-            if v.type not in real or v.dimensions or v.shape:
-                raise ConfigError(f"FMU {path}: {one[role]} variable {v.name!r} is {v.type}"
-                                  f"{' (array)' if v.dimensions else ''}, expected a scalar {real[0]}")
-            if role == "inputs" and v.causality != "input":
-                raise ConfigError(f"FMU {path}: input {v.name!r} has causality {v.causality!r}; inputs must "
-                                  "have causality 'input'")
-    n_in, n_st = len(groups["inputs"]), len(groups["states"])
-    if n_st == 0 or n_in != n_st:
-        raise ConfigError(f"FMU plant {path}: {n_in} inputs and {n_st} states; the controller is fully actuated "
-                          "(u, x in R^n), so they must be equal and non-zero")
-    if groups["drift"] and len(groups["drift"]) != n_st:
-        raise ConfigError(f"FMU plant {path}: {len(groups['drift'])} drift variables for {n_st} states")
+    one = {"inputs": "an input", "states": "a state", "drift": "a drift", "observe": "an observed output",
+           "x0_parameters": "an x0 parameter"}
+    given = {"inputs": inputs, "states": states, "drift": drift or (), "observe": observe or (),
+             "x0_parameters": x0_parameters or ()}
+    elements = {}
+    for role, group in given.items():
+        els = [e for n in _names(path, role, group)
+               for e in res.elements(n, f"{one[role]} ({role})", role, cands[role])]
+        labels = [e.label for e in els]
+        dup = next((n for i, n in enumerate(labels) if n in labels[:i]), None)
+        if dup is not None:
+            raise ConfigError(f"FMU plant {path}: {role} names element {dup!r} twice")
+        for e in els:
+            v = e.var
+            if role == "inputs":
+                if v.causality != "input":
+                    raise ConfigError(f"FMU {path}: input {v.name!r} has causality {v.causality!r}; inputs must "
+                                      "have causality 'input'")
+                if v.type not in numeric:
+                    raise ConfigError(f"FMU {path}: input {v.name!r} is {v.type}; inputs must be numeric or "
+                                      "Boolean")
+            elif role == "observe":
+                if v.type not in (*numeric, *TEXT_TYPES):
+                    raise ConfigError(f"FMU {path}: observe: {v.name!r} is {v.type}, which cannot be recorded")
+            elif v.type not in real:
+                raise ConfigError(f"FMU {path}: {role}: {v.name!r} is {v.type}, expected {real[0]}")
+        elements[role] = els
+    n_in, n_st = len(elements["inputs"]), len(elements["states"])
+    if elements["drift"] and len(elements["drift"]) != n_st:
+        raise ConfigError(f"FMU plant {path}: {len(elements['drift'])} drift values for {n_st} states")
 
-    continuous = [d.variable.derivative for d in md.derivatives]
-    state_index = ()
-    if kind == "me":
-        cont_names = [c.name if c is not None else "?" for c in continuous]
-        for v in resolved["states"]:
-            if v.name not in cont_names:
-                raise ConfigError(f"FMU {path}: state {v.name!r} is not a continuous state of the model exchange "
-                                  f"interface (its continuous states are: {', '.join(cont_names) or 'none'})")
-        state_index = tuple(cont_names.index(v.name) for v in resolved["states"])
-    bad_x0 = next((v for v in resolved["states"] if not _settable(v)), None)
+    # Model exchange: the state vector is every continuous state's elements, in <Derivatives> order.
+    offsets, nx = {}, 0
+    for d in md.derivatives:
+        state = d.variable.derivative
+        if state is not None:
+            offsets[state.name] = nx
+            nx += max(1, math.prod(res.shape(state)))
+    state_index = None
+    if kind == "me" and all(e.var.name in offsets for e in elements["states"]):
+        state_index = tuple(offsets[e.var.name] + e.index for e in elements["states"])
+
+    targets = elements["x0_parameters"] or elements["states"]
+    if elements["x0_parameters"] and len(targets) != n_st:
+        raise ConfigError(f"FMU plant {path}: x0_parameters: {len(targets)} values "
+                          f"({', '.join(e.label for e in targets)}), expected one per state ({n_st})")
+    bad_x0 = next((e.var for e in targets if not _settable(e.var)), None)
     x0_problem = None if bad_x0 is None else (
-        f"state {bad_x0.name!r} cannot receive x0: its start value is not settable (causality "
-        f"{bad_x0.causality!r}, initial {bad_x0.initial!r})")
+        f"{'x0_parameters: ' if elements['x0_parameters'] else 'state '}{bad_x0.name!r} cannot receive x0: its "
+        f"start value is not settable (causality {bad_x0.causality!r}, initial {bad_x0.initial!r})"
+        + ("" if elements["x0_parameters"] else "; name the parameters that set the initial state in "
+           "x0_parameters, or keep the FMU's own (x0 = \"fmu\")"))
+    calculated = any(e.var.initial == "calculated" or not _settable(e.var) for e in elements["states"])
 
-    starts: dict[str, tuple[list, list]] = {}
-    for name, value in dict(start_values).items():
-        v = _lookup(path, by_name, name, "a start value", [x.name for x in md.modelVariables if _settable(x)])
+    starts: dict[str, tuple[list, list, list]] = {}
+    for name, value in start_values.items():
+        v = _lookup(path, res.by_name, name, "a start value", [x.name for x in mv if _settable(x)])
         if not _settable(v):
             raise ConfigError(f"FMU {path}: {name!r} cannot be given a start value (causality {v.causality!r}, "
                               f"variability {v.variability!r}, initial {v.initial!r})")
-        checked = _check_value(path, v, value, real)
+        checked = [_check_value(path, v, x, real) for x in res.flat_start(v, value)]
         if v.type not in setters:
             raise ConfigError(f"FMU {path}: start value for {name!r}: {v.type} variables are not supported")
-        vrs, vals = starts.setdefault(v.type, ([], []))
+        vrs, vals, sizes = starts.setdefault(v.type, ([], [], []))
         vrs.append(v.valueReference)
-        vals.append(checked)
+        vals.extend(checked)
+        sizes.append(len(checked))
 
     want = f"binaries/{platform_dir(md)}/{mid}{fmpy.sharedLibraryExtension}"
     if want not in names:
@@ -222,14 +268,26 @@ def validate(path, md, names, inputs, states, drift, kind, start_values, integra
         raise ConfigError(f"FMU {path} has no binary for this platform (looked for {want}); it has binaries "
                           f"for: {', '.join(have) or 'none'}{sources}")
     nz = max(md.numberOfEventIndicators or 0, len(md.eventIndicators))
+    sel = {role: select(els, res.shape) for role, els in elements.items()}
+    sel_x0 = select(targets, res.shape)[0] if targets else None
+    x0_base = []
+    for vr in sel_x0.vrs if sel_x0 else ():
+        v = next(x for x in mv if x.valueReference == vr and x.type == sel_x0.type)
+        given = start_values.get(v.name)
+        flat = res.flat_start(v, given) if given is not None else str(v.start or "").split()
+        size = max(1, math.prod(res.shape(v)))
+        x0_base += [float(x) for x in flat] if len(flat) == size else [0.0] * size
+    first = lambda role: sel[role][0] if sel[role] else None
     return PlantSpec(
-        fmi_version=version, kind=kind, model_identifier=mid, inputs=groups["inputs"], states=groups["states"],
-        drift=groups["drift"], vr_inputs=tuple(v.valueReference for v in resolved["inputs"]),
-        vr_states=tuple(v.valueReference for v in resolved["states"]),
-        vr_drift=tuple(v.valueReference for v in resolved["drift"]), real_type=real[0],
-        start_groups=tuple((t, tuple(vrs), tuple(vals)) for t, (vrs, vals) in starts.items()),
-        x0_problem=x0_problem, can_get_set_state=bool(iface.canGetAndSetFMUstate),
-        n_continuous=len(continuous), n_event_indicators=nz, state_index=state_index)
+        fmi_version=version, kind=kind, model_identifier=mid,
+        **{role: tuple(e.label for e in elements[role]) for role in ("inputs", "states", "drift", "observe")},
+        sel_inputs=tuple(sel["inputs"]), sel_states=first("states"), sel_drift=first("drift"),
+        sel_observe=tuple(sel["observe"]), sel_x0=sel_x0, x0_base=tuple(x0_base),
+        real_type=real[0],
+        start_groups=tuple((t, tuple(vrs), tuple(vals), sum(sizes)) for t, (vrs, vals, sizes) in starts.items()),
+        x0_problem=x0_problem, x0_default="fmu" if calculated and not elements["x0_parameters"] else "draw",
+        can_get_set_state=bool(iface.canGetAndSetFMUstate), n_continuous=nx, n_event_indicators=nz,
+        state_index=state_index)
 
 
 # ---------------------------------------------------------------- fmu info
@@ -269,7 +327,7 @@ def fmu_info(path) -> dict:
         ``n_event_indicators``, ``default_experiment`` and ``variables`` (a
         list of dicts with ``name``, ``value_reference``, ``type``,
         ``causality``, ``variability``, ``initial``, ``start``, ``unit``,
-        ``description``).
+        ``description``, ``dimensions``: ``""`` for a scalar, else e.g. ``"n=3xm=3"``).
     """
     path = Path(path)
     md, names = read_description(path)
@@ -279,6 +337,14 @@ def fmu_info(path) -> dict:
     ext = fmpy.sharedLibraryExtension
     here = platform_dir(md)
     de = md.defaultExperiment
+    structural = structural_values(md, {})
+
+    def dims(v) -> str:
+        """``3x3``, naming a structural parameter that sets a size (``n=3``)."""
+        names = {x.valueReference: x.name for x in md.modelVariables if x.causality == "structuralParameter"}
+        parts = [str(d.start) if d.start is not None else f"{names.get(d.valueReference, d.valueReference)}="
+                 f"{structural.get(d.valueReference, '?')}" for d in v.dimensions or ()]
+        return "x".join(parts)
     return {
         "file": str(path), "fmi_version": md.fmiVersion, "model_name": md.modelName,
         "description": md.description, "generation_tool": md.generationTool, "guid": md.guid,
@@ -294,7 +360,7 @@ def fmu_info(path) -> dict:
             "step_size": de.stepSize},
         "variables": [{"name": v.name, "value_reference": v.valueReference, "type": v.type,
                        "causality": v.causality, "variability": v.variability, "initial": v.initial,
-                       "start": v.start, "unit": v.unit or (v.declaredType.unit if v.declaredType else None),
+                       "dimensions": dims(v), "start": v.start, "unit": v.unit or (v.declaredType.unit if v.declaredType else None),
                        "description": v.description} for v in md.modelVariables],
     }
 
@@ -325,8 +391,9 @@ def format_fmu_info(info: dict) -> str:
         flags = sorted({f for c in caps.values() for f in c})
         rows = [["capability", *caps]] + [[f, *(str(c.get(f, "-")) for c in caps.values())] for f in flags]
         lines += ["", *_table(rows)]
-    rows = [["name", "vr", "type", "causality", "variability", "start", "unit"]]
-    rows += [[v["name"], str(v["value_reference"]), str(v["type"]), str(v["causality"]), str(v["variability"]),
-              "" if v["start"] is None else str(v["start"]), v["unit"] or ""] for v in info["variables"]]
+    rows = [["name", "vr", "type", "dims", "causality", "variability", "start", "unit"]]
+    rows += [[v["name"], str(v["value_reference"]), str(v["type"]), v["dimensions"], str(v["causality"]),
+              str(v["variability"]), "" if v["start"] is None else str(v["start"]), v["unit"] or ""]
+             for v in info["variables"]]
     lines += ["", *_table(rows)]
     return "\n".join(lines)

@@ -3,8 +3,18 @@
 Classical RK4 (or forward Euler), ``n_substeps`` solver steps per
 communication step, stage times ``ts + hs/2``, ``ts + hs`` with
 ``ts = t + s*hs`` from the substep index (never accumulated) and ``u`` held —
-the arithmetic of :func:`plants.four_state.advance`.  Events are handled at
-the end of each solver step (see :mod:`plants.fmu.plant`).
+the arithmetic of :func:`plants.four_state.advance`.
+
+Events (SPEC §7): a time event (``nextEventTime``) inside a solver step is
+stepped to — the solver step ends there, the event is handled and the rest
+of the step follows.  After each solver step the event indicators are read;
+a sign change is located by bisection in time, re-integrating from the
+solver step's start with one shorter step, until the bracket is no wider than
+``event_tolerance``; the state is put at the bracket's end (just past the
+crossing, where the FMU's own event test holds), the event handled (FMI 2.0
+``fmi2NewDiscreteStates`` loop, FMI 3.0 ``fmi3UpdateDiscreteStates``, then
+continuous-time mode) and the rest of the step integrated.  ``event_times``
+lists every located state event.
 """
 
 from __future__ import annotations
@@ -32,16 +42,16 @@ class ModelExchange:
         self.plant, self.ops = plant, b.me_ops()
         self.names = {op: b.name(op) for op in fmi.MEOps._fields}
         self.nx, self.nz = nx, nz = spec.n_continuous, spec.n_event_indicators
-        self._c = {k: (c_double * nx)() for k in ("x", "xs", "k1", "k2", "k3", "k4")}
+        self._c = {k: (c_double * nx)() for k in ("x", "xs", "xs0", "k1", "k2", "k3", "k4")}
         self._zc = {k: (c_double * max(nz, 1))() for k in ("z", "zn")}
         self.v = {k: np.ctypeslib.as_array(a) for k, a in self._c.items()}
         self.z, self.zn = (np.ctypeslib.as_array(a)[:nz] for a in self._zc.values())
         self.y = np.empty(len(spec.states))
-        self.idx = np.array(spec.state_index, dtype=np.intp)
+        # States that are not continuous states (outputs of them) are read from the FMU after a step.
+        self.idx = None if spec.state_index is None else np.array(spec.state_index, dtype=np.intp)
         self.next_event = math.inf
-        self.time_event_logged = False
-        self.set_u = b.real_setter(plant._vr_u, len(plant._u), plant._u_c)
-        self.set_name = b.name("set_real")
+        self.tolerance = plant.event_tolerance
+        self.event_times: list[float] = []
         self.step = self._make_step(plant.integrator, plant.n_substeps)
         self.event_iteration(t0)    # exitInitializationMode leaves the FMU in event mode
 
@@ -50,6 +60,8 @@ class ModelExchange:
             self.plant._on_status(s, self.names[op], t)
 
     def outputs(self) -> np.ndarray:
+        if self.idx is None:
+            return self.plant._read_states(math.nan)
         np.take(self.v["x"], self.idx, out=self.y)
         return self.y
 
@@ -68,8 +80,7 @@ class ModelExchange:
         x, xs, k1, k2, k3, k4 = (v[k] for k in ("x", "xs", "k1", "k2", "k3", "k4"))
         tmp, acc = np.empty(nx), np.empty(nx)
         mul, add = np.multiply, np.add
-        u_view, set_u, set_name = self.plant._u, self.set_u, self.set_name
-        after, y, idx, take = self._after_substep, self.y, self.idx, np.take
+        y, idx, take = self.y, self.idx, np.take
 
         def rhs(t, state_c, k_c):
             s = set_time(t)
@@ -102,51 +113,77 @@ class ModelExchange:
             add(x, mul(acc, hs / 6, out=acc), out=x)
 
         substep = rk4 if integrator == "rk4" else euler
+        apply_u, advance, outputs = self.plant._apply_u, self._advance, self.outputs
 
         def step(t, h, u):
-            u_view[:] = u
-            s = set_u()
-            if s:
-                on_status(s, set_name, t)
+            apply_u(t, u)
             hs = h / n_sub
             for i in range(n_sub):
                 ts = t + i * hs         # from the index, never accumulated
-                substep(ts, hs)
-                after(ts, ts + hs)
+                advance(substep, ts, hs)
+            if idx is None:
+                return outputs()
             take(x, idx, out=y)
             return y
 
         return step
 
-    def _after_substep(self, ts: float, te: float) -> None:
-        """Accept the solver step at ``te``: completedIntegratorStep, then time/state events."""
-        ops, plant, check = self.ops, self.plant, self._check
-        check(ops.set_time(te), "set_time", te)
-        check(ops.set_states(self._c["x"], self.nx), "set_states", te)
-        s, enter, terminate = ops.completed_integrator_step()
-        check(s, "completed_integrator_step", te)
-        if terminate:
-            plant.terminated(te, f"{self.names['completed_integrator_step']} asked to terminate at t={te:g}")
-        event = bool(enter)
-        slack = 1e-9 * (te - ts)
-        if te + slack >= self.next_event:
-            if self.next_event < te - slack and not self.time_event_logged:
-                self.time_event_logged = True
-                plant._warn(f"time event at t={self.next_event:g} falls inside the solver step [{ts:g}, {te:g}]; "
-                            "the fixed-step solver handles it at the end of the step (logged once)")
-            event = True
-        if self.nz:
-            check(ops.get_event_indicators(self._zc["zn"], self.nz), "get_event_indicators", te)
-            crossed = np.flatnonzero((self.z > 0) != (self.zn > 0))
-            self.z[:] = self.zn
-            if crossed.size:
-                plant.unlocated_state_events += int(crossed.size)
-                plant._warn(f"state event (event indicator {', '.join(map(str, crossed))} changed sign) in "
-                            f"[{ts:g}, {te:g}] cannot be located by the fixed-step solver; handled at t={te:g}")
-                event = True
-        if event:
-            check(ops.enter_event_mode(), "enter_event_mode", te)
-            self.event_iteration(te)
+    def _advance(self, substep, ts: float, hs: float) -> None:
+        """One solver step ``[ts, ts + hs]``, cut at time events and located state events."""
+        ops, check, x, xa = self.ops, self._check, self.v["x"], self.v["xs0"]
+        te = ts + hs
+        slack = 1e-9 * hs
+        a = ts
+        while True:
+            b = self.next_event if self.next_event < te - slack else te
+            if self.nz:
+                xa[:] = x
+            # an uncut step takes hs itself: (ts + hs) - ts need not equal hs
+            substep(a, hs if a == ts and b == te else b - a)
+            check(ops.set_time(b), "set_time", b)
+            check(ops.set_states(self._c["x"], self.nx), "set_states", b)
+            event = False
+            if self.nz:
+                check(ops.get_event_indicators(self._zc["zn"], self.nz), "get_event_indicators", b)
+                if np.any((self.z > 0) != (self.zn > 0)):
+                    b = self._locate(substep, a, b, xa)
+                    self.event_times.append(b)
+                    event = True
+            s, enter, terminate = ops.completed_integrator_step()
+            check(s, "completed_integrator_step", b)
+            if terminate:
+                self.plant.terminated(b, f"{self.names['completed_integrator_step']} asked to terminate at t={b:g}")
+            if event or enter or b + slack >= self.next_event:
+                check(ops.enter_event_mode(), "enter_event_mode", b)
+                self.event_iteration(b)
+            else:
+                self.z[:] = self.zn
+            if b >= te - slack:
+                return
+            a = b
+
+    def _locate(self, substep, a: float, b: float, xa: np.ndarray) -> float:
+        """Bisect ``(a, b]`` for the first sign change of an indicator; leave x and the FMU at the end."""
+        ops, check, x, z = self.ops, self._check, self.v["x"], self.z
+        lo, hi = a, b
+        x_hi = x.copy()
+        while hi - lo > self.tolerance:
+            mid = lo + (hi - lo) / 2
+            if not lo < mid < hi:       # the bracket is one ulp wide
+                break
+            x[:] = xa
+            substep(a, mid - a)
+            check(ops.set_time(mid), "set_time", mid)
+            check(ops.set_states(self._c["x"], self.nx), "set_states", mid)
+            check(ops.get_event_indicators(self._zc["zn"], self.nz), "get_event_indicators", mid)
+            if np.any((z > 0) != (self.zn > 0)):
+                hi, x_hi = mid, x.copy()
+            else:
+                lo = mid
+        x[:] = x_hi
+        check(ops.set_time(hi), "set_time", hi)
+        check(ops.set_states(self._c["x"], self.nx), "set_states", hi)
+        return hi
 
     def event_iteration(self, t: float) -> None:
         """Event mode at ``t``: new discrete states until no more, back to continuous time, re-read x."""

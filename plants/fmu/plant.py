@@ -22,15 +22,12 @@ Model exchange: the plant integrates the FMU itself with a fixed-step
 classical RK4 (or forward Euler), ``n_substeps`` solver steps per
 communication step, stage times ``ts + hs/2``, ``ts + hs`` with
 ``ts = t + s*hs`` from the substep index (never accumulated) and ``u`` held,
-exactly the arithmetic of :class:`plants.FourStatePlant`.  After each solver
-step it calls ``completedIntegratorStep`` and handles events at the end of
-that solver step: a time event (``nextEventTime``) that falls *inside* the
-step is not stepped to — the solver steps to the end and handles it there
-(logged once per run); an event-indicator sign change cannot be located by a
-fixed-step solver either: it is logged as a warning with the time, counted in
-``unlocated_state_events`` and handled at the end of the solver step.  Event
-iteration (``newDiscreteStates``/``updateDiscreteStates`` until no more) then
-re-reads the continuous states.
+exactly the arithmetic of :class:`plants.FourStatePlant`; time events are
+stepped to and state events located (:mod:`plants.fmu.model_exchange`).
+
+Variables may be FMI 3.0 arrays or their elements (:mod:`plants.fmu.variables`);
+inputs and observed outputs may be of any numeric or Boolean type
+(:mod:`plants.fmu.ports`).
 """
 
 from __future__ import annotations
@@ -38,7 +35,6 @@ from __future__ import annotations
 import logging
 import math
 import shutil
-from ctypes import c_double, c_uint32
 from itertools import count
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -50,6 +46,7 @@ from plants.fmu import binding as fmi
 from plants.fmu.archive import ArchiveLimits, extract_fmu
 from plants.fmu.model_exchange import ModelExchange
 from plants.fmu.description import PlantSpec, fmu_info, format_fmu_info, read_description, validate
+from plants.fmu.ports import Ports
 
 __all__ = ["FMUPlant", "fmu_info", "format_fmu_info"]
 
@@ -95,16 +92,20 @@ class FMUPlant:
     kind : str
         ``"cs"`` or ``"me"`` (resolved).
     model_identifier : str
-    unlocated_state_events : int
-        Model exchange: event-indicator sign changes the fixed-step solver
-        could not locate (each logged as a warning and handled at the end of
-        the solver step).
+    observe_names : tuple of str
+        Element labels of the ``observe`` outputs.
+    x0_default : str
+        ``"fmu"`` when the measured outputs are calculated (the FMU's own
+        initial state is the default), else ``"draw"``.
+    event_times : list of float
+        Model exchange: the located state events of the run.
     """
 
     def __init__(self, path, inputs: Sequence[str], states: Sequence[str], drift: Sequence[str] | None = None,
-                 kind: str = "auto", start_values: Mapping[str, float | int | bool] | None = None,
+                 kind: str = "auto", start_values: Mapping[str, object] | None = None,
                  integrator: str = "rk4", n_substeps: int = 1, log_file=None,
-                 limits: ArchiveLimits = ArchiveLimits(), t0: float = 0.0):
+                 limits: ArchiveLimits = ArchiveLimits(), t0: float = 0.0, observe: Sequence[str] = (),
+                 x0_parameters: Sequence[str] = (), event_tolerance: float = 1e-10):
         self._b = None
         self._dir: Path | None = None
         self._log_fh = None
@@ -113,32 +114,29 @@ class FMUPlant:
         self._stepper = self._not_ready
         self._last_problem: str | None = None
         self._ended: str | None = None
-        self.unlocated_state_events = 0
         self.path = Path(path)
         self.limits = limits
         self._me = None
-        self._get_f = None
+        self._event_times: list[float] = []
         md, names = read_description(self.path, limits)
         spec = validate(self.path, md, names, inputs, states, drift, kind, start_values or {}, integrator,
-                        n_substeps)
+                        n_substeps, observe, x0_parameters)
         if not (isinstance(t0, (int, float)) and math.isfinite(t0)):
             raise ConfigError(f"FMU plant {self.path}: t0 must be a finite number, got {t0!r}")
+        if not (isinstance(event_tolerance, (int, float)) and 0 < event_tolerance < math.inf):
+            raise ConfigError(f"FMU plant {self.path}: event_tolerance must be a number > 0, got {event_tolerance!r}")
+        self.event_tolerance = float(event_tolerance)
+        self._ports: Ports | None = None
         self._spec: PlantSpec = spec
         self.t0 = float(t0)
         self.model_description = md
         self.fmi_version, self.kind, self.model_identifier = spec.fmi_version, spec.kind, spec.model_identifier
         self.input_names, self.output_names, self.drift_names = spec.inputs, spec.states, spec.drift
+        self.observe_names = spec.observe
+        self.x0_default = spec.x0_default
         self.integrator, self.n_substeps = integrator, int(n_substeps)
         self.log_file = None if log_file is None else Path(log_file)
         self._binding_cls = fmi.binding_class(spec.fmi_version)
-        n = len(spec.inputs)
-        self._vr_u = (c_uint32 * n)(*spec.vr_inputs)
-        self._vr_x = (c_uint32 * n)(*spec.vr_states)
-        self._vr_f = (c_uint32 * n)(*spec.vr_drift) if spec.drift else None
-        self._u_c, self._x_c, self._f_c = (c_double * n)(), (c_double * n)(), (c_double * n)()
-        self._u = np.ctypeslib.as_array(self._u_c)
-        self._y = np.ctypeslib.as_array(self._x_c)   # CS: getReal writes the outputs straight into it
-        self._f = np.ctypeslib.as_array(self._f_c)
         try:
             if self.log_file is not None:
                 try:
@@ -196,6 +194,7 @@ class FMUPlant:
         x0 = None if x0 is None else self._checked_x0(x0)
         self._stepper = self._not_ready
         self._ended = None
+        self._event_times = []
         if self._b is None:
             self._open()
         b, check = self._b, self._check_setup
@@ -204,23 +203,35 @@ class FMUPlant:
             self._initialized = False
             check(b.terminate(), b.name("terminate"), t0)
             check(b.reset(), b.name("reset"), t0)
-        for type_name, vrs, values in self._spec.start_groups:
+        for type_name, vrs, values, _ in self._spec.start_groups:
             check(*b.set_values(type_name, vrs, values), t0)
         if x0 is not None:
-            check(*b.set_values(self._spec.real_type, self._spec.vr_states, x0.tolist()), t0)
+            x0_sel = self._spec.sel_x0
+            check(*b.set_values(x0_sel.type, x0_sel.vrs, self._fmu_units(x0, x0_sel)), t0)
         check(*b.enter_initialization(t0), t0)
         check(b.exit_initialization(), b.name("exit_init"), t0)
         self._initialized = True
+        self._ports = ports = Ports(self, b, self._spec)
+        self._apply_u, self._read_states = ports.apply_u, ports.read_states
         if self.kind == "me":   # once per run, not per step
             self._me = ModelExchange(self, b, t0)
             self._stepper = self._me.step
             y0 = self._me.outputs()
         else:
-            self._stepper = self._make_cs_step(b)
-            check(b.real_getter(self._vr_x, len(self._y), self._x_c)(), b.name("get_real"), t0)
-            y0 = self._y
-        self._get_f = (b.real_getter(self._vr_f, len(self._f), self._f_c) if self._vr_f is not None else None)
+            self._stepper = self._make_cs_step(b, ports)
+            y0 = ports.read_states(t0)
         return np.array(y0, copy=True)
+
+    def _fmu_units(self, x0: np.ndarray, sel) -> list[float]:
+        """x(0) as the FMU takes it: the values of ``sel``'s variables (whole arrays, row-major).
+
+        The controller's x and the FMU's variables are the same quantities
+        today (``y0 = x0``); a state map goes here.
+        """
+        y0 = x0
+        values = np.array(self._spec.x0_base, dtype=float)   # elements not given keep their start values
+        values[list(sel.index)] = y0
+        return values.tolist()
 
     def _checked_x0(self, x0) -> np.ndarray:
         x = np.array(x0, dtype=float, copy=True).reshape(-1)
@@ -240,29 +251,33 @@ class FMUPlant:
         """
         return self._stepper(t, h, u)
 
-    def _make_cs_step(self, b):
-        """The co-simulation step: three raw calls with preallocated buffers, statuses tested as ints."""
-        n = len(self._u)
-        u_view, y = self._u, self._y
-        set_u = b.real_setter(self._vr_u, n, self._u_c)
-        get_x = b.real_getter(self._vr_x, n, self._x_c)
+    def _make_cs_step(self, b, ports: Ports):
+        """The co-simulation step: raw calls with preallocated buffers, statuses tested as ints."""
         do_step = b.do_step()
         on_status = self._on_status
-        set_name, step_name, get_name = b.name("set_real"), b.name("do_step"), b.name("get_real")
+        step_name = b.name("do_step")
+        read = ports.read_states
+        if ports.fast_u:    # one real selection in order: the hot path of the closed loop, inlined
+            call, set_name, u_view, _, _ = ports.writes[0]
+
+            def step(t, h, u):
+                u_view[:] = u
+                s = call()
+                if s:
+                    on_status(s, set_name, t)
+                s = do_step(t, h)
+                if s:
+                    on_status(s, step_name, t, from_step=True)
+                return read(t + h)
+            return step
+        apply_u = ports.apply_u
 
         def step(t, h, u):
-            u_view[:] = u
-            s = set_u()
-            if s:
-                on_status(s, set_name, t)
+            apply_u(t, u)
             s = do_step(t, h)
             if s:
                 on_status(s, step_name, t, from_step=True)
-            s = get_x()
-            if s:
-                on_status(s, get_name, t + h)
-            return y
-
+            return read(t + h)
         return step
 
     def drift(self, y=None) -> np.ndarray | None:
@@ -270,14 +285,34 @@ class FMUPlant:
 
         ``y`` is ignored: the FMU reports ``f`` at its own current state.
         """
-        if self._vr_f is None:
+        if not self.drift_names:
             return None
-        if not self._initialized or self._b is None:
+        if not self._initialized or self._ports is None:
             raise RuntimeError(f"FMUPlant {self.path.name}: drift() needs a running FMU (call reset())")
-        s = self._get_f()
-        if s:
-            self._on_status(s, self._b.name("get_real"), math.nan)
-        return self._f.copy()
+        return np.array(self._ports.read_drift(math.nan), copy=True)
+
+    # ------------------------------------------------------------ optional plant methods (plants.protocol)
+
+    @property
+    def observe_groups(self) -> list[tuple[np.dtype, tuple[str, ...]]]:
+        """``(dtype, labels)`` of each array :meth:`observed` returns (numeric and Boolean outputs)."""
+        if self._ports is None:
+            raise RuntimeError(f"FMUPlant {self.path.name}: observe_groups needs a running FMU (call reset())")
+        return self._ports.observe_groups
+
+    def observed(self, t: float) -> list[np.ndarray]:
+        """The ``observe`` outputs now, grouped as :attr:`observe_groups` (reused arrays: copy to keep).
+
+        String and Binary outputs are not returned: each change is written to the log.
+        """
+        if self._ports is None or not self._initialized:
+            raise RuntimeError(f"FMUPlant {self.path.name}: observed() needs a running FMU (call reset())")
+        return self._ports.observed(t)
+
+    @property
+    def event_times(self) -> list[float]:
+        """Model exchange: the state events located in this run (s); empty for co-simulation."""
+        return list(self._me.event_times) if self._me is not None else list(self._event_times)
 
     def close(self) -> None:
         """Terminate and free the instance, remove the extraction folder; idempotent."""
@@ -311,8 +346,10 @@ class FMUPlant:
         """Let go of the instance: ``"ok"`` terminate + free, ``"error"`` free only, ``"fatal"`` no call."""
         b, self._b = self._b, None
         initialized, self._initialized = self._initialized, False
+        if self._me is not None:    # kept for the summary after the run ends
+            self._event_times = list(self._me.event_times)
         self._me = None
-        self._get_f = None
+        self._ports = None
         try:
             if b is not None:
                 if how == "fatal":
@@ -350,6 +387,12 @@ class FMUPlant:
         log.debug("FMU %s [%s] %s: %s", self.path.name, label, category, message)
         if self._log_fh is not None:
             self._log_fh.write(f"[{label}] {category}: {message}\n")
+
+    def _note(self, text: str) -> None:
+        """An informational line in the FMU log (observed String/Binary changes)."""
+        log.info("FMU %s: %s", self.path.name, text)
+        if self._log_fh is not None:
+            self._log_fh.write(f"[Info] plants.fmu.plant: {text}\n")
 
     def _warn(self, text: str) -> None:
         log.warning("FMU %s: %s", self.path, text)

@@ -1,0 +1,125 @@
+"""The typed reads and writes of one FMU instance, built once per run for :class:`plants.fmu.plant.FMUPlant`.
+
+Each role of a :class:`plants.fmu.description.PlantSpec` (inputs, states,
+drift, observe) becomes bound ``fmiGet*``/``fmiSet*`` calls over
+preallocated ctypes buffers (:meth:`plants.fmu.binding._Binding.typed_io`),
+one per FMI type.  Where a selection is *direct* (scalars, or whole arrays in
+order) the numpy view of the buffer is the value itself; otherwise elements
+are gathered from (or scattered into) the buffer by index — an array input
+of which only some elements are driven keeps the others at the values the
+FMU had after initialisation.
+
+Observed String and Binary outputs are not recorded: each change is written
+to the plant's log with the time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from plants.fmu.variables import FLOAT_TYPES, TEXT_TYPES
+
+def recorded_dtype(type_name: str):
+    """The recorded dtype of an observed output: integers stay integers, never rounded through float."""
+    if type_name in FLOAT_TYPES:
+        return np.float64
+    if type_name == "Boolean":
+        return np.bool_
+    return np.uint64 if type_name == "UInt64" else np.int64
+
+
+class Ports:
+    """Bound calls of one instance.  ``apply_u(t, u)``, ``read_states(t)``, ``read_drift(t)``, ``observed(t)``."""
+
+    def __init__(self, plant, b, spec):
+        self.plant, self.b = plant, b
+        on_status = plant._on_status
+        self.n_u = len(spec.inputs)
+        self.y = np.empty(len(spec.states))
+        self.f = np.empty(len(spec.drift))
+
+        writes = []
+        for sel in spec.sel_inputs:
+            call, buf, fname = b.typed_io("set", sel)
+            view = np.ctypeslib.as_array(buf)
+            if not sel.direct:      # elements not driven keep their values after initialisation
+                get, got, gname = b.typed_io("get", sel)
+                s = get()
+                if s:
+                    plant._check_setup(s, gname, math.nan)
+                view[:] = np.ctypeslib.as_array(got)
+            writes.append((call, fname, view, np.array(sel.index, np.intp), np.array(sel.positions, np.intp)))
+        self.fast_u = (len(writes) == 1 and spec.sel_inputs[0].direct and spec.sel_inputs[0].type in FLOAT_TYPES
+                       and spec.sel_inputs[0].type != "Float32")
+        self.writes = writes
+
+        def apply_u(t, u):
+            for call, fname, view, idx, pos in writes:
+                view[idx] = u[pos]
+                s = call()
+                if s:
+                    on_status(s, fname, t)
+        self.apply_u = apply_u if writes else (lambda t, u: None)
+
+        self.read_states, self.state_buffer = self._reader(spec.sel_states, self.y)
+        self.read_drift, _ = self._reader(spec.sel_drift, self.f)
+
+        self.observe_groups = []     # (dtype, labels) per numeric selection
+        self._obs = []
+        self._text = []
+        for sel in spec.sel_observe:
+            if sel.type in TEXT_TYPES:
+                self._text.append((sel, [None] * len(sel.vrs)))
+                continue
+            call, buf, fname = b.typed_io("get", sel)
+            self._obs.append((call, fname, np.ctypeslib.as_array(buf), np.array(sel.index, np.intp),
+                              np.empty(len(sel.index), recorded_dtype(sel.type))))
+            self.observe_groups.append((recorded_dtype(sel.type), sel.labels))
+
+    def _reader(self, sel, out):
+        """``read(t) -> out`` for a real selection (None: nothing to read), and the raw buffer."""
+        if sel is None:
+            return (lambda t: out), None
+        call, buf, fname = self.b.typed_io("get", sel)
+        view = np.ctypeslib.as_array(buf)
+        on_status = self.plant._on_status
+        if sel.direct and view.dtype == out.dtype:
+            def read(t):
+                s = call()
+                if s:
+                    on_status(s, fname, t)
+                return view
+            return read, buf
+        idx = np.array(sel.index, np.intp)
+
+        def read(t):
+            s = call()
+            if s:
+                on_status(s, fname, t)
+            out[:] = view[idx]
+            return out
+        return read, buf
+
+    def observed(self, t: float) -> list[np.ndarray]:
+        """The observed numeric and Boolean outputs now, one array per group of :attr:`observe_groups`
+        (reused: copy to keep); String/Binary changes go to the log."""
+        out = []
+        for call, fname, view, idx, values in self._obs:
+            s = call()
+            if s:
+                self.plant._on_status(s, fname, t)
+            values[:] = view[idx]
+            out.append(values)
+        for sel, last in self._text:
+            try:
+                now = self.b.get_text(sel.type, sel.vrs)
+            except Exception as exc:        # fmpy's wrapper raised on a non-OK status
+                self.plant.abort(f"reading {sel.type} outputs {', '.join(sel.labels)} at t={t:g} failed ({exc})")
+            for i, value in enumerate(now):
+                if value != last[i]:
+                    last[i] = value
+                    shown = value.hex() if isinstance(value, bytes) else value
+                    self.plant._note(f"t={t:g}: {sel.labels[i]} = {shown!r}")
+        return out
