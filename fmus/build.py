@@ -63,11 +63,11 @@ def fmi_headers() -> Path:
     return folder
 
 
-def _platform_dir(spec: ModelSpec) -> str:
+def platform_dir(fmi_version: str) -> str:
     """binaries/<platform> as the running fmpy will look for it (works on aarch64 too)."""
     import fmpy
 
-    return fmpy.platform if spec.fmi_version == "2.0" else fmpy.platform_tuple
+    return fmpy.platform if fmi_version == "2.0" else fmpy.platform_tuple
 
 
 def _inputs(spec: ModelSpec) -> list[Path]:
@@ -114,10 +114,16 @@ def _compile(spec: ModelSpec, sources: Path, library: Path, cc: str | None) -> N
                            f"{proc.stderr.strip()}")
 
 
-def _zip(root: Path, target: Path) -> None:
-    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zf:
-        for path in sorted(p for p in root.rglob("*") if p.is_file()):
-            zf.write(path, path.relative_to(root).as_posix())
+def zip_into(root: Path, target: Path) -> None:
+    """Zip the tree ``root`` as ``target`` atomically: written beside it, then renamed (one file system)."""
+    partial = target.with_name(f".{target.name}.{os.getpid()}.part")
+    try:
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
+            for path in sorted(p for p in root.rglob("*") if p.is_file()):
+                zf.write(path, path.relative_to(root).as_posix())
+        os.replace(partial, target)
+    finally:
+        partial.unlink(missing_ok=True)
 
 
 def build_fmu(name: str, out_dir: Path, cc: str | None = None, *, force: bool = False) -> Path:
@@ -137,15 +143,9 @@ def build_fmu(name: str, out_dir: Path, cc: str | None = None, *, force: bool = 
     with tempfile.TemporaryDirectory(prefix=f"fmus-{name}-") as tmp:
         root = Path(tmp) / name
         sources = _stage(spec, root)
-        library = root / "binaries" / _platform_dir(spec) / f"{name}{fmpy.sharedLibraryExtension}"
+        library = root / "binaries" / platform_dir(spec.fmi_version) / f"{name}{fmpy.sharedLibraryExtension}"
         _compile(spec, sources, library, cc)
-        # zip next to the target, then rename: atomic on one file system
-        partial = out_dir / f".{name}.fmu.{os.getpid()}.part"
-        try:
-            _zip(root, partial)
-            os.replace(partial, fmu)
-        finally:
-            partial.unlink(missing_ok=True)
+        zip_into(root, fmu)
     return fmu
 
 

@@ -1,0 +1,326 @@
+/*
+ * The exported controller's half of fmu_core.h: variables, the law and the
+ * update (a C port of lbkan_fmu/lyapunov.py::lb_step and lbkan_fmu/law.py),
+ * with the network's kernels behind net.h.
+ *
+ * Timing (SPEC §7.1): u and phi_hat are a direct feed-through of the
+ * current inputs, evaluated lazily when an output is read after inputs or
+ * parameters changed, so a master that sets x_k before reading u applies
+ * u_k from x_k; doStep(t_k, h) then advances θ̂ with the error at t_k (the
+ * forward pass of those inputs), exactly one lb_step.
+ *
+ * Beyond the Python controller: the measured state is x = input_scale*x_in
+ * + input_offset per channel and the applied u is clipped to [u_min, u_max]
+ * (defaults 1, 0, -inf, +inf: no change to any bit).
+ */
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+
+#include "controller.h"
+#include "net.h"
+
+static const double THETA0[N_PARAMS] = { THETA0_VALUES };
+
+/* Entries shrunk below this are set to zero (law.py TINY: subnormals). */
+#define TINY 1e-150
+
+enum { K_TIME, K_INPUT, K_OUTPUT, K_PARAM };
+
+typedef struct {
+    const char *name;
+    int kind;
+    int size;           /* 1 or N_IN */
+    size_t offset;      /* of the first double in ModelState (not for adapt) */
+} Group;
+
+#define AT(field) offsetof(ModelState, field)
+static const Group GROUPS[N_GROUPS] = {
+    { "time", K_TIME, 1, AT(time) },
+    { "x", K_INPUT, N_IN, AT(x) },
+    { "xd", K_INPUT, N_IN, AT(xd) },
+    { "xd_dot", K_INPUT, N_IN, AT(xd_dot) },
+    { "u", K_OUTPUT, N_IN, AT(u) },
+    { "phi_hat", K_OUTPUT, N_IN, AT(phi_hat) },
+    { "theta_norm", K_OUTPUT, 1, AT(theta_norm) },
+    { "k_e", K_PARAM, 1, AT(k_e) },
+    { "k_s", K_PARAM, 1, AT(k_s) },
+    { "gamma", K_PARAM, 1, AT(gamma) },
+    { "theta_bar", K_PARAM, 1, AT(theta_bar) },
+    { "adapt", K_PARAM, 1, 0 },     /* Boolean */
+    { "u_min", K_PARAM, N_IN, AT(u_min) },
+    { "u_max", K_PARAM, N_IN, AT(u_max) },
+    { "input_scale", K_PARAM, N_IN, AT(input_scale) },
+    { "input_offset", K_PARAM, N_IN, AT(input_offset) },
+};
+
+double net_dot(const double *a, const double *b, int n)
+{
+    double p[8] = { 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0 }, s;
+    int i, j;
+    for (i = 0; i + 8 <= n; i += 8)
+        for (j = 0; j < 8; j++) p[j] += a[i + j] * b[i + j];
+    s = ((p[0] + p[4]) + (p[1] + p[5])) + ((p[2] + p[6]) + (p[3] + p[7]));
+    for (; i < n; i++) s += a[i] * b[i];
+    return s;
+}
+
+static void scale(double *theta, double factor)
+{
+    int i;
+    for (i = 0; i < N_PARAMS; i++) {
+        const double v = theta[i] * factor;
+        theta[i] = fabs(v) >= TINY ? v : 0.0;
+    }
+}
+
+/* θ̂ ← min(1, θ̄/‖θ̂‖) θ̂ (law.py rescale_to_ball); sets theta_norm and theta_n2. */
+static void rescale_to_ball(ModelState *s)
+{
+    const double m2 = net_dot(s->theta, s->theta, N_PARAMS);
+    if (m2 > s->theta_bar * s->theta_bar) {
+        scale(s->theta, s->theta_bar / sqrt(m2));
+        s->theta_norm = s->theta_bar;
+        s->theta_n2 = net_dot(s->theta, s->theta, N_PARAMS);
+    } else {
+        s->theta_norm = sqrt(m2);
+        s->theta_n2 = m2;
+    }
+}
+
+static double sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : (v == 0.0 ? 0.0 : v)); }
+
+void core_reset(ModelInstance *m)
+{
+    ModelState *s = &m->s;
+    int i;
+    memset(s, 0, sizeof(*s));
+    s->k_e = K_E_START;
+    s->k_s = K_S_START;
+    s->gamma = GAMMA_START;
+    s->theta_bar = THETA_BAR_START;
+    s->adapt = 1;
+    for (i = 0; i < N_IN; i++) {
+        s->u_min[i] = -INFINITY;
+        s->u_max[i] = INFINITY;
+        s->input_scale[i] = 1.0;
+        s->input_offset[i] = 0.0;
+    }
+    memcpy(s->theta, THETA0, sizeof(THETA0));
+    s->theta_n2 = net_dot(s->theta, s->theta, N_PARAMS);
+    s->theta_norm = sqrt(s->theta_n2);
+    s->mode = MODE_INSTANTIATED;
+}
+
+/* Forward pass and control law at the current inputs and θ̂ (lb_step's first half). */
+static void evaluate(ModelState *s)
+{
+    double xm[N_IN];
+    int i;
+    for (i = 0; i < N_IN; i++) xm[i] = s->input_scale[i] * s->x[i] + s->input_offset[i];
+    net_forward(xm, s->theta, s->rstate, s->work, s->phi_hat);
+    for (i = 0; i < N_IN; i++) s->e[i] = xm[i] - s->xd[i];
+    for (i = 0; i < N_IN; i++) {
+        double u = -s->phi_hat[i] - s->k_e * s->e[i] - s->k_s * sign(s->e[i]) + s->xd_dot[i];
+        if (u < s->u_min[i]) u = s->u_min[i];
+        if (u > s->u_max[i]) u = s->u_max[i];
+        s->u[i] = u;
+    }
+    s->evaluated = 1;
+}
+
+Status core_do_step(ModelInstance *m, double t, double h)
+{
+    ModelState *s = &m->s;
+    if (!core_check_mode(m, MODE_STEP, "doStep")) return STATUS_ERROR;
+    if (!(fabs(h - DESIGN_STEP) <= 1e-9 * DESIGN_STEP)) {
+        core_log(m, STATUS_ERROR, "logStatusError",
+                 "doStep: communication step size %.17g differs from the design step %.17g of this controller "
+                 "(re-export it for another step).", h, DESIGN_STEP);
+        return STATUS_ERROR;
+    }
+    if (!s->evaluated) evaluate(s);
+    if (s->adapt) {
+        /* θ̂ ← (1 − hγc) θ̂ + hγ Φ̂'ᵀe, then onto the ball (lyapunov.py lb_step). */
+        const double tg = net_backward(s->e, s->theta, s->rstate, s->work, s->g);
+        const double hg = DESIGN_STEP * s->gamma;
+        const double n2 = s->theta_n2;
+        const double c = n2 >= s->theta_bar * s->theta_bar && tg > 0.0 ? tg / n2 : 0.0;
+        int i;
+        if (c != 0.0) scale(s->theta, 1.0 - hg * c);
+#if NET_SPARSE
+        net_add_sparse(hg, s->theta, s->work);
+        (void)i;
+#else
+        for (i = 0; i < N_PARAMS; i++) s->theta[i] += hg * s->g[i];
+#endif
+    }
+#if NET_RECURRENT
+    net_commit(s->rstate, s->work);
+#endif
+    if (s->adapt) rescale_to_ball(s);
+    s->evaluated = 0;
+    s->time = t + h;
+    s->last_successful_time = s->time;
+    return STATUS_OK;
+}
+
+static Status check_gains(ModelInstance *m)
+{
+    const ModelState *s = &m->s;
+    int i;
+    if (!(s->k_e > 0 && s->k_s >= 0 && s->gamma > 0 && s->theta_bar > 0)) {
+        core_log(m, STATUS_ERROR, "logStatusError",
+                 "gains k_e = %g, gamma = %g, theta_bar = %g must be > 0 and k_s = %g >= 0.", s->k_e, s->gamma,
+                 s->theta_bar, s->k_s);
+        return STATUS_ERROR;
+    }
+    for (i = 0; i < N_IN; i++)
+        if (!(s->u_min[i] <= s->u_max[i]) || !isfinite(s->input_scale[i]) || !isfinite(s->input_offset[i])) {
+            core_log(m, STATUS_ERROR, "logStatusError",
+                     "channel %d: need u_min <= u_max (%g, %g) and finite input_scale, input_offset (%g, %g).",
+                     i + 1, s->u_min[i], s->u_max[i], s->input_scale[i], s->input_offset[i]);
+            return STATUS_ERROR;
+        }
+    return STATUS_OK;
+}
+
+Status core_validate(ModelInstance *m) { return check_gains(m); }
+
+/* ---- variables: value reference = 100 * group (+ element in FMI 2.0 arrays) ---- */
+
+/* The group of vr and the first element it stands for; NULL if vr is not a variable of this FMU. */
+static const Group *decode(unsigned vr, int *element)
+{
+    const unsigned g = vr / 100, k = vr % 100;
+    const Group *grp;
+    if (g >= N_GROUPS) return NULL;
+    grp = &GROUPS[g];
+    if (g == G_TIME && FMI_MAJOR == 2) return NULL;
+    if (grp->size == 1 || FMI_MAJOR == 3) {
+        if (k != 0) return NULL;
+        *element = 0;
+    } else {
+        if (k < 1 || (int)k > grp->size) return NULL;
+        *element = (int)k - 1;
+    }
+    return grp;
+}
+
+size_t core_real_count(ModelInstance *m, unsigned vr)
+{
+    int element;
+    const Group *grp = decode(vr, &element);
+    (void)m;
+    if (!grp || vr / 100 == G_ADAPT) return 0;
+    return FMI_MAJOR == 3 ? (size_t)grp->size : 1;
+}
+
+Status core_get_reals(ModelInstance *m, unsigned vr, double *values)
+{
+    int element, i;
+    const Group *grp = decode(vr, &element);
+    const size_t count = core_real_count(m, vr);
+    const double *field;
+    if (!count) return core_unknown_vr(m, vr, "get Real/Float64");
+    if (grp->kind == K_OUTPUT && vr / 100 != G_THETA_NORM && !m->s.evaluated) evaluate(&m->s);
+    field = (const double *)((const char *)&m->s + grp->offset) + element;
+    for (i = 0; i < (int)count; i++) values[i] = field[i];
+    return STATUS_OK;
+}
+
+Status core_set_reals(ModelInstance *m, unsigned vr, const double *values)
+{
+    int element, i;
+    const Group *grp = decode(vr, &element);
+    const size_t count = core_real_count(m, vr);
+    ModelState saved;
+    double *field;
+    if (!count) return core_unknown_vr(m, vr, "set Real/Float64");
+    if (grp->kind == K_INPUT) {
+        if (!core_check_mode(m, MODES_SETUP | MODES_RUNNING, "set input")) return STATUS_ERROR;
+    } else if (grp->kind == K_PARAM) {
+        if (!core_check_mode(m, MODES_SETUP | MODE_STEP, grp->name)) return STATUS_ERROR;
+    } else {
+        core_log(m, STATUS_ERROR, "logStatusError", "Variable %s (vr %u) is calculated and cannot be set.",
+                 grp->name, vr);
+        return STATUS_ERROR;
+    }
+    if (grp->kind == K_PARAM) saved = m->s;
+    field = (double *)((char *)&m->s + grp->offset) + element;
+    for (i = 0; i < (int)count; i++) field[i] = values[i];
+    m->s.evaluated = 0;
+    /* Gains are checked as they are set: refused values leave the old ones. */
+    if (grp->kind == K_PARAM && grp->size == 1 && check_gains(m) != STATUS_OK) {
+        m->s = saved;
+        return STATUS_ERROR;
+    }
+    return STATUS_OK;
+}
+
+Status core_get_real(ModelInstance *m, unsigned vr, double *value)
+{
+    if (core_real_count(m, vr) != 1) return core_unknown_vr(m, vr, "get Real/Float64");
+    return core_get_reals(m, vr, value);
+}
+
+Status core_set_real(ModelInstance *m, unsigned vr, double value)
+{
+    if (core_real_count(m, vr) != 1) return core_unknown_vr(m, vr, "set Real/Float64");
+    return core_set_reals(m, vr, &value);
+}
+
+Status core_get_bool(ModelInstance *m, unsigned vr, int *value)
+{
+    if (vr != 100 * G_ADAPT) return core_unknown_vr(m, vr, "get Boolean");
+    *value = m->s.adapt;
+    return STATUS_OK;
+}
+
+Status core_set_bool(ModelInstance *m, unsigned vr, int value)
+{
+    if (vr != 100 * G_ADAPT) return core_unknown_vr(m, vr, "set Boolean");
+    if (!core_check_mode(m, MODES_SETUP | MODE_STEP, "adapt")) return STATUS_ERROR;
+    m->s.adapt = value;
+    return STATUS_OK;
+}
+
+Status core_get_int(ModelInstance *m, unsigned vr, int *value)
+{
+    (void)value;
+    return core_unknown_vr(m, vr, "get Integer/Int32");
+}
+
+Status core_set_int(ModelInstance *m, unsigned vr, int value)
+{
+    (void)value;
+    return core_unknown_vr(m, vr, "set Integer/Int32");
+}
+
+/* ---- no continuous states: a co-simulation FMU only ---- */
+
+size_t core_n_states(void) { return 0; }
+
+Status core_get_states(ModelInstance *m, double *x, size_t nx)
+{
+    (void)x;
+    return core_check_nx(m, nx, "getContinuousStates");
+}
+
+Status core_set_states(ModelInstance *m, const double *x, size_t nx)
+{
+    (void)x;
+    return core_check_nx(m, nx, "setContinuousStates");
+}
+
+Status core_get_nominals(ModelInstance *m, double *nominals, size_t nx)
+{
+    (void)nominals;
+    return core_check_nx(m, nx, "getNominalsOfContinuousStates");
+}
+
+Status core_get_derivatives(ModelInstance *m, double *dx, size_t nx)
+{
+    (void)dx;
+    return core_check_nx(m, nx, "getDerivatives");
+}

@@ -1,0 +1,220 @@
+"""Generate the exported controller's ``model_config.h``, ``modelDescription.xml``,
+``buildDescription.xml`` and ``build.sh`` from one :class:`~fmus.export.spec.ExportSpec`.
+
+The C code itself is fixed (``fmus/export/c`` and the shared wrappers of
+``fmus/src/common``); the header carries everything that varies: sizes,
+the network's architecture, the design step, the gain defaults and ``θ̂(0)``,
+every number as a C99 hexadecimal literal so it is compiled bit for bit.
+"""
+
+from __future__ import annotations
+
+import shlex
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+from fmus.build import CFLAGS, LIBS
+from fmus.description import LOG_CATEGORIES, _serialize
+from fmus.models import COMMON_SOURCES
+from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
+
+from .spec import NETWORK_SOURCES, ExportSpec
+
+GENERATION_TOOL = "lbkan-fmu fmu export"
+FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+               3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
+
+
+def sources(spec: ExportSpec) -> tuple[str, ...]:
+    """Files under ``sources/`` (C and headers), relative; ``common/*`` come from ``fmus/src``."""
+    wrapper = ("common/fmi2_wrapper.c",) if spec.fmi_major == 2 else ("common/fmi3_wrapper.c", "common/fmi3_stubs.c")
+    return (*COMMON_SOURCES, *wrapper, "common/model_config.h", "controller/controller.h", "controller/net.h",
+            "controller/controller.c", f"controller/{NETWORK_SOURCES[spec.network.kind]}")
+
+
+def c_files(spec: ExportSpec) -> list[str]:
+    return [f for f in sources(spec) if f.endswith(".c")]
+
+
+def compile_argv(spec: ExportSpec, cc: list[str], include: str, output: str) -> list[str]:
+    """The compiler command line, run from ``sources/`` (the export and ``build.sh`` share it)."""
+    return [*cc, *CFLAGS, "-I", include, *c_files(spec), "-o", output, *LIBS]
+
+
+def build_script(spec: ExportSpec) -> str:
+    """``sources/build.sh``: rebuild the binary on another machine, needing only a C99 compiler."""
+    argv = compile_argv(spec, ["${CC:-cc}"], "include", '"$out"')
+    line = " ".join(a if a.startswith(("${", '"')) else shlex.quote(a) for a in argv)
+    return (f"#!/bin/sh\n# Rebuild {spec.name} from these sources (no other dependency than a C99 compiler\n"
+            f"# and libm): sh build.sh [OUTPUT]   (default OUTPUT: ./{spec.name}.<so|dylib>; CC picks the compiler)\n"
+            "set -e\ncd \"$(dirname \"$0\")\"\n"
+            f"case \"$(uname -s)\" in Darwin) ext=dylib ;; *) ext=so ;; esac\nout=${{1:-{spec.name}.$ext}}\n"
+            f"{line}\necho \"built $out\"\n")
+
+
+def _hex(values) -> str:
+    return ", ".join(float(v).hex() for v in np.ravel(values))
+
+
+def _ints(values) -> str:
+    return ", ".join(str(int(v)) for v in values)
+
+
+def _network_defines(spec: ExportSpec) -> list[tuple[str, object]]:
+    net = spec.network
+    ip, fp = net.packed()
+    if net.kind == KIND_KAN:
+        from lbkan_fmu.networks.kan_kernels import kan_work_size
+
+        slot = 3 + 2 * (net.spline_order + 1)
+        cache = sum(net.widths[:-1]) * slot
+        return [("N_WORK", kan_work_size(ip)), ("N_G", 1), ("NET_SPARSE", 1),
+                ("KAN_L", net.n_layers), ("KAN_G", net.grid_size), ("KAN_K", net.spline_order),
+                ("KAN_WIDTHS", _ints(net.widths)), ("KAN_GRID_LO", _hex(fp[0::2])), ("KAN_GRID_H", _hex(fp[1::2])),
+                ("KAN_CACHE", cache), ("KAN_DELTA", cache + sum(net.widths)),
+                ("KAN_WIDEST", max(net.widths[1:]))]
+    if net.kind == KIND_DNN:
+        from lbkan_fmu.networks.dnn_kernels import dnn_work_size
+
+        return [("N_WORK", dnn_work_size(ip)), ("N_G", net.num_params), ("NET_SPARSE", 0),
+                ("DNN_L", net.n_layers), ("DNN_WIDTHS", _ints(net.widths)), ("DNN_WIDEST", max(net.widths))]
+    assert net.kind == KIND_LSTM
+    from lbkan_fmu.networks.lstm_kernels import lstm_work_size
+
+    return [("N_WORK", lstm_work_size(ip)), ("N_G", net.num_params), ("NET_SPARSE", 0),
+            ("LSTM_N", net.n), ("LSTM_U", net.units)]
+
+
+def model_config_header(spec: ExportSpec) -> str:
+    """``sources/common/model_config.h``."""
+    g = spec.gains
+    defines = [
+        ("MODEL_IDENTIFIER", f'"{spec.name}"'),
+        ("COMPONENT_HEADER", '"../controller/controller.h"'),
+        ("INSTANTIATION_TOKEN", f'"{spec.token()}"'),
+        ("MODEL_HAS_CS", 1), ("MODEL_HAS_ME", 0), ("FMI_MAJOR", spec.fmi_major),
+        ("N_IN", spec.n), ("N_PARAMS", spec.network.num_params),
+        ("N_RSTATE", max(1, spec.network.state_size)), ("NET_RECURRENT", int(spec.network.state_size > 0)),
+        ("DESIGN_STEP", float(spec.step).hex()),
+        ("K_E_START", float(g.k_e).hex()), ("K_S_START", float(g.k_s).hex()),
+        ("GAMMA_START", float(g.gamma).hex()), ("THETA_BAR_START", float(g.theta_bar).hex()),
+        *_network_defines(spec),
+    ]
+    lines = [f"/* Generated by {GENERATION_TOOL} for {spec.name}: do not edit. */",
+             "#ifndef LBKAN_MODEL_CONFIG_H", "#define LBKAN_MODEL_CONFIG_H"]
+    lines += [f"#define {k} {v}" for k, v in defines]
+    lines.append("/* theta(0), " + str(spec.network.num_params) + " values */")
+    lines.append("#define THETA0_VALUES \\")
+    values = [float(v).hex() for v in spec.theta0]
+    for k in range(0, len(values), 4):
+        lines.append("    " + ", ".join(values[k:k + 4]) + ("," if k + 4 < len(values) else "") + " \\")
+    lines[-1] = lines[-1].rstrip(" \\")
+    lines.append("#endif")
+    return "\n".join(lines) + "\n"
+
+
+def _xnum(v) -> str:
+    """An XML Schema double (``INF``/``-INF`` spelled as XML wants them)."""
+    v = float(v)
+    return "INF" if v == np.inf else "-INF" if v == -np.inf else repr(v)
+
+
+def _start(v, values) -> str:
+    return " ".join("true" if s else "false" for s in values) if v.boolean else " ".join(_xnum(s) for s in values)
+
+
+def _head(spec: ExportSpec, **attrs) -> ET.Element:
+    description = (f"{spec.controller} adaptive controller (Lyapunov-based, SPEC 4), exported by lbkan-fmu; "
+                   f"{spec.network.num_params} parameters, design step {spec.step:g} s")
+    return ET.Element("fmiModelDescription", modelName=spec.name, description=description,
+                      generationTool=GENERATION_TOOL, **attrs)
+
+
+def _tail(spec: ExportSpec, root: ET.Element) -> None:
+    cats = ET.SubElement(root, "LogCategories")
+    for name, text in LOG_CATEGORIES.items():
+        if name != "logStatusDiscard":
+            ET.SubElement(cats, "Category", name=name, description=text)
+    ET.SubElement(root, "DefaultExperiment", startTime="0.0", stepSize=repr(float(spec.step)))
+
+
+def _depends(v) -> list[str]:
+    """The inputs an output depends on (as group names)."""
+    return {"u": ["x", "xd", "xd_dot"], "phi_hat": ["x"]}.get(v.name, [])
+
+
+def model_description_fmi2(spec: ExportSpec) -> str:
+    root = _head(spec, fmiVersion="2.0", guid=spec.token(), variableNamingConvention="structured",
+                 numberOfEventIndicators="0")
+    cs = ET.SubElement(root, "CoSimulation", modelIdentifier=spec.name, canHandleVariableCommunicationStepSize="true",
+                       canGetAndSetFMUstate="true", canSerializeFMUstate="true")
+    files = ET.SubElement(cs, "SourceFiles")
+    for f in c_files(spec):
+        ET.SubElement(files, "File", name=f)
+    _tail(spec, root)
+    rows = spec.scalars()
+    index = {(v.name, i): k + 1 for k, (v, i, _, _) in enumerate(rows)}
+    mv = ET.SubElement(root, "ModelVariables")
+    for v, i, name, vr in rows:
+        attrs = {"name": name, "valueReference": str(vr), "description": v.description, "causality": v.causality,
+                 "variability": v.variability}
+        if v.causality == "parameter":
+            attrs["initial"] = "exact"
+        sv = ET.SubElement(mv, "ScalarVariable", attrs)
+        typed = {"start": _start(v, v.start[i:i + 1])} if v.start else {}
+        ET.SubElement(sv, "Boolean" if v.boolean else "Real", typed)
+    ms = ET.SubElement(root, "ModelStructure")
+    outputs = ET.SubElement(ms, "Outputs")
+    initial = ET.SubElement(ms, "InitialUnknowns")
+    for v, i, _, _ in rows:
+        if v.causality == "output":
+            deps = []
+            for dep in _depends(v):       # u_i: every x, and xd_i, xd_dot_i; phi_hat_i: every x
+                deps += [index[(dep, j)] for j in range(spec.n) if dep == "x" or j == i]
+            text = " ".join(str(d) for d in sorted(deps))
+            ET.SubElement(outputs, "Unknown", index=str(index[(v.name, i)]), dependencies=text)
+            ET.SubElement(initial, "Unknown", index=str(index[(v.name, i)]))   # at init: every known
+    return _serialize(root)
+
+
+def model_description_fmi3(spec: ExportSpec) -> str:
+    root = _head(spec, fmiVersion="3.0", instantiationToken=spec.token(), variableNamingConvention="structured")
+    ET.SubElement(root, "CoSimulation", modelIdentifier=spec.name, canHandleVariableCommunicationStepSize="true",
+                  canGetAndSetFMUState="true", canSerializeFMUState="true")
+    _tail(spec, root)
+    mv = ET.SubElement(root, "ModelVariables")
+    vr = {v.name: str(100 * v.group) for v in spec.variables()}
+    for v in spec.variables():
+        attrs = {"name": v.name, "valueReference": vr[v.name], "description": v.description,
+                 "causality": v.causality, "variability": v.variability}
+        if v.causality == "parameter":
+            attrs["initial"] = "exact"
+        if v.start:
+            attrs["start"] = _start(v, v.start)
+        el = ET.SubElement(mv, "Boolean" if v.boolean else "Float64", attrs)
+        if v.size > 1:
+            ET.SubElement(el, "Dimension", start=str(v.size))
+    ms = ET.SubElement(root, "ModelStructure")
+    outs = [v for v in spec.variables() if v.causality == "output"]
+    for v in outs:
+        ET.SubElement(ms, "Output", valueReference=vr[v.name], dependencies=" ".join(vr[d] for d in _depends(v)))
+    for v in outs:
+        ET.SubElement(ms, "InitialUnknown", valueReference=vr[v.name])     # at init: every known
+    return _serialize(root)
+
+
+def model_description(spec: ExportSpec) -> str:
+    return model_description_fmi2(spec) if spec.fmi_major == 2 else model_description_fmi3(spec)
+
+
+def build_description(spec: ExportSpec) -> str:
+    """FMI 3.0 ``sources/buildDescription.xml``."""
+    root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
+    bc = ET.SubElement(root, "BuildConfiguration", modelIdentifier=spec.name)
+    fs = ET.SubElement(bc, "SourceFileSet", language="C99", compilerOptions="-ffp-contract=off")
+    for f in c_files(spec):
+        ET.SubElement(fs, "SourceFile", name=f)
+    ET.SubElement(fs, "IncludeDirectory", name="include")
+    ET.SubElement(bc, "Library", name="m")
+    return _serialize(root)
