@@ -13,3 +13,9 @@ from fmus import build_all
 def fmu_dir(tmp_path_factory) -> dict[str, Path]:
     """``{name: path}`` of every FMU of :mod:`fmus`, built once (never inside the repository)."""
     return build_all(tmp_path_factory.mktemp("fmus"))
+
+
+@pytest.fixture(scope="module")
+def built(fmu_dir) -> dict[str, Path]:
+    """The FMUs of :mod:`fmus` by name (the session's :func:`fmu_dir`)."""
+    return fmu_dir

@@ -1,159 +1,29 @@
-"""Build the project's own FMUs (fmus/) and check them against independent references.
+"""Build the project's own FMUs (fmus/) and check the four-state plant against independent references.
 
-Every FMU is built once per session into a temporary folder; instances are
+Every FMU is built once per session into a temporary folder (tests/conftest.py); instances are
 always freed and extraction folders removed.
 """
 
 from __future__ import annotations
 
-import math
-import os
 import shutil
-import signal
-import subprocess
-import sys
-import textwrap
 import tomllib
 import zipfile
-from contextlib import contextmanager
 from ctypes import c_double
 from fnmatch import fnmatch
-from itertools import count
 from pathlib import Path
 
 import fmpy
 import numpy as np
 import pytest
-from fmpy import calloc, extract, free, read_model_description
+from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2LastSuccessfulTime, fmi2Terminated)
-from fmpy.fmi3 import FMU3Model, FMU3Slave
+from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 import fmus
 from fmus import FMU_NAMES, build_fmu
-
-X0 = (1.0, -2.0, 0.5, 3.0)
-U = (0.3, -0.7, 1.1, -0.2)
-_ids = count()
-
-
-@pytest.fixture(scope="module")
-def built(fmu_dir) -> dict[str, Path]:
-    return fmu_dir      # built once per session (tests/conftest.py)
-
-
-# ---------------------------------------------------------------- references
-
-def paper_f(x):
-    pi = math.pi
-    return np.array([
-        4.0 * math.tanh(x[0] + math.sin(pi * x[1])),
-        5.0 * math.exp(-(x[1] * x[1] + x[2] * x[2])) - 2.0,
-        3.0 * math.sin(pi * (x[0] + x[3])) + 2.0 * math.cos(pi * (x[2] + x[1])),
-        4.0 / (1.0 + math.exp(-(x[0] - x[1]))) + math.sin(2.0 * x[3]) - 2.0,
-    ])
-
-
-def rigid_f(w, J=(0.12, 0.09, 0.17), c=0.05):
-    h = [J[i] * w[i] for i in range(3)]
-    cross = (w[1] * h[2] - w[2] * h[1], w[2] * h[0] - w[0] * h[2], w[0] * h[1] - w[1] * h[0])
-    return np.array([-cross[i] / J[i] - c * w[i] * abs(w[i]) for i in range(3)])
-
-
-def rhs(t, x, u, d_amp=0.1, d_freq=0.5, drift=paper_f):
-    return drift(x) + np.asarray(u) + d_amp * math.cos(d_freq * t)
-
-
-def reference_run(x0, u, h, n_steps, integrator, n_sub=1):
-    """Pure-Python Euler / RK4 of the paper plant, same arithmetic order as the C code."""
-    x = np.array(x0, dtype=float)
-    for k in range(n_steps):
-        t, hs = k * h, h / n_sub
-        for s in range(n_sub):
-            ts = t + s * hs
-            k1 = rhs(ts, x, u)
-            if integrator == 0:
-                x = x + hs * k1
-                continue
-            k2 = rhs(ts + hs / 2, x + hs / 2 * k1, u)
-            k3 = rhs(ts + hs / 2, x + hs / 2 * k2, u)
-            k4 = rhs(ts + hs, x + hs * k3, u)
-            x = x + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
-
-
-# ---------------------------------------------------------------- FMU access
-
-class Instance:
-    """One fmpy low-level instance addressed by variable name, for either FMI version."""
-
-    def __init__(self, fmu, md):
-        self.fmu, self.md = fmu, md
-        self.fmi3 = md.fmiVersion.startswith("3")
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.initialized = False
-
-    def set(self, **values):
-        reals = {k: v for k, v in values.items() if isinstance(v, float)}
-        ints = {k: v for k, v in values.items() if isinstance(v, int)}
-        if reals:
-            (self.fmu.setFloat64 if self.fmi3 else self.fmu.setReal)(
-                [self.vr[k] for k in reals], list(reals.values()))
-        if ints:
-            (self.fmu.setInt32 if self.fmi3 else self.fmu.setInteger)(
-                [self.vr[k] for k in ints], list(ints.values()))
-
-    def get(self, *names) -> np.ndarray:
-        getter = self.fmu.getFloat64 if self.fmi3 else self.fmu.getReal
-        return np.array(getter([self.vr[n] for n in names]))
-
-    def get_int(self, name) -> int:
-        return (self.fmu.getInt32 if self.fmi3 else self.fmu.getInteger)([self.vr[name]])[0]
-
-    def init(self, **start):
-        if not self.fmi3:
-            self.fmu.setupExperiment(startTime=0.0)
-        self.set(**start)
-        self.fmu.enterInitializationMode(**({"startTime": 0.0} if self.fmi3 else {}))
-        self.fmu.exitInitializationMode()
-        self.initialized = True
-
-    def step(self, t, h):
-        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-
-
-@contextmanager
-def instance(path: Path, tmp_path: Path, kind="cs", logger=None, logging_on=False):
-    md = read_model_description(str(path))
-    unzipdir = extract(str(path), unzipdir=str(tmp_path / f"unzip-{next(_ids)}"))
-    fmi3 = md.fmiVersion.startswith("3")
-    cls = {(False, "cs"): FMU2Slave, (False, "me"): FMU2Model,
-           (True, "cs"): FMU3Slave, (True, "me"): FMU3Model}[fmi3, kind]
-    iface = md.coSimulation if kind == "cs" else md.modelExchange
-    fmu = cls(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=iface.modelIdentifier,
-              instanceName=f"test{next(_ids)}")
-    callbacks = None
-    if fmi3:
-        fmu.instantiate(loggingOn=logging_on, **({"logMessage": logger} if logger else {}))
-    else:
-        if logger:
-            callbacks = fmi2CallbackFunctions()
-            callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        fmu.instantiate(callbacks=callbacks, loggingOn=logging_on)
-    inst = Instance(fmu, md)
-    try:
-        yield inst
-    finally:
-        try:
-            if inst.initialized:
-                fmu.terminate()
-        finally:
-            fmu.freeInstance()
-            shutil.rmtree(unzipdir, ignore_errors=True)
+from tests.fmu_access import X0, U, paper_f, rhs, reference_run, instance
 
 
 # ---------------------------------------------------------------- build and description
@@ -352,129 +222,3 @@ def test_wrong_guid_is_refused(built, tmp_path):
     finally:
         fmu.freeLibrary()
         shutil.rmtree(unzipdir)
-
-
-# ---------------------------------------------------------------- rigid body
-
-@pytest.mark.parametrize("name", ["rigid_body_fmi2", "rigid_body_fmi3"])
-def test_rigid_body_conserves_energy_and_momentum(built, tmp_path, name):
-    J, w0, h = np.array([0.12, 0.09, 0.17]), (0.3, 1.0, -0.5), 0.001
-    with instance(built[name], tmp_path) as p:
-        p.init(w1=w0[0], w2=w0[1], w3=w0[2], c=0.0, d_amp=0.0)
-        np.testing.assert_allclose(p.get("f1", "f2", "f3"), rigid_f(w0, c=0.0), rtol=0, atol=1e-15)
-        for k in range(2000):
-            p.step(k * h, h)
-        w = p.get("w1", "w2", "w3")
-    energy = lambda v: 0.5 * float(np.sum(J * np.square(v)))
-    momentum = lambda v: float(np.linalg.norm(J * np.asarray(v)))
-    assert np.max(np.abs(w - np.array(w0))) > 0.05          # it really tumbled
-    assert abs(energy(w) - energy(w0)) / energy(w0) < 1e-10
-    assert abs(momentum(w) - momentum(w0)) / momentum(w0) < 1e-10
-
-
-def test_rigid_body_damping_and_drift(built, tmp_path):
-    w0 = (0.8, -0.4, 0.6)
-    with instance(built["rigid_body_fmi2"], tmp_path) as p:
-        p.init(w1=w0[0], w2=w0[1], w3=w0[2])
-        np.testing.assert_allclose(p.get("f1", "f2", "f3"), rigid_f(w0), rtol=0, atol=1e-15)
-
-
-def test_rigid_body_rejects_impossible_inertia(built, tmp_path):
-    with instance(built["rigid_body_fmi2"], tmp_path) as p:
-        with pytest.raises(FMICallException):
-            p.init(J3=1.0)      # J3 > J1 + J2: no rigid body has this inertia
-
-
-# ---------------------------------------------------------------- faulty plant
-
-H, T_FAULT = 0.125, 0.5     # binary-exact: the fault triggers at step k = 4
-
-
-@contextmanager
-def faulty(built, tmp_path, mode, logging_on=False):
-    log = []
-
-    def logger(env, name, status, category, message):
-        log.append((status, category.decode(), message.decode()))
-
-    with instance(built["faulty_fmi2"], tmp_path, logger=logger, logging_on=logging_on) as p:
-        p.init(x1=X0[0], x2=X0[1], x3=X0[2], x4=X0[3], fault_mode=mode, fault_time=T_FAULT)
-        for k in range(4):
-            p.step(k * H, H)
-        yield p, log
-
-
-def test_fault_mode_0_is_the_paper_plant(built, tmp_path):
-    with faulty(built, tmp_path, 0) as (p, _):
-        for k in range(4, 16):
-            p.step(k * H, H)
-        x = p.get("x1", "x2", "x3", "x4")
-    np.testing.assert_allclose(x, reference_run(X0, (0.0,) * 4, H, 16, 1), rtol=0, atol=1e-12)
-
-
-def test_fault_mode_1_discards(built, tmp_path):
-    with faulty(built, tmp_path, 1, logging_on=True) as (p, log):
-        before = p.get("x1", "x2", "x3", "x4")
-        assert not p.fmu.getBooleanStatus(fmi2Terminated)
-        with pytest.raises(FMICallException) as e:
-            p.step(4 * H, H)
-        assert e.value.status == 2   # fmi2Discard
-        assert p.fmu.getBooleanStatus(fmi2Terminated)
-        assert p.fmu.getRealStatus(fmi2LastSuccessfulTime) == 4 * H
-        assert p.get("x1", "x2", "x3", "x4").tolist() == before.tolist()
-    assert any(status == 2 and "fault_mode 1" in msg for status, _, msg in log)
-
-
-@pytest.mark.parametrize("mode, status", [(2, 3), (3, 4)])
-def test_fault_modes_2_and_3_error_and_fatal(built, tmp_path, mode, status):
-    with faulty(built, tmp_path, mode) as (p, log):     # logging off: errors are still reported
-        with pytest.raises(FMICallException) as e:
-            p.step(4 * H, H)
-        assert e.value.status == status
-        with pytest.raises(FMICallException):
-            p.step(5 * H, H)
-    assert any(s == status and f"fault_mode {mode}" in msg for s, _, msg in log)
-
-
-def test_fault_mode_4_nan_outputs(built, tmp_path):
-    with faulty(built, tmp_path, 4) as (p, _):
-        assert np.all(np.isfinite(p.get("x1", "x2", "x3", "x4")))
-        p.step(4 * H, H)
-        assert np.all(np.isnan(p.get("x1", "x2", "x3", "x4", "f1")))
-
-
-CRASH_CHILD = textwrap.dedent("""
-    import resource, sys
-    resource.setrlimit(resource.RLIMIT_CORE, (0, 0))    # no core file
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-    path, unzipdir = sys.argv[1], sys.argv[2]
-    md = read_model_description(path)
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path, unzipdir=unzipdir),
-                    modelIdentifier=md.coSimulation.modelIdentifier)
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    fmu.setInteger([vr["fault_mode"]], [5])
-    fmu.setReal([vr["fault_time"]], [0.5])
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
-    for k in range(4):
-        fmu.doStep(k * 0.125, 0.125)
-    print("before fault ok", flush=True)
-    fmu.doStep(4 * 0.125, 0.125)
-    print("survived", flush=True)
-""")
-
-
-def test_fault_mode_5_kills_the_process(built, tmp_path):
-    unzipdir = tmp_path / "crash"
-    try:
-        proc = subprocess.run([sys.executable, "-c", CRASH_CHILD, str(built["faulty_fmi2"]), str(unzipdir)],
-                              capture_output=True, text=True, timeout=60, cwd=tmp_path,
-                              env={**os.environ, "PYTHONFAULTHANDLER": ""})
-    finally:
-        shutil.rmtree(unzipdir, ignore_errors=True)
-    assert "before fault ok" in proc.stdout, proc.stderr
-    assert "survived" not in proc.stdout
-    assert proc.returncode == -signal.SIGABRT, (proc.returncode, proc.stderr)
