@@ -19,24 +19,17 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cosim.config.schema import FieldError, build, need
+from cosim.config.plant import MAX_SUBSTEPS, PlantConfig  # noqa: F401  (re-exported)
+from cosim.config.schema import FieldError, build, need, need_span
 from lbkan_fmu.errors import ConfigError
 
 #: Size limits, far above any real use, that keep a typo from asking for
-#: terabytes or hours before the first step: substeps per communication step,
+#: terabytes or hours before the first step (substeps: :mod:`cosim.config.plant`):
 #: network widths and depth, spline grid intervals and order, parameters.
-MAX_SUBSTEPS = 10_000
 MAX_WIDTH = 4096
 MAX_LAYERS = 64
 MAX_GRID = 10_000
 MAX_PARAMS = 10_000_000
-
-
-def need_span(lo: float, hi: float, key: str, strict: bool = True) -> None:
-    """``[lo, hi]`` ordered and of finite width (a draw ``U(lo, hi)`` overflows past ~1.8e308)."""
-    need(lo < hi if strict else lo <= hi, key,
-         f"expected [low, high] with low {'<' if strict else '<='} high, got [{lo}, {hi}]")
-    need(math.isfinite(hi - lo), key, f"expected a range of finite width, got [{lo}, {hi}]")
 
 
 def need_widths(widths, key: str = "widths") -> None:
@@ -82,69 +75,6 @@ class RunConfig:
     def n_steps(self) -> int:
         """Number of steps, ``round(T / h)`` (T need not be an exact multiple)."""
         return max(1, round(self.duration / self.step))
-
-
-@dataclass(frozen=True)
-class PlantConfig:
-    """``[plant]``: the plant and its initial state.
-
-    ``kind``: ``"four_state"`` (the paper plant, built in) or ``"fmu"``.
-    ``integrator``: ``"euler"`` or ``"rk4"`` with ``n_substeps`` per
-    communication step (the built-in plant, and model-exchange FMUs, which
-    the master integrates).  ``d_amp``, ``d_freq``: the built-in plant's
-    disturbance ``d_amp cos(d_freq t)``.  ``x0``: a fixed initial state, or
-    empty to draw ``x(0) ~ U(x0_low, x0_high)^n`` from the seed.
-
-    For ``kind = "fmu"``: ``fmu`` the file (relative to the scenario file);
-    ``inputs`` the FMU variables the controller drives (u), ``states`` the
-    variables it measures (x), as many as inputs; ``drift`` optional FMU
-    outputs giving the true f(x) (for ``rms_f``); ``interface``: ``"cs"``,
-    ``"me"`` or ``"auto"`` (co-simulation when offered); ``start_values``
-    a table of parameters and start values by variable name;
-    ``max_archive_mib``, ``max_archive_members``: extraction caps.
-    """
-
-    kind: str = "four_state"
-    integrator: str = "rk4"
-    n_substeps: int = 1
-    d_amp: float = 0.1
-    d_freq: float = 0.5
-    x0: tuple[float, ...] = ()
-    x0_low: float = -8.0
-    x0_high: float = 8.0
-    fmu: str = ""
-    inputs: tuple[str, ...] = ()
-    states: tuple[str, ...] = ()
-    drift: tuple[str, ...] = ()
-    interface: str = "auto"
-    start_values: dict[str, float] = field(default_factory=dict)
-    max_archive_mib: float = 1024.0
-    max_archive_members: int = 10_000
-
-    def __post_init__(self):
-        need(self.kind in ("four_state", "fmu"), "kind", f"expected \"four_state\" or \"fmu\", got {self.kind!r}")
-        need(self.integrator in ("euler", "rk4"), "integrator",
-             f"expected \"euler\" or \"rk4\", got {self.integrator!r}")
-        need(1 <= self.n_substeps <= MAX_SUBSTEPS, "n_substeps",
-             f"expected an integer in [1, {MAX_SUBSTEPS}], got {self.n_substeps}")
-        need(self.x0_low < self.x0_high, "x0_low", f"must be below x0_high ({self.x0_high}), got {self.x0_low}")
-        need_span(self.x0_low, self.x0_high, "x0_low")
-        need(self.interface in ("auto", "cs", "me"), "interface",
-             f"expected \"auto\", \"cs\" or \"me\", got {self.interface!r}")
-        need(self.max_archive_mib > 0 and self.max_archive_members > 0, "max_archive_mib", "expected limits > 0")
-        if self.kind == "fmu":
-            need(bool(self.fmu), "fmu", "expected the path of the FMU file for kind = \"fmu\"")
-            need(len(self.states) >= 1, "states", "expected the names of the FMU variables the controller measures")
-            need(len(self.inputs) == len(self.states), "inputs",
-                 f"expected one input per state ({len(self.states)}): the controller is fully actuated, "
-                 f"got {len(self.inputs)}")
-            need(len(self.drift) in (0, len(self.states)), "drift",
-                 f"expected none or one per state ({len(self.states)}), got {len(self.drift)}")
-
-    @property
-    def n(self) -> int:
-        """The state (and input) dimension."""
-        return 4 if self.kind == "four_state" else len(self.states)
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,13 @@ def need(ok: bool, key: str, message: str) -> None:
         raise FieldError(key, message)
 
 
+def need_span(lo: float, hi: float, key: str, strict: bool = True) -> None:
+    """``[lo, hi]`` ordered and of finite width (a draw ``U(lo, hi)`` overflows past ~1.8e308)."""
+    need(lo < hi if strict else lo <= hi, key,
+         f"expected [low, high] with low {'<' if strict else '<='} high, got [{lo}, {hi}]")
+    need(math.isfinite(hi - lo), key, f"expected a range of finite width, got [{lo}, {hi}]")
+
+
 def _describe(tp) -> str:
     origin = typing.get_origin(tp)
     if tp is float:

@@ -1,0 +1,73 @@
+"""``[plant]`` of a scenario: the plant, its initial state and, for an FMU, its variables."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from cosim.config.schema import need, need_span
+
+#: Substeps per communication step: far above any real use, a typo cannot ask for hours per step.
+MAX_SUBSTEPS = 10_000
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """``[plant]``: the plant and its initial state.
+
+    ``kind``: ``"four_state"`` (the paper plant, built in) or ``"fmu"``.
+    ``integrator``: ``"euler"`` or ``"rk4"`` with ``n_substeps`` per
+    communication step (the built-in plant, and model-exchange FMUs, which
+    the master integrates).  ``d_amp``, ``d_freq``: the built-in plant's
+    disturbance ``d_amp cos(d_freq t)``.  ``x0``: a fixed initial state, or
+    empty to draw ``x(0) ~ U(x0_low, x0_high)^n`` from the seed.
+
+    For ``kind = "fmu"``: ``fmu`` the file (relative to the scenario file);
+    ``inputs`` the FMU variables the controller drives (u), ``states`` the
+    variables it measures (x), as many as inputs; ``drift`` optional FMU
+    outputs giving the true f(x) (for ``rms_f``); ``interface``: ``"cs"``,
+    ``"me"`` or ``"auto"`` (co-simulation when offered); ``start_values``
+    a table of parameters and start values by variable name;
+    ``max_archive_mib``, ``max_archive_members``: extraction caps.
+    """
+
+    kind: str = "four_state"
+    integrator: str = "rk4"
+    n_substeps: int = 1
+    d_amp: float = 0.1
+    d_freq: float = 0.5
+    x0: tuple[float, ...] = ()
+    x0_low: float = -8.0
+    x0_high: float = 8.0
+    fmu: str = ""
+    inputs: tuple[str, ...] = ()
+    states: tuple[str, ...] = ()
+    drift: tuple[str, ...] = ()
+    interface: str = "auto"
+    start_values: dict[str, float] = field(default_factory=dict)
+    max_archive_mib: float = 1024.0
+    max_archive_members: int = 10_000
+
+    def __post_init__(self):
+        need(self.kind in ("four_state", "fmu"), "kind", f"expected \"four_state\" or \"fmu\", got {self.kind!r}")
+        need(self.integrator in ("euler", "rk4"), "integrator",
+             f"expected \"euler\" or \"rk4\", got {self.integrator!r}")
+        need(1 <= self.n_substeps <= MAX_SUBSTEPS, "n_substeps",
+             f"expected an integer in [1, {MAX_SUBSTEPS}], got {self.n_substeps}")
+        need(self.x0_low < self.x0_high, "x0_low", f"must be below x0_high ({self.x0_high}), got {self.x0_low}")
+        need_span(self.x0_low, self.x0_high, "x0_low")
+        need(self.interface in ("auto", "cs", "me"), "interface",
+             f"expected \"auto\", \"cs\" or \"me\", got {self.interface!r}")
+        need(self.max_archive_mib > 0 and self.max_archive_members > 0, "max_archive_mib", "expected limits > 0")
+        if self.kind == "fmu":
+            need(bool(self.fmu), "fmu", "expected the path of the FMU file for kind = \"fmu\"")
+            need(len(self.states) >= 1, "states", "expected the names of the FMU variables the controller measures")
+            need(len(self.inputs) == len(self.states), "inputs",
+                 f"expected one input per state ({len(self.states)}): the controller is fully actuated, "
+                 f"got {len(self.inputs)}")
+            need(len(self.drift) in (0, len(self.states)), "drift",
+                 f"expected none or one per state ({len(self.states)}), got {len(self.drift)}")
+
+    @property
+    def n(self) -> int:
+        """The state (and input) dimension."""
+        return 4 if self.kind == "four_state" else len(self.states)
