@@ -41,12 +41,13 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from lbkan_fmu.errors import ConfigError, PlantTerminated, RunError
+from lbkan_fmu.errors import ConfigError
 from plants.fmu import binding as fmi
 from plants.fmu.archive import ArchiveLimits, extract_fmu
 from plants.fmu.model_exchange import ModelExchange
 from plants.fmu.description import PlantSpec, fmu_info, format_fmu_info, read_description, validate
 from plants.fmu.ports import Ports
+from plants.fmu.status import StateSnapshots, StatusPolicy
 
 __all__ = ["FMUPlant", "fmu_info", "format_fmu_info"]
 
@@ -54,7 +55,7 @@ log = logging.getLogger("plants.fmu.plant")
 _instances = count(1)
 
 
-class FMUPlant:
+class FMUPlant(StatusPolicy, StateSnapshots):
     """An FMU as a plant: ``u`` -> the FMU's inputs, outputs = the named state variables.
 
     Parameters
@@ -377,106 +378,6 @@ class FMUPlant:
         else:
             what = "before reset()"
         raise RuntimeError(f"FMUPlant {self.path.name}: step() {what}")
-
-    # ------------------------------------------------------------ statuses and logging
-
-    def _on_fmu_log(self, status: int, category: str, message: str) -> None:
-        label = fmi.LABELS.get(status, str(status))
-        if status >= fmi.DISCARD:
-            self._last_problem = message
-        log.debug("FMU %s [%s] %s: %s", self.path.name, label, category, message)
-        if self._log_fh is not None:
-            self._log_fh.write(f"[{label}] {category}: {message}\n")
-
-    def _note(self, text: str) -> None:
-        """An informational line in the FMU log (observed String/Binary changes)."""
-        log.info("FMU %s: %s", self.path.name, text)
-        if self._log_fh is not None:
-            self._log_fh.write(f"[Info] plants.fmu.plant: {text}\n")
-
-    def _warn(self, text: str) -> None:
-        log.warning("FMU %s: %s", self.path, text)
-        if self._log_fh is not None:
-            self._log_fh.write(f"[Warning] plants.fmu.plant: {text}\n")
-
-    def _on_status(self, status: int, call: str, t: float, from_step: bool = False, in_run: bool = True) -> None:
-        """Apply the status policy to a non-OK status of ``call`` at time ``t`` (returns on Warning).
-
-        ``in_run`` False (set-up calls, FMU state): a Discard there is a failure, there is no run to end.
-        """
-        if status == fmi.WARNING:
-            self._warn(f"{call} returned Warning at t={t:g}")
-            return
-        detail = f" ({self._last_problem})" if self._last_problem else ""
-        if in_run and status in (fmi.DISCARD, fmi.TERMINATE):
-            t_reached = self._b.last_successful_time() if from_step else None
-            if t_reached is None or not math.isfinite(t_reached):
-                t_reached = t
-            what = "asked to terminate (terminateSimulation)" if status == fmi.TERMINATE else "returned Discard"
-            self.terminated(t_reached, f"{call} {what} at t={t:g}{detail}")
-        label = fmi.LABELS.get(status, f"status {status}")
-        message = f"{call} returned {label} at t={t:g}{detail}"
-        self._end(message, "fatal" if status == fmi.FATAL else "error")
-        raise RunError(f"FMU {self.path}: {message}")
-
-    def _end(self, why: str, how: str) -> None:
-        self._stepper = self._not_ready
-        self._ended = why
-        self._release(how)
-
-    def terminated(self, t_reached: float, reason: str):
-        """End the run cleanly at ``t_reached``: terminate, free, raise :class:`PlantTerminated`."""
-        self._end(reason, "ok")
-        raise PlantTerminated(t_reached, reason)
-
-    def abort(self, message: str):
-        """End a run the FMU itself did not fail: terminate, free, raise :class:`RunError`."""
-        self._end(message, "ok")
-        raise RunError(f"FMU {self.path}: {message}")
-
-    def _check_setup(self, status: int, call: str, t: float) -> None:
-        """Statuses outside a step: Discard there is a failure too (nothing to end cleanly)."""
-        if status:
-            self._on_status(status, call, t, in_run=False)
-
-    # ------------------------------------------------------------ FMU state (linearisation)
-
-    @property
-    def can_get_set_state(self) -> bool:
-        """Whether the FMU declares ``canGetAndSetFMUstate`` for the interface in use."""
-        return self._spec.can_get_set_state
-
-    def _state_call(self, what: str):
-        if not self._spec.can_get_set_state:
-            raise ConfigError(f"FMU {self.path} does not support get/set FMU state (canGetAndSetFMUstate is "
-                              f"false for {self.kind}); {what} needs it, e.g. for linearisation by finite "
-                              "differences")
-        if self._b is None or not (self._initialized or what == "free_state()"):
-            # Only snapshots of a running FMU: restoring one keeps the plant's own view (initialised,
-            # the step closure armed) true.
-            raise RuntimeError(f"FMUPlant {self.path.name}: {what} needs a running FMU (call reset())")
-        return self._b
-
-    def get_state(self):
-        """Snapshot the whole FMU state; an opaque handle for :meth:`set_state` / :meth:`free_state`."""
-        b = self._state_call("get_state()")
-        s, state = b.get_fmu_state()
-        self._check_setup(s, b.name("get_state"), math.nan)
-        return state
-
-    def set_state(self, state) -> None:
-        """Restore a snapshot taken by :meth:`get_state` on this plant."""
-        b = self._state_call("set_state()")
-        self._check_setup(b.set_fmu_state(state), b.name("set_state"), math.nan)
-        if self._me is not None:    # the solver keeps x on the Python side
-            self._me.refresh()
-
-    def free_state(self, state) -> None:
-        """Free a snapshot (a no-op once the instance is gone: freeing it freed the snapshots)."""
-        if self._b is None or not state:
-            return
-        b = self._state_call("free_state()")
-        self._check_setup(b.free_fmu_state(state), b.name("free_state"), math.nan)
 
 
 def _one_line(exc: BaseException) -> str:
