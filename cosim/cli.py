@@ -48,15 +48,19 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def load_scenario(path: str | None, duration: float | None = None, decimate: int | None = None, inits=()):
+def load_scenario(path: str | None, duration: float | None = None, decimate: int | None = None, inits=(),
+                  fmu_dir: str | None = None):
     """The scenario file (or the embedded paper default) with command-line overrides applied.
 
     ``inits``: files of ``init-search``, each applied to the network it is for
-    (and checked against it here, before anything runs).
+    (and checked against it here, before anything runs).  ``fmu_dir`` (else
+    ``$LBKAN_FMU_DIR``): the folder a relative ``[plant] fmu`` names a file in.
     """
+    import os
+
     from cosim.config import scenario as sc
 
-    scen = sc.Scenario() if path is None else sc.load(path)
+    scen = sc.Scenario() if path is None else sc.load(path, fmu_dir or os.environ.get("LBKAN_FMU_DIR") or None)
     if duration is not None:
         scen = scen.replace(run__duration=duration)
     if decimate is not None:
@@ -121,7 +125,7 @@ def cmd_run(args) -> int:
     from cosim.loop.master import Outcome
     from cosim.run.runner import execute, write_results
 
-    scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or ())
+    scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or (), args.fmu_dir)
     seed = scen.run.seed if args.seed is None else args.seed
     out = Path(args.out) if args.out else _default_out(f"run-seed{seed}")
     if scen.plant.kind == "fmu":
@@ -161,7 +165,7 @@ def cmd_compare(args) -> int:
 
     from cosim.studies.compare import compare, format_table
 
-    scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or ())
+    scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or (), args.fmu_dir)
     seed = scen.run.seed if args.seed is None else args.seed
     out = Path(args.out) if args.out else _default_out("compare")
     workers = args.workers or os.cpu_count() or 1
@@ -270,6 +274,8 @@ def _scenario_arguments(parser, seed_help: str) -> None:
     parser.add_argument("--decimate", type=_positive_int, metavar="N", help="keep every N-th sample in timeseries.npz")
     parser.add_argument("--init", action="append", metavar="FILE.npz",
                         help="start a network's θ̂(0) from an init-search file (repeat for several networks)")
+    parser.add_argument("--fmu-dir", metavar="DIR", help="folder a relative [plant] fmu names a file in "
+                        "(default: $LBKAN_FMU_DIR, else the scenario's folder)")
 
 
 def _search_arguments(parser) -> None:

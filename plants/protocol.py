@@ -19,6 +19,17 @@ step at a time with the input held (zero-order hold).  The contract:
 4. ``drift(y)`` returns the true drift ``f(x)`` (shape ``(n_outputs,)``) for
    the metrics, or ``None`` when the plant cannot tell it.
 5. ``close()`` frees every resource; it is idempotent.
+
+Optional (a plant may offer them; callers test with ``hasattr``):
+
+* ``observe_groups`` — a list of ``(dtype, labels)``, known at construction;
+  ``observed(t)`` returns the further outputs at the current time (the
+  sample at ``t``, before the plant advances), one array of that dtype and
+  ``len(labels)`` values per group (reused: copy to keep).  For
+  :class:`cosim.loop.outputs.OutputsObserver`.
+* ``event_times`` — the state events located in the run (s), for the summary.
+* ``x0_default`` — ``"fmu"`` when the plant keeps its own initial state
+  unless told otherwise, else ``"draw"``.
 """
 
 from __future__ import annotations

@@ -18,16 +18,26 @@ class PlantConfig:
     ``integrator``: ``"euler"`` or ``"rk4"`` with ``n_substeps`` per
     communication step (the built-in plant, and model-exchange FMUs, which
     the master integrates).  ``d_amp``, ``d_freq``: the built-in plant's
-    disturbance ``d_amp cos(d_freq t)``.  ``x0``: a fixed initial state, or
-    empty to draw ``x(0) ~ U(x0_low, x0_high)^n`` from the seed.
+    disturbance ``d_amp cos(d_freq t)``.  ``x0``: a fixed initial state,
+    ``"draw"`` to draw ``x(0) ~ U(x0_low, x0_high)^n`` from the seed,
+    ``"fmu"`` to keep an FMU's own initial state, or empty for the default
+    (draw; for an FMU whose measured outputs are calculated, its own state).
 
     For ``kind = "fmu"``: ``fmu`` the file (relative to the scenario file);
     ``inputs`` the FMU variables the controller drives (u), ``states`` the
-    variables it measures (x), as many as inputs; ``drift`` optional FMU
-    outputs giving the true f(x) (for ``rms_f``); ``interface``: ``"cs"``,
-    ``"me"`` or ``"auto"`` (co-simulation when offered); ``start_values``
-    a table of parameters and start values by variable name;
-    ``max_archive_mib``, ``max_archive_members``: extraction caps.
+    variables it measures (x), as many as inputs (both may be empty with
+    ``[controller] kind = "none"``); ``drift`` optional FMU outputs giving
+    the true f(x) (for ``rms_f``); a name is a variable, or an element of an
+    FMI 3.0 array (``y[2]``, ``A[2,3]``, 1-based, row-major);
+    ``interface``: ``"cs"``, ``"me"`` or ``"auto"`` (co-simulation when
+    offered); ``start_values`` a table of parameters and start values by
+    variable name (an array as nested lists); ``x0_parameters`` the
+    parameters that receive x(0) (default: the states' own start values),
+    n values in all, an array counting by its elements; ``observe`` further
+    outputs recorded into the time series (numeric and Boolean; String and
+    Binary changes go to ``fmu.log``); ``event_tolerance`` the width (s) to
+    which a model-exchange state event is located; ``max_archive_mib``,
+    ``max_archive_members``: extraction caps.
     """
 
     kind: str = "four_state"
@@ -35,7 +45,7 @@ class PlantConfig:
     n_substeps: int = 1
     d_amp: float = 0.1
     d_freq: float = 0.5
-    x0: tuple[float, ...] = ()
+    x0: tuple[float, ...] | str = ()
     x0_low: float = -8.0
     x0_high: float = 8.0
     fmu: str = ""
@@ -44,6 +54,9 @@ class PlantConfig:
     drift: tuple[str, ...] = ()
     interface: str = "auto"
     start_values: dict[str, float] = field(default_factory=dict)
+    x0_parameters: tuple[str, ...] = ()
+    observe: tuple[str, ...] = ()
+    event_tolerance: float = 1e-10
     max_archive_mib: float = 1024.0
     max_archive_members: int = 10_000
 
@@ -58,14 +71,23 @@ class PlantConfig:
         need(self.interface in ("auto", "cs", "me"), "interface",
              f"expected \"auto\", \"cs\" or \"me\", got {self.interface!r}")
         need(self.max_archive_mib > 0 and self.max_archive_members > 0, "max_archive_mib", "expected limits > 0")
+        need(not isinstance(self.x0, str) or self.x0 in ("draw", "fmu"), "x0",
+             f"expected numbers, \"draw\" or \"fmu\", got {self.x0!r}")
+        need(self.event_tolerance > 0, "event_tolerance", f"expected a number > 0, got {self.event_tolerance}")
         if self.kind == "fmu":
             need(bool(self.fmu), "fmu", "expected the path of the FMU file for kind = \"fmu\"")
+            need(len(self.drift) in (0, len(self.states)), "drift",
+                 f"expected none or one per state ({len(self.states)}), got {len(self.drift)}")
+        else:
+            need(self.x0 != "fmu", "x0", "\"fmu\" keeps an FMU's own initial state; this plant is not an FMU")
+
+    def check_actuated(self) -> None:
+        """The Lyapunov-based and LQR controllers are fully actuated: one input per state, n >= 1."""
+        if self.kind == "fmu":
             need(len(self.states) >= 1, "states", "expected the names of the FMU variables the controller measures")
             need(len(self.inputs) == len(self.states), "inputs",
                  f"expected one input per state ({len(self.states)}): the controller is fully actuated, "
                  f"got {len(self.inputs)}")
-            need(len(self.drift) in (0, len(self.states)), "drift",
-                 f"expected none or one per state ({len(self.states)}), got {len(self.drift)}")
 
     @property
     def n(self) -> int:

@@ -189,7 +189,7 @@ class LQRConfig:
 
 
 #: The controllers a scenario can name, in the order ``compare`` lists them by default.
-CONTROLLER_KINDS = ("lbkan", "lbdnn", "lblstm", "lqr")
+CONTROLLER_KINDS = ("lbkan", "lbdnn", "lblstm", "lqr", "none", "fmu")
 
 
 @dataclass(frozen=True)
@@ -199,7 +199,11 @@ class ControllerConfig:
     ``kind``: one of :data:`CONTROLLER_KINDS`.  ``k_e``, ``k_s``: feedback
     and sliding gains (shared by the Lyapunov-based controllers, as in the
     paper's comparison); ``theta_bar``: projection radius; ``init_low``,
-    ``init_high``: ``θ̂(0) ~ U(init_low, init_high)``.
+    ``init_high``: ``θ̂(0) ~ U(init_low, init_high)``.  ``kind = "none"``
+    runs observe-only: the plant's inputs held at zero, or at ``u_const``
+    (one value per input, or one for all).  ``kind = "fmu"`` runs an
+    exported controller FMU (``lbkan-fmu fmu export``), the file ``fmu``
+    (relative to the scenario file).
     """
 
     kind: str = "lbkan"
@@ -212,10 +216,15 @@ class ControllerConfig:
     lbdnn: DNNConfig = field(default_factory=DNNConfig)
     lblstm: LSTMConfig = field(default_factory=LSTMConfig)
     lqr: LQRConfig = field(default_factory=LQRConfig)
+    u_const: tuple[float, ...] = ()
+    fmu: str = ""
 
     def __post_init__(self):
         need(self.kind in CONTROLLER_KINDS, "kind",
               f"expected one of {', '.join(CONTROLLER_KINDS)}, got {self.kind!r}")
+        if self.kind == "fmu":
+            need(bool(self.fmu) and Path(self.fmu).is_file(), "fmu",
+                 f"expected an existing controller FMU file for kind = \"fmu\", got {self.fmu!r}")
         need(self.k_e > 0, "k_e", f"expected a number > 0, got {self.k_e}")
         need(self.k_s >= 0, "k_s", f"expected a number >= 0, got {self.k_s}")
         need(self.theta_bar > 0, "theta_bar", f"expected a number > 0, got {self.theta_bar}")
@@ -235,6 +244,14 @@ class Scenario:
 
     def __post_init__(self):
         n = self.plant.n
+        x0 = self.plant.x0
+        need(isinstance(x0, str) or len(x0) in (0, n), "plant.x0", f"expected {n} values or none, got {len(x0)}")
+        if self.controller.kind == "none":      # observe-only: no network, no model, any number of inputs
+            return
+        try:
+            self.plant.check_actuated()
+        except FieldError as exc:
+            raise FieldError(f"plant.{exc.key}", str(exc)) from None
         for name in ("lbkan", "lbdnn"):
             w = getattr(self.controller, name).widths
             need(w[0] == n and w[-1] == n, f"controller.{name}.widths",
@@ -249,7 +266,6 @@ class Scenario:
                   f"expected an {n}x{n} matrix")
             need(len(lqr.b) == n and all(len(row) == n for row in lqr.b), "controller.lqr.b",
                   f"expected an {n}x{n} matrix")
-        need(len(self.plant.x0) in (0, n), "plant.x0", f"expected {n} values or none, got {len(self.plant.x0)}")
 
     def replace(self, **sections) -> "Scenario":
         """A copy with whole sections, or ``section__key`` values, replaced.
@@ -268,7 +284,7 @@ class Scenario:
         return from_dict(data, source=self.source)
 
 
-def _follow_plant(data: dict, base: Path | None) -> dict:
+def _follow_plant(data: dict, base: Path | None, fmu_base: Path | None = None) -> dict:
     """Fill in what follows from the file and the plant: relative paths, network end widths.
 
     A network whose widths the file does not give takes the default hidden
@@ -284,13 +300,17 @@ def _follow_plant(data: dict, base: Path | None) -> dict:
             if isinstance(table, dict) and isinstance(table.get("init"), str) and table["init"]:
                 if not Path(table["init"]).is_absolute():
                     ctrl[name] = {**table, "init": str((base / table["init"]).resolve())}
+        if isinstance(ctrl.get("fmu"), str) and ctrl["fmu"] and not Path(ctrl["fmu"]).is_absolute():
+            ctrl["fmu"] = str((base / ctrl["fmu"]).resolve())
     plant = data.get("plant")
     if not isinstance(plant, dict) or plant.get("kind") != "fmu":
         return data
     data = {**data, "plant": dict(plant)}
     fmu = data["plant"].get("fmu")
-    if isinstance(fmu, str) and fmu and base is not None and not Path(fmu).is_absolute():
-        data["plant"]["fmu"] = str((base / fmu).resolve())
+    fmu_base = fmu_base or base     # an FMU folder given on the command line, else the scenario's folder
+    if isinstance(fmu, str) and fmu and fmu_base is not None and not Path(fmu).is_absolute():
+        data["plant"]["fmu"] = str((Path(fmu_base) / fmu).resolve())
+    _expand_arrays(data["plant"])
     states = data["plant"].get("states")
     n = len(states) if isinstance(states, list) and states else None
     ctrl = data.get("controller", {})
@@ -304,20 +324,38 @@ def _follow_plant(data: dict, base: Path | None) -> dict:
     return data
 
 
-def from_dict(data: dict, source: str = "<dict>", base: Path | None = None) -> Scenario:
+def _expand_arrays(plant: dict) -> None:
+    """Array names in ``inputs`` / ``states`` / ``drift`` written out as elements (n counts elements)."""
+    fmu = plant.get("fmu")
+    if not (isinstance(fmu, str) and Path(fmu).is_file()):
+        return
+    from plants.fmu.variables import element_names
+
+    starts = plant.get("start_values") if isinstance(plant.get("start_values"), dict) else {}
+    for key in ("inputs", "states", "drift"):
+        names = plant.get(key)
+        if isinstance(names, list) and names and all(isinstance(n, str) for n in names):
+            plant[key] = element_names(fmu, names, starts) or names
+
+
+def from_dict(data: dict, source: str = "<dict>", base: Path | None = None, fmu_dir=None) -> Scenario:
     """Build and validate a :class:`Scenario` from a parsed TOML table.
 
-    ``base``: the folder relative FMU paths are resolved against.
+    ``base``: the folder relative paths are resolved against; ``fmu_dir``,
+    when given, the one a relative ``[plant] fmu`` is resolved against.
     """
     try:
-        scenario = build(Scenario, _follow_plant(data, base), "")
+        scenario = build(Scenario, _follow_plant(data, base, fmu_dir), "")
     except FieldError as exc:
         raise ConfigError(f"{source}: {exc.key}: {exc}") from None
     return dataclasses.replace(scenario, source=source)
 
 
-def load(path) -> Scenario:
-    """Read a scenario file; every problem is a one-line :class:`ConfigError`."""
+def load(path, fmu_dir=None) -> Scenario:
+    """Read a scenario file; every problem is a one-line :class:`ConfigError`.
+
+    ``fmu_dir``: the folder a relative ``[plant] fmu`` names a file in (default: the file's folder).
+    """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -329,7 +367,9 @@ def load(path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    return from_dict(data, source=str(path), base=path.parent)
+    if fmu_dir is not None and not Path(fmu_dir).is_dir():
+        raise ConfigError(f"{fmu_dir}: no such FMU folder (given by --fmu-dir or LBKAN_FMU_DIR)")
+    return from_dict(data, source=str(path), base=path.parent, fmu_dir=fmu_dir)
 
 
 def _plain(obj):

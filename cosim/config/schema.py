@@ -56,6 +56,12 @@ def _describe(tp) -> str:
     return str(tp)
 
 
+def _scalar_or_nested(v) -> bool:
+    if isinstance(v, list):
+        return bool(v) and all(not isinstance(x, str) and _scalar_or_nested(x) for x in v)
+    return isinstance(v, (bool, int, float, str))
+
+
 def _convert(value, tp, key: str):
     """Check ``value`` against the annotation ``tp``; return it in the dataclass's form."""
     origin = typing.get_origin(tp)
@@ -88,13 +94,22 @@ def _convert(value, tp, key: str):
         if len(value) != len(args):
             raise FieldError(key, f"expected {_describe(tp)}, got {len(value)}")
         return tuple(_convert(v, a, key) for v, a in zip(value, args))
-    if origin is dict:          # a table of scalars, e.g. FMU start values by variable name
-        if not isinstance(value, dict) or not all(isinstance(v, (bool, int, float, str)) for v in value.values()):
-            raise FieldError(key, f"expected a table of numbers, booleans or strings, got {value!r}")
+    if origin is dict:          # a table of scalars or nested lists of them, e.g. FMU start values (arrays)
+        if not isinstance(value, dict) or not all(_scalar_or_nested(v) for v in value.values()):
+            raise FieldError(key, f"expected a table of numbers, booleans or strings (arrays as nested lists of "
+                                  f"numbers or booleans), got {value!r}")
         return dict(value)
-    if origin in (typing.Union, types.UnionType):
+    if origin in (typing.Union, types.UnionType):     # the first alternative the value fits
         inner = [a for a in typing.get_args(tp) if a is not type(None)]
-        return _convert(value, inner[0], key)
+        for alt in inner[:-1]:
+            try:
+                return _convert(value, alt, key)
+            except FieldError:
+                pass
+        try:
+            return _convert(value, inner[-1], key)
+        except FieldError:
+            raise FieldError(key, f"expected {' or '.join(_describe(a) for a in inner)}, got {value!r}") from None
     raise TypeError(f"unsupported field type {tp}")
 
 

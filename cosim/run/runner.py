@@ -39,7 +39,8 @@ class RunSetup:
     plant: object
     controller: object
     reference: Sinusoid
-    x0: np.ndarray
+    x0: np.ndarray | None
+    x0_source: str = "given"    # "given", "drawn" or "fmu" (the plant's own: x0 None)
 
 
 def streams(seed: int):
@@ -60,7 +61,22 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
     limits = ArchiveLimits(max_total_bytes=int(cfg.max_archive_mib * 2**20), max_members=cfg.max_archive_members)
     return FMUPlant(cfg.fmu, cfg.inputs, cfg.states, cfg.drift or None, kind=cfg.interface,
                     start_values=cfg.start_values, integrator=cfg.integrator, n_substeps=cfg.n_substeps,
-                    log_file=log_file, limits=limits, t0=t0)
+                    log_file=log_file, limits=limits, t0=t0, observe=cfg.observe, x0_parameters=cfg.x0_parameters,
+                    event_tolerance=cfg.event_tolerance)
+
+
+def initial_state(cfg: sc.PlantConfig, plant, rng: np.random.Generator) -> tuple[np.ndarray | None, str]:
+    """``(x0, source)``: x(0) given, drawn from ``rng``, or None to keep the plant's own (``"fmu"``).
+
+    The default (``x0`` empty) draws, except for a plant that keeps its own
+    initial state by default (an FMU whose measured outputs are calculated).
+    """
+    how = cfg.x0 if isinstance(cfg.x0, str) else ("given" if cfg.x0 else getattr(plant, "x0_default", "draw"))
+    if how == "given":
+        return np.array(cfg.x0, dtype=float), "given"
+    if how == "fmu":
+        return None, "fmu"
+    return rng.uniform(cfg.x0_low, cfg.x0_high, size=len(plant.output_names)), "drawn"
 
 
 def build_network(scenario: sc.Scenario, kind: str):
@@ -121,6 +137,19 @@ def build_controller(scenario: sc.Scenario, rng: np.random.Generator, kind: str 
     kind = kind or c.kind
     if kind == "lqr":
         return _build_lqr(scenario, plant)
+    if kind == "fmu":
+        from cosim.run.fmu_controller import FMUController
+
+        return FMUController(c.fmu, scenario.run.step, scenario.run.t0)
+    if kind == "none":
+        from lbkan_fmu.constant import ConstantInput
+
+        n_u = len(plant.input_names) if plant is not None else scenario.plant.n
+        u = c.u_const if len(c.u_const) != 1 else c.u_const * n_u
+        if u and len(u) != n_u:
+            raise ConfigError(f"{scenario.source}: controller.u_const: expected 1 or {n_u} values (one per plant "
+                              f"input: {', '.join(plant.input_names) if plant else n_u}), got {len(u)}")
+        return ConstantInput(scenario.plant.n, u or [0.0] * n_u)
     net, cfg = build_network(scenario, kind)
     if theta0 is None and cfg.init:
         theta0 = load_init(cfg.init, kind, architecture(scenario, kind), net.num_params)
@@ -151,15 +180,15 @@ def setup(scenario: sc.Scenario, seed: int, kind: str | None = None, log_file=No
     plant_rng, ref_rng, ctrl_rng = streams(seed)
     n = scenario.plant.n
     p = scenario.plant
-    x0 = np.array(p.x0, dtype=float) if p.x0 else plant_rng.uniform(p.x0_low, p.x0_high, size=n)
     reference = Sinusoid.draw(scenario.reference, n, ref_rng)
     plant = build_plant(p, scenario.run.t0, log_file)
     try:
+        x0, x0_source = initial_state(p, plant, plant_rng)
         controller = build_controller(scenario, ctrl_rng, kind, plant=plant)
     except BaseException:
         plant.close()
         raise
-    return RunSetup(plant, controller, reference, x0)
+    return RunSetup(plant, controller, reference, x0, x0_source)
 
 
 def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | None = None, observers=(),
@@ -218,7 +247,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         "theta_norm_final": float(ctrl.sample.theta_norm),
         "wall_s": wall,
         "steps_per_s": outcome.steps / wall if wall > 0 else float("inf"),
-        "x0": s.x0.tolist(),
+        "x0": None if s.x0 is None else s.x0.tolist(), "x0_source": s.x0_source,
         "reference": {"a": s.reference.a.tolist(), "b": s.reference.b.tolist(), "c": s.reference.c.tolist()},
         "scenario": scenario.source,
     }

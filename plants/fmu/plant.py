@@ -46,7 +46,8 @@ from plants.fmu import binding as fmi
 from plants.fmu.archive import ArchiveLimits, extract_fmu
 from plants.fmu.model_exchange import ModelExchange
 from plants.fmu.description import PlantSpec, fmu_info, format_fmu_info, read_description, validate
-from plants.fmu.ports import Ports
+from plants.fmu.ports import Ports, recorded_dtype
+from plants.fmu.variables import TEXT_TYPES
 from plants.fmu.status import StateSnapshots, StatusPolicy
 
 __all__ = ["FMUPlant", "fmu_info", "format_fmu_info"]
@@ -206,7 +207,7 @@ class FMUPlant(StatusPolicy, StateSnapshots):
             check(b.reset(), b.name("reset"), t0)
         for type_name, vrs, values, _ in self._spec.start_groups:
             check(*b.set_values(type_name, vrs, values), t0)
-        if x0 is not None:
+        if x0 is not None and x0.size:
             x0_sel = self._spec.sel_x0
             check(*b.set_values(x0_sel.type, x0_sel.vrs, self._fmu_units(x0, x0_sel)), t0)
         check(*b.enter_initialization(t0), t0)
@@ -297,9 +298,8 @@ class FMUPlant(StatusPolicy, StateSnapshots):
     @property
     def observe_groups(self) -> list[tuple[np.dtype, tuple[str, ...]]]:
         """``(dtype, labels)`` of each array :meth:`observed` returns (numeric and Boolean outputs)."""
-        if self._ports is None:
-            raise RuntimeError(f"FMUPlant {self.path.name}: observe_groups needs a running FMU (call reset())")
-        return self._ports.observe_groups
+        return [(recorded_dtype(sel.type), sel.labels) for sel in self._spec.sel_observe
+                if sel.type not in TEXT_TYPES]
 
     def observed(self, t: float) -> list[np.ndarray]:
         """The ``observe`` outputs now, grouped as :attr:`observe_groups` (reused arrays: copy to keep).
