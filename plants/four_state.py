@@ -50,8 +50,8 @@ class PlantParams(NamedTuple):
 
 @inline_kernel
 def scratch(C):
-    """Scratch of :func:`advance_lanes` for ``C`` lanes: ``work`` (5, 4, C) and ``pt`` (3, 4)."""
-    return np.zeros((5, 4, C)), np.zeros((3, 4))
+    """Scratch of :func:`advance_lanes` for ``C`` lanes: ``work`` (5, 4, C) and ``pt`` (4, 4)."""
+    return np.zeros((5, 4, C)), np.zeros((4, 4))
 
 
 @inline_kernel
@@ -71,18 +71,18 @@ def drift_lanes(x, f, pt):
 
 
 @inline_kernel
-def _slope(t, k, u, pp):
-    """``k = (f + u) + d(t)`` in place, ``k`` holding ``f``: the FMUs' order, for bitwise agreement."""
+def _slope(t, f, u, pp, k):
+    """``k = (f + u) + d(t)`` (the FMUs' order, for bitwise agreement); ``k`` may be ``f``."""
     d = pp.d_amp * np.cos(pp.d_freq * t)
-    for i in range(k.shape[0]):
+    for i in range(4):
         for c in range(k.shape[1]):
-            k[i, c] = k[i, c] + u[i, c] + d
+            k[i, c] = f[i, c] + u[i, c] + d
 
 
 @inline_kernel
 def _stage_point(x, a, k, xs):
     """``xs = x + a k`` (the point of the next stage)."""
-    for i in range(x.shape[0]):
+    for i in range(4):
         for c in range(x.shape[1]):
             xs[i, c] = x[i, c] + a * k[i, c]
 
@@ -92,7 +92,7 @@ def advance_lanes(t, h, x, u, f, pp, work, pt):
     """Advance every lane of ``x`` (4, C) in place from ``t`` to ``t + h`` with ``u`` (4, C) held.
 
     The one definition of the plant's integrator, for one state (``C = 1``,
-    :func:`advance`) and for a block of candidates.  ``f`` (4, C) holds
+    :func:`advance_known`) and for a block of candidates.  ``f`` (4, C) holds
     ``f(x)`` on entry (the caller has it for its cost) and is scratch
     afterwards; ``work``, ``pt`` come from :func:`scratch`.  ``d(t)`` is
     computed once for all lanes; substep times are ``t + s·hs`` from the
@@ -104,41 +104,45 @@ def advance_lanes(t, h, x, u, f, pp, work, pt):
         ts = t + s * hs
         if s > 0:
             drift_lanes(x, f, pt)
-        k1[:, :] = f
-        _slope(ts, k1, u, pp)
+        _slope(ts, f, u, pp, k1)
         if pp.integrator == EULER:
-            for i in range(x.shape[0]):
+            for i in range(4):
                 for c in range(x.shape[1]):
                     x[i, c] += hs * k1[i, c]
             continue
         _stage_point(x, hs / 2, k1, xs)
         drift_lanes(xs, k2, pt)
-        _slope(ts + hs / 2, k2, u, pp)
+        _slope(ts + hs / 2, k2, u, pp, k2)
         _stage_point(x, hs / 2, k2, xs)
         drift_lanes(xs, k3, pt)
-        _slope(ts + hs / 2, k3, u, pp)
+        _slope(ts + hs / 2, k3, u, pp, k3)
         _stage_point(x, hs, k3, xs)
         drift_lanes(xs, k4, pt)
-        _slope(ts + hs, k4, u, pp)
-        for i in range(x.shape[0]):
+        _slope(ts + hs, k4, u, pp, k4)
+        for i in range(4):
             for c in range(x.shape[1]):
                 x[i, c] += hs / 6 * (k1[i, c] + 2 * k2[i, c] + 2 * k3[i, c] + k4[i, c])
 
 
 @inline_kernel
 def advance_known(t, h, x, u, f, pp, work, pt):
-    """:func:`advance_lanes` for one state ``x`` (4,), ``u`` (4,), with ``f = f(x)`` (4,) known."""
-    advance_lanes(t, h, x[:, np.newaxis], u[:, np.newaxis], f[:, np.newaxis], pp, work, pt)
+    """:func:`advance_lanes` for one state ``x`` (4,), ``u`` (4,), with ``f = f(x)`` (4,) known.
+
+    ``x`` and ``f`` must be contiguous (they are reshaped to one lane); ``u``
+    is copied into ``pt[2]``.
+    """
+    for i in range(4):
+        pt[2, i] = u[i]
+    advance_lanes(t, h, x.reshape((4, 1)), pt[2].reshape((4, 1)), f.reshape((4, 1)), pp, work, pt)
 
 
 @kernel
 def advance(t, h, x, u, pp, work, pt):
     """Advance one state ``x`` (4,) in place from ``t`` to ``t + h`` with ``u`` (4,) held.
 
-    :func:`advance_known` with ``f(x)`` computed here, into ``pt[2]``;
-    ``work, pt = scratch(1)``.
+    :func:`advance_known` with ``f(x)`` computed here, into ``pt[3]``; ``work, pt = scratch(1)``.
     """
-    f = pt[2]
+    f = pt[3]
     drift(x, f)
     advance_known(t, h, x, u, f, pp, work, pt)
 

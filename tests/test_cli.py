@@ -25,6 +25,7 @@ def test_run_writes_summary_timeseries_and_resolved_scenario(tmp_path, capsys):
     for key in ("rms_e", "rms_f", "seed", "controller", "steps", "wall_s", "rms_e_ss", "theta_norm_final"):
         assert key in summary
     assert summary["seed"] == 2 and summary["controller"] == "lbkan" and summary["steps"] == 3000
+    assert (summary["loop"], summary["loop_reason"]) == ("fused", "")     # the paper scenario's fast path ran
     data = np.load(out / "timeseries.npz")
     for key in ("t", "x", "xd", "u", "e", "f", "phi_hat"):
         assert key in data

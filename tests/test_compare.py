@@ -30,6 +30,8 @@ def test_results_do_not_depend_on_the_worker_count(short, tmp_path):
             folder = tmp_path / "w1" / "runs" / kind / f"seed{seed}"
             assert {p.name for p in folder.iterdir()} == {"summary.json", "timeseries.npz", "snapshots.npz", "scenario.toml"}
             assert sc.load(folder / "scenario.toml").controller.kind == kind
+            loop = json.loads((folder / "summary.json").read_text())["loop"]
+            assert loop == ("generic" if kind == "lqr" else "fused"), (kind, loop)
 
 
 def test_every_controller_sees_the_same_initial_state_and_trajectory(short, tmp_path):

@@ -1,4 +1,6 @@
-"""The fused compiled loop gives the same numbers as the generic master."""
+"""The fused compiled loop gives the same numbers as the generic master, and runs where it should."""
+
+import logging
 
 import numpy as np
 import pytest
@@ -17,6 +19,7 @@ def test_fused_equals_generic(changes):
     scen = sc.Scenario().replace(run__duration=2.0, **changes)
     fast, rec_f, out_f, s_f = execute(scen, 4, fast=True)
     slow, rec_s, out_s, s_s = execute(scen, 4, fast=False)
+    assert (fast["loop"], slow["loop"]) == ("fused", "generic")     # the comparison is not generic vs generic
     assert (out_f.steps, out_f.status) == (out_s.steps, out_s.status)
     a, b = rec_f.arrays(), rec_s.arrays()
     assert a.keys() == b.keys()
@@ -39,3 +42,33 @@ def test_fused_detects_divergence():
     slow, _, outcome_slow, _ = execute(scen, 0, fast=False)
     assert outcome.status == outcome_slow.status == "failed"
     assert outcome.steps == outcome_slow.steps < 1000
+
+
+class Counter:
+    """An extra observer: counts samples."""
+
+    def __init__(self):
+        self.n = 0
+
+    def observe(self, k, t, x, xd, u, sample):
+        self.n += 1
+
+    def finish(self, steps, status):
+        pass
+
+
+def test_summary_names_the_loop_and_why_not_the_fused_one(caplog):
+    scen = sc.Scenario().replace(run__duration=0.05)
+    fused, *_ = execute(scen, 0)
+    assert (fused["loop"], fused["loop_reason"]) == ("fused", "")
+    lqr, *_ = execute(scen.replace(controller__kind="lqr"), 0)
+    assert lqr["loop"] == "generic" and "LinearController" in lqr["loop_reason"]
+    off, *_ = execute(scen, 0, fast=False)
+    assert off["loop"] == "generic" and "fast=False" in off["loop_reason"]
+    assert not caplog.records                  # expected generic runs are not logged
+    counter = Counter()
+    with caplog.at_level(logging.WARNING, logger="cosim.run.runner"):
+        extra, *_ = execute(scen, 0, observers=[counter])
+    assert extra["loop"] == "generic" and "Counter" in extra["loop_reason"] and counter.n == 50
+    assert any("Counter" in r.getMessage() for r in caplog.records)
+    assert extra["rms_f"] == pytest.approx(fused["rms_f"], rel=1e-12)
