@@ -48,3 +48,32 @@ def test_fmu_dir_missing_is_named(tmp_path):
     res = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(SCEN / "stair_fmi2.toml"), "--fmu-dir",
                           str(tmp_path / "nowhere")], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert res.returncode == 2 and "nowhere" in res.stderr and "--fmu-dir" in res.stderr
+
+
+def _print_from_c(log_file, progress=None):
+    """In the run's child: build an FMU plant with a log file, then print from C to stdout and stderr."""
+    import ctypes
+
+    from cosim.config.plant import PlantConfig
+    from cosim.run.runner import build_plant
+
+    plant = build_plant(PlantConfig(kind="fmu", fmu=str(FMU_DIR / "fmi2" / "Dahlquist.fmu"), x0="fmu"),
+                        log_file=log_file)
+    libc = ctypes.CDLL(None)
+    libc.printf(b"printed by C\n")
+    libc.fflush(None)
+    os.write(2, b"written to fd 2\n")
+    plant.close()
+    return "done"
+
+
+def test_fmu_output_goes_to_the_log_not_the_terminal(tmp_path, capfd):
+    from cosim.run.isolate import run_one
+
+    log = tmp_path / "fmu.log"
+    res = run_one(_print_from_c, (log,))
+    assert res.status == "ok", res.message
+    out, err = capfd.readouterr()
+    assert "printed by C" not in out + err and "fd 2" not in out + err
+    text = log.read_text()
+    assert "printed by C" in text and "written to fd 2" in text

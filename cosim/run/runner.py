@@ -59,10 +59,40 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
     from plants.fmu.plant import FMUPlant
 
     limits = ArchiveLimits(max_total_bytes=int(cfg.max_archive_mib * 2**20), max_members=cfg.max_archive_members)
+    if log_file is not None:
+        _fmu_output_to(log_file)
     return FMUPlant(cfg.fmu, cfg.inputs, cfg.states, cfg.drift or None, kind=cfg.interface,
                     start_values=cfg.start_values, integrator=cfg.integrator, n_substeps=cfg.n_substeps,
                     log_file=log_file, limits=limits, t0=t0, observe=cfg.observe, x0_parameters=cfg.x0_parameters,
                     event_tolerance=cfg.event_tolerance)
+
+
+def _fmu_output_to(log_file) -> None:
+    """In a run's child process (:mod:`cosim.run.isolate`): file descriptors 1 and 2 into ``log_file``.
+
+    What an FMU's C code prints (``printf``, ``fprintf(stderr, ...)``) then
+    lands in ``fmu.log`` and never in the tool's own output.  Once per run,
+    not around every FMU call; the child reports to its parent through a pipe,
+    so nothing of the tool's own goes to these descriptors.  In the main
+    process (a library user's, or a test's) nothing is redirected.
+    """
+    import multiprocessing
+    import os
+    import sys
+
+    if multiprocessing.parent_process() is None:
+        return
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    fd = os.open(log_file, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.dup2(fd, 1)
+        os.dup2(fd, 2)
+    finally:
+        os.close(fd)
 
 
 def initial_state(cfg: sc.PlantConfig, plant, rng: np.random.Generator) -> tuple[np.ndarray | None, str]:
