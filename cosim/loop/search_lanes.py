@@ -17,7 +17,8 @@ from numba import njit
 
 from cosim.loop.reference import SinusoidParams, sinusoid_into
 from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step_state
-from lbkan_fmu.networks.kan_batch import V_ERR, V_N2, kan_batch_arrays, kan_batch_lb_step, kan_batch_norm_sync
+from lbkan_fmu.networks.kan_batch import kan_batch_arrays, kan_batch_lb_step
+from lbkan_fmu.networks.kan_batch_norm import V_ERR, V_N2, kan_batch_norm_sync
 from plants.four_state import PlantParams, advance_known, advance_lanes, drift, drift_lanes, scratch
 
 #: Steps between re-sums of the batched ``‖θ̂‖²`` estimates (keeps their error bounds tight).

@@ -21,16 +21,10 @@ and gives the *same numbers*, bit for bit:
 * One pass for back-propagation and update.  ``θ̂ += hγ Φ̂'ᵀe`` is applied
   while ``θ̂`` is read for the deltas; it is the whole update wherever the
   projection is inactive.
-* ``‖θ̂‖²`` only where it matters.  ``lb_step`` sums ``θ̂ᵀθ̂`` with a
-  vectorised, reassociated loop (:func:`~lbkan_fmu.law.dot`) whose rounding
-  no other order reproduces, and near the ball ``‖θ̂‖ = θ̄`` the projection
-  and the rescale switch on that rounding (a flip changes ``θ̂`` at
-  ``O((hγ)²)``).  Away from the ball the value is not used.  So every
-  candidate carries a running estimate of ``‖θ̂‖²`` with a rigorous error
-  bound (advanced in closed form from ``θ̂ᵀΦ̂'ᵀe`` and ``‖Φ̂'ᵀe‖²``, re-summed
-  now and then by :func:`kan_batch_norm_sync`); a candidate that may be
-  within ``NEAR`` of the ball has its column copied out and its update
-  redone by the very kernels ``lb_step`` uses (:func:`kan_batch_finish`).
+* ``‖θ̂‖²`` only where it matters: a running estimate with a rigorous error
+  bound per candidate, and the exact kernels of ``lb_step`` for a candidate
+  near the ball ``‖θ̂‖ = θ̄`` (:mod:`lbkan_fmu.networks.kan_batch_norm`
+  says why and how).
 
 Arrays of a block (:func:`kan_batch_arrays`; ``n_act = Σ_l n_l`` over all
 layers, ``n_nodes = Σ_{l<L} n_l`` edge inputs): ``act``, ``dlt`` (n_act, C)
@@ -46,17 +40,8 @@ import numpy as np
 
 from lbkan_fmu.networks.bspline import local_basis
 from lbkan_fmu.jit import inline_kernel, kernel
-from lbkan_fmu.law import GAMMA, K_E, K_S, THETA_BAR, dot, projection_coefficient, rescale_to_ball, scale
-
-#: Safety band: a candidate whose ``‖θ̂‖²`` may be above ``θ̄²(1 − NEAR)`` gets
-#: the exact reduction.  It covers the difference between the exact sum and
-#: ``dot``'s rounded one (at most about ``p·2⁻⁵³`` relatively).
-NEAR = 1e-9
-
-#: Rows of ``vec``: ``θ̂ᵀΦ̂'ᵀe``; estimate of ``‖θ̂‖²`` and its error bound;
-#: ``‖Φ̂'ᵀe‖²``; the near-the-ball flag; scratch.
-V_TG, V_N2, V_ERR, V_G2, V_NEAR, V_T1, V_T2, V_DD = range(8)
-
+from lbkan_fmu.law import GAMMA, K_E, K_S, THETA_BAR
+from lbkan_fmu.networks.kan_batch_norm import V_DD, V_G2, V_T1, V_T2, V_TG, kan_batch_finish, kan_batch_gather_near
 
 @kernel
 def kan_batch_arrays(ip, n_cand):
@@ -249,119 +234,6 @@ def kan_batch_backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec):
         if l > 0:
             toff -= ip[2 + l] * M1 * ip[3 + l]
             a_off -= ip[2 + l]
-
-
-@inline_kernel
-def _rel_rounding(p):
-    """Relative error bound of one ``‖θ̂‖²`` update or sum of ``p`` terms (generous)."""
-    return 4.0 * (p + 64) * 2.0 ** -53
-
-
-@kernel
-def kan_batch_norm_sync(thT, vec):
-    """Re-sum the ``‖θ̂‖²`` estimates (any order) and reset their error bounds."""
-    C = thT.shape[1]
-    n2, err = vec[V_N2], vec[V_ERR]
-    for c in range(C):
-        n2[c] = 0.0
-    for r in range(thT.shape[0]):
-        for c in range(C):
-            n2[c] += thT[r, c] * thT[r, c]
-    rel = _rel_rounding(thT.shape[0])
-    for c in range(C):
-        err[c] = rel * n2[c]
-
-
-@kernel
-def kan_batch_gather_near(thT, theta_bar, vec, cols):
-    """Copy ``θ̂_k`` of every candidate that may be on the ball into ``cols[c]`` (C, p); flag it.
-
-    Only these can have a non-zero projection coefficient (``dot(θ̂, θ̂) ≥ θ̄²``).
-    """
-    near = theta_bar * theta_bar * (1.0 - NEAR)
-    n2, err, flag = vec[V_N2], vec[V_ERR], vec[V_NEAR]
-    for c in range(thT.shape[1]):
-        flag[c] = 1.0 if n2[c] + err[c] >= near else 0.0
-        if flag[c] != 0.0:
-            for r in range(thT.shape[0]):
-                cols[c, r] = thT[r, c]
-
-
-@inline_kernel
-def _lane_add(alpha, col, ip, X, span, dlt, c):
-    """``col += α Φ̂'ᵀe`` for candidate ``c`` alone, as kan_add_vjp adds it.
-
-    Zero features are skipped: adding ``δ·0`` changes no value (kan_add_vjp
-    adds it only inside the active window, the dense pass everywhere).
-    """
-    L, G, k = ip[0], ip[1], ip[2]
-    M1 = G + k + 1
-    a_off = 0
-    toff = 0
-    for l in range(L):
-        n_in, n_out = ip[3 + l], ip[4 + l]
-        d0 = a_off + n_in
-        for i in range(n_in):
-            base = toff + i * M1 * n_out
-            for q in range(M1):
-                if (q == 0 or span[a_off + i, 0] <= q <= span[a_off + i, 1]) and X[a_off + i, q, c] != 0.0:
-                    b = alpha * X[a_off + i, q, c]
-                    for j in range(n_out):
-                        col[base + q * n_out + j] += dlt[d0 + j, c] * b
-        toff += n_in * M1 * n_out
-        a_off += n_in
-
-
-@kernel
-def kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols):
-    """Complete ``lb_step``'s update after :func:`kan_batch_backward_add`, and the norm estimates.
-
-    Candidates flagged by :func:`kan_batch_gather_near` are redone on their
-    copy with the very kernels of ``lb_step`` — ``dot``, the projection
-    coefficient, ``scale``, the update, ``rescale_to_ball`` — and copied back
-    when that changed anything.  For the others the projection coefficient
-    is 0 and ``‖θ̂‖²`` advances in closed form, ``‖θ̂ + hγg‖² = ‖θ̂‖² + 2hγ θ̂ᵀg
-    + (hγ)²‖g‖²``; one that may now be at ``θ̄`` goes through
-    ``rescale_to_ball`` too.
-    """
-    C, p = thT.shape[1], thT.shape[0]
-    near = theta_bar * theta_bar * (1.0 - NEAR)
-    tg, n2, err, g2, flag = vec[V_TG], vec[V_N2], vec[V_ERR], vec[V_G2], vec[V_NEAR]
-    rel = _rel_rounding(p)
-    n_copy = 0
-    for c in range(C):
-        if flag[c] == 0.0:
-            scale_ = np.sqrt(n2[c]) + hg * np.sqrt(g2[c])       # bounds every term of the sum
-            n2[c] = n2[c] + 2.0 * hg * tg[c] + hg * hg * g2[c]
-            err[c] = err[c] + rel * scale_ * scale_
-            if not (n2[c] + err[c] >= near or not np.isfinite(n2[c])):
-                continue
-            for r in range(p):                               # crossed into the band
-                cols[c, r] = thT[r, c]
-            changed = rescale_to_ball(cols[c], theta_bar) == theta_bar
-        else:
-            col = cols[c]
-            coef = projection_coefficient(dot(col, col), tg[c], theta_bar)
-            if coef != 0.0:
-                scale(col, 1.0 - hg * coef)
-            _lane_add(hg, col, ip, X, span, dlt, c)
-            changed = rescale_to_ball(col, theta_bar) == theta_bar or coef != 0.0
-        n2[c] = dot(cols[c], cols[c])
-        err[c] = rel * n2[c]
-        flag[c] = 2.0 if changed else 0.0
-        n_copy += changed
-    if n_copy == 0:
-        return
-    lanes = np.empty(n_copy, dtype=np.int64)
-    n_copy = 0
-    for c in range(C):
-        if flag[c] == 2.0:
-            lanes[n_copy] = c
-            n_copy += 1
-    # Row by row for all of them: each row of thT is touched once.
-    for r in range(p):
-        for c in lanes:
-            thT[r, c] = cols[c, r]
 
 
 @kernel
