@@ -235,6 +235,20 @@ def cmd_fmu_build(args) -> int:
     return EXIT_OK
 
 
+def cmd_fmu_export(args) -> int:
+    from cosim.run.export import export_controller
+
+    if args.seed is not None and args.init:
+        raise _usage("--seed and --init are alternatives: θ̂(0) is either the seed's draw or the file's")
+    scen = load_scenario(args.scenario)
+    path, spec = export_controller(scen, Path(args.out), args.controller, args.seed, args.init,
+                                   f"{args.fmi}.0", args.cc)
+    origin = f"init file {args.init}" if args.init else f"seed {scen.run.seed if args.seed is None else args.seed}"
+    print(f"{spec.controller} ({spec.network.num_params} parameters, θ̂(0) of {origin}, step {spec.step:g} s) "
+          f"-> {path}  [FMI {spec.fmi_version} co-simulation, modelIdentifier {spec.name}]")
+    return EXIT_OK
+
+
 def cmd_plot(args) -> int:
     from cosim.analysis.plots import plot_folder
 
@@ -363,6 +377,19 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--cc", help="C compiler command (default: $CC, else cc/gcc/clang)")
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
     build.set_defaults(func=cmd_fmu_build)
+    exp = fsub.add_parser("export", help="export a Lyapunov-based controller as a co-simulation FMU (generated C)",
+                          description="Generate C for the scenario's controller (network, gains, θ̂(0) of the seed "
+                                      "or the init file, the law and its update) and build a co-simulation FMU with "
+                                      "the system C compiler; its sources/ and build.sh rebuild it elsewhere.")
+    exp.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
+    exp.add_argument("--controller", choices=("lbkan", "lbdnn", "lblstm"),
+                     help="which controller (default: [controller] kind)")
+    exp.add_argument("--seed", type=_nonneg_int, help="θ̂(0) is this run seed's draw (default: [run] seed)")
+    exp.add_argument("--init", metavar="FILE.npz", help="θ̂(0) from an init-search file instead")
+    exp.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default 2)")
+    exp.add_argument("--out", metavar="FILE.fmu", default="Controller.fmu", help="(default: ./Controller.fmu)")
+    exp.add_argument("--cc", help="C compiler command (default: $CC, else cc/gcc/clang)")
+    exp.set_defaults(func=cmd_fmu_export)
     info = fsub.add_parser("info", help="describe an FMU: version, interfaces, platforms, capabilities, variables",
                            description="Print an FMU's FMI version, co-simulation / model exchange, model "
                                        "identifiers, platforms with binaries, capability flags and variables.")

@@ -19,7 +19,7 @@ from fmus.description import LOG_CATEGORIES, _serialize
 from fmus.models import COMMON_SOURCES
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
 
-from .spec import NETWORK_SOURCES, ExportSpec
+from .spec import NETWORK_SOURCES, VR_BASE, ExportSpec
 
 GENERATION_TOOL = "lbkan-fmu fmu export"
 FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
@@ -161,6 +161,8 @@ def model_description_fmi2(spec: ExportSpec) -> str:
                  "variability": v.variability}
         if v.causality == "parameter":
             attrs["initial"] = "exact"
+        elif v.causality == "local":
+            attrs["initial"] = "calculated"
         sv = ET.SubElement(mv, "ScalarVariable", attrs)
         typed = {"start": _start(v, v.start[i:i + 1])} if v.start else {}
         ET.SubElement(sv, "Boolean" if v.boolean else "Real", typed)
@@ -184,12 +186,14 @@ def model_description_fmi3(spec: ExportSpec) -> str:
                   canGetAndSetFMUState="true", canSerializeFMUState="true")
     _tail(spec, root)
     mv = ET.SubElement(root, "ModelVariables")
-    vr = {v.name: str(100 * v.group) for v in spec.variables()}
+    vr = {v.name: str(VR_BASE * v.group) for v in spec.variables()}
     for v in spec.variables():
         attrs = {"name": v.name, "valueReference": vr[v.name], "description": v.description,
                  "causality": v.causality, "variability": v.variability}
         if v.causality == "parameter":
             attrs["initial"] = "exact"
+        elif v.causality == "local":
+            attrs["initial"] = "calculated"
         if v.start:
             attrs["start"] = _start(v, v.start)
         el = ET.SubElement(mv, "Boolean" if v.boolean else "Float64", attrs)

@@ -5,10 +5,15 @@ produces the C configuration header, ``modelDescription.xml`` and the build
 script (:mod:`fmus.export.generate`), so the binary and its description
 agree by construction.
 
-Value references: ``100 · group`` for a variable (an FMI 3.0 array or a
-scalar), ``100 · group + i`` for element ``i = 1 … n`` of an array in FMI 2.0,
-where the scalars are named ``x[1] … x[n]`` (structured naming convention).
-The groups are those of ``fmus/export/c/controller.h``.
+Value references: ``VR_BASE · group`` for a variable (an FMI 3.0 array or a
+scalar), ``VR_BASE · group + i`` for element ``i = 1, 2, …`` of an array in
+FMI 2.0, where the scalars are named ``x[1] … x[n]`` (structured naming
+convention).  The groups are those of ``fmus/export/c/controller.h``.
+
+``θ̂`` is visible as ``theta`` (local, read-only: it changes at every
+``doStep``) and starts from the fixed parameter ``theta0`` (start value: the
+exported ``θ̂(0)``), which a master may set before initialisation: a warm
+start without re-exporting.
 """
 
 from __future__ import annotations
@@ -27,6 +32,8 @@ from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
 #: Network kind → C file of its kernels and the controller name used in messages.
 NETWORK_SOURCES = {KIND_KAN: "kan.c", KIND_DNN: "dnn.c", KIND_LSTM: "lstm.c"}
 NETWORK_NAMES = {KIND_KAN: "lbkan", KIND_DNN: "lbdnn", KIND_LSTM: "lblstm"}
+#: Value references are ``VR_BASE * group (+ element)`` (as ``controller.h``).
+VR_BASE = 100000
 
 
 @dataclass(frozen=True)
@@ -131,6 +138,10 @@ class ExportSpec:
             vec("input_scale", 14, "parameter", "tunable", "measured state x = input_scale*x_in + input_offset",
                 (1.0,)),
             vec("input_offset", 15, "parameter", "tunable", "see input_scale", (0.0,)),
+            Variable("theta0", 16, "parameter", "fixed", "initial parameter vector theta(0)",
+                     self.network.num_params, tuple(float(v) for v in self.theta0)),
+            Variable("theta", 17, "local", "discrete", "current parameter vector theta (adapted by doStep)",
+                     self.network.num_params),
         ]
         return out
 
@@ -139,9 +150,9 @@ class ExportSpec:
         rows = []
         for v in self.variables():
             if v.size == 1:
-                rows.append((v, 0, v.name, 100 * v.group))
+                rows.append((v, 0, v.name, VR_BASE * v.group))
             else:
-                rows += [(v, i, f"{v.name}[{i + 1}]", 100 * v.group + i + 1) for i in range(v.size)]
+                rows += [(v, i, f"{v.name}[{i + 1}]", VR_BASE * v.group + i + 1) for i in range(v.size)]
         return rows
 
     def token(self) -> str:

@@ -25,7 +25,7 @@ static const double THETA0[N_PARAMS] = { THETA0_VALUES };
 /* Entries shrunk below this are set to zero (law.py TINY: subnormals). */
 #define TINY 1e-150
 
-enum { K_TIME, K_INPUT, K_OUTPUT, K_PARAM };
+enum { K_TIME, K_INPUT, K_OUTPUT, K_PARAM, K_FIXED, K_LOCAL };
 
 typedef struct {
     const char *name;
@@ -52,18 +52,60 @@ static const Group GROUPS[N_GROUPS] = {
     { "u_max", K_PARAM, N_IN, AT(u_max) },
     { "input_scale", K_PARAM, N_IN, AT(input_scale) },
     { "input_offset", K_PARAM, N_IN, AT(input_offset) },
+    { "theta0", K_FIXED, N_PARAMS, AT(theta0) },
+    { "theta", K_LOCAL, N_PARAMS, AT(theta) },
 };
+
+/*
+ * aᵀb in the order numba (LLVM) evaluates law.py's dot on x86-64 with AVX2
+ * and FMA, where it has reassociation and contraction: 16 partial sums (four
+ * vectors of four lanes) fused-multiply-added over the first n & ~15
+ * entries, reduced as ((A3 + A2) + (A1 + A0)) lane-wise, then lanes
+ * (0 + 2) + (1 + 3); the next multiple of four in one vector started from
+ * that sum, reduced alike; the rest one by one. The projection switches where
+ * ‖θ̂‖ = θ̄ at the last bit of this sum, so matching it keeps the exported
+ * controller on the Python trajectory there too (elsewhere any order would
+ * do: it only changes theta_norm at rounding level).
+ */
+#define DOT_BODY(FMA)                                                                   \
+    double s = 0.0;                                                                     \
+    int i = 0, j;                                                                       \
+    if (n >= 16) {                                                                      \
+        double A[16] = { 0.0 }, D[4];                                                   \
+        for (; i + 16 <= n; i += 16)                                                    \
+            for (j = 0; j < 16; j++) A[j] = FMA(a[i + j], b[i + j], A[j]);              \
+        for (j = 0; j < 4; j++) D[j] = (A[12 + j] + A[8 + j]) + (A[4 + j] + A[j]);      \
+        s = (D[0] + D[2]) + (D[1] + D[3]);                                              \
+    }                                                                                   \
+    if (n - i >= 4) {                                                                   \
+        double E[4];                                                                    \
+        E[0] = s; E[1] = E[2] = E[3] = 0.0;                                             \
+        for (; i + 4 <= n; i += 4)                                                      \
+            for (j = 0; j < 4; j++) E[j] = FMA(a[i + j], b[i + j], E[j]);               \
+        s = (E[0] + E[2]) + (E[1] + E[3]);                                              \
+    }                                                                                   \
+    for (; i < n; i++) s = FMA(a[i], b[i], s);                                          \
+    return s;
+
+static double dot_portable(const double *a, const double *b, int n) { DOT_BODY(fma) }
+
+#if defined(__x86_64__) && defined(__GNUC__)
+/* The same with the FMA instructions inlined where the CPU has them (the
+ * portable one calls libm's fma per entry). */
+__attribute__((target("fma"))) static double dot_fma(const double *a, const double *b, int n)
+{
+    DOT_BODY(__builtin_fma)
+}
 
 double net_dot(const double *a, const double *b, int n)
 {
-    double p[8] = { 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0 }, s;
-    int i, j;
-    for (i = 0; i + 8 <= n; i += 8)
-        for (j = 0; j < 8; j++) p[j] += a[i + j] * b[i + j];
-    s = ((p[0] + p[4]) + (p[1] + p[5])) + ((p[2] + p[6]) + (p[3] + p[7]));
-    for (; i < n; i++) s += a[i] * b[i];
-    return s;
+    static int has_fma = -1;
+    if (has_fma < 0) has_fma = __builtin_cpu_supports("fma") ? 1 : 0;
+    return has_fma ? dot_fma(a, b, n) : dot_portable(a, b, n);
 }
+#else
+double net_dot(const double *a, const double *b, int n) { return dot_portable(a, b, n); }
+#endif
 
 static void scale(double *theta, double factor)
 {
@@ -90,6 +132,16 @@ static void rescale_to_ball(ModelState *s)
 
 static double sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : (v == 0.0 ? 0.0 : v)); }
 
+/* θ̂ ← θ̂(0), recurrent state zero (a fresh controller, lbkan_fmu LyapunovController.reset). */
+static void restart_theta(ModelState *s)
+{
+    memcpy(s->theta, s->theta0, sizeof(s->theta));
+    memset(s->rstate, 0, sizeof(s->rstate));
+    s->theta_n2 = net_dot(s->theta, s->theta, N_PARAMS);
+    s->theta_norm = sqrt(s->theta_n2);
+    s->evaluated = 0;
+}
+
 void core_reset(ModelInstance *m)
 {
     ModelState *s = &m->s;
@@ -106,9 +158,8 @@ void core_reset(ModelInstance *m)
         s->input_scale[i] = 1.0;
         s->input_offset[i] = 0.0;
     }
-    memcpy(s->theta, THETA0, sizeof(THETA0));
-    s->theta_n2 = net_dot(s->theta, s->theta, N_PARAMS);
-    s->theta_norm = sqrt(s->theta_n2);
+    memcpy(s->theta0, THETA0, sizeof(THETA0));
+    restart_theta(s);
     s->mode = MODE_INSTANTIATED;
 }
 
@@ -187,12 +238,12 @@ static Status check_gains(ModelInstance *m)
 
 Status core_validate(ModelInstance *m) { return check_gains(m); }
 
-/* ---- variables: value reference = 100 * group (+ element in FMI 2.0 arrays) ---- */
+/* ---- variables: value reference = VR_BASE * group (+ element in FMI 2.0 arrays) ---- */
 
 /* The group of vr and the first element it stands for; NULL if vr is not a variable of this FMU. */
 static const Group *decode(unsigned vr, int *element)
 {
-    const unsigned g = vr / 100, k = vr % 100;
+    const unsigned g = vr / VR_BASE, k = vr % VR_BASE;
     const Group *grp;
     if (g >= N_GROUPS) return NULL;
     grp = &GROUPS[g];
@@ -212,7 +263,7 @@ size_t core_real_count(ModelInstance *m, unsigned vr)
     int element;
     const Group *grp = decode(vr, &element);
     (void)m;
-    if (!grp || vr / 100 == G_ADAPT) return 0;
+    if (!grp || vr / VR_BASE == G_ADAPT) return 0;
     return FMI_MAJOR == 3 ? (size_t)grp->size : 1;
 }
 
@@ -223,7 +274,7 @@ Status core_get_reals(ModelInstance *m, unsigned vr, double *values)
     const size_t count = core_real_count(m, vr);
     const double *field;
     if (!count) return core_unknown_vr(m, vr, "get Real/Float64");
-    if (grp->kind == K_OUTPUT && vr / 100 != G_THETA_NORM && !m->s.evaluated) evaluate(&m->s);
+    if (grp->kind == K_OUTPUT && vr / VR_BASE != G_THETA_NORM && !m->s.evaluated) evaluate(&m->s);
     field = (const double *)((const char *)&m->s + grp->offset) + element;
     for (i = 0; i < (int)count; i++) values[i] = field[i];
     return STATUS_OK;
@@ -241,6 +292,8 @@ Status core_set_reals(ModelInstance *m, unsigned vr, const double *values)
         if (!core_check_mode(m, MODES_SETUP | MODES_RUNNING, "set input")) return STATUS_ERROR;
     } else if (grp->kind == K_PARAM) {
         if (!core_check_mode(m, MODES_SETUP | MODE_STEP, grp->name)) return STATUS_ERROR;
+    } else if (grp->kind == K_FIXED) {
+        if (!core_check_mode(m, MODES_SETUP, grp->name)) return STATUS_ERROR;
     } else {
         core_log(m, STATUS_ERROR, "logStatusError", "Variable %s (vr %u) is calculated and cannot be set.",
                  grp->name, vr);
@@ -250,6 +303,7 @@ Status core_set_reals(ModelInstance *m, unsigned vr, const double *values)
     field = (double *)((char *)&m->s + grp->offset) + element;
     for (i = 0; i < (int)count; i++) field[i] = values[i];
     m->s.evaluated = 0;
+    if (grp->kind == K_FIXED) restart_theta(&m->s);
     /* Gains are checked as they are set: refused values leave the old ones. */
     if (grp->kind == K_PARAM && grp->size == 1 && check_gains(m) != STATUS_OK) {
         m->s = saved;
@@ -272,14 +326,14 @@ Status core_set_real(ModelInstance *m, unsigned vr, double value)
 
 Status core_get_bool(ModelInstance *m, unsigned vr, int *value)
 {
-    if (vr != 100 * G_ADAPT) return core_unknown_vr(m, vr, "get Boolean");
+    if (vr != VR_BASE * G_ADAPT) return core_unknown_vr(m, vr, "get Boolean");
     *value = m->s.adapt;
     return STATUS_OK;
 }
 
 Status core_set_bool(ModelInstance *m, unsigned vr, int value)
 {
-    if (vr != 100 * G_ADAPT) return core_unknown_vr(m, vr, "set Boolean");
+    if (vr != VR_BASE * G_ADAPT) return core_unknown_vr(m, vr, "set Boolean");
     if (!core_check_mode(m, MODES_SETUP | MODE_STEP, "adapt")) return STATUS_ERROR;
     m->s.adapt = value;
     return STATUS_OK;

@@ -12,11 +12,13 @@
 #include "../common/fmu_types.h"
 #include "../common/model_config.h"
 
-/* Variable groups: value reference = 100 * group (+ i for element i = 1..n of
- * an array in FMI 2.0, whose scalars are named x[1] ... x[n]). */
+/* Variable groups: value reference = VR_BASE * group (+ i for element i = 1 ...
+ * of an array in FMI 2.0, whose scalars are named x[1] ... x[n]). */
+#define VR_BASE 100000u
 enum {
     G_TIME = 0, G_X, G_XD, G_XD_DOT, G_U, G_PHI_HAT, G_THETA_NORM,
     G_K_E, G_K_S, G_GAMMA, G_THETA_BAR, G_ADAPT, G_U_MIN, G_U_MAX, G_INPUT_SCALE, G_INPUT_OFFSET,
+    G_THETA0, G_THETA,
     N_GROUPS
 };
 
@@ -36,6 +38,7 @@ typedef struct {
     double theta_norm;
     double theta_n2;            /* θ̂ᵀθ̂ of the current θ̂ (kept, not recomputed, for the projection) */
     double theta[N_PARAMS];
+    double theta0[N_PARAMS];    /* θ̂(0): a fixed parameter, θ̂ starts from it at every (re)initialisation */
     double rstate[N_RSTATE];    /* recurrent state carried between steps (LSTM [h; c]) */
     double work[N_WORK];
     double g[N_G];              /* dense Φ̂'ᵀe (networks that form it) */

@@ -29,10 +29,7 @@ void net_add_sparse(double alpha, double *theta, const double *work);
 void net_commit(double *state, const double *work);
 #endif
 
-/* aᵀb (controller.c). The Python kernels compute these reductions over θ̂
- * with reassociation (lbkan_fmu/jit.py vector_kernel), so no summation order
- * is "the" reference; eight interleaved partial sums let the compiler
- * vectorise them. */
+/* aᵀb in the order of the Python kernels' reassociated dot (controller.c). */
 double net_dot(const double *a, const double *b, int n);
 
 #endif

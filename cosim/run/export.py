@@ -1,0 +1,50 @@
+"""``lbkan-fmu fmu export``: the controller a seeded run would use, as an FMU.
+
+``θ̂(0)`` is exactly the one ``lbkan-fmu run --seed N`` starts from: the
+controller's own stream of the seed (:func:`cosim.run.runner.streams`), or
+the scenario's / the given init file.  Gains, network and the design step
+come from the scenario; the generator and the build are :mod:`fmus.export`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from cosim.config import scenario as sc
+from cosim.run.runner import build_controller, load_init_for, streams
+from lbkan_fmu.errors import ConfigError
+
+#: The controllers the C generator covers (the Lyapunov-based ones).
+EXPORTABLE = ("lbkan", "lbdnn", "lblstm")
+
+
+def export_controller(scenario: sc.Scenario, out: Path, kind: str | None = None, seed: int | None = None,
+                      init: str | None = None, fmi_version: str = "2.0", cc: str | None = None):
+    """Build the controller FMU ``out``; returns ``(path, spec)``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    out : Path
+        The ``.fmu`` file to write.
+    kind : str, optional
+        ``lbkan``, ``lbdnn`` or ``lblstm`` (default ``[controller] kind``).
+    seed : int, optional
+        The run seed whose ``θ̂(0)`` draw is exported (default ``[run] seed``).
+    init : path, optional
+        An ``init-search`` file for this network (checked against it).
+    fmi_version : {"2.0", "3.0"}
+    cc : str, optional
+        The C compiler (default ``$CC``, else cc/gcc/clang).
+    """
+    from fmus.export import ExportSpec, export_fmu
+
+    kind = kind or scenario.controller.kind
+    if kind not in EXPORTABLE:
+        raise ConfigError(f"cannot export controller {kind!r}: the C generator covers the Lyapunov-based "
+                          f"controllers {', '.join(EXPORTABLE)}")
+    theta0 = None if init is None else load_init_for(init, scenario, kind)
+    _, _, ctrl_rng = streams(scenario.run.seed if seed is None else seed)
+    ctrl = build_controller(scenario, ctrl_rng, kind, theta0=theta0)
+    spec = ExportSpec.from_controller(ctrl, fmi_version)
+    return export_fmu(spec, Path(out), cc), spec

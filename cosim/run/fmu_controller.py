@@ -1,0 +1,237 @@
+"""A controller FMU (``lbkan-fmu fmu export``) behind the controller contract of :mod:`lbkan_fmu.protocol`.
+
+``[controller] kind = "fmu"`` runs the exported C controller inside our own
+master.  One :meth:`FMUController.step` is what a master that sets inputs
+before reading outputs does with the FMU: set ``x``, ``xd``, ``xd_dot``; read
+``u`` and ``phi_hat`` (a direct feed-through: ``u_k`` from ``x_k``); ``doStep``
+from ``t_k`` (``θ̂`` advances with the error at ``t_k``); read ``theta_norm``
+and ``theta``.  So a run with the FMU equals a run with the Python
+controller of the same ``θ̂(0)`` (SPEC §7.1; ``tests/test_export_runs.py``).
+
+``θ̂`` lives inside the FMU: :meth:`get_params` reads its ``theta``
+variable; :meth:`set_params` and ``reset(theta0)`` set the fixed parameter
+``theta0`` and re-initialise the FMU, which also zeroes an LSTM's
+recurrent state (the Python controller keeps it in ``set_params``).
+Any FMI status worse than Warning is a :class:`RunError` naming the FMU, the
+call, the time and the FMU's last message.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+from itertools import count
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from lbkan_fmu.errors import ConfigError, RunError
+from lbkan_fmu.protocol import Sample
+from plants.fmu import binding as fmi
+from plants.fmu.archive import ArchiveLimits, extract_fmu
+from plants.fmu.description import read_description
+
+log = logging.getLogger("cosim.run.fmu_controller")
+_instances = count(1)
+#: The variables an exported controller has (fmus/export/spec.py), in the order they are moved.
+INPUTS, OUTPUTS, AFTER_STEP, START = ("x", "xd", "xd_dot"), ("u", "phi_hat"), ("theta_norm", "theta"), "theta0"
+
+
+def _resolve(path: Path, md, name: str) -> list[int]:
+    """Value references of the Real/Float64 variable ``name``: FMI 2.0 scalars ``name[1] …``, or one FMI 3.0 array.
+
+    Returns one entry per value (an FMI 3.0 array's reference repeated ``size`` times).
+    """
+    by_name = {v.name: v for v in md.modelVariables if v.type in ("Real", "Float64")}
+    if name in by_name:
+        v = by_name[name]
+        size = int(np.prod([int(d.start) for d in v.dimensions])) if getattr(v, "dimensions", None) else 1
+        return [v.valueReference] * size
+    vrs, i = [], 1
+    while f"{name}[{i}]" in by_name:
+        vrs.append(by_name[f"{name}[{i}]"].valueReference)
+        i += 1
+    if not vrs:
+        raise ConfigError(f"controller FMU {path}: no variable {name!r}; is it an FMU of `lbkan-fmu fmu export`?")
+    return vrs
+
+
+class _Selection(NamedTuple):
+    """What :meth:`plants.fmu.binding.Fmi2Binding.typed_io` needs of a selection."""
+
+    type: str
+    vrs: tuple
+    n_values: int
+
+
+class FMUController:
+    """An exported controller FMU as a :class:`lbkan_fmu.protocol.Controller`.
+
+    Parameters
+    ----------
+    path : path-like
+        The ``.fmu`` file (co-simulation, FMI 2.0 or 3.0).
+    step : float
+        The communication step (the FMU refuses any but its design step).
+    t0 : float
+        Start time of the runs.
+    log_file : path-like, optional
+        Where the FMU's log messages go (``loggingOn`` is then true).
+    limits : ArchiveLimits
+    """
+
+    def __init__(self, path, step: float, t0: float = 0.0, log_file=None, limits: ArchiveLimits = ArchiveLimits()):
+        self.path = Path(path)
+        self.dt, self.t0 = float(step), float(t0)
+        self._b = None
+        self._dir = None
+        self._log_fh = None
+        self._last_problem = ""
+        md, _ = read_description(self.path, limits)
+        if md.coSimulation is None:
+            raise ConfigError(f"controller FMU {self.path} has no co-simulation interface")
+        self.fmi_version = "2.0" if md.fmiVersion == "2.0" else "3.0"
+        self.name = md.coSimulation.modelIdentifier
+        vrs = {k: _resolve(self.path, md, k) for k in (*INPUTS, *OUTPUTS, *AFTER_STEP, START)}
+        self.n = len(vrs["x"])
+        self.p = len(vrs["theta"])
+        if any(len(vrs[k]) != self.n for k in (*INPUTS, *OUTPUTS)) or len(vrs["theta_norm"]) != 1 \
+                or len(vrs[START]) != self.p:
+            raise ConfigError(f"controller FMU {self.path}: x, xd, xd_dot, u, phi_hat must have one size and "
+                              "theta0 the size of theta")
+        try:
+            if log_file is not None:
+                self._log_fh = open(log_file, "a", buffering=1, encoding="utf-8")
+            self._dir = extract_fmu(self.path, limits)
+            self._b = fmi.binding_class(self.fmi_version)(md, "cs", self._dir, f"{self.name}-{next(_instances)}")
+            self._b.instantiate(self._log_fh is not None, self._on_log)
+        except OSError as exc:
+            self.close()
+            raise ConfigError(f"controller FMU {self.path}: {exc}") from None
+        except Exception as exc:
+            self.close()
+            raise ConfigError(f"controller FMU {self.path}: cannot load or instantiate it ({exc})") from None
+        self._io = {k: self._bind(vrs, group, k) for k, group in
+                    (("set_in", INPUTS), ("get_out", OUTPUTS), ("get_after", AFTER_STEP), ("set_theta0", (START,)))}
+        self._do_step = self._b.do_step()
+        n = self.n
+        self._vin = np.frombuffer(self._io["set_in"][1], dtype=float)
+        out = np.frombuffer(self._io["get_out"][1], dtype=float)
+        self._u, self._phi = out[:n], out[n:]
+        after = np.frombuffer(self._io["get_after"][1], dtype=float)
+        self._tn, self._theta = after[:1], after[1:]
+        self._theta0 = None
+        self._ready = self._stepped = self._initialized = False
+        self.theta_norm = float("nan")
+
+    def _bind(self, vrs, group, key):
+        """(call, ctypes buffer, FMI function) moving the variables of ``group`` in one call."""
+        flat = [vr for name in group for vr in vrs[name]]
+        distinct = tuple(dict.fromkeys(flat)) if self.fmi_version == "3.0" else tuple(flat)
+        real = "Real" if self.fmi_version == "2.0" else "Float64"
+        return self._b.typed_io(key[:3], _Selection(real, distinct, len(flat)))
+
+    def _on_log(self, status: int, category: str, message: str) -> None:
+        if status >= fmi.DISCARD:
+            self._last_problem = message
+        if self._log_fh is not None:
+            self._log_fh.write(f"[{fmi.LABELS.get(status, status)}] {category}: {message}\n")
+
+    def _check(self, status: int, call: str, t: float) -> None:
+        if status == fmi.OK:
+            return
+        if status == fmi.WARNING:
+            log.warning("controller FMU %s: %s returned Warning at t=%g", self.path, call, t)
+            return
+        why = f" ({self._last_problem})" if self._last_problem else ""
+        raise RunError(f"controller FMU {self.path}: {call} returned {fmi.LABELS.get(status, status)} "
+                       f"at t={t:g}{why}")
+
+    def _io_call(self, key: str, t: float) -> None:
+        call, _, fname = self._io[key]
+        self._check(call(), fname, t)
+
+    # ------------------------------------------------------------ the contract
+
+    def reset(self, theta0=None) -> None:
+        """(Re-)initialise the FMU at ``t0``: ``θ̂ = θ̂(0)`` (``theta0`` replaces it for this and later resets)."""
+        if self._b is None:
+            raise RuntimeError(f"{self.name}: reset() after close()")
+        if theta0 is not None:
+            self._theta0 = self._checked(theta0)
+        b = self._b
+        if self._initialized:
+            self._check(b.reset(), b.name("reset"), self.t0)
+        self._check(*b.enter_initialization(self.t0), self.t0)
+        if self._theta0 is not None:
+            np.frombuffer(self._io["set_theta0"][1], dtype=float)[:] = self._theta0
+            self._io_call("set_theta0", self.t0)
+        self._check(b.exit_initialization(), b.name("exit_init"), self.t0)
+        self._initialized = self._ready = True
+        self._stepped = False
+        self._io_call("get_after", self.t0)
+        self.theta_norm = float(self._tn[0])
+
+    def step(self, t, x, xd, xd_dot) -> np.ndarray:
+        if not self._ready:
+            raise RuntimeError(f"{self.name}: step() called before reset()")
+        n, v = self.n, self._vin
+        v[:n], v[n:2 * n], v[2 * n:] = x, xd, xd_dot
+        self._io_call("set_in", t)
+        self._io_call("get_out", t)
+        self._check(self._do_step(t, self.dt), self._b.name("do_step"), t)
+        self._io_call("get_after", t)
+        self.theta_norm = float(self._tn[0])
+        self._stepped = True
+        return self._u
+
+    @property
+    def phi_hat(self):
+        return self._phi if self._stepped else None
+
+    @property
+    def sample(self) -> Sample:
+        return Sample(self.phi_hat, self.theta_norm, self._theta, np.empty((2, 0)))
+
+    def _checked(self, theta) -> np.ndarray:
+        theta = np.array(theta, dtype=float, copy=True)
+        if theta.shape != (self.p,):
+            raise ConfigError(f"{self.name}: parameters must have shape ({self.p},), got {theta.shape}")
+        return theta
+
+    def get_params(self) -> np.ndarray:
+        self._io_call("get_after", self.t0)
+        return self._theta.copy()
+
+    def set_params(self, theta) -> None:
+        """Continue from ``theta``: re-initialises the FMU with ``theta0 = theta`` (module docstring)."""
+        theta = self._checked(theta)
+        keep = self._theta0
+        self.reset(theta)
+        self._theta0 = keep
+
+    def close(self) -> None:
+        """Terminate and free the instance, remove the extraction folder; idempotent."""
+        b, self._b = self._b, None
+        self._ready = False
+        try:
+            if b is not None and b.c:
+                if self._initialized:
+                    b.terminate()
+                b.free()
+            elif b is not None:
+                b.unload()
+        finally:
+            if self._dir is not None:
+                shutil.rmtree(self._dir, ignore_errors=True)
+                self._dir = None
+            if self._log_fh is not None:
+                self._log_fh.close()
+                self._log_fh = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
