@@ -208,3 +208,20 @@ def check_vr(path, v) -> None:
     if not isinstance(vr, int) or not 0 <= vr <= MAX_VR:
         raise ConfigError(f"FMU {path}: variable {v.name!r} has value reference {vr!r}; expected an integer in "
                           f"[0, {MAX_VR}]")
+
+
+def element_names(path, names, start_values) -> list[str] | None:
+    """Each name of ``names`` written out as its elements (``["y"]`` → ``["y[1]", "y[2]", "y[3]"]``).
+
+    For the scenario loader, which must know the state dimension n before any
+    plant exists.  ``None`` when the FMU or a name cannot be read: the plant's
+    own checks then give the one-line error.
+    """
+    from plants.fmu.description import _lookup, read_description
+
+    try:
+        md, _ = read_description(path)
+        res = Resolver(path, md, structural_values(md, start_values or {}), _lookup)
+        return [e.label for n in names for e in res.elements(n, "a name", "names", [])]
+    except (ConfigError, TypeError, ValueError):
+        return None
