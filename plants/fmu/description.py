@@ -11,7 +11,6 @@
 
 from __future__ import annotations
 
-import difflib
 import math
 import numbers
 import zipfile
@@ -24,6 +23,7 @@ from lbkan_fmu.errors import ConfigError
 from plants.fmu.archive import ArchiveLimits, check_archive
 from plants.fmu.variables import (FLOAT_TYPES, INT_TYPES, TEXT_TYPES, Resolver, Selection, check_vr, select,
                                   structural_values)
+from plants.fmu.variables import lookup as _lookup
 
 _KINDS = ("auto", "cs", "me")
 _INTEGRATORS = ("euler", "rk4")
@@ -108,20 +108,6 @@ def _settable(v) -> bool:
     if v.variability == "constant" or v.causality in ("independent", "calculatedParameter"):
         return False
     return v.causality in ("parameter", "structuralParameter", "input") or v.initial in ("exact", "approx")
-
-
-def _lookup(path, by_name, name, role, candidates):
-    v = by_name.get(name) if isinstance(name, str) else None
-    if v is not None:
-        return v
-    lower: dict[str, str] = {}
-    for n in by_name:   # case-insensitive: "U4" should suggest "u4"
-        lower.setdefault(n.lower(), n)
-    close = [lower[c] for c in difflib.get_close_matches(str(name).lower(), list(lower), n=3, cutoff=0.6)]
-    shown = ", ".join(candidates[:12]) + (", ..." if len(candidates) > 12 else "")
-    hint = (f"did you mean {', '.join(repr(c) for c in close)}?" if close else
-            f"the candidates are: {shown or 'none'}")
-    raise ConfigError(f"FMU {path} has no variable {name!r} (given as {role}); {hint}")
 
 
 def _check_value(path, v, value, real_types) -> object:

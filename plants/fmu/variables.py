@@ -24,6 +24,7 @@ reuse a number across types).
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
 from dataclasses import dataclass
@@ -67,6 +68,21 @@ class Selection:
     def direct(self) -> bool:
         """The buffer holds exactly the elements, in order: no gather or scatter needed."""
         return self.index == tuple(range(self.n_values))
+
+
+def lookup(path, by_name, name, role, candidates):
+    """The variable ``name``, else a one-line error suggesting close names or listing the candidates."""
+    v = by_name.get(name) if isinstance(name, str) else None
+    if v is not None:
+        return v
+    lower: dict[str, str] = {}
+    for n in by_name:   # case-insensitive: "U4" should suggest "u4"
+        lower.setdefault(n.lower(), n)
+    close = [lower[c] for c in difflib.get_close_matches(str(name).lower(), list(lower), n=3, cutoff=0.6)]
+    shown = ", ".join(candidates[:12]) + (", ..." if len(candidates) > 12 else "")
+    hint = (f"did you mean {', '.join(repr(c) for c in close)}?" if close else
+            f"the candidates are: {shown or 'none'}")
+    raise ConfigError(f"FMU {path} has no variable {name!r} (given as {role}); {hint}")
 
 
 def structural_values(md, start_values) -> dict[int, int]:
@@ -217,11 +233,14 @@ def element_names(path, names, start_values) -> list[str] | None:
     plant exists.  ``None`` when the FMU or a name cannot be read: the plant's
     own checks then give the one-line error.
     """
-    from plants.fmu.description import _lookup, read_description
+    import fmpy
+
+    from plants.fmu.archive import check_archive
 
     try:
-        md, _ = read_description(path)
-        res = Resolver(path, md, structural_values(md, start_values or {}), _lookup)
+        check_archive(path)
+        md = fmpy.read_model_description(str(path))
+        res = Resolver(path, md, structural_values(md, start_values or {}), lookup)
         return [e.label for n in names for e in res.elements(n, "a name", "names", [])]
-    except (ConfigError, TypeError, ValueError):
+    except Exception:       # unreadable FMU or name: the plant's own checks report it
         return None
