@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -19,3 +20,12 @@ def fmu_dir(tmp_path_factory) -> dict[str, Path]:
 def built(fmu_dir) -> dict[str, Path]:
     """The FMUs of :mod:`fmus` by name (the session's :func:`fmu_dir`)."""
     return fmu_dir
+
+
+@pytest.fixture
+def tmp_root(tmp_path, monkeypatch) -> Path:
+    """The folder tempfile uses during the test; it must be empty again when the plant (or extraction) is gone."""
+    root = tmp_path / "tmp"
+    root.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(root))
+    return root

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import stat
-import tempfile
 import zipfile
 from pathlib import Path
 
@@ -11,15 +10,6 @@ import pytest
 
 from lbkan_fmu.errors import ConfigError
 from plants.fmu.archive import ArchiveLimits, check_archive, extract_fmu
-
-
-@pytest.fixture
-def tmpdir_root(tmp_path, monkeypatch) -> Path:
-    """Point tempfile at a private folder so leftovers can be seen."""
-    root = tmp_path / "tmp"
-    root.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(root))
-    return root
 
 
 def make_zip(path: Path, members: dict[str, bytes], symlinks: dict[str, str] | None = None) -> Path:
@@ -43,25 +33,25 @@ def refused(path: Path, root: Path, match: str, limits: ArchiveLimits = ArchiveL
     return msg
 
 
-def test_extracts_a_normal_archive(tmp_path, tmpdir_root):
+def test_extracts_a_normal_archive(tmp_path, tmp_root):
     path = make_zip(tmp_path / "ok.fmu", {"modelDescription.xml": b"<x/>", "binaries/linux64/a.so": b"\0" * 10,
                                           "sources/": b"", "sources/a.c": b"int x;"})
     out = extract_fmu(path)
-    assert out.parent == tmpdir_root
+    assert out.parent == tmp_root
     assert (out / "modelDescription.xml").read_bytes() == b"<x/>"
     assert (out / "binaries/linux64/a.so").stat().st_size == 10
     assert (out / "sources").is_dir()
     assert len(check_archive(path)) == 4
 
 
-def test_missing_file_and_not_a_zip(tmp_path, tmpdir_root):
+def test_missing_file_and_not_a_zip(tmp_path, tmp_root):
     missing = tmp_path / "nope.fmu"
-    msg = refused(missing, tmpdir_root, "does not exist")
+    msg = refused(missing, tmp_root, "does not exist")
     assert "nope.fmu" in msg
     text = tmp_path / "text.fmu"
     text.write_text("not a zip")
-    refused(text, tmpdir_root, "not a zip")
-    refused(tmp_path, tmpdir_root, "not a file")
+    refused(text, tmp_root, "not a zip")
+    refused(tmp_path, tmp_root, "not a file")
 
 
 @pytest.mark.parametrize("name, reason", [
@@ -73,33 +63,33 @@ def test_missing_file_and_not_a_zip(tmp_path, tmpdir_root):
     ("binaries/../../evil.txt", "'..' component"),
     ("binaries\\..\\..\\evil.txt", "'..' component"),
 ])
-def test_member_outside_the_folder(tmp_path, tmpdir_root, name, reason):
+def test_member_outside_the_folder(tmp_path, tmp_root, name, reason):
     # A good member first: nothing at all may be written before the bad one is seen.
     path = make_zip(tmp_path / "bad.fmu", {"modelDescription.xml": b"<x/>", name: b"owned"})
-    msg = refused(path, tmpdir_root, reason)
+    msg = refused(path, tmp_root, reason)
     assert repr(name) in msg
     assert not (tmp_path / "evil.txt").exists()
 
 
-def test_symlink_member(tmp_path, tmpdir_root):
+def test_symlink_member(tmp_path, tmp_root):
     path = make_zip(tmp_path / "link.fmu", {"modelDescription.xml": b"<x/>"}, {"binaries/link": "/etc/passwd"})
-    refused(path, tmpdir_root, "symbolic link")
+    refused(path, tmp_root, "symbolic link")
 
 
-def test_too_many_members(tmp_path, tmpdir_root):
+def test_too_many_members(tmp_path, tmp_root):
     path = make_zip(tmp_path / "many.fmu", {f"f{i}.txt": b"x" for i in range(11)})
-    msg = refused(path, tmpdir_root, "11 members", ArchiveLimits(max_members=10))
+    msg = refused(path, tmp_root, "11 members", ArchiveLimits(max_members=10))
     assert "limit of 10" in msg
     assert extract_fmu(path, ArchiveLimits(max_members=11)).is_dir()
 
 
-def test_too_large(tmp_path, tmpdir_root):
+def test_too_large(tmp_path, tmp_root):
     path = make_zip(tmp_path / "bomb.fmu", {"a.bin": b"\0" * 5000, "b.bin": b"\0" * 5000})
-    msg = refused(path, tmpdir_root, "10000 bytes", ArchiveLimits(max_total_bytes=9999))
+    msg = refused(path, tmp_root, "10000 bytes", ArchiveLimits(max_total_bytes=9999))
     assert "limit of 9999" in msg
 
 
-def test_member_lying_about_its_size(tmp_path, tmpdir_root):
+def test_member_lying_about_its_size(tmp_path, tmp_root):
     """A header that under-declares the size cannot smuggle more bytes past the cap."""
     path = make_zip(tmp_path / "liar.fmu", {"a.bin": b"\0" * 4000})
     data = bytearray(path.read_bytes())
@@ -110,10 +100,10 @@ def test_member_lying_about_its_size(tmp_path, tmpdir_root):
     data[central + 24:central + 28] = (10).to_bytes(4, "little")
     path.write_bytes(bytes(data))
     assert info.file_size == 4000
-    refused(path, tmpdir_root, "extraction failed|limit", ArchiveLimits(max_total_bytes=100))
+    refused(path, tmp_root, "extraction failed|limit", ArchiveLimits(max_total_bytes=100))
 
 
-def test_corrupt_member_cleans_up(tmp_path, tmpdir_root):
+def test_corrupt_member_cleans_up(tmp_path, tmp_root):
     path = make_zip(tmp_path / "crc.fmu", {"modelDescription.xml": b"<x/>", "z.bin": b"abc" * 1000})
     data = bytearray(path.read_bytes())
     with zipfile.ZipFile(path) as zf:
@@ -121,7 +111,7 @@ def test_corrupt_member_cleans_up(tmp_path, tmpdir_root):
     start = info.header_offset + 30 + len(info.filename.encode()) + len(info.extra)
     data[start + 5] ^= 0xFF          # corrupt the deflate stream
     path.write_bytes(bytes(data))
-    refused(path, tmpdir_root, "extraction failed")
+    refused(path, tmp_root, "extraction failed")
 
 
 @pytest.mark.parametrize("field, value", [("max_members", 0), ("max_total_bytes", -1), ("max_members", 1.5)])

@@ -1,0 +1,81 @@
+"""Shared pieces of the FMUPlant tests: variable names, an FMU rewriter, a trivial controller and observer."""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from lbkan_fmu.protocol import Sample
+from plants.fmu.plant import FMUPlant
+
+X, U, F = ("x1", "x2", "x3", "x4"), ("u1", "u2", "u3", "u4"), ("f1", "f2", "f3", "f4")
+W, U3 = ("w1", "w2", "w3"), ("u1", "u2", "u3")
+X0 = np.array([1.0, -2.0, 0.5, 3.0])
+H_FAULT, T_FAULT = 0.125, 0.5          # binary-exact: the fault triggers at step k = 4
+REPO = Path(__file__).resolve().parents[1]
+
+
+def four_state(fmu_dir, name="four_state_fmi2", kind="cs", **kw) -> FMUPlant:
+    return FMUPlant(fmu_dir[name], U, X, F, kind=kind, **kw)
+
+
+def rewrite(src: Path, dst: Path, edit=None, drop=lambda name: False, add: dict | None = None) -> Path:
+    """Copy an FMU, editing its modelDescription.xml, dropping or adding members."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for info in zin.infolist():
+            if drop(info.filename):
+                continue
+            data = zin.read(info)
+            if info.filename == "modelDescription.xml" and edit is not None:
+                data = edit(data.decode()).encode()
+            zout.writestr(info, data)
+        for name, data in (add or {}).items():
+            zout.writestr(name, data)
+    return dst
+
+
+class NegX:
+    """The trivial controller u = -x (Controller contract of lbkan_fmu/protocol.py)."""
+
+    name, n = "neg", 4
+
+    def reset(self, theta0=None):
+        self._u = np.zeros(self.n)
+
+    def step(self, t, x, xd, xd_dot):
+        return np.negative(x, out=self._u)
+
+    @property
+    def phi_hat(self):
+        return np.zeros(self.n)
+
+    @property
+    def sample(self):
+        return Sample.estimate_only(self.phi_hat)
+
+    def get_params(self):
+        return np.zeros(0)
+
+    def set_params(self, theta):
+        pass
+
+
+class Recorder:
+    """Observer keeping a copy of every sampled state."""
+
+    def __init__(self, n_steps, n=4):
+        self.x = np.full((n_steps, n), np.nan)
+        self.status = None
+
+    def observe(self, k, t, x, xd, u, controller):
+        self.x[k] = x
+
+    def finish(self, steps, status):
+        self.steps, self.status = steps, status
+
+
+def const_reference(n=4):
+    zeros = np.zeros(n)
+    return lambda t: (zeros, zeros)
