@@ -122,6 +122,7 @@ def _run_isolated(scen, seed: int, out: Path) -> dict:
 
 
 def cmd_run(args) -> int:
+    from cosim.loop import stop
     from cosim.loop.master import Outcome
     from cosim.run.runner import execute, write_results
 
@@ -131,11 +132,13 @@ def cmd_run(args) -> int:
     if scen.plant.kind == "fmu":
         summary = _run_isolated(scen, seed, out)
     else:
-        summary, rec, _, _ = execute(scen, seed)
-        write_results(out, scen, summary, rec)
+        with stop.handling():
+            summary, rec, _, _ = execute(scen, seed, out=out)
+            write_results(out, scen, summary, rec)
     m = summary
     outcome = Outcome(m["steps"], m["t_end"], m["status"], m["message"])
-    how = {"truncated": "reached the end time", "terminated": "ended by the plant", "failed": "FAILED"}
+    how = {"truncated": "reached the end time", "terminated": "ended by the plant", "failed": "FAILED",
+           stop.INTERRUPTED: "INTERRUPTED"}
     plant = Path(scen.plant.fmu).name if scen.plant.kind == "fmu" else scen.plant.kind
     print(f"{m['controller']} on {plant}, seed {seed}: {how[outcome.status]} after {m['steps']} steps "
           f"(t = {m['t_end']:g} s){': ' + outcome.message if outcome.message else ''}")
@@ -145,6 +148,8 @@ def cmd_run(args) -> int:
           f"(bound {scen.controller.theta_bar:g})")
     print(f"  speed     {m['steps_per_s']:,.0f} steps/s ({m['wall_s']:.3f} s)")
     print(f"  results   {out}/")
+    if outcome.status == stop.INTERRUPTED:
+        return stop.EXIT_INTERRUPTED
     return EXIT_RUN_FAILED if outcome.status == "failed" else EXIT_OK
 
 

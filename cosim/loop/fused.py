@@ -15,6 +15,7 @@ import numpy as np
 
 from lbkan_fmu.jit import kernel
 
+from cosim.loop import stop
 from cosim.loop.master import FAILED, TRUNCATED, Outcome
 from cosim.loop.observers import E2, E2_SS, F2, F2_SS, N_SS, THETA_MAX, Recorder
 from cosim.loop.reference import Sinusoid, sinusoid_into
@@ -24,8 +25,14 @@ from plants.four_state import FourStatePlant, advance_known, drift, scratch
 
 
 @kernel
-def fused_loop(ctrl, x, t0, h, n_steps, ref, pp, rec):
-    """Run up to ``n_steps``; return ``(steps completed, 0 if finite else 1)``.
+def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base):
+    """Run steps ``k_begin … k_end − 1`` of ``n_steps``; return ``(steps completed, 0 if finite else 1)``.
+
+    One chunk of a run: the state lives in the arrays, so chunks run one after
+    the other give the very numbers of one call over ``0 … n_steps − 1``.
+    Step ``k``'s row goes to ``k // every − row_base`` of the recorder's
+    arrays, its snapshot (if any) to ``k // snapshot_every − snap_base`` (the
+    last step's, when it is not a regular one, to the last slot).
 
     Parameters
     ----------
@@ -34,11 +41,13 @@ def fused_loop(ctrl, x, t0, h, n_steps, ref, pp, rec):
     x : ndarray, shape (n,)
         The plant state, advanced in place.
     t0, h : float
-    n_steps : int
+    k_begin, k_end, n_steps : int
     ref : cosim.loop.reference.SinusoidParams
     pp : plants.four_state.PlantParams
     rec : cosim.loop.observers.RecorderArrays
         Filled in place.
+    row_base, snap_base : int
+        Index of the first row and snapshot the arrays hold (0 for a whole run in memory).
     """
     n = x.shape[0]
     e = np.empty(n)
@@ -48,7 +57,7 @@ def fused_loop(ctrl, x, t0, h, n_steps, ref, pp, rec):
     xd_dot = np.empty(n)
     work, pt = scratch(1)
     phi, acc, every, snap_every = ctrl.phi, rec.acc, rec.every, rec.snapshot_every
-    for k in range(n_steps):
+    for k in range(k_begin, k_end):
         t = t0 + k * h
         sinusoid_into(t, ref, xd, xd_dot)
         tn = lb_step_state(ctrl, x, xd, xd_dot, e, h, u)
@@ -70,12 +79,12 @@ def fused_loop(ctrl, x, t0, h, n_steps, ref, pp, rec):
         if tn > acc[THETA_MAX]:
             acc[THETA_MAX] = tn
         if k % snap_every == 0 or k == n_steps - 1:
-            s = k // snap_every if k % snap_every == 0 else rec.snap_t.shape[0] - 1
+            s = k // snap_every - snap_base if k % snap_every == 0 else rec.snap_t.shape[0] - 1
             rec.snap_t[s] = t
             rec.snap_theta[s, :] = ctrl.theta
             rec.snap_ranges[s, :, :] = ctrl.ranges
         if k % every == 0:
-            r = k // every
+            r = k // every - row_base
             rec.t[r] = t
             rec.theta_norm[r] = tn
             for i in range(n):
@@ -94,7 +103,7 @@ def fused_loop(ctrl, x, t0, h, n_steps, ref, pp, rec):
             s += x[i]
         if not np.isfinite(s):
             return k + 1, 1
-    return n_steps, 0
+    return k_end, 0
 
 
 def fused_unfit(plant, controller, reference, observers) -> str:
@@ -123,13 +132,23 @@ def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, o
     rec = observers[0]
     x = plant.reset(x0)
     controller.reset()
-    steps, diverged = fused_loop(controller.kernel_arrays(), x, float(t0), float(h), int(n_steps),
-                                 reference.params(), plant.params, rec.kernel_arrays())
+    ctrl, ref, arrays = controller.kernel_arrays(), reference.params(), rec.kernel_arrays()
+    steps, diverged, n_steps = 0, 0, int(n_steps)
+    # Chunks of the recorder's size (streamed to disk) or of CHUNK_STEPS: between
+    # two, the rows are flushed and the stop flag is read.
+    chunk = min(rec.chunk_steps, stop.CHUNK_STEPS) if rec.sink is None else rec.chunk_steps
+    while steps < n_steps and not diverged and not stop.requested():
+        steps, diverged = fused_loop(ctrl, x, float(t0), float(h), steps, min(n_steps, steps + chunk), n_steps,
+                                     ref, plant.params, arrays, rec.row_base, rec.snap_base)
+        if steps < n_steps and not diverged:
+            rec.flush(steps)
     plant.set_x(x)
     controller.sync_after_kernel()
     t_end = t0 + steps * h
     if diverged:
         outcome = Outcome(steps, t_end, FAILED, f"non-finite state or input at t={t_end:g}")
+    elif steps < n_steps:
+        outcome = Outcome(steps, t_end, stop.INTERRUPTED, f"stopped by {stop.signal_name()} at t={t_end:g}")
     else:
         outcome = Outcome(steps, t_end, TRUNCATED)
     rec.finish(outcome.steps, outcome.status)

@@ -5,8 +5,9 @@ reference at ``t_k``, the controller's input from the plant's outputs, the
 observers see the sample (with the controller's declared
 :class:`lbkan_fmu.protocol.Sample`), then the plant advances over ``[t_k, t_k + h]``
 with ``u_k`` held.  The run ends *truncated* at the master's end time,
-*terminated* when the plant ends it (:class:`PlantTerminated`), or *failed*
-on a non-finite state or input (divergence).  Plant errors propagate after
+*terminated* when the plant ends it (:class:`PlantTerminated`), *failed*
+on a non-finite state or input (divergence), or *interrupted* by a signal
+(:mod:`cosim.loop.stop`).  Plant errors propagate after
 the observers have been told how far the run got.
 """
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from cosim.loop import stop
 from lbkan_fmu.errors import PlantTerminated
 
 TRUNCATED, TERMINATED, FAILED = "truncated", "terminated", "failed"
@@ -57,6 +59,9 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
     try:
         for k in range(n_steps):
             t = t0 + k * h
+            if k % stop.CHECK_EVERY == 0 and stop.requested():
+                outcome = Outcome(k, t, stop.INTERRUPTED, f"stopped by {stop.signal_name()} at t={t:g}")
+                break
             xd, xd_dot = reference(t)
             u = controller.step(t, y, xd, xd_dot)
             if observers:

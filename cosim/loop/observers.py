@@ -73,14 +73,30 @@ class Recorder:
         ``k = 0, snapshot_every, …`` and at the last step.
     n_params, n_nodes : int
         Sizes of the controller's parameter vector and node ranges.
+    sink : object, optional
+        Where the rows go as the run goes (:class:`cosim.results.chunks.ChunkWriter`:
+        ``append(series, snapshots)``): the arrays then hold one chunk of
+        ``chunk_steps`` steps (rounded to a multiple of ``every``), flushed at
+        each chunk boundary and at :meth:`finish`, so memory does not grow
+        with the run.  Without one the whole run is kept in memory
+        (:meth:`arrays`, :meth:`snapshots`).
+    chunk_steps : int
     """
 
     def __init__(self, n_steps: int, every: int, n: int, h: float, steady_from: float, drift=None,
-                 snapshot_every: int | None = None, n_params: int = 0, n_nodes: int = 0):
+                 snapshot_every: int | None = None, n_params: int = 0, n_nodes: int = 0, sink=None,
+                 chunk_steps: int = 1 << 16):
         rows = (n_steps + every - 1) // every
         self.n_steps = int(n_steps)
         self.snapshot_every = int(snapshot_every or n_steps)
         snaps = (n_steps - 1) // self.snapshot_every + 2     # the regular ones and the last step
+        self.sink = sink
+        self.chunk_steps = max(1, chunk_steps // every) * every if sink is not None else self.n_steps
+        if sink is not None:     # one chunk's rows and snapshots (+1: a chunk need not start on one)
+            rows = min(rows, self.chunk_steps // every)
+            snaps = min(snaps, self.chunk_steps // self.snapshot_every + 3)
+        #: First step, row and snapshot index the arrays hold (0 for a run kept in memory).
+        self.k_base = self.row_base = self.snap_base = 0
         self.snap_t = np.full(snaps, np.nan)
         self.snap_theta = np.zeros((snaps, n_params))
         self.snap_ranges = np.zeros((snaps, 2, n_nodes))
@@ -102,6 +118,8 @@ class Recorder:
                               self.snap_theta, self.snap_ranges)
 
     def observe(self, k, t, x, xd, u, sample) -> None:
+        if k - self.k_base >= self.chunk_steps:
+            self.flush(k)
         e = x - xd
         e2 = float(e @ e)
         phi = sample.phi_hat
@@ -122,14 +140,14 @@ class Recorder:
         if tn > acc[THETA_MAX]:
             acc[THETA_MAX] = tn
         if k % self.snapshot_every == 0 or k == self.n_steps - 1:
-            s = k // self.snapshot_every if k % self.snapshot_every == 0 else self.snap_t.size - 1
+            s = k // self.snapshot_every - self.snap_base if k % self.snapshot_every == 0 else self.snap_t.size - 1
             self.snap_t[s] = t
             if self.snap_theta.shape[1]:
                 self.snap_theta[s] = sample.theta
             if self.snap_ranges.shape[2]:
                 self.snap_ranges[s] = sample.node_ranges
         if k % self.every == 0:
-            r = k // self.every
+            r = k // self.every - self.row_base
             self.t[r] = t
             self.x[r] = x
             self.xd[r] = xd
@@ -144,6 +162,23 @@ class Recorder:
     def finish(self, steps: int, status: str) -> None:
         self.steps = int(steps)
         self.status = status
+        self.flush(self.steps)
+
+    def flush(self, k_next: int) -> None:
+        """Steps ``k_base … k_next − 1`` are done: hand their rows to the sink and start a chunk at ``k_next``.
+
+        ``k_next`` is a multiple of ``every`` except at the end of the run.
+        Without a sink, nothing (the arrays hold the whole run).
+        """
+        if self.sink is None or k_next < self.k_base:
+            return
+        rows = -(-k_next // self.every) - self.row_base
+        kept = np.isfinite(self.snap_t)
+        self.sink.append(_trim(self._series(), rows), _trim(self._snaps(kept), None))
+        self.snap_t[:] = np.nan
+        self.k_base = k_next
+        self.row_base = k_next // self.every
+        self.snap_base = k_next // self.snapshot_every
 
     @property
     def rows(self) -> int:
@@ -162,20 +197,28 @@ class Recorder:
             "theta_norm_max": float(acc[THETA_MAX]),
         }
 
-    def arrays(self) -> dict:
-        """The recorded samples (trimmed to what was reached), for ``timeseries.npz``."""
-        r = self.rows
-        out = {"t": self.t[:r], "x": self.x[:r], "xd": self.xd[:r], "u": self.u[:r], "e": self.e[:r],
-               "phi_hat": self.phi_hat[:r], "theta_norm": self.theta_norm[:r]}
+    def _series(self) -> dict:
+        out = {"t": self.t, "x": self.x, "xd": self.xd, "u": self.u, "e": self.e, "phi_hat": self.phi_hat,
+               "theta_norm": self.theta_norm}
         if self.has_drift:
-            out["f"] = self.f[:r]
+            out["f"] = self.f
         return out
 
-    def snapshots(self) -> dict:
-        """θ̂ snapshots taken so far (and the KAN node input ranges), for ``snapshots.npz``."""
-        kept = np.isfinite(self.snap_t)
+    def _snaps(self, kept) -> dict:
         out = {"t": self.snap_t[kept], "theta": self.snap_theta[kept]}
         if self.snap_ranges.shape[2]:
             out["eta_min"] = self.snap_ranges[kept, 0]
             out["eta_max"] = self.snap_ranges[kept, 1]
         return out
+
+    def arrays(self) -> dict:
+        """The recorded samples (trimmed to what was reached), for ``timeseries.npz`` (a run kept in memory)."""
+        return _trim(self._series(), self.rows)
+
+    def snapshots(self) -> dict:
+        """θ̂ snapshots taken so far (and the KAN node input ranges), for ``snapshots.npz``."""
+        return self._snaps(np.isfinite(self.snap_t))
+
+
+def _trim(arrays: dict, rows) -> dict:
+    return {k: v[:rows] for k, v in arrays.items()}

@@ -22,20 +22,35 @@ import numpy as np
 
 from cosim.config import scenario as sc
 from cosim.results.names import SCENARIO, SNAPSHOTS, SUMMARY, TIMESERIES, make_dir, write_json
-from lbkan_fmu.errors import ConfigError
+from lbkan_fmu.errors import ConfigError, RunError
 
 #: Display names.
 LABELS = {"lbkan": "Lb-KAN", "lbdnn": "Lb-DNN", "lblstm": "Lb-LSTM", "lqr": "LQR"}
 
 
-def write_run(out: Path, scenario: sc.Scenario, summary: dict, arrays: dict, snapshots: dict) -> None:
+def write_run(out: Path, scenario: sc.Scenario, summary: dict, arrays: dict | None = None,
+              snapshots: dict | None = None) -> None:
     """A run folder: ``scenario.toml`` (resolved), ``timeseries.npz`` (``arrays``), ``snapshots.npz``
-    (``snapshots``, possibly empty) and ``summary.json``, in ``out`` (created)."""
+    (``snapshots``, possibly empty) and ``summary.json``, in ``out`` (created).
+
+    ``arrays`` None: the ``.npz`` files are there already (streamed by
+    :class:`cosim.results.chunks.ChunkWriter`).  A write that fails (disk
+    full, read-only) is a :class:`~lbkan_fmu.errors.RunError` naming the file:
+    the run happened, its results are incomplete.
+    """
     out = make_dir(out)
-    (out / SCENARIO).write_text(sc.dumps(scenario), encoding="utf-8")
-    np.savez_compressed(out / TIMESERIES, **arrays)
-    np.savez_compressed(out / SNAPSHOTS, **snapshots)
-    write_json(out / SUMMARY, summary)
+    path = out / SCENARIO
+    try:
+        path.write_text(sc.dumps(scenario), encoding="utf-8")
+        if arrays is not None:
+            path = out / TIMESERIES
+            np.savez_compressed(path, **arrays)
+            path = out / SNAPSHOTS
+            np.savez_compressed(path, **(snapshots or {}))
+        path = out / SUMMARY
+        write_json(path, summary)
+    except OSError as exc:
+        raise RunError(f"{path}: cannot write ({exc.strerror or exc})") from None
 
 
 def write_summary(out: Path, summary: dict) -> None:

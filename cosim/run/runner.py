@@ -222,11 +222,16 @@ def setup(scenario: sc.Scenario, seed: int, kind: str | None = None, log_file=No
 
 
 def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | None = None, observers=(),
-            log_file=None):
+            log_file=None, out: Path | None = None):
     """Run one seeded scenario with the controller ``kind``; return ``(summary, recorder, outcome, setup)``.
 
     ``observers`` are extra observers (they make the run take the generic
-    loop); ``log_file`` receives an FMU plant's log messages.
+    loop); ``log_file`` receives an FMU plant's log messages.  With ``out``
+    the time series streams into that run folder as the run goes
+    (:class:`cosim.results.chunks.ChunkWriter`; memory bounded whatever the
+    duration, a run the disk cannot hold refused before it starts) and
+    :func:`write_results` completes the folder; without it the recorder keeps
+    the whole run in memory.
 
     The summary's ``"loop"`` names the loop that ran (:data:`LOOPS`):
     ``"fused"`` (:func:`cosim.loop.fused.try_fused`, the built-in plant with a
@@ -243,9 +248,15 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     r = scenario.run
     ctrl = s.controller
     declared = ctrl.sample
+    snap_every = max(1, round(r.snapshot_every / r.step))
+    sizes = dict(n_params=declared.theta.size, n_nodes=declared.node_ranges.shape[1])
+    try:
+        sink = None if out is None else _sink(out, r, snap_every, scenario.plant.n, s.plant.drift is not None, sizes)
+    except BaseException:
+        s.plant.close()
+        raise
     rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=s.plant.drift,
-                   snapshot_every=max(1, round(r.snapshot_every / r.step)), n_params=declared.theta.size,
-                   n_nodes=declared.node_ranges.shape[1])
+                   snapshot_every=snap_every, sink=sink, **sizes)
     reason = "fast path off (fast=False)" if not fast else fused_unfit(s.plant, ctrl, s.reference, [rec])
     start = time.perf_counter()
     try:
@@ -261,6 +272,10 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
                              reason)
         if outcome is None:
             outcome = simulate(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec, *observers], s.x0)
+    except BaseException:
+        if rec.sink is not None:
+            rec.sink.discard()
+        raise
     finally:
         s.plant.close()
     wall = time.perf_counter() - start
@@ -285,5 +300,20 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
 
 
 def write_results(out: Path, scenario: sc.Scenario, summary: dict, rec: Recorder) -> None:
-    """The run folder ``out`` (:func:`cosim.results.run_folder.write_run`) of a run and its Recorder."""
-    write_run(out, scenario, summary, rec.arrays(), rec.snapshots())
+    """The run folder ``out`` (:func:`cosim.results.run_folder.write_run`) of a run and its Recorder
+    (whose time series, when it streamed into ``out``, is assembled there)."""
+    if rec.sink is not None:
+        rec.sink.close()
+        write_run(out, scenario, summary)
+    else:
+        write_run(out, scenario, summary, rec.arrays(), rec.snapshots())
+
+
+def _sink(out: Path, r, snap_every: int, n: int, has_drift: bool, sizes: dict):
+    """The chunk writer of a run streaming into ``out``, once the disk is known to hold it."""
+    from cosim.results.chunks import ChunkWriter, check_space, estimate_bytes
+
+    rows = -(-r.n_steps // r.record_every)
+    snaps = (r.n_steps - 1) // snap_every + 2
+    check_space(out, estimate_bytes(rows, n, snaps, sizes["n_params"], sizes["n_nodes"], has_drift))
+    return ChunkWriter(out)

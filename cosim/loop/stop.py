@@ -1,0 +1,87 @@
+"""Stopping a run on SIGINT or SIGTERM: a flag the loops read between chunks of steps.
+
+A compiled loop cannot see a signal (no Python runs inside it), and a Python
+``KeyboardInterrupt`` raised at an arbitrary bytecode would leave a run's
+results half written.  So while :func:`handling` is active, SIGINT and
+SIGTERM only set a flag (and pass the signal on to the child processes
+registered with :func:`forward_to`); the fused loop checks it between chunks of
+:data:`CHUNK_STEPS` steps, the generic master every :data:`CHECK_EVERY` steps,
+the search between blocks.  A loop that sees it ends with status
+:data:`INTERRUPTED`; what was done is written and the CLI exits with
+:data:`EXIT_INTERRUPTED`.  A second signal while the first is being handled
+raises ``KeyboardInterrupt`` (the user insists).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import threading
+
+#: The status of a run stopped by a signal (beside truncated / terminated / failed).
+INTERRUPTED = "interrupted"
+#: 128 + SIGINT, what a shell reports for a command stopped by Ctrl-C.
+EXIT_INTERRUPTED = 130
+#: Steps of the fused loop between two looks at the flag (and two flushes of the
+#: recorded rows): ~0.1 s of compiled steps, far below the 1-s promise.
+CHUNK_STEPS = 1 << 16
+#: Steps of the generic (Python) master between two looks at the flag.
+CHECK_EVERY = 256
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_state = {"signal": 0}
+_children: set[int] = set()
+
+
+def requested() -> bool:
+    """A stop was asked for (a signal arrived while :func:`handling` was active)."""
+    return _state["signal"] != 0
+
+
+def signal_name() -> str:
+    """``"SIGINT"`` / ``"SIGTERM"`` of the stop asked for (``""`` if none)."""
+    return signal.Signals(_state["signal"]).name if _state["signal"] else ""
+
+
+def _handler(signum, frame):
+    if _state["signal"]:
+        raise KeyboardInterrupt
+    _state["signal"] = signum
+    for pid in list(_children):
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def handling():
+    """SIGINT and SIGTERM set the stop flag inside the block (main thread only; else a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.signal(s, _handler) for s in _SIGNALS}
+    _state["signal"] = 0
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def reset_in_child() -> None:
+    """In a forked child: no stop asked yet, and the parent's children are not this one's."""
+    _state["signal"] = 0
+    _children.clear()
+
+
+@contextlib.contextmanager
+def forward_to(pid: int):
+    """Pass a stop on to the child process ``pid`` (as SIGTERM) while the block runs."""
+    _children.add(pid)
+    if requested():
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGTERM)
+    try:
+        yield
+    finally:
+        _children.discard(pid)

@@ -1,0 +1,130 @@
+"""A run's time series written to disk chunk by chunk, so memory does not grow with its length.
+
+:class:`ChunkWriter` is the sink of a streaming :class:`cosim.loop.observers.Recorder`:
+each :meth:`~ChunkWriter.append` writes the rows of one chunk (about
+:data:`cosim.loop.stop.CHUNK_STEPS` steps) to one raw part file per array in
+a hidden folder of the run folder; :meth:`~ChunkWriter.close` assembles them
+into the usual ``timeseries.npz`` and ``snapshots.npz`` — the same files,
+array names and shapes as a run kept in memory writes, read by
+``numpy.load`` — streaming each part into its ``.npy`` member (never the
+whole array in memory), then removes the parts.  Files above
+:data:`COMPRESS_BELOW` bytes are stored uncompressed (deflating gigabytes
+would take longer than the run); ``numpy.load`` reads both alike.
+
+:func:`estimate_bytes` is what a run will write; :func:`check_space` refuses,
+before the first step, a run the disk cannot hold.
+"""
+
+from __future__ import annotations
+
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+from numpy.lib import format as npy
+
+from cosim.results.names import SNAPSHOTS, TIMESERIES, make_dir
+from lbkan_fmu.errors import ConfigError, RunError
+
+#: Results smaller than this are deflated like ``numpy.savez_compressed``.
+COMPRESS_BELOW = 64 * 2**20
+#: The folder of the part files inside a run folder while the run goes.
+PARTS = ".parts"
+
+
+def estimate_bytes(rows: int, n: int, snaps: int, n_params: int, n_nodes: int, has_drift: bool = True) -> int:
+    """Bytes of a run's ``timeseries.npz`` and ``snapshots.npz`` (uncompressed)."""
+    per_row = 2 + n * (6 if has_drift else 5)             # t, theta_norm; x, xd, u, e, phi_hat, (f)
+    per_snap = 1 + n_params + 2 * n_nodes
+    return 8 * (rows * per_row + snaps * per_snap)
+
+
+def check_space(folder: Path, need: int) -> None:
+    """ConfigError when the disk under ``folder`` has less than twice ``need`` free (parts + files)."""
+    probe = Path(folder)
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    free = shutil.disk_usage(probe).free
+    if 2 * need > free:
+        raise ConfigError(f"{folder}: the run would write about {_size(need)} of time series and needs twice that "
+                          f"while it assembles them; the disk has {_size(free)} free (use --decimate, a shorter "
+                          f"duration or a larger [run] snapshot_every)")
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
+        if n < 1024 or unit == "TiB":
+            return f"{n:.1f} {unit}" if unit != "B" else f"{int(n)} B"
+        n /= 1024
+
+
+class ChunkWriter:
+    """Appends chunks of named arrays to part files in ``folder/.parts``; :meth:`close` makes the ``.npz`` files."""
+
+    def __init__(self, folder: Path):
+        self.folder = make_dir(folder)
+        self.parts = make_dir(self.folder / PARTS)
+        self._files: dict[tuple[str, str], tuple[object, tuple, np.dtype]] = {}
+        self._rows: dict[tuple[str, str], int] = {}
+
+    def append(self, series: dict, snapshots: dict) -> None:
+        """Rows of one chunk: ``series`` for ``timeseries.npz``, ``snapshots`` for ``snapshots.npz``."""
+        for group, arrays in ((TIMESERIES, series), (SNAPSHOTS, snapshots)):
+            for name, a in arrays.items():
+                self._write((group, name), np.ascontiguousarray(a))
+
+    def _write(self, key, a: np.ndarray) -> None:
+        if key not in self._files:
+            path = self.parts / f"{key[0]}.{key[1]}"
+            self._files[key] = (self._open(path), a.shape[1:], a.dtype)
+            self._rows[key] = 0
+        f = self._files[key][0]
+        try:
+            a.tofile(f)
+        except OSError as exc:
+            raise RunError(f"{self.folder}: cannot write the time series ({exc.strerror or exc})") from None
+        self._rows[key] += a.shape[0]
+
+    def _open(self, path: Path):
+        try:
+            return open(path, "wb")
+        except OSError as exc:
+            raise RunError(f"{path}: cannot write the time series ({exc.strerror or exc})") from None
+
+    def close(self) -> None:
+        """Assemble ``timeseries.npz`` and ``snapshots.npz`` from the parts and remove them."""
+        try:
+            for f, _, _ in self._files.values():
+                f.close()
+            for group in (TIMESERIES, SNAPSHOTS):
+                self._assemble(group)
+        except OSError as exc:
+            raise RunError(f"{self.folder}: cannot write the time series ({exc.strerror or exc})") from None
+        finally:
+            self.discard()
+
+    def discard(self) -> None:
+        """Close and remove the part files (a run whose results are not kept)."""
+        for f, _, _ in self._files.values():
+            f.close()
+        shutil.rmtree(self.parts, ignore_errors=True)
+
+    def _assemble(self, group: str) -> None:
+        keys = [k for k in self._files if k[0] == group]
+        size = sum((self.parts / f"{g}.{n}").stat().st_size for g, n in keys)
+        how = zipfile.ZIP_DEFLATED if size < COMPRESS_BELOW else zipfile.ZIP_STORED
+        with zipfile.ZipFile(self.folder / group, "w", compression=how, allowZip64=True) as zf:
+            for key in keys:
+                _, tail, dtype = self._files[key]
+                header = {"descr": npy.dtype_to_descr(dtype), "fortran_order": False,
+                          "shape": (self._rows[key], *tail)}
+                with zf.open(f"{key[1]}.npy", "w", force_zip64=True) as member, \
+                        open(self.parts / f"{key[0]}.{key[1]}", "rb") as part:
+                    npy.write_array_header_1_0(member, header) if _fits_1_0(header) else \
+                        npy.write_array_header_2_0(member, header)
+                    shutil.copyfileobj(part, member, 1 << 20)
+
+
+def _fits_1_0(header: dict) -> bool:
+    return len(repr(header)) < 60000
