@@ -71,9 +71,8 @@ def drift_lanes(x, f, pt):
 
 
 @inline_kernel
-def _slope(t, f, u, pp, k):
-    """``k = (f + u) + d(t)`` (the FMUs' order, for bitwise agreement); ``k`` may be ``f``."""
-    d = pp.d_amp * np.cos(pp.d_freq * t)
+def _slope(f, u, d, k):
+    """``k = (f + u) + d`` with ``d = d(t)`` (the FMUs' order, for bitwise agreement); ``k`` may be ``f``."""
     for i in range(4):
         for c in range(k.shape[1]):
             k[i, c] = f[i, c] + u[i, c] + d
@@ -104,21 +103,22 @@ def advance_lanes(t, h, x, u, f, pp, work, pt):
         ts = t + s * hs
         if s > 0:
             drift_lanes(x, f, pt)
-        _slope(ts, f, u, pp, k1)
+        _slope(f, u, pp.d_amp * np.cos(pp.d_freq * ts), k1)
         if pp.integrator == EULER:
             for i in range(4):
                 for c in range(x.shape[1]):
                     x[i, c] += hs * k1[i, c]
             continue
+        d_mid = pp.d_amp * np.cos(pp.d_freq * (ts + hs / 2))     # stages 2 and 3 share their time
         _stage_point(x, hs / 2, k1, xs)
         drift_lanes(xs, k2, pt)
-        _slope(ts + hs / 2, k2, u, pp, k2)
+        _slope(k2, u, d_mid, k2)
         _stage_point(x, hs / 2, k2, xs)
         drift_lanes(xs, k3, pt)
-        _slope(ts + hs / 2, k3, u, pp, k3)
+        _slope(k3, u, d_mid, k3)
         _stage_point(x, hs, k3, xs)
         drift_lanes(xs, k4, pt)
-        _slope(ts + hs, k4, u, pp, k4)
+        _slope(k4, u, pp.d_amp * np.cos(pp.d_freq * (ts + hs)), k4)
         for i in range(4):
             for c in range(x.shape[1]):
                 x[i, c] += hs / 6 * (k1[i, c] + 2 * k2[i, c] + 2 * k3[i, c] + k4[i, c])
