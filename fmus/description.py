@@ -171,11 +171,20 @@ def model_description(spec: ModelSpec) -> str:
 
 def build_description(spec: ModelSpec) -> str:
     """FMI 3.0 ``sources/buildDescription.xml`` (FMI 2.0 lists its files in ``<SourceFiles>``)."""
+    return build_description_xml(spec.name, _c_files(spec))
+
+
+def build_description_xml(model_identifier: str, c_files, include_dirs=(), libraries=()) -> str:
+    """An FMI 3.0 ``buildDescription.xml``: one C99 file set (paths relative to ``sources/``)."""
     root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
-    bc = ET.SubElement(root, "BuildConfiguration", modelIdentifier=spec.name)
+    bc = ET.SubElement(root, "BuildConfiguration", modelIdentifier=model_identifier)
     fs = ET.SubElement(bc, "SourceFileSet", language="C99", compilerOptions="-ffp-contract=off")
-    for f in _c_files(spec):
+    for f in c_files:
         ET.SubElement(fs, "SourceFile", name=f)
+    for d in include_dirs:
+        ET.SubElement(fs, "IncludeDirectory", name=d)
+    for lib in libraries:
+        ET.SubElement(bc, "Library", name=lib)
     return _serialize(root)
 
 

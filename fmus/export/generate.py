@@ -15,7 +15,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from fmus.build import CFLAGS, LIBS
-from fmus.description import LOG_CATEGORIES, _serialize
+from fmus.description import LOG_CATEGORIES, _serialize, build_description_xml
 from fmus.models import COMMON_SOURCES
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
 
@@ -214,11 +214,4 @@ def model_description(spec: ExportSpec) -> str:
 
 def build_description(spec: ExportSpec) -> str:
     """FMI 3.0 ``sources/buildDescription.xml``."""
-    root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
-    bc = ET.SubElement(root, "BuildConfiguration", modelIdentifier=spec.name)
-    fs = ET.SubElement(bc, "SourceFileSet", language="C99", compilerOptions="-ffp-contract=off")
-    for f in c_files(spec):
-        ET.SubElement(fs, "SourceFile", name=f)
-    ET.SubElement(fs, "IncludeDirectory", name="include")
-    ET.SubElement(bc, "Library", name="m")
-    return _serialize(root)
+    return build_description_xml(spec.name, c_files(spec), ("include",), ("m",))

@@ -269,7 +269,7 @@ size_t core_real_count(ModelInstance *m, unsigned vr)
 
 Status core_get_reals(ModelInstance *m, unsigned vr, double *values)
 {
-    int element, i;
+    int element = 0, i;
     const Group *grp = decode(vr, &element);
     const size_t count = core_real_count(m, vr);
     const double *field;
@@ -282,7 +282,7 @@ Status core_get_reals(ModelInstance *m, unsigned vr, double *values)
 
 Status core_set_reals(ModelInstance *m, unsigned vr, const double *values)
 {
-    int element, i;
+    int element = 0, i;
     const Group *grp = decode(vr, &element);
     const size_t count = core_real_count(m, vr);
     ModelState saved;
@@ -335,7 +335,7 @@ Status core_set_bool(ModelInstance *m, unsigned vr, int value)
 {
     if (vr != VR_BASE * G_ADAPT) return core_unknown_vr(m, vr, "set Boolean");
     if (!core_check_mode(m, MODES_SETUP | MODE_STEP, "adapt")) return STATUS_ERROR;
-    m->s.adapt = value;
+    m->s.adapt = value != 0;
     return STATUS_OK;
 }
 

@@ -1,7 +1,8 @@
 /*
  * The network kernels the law (controller.c) calls, one implementation per
- * network kind (kan.c, dnn.c, lstm.c): C ports of lbkan_fmu/networks/*_kernels.py
- * that perform the same floating-point operations in the same order, so that
+ * network kind (kan.c, dnn.c, lstm.c): C ports of the Python kernels
+ * (lbkan_fmu/networks/kan_kernels.py, dnn_kernels.py, lstm_kernels.py) that
+ * perform the same floating-point operations in the same order, so that
  * the exported FMU and the Python controller agree to the last bit wherever
  * the Python kernels are not compiled with reassociation.
  *

@@ -115,15 +115,6 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     return fmi2OK;
 }
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
-{
-    size_t k;
-    if (!c) return fmi2Error;
-    for (k = 0; k < nvr; k++)
-        if (core_get_int(M, vr[k], &value[k]) != STATUS_OK) return fmi2Error;
-    return fmi2OK;
-}
-
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
 {
     size_t k;
@@ -133,37 +124,36 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     return fmi2OK;
 }
 
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[])
+/* Integer and Boolean are both int in FMI 2.0: one loop each way (the
+ * component normalises Booleans). */
+static fmi2Status get_ints(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, int value[],
+                           Status (*get)(ModelInstance *, unsigned, int *))
 {
     size_t k;
     if (!c) return fmi2Error;
     for (k = 0; k < nvr; k++)
-        if (core_set_int(M, vr[k], value[k]) != STATUS_OK) return fmi2Error;
+        if (get(M, vr[k], &value[k]) != STATUS_OK) return fmi2Error;
     return fmi2OK;
 }
 
+static fmi2Status set_ints(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const int value[],
+                           Status (*set)(ModelInstance *, unsigned, int))
+{
+    size_t k;
+    if (!c) return fmi2Error;
+    for (k = 0; k < nvr; k++)
+        if (set(M, vr[k], value[k]) != STATUS_OK) return fmi2Error;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
+{ return get_ints(c, vr, nvr, value, core_get_int); }
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
+{ return set_ints(c, vr, nvr, value, core_set_int); }
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
-{
-    size_t k;
-    int v;
-    if (!c) return fmi2Error;
-    for (k = 0; k < nvr; k++) {
-        if (core_get_bool(M, vr[k], &v) != STATUS_OK) return fmi2Error;
-        value[k] = v ? fmi2True : fmi2False;
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[])
-{
-    size_t k;
-    if (!c) return fmi2Error;
-    for (k = 0; k < nvr; k++)
-        if (core_set_bool(M, vr[k], value[k] != fmi2False) != STATUS_OK) return fmi2Error;
-    return fmi2OK;
-}
+{ return get_ints(c, vr, nvr, value, core_get_bool); }
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
+{ return set_ints(c, vr, nvr, value, core_set_bool); }
 
 /* No component has String variables. */
 static fmi2Status no_such_type(fmi2Component c, size_t nvr, const char *function)

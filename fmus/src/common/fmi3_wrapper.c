@@ -186,51 +186,35 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     return fmi3OK;
 }
 
-fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                        size_t nValueReferences, fmi3Int32 values[], size_t nValues)
-{
-    size_t k;
-    int v;
-    if (check_scalars(instance, nValueReferences, nValues, "fmi3GetInt32") != fmi3OK) return fmi3Error;
-    for (k = 0; k < nValueReferences; k++) {
-        if (core_get_int(M, valueReferences[k], &v) != STATUS_OK) return fmi3Error;
-        values[k] = (fmi3Int32)v;
+/* Int32 and Boolean through the component's int access; one macro so the
+ * two types share the loops (the component normalises Booleans). */
+#define INT_ACCESS(Name, T, get, set)                                                                   \
+    fmi3Status fmi3Get##Name(fmi3Instance instance, const fmi3ValueReference valueReferences[],          \
+                             size_t nValueReferences, T values[], size_t nValues)                        \
+    {                                                                                                    \
+        size_t k;                                                                                        \
+        int v;                                                                                           \
+        if (check_scalars(instance, nValueReferences, nValues, "fmi3Get" #Name) != fmi3OK)               \
+            return fmi3Error;                                                                            \
+        for (k = 0; k < nValueReferences; k++) {                                                         \
+            if (get(M, valueReferences[k], &v) != STATUS_OK) return fmi3Error;                           \
+            values[k] = (T)v;                                                                            \
+        }                                                                                                \
+        return fmi3OK;                                                                                   \
+    }                                                                                                    \
+    fmi3Status fmi3Set##Name(fmi3Instance instance, const fmi3ValueReference valueReferences[],          \
+                             size_t nValueReferences, const T values[], size_t nValues)                  \
+    {                                                                                                    \
+        size_t k;                                                                                        \
+        if (check_scalars(instance, nValueReferences, nValues, "fmi3Set" #Name) != fmi3OK)               \
+            return fmi3Error;                                                                            \
+        for (k = 0; k < nValueReferences; k++)                                                           \
+            if (set(M, valueReferences[k], (int)values[k]) != STATUS_OK) return fmi3Error;              \
+        return fmi3OK;                                                                                   \
     }
-    return fmi3OK;
-}
 
-fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                        size_t nValueReferences, const fmi3Int32 values[], size_t nValues)
-{
-    size_t k;
-    if (check_scalars(instance, nValueReferences, nValues, "fmi3SetInt32") != fmi3OK) return fmi3Error;
-    for (k = 0; k < nValueReferences; k++)
-        if (core_set_int(M, valueReferences[k], (int)values[k]) != STATUS_OK) return fmi3Error;
-    return fmi3OK;
-}
-
-fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, fmi3Boolean values[], size_t nValues)
-{
-    size_t k;
-    int v;
-    if (check_scalars(instance, nValueReferences, nValues, "fmi3GetBoolean") != fmi3OK) return fmi3Error;
-    for (k = 0; k < nValueReferences; k++) {
-        if (core_get_bool(M, valueReferences[k], &v) != STATUS_OK) return fmi3Error;
-        values[k] = v ? fmi3True : fmi3False;
-    }
-    return fmi3OK;
-}
-
-fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, const fmi3Boolean values[], size_t nValues)
-{
-    size_t k;
-    if (check_scalars(instance, nValueReferences, nValues, "fmi3SetBoolean") != fmi3OK) return fmi3Error;
-    for (k = 0; k < nValueReferences; k++)
-        if (core_set_bool(M, valueReferences[k], values[k] ? 1 : 0) != STATUS_OK) return fmi3Error;
-    return fmi3OK;
-}
+INT_ACCESS(Int32, fmi3Int32, core_get_int, core_set_int)
+INT_ACCESS(Boolean, fmi3Boolean, core_get_bool, core_set_bool)
 
 /* ---- FMU state ---- */
 
