@@ -11,12 +11,14 @@ numbers.  :func:`try_fused` runs it when the objects allow and returns
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from lbkan_fmu.jit import kernel
 
 from cosim.loop import stop
-from cosim.loop.master import FAILED, TRUNCATED, Outcome
+from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
 from cosim.loop.observers import E2, E2_SS, F2, F2_SS, N_SS, THETA_MAX, Recorder
 from cosim.loop.reference import Sinusoid, sinusoid_into
 from lbkan_fmu.controller import LyapunovController
@@ -25,8 +27,11 @@ from plants.four_state import FourStatePlant, advance_known, drift, scratch
 
 
 @kernel
-def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base):
-    """Run steps ``k_begin … k_end − 1`` of ``n_steps``; return ``(steps completed, 0 if finite else 1)``.
+def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit):
+    """Run steps ``k_begin … k_end − 1`` of ``n_steps``; return ``(steps completed, code)``.
+
+    ``code``: 0 all good, 1 a non-finite input (``u`` of the last step), 2 a
+    state non-finite or beyond ``limit`` in magnitude (left in ``x``).
 
     One chunk of a run: the state lives in the arrays, so chunks run one after
     the other give the very numbers of one call over ``0 … n_steps − 1``.
@@ -48,6 +53,8 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
         Filled in place.
     row_base, snap_base : int
         Index of the first row and snapshot the arrays hold (0 for a whole run in memory).
+    limit : float
+        ``[run] state_limit``.
     """
     n = x.shape[0]
     e = np.empty(n)
@@ -98,11 +105,10 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
             return k, 1
         # f(x_k) is the first stage's drift: computed once, for the cost and the step.
         advance_known(t, h, x, u, f, pp, work, pt)
-        s = 0.0
         for i in range(n):
-            s += x[i]
-        if not np.isfinite(s):
-            return k + 1, 1
+            a = abs(x[i])
+            if not (a <= limit and a < np.inf):     # NaN fails both
+                return k + 1, 2
     return k_end, 0
 
 
@@ -121,7 +127,8 @@ def fused_unfit(plant, controller, reference, observers) -> str:
     return ""
 
 
-def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, observers, x0=None):
+def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, observers, x0=None,
+              state_limit: float = np.inf):
     """Run the fused loop if the objects are the built-in kinds (:func:`fused_unfit`); else return ``None``.
 
     Resets the plant and the controller like :func:`cosim.loop.master.simulate`
@@ -134,22 +141,35 @@ def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, o
     controller.reset()
     ctrl, ref, arrays = controller.kernel_arrays(), reference.params(), rec.kernel_arrays()
     steps, diverged, n_steps = 0, 0, int(n_steps)
+    # Zero steps: numba compiles (or loads) the loop for these argument types
+    # here, so that the caller can keep that time out of the run's.
+    misses, start = _cache_misses(), time.perf_counter()
+    fused_loop(ctrl, x, float(t0), float(h), 0, 0, n_steps, ref, plant.params, arrays, 0, 0, float(state_limit))
+    compile_s, compiled = time.perf_counter() - start, _cache_misses() > misses
     # Chunks of the recorder's size (streamed to disk) or of CHUNK_STEPS: between
     # two, the rows are flushed and the stop flag is read.
     chunk = min(rec.chunk_steps, stop.CHUNK_STEPS) if rec.sink is None else rec.chunk_steps
     while steps < n_steps and not diverged and not stop.requested():
         steps, diverged = fused_loop(ctrl, x, float(t0), float(h), steps, min(n_steps, steps + chunk), n_steps,
-                                     ref, plant.params, arrays, rec.row_base, rec.snap_base)
+                                     ref, plant.params, arrays, rec.row_base, rec.snap_base, float(state_limit))
         if steps < n_steps and not diverged:
             rec.flush(steps)
     plant.set_x(x)
     controller.sync_after_kernel()
     t_end = t0 + steps * h
     if diverged:
-        outcome = Outcome(steps, t_end, FAILED, f"non-finite state or input at t={t_end:g}")
+        bad = bad_value("state", plant.output_names, x, state_limit) if diverged == 2 else "non-finite input"
+        status, message = FAILED, f"{bad} at t={t_end:g}"
     elif steps < n_steps:
-        outcome = Outcome(steps, t_end, stop.INTERRUPTED, f"stopped by {stop.signal_name()} at t={t_end:g}")
+        status, message = stop.INTERRUPTED, f"stopped by {stop.signal_name()} at t={t_end:g}"
     else:
-        outcome = Outcome(steps, t_end, TRUNCATED)
+        status, message = TRUNCATED, ""
+    outcome = Outcome(steps, t_end, status, message, compile_s, compiled)
     rec.finish(outcome.steps, outcome.status)
     return outcome
+
+
+def _cache_misses() -> int:
+    """Compilations of :func:`fused_loop` so far (numba counts a cache miss per compile)."""
+    stats = getattr(fused_loop, "stats", None)
+    return sum(stats.cache_misses.values()) if stats is not None else 0

@@ -16,23 +16,45 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from cosim.loop import stop
 from lbkan_fmu.errors import PlantTerminated
 
 TRUNCATED, TERMINATED, FAILED = "truncated", "terminated", "failed"
 
 
+def bad_value(what: str, names, values, limit: float = math.inf) -> str:
+    """``"state x2 = -1.4e+182 beyond state_limit 1e+09"`` or ``"input u1 is nan"`` for the first bad
+    component of ``values`` (non-finite, or above ``limit`` in magnitude); ``""`` when none is."""
+    for i, v in enumerate(np.asarray(values, dtype=float)):
+        name = names[i] if i < len(names) else f"{what}[{i + 1}]"
+        if not math.isfinite(v):
+            return f"non-finite {what} {name} = {v}"
+        if abs(v) > limit:
+            return f"{what} {name} = {v:.4g} beyond state_limit {limit:g}"
+    return ""
+
+
 @dataclass(frozen=True)
 class Outcome:
-    """How a run ended: ``steps`` completed, the time reached, status and message."""
+    """How a run ended: ``steps`` completed, the time reached, status and message.
+
+    ``compile_s``: seconds spent before the first step compiling (or loading
+    from the cache) the compiled loop, kept out of the run's wall time;
+    ``compiled``: it was compiled, not loaded.
+    """
 
     steps: int
     t_end: float
     status: str
     message: str = ""
+    compile_s: float = 0.0
+    compiled: bool = False
 
 
-def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, observers=(), x0=None) -> Outcome:
+def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, observers=(), x0=None,
+             state_limit: float = math.inf) -> Outcome:
     """Run the closed loop for ``n_steps`` steps of ``h`` from ``t0``.
 
     Parameters
@@ -47,6 +69,8 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
     observers : sequence
     x0 : ndarray, shape (n,), optional
         Initial state passed to ``plant.reset``.
+    state_limit : float
+        The run fails when a state component's magnitude exceeds it (or is not finite).
 
     Returns
     -------
@@ -54,6 +78,9 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
     """
     y = plant.reset(x0)
     controller.reset()
+    # ‖y‖² ≤ bound² is one product per step and implies every |y_i| ≤ bound;
+    # only past it are the components looked at (limit² capped: no overflow to inf).
+    bound2 = min(state_limit * state_limit, 1.7e308)
     k = 0
     outcome = None
     try:
@@ -69,15 +96,15 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
                 for obs in observers:
                     obs.observe(k, t, y, xd, u, sample)
             if not math.isfinite(u.sum()):
-                outcome = Outcome(k, t, FAILED, f"non-finite input u at t={t:g}")
+                outcome = Outcome(k, t, FAILED, f"{bad_value('input', plant.input_names, u) or 'non-finite input sum'} at t={t:g}")
                 break
             try:
                 y = plant.step(t, h, u)
             except PlantTerminated as exc:
                 outcome = Outcome(k, exc.t, TERMINATED, exc.reason)
                 break
-            if not math.isfinite(y.sum()):
-                outcome = Outcome(k + 1, t0 + (k + 1) * h, FAILED, f"non-finite state at t={t0 + (k + 1) * h:g}")
+            if not y @ y <= bound2 and (why := bad_value("state", plant.output_names, y, state_limit)):
+                outcome = Outcome(k + 1, t0 + (k + 1) * h, FAILED, f"{why} at t={t0 + (k + 1) * h:g}")
                 break
         else:
             outcome = Outcome(n_steps, t0 + n_steps * h, TRUNCATED)

@@ -4,12 +4,12 @@ A compiled loop cannot see a signal (no Python runs inside it), and a Python
 ``KeyboardInterrupt`` raised at an arbitrary bytecode would leave a run's
 results half written.  So while :func:`handling` is active, SIGINT and
 SIGTERM only set a flag (and pass the signal on to the child processes
-registered with :func:`forward_to`); the fused loop checks it between chunks of
+registered with :func:`watch`); the fused loop checks it between chunks of
 :data:`CHUNK_STEPS` steps, the generic master every :data:`CHECK_EVERY` steps,
 the search between blocks.  A loop that sees it ends with status
 :data:`INTERRUPTED`; what was done is written and the CLI exits with
-:data:`EXIT_INTERRUPTED`.  A second signal while the first is being handled
-raises ``KeyboardInterrupt`` (the user insists).
+:data:`EXIT_INTERRUPTED`.  A second signal more than :data:`INSIST_AFTER_S` after
+the first raises ``KeyboardInterrupt`` (the user insists).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import contextlib
 import os
 import signal
 import threading
+import time
 
 #: The status of a run stopped by a signal (beside truncated / terminated / failed).
 INTERRUPTED = "interrupted"
@@ -30,7 +31,10 @@ CHUNK_STEPS = 1 << 16
 CHECK_EVERY = 256
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_state = {"signal": 0}
+#: A second signal this long after the first raises KeyboardInterrupt (sooner: the same
+#: stop arriving twice, e.g. Ctrl-C to the process group and the parent's forward).
+INSIST_AFTER_S = 1.0
+_state = {"signal": 0, "at": 0.0}
 _children: set[int] = set()
 
 
@@ -46,8 +50,10 @@ def signal_name() -> str:
 
 def _handler(signum, frame):
     if _state["signal"]:
-        raise KeyboardInterrupt
-    _state["signal"] = signum
+        if time.monotonic() - _state["at"] > INSIST_AFTER_S:
+            raise KeyboardInterrupt
+        return
+    _state["signal"], _state["at"] = signum, time.monotonic()
     for pid in list(_children):
         with contextlib.suppress(OSError):
             os.kill(pid, signal.SIGTERM)
@@ -68,20 +74,19 @@ def handling():
             signal.signal(s, h)
 
 
-def reset_in_child() -> None:
-    """In a forked child: no stop asked yet, and the parent's children are not this one's."""
-    _state["signal"] = 0
+def in_child() -> None:
+    """In a forked child: the parent's children are not this one's (a stop asked before the
+    fork stays asked)."""
     _children.clear()
 
 
-@contextlib.contextmanager
-def forward_to(pid: int):
-    """Pass a stop on to the child process ``pid`` (as SIGTERM) while the block runs."""
+def watch(pid: int) -> None:
+    """Pass a stop on to the child process ``pid`` (as SIGTERM) until :func:`unwatch`."""
     _children.add(pid)
     if requested():
         with contextlib.suppress(OSError):
             os.kill(pid, signal.SIGTERM)
-    try:
-        yield
-    finally:
-        _children.discard(pid)
+
+
+def unwatch(pid: int) -> None:
+    _children.discard(pid)

@@ -92,16 +92,24 @@ def read_init(path) -> SearchResult:
     path = Path(path)
     if not path.exists():
         raise ConfigError(f"{path}: initialisation file not found")
+    if path.is_dir():
+        raise ConfigError(f"{path}: not an lbkan-fmu initialisation file (a folder; expected the .npz "
+                          f"that init-search writes)")
     try:
-        with np.load(path, allow_pickle=False) as z:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):     # a bare .npy array
+            raise ConfigError(f"{path}: not an lbkan-fmu initialisation file (a single array, expected the "
+                              f".npz that init-search writes)")
+        with loaded as z:
             data = {k: z[k] for k in z.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise ConfigError(f"{path}: not an lbkan-fmu initialisation file ({exc.__class__.__name__})") from None
-    if str(data.get("format", "")) != FILE_FORMAT:
+    if _text(data.get("format")) != FILE_FORMAT:
         raise ConfigError(f"{path}: not an lbkan-fmu initialisation file (no format entry {FILE_FORMAT!r})")
-    if int(data.get("version", -1)) != FILE_VERSION:
-        raise ConfigError(f"{path}: initialisation file version {data.get('version')} is not supported "
-                          f"(this lbkan-fmu reads version {FILE_VERSION})")
+    version = data.get("version")
+    if version is None or version.shape != () or version.dtype.kind not in "iu" or int(version) != FILE_VERSION:
+        raise ConfigError(f"{path}: initialisation file version {version!r} is not supported "
+                          f"(this lbkan-fmu reads version {FILE_VERSION}, an integer)")
     try:
         result = SearchResult(
             theta0=np.asarray(data["theta0"], dtype=float), cost=float(data["best_cost"]),
@@ -113,9 +121,19 @@ def read_init(path) -> SearchResult:
             scenario_toml=str(data["scenario_toml"]))
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(f"{path}: damaged initialisation file ({exc.__class__.__name__}: {exc})") from None
+    if not isinstance(result.architecture, dict):
+        raise ConfigError(f"{path}: damaged initialisation file (architecture is JSON "
+                          f"{type(result.architecture).__name__}, expected an object)")
     if result.theta0.ndim != 1 or not np.all(np.isfinite(result.theta0)):
         raise ConfigError(f"{path}: damaged initialisation file (theta0 is not a vector of finite numbers)")
     return result
+
+
+def _text(value) -> str | None:
+    """A 0-d numpy string entry as str (None for anything else)."""
+    if value is None or value.shape != () or value.dtype.kind not in "US":
+        return None
+    return str(value)
 
 
 def _describe(kind: str, arch: dict, other_kind: str, other: dict) -> str:

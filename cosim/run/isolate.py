@@ -22,6 +22,7 @@ import traceback
 from dataclasses import dataclass
 from multiprocessing.connection import wait
 
+from cosim.loop import stop
 from cosim.results.names import RUN_TMP_PREFIX
 
 
@@ -79,6 +80,7 @@ def _child(conn, fn, args, shared, tmp):
     # inherited from the parent (pytest enables one) would only add a Python
     # stack dump of the dying child to the output.
     faulthandler.disable()
+    stop.in_child()
     try:
         value = fn(*args, progress=shared)
         conn.send(("ok", value, "", ""))
@@ -97,6 +99,7 @@ class _Running:
         self.recv, send = ctx.Pipe(duplex=False)
         self.proc = ctx.Process(target=_child, args=(send, fn, args, self.shared, self.tmp), daemon=True)
         self.proc.start()
+        stop.watch(self.proc.pid)        # a SIGINT/SIGTERM of a `run` reaches the child's loop
         send.close()
 
     def collect(self) -> ChildResult:
@@ -106,6 +109,7 @@ class _Running:
         except (EOFError, OSError):
             message = None
         self.proc.join()
+        stop.unwatch(self.proc.pid)
         self.recv.close()
         shutil.rmtree(self.tmp, ignore_errors=True)
         t = self.shared.value

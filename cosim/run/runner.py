@@ -18,7 +18,9 @@ import numpy as np
 
 from cosim.config import scenario as sc
 from cosim.errors import ConfigError
-from cosim.loop.master import simulate
+from lbkan_fmu.errors import RunError
+from cosim.loop.master import FAILED, Outcome, simulate
+from cosim.run.companions import companion_arrays, companions, metrics_checked
 from cosim.loop.observers import Recorder
 from cosim.loop.reference import Sinusoid
 from cosim.results.init_files import load_init
@@ -64,7 +66,7 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
     return FMUPlant(cfg.fmu, cfg.inputs, cfg.states, cfg.drift or None, kind=cfg.interface,
                     start_values=cfg.start_values, integrator=cfg.integrator, n_substeps=cfg.n_substeps,
                     log_file=log_file, limits=limits, t0=t0, observe=cfg.observe, x0_parameters=cfg.x0_parameters,
-                    event_tolerance=cfg.event_tolerance)
+                    event_tolerance=cfg.event_tolerance, state_scale=cfg.state_scale, state_offset=cfg.state_offset)
 
 
 def _fmu_output_to(log_file) -> None:
@@ -203,6 +205,11 @@ def _build_lqr(scenario: sc.Scenario, plant):
                                     R if R.size > 1 else R[0], **common)
     Q = Q if Q.size == n else Q[0]
     R = R if R.size == n else R[0]
+    act = scenario.plant.actuation()
+    if not act.identity:        # designed on the plant as seen in v, like every controller's output
+        from lbkan_fmu.actuation_kernels import InputMappedPlant
+
+        plant = InputMappedPlant(plant, act)
     return linear.lqr_for_plant(plant, h, Q, R, **common)
 
 
@@ -215,6 +222,11 @@ def setup(scenario: sc.Scenario, seed: int, kind: str | None = None, log_file=No
     try:
         x0, x0_source = initial_state(p, plant, plant_rng)
         controller = build_controller(scenario, ctrl_rng, kind, plant=plant)
+        act = p.actuation()
+        if not act.identity:
+            from lbkan_fmu.actuation_kernels import ActuatedController
+
+            controller = ActuatedController(controller, act)
     except BaseException:
         plant.close()
         raise
@@ -250,14 +262,23 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     declared = ctrl.sample
     snap_every = max(1, round(r.snapshot_every / r.step))
     sizes = dict(n_params=declared.theta.size, n_nodes=declared.node_ranges.shape[1])
+    # A plant that cannot tell f (an FMU without drift variables): no f, rms_f null.
+    drift = s.plant.drift if getattr(s.plant, "has_drift", True) else None
     try:
-        sink = None if out is None else _sink(out, r, snap_every, scenario.plant.n, s.plant.drift is not None, sizes)
+        sink = None if out is None else _sink(out, r, snap_every, scenario.plant.n, drift is not None, sizes)
     except BaseException:
         s.plant.close()
         raise
-    rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=s.plant.drift,
-                   snapshot_every=snap_every, sink=sink, **sizes)
-    reason = "fast path off (fast=False)" if not fast else fused_unfit(s.plant, ctrl, s.reference, [rec])
+    rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=drift,
+                   snapshot_every=snap_every, sink=sink, n_u=len(s.plant.input_names), **sizes)
+    rec.companions = companions(s.controller, s.plant, r.n_steps, r.record_every)
+    if not fast:
+        reason = "fast path off (fast=False)"
+    elif hasattr(ctrl, "clipped_summary"):      # expected, not warned about
+        reason = "input map or actuator limits ([plant] u_min, u_max, input_*): applied by the generic loop"
+    else:
+        reason = fused_unfit(s.plant, ctrl, s.reference, [rec])
+    observers = [*rec.companions, *observers]
     start = time.perf_counter()
     try:
         outcome = None
@@ -265,20 +286,26 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
             if observers:
                 reason = f"extra observers ({', '.join(type(o).__name__ for o in observers)})"
             else:
-                outcome = try_fused(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0)
+                outcome = try_fused(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0,
+                                    state_limit=r.state_limit)
                 reason = "" if outcome is not None else "try_fused declined"
             if reason:
                 _log.warning("%s on %s: generic loop, not the fused one: %s", ctrl.name, scenario.plant.kind,
                              reason)
         if outcome is None:
-            outcome = simulate(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec, *observers], s.x0)
+            try:
+                outcome = simulate(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec, *observers], s.x0,
+                                   state_limit=r.state_limit)
+            except RunError as exc:     # an FMI Error or Fatal: the samples up to the last good step are kept
+                outcome = Outcome(rec.steps, r.t0 + rec.steps * r.step, FAILED, str(exc))
     except BaseException:
         if rec.sink is not None:
             rec.sink.discard()
         raise
     finally:
         s.plant.close()
-    wall = time.perf_counter() - start
+    wall = time.perf_counter() - start - outcome.compile_s
+    outcome = metrics_checked(outcome, rec)
     summary = {
         "controller": ctrl.name,
         "seed": int(seed),
@@ -286,16 +313,22 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         "message": outcome.message,
         "steps": outcome.steps,
         "t_end": outcome.t_end,
+        "t_last_good": r.t0 + (outcome.steps - 1) * r.step if outcome.steps else None,
         "loop": GENERIC if reason else FUSED,
         "loop_reason": reason,
         **rec.metrics(),
         "theta_norm_final": float(ctrl.sample.theta_norm),
         "wall_s": wall,
+        "compile_s": outcome.compile_s, "compiled": outcome.compiled,
         "steps_per_s": outcome.steps / wall if wall > 0 else float("inf"),
         "x0": None if s.x0 is None else s.x0.tolist(), "x0_source": s.x0_source,
         "reference": {"a": s.reference.a.tolist(), "b": s.reference.b.tolist(), "c": s.reference.c.tolist()},
         "scenario": scenario.source,
     }
+    if hasattr(ctrl, "clipped_summary"):
+        summary.update(ctrl.clipped_summary())
+    if hasattr(s.plant, "event_times"):
+        summary["event_times"] = list(s.plant.event_times)
     return summary, rec, outcome, s
 
 
@@ -303,10 +336,32 @@ def write_results(out: Path, scenario: sc.Scenario, summary: dict, rec: Recorder
     """The run folder ``out`` (:func:`cosim.results.run_folder.write_run`) of a run and its Recorder
     (whose time series, when it streamed into ``out``, is assembled there)."""
     if rec.sink is not None:
+        rec.sink.append(companion_arrays(rec), {})
         rec.sink.close()
         write_run(out, scenario, summary)
     else:
-        write_run(out, scenario, summary, rec.arrays(), rec.snapshots())
+        write_run(out, scenario, summary, {**rec.arrays(), **companion_arrays(rec)}, rec.snapshots())
+
+
+def run_folder(scenario: sc.Scenario, seed: int, out: Path, kind: str | None = None, progress=None) -> dict:
+    """One run streamed into the run folder ``out``; return its summary (a child process's task).
+
+    ``progress``: the shared double of :mod:`cosim.run.isolate` an FMU plant's
+    run reports its time to (for a crash report); an FMU's own output goes to
+    ``out/fmu.log``.
+    """
+    from cosim.results.names import FMU_LOG, make_dir
+
+    fmu = scenario.plant.kind == "fmu"
+    observers = []
+    if progress is not None and fmu:
+        from cosim.run.isolate import ProgressObserver
+
+        observers.append(ProgressObserver(progress))
+    log_file = make_dir(out) / FMU_LOG if fmu else None
+    summary, rec, _, _ = execute(scenario, seed, kind=kind, observers=observers, log_file=log_file, out=out)
+    write_results(out, scenario, summary, rec)
+    return summary
 
 
 def _sink(out: Path, r, snap_every: int, n: int, has_drift: bool, sizes: dict):
