@@ -76,7 +76,7 @@ def batch_runs(folder: Path) -> list[Run]:
             kind, seed = entry.get("controller"), entry.get("seed")
             if kind is None or seed is None:
                 continue
-            sub = run_dir(folder, kind, seed)
+            sub = folder / RUNS / entry["id"] if isinstance(entry.get("id"), str) else run_dir(folder, kind, seed)
             path = sub / SUMMARY
             full = read_json(path) if path.is_file() else {}
             runs.append(Run(sub, {**entry, **full, "status": entry.get("status") or full.get("status")}))

@@ -1,0 +1,201 @@
+"""``lbkan-fmu sweep``: runs over axes × seeds × controllers, resumable, on local workers or Dask.
+
+:func:`sweep` plans the runs (:func:`cosim.config.sweep.plan`: stable ids
+from the values each run uses), takes the folder's lock, refuses a folder
+holding another sweep unless resuming or forced, writes ``manifest.json``
+and runs what is not done yet, appending each finished run to
+``runs.jsonl`` as it comes.  Ctrl-C and SIGTERM stop the runs in flight
+(their workers are killed, their temporary folders removed) and the tables
+of what is done are still written; the caller exits 130.  A run that fails
+(divergence, plant error, crash, timeout) is a failed row with its reason,
+and the sweep goes on.  ``compare`` is the sweep with no axes.
+"""
+
+from __future__ import annotations
+
+import shutil
+import signal
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from cosim.config import scenario as sc
+from cosim.config.sweep import plan
+from cosim.errors import ConfigError, RunError
+from cosim.results.names import RUNS, SUMMARY, SUMMARY_CSV, make_dir, write_json
+from cosim.results.run_folder import write_summary
+from cosim.results.sweep_files import (JOURNAL, MANIFEST, RUNS_CSV, RUNS_PARQUET, Journal, Lock, check_folder,
+                                       group_summary, read_journal, scenario_hash, write_group_summary,
+                                       write_manifest, write_runs)
+from cosim.run.isolate import run_one
+from cosim.studies.sweep_runs import check_task, failed_row, run_folder, run_spec, warm_up
+
+EXECUTORS = ("local", "dask")
+
+
+@dataclass(frozen=True)
+class Options:
+    """How a sweep runs (none of it changes a number)."""
+
+    workers: int = 1
+    executor: str = "local"
+    scheduler: str | None = None
+    resume: bool = False
+    retry_failed: bool = False
+    force: bool = False
+    timeout: float | None = None
+    keep: str = "all"
+
+
+@dataclass
+class SweepResult:
+    """The rows of the finished runs (plan order), the groups of ``summary.csv``, what happened."""
+
+    rows: list
+    groups: list
+    specs: list
+    interrupted: bool = False
+    wall_s: float = 0.0
+    reused: int = 0
+    axes: dict = field(default_factory=dict)
+
+    @property
+    def failed(self) -> list:
+        return [r for r in self.rows if r.get("status") == "failed"]
+
+
+class _Terminated(KeyboardInterrupt):
+    pass
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
+def _clean(out: Path, everything: bool) -> None:
+    """Remove temporaries left by a killed sweep; with ``everything`` (``--force``) the earlier sweep too."""
+    runs = out / RUNS
+    if everything:
+        shutil.rmtree(runs, ignore_errors=True)
+        for name in (MANIFEST, JOURNAL, RUNS_CSV, RUNS_PARQUET, SUMMARY, SUMMARY_CSV):
+            (out / name).unlink(missing_ok=True)
+    if runs.is_dir():
+        for tmp in runs.glob("*/.*.tmp"):
+            shutil.rmtree(tmp, ignore_errors=True)
+    tmp_root = out / ".tmp"
+    shutil.rmtree(tmp_root, ignore_errors=True)
+
+
+def _executor(options: Options, todo, shared, tmp_root: Path):
+    from cosim.run.pool import run_chunked
+
+    args = [(s,) for s in todo]
+    if options.executor == "dask":
+        from cosim.run.dask_pool import run_dask
+
+        return run_dask(run_spec, shared, args, options.workers, options.scheduler)
+    return run_chunked(run_spec, shared, args, options.workers, options.timeout, tmp_root)
+
+
+def _check(base: sc.Scenario, kinds, seed: int) -> None:
+    check = run_one(check_task, (base, kinds, seed))
+    if check.status == "error":
+        raise (ConfigError if check.error_type == "config" else RunError)(check.message)
+    if check.status != "ok":
+        raise RunError(f"building the controllers failed: {check.message or check.signal_name}")
+
+
+def sweep(base: sc.Scenario, axes: dict, mode: str, kinds, seeds, out: Path, options: Options = Options(),
+          progress=None, write_tables: bool = True) -> SweepResult:
+    """Run the sweep into ``out``; return its rows (also after an interrupt: ``interrupted``).
+
+    Parameters
+    ----------
+    axes : dict of str to list
+        Scenario keys and their values; ``mode`` ``"product"`` or ``"zip"``.
+    kinds, seeds : sequence
+        The controllers and the seeds (axes too).
+    progress : callable, optional
+        ``progress(done, failed, running, total)`` after every finished run.
+    write_tables : bool
+        ``summary.csv`` grouped by the axes (``compare`` writes its own).
+    """
+    if options.keep not in ("all", "summary"):
+        raise ConfigError(f"--keep {options.keep!r}: expected all or summary")
+    if options.executor not in EXECUTORS:
+        raise ConfigError(f"--executor {options.executor!r}: expected one of {', '.join(EXECUTORS)}")
+    specs = plan(base, axes, mode, kinds, seeds)
+    digest = scenario_hash(base, axes, mode)
+    out = make_dir(out)
+    with Lock(out):
+        resuming = check_folder(out, digest, options.resume, options.force)
+        _clean(out, everything=not resuming)
+        wanted = {s.id for s in specs}
+        done = {k: v for k, v in read_journal(out).items() if k in wanted} if resuming else {}
+        if options.retry_failed:
+            done = {k: v for k, v in done.items() if v.get("status") != "failed"}
+        reused = len(done)
+        write_manifest(out, digest, base, axes, mode, specs,
+                       {"controllers": list(kinds), "seeds": [seeds[0], seeds[-1] + 1] if seeds else [],
+                        "keep": options.keep})
+        todo = [s for s in specs if s.id not in done]
+        journal = Journal(out, fresh=not resuming)
+        for r in done.values():
+            journal.append(r)           # the journal of a resumed sweep stays whole after a retry
+        interrupted = False
+        start = time.perf_counter()
+        old = signal.signal(signal.SIGTERM, _on_sigterm)
+        try:
+            if todo:
+                _check(base, kinds, seeds[0])
+                if options.executor == "local":
+                    warm_up(base, kinds)
+                _run(options, todo, (base, out, options.keep), out, done, journal, progress, len(specs), reused)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            signal.signal(signal.SIGTERM, old)
+            journal.close()
+            shutil.rmtree(out / ".tmp", ignore_errors=True)
+        wall = time.perf_counter() - start
+        rows = [done[s.id] for s in specs if s.id in done]
+        groups = group_summary(rows, list(axes))
+        write_runs(out, rows, list(axes))
+        if write_tables:
+            write_group_summary(out, groups, list(axes))
+            write_json(out / SUMMARY, {"axes": axes, "mode": mode, "interrupted": interrupted, "wall_s": wall,
+                                       "workers": options.workers, "runs": rows})
+    return SweepResult(rows, groups, specs, interrupted, wall, reused, axes)
+
+
+def _run(options, todo, shared, out, done, journal, progress, total, reused) -> None:
+    tmp_root = make_dir(out / ".tmp")
+    failed = sum(r.get("status") == "failed" for r in done.values())
+    if progress:
+        progress(reused, failed, min(options.workers, len(todo)), total)
+    results = _executor(options, [_spec_tuple(s) for s in todo], shared, tmp_root)
+    try:
+        _collect(results, todo, options, out, done, journal, progress, total, failed)
+    finally:
+        results.close()             # an interrupt: the workers are killed here, not when collected
+
+
+def _collect(results, todo, options, out, done, journal, progress, total, failed) -> None:
+    for i, res in results:
+        spec = _spec_tuple(todo[i])
+        if res.status == "ok":
+            r = res.value
+        else:
+            r = failed_row(spec, res)
+            if options.keep == "all":
+                write_summary(run_folder(out, spec[1]), {**r, "status": "failed"})
+        failed += r.get("status") == "failed"
+        done[r["id"]] = r
+        journal.append(r)
+        if progress:
+            left = total - len(done)
+            progress(len(done), failed, min(options.workers, left), total)
+
+
+def _spec_tuple(s) -> tuple:
+    return (s.index, s.id, s.controller, s.seed, s.params)

@@ -1,0 +1,133 @@
+"""The command-line side of ``sweep`` and of the batch options ``compare`` shares.
+
+Kept out of :mod:`cosim.cli` (which imports this lazily): the ``sweep``
+parser, the execution options (workers, executor, resume, timeout), the
+progress bar of a batch and the reading of a ``[sweep]`` table.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_RUN_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+
+
+def batch_bar(label: str):
+    """``progress(done, failed, running, total)`` as one tqdm bar (rate, ETA) on a terminal; None otherwise."""
+    if not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    bar = None
+
+    def update(done: int, failed: int, running: int, total: int) -> None:
+        nonlocal bar
+        if bar is None:
+            bar = tqdm(total=total, initial=done, desc=label, unit="run", leave=True, smoothing=0.1)
+        bar.set_postfix_str(f"failed {failed}, running {running}", refresh=False)
+        bar.update(done - bar.n)
+        if done >= total:
+            bar.close()
+
+    return update
+
+
+def batch_options(args):
+    """The :class:`cosim.studies.sweep.Options` of the command line."""
+    import os
+
+    from cosim.studies.sweep import Options
+
+    return Options(workers=args.workers or os.cpu_count() or 1, executor=args.executor, scheduler=args.scheduler,
+                   resume=args.resume, retry_failed=args.retry_failed, force=args.force,
+                   timeout=args.timeout_per_run, keep=getattr(args, "keep", "all"))
+
+
+def add_batch_arguments(parser, positive_int, positive_float) -> None:
+    """How sweep and compare run: workers, executor, resume, timeout."""
+    parser.add_argument("--workers", type=positive_int, metavar="W", help="processes (default: the number of CPUs)")
+    parser.add_argument("--executor", choices=("local", "dask"), default="local",
+                        help="local: a process pool (default); dask: dask.distributed (pip install 'lbkan-fmu[dask]')")
+    parser.add_argument("--scheduler", metavar="ADDRESS", help="with --executor dask: an existing scheduler "
+                        "(tcp://host:port; default: a LocalCluster of --workers processes)")
+    parser.add_argument("--resume", action="store_true", help="continue the batch in --out: skip finished runs")
+    parser.add_argument("--retry-failed", action="store_true", help="with --resume: rerun failed runs too")
+    parser.add_argument("--force", action="store_true", help="start over in an --out that holds another batch")
+    parser.add_argument("--timeout-per-run", type=positive_float, metavar="S",
+                        help="a run taking longer is stopped and marked failed (local executor)")
+
+
+def add_sweep_parser(sub, scenario_arguments, controller_list, positive_int, positive_float, func) -> None:
+    swp = sub.add_parser("sweep", help="runs over scenario values x seeds x controllers (resumable, Dask)",
+                         description="Run a sweep: every point of the axes (a [sweep] table of the scenario, "
+                                     "--set KEY=V1,V2,...; product or --zip) x --runs seeds x --controllers; "
+                                     "write runs.csv (one row per run), summary.csv (per point), manifest.json "
+                                     "and, with --keep all, one folder per run.")
+    scenario_arguments(swp, "first seed (default: [run] seed)")
+    swp.add_argument("--set", action="append", default=[], metavar="KEY=V1,V2,..",
+                     help="an axis: a scenario key and its TOML values (repeat; adds to or replaces the file's)")
+    swp.add_argument("--zip", action="store_true", help="zip the axes (equal lengths) instead of their product")
+    swp.add_argument("--runs", type=positive_int, metavar="N", help="seeds per point (default: [sweep] runs, else 1)")
+    swp.add_argument("--controllers", type=controller_list, metavar="A,B,..",
+                     help="controllers (default: [sweep] controllers, else [controller] kind)")
+    add_batch_arguments(swp, positive_int, positive_float)
+    swp.add_argument("--keep", choices=("summary", "all"), default="all",
+                     help="all: a folder per run (default); summary: only the rows of runs.csv")
+    swp.add_argument("--out", metavar="DIR", help="output folder (default: results/sweep-<time>)")
+    swp.set_defaults(func=func)
+
+
+def read_sweep_file(path, fmu_dir=None):
+    """``(scenario or path, [sweep] table)``: a file with a ``[sweep]`` table is loaded without it."""
+    import os
+    import tomllib
+
+    from cosim.config import scenario as sc
+
+    if path is None:
+        return None, {}
+    try:
+        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return path, {}                # the loader reports it
+    if "sweep" not in data:
+        return path, {}
+    table = data.pop("sweep")
+    fmu_dir = fmu_dir or os.environ.get("LBKAN_FMU_DIR") or None
+    return sc.from_dict(data, source=str(path), base=Path(path).parent, fmu_dir=fmu_dir), table
+
+
+def run_sweep(args, load_scenario, out: Path) -> int:
+    from cosim.config.sweep import parse_set, sweep_table
+    from cosim.errors import ConfigError
+    from cosim.studies.sweep import sweep
+
+    source, table = read_sweep_file(args.scenario, args.fmu_dir)
+    scen = load_scenario(source, args.duration, args.decimate, args.init or (), args.fmu_dir)
+    axes, opts = sweep_table(table, str(args.scenario)) if table else ({}, {})
+    for text in args.set:
+        key, values = parse_set(text)
+        axes[key] = values
+    mode = "zip" if args.zip else opts.get("mode", "product")
+    kinds = args.controllers or opts.get("controllers") or [scen.controller.kind]
+    runs = args.runs or opts.get("runs", 1)
+    if not isinstance(runs, int) or runs < 1:
+        raise ConfigError(f"{args.scenario}: sweep.runs: expected a positive integer, got {runs!r}")
+    seed = scen.run.seed if args.seed is None else args.seed
+    options = batch_options(args)
+    res = sweep(scen, axes, mode, list(kinds), list(range(seed, seed + runs)), out, options, batch_bar("sweep"))
+    failed = res.failed
+    print(f"{len(res.specs)} runs ({len(res.rows)} done, {len(failed)} failed"
+          f"{f', {res.reused} from before' if res.reused else ''}), {options.workers} workers "
+          f"({options.executor}), {res.wall_s:.1f} s")
+    for r in failed[:10]:
+        print(f"failed: {r['id']}: {r.get('message')}")
+    if len(failed) > 10:
+        print(f"... and {len(failed) - 10} more failed runs (see runs.csv)")
+    print(f"results   {out}/  (runs.csv, summary.csv, manifest.json)")
+    if res.interrupted:
+        print(f"lbkan-fmu: interrupted: {len(res.rows)} of {len(res.specs)} runs done (--resume continues)",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_RUN_FAILED if failed else EXIT_OK
