@@ -347,6 +347,10 @@ def plot_folder(folder: Path, out: Path | None = None) -> list[Path]:
     out = Path(out) if out is not None else folder / "plots"
     if is_run(folder):
         return plot_run(folder, out)
+    from cosim.analysis.sweep_figures import is_sweep, plot_sweep
+
+    if is_sweep(folder):
+        return plot_sweep(folder, out)
     if is_batch(folder):
         return plot_batch(folder, out)
     if (folder / SUMMARY).is_file():
