@@ -210,6 +210,8 @@ def model_config_header(spec: ModelSpec) -> str:
         "#define LBKAN_MODEL_CONFIG_H",
         f'#define MODEL_IDENTIFIER "{spec.name}"',
         '#define COMPONENT_HEADER "model.h"',
+        "#define COMPONENT_HAS_INTS 1",
+        "#define COMPONENT_HAS_BOOLS 0",
         f'#define INSTANTIATION_TOKEN "{instantiation_token(spec)}"',
         f"#define MODEL_HAS_CS {int(spec.co_simulation)}",
         f"#define MODEL_HAS_ME {int(spec.model_exchange)}",

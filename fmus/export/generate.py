@@ -92,6 +92,7 @@ def model_config_header(spec: ExportSpec) -> str:
     defines = [
         ("MODEL_IDENTIFIER", f'"{spec.name}"'),
         ("COMPONENT_HEADER", '"../controller/controller.h"'),
+        ("COMPONENT_HAS_INTS", 0), ("COMPONENT_HAS_BOOLS", 1),
         ("INSTANTIATION_TOKEN", f'"{spec.token()}"'),
         ("MODEL_HAS_CS", 1), ("MODEL_HAS_ME", 0), ("FMI_MAJOR", spec.fmi_major),
         ("N_IN", spec.n), ("N_PARAMS", spec.network.num_params),

@@ -339,18 +339,6 @@ Status core_set_bool(ModelInstance *m, unsigned vr, int value)
     return STATUS_OK;
 }
 
-Status core_get_int(ModelInstance *m, unsigned vr, int *value)
-{
-    (void)value;
-    return core_unknown_vr(m, vr, "get Integer/Int32");
-}
-
-Status core_set_int(ModelInstance *m, unsigned vr, int value)
-{
-    (void)value;
-    return core_unknown_vr(m, vr, "set Integer/Int32");
-}
-
 /* ---- no continuous states: a co-simulation FMU only ---- */
 
 size_t core_n_states(void) { return 0; }

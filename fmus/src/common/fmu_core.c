@@ -111,6 +111,36 @@ Status core_check_nx(ModelInstance *m, size_t nx, const char *function)
     return STATUS_ERROR;
 }
 
+/* ---- variable types a component does not have (model_config.h says which it has) ---- */
+
+#if !COMPONENT_HAS_INTS
+Status core_get_int(ModelInstance *m, unsigned vr, int *value)
+{
+    (void)value;
+    return core_unknown_vr(m, vr, "get Integer/Int32");
+}
+
+Status core_set_int(ModelInstance *m, unsigned vr, int value)
+{
+    (void)value;
+    return core_unknown_vr(m, vr, "set Integer/Int32");
+}
+#endif
+
+#if !COMPONENT_HAS_BOOLS
+Status core_get_bool(ModelInstance *m, unsigned vr, int *value)
+{
+    (void)value;
+    return core_unknown_vr(m, vr, "get Boolean");
+}
+
+Status core_set_bool(ModelInstance *m, unsigned vr, int value)
+{
+    (void)value;
+    return core_unknown_vr(m, vr, "set Boolean");
+}
+#endif
+
 /* ---- FMU state snapshots ---- */
 
 Status core_get_snapshot(ModelInstance *m, void **snapshot)

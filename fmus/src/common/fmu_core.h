@@ -4,7 +4,8 @@
  * (model.h + model_core.c) or the exported controller (fmus/export).
  *
  * model_config.h, generated per FMU, names the component's header in
- * COMPONENT_HEADER. That header defines ModelState, which must begin with
+ * COMPONENT_HEADER and says whether it has Integer and Boolean variables
+ * (COMPONENT_HAS_INTS, COMPONENT_HAS_BOOLS: fmu_core.c refuses the others). That header defines ModelState, which must begin with
  * the fields the FMI state machine needs (mode, time, terminated,
  * last_successful_time) and is plain data: an FMU-state snapshot is a struct
  * copy, so it can never forget a field that is added later.

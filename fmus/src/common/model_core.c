@@ -192,19 +192,6 @@ Status core_set_states(ModelInstance *m, const double *x, size_t nx)
 }
 
 
-/* The plants have no Boolean variables. */
-Status core_get_bool(ModelInstance *m, unsigned vr, int *value)
-{
-    (void)value;
-    return core_unknown_vr(m, vr, "get Boolean");
-}
-
-Status core_set_bool(ModelInstance *m, unsigned vr, int value)
-{
-    (void)value;
-    return core_unknown_vr(m, vr, "set Boolean");
-}
-
 Status core_validate(ModelInstance *m) { return model_validate(m); }
 
 /* ---- continuous states (model exchange) ---- */
