@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lbkan_fmu.errors import ConfigError
-from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step
+from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step, lb_step_actuated
 from lbkan_fmu.protocol import Sample
 
 
@@ -112,6 +112,20 @@ class LyapunovController:
         self.theta_norm = lb_step(self.kind, x, xd, xd_dot, self._theta, self._state, self._ip, self._fp,
                                   self._work, self._g, self._e, self._gains, self.dt, self._u, self._phi,
                                   self._ranges)
+        self._stepped = True
+        return self._u
+
+    def step_actuated(self, t, x, xd, xd_dot, act, u, clipped, counts) -> np.ndarray:
+        """:meth:`step` with the input map and limits ``act`` inside (:func:`lbkan_fmu.lyapunov.lb_step_actuated`).
+
+        Fills ``u`` (the input to apply), ``clipped`` and ``counts``
+        (:func:`lbkan_fmu.actuation.actuate`); returns the law's ``v``.
+        """
+        if not self._ready:
+            raise RuntimeError(f"{self.name}: step() called before reset()")
+        self.theta_norm = lb_step_actuated(self.kind, x, xd, xd_dot, self._theta, self._state, self._ip, self._fp,
+                                           self._work, self._g, self._e, self._gains, self.dt, self._u, self._phi,
+                                           self._ranges, act, u, clipped, counts)
         self._stepped = True
         return self._u
 

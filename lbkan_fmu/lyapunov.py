@@ -25,6 +25,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from lbkan_fmu.actuation import MAP_FULL
+from lbkan_fmu.actuation_kernels import actuate
 from lbkan_fmu.networks.dnn_kernels import dnn_forward, dnn_vjp
 from lbkan_fmu.jit import inline_kernel, kernel
 from lbkan_fmu.networks.kan_kernels import kan_add_vjp, kan_backward, kan_forward, kan_track_ranges
@@ -158,11 +160,23 @@ def lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, 
     float
         ``‖θ̂_{k+1}‖``.
     """
+    lb_law(kind, x, xd, xd_dot, theta, state, ip, fp, work, e, gains, u, phi, ranges)
+    return lb_update(kind, e, theta, state, ip, fp, work, g, gains, h)
+
+
+@inline_kernel
+def lb_law(kind, x, xd, xd_dot, theta, state, ip, fp, work, e, gains, u, phi, ranges):
+    """The first half of :func:`lb_step`: ``Φ̂``, the node ranges, ``e`` and the law's ``u`` (``v``)."""
     net_forward(kind, x, theta, state, ip, fp, work, phi)
     net_track_ranges(kind, ip, work, ranges)
     for i in range(x.shape[0]):
         e[i] = x[i] - xd[i]
     control_law(phi, e, xd_dot, gains[K_E], gains[K_S], u)
+
+
+@inline_kernel
+def lb_update(kind, e, theta, state, ip, fp, work, g, gains, h):
+    """The second half of :func:`lb_step`: the projected Euler step of ``θ̂`` along ``Φ̂'ᵀe``; ``‖θ̂‖``."""
     tg = net_backward(kind, e, theta, state, ip, fp, work, g)
     theta_bar = gains[THETA_BAR]
     hg = h * gains[GAMMA]
@@ -172,6 +186,46 @@ def lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, 
     net_add_update(kind, hg, theta, ip, fp, work, g)
     net_commit(kind, state, work)
     return rescale_to_ball(theta, theta_bar)
+
+
+@kernel
+def lb_step_actuated(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, v, phi, ranges, act, u,
+                     clipped, counts):
+    """:func:`lb_step` with the input map and limits of :mod:`lbkan_fmu.actuation` inside the step.
+
+    The law gives ``v``; :func:`lbkan_fmu.actuation.actuate` maps and clips
+    it into ``u`` and marks the clipped channels; under ``freeze`` the update
+    of this same step then leaves them out: ``e_i = 0`` in ``Φ̂'ᵀe`` for each
+    clipped channel ``i`` of a diagonal map, no update at all (recurrent
+    state still carried) while any channel of a full ``B`` is clipped.
+    ``e`` holds the error the update used on return.
+
+    Parameters
+    ----------
+    kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, phi, ranges
+        As for :func:`lb_step`.
+    v : ndarray, shape (n,)
+        Output: the law's ``v``.
+    act : lbkan_fmu.actuation.ActuationParams
+    u : ndarray, shape (n,)
+        Output: the input to apply.
+    clipped, counts
+        As for :func:`lbkan_fmu.actuation.actuate`.
+
+    Returns
+    -------
+    float
+        ``‖θ̂_{k+1}‖``.
+    """
+    lb_law(kind, x, xd, xd_dot, theta, state, ip, fp, work, e, gains, v, phi, ranges)
+    if actuate(act, v, u, clipped, counts) and act.freeze:
+        if act.mode == MAP_FULL:
+            net_commit(kind, state, work)
+            return np.sqrt(dot(theta, theta))
+        for i in range(e.shape[0]):
+            if clipped[i]:
+                e[i] = 0.0
+    return lb_update(kind, e, theta, state, ip, fp, work, g, gains, h)
 
 
 @inline_kernel

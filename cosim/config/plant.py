@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from cosim.config.schema import need, need_span
+from cosim.config.schema import FieldError, need, need_span
 
 #: Substeps per communication step: far above any real use, a typo cannot ask for hours per step.
 MAX_SUBSTEPS = 10_000
@@ -38,6 +38,16 @@ class PlantConfig:
     Binary changes go to ``fmu.log``); ``event_tolerance`` the width (s) to
     which a model-exchange state event is located; ``max_archive_mib``,
     ``max_archive_members``: extraction caps.
+
+    Maps and limits (:mod:`lbkan_fmu.actuation`; any plant, except the state
+    map: FMUs only): the controller's ``v`` is applied as ``u = B⁻¹ v +
+    input_offset`` with ``input_matrix`` ``B`` (n×n, invertible), or as
+    ``u_i = input_scale_i v_i + input_offset_i``; then clipped to ``[u_min,
+    u_max]`` (per plant input, or one value for all); ``adapt_saturated``:
+    ``"freeze"`` leaves clipped channels out of the Lyapunov-based update,
+    ``"continue"`` adapts as if unclipped.  The measured state is ``x =
+    state_scale · y + state_offset`` of the FMU's ``states`` ``y`` (``drift``
+    outputs scaled the same way, x(0) mapped back).
     """
 
     kind: str = "four_state"
@@ -59,6 +69,14 @@ class PlantConfig:
     event_tolerance: float = 1e-10
     max_archive_mib: float = 1024.0
     max_archive_members: int = 10_000
+    input_matrix: tuple[tuple[float, ...], ...] = ()
+    input_scale: tuple[float, ...] = ()
+    input_offset: tuple[float, ...] = ()
+    u_min: tuple[float, ...] = ()
+    u_max: tuple[float, ...] = ()
+    adapt_saturated: str = "freeze"
+    state_scale: tuple[float, ...] = ()
+    state_offset: tuple[float, ...] = ()
 
     def __post_init__(self):
         need(self.kind in ("four_state", "fmu"), "kind", f"expected \"four_state\" or \"fmu\", got {self.kind!r}")
@@ -74,6 +92,11 @@ class PlantConfig:
         need(not isinstance(self.x0, str) or self.x0 in ("draw", "fmu"), "x0",
              f"expected numbers, \"draw\" or \"fmu\", got {self.x0!r}")
         need(self.event_tolerance > 0, "event_tolerance", f"expected a number > 0, got {self.event_tolerance}")
+        self.actuation()        # the maps and limits are checked here, at load
+        for key in ("state_scale", "state_offset"):
+            values = getattr(self, key)
+            need(len(values) in (0, 1, self.n), key, f"expected 1 or {self.n} values (one per state), got {len(values)}")
+        need(0.0 not in self.state_scale, "state_scale", f"expected non-zero values, got {list(self.state_scale)}")
         if self.kind == "fmu":
             need(bool(self.fmu), "fmu", "expected the path of the FMU file for kind = \"fmu\"")
             need(len(self.drift) in (0, len(self.states)), "drift",
@@ -88,6 +111,30 @@ class PlantConfig:
             need(len(self.inputs) == len(self.states), "inputs",
                  f"expected one input per state ({len(self.states)}): the controller is fully actuated, "
                  f"got {len(self.inputs)}")
+
+    def actuation(self):
+        """The input map and limits (:class:`lbkan_fmu.actuation.Actuation`); a FieldError naming the key."""
+        from lbkan_fmu.actuation import Actuation
+        from lbkan_fmu.errors import ConfigError
+
+        try:
+            act = Actuation(self.n_u, self.input_matrix, self.input_scale, self.input_offset, self.u_min, self.u_max,
+                            self.adapt_saturated)
+            act.params
+        except ConfigError as exc:
+            key, _, message = str(exc).partition(": ")
+            raise FieldError(key, message) from None
+        return act
+
+    def state_map(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """``(state_scale, state_offset)``, each n values (default 1 and 0)."""
+        full = lambda v, d: tuple(v) * self.n if len(v) == 1 else (tuple(v) or (d,) * self.n)
+        return full(self.state_scale, 1.0), full(self.state_offset, 0.0)
+
+    @property
+    def n_u(self) -> int:
+        """The number of plant inputs."""
+        return 4 if self.kind == "four_state" else len(self.inputs)
 
     @property
     def n(self) -> int:

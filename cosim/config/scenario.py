@@ -46,7 +46,8 @@ class RunConfig:
     ``steady_from`` start of the window of the steady-state metrics (s);
     ``record_every`` keep every N-th sample in the time series (metrics use
     every sample); ``snapshot_every`` interval of the θ̂ snapshots (s; the
-    first and the last step are always kept).
+    first and the last step are always kept); ``state_limit``: the run ends
+    *failed* when a state component's magnitude exceeds it (divergence).
     """
 
     duration: float = 100.0
@@ -56,6 +57,7 @@ class RunConfig:
     steady_from: float = 10.0
     record_every: int = 10
     snapshot_every: float = 10.0
+    state_limit: float = 1e9
 
     def __post_init__(self):
         need(self.step > 0 and math.isfinite(self.step), "step", f"expected a number > 0, got {self.step}")
@@ -68,6 +70,7 @@ class RunConfig:
         need(self.seed >= 0, "seed", f"expected an integer >= 0, got {self.seed}")
         need(self.steady_from >= 0, "steady_from", f"expected a number >= 0, got {self.steady_from}")
         need(self.record_every >= 1, "record_every", f"expected an integer >= 1, got {self.record_every}")
+        need(self.state_limit > 0, "state_limit", f"expected a number > 0, got {self.state_limit}")
         need(self.snapshot_every >= self.step, "snapshot_every",
              f"expected a number >= the step ({self.step}), got {self.snapshot_every}")
 

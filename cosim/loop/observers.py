@@ -81,11 +81,20 @@ class Recorder:
         with the run.  Without one the whole run is kept in memory
         (:meth:`arrays`, :meth:`snapshots`).
     chunk_steps : int
+    n_u : int, optional
+        Columns of ``u``: the number of plant inputs (default ``n``; an
+        observe-only run's may differ).
+
+    Attributes
+    ----------
+    companions : list
+        Observers with ``arrays()`` whose series join this one's in
+        ``timeseries.npz`` (:func:`cosim.run.runner.write_results`).
     """
 
     def __init__(self, n_steps: int, every: int, n: int, h: float, steady_from: float, drift=None,
                  snapshot_every: int | None = None, n_params: int = 0, n_nodes: int = 0, sink=None,
-                 chunk_steps: int = 1 << 16):
+                 chunk_steps: int = 1 << 16, n_u: int | None = None):
         rows = (n_steps + every - 1) // every
         self.n_steps = int(n_steps)
         self.snapshot_every = int(snapshot_every or n_steps)
@@ -106,7 +115,9 @@ class Recorder:
         self.drift = drift
         self.has_drift = drift is not None
         self.t = np.zeros(rows)
-        self.x, self.xd, self.u, self.e, self.f, self.phi_hat = (np.zeros((rows, n)) for _ in range(6))
+        self.x, self.xd, self.e, self.f, self.phi_hat = (np.zeros((rows, n)) for _ in range(5))
+        self.u = np.zeros((rows, n if n_u is None else n_u))
+        self.companions: list = []
         self.theta_norm = np.zeros(rows)
         self.acc = np.zeros(6)
         self.steps = 0

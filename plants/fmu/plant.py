@@ -49,6 +49,7 @@ from plants.fmu.description import PlantSpec, fmu_info, format_fmu_info, read_de
 from plants.fmu.ports import Ports, recorded_dtype
 from plants.fmu.variables import TEXT_TYPES
 from plants.fmu.status import StateSnapshots, StatusPolicy
+from plants.fmu.state_map import mapped_step, state_map
 
 __all__ = ["FMUPlant", "fmu_info", "format_fmu_info"]
 
@@ -85,6 +86,9 @@ class FMUPlant(StatusPolicy, StateSnapshots):
         Caps for the extraction.
     t0 : float
         Start time for :meth:`reset` (``reset(t0=...)`` overrides it).
+    state_scale, state_offset : array_like, shape (n,), optional
+        The measured state ``x = state_scale · y + state_offset`` of the state
+        variables ``y`` (default ``x = y``; :mod:`plants.fmu.state_map`).
 
     Attributes
     ----------
@@ -107,7 +111,8 @@ class FMUPlant(StatusPolicy, StateSnapshots):
                  kind: str = "auto", start_values: Mapping[str, object] | None = None,
                  integrator: str = "rk4", n_substeps: int = 1, log_file=None,
                  limits: ArchiveLimits = ArchiveLimits(), t0: float = 0.0, observe: Sequence[str] = (),
-                 x0_parameters: Sequence[str] = (), event_tolerance: float = 1e-10):
+                 x0_parameters: Sequence[str] = (), event_tolerance: float = 1e-10, state_scale=None,
+                 state_offset=None):
         self._b = None
         self._dir: Path | None = None
         self._log_fh = None
@@ -136,6 +141,7 @@ class FMUPlant(StatusPolicy, StateSnapshots):
         self.input_names, self.output_names, self.drift_names = spec.inputs, spec.states, spec.drift
         self.observe_names = spec.observe
         self.x0_default = spec.x0_default
+        self._state_map = state_map(self.path, len(spec.states), state_scale, state_offset)
         self.integrator, self.n_substeps = integrator, int(n_substeps)
         self.log_file = None if log_file is None else Path(log_file)
         self._binding_cls = fmi.binding_class(spec.fmi_version)
@@ -222,15 +228,17 @@ class FMUPlant(StatusPolicy, StateSnapshots):
         else:
             self._stepper = self._make_cs_step(b, ports)
             y0 = ports.read_states(t0)
+        if self._state_map is not None:
+            self._stepper = mapped_step(self._stepper, *self._state_map)
+            return self._state_map[0] * y0 + self._state_map[1]
         return np.array(y0, copy=True)
 
     def _fmu_units(self, x0: np.ndarray, sel) -> list[float]:
         """x(0) as the FMU takes it: the values of ``sel``'s variables (whole arrays, row-major).
 
-        The controller's x and the FMU's variables are the same quantities
-        today (``y0 = x0``); a state map goes here.
+        ``y0 = (x0 − state_offset) / state_scale`` (the state map inverted).
         """
-        y0 = x0
+        y0 = x0 if self._state_map is None else (x0 - self._state_map[1]) / self._state_map[0]
         values = np.array(self._spec.x0_base, dtype=float)   # elements not given keep their start values
         values[list(sel.index)] = y0
         return values.tolist()
@@ -291,7 +299,13 @@ class FMUPlant(StatusPolicy, StateSnapshots):
             return None
         if not self._initialized or self._ports is None:
             raise RuntimeError(f"FMUPlant {self.path.name}: drift() needs a running FMU (call reset())")
-        return np.array(self._ports.read_drift(math.nan), copy=True)
+        f = np.array(self._ports.read_drift(math.nan), copy=True)
+        return f if self._state_map is None else f * self._state_map[0]     # f_x = S f_y
+
+    @property
+    def has_drift(self) -> bool:
+        """Whether :meth:`drift` tells ``f`` (``drift`` variables were named)."""
+        return bool(self.drift_names)
 
     # ------------------------------------------------------------ optional plant methods (plants.protocol)
 
