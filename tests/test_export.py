@@ -214,6 +214,13 @@ def test_the_fmu_controller_meets_the_contract(exported):
     check_controller(lambda: FMUController(exported["2.0"], H))
 
 
+def test_the_fmu_controller_refuses_another_step(exported):
+    from lbkan_fmu.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="exported for the step 0.001 s"):
+        FMUController(exported["3.0"], 2 * H)
+
+
 def _cli(*args, env=None):
     return subprocess.run([sys.executable, "-m", "cosim.cli", *args], capture_output=True, text=True,
                           env={**os.environ, **(env or {})})

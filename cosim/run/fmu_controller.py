@@ -91,6 +91,10 @@ class FMUController:
         md, _ = read_description(self.path, limits)
         if md.coSimulation is None:
             raise ConfigError(f"controller FMU {self.path} has no co-simulation interface")
+        design = getattr(md.defaultExperiment, "stepSize", None)
+        if design is not None and abs(float(design) - self.dt) > 1e-9 * float(design):
+            raise ConfigError(f"controller FMU {self.path} was exported for the step {float(design):g} s, the "
+                              f"scenario's [run] step is {self.dt:g} s (export it again with this scenario)")
         self.fmi_version = "2.0" if md.fmiVersion == "2.0" else "3.0"
         self.name = md.coSimulation.modelIdentifier
         vrs = {k: _resolve(self.path, md, k) for k in (*INPUTS, *OUTPUTS, *AFTER_STEP, START)}
