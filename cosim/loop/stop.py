@@ -25,8 +25,9 @@ INTERRUPTED = "interrupted"
 #: 128 + SIGINT, what a shell reports for a command stopped by Ctrl-C.
 EXIT_INTERRUPTED = 130
 #: Steps of the fused loop between two looks at the flag (and two flushes of the
-#: recorded rows): ~0.1 s of compiled steps, far below the 1-s promise.
-CHUNK_STEPS = 1 << 16
+#: recorded rows): ~30 ms of compiled steps (~0.15 s on a loaded machine), well
+#: below the 1-s promise, and too few calls to cost anything measurable.
+CHUNK_STEPS = 1 << 15
 #: Steps of the generic (Python) master between two looks at the flag.
 CHECK_EVERY = 256
 

@@ -7,9 +7,11 @@ a hidden folder of the run folder; :meth:`~ChunkWriter.close` assembles them
 into the usual ``timeseries.npz`` and ``snapshots.npz`` — the same files,
 array names and shapes as a run kept in memory writes, read by
 ``numpy.load`` — streaming each part into its ``.npy`` member (never the
-whole array in memory), then removes the parts.  Files above
-:data:`COMPRESS_BELOW` bytes are stored uncompressed (deflating gigabytes
-would take longer than the run); ``numpy.load`` reads both alike.
+whole array in memory), then removes the parts.  Files below
+:data:`COMPRESS_BELOW` bytes are deflated (level 1), larger ones stored
+uncompressed: float series deflate by only ~20 %, at ~30 MB/s, which would
+make a long run's (or an interrupted one's) last second a minute;
+``numpy.load`` reads both alike.
 
 :func:`estimate_bytes` is what a run will write; :func:`check_space` refuses,
 before the first step, a run the disk cannot hold.
@@ -27,8 +29,8 @@ from numpy.lib import format as npy
 from cosim.results.names import SNAPSHOTS, TIMESERIES, make_dir
 from lbkan_fmu.errors import ConfigError, RunError
 
-#: Results smaller than this are deflated like ``numpy.savez_compressed``.
-COMPRESS_BELOW = 64 * 2**20
+#: Results smaller than this are deflated; larger ones stored.
+COMPRESS_BELOW = 4 * 2**20
 #: The folder of the part files inside a run folder while the run goes.
 PARTS = ".parts"
 
@@ -114,7 +116,7 @@ class ChunkWriter:
         keys = [k for k in self._files if k[0] == group]
         size = sum((self.parts / f"{g}.{n}").stat().st_size for g, n in keys)
         how = zipfile.ZIP_DEFLATED if size < COMPRESS_BELOW else zipfile.ZIP_STORED
-        with zipfile.ZipFile(self.folder / group, "w", compression=how, allowZip64=True) as zf:
+        with zipfile.ZipFile(self.folder / group, "w", compression=how, compresslevel=1, allowZip64=True) as zf:
             for key in keys:
                 _, tail, dtype = self._files[key]
                 header = {"descr": npy.dtype_to_descr(dtype), "fortran_order": False,

@@ -1,0 +1,70 @@
+"""SIGINT / SIGTERM stop a run at its next chunk: exit 130, the samples so far on disk, status interrupted."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.results.names import SUMMARY, TIMESERIES
+
+PARTS = ".parts"
+
+
+def start_run(out: Path, *args) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "--out", str(out), *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_until_running(proc, out: Path, timeout: float = 240.0) -> None:
+    """Until the first chunk is on disk (the JIT compile of a cold cache comes before it)."""
+    part = out / PARTS / f"{TIMESERIES}.t"
+    deadline = time.monotonic() + timeout
+    while not (part.is_file() and part.stat().st_size > 0):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the run did not start"
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_two_seconds_into_a_long_run(tmp_path, sig):
+    out = tmp_path / "run"
+    proc = start_run(out, "--duration", "1e5")
+    wait_until_running(proc, out)
+    time.sleep(2.0)
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, (stdout, stderr)
+    assert "Traceback" not in stderr
+    assert "INTERRUPTED" in stdout
+    summary = json.loads((out / SUMMARY).read_text())
+    assert summary["status"] == "interrupted"
+    assert summary["message"].startswith(f"stopped by {sig.name}")
+    steps = summary["steps"]
+    assert 0 < steps < 10**8                       # some of the 10^8 steps, not all
+    assert summary["t_end"] == pytest.approx(steps * 1e-3)
+    with np.load(out / TIMESERIES) as z:           # the samples so far: every 10th step up to the stop
+        t = z["t"]
+        assert z["x"].shape == (len(t), 4)
+    assert len(t) == -(-steps // 10)
+    np.testing.assert_allclose(t, np.arange(len(t)) * 0.01, rtol=0, atol=1e-9)
+    assert np.isfinite(summary["rms_e"]) and summary["theta_norm_max"] <= 5.0 + 1e-9
+    assert not (out / PARTS).exists()
+
+
+def test_the_interrupted_folder_reads_like_any_run(tmp_path):
+    from cosim.results.run_folder import Run
+
+    out = tmp_path / "run"
+    proc = start_run(out, "--duration", "1e4", "--decimate", "100")
+    wait_until_running(proc, out)
+    os.kill(proc.pid, signal.SIGINT)
+    proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    run = Run(out)
+    assert run.status == "interrupted" and run.e_norm().shape == run.ts["t"].shape
