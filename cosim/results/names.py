@@ -47,9 +47,33 @@ def make_dir(folder: Path) -> Path:
     folder = Path(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise ConfigError(f"{folder}: exists and is not a folder (expected an output folder)") from None
     except OSError as exc:
         raise ConfigError(f"{folder}: cannot create output folder ({exc.strerror})") from None
     return folder
+
+
+def check_out_dir(folder: Path) -> Path:
+    """``folder`` for results, checked before any work: a ConfigError naming it when it is an
+    existing file or cannot be created or written."""
+    folder = make_dir(folder)
+    probe = folder / ".lbkan-fmu-write-test"
+    try:
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(f"{folder}: cannot write in the output folder ({exc.strerror})") from None
+    return folder
+
+
+def check_out_file(path: Path) -> Path:
+    """``path`` for a results file, checked before any work: not a folder, its folder creatable."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a folder (expected a file to write)")
+    make_dir(path.parent)
+    return path
 
 
 def jsonable(obj):
@@ -64,6 +88,22 @@ def jsonable(obj):
     if isinstance(obj, (list, tuple)):
         return [jsonable(v) for v in obj]
     return obj
+
+
+def number(value, spec: str = ".4f") -> str:
+    """``value`` formatted with ``spec``; ``"n/a"`` for an undefined one (None, NaN: a metric
+    over an empty window, an estimate the controller does not make)."""
+    if value is None or (isinstance(value, (float, np.floating)) and not np.isfinite(value)):
+        return "n/a"
+    return format(value, spec)
+
+
+def plus_minus(mean, std, spec: str = ".4f", std_spec: str | None = None) -> str:
+    """``"mean ± std"``; ``"n/a"`` for an undefined mean, the mean alone for an undefined std (one run)."""
+    if number(mean) == "n/a":
+        return "n/a"
+    s = number(std, std_spec or spec)
+    return number(mean, spec) if s == "n/a" else f"{number(mean, spec)} ± {s}"
 
 
 def write_json(path: Path, doc: dict, ensure_ascii: bool = True) -> Path:
