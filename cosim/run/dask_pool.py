@@ -32,7 +32,7 @@ def _chunk(fn, shared, chunk):
     return out
 
 
-def client_for(scheduler: str | None, workers: int, connect_timeout: float = 10.0):
+def client_for(scheduler: str | None, workers: int, connect_timeout: float = 5.0):
     """A ``distributed.Client``: to ``scheduler``, or to a new LocalCluster of ``workers`` processes."""
     try:
         from distributed import Client, LocalCluster
@@ -89,7 +89,12 @@ def run_dask(fn, shared, arg_list, workers: int, scheduler: str | None = None, c
                 fut.cancel()
     finally:
         if own:
-            cluster = getattr(client, "_lbkan_cluster", None)
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            close(client)
+
+
+def close(client) -> None:
+    """Close ``client`` and the LocalCluster :func:`client_for` made for it, if any."""
+    cluster = getattr(client, "_lbkan_cluster", None)
+    client.close()
+    if cluster is not None:
+        cluster.close()

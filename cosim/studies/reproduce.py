@@ -50,8 +50,12 @@ def with_inits(scenario: sc.Scenario, files: dict) -> sc.Scenario:
     return scenario.replace(controller=dataclasses.replace(c, **changes))
 
 
-def reproduce(scenario: sc.Scenario, settings: Settings, out: Path, progress=None, log=print):
-    """Search, compare, tabulate; return ``(batch result, table rows, search results)``."""
+def reproduce(scenario: sc.Scenario, settings: Settings, out: Path, progress=None, log=print, batch_progress=None):
+    """Search, compare, tabulate; return ``(batch result, table rows, search results)``.
+
+    ``progress(kind)``: the progress callback of each search; ``batch_progress``: the comparison's
+    (:func:`cosim.studies.sweep.sweep`).
+    """
     from cosim.studies.compare import compare
     from cosim.studies.init_search import DEFAULT_SEARCH_SEED, format_summary, search
 
@@ -65,7 +69,8 @@ def reproduce(scenario: sc.Scenario, settings: Settings, out: Path, progress=Non
         save_init(files[kind], res)
         searches[kind] = res
         log(format_summary(res))
-    batch = compare(with_inits(scenario, files), list(NETWORKS), settings.runs, 0, settings.workers, out)
+    batch = compare(with_inits(scenario, files), list(NETWORKS), settings.runs, 0, settings.workers, out,
+                    batch_progress)
     rows = table_rows(batch)
     write_table(out, format_table(rows, batch.improvement, settings, time.perf_counter() - start), rows,
                 batch.improvement)

@@ -86,14 +86,14 @@ def _clean(out: Path, everything: bool) -> None:
     shutil.rmtree(tmp_root, ignore_errors=True)
 
 
-def _executor(options: Options, todo, shared, tmp_root: Path):
+def _executor(options: Options, todo, shared, tmp_root: Path, client=None):
     from cosim.run.pool import run_chunked
 
     args = [(s,) for s in todo]
     if options.executor == "dask":
         from cosim.run.dask_pool import run_dask
 
-        return run_dask(run_spec, shared, args, options.workers, options.scheduler)
+        return run_dask(run_spec, shared, args, options.workers, options.scheduler, client=client)
     return run_chunked(run_spec, shared, args, options.workers, options.timeout, tmp_root)
 
 
@@ -127,6 +127,19 @@ def sweep(base: sc.Scenario, axes: dict, mode: str, kinds, seeds, out: Path, opt
     specs = plan(base, axes, mode, kinds, seeds)
     digest = scenario_hash(base, axes, mode)
     out = make_dir(out)
+    client = None
+    if options.executor == "dask":            # an unreachable scheduler is refused before the folder is touched
+        from cosim.run.dask_pool import client_for, close
+
+        client = client_for(options.scheduler, options.workers)
+    try:
+        return _sweep(base, axes, mode, kinds, seeds, out, options, progress, write_tables, specs, digest, client)
+    finally:
+        if client is not None:
+            close(client)
+
+
+def _sweep(base, axes, mode, kinds, seeds, out, options, progress, write_tables, specs, digest, client):
     with Lock(out):
         resuming = check_folder(out, digest, options.resume, options.force)
         _clean(out, everything=not resuming)
@@ -150,7 +163,8 @@ def sweep(base: sc.Scenario, axes: dict, mode: str, kinds, seeds, out: Path, opt
                 _check(base, kinds, seeds[0])
                 if options.executor == "local":
                     warm_up(base, kinds)
-                _run(options, todo, (base, out, options.keep), out, done, journal, progress, len(specs), reused)
+                _run(options, todo, (base, out, options.keep), out, done, journal, progress, len(specs), reused,
+                     client)
         except KeyboardInterrupt:
             interrupted = True
         finally:
@@ -168,12 +182,12 @@ def sweep(base: sc.Scenario, axes: dict, mode: str, kinds, seeds, out: Path, opt
     return SweepResult(rows, groups, specs, interrupted, wall, reused, axes)
 
 
-def _run(options, todo, shared, out, done, journal, progress, total, reused) -> None:
+def _run(options, todo, shared, out, done, journal, progress, total, reused, client) -> None:
     tmp_root = make_dir(out / ".tmp")
     failed = sum(r.get("status") == "failed" for r in done.values())
     if progress:
         progress(reused, failed, min(options.workers, len(todo)), total)
-    results = _executor(options, [_spec_tuple(s) for s in todo], shared, tmp_root)
+    results = _executor(options, [_spec_tuple(s) for s in todo], shared, tmp_root, client)
     try:
         _collect(results, todo, options, out, done, journal, progress, total, failed)
     finally:
