@@ -59,3 +59,26 @@ def test_statespace_under_lbkan_with_input_matrix_matches_numpy_and_tracks(tmp_p
     assert np.abs(x - want).max() <= 1e-12 * (1 + np.abs(want).max())
     # And it tracks: x' = A x + v, with A x the drift the KAN learns.
     assert summary["rms_e_ss"] < 0.1 < summary["rms_e"] and summary["rms_f"] is None
+
+
+def run_cli(name: str, out: Path, tmp_path: Path):
+    env = {**os.environ, "LBKAN_FMU_DIR": str(FMU_DIR), "TMPDIR": str(tmp_path)}
+    return subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(SCENARIO.parent / f"{name}.toml"), "--out",
+                           str(out)], capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
+
+
+def test_observed_outputs_and_event_times_reach_the_run_folder(tmp_path):
+    # Stair: no states, no inputs; its Integer counter recorded as int64 (u has the plant's 0 inputs).
+    res = run_cli("stair_fmi3", tmp_path / "stair", tmp_path)
+    assert res.returncode == 0, res.stderr
+    ts = np.load(tmp_path / "stair" / "timeseries.npz")
+    counter = ts["observe.counter"]
+    assert counter.dtype == np.int64 and counter.size == ts["t"].size and ts["u"].shape == (ts["t"].size, 0)
+    assert np.array_equal(counter, np.floor(ts["t"] + 1e-9).astype(np.int64) + 1)      # steps every second
+    # BouncingBall (model exchange): the located bounces in the summary, h and v in the series.
+    res = run_cli("bouncingball_fmi3_me", tmp_path / "ball", tmp_path)
+    assert res.returncode == 0, res.stderr
+    summary = json.loads((tmp_path / "ball" / "summary.json").read_text())
+    ts = np.load(tmp_path / "ball" / "timeseries.npz")
+    assert len(summary["event_times"]) >= 5 and all(np.diff(summary["event_times"]) > 0)
+    assert {"observe.h", "observe.v"} <= set(ts.files) and ts["observe.h"].min() >= -1e-6
