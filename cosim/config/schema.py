@@ -51,7 +51,10 @@ def _describe(tp) -> str:
     if origin is tuple:
         args = typing.get_args(tp)
         if len(args) == 2 and args[1] is Ellipsis:
-            return f"an array of {_describe(args[0]).removeprefix('a ').removeprefix('an ')}s"
+            inner = _describe(args[0])
+            if inner.startswith("an array of "):      # nested: "an array of arrays of 2 values"
+                return "an array of arrays of " + inner.removeprefix("an array of ")
+            return f"an array of {inner.removeprefix('a ').removeprefix('an ')}s"
         return f"an array of {len(args)} values"
     return str(tp)
 

@@ -204,6 +204,11 @@ def validate(path, md, names, inputs, states, drift, kind, start_values, integra
                     raise ConfigError(f"FMU {path}: observe: {v.name!r} is {v.type}, which cannot be recorded")
             elif v.type not in real:
                 raise ConfigError(f"FMU {path}: {role}: {v.name!r} is {v.type}, expected {real[0]}")
+            if role == "states" and v.causality not in ("output", "local"):
+                # x(0) is written into the states and y read from them: a parameter or an
+                # input would take x(0) as a setting and never move.
+                raise ConfigError(f"FMU {path}: states: {v.name!r} has causality {v.causality!r}; states must "
+                                  "be outputs or locals (x(0) of another variable: [plant] x0_parameters)")
         elements[role] = els
     n_in, n_st = len(elements["inputs"]), len(elements["states"])
     if elements["drift"] and len(elements["drift"]) != n_st:
