@@ -35,6 +35,13 @@ def test_unused_settings_are_named(plant, interface, fragment):
     assert getattr(cleaned.plant, found[0][0]) == getattr(sc.PlantConfig(), found[0][0])
 
 
+def test_maps_and_limits_are_used_by_the_built_in_plant_but_state_maps_are_not():
+    s = sc.from_dict({"plant": {"u_max": [5.0], "u_min": [-5.0], "input_scale": [2.0]}})
+    assert unused_settings(s) == []
+    found = unused_settings(sc.from_dict({"plant": {"state_scale": [2.0]}}))
+    assert [key for key, _ in found] == ["state_scale"]
+
+
 def test_solver_keys_are_used_by_model_exchange():
     s = sc.from_dict({"plant": {"kind": "fmu", "fmu": "p.fmu", "inputs": ["u"], "states": ["x"], "n_substeps": 4}})
     assert unused_settings(s, "me") == []
