@@ -102,7 +102,7 @@ def test_kill_9_then_resume_equals_an_uninterrupted_sweep(reference, tmp_path):
 
 
 def test_a_second_sweep_into_a_folder_in_use_is_refused(tmp_path):
-    proc = start(tmp_path)
+    proc = start(tmp_path, "--duration", "60")          # 40 runs of 60 s: busy while the second one starts
     try:
         wait_for(tmp_path, 1, proc)
         second = run(tmp_path, "--force")
