@@ -187,8 +187,34 @@ def build_controller(scenario: sc.Scenario, rng: np.random.Generator, kind: str 
         theta0 = load_init(cfg.init, kind, architecture(scenario, kind), net.num_params)
     if theta0 is None:
         theta0 = net.init_params(rng, c.init_low, c.init_high)
+    theta0 = into_ball(theta0, c.theta_bar, cfg.init or f"U({c.init_low:g}, {c.init_high:g})^{net.num_params}")
     gains = LawGains(k_e=c.k_e, k_s=c.k_s, gamma=cfg.gamma, theta_bar=c.theta_bar)
     return LyapunovController(net, scenario.run.step, theta0, gains, name=kind)
+
+
+_said: set = set()
+
+
+def into_ball(theta0, theta_bar: float, origin: str) -> np.ndarray:
+    """``θ̂(0)`` projected onto the ball ``‖θ̂‖ ≤ θ̄`` the law keeps it in (said once per origin).
+
+    The projection law's bound holds only from a start inside the ball; a
+    start outside (an init file for another ``theta_bar``, a wide
+    ``init_low/high``) would otherwise run unbounded.  ``origin`` names the
+    file or the draw in the warning.
+    """
+    theta0 = np.asarray(theta0, dtype=float)
+    norm = float(np.linalg.norm(theta0))
+    if not norm > theta_bar:
+        return theta0
+    if origin not in _said:
+        _said.add(origin)
+        _log.warning("θ̂(0) from %s has norm %.4g > theta_bar %g: projected onto the ball (scaled by %.4g)",
+                     origin, norm, theta_bar, theta_bar / norm)
+    out = theta0 * (theta_bar / norm)
+    while np.linalg.norm(out) > theta_bar:        # rounding: never a hair outside
+        out = np.nextafter(out, 0.0)
+    return out
 
 
 def _build_lqr(scenario: sc.Scenario, plant):

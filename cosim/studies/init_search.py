@@ -40,6 +40,7 @@ import numpy as np
 
 from cosim.config import scenario as sc
 from cosim.errors import ConfigError, RunError
+from cosim.loop import stop
 from cosim.loop.search_lanes import SearchLoop, kan_block_costs, serial_costs
 from cosim.results.init_files import SearchResult
 from cosim.run.runner import NETWORK_KINDS, architecture, build_network
@@ -130,6 +131,10 @@ def block_size(candidates: int, workers: int) -> int:
     return min(BLOCK_SIZES, key=lambda b: (rounds(b) * b, -b))
 
 
+class SearchInterrupted(RunError):
+    """A search stopped by SIGINT/SIGTERM before all candidates were scored."""
+
+
 def evaluate(problem: dict, thetas: np.ndarray, workers: int = 1, progress=None, block: int | None = None):
     """``J`` (C,) of every row of ``thetas`` (C, p) on ``problem`` (:func:`search_problem`).
 
@@ -158,12 +163,15 @@ def evaluate(problem: dict, thetas: np.ndarray, workers: int = 1, progress=None,
     pool = ThreadPoolExecutor(max_workers=max(1, min(workers, -(-C // size))))
     try:
         futures = {pool.submit(task, lo): lo for lo in range(0, C, size)}
+        costs[:] = np.nan                 # NaN: not evaluated (a search stopped by a signal)
         for fut in as_completed(futures):
             lo = futures[fut]
             costs[lo:lo + size] = fut.result()
             done += min(size, C - lo)
             if progress is not None:
                 progress(done, C)
+            if stop.requested():          # SIGINT/SIGTERM (cosim.loop.stop): no new block starts
+                break
     finally:
         # Interrupted (Ctrl-C, an error in progress): drop the queued tasks; the
         # running ones cannot be stopped and end within a block.
@@ -219,6 +227,11 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
     thetas = draw_candidates(scenario, kind, int(candidates), search_seed)
     workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
     costs = evaluate(problem, thetas, workers, progress, block and int(block))
+    if stop.requested():
+        done = int(np.count_nonzero(~np.isnan(costs)))
+        raise SearchInterrupted(f"init-search: stopped by {stop.signal_name()} after {done} of {candidates} "
+                                f"candidates; no initialisation file written (the best of a part of the draw "
+                                f"is not the search's result)")
     if not np.isfinite(costs).any():
         raise RunError(f"init-search: all {candidates} {kind} candidates diverged on search seed {search_seed}")
     best = int(np.argmin(costs))
