@@ -60,6 +60,8 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
     from plants.fmu.archive import ArchiveLimits
     from plants.fmu.plant import FMUPlant
 
+    _check_fmu_built(cfg.fmu)
+
     limits = ArchiveLimits(max_total_bytes=int(cfg.max_archive_mib * 2**20), max_members=cfg.max_archive_members)
     if log_file is not None:
         _fmu_output_to(log_file)
@@ -67,6 +69,16 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
                     start_values=cfg.start_values, integrator=cfg.integrator, n_substeps=cfg.n_substeps,
                     log_file=log_file, limits=limits, t0=t0, observe=cfg.observe, x0_parameters=cfg.x0_parameters,
                     event_tolerance=cfg.event_tolerance, state_scale=cfg.state_scale, state_offset=cfg.state_offset)
+
+
+def _check_fmu_built(path: str) -> None:
+    """A missing FMU that is one of the project's own: say the command that builds it."""
+    from fmus import FMU_NAMES
+
+    p = Path(path)
+    if not p.exists() and p.suffix == ".fmu" and p.stem in FMU_NAMES:
+        raise ConfigError(f"FMU file {p} does not exist; it is one of the project's FMUs: build it with "
+                          f"`lbkan-fmu fmu build --out {p.parent} {p.stem}`")
 
 
 def _fmu_output_to(log_file) -> None:

@@ -18,7 +18,7 @@ from pathlib import Path
 from cosim.config import scenario as sc
 from cosim.results.batch import write_table
 from cosim.results.init_files import save_init
-from cosim.results.names import init_file
+from cosim.results.names import init_file, number, plus_minus
 
 NETWORKS = ("lbkan", "lbdnn", "lblstm")
 #: Paper Table I (20 runs, mean ± std): ``(‖e‖, ‖f − Φ̂‖)`` per network (SPEC §6).
@@ -98,9 +98,10 @@ def format_table(rows, improvement, settings: Settings, wall_s: float) -> str:
              "| network | ‖e‖ ours | ‖e‖ paper | ‖f − Φ̂‖ ours | ‖f − Φ̂‖ paper | ‖e‖ ours, t ≥ 10 s | ‖f − Φ̂‖ ours, t ≥ 10 s |",
              "|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['network']} | {r['rms_e']:.3f} ± {r['rms_e_std']:.4f} | {r['paper_e']} ± {r['paper_e_std']}"
-                     f" | {r['rms_f']:.3f} ± {r['rms_f_std']:.3f} | {r['paper_f']} ± {r['paper_f_std']}"
-                     f" | {r['rms_e_ss']:.3f} | {r['rms_f_ss']:.3f} |")
+        lines.append(f"| {r['network']} | {plus_minus(r['rms_e'], r['rms_e_std'], '.3f', '.4f')} | "
+                     f"{r['paper_e']} ± {r['paper_e_std']} | {plus_minus(r['rms_f'], r['rms_f_std'], '.3f')} | "
+                     f"{r['paper_f']} ± {r['paper_f_std']} | {number(r['rms_e_ss'], '.3f')} | "
+                     f"{number(r['rms_f_ss'], '.3f')} |")
     lines.append("")
     for k, pct in improvement.items():
         lines.append(f"KAN's ‖f − Φ̂‖ is {abs(pct):.1f} % {'lower' if pct >= 0 else 'higher'} than {LABEL[k]}'s "
