@@ -42,7 +42,8 @@ def test_every_controller_sees_the_same_initial_state_and_trajectory(short, tmp_
             s = json.loads((tmp_path / "runs" / kind / f"seed{seed}" / "summary.json").read_text())
             by_seed.setdefault(seed, set()).add(json.dumps([s["x0"], s["reference"]]))
     assert all(len(v) == 1 for v in by_seed.values())
-    assert res.improvement.keys() == {"lqr", "lblstm"}
+    # "% lower than" only between estimators (issue 14): the LQR makes no estimate of f.
+    assert res.improvement.keys() == {"lblstm"}
 
 
 def test_adaptive_controllers_track_comparably_and_lqr_worse(short, tmp_path):

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from cosim.config import scenario as sc
 from cosim.results.batch import METRICS, write_batch
+from cosim.results.names import plus_minus
 from cosim.results.sweep_files import group_summary
 from cosim.studies.sweep import Options, sweep
 from cosim.results.run_folder import write_summary
@@ -62,10 +63,22 @@ def aggregate(kinds, runs) -> tuple[list, dict]:
             {"runs": 0, "count": 0, "failures": 0}
         table.append({"controller": kind, "runs": g["runs"], "completed": g["count"],
                       **{k: v for k, v in g.items() if k not in ("controller", "runs")}})
+    # "% lower than" only between estimators: the LQR and "none" make no estimate Φ̂, so
+    # their rms_f (‖f‖ itself, or undefined) is nothing to compare an estimate with.
     first = table[0]["rms_f_mean"]
-    improvement = {row["controller"]: 100.0 * (row["rms_f_mean"] - first) / row["rms_f_mean"]
-                   for row in table[1:] if math.isfinite(row["rms_f_mean"]) and row["rms_f_mean"] > 0}
+    estimates = lambda row: row["controller"] not in NO_ESTIMATE and _finite(row["rms_f_mean"])
+    improvement = {} if not estimates(table[0]) else {
+        row["controller"]: 100.0 * (row["rms_f_mean"] - first) / row["rms_f_mean"]
+        for row in table[1:] if estimates(row) and row["rms_f_mean"] > 0}
     return table, improvement
+
+
+#: Controllers with no estimate of f (no ``% vs`` line with them).
+NO_ESTIMATE = ("lqr", "none")
+
+
+def _finite(x) -> bool:
+    return x is not None and math.isfinite(x)
 
 
 def compare(scenario: sc.Scenario, kinds, runs: int, seed0: int, workers: int, out: Path, progress=None,
@@ -87,7 +100,7 @@ def compare(scenario: sc.Scenario, kinds, runs: int, seed0: int, workers: int, o
 
 def format_table(result: BatchResult, steady_from: float) -> str:
     """The comparison as a terminal table (mean ± std over the completed runs)."""
-    pm = lambda row, m: f"{row[m + '_mean']:.4f} ± {row[m + '_std']:.4f}"
+    pm = lambda row, m: plus_minus(row[m + "_mean"], row[m + "_std"])
     head = ["controller", "runs", "rms_e", "rms_f", f"rms_e (t≥{steady_from:g}s)", f"rms_f (t≥{steady_from:g}s)"]
     rows = [[r["controller"], f"{r['completed']}/{r['runs']}", *(pm(r, m) for m in METRICS)] for r in result.table]
     widths = [max(len(str(x)) for x in col) for col in zip(head, *rows)]
