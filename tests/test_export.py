@@ -161,7 +161,8 @@ def _run(slave, steps=500):
 
 
 def test_limits_and_input_maps_against_numpy(exported):
-    """u = clip(−Φ̂(Sx+o) − k_e e − k_s sgn(e) + ẋd, u_min, u_max) with e = Sx + o − xd; Φ̂ by the Python KAN."""
+    """v = −Φ̂(Sx+o) − k_e e − k_s sgn(e) + ẋd with e = Sx + o − xd (state map S, o), u = clip(s v + c, u_min, u_max)
+    (input map s, c); Φ̂ by the Python KAN."""
     from cosim.run.runner import build_network
 
     net, _ = build_network(sc.Scenario(), "lbkan")
@@ -169,15 +170,22 @@ def test_limits_and_input_maps_against_numpy(exported):
     theta0 = s.get("theta")
     scale, offset = np.array([2.0, -1.0, 0.5, 1.0]), np.array([0.1, 0.0, -0.3, 0.2])
     u_min, u_max = np.array([-1.0, -5.0, -0.2, -np.inf]), np.array([1.0, 0.3, 0.2, np.inf])
-    for name, v in (("input_scale", scale), ("input_offset", offset), ("u_min", u_min), ("u_max", u_max)):
+    in_scale, in_offset = np.array([1.5, -2.0, 1.0, 0.5]), np.array([0.0, 0.25, 0.0, -0.5])
+    for name, v in (("state_scale", scale), ("state_offset", offset), ("u_min", u_min), ("u_max", u_max),
+                    ("input_scale", in_scale), ("input_offset", in_offset)):
         s.set(name, v)
     x, xd, xd_dot = np.array([0.3, -0.7, 1.1, 2.0]), np.array([2.0, 0.2, -0.4, 0.5]), np.array([1.0, 0, 0, -1])
+    s.set("x", x), s.set("xd", xd), s.set("xd_dot", xd_dot)
+    v_fmu, clipped = s.get("v"), s.get("clipped")
     u = s.step(0.0, x, xd, xd_dot)
     xm = scale * x + offset
     phi = net.forward(xm, theta0)
     e = xm - xd
-    ref = np.clip(-phi - 11.0 * e - 0.01 * np.sign(e) + xd_dot, u_min, u_max)
+    v = -phi - 11.0 * e - 0.01 * np.sign(e) + xd_dot
+    ref = np.clip(in_scale * v + in_offset, u_min, u_max)
     assert np.allclose(u, ref, rtol=0, atol=1e-13)
+    assert np.allclose(v_fmu, v, rtol=0, atol=1e-13)
+    assert np.array_equal(clipped, (ref != in_scale * v + in_offset).astype(float))
     assert np.abs(u).max() > 0 and (u == u_min).any() and (u == u_max).any()
     assert not np.array_equal(s.get("theta"), theta0)      # the update ran
     s.fmu.setBoolean([s.vars["adapt"].valueReference], [False])

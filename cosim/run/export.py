@@ -3,7 +3,9 @@
 ``θ̂(0)`` is exactly the one ``lbkan-fmu run --seed N`` starts from: the
 controller's own stream of the seed (:func:`cosim.run.runner.streams`), or
 the scenario's / the given init file.  Gains, network and the design step
-come from the scenario; the generator and the build are :mod:`fmus.export`.
+come from the scenario, and so do the defaults of the input map, the
+actuator limits, ``adapt_saturated`` and the state map (``[plant]`` keys);
+the generator and the build are :mod:`fmus.export`.
 """
 
 from __future__ import annotations
@@ -46,5 +48,7 @@ def export_controller(scenario: sc.Scenario, out: Path, kind: str | None = None,
     theta0 = None if init is None else load_init_for(init, scenario, kind)
     _, _, ctrl_rng = streams(scenario.run.seed if seed is None else seed)
     ctrl = build_controller(scenario, ctrl_rng, kind, theta0=theta0)
-    spec = ExportSpec.from_controller(ctrl, fmi_version)
+    state_scale, state_offset = scenario.plant.state_map()
+    spec = ExportSpec.from_controller(ctrl, fmi_version, actuation=scenario.plant.actuation(),
+                                      state_scale=state_scale, state_offset=state_offset)
     return export_fmu(spec, Path(out), cc), spec

@@ -8,6 +8,16 @@ from ``t_k`` (``θ̂`` advances with the error at ``t_k``); read ``theta_norm``
 and ``theta``.  So a run with the FMU equals a run with the Python
 controller of the same ``θ̂(0)`` (SPEC §7.1; ``tests/test_export_runs.py``).
 
+The input map, the actuator limits and the freeze rule also run inside the
+FMU (its ``u`` is the applied input, ``v`` the law's value, ``clipped`` the
+channels cut).  Behind :class:`lbkan_fmu.actuation_kernels.ActuatedController`
+(a scenario with ``[plant] u_min`` …) :meth:`FMUController.step_actuated` sets
+the FMU's tunable limits, scale, offset and ``freeze_saturated`` from the
+scenario and reads ``v`` and ``clipped`` back; a full ``input_matrix`` must be
+the one the FMU was exported with.  Without those keys the FMU's exported
+defaults apply.  The FMU's state map is set to the identity: our plants
+already hand the controller the mapped state.
+
 ``θ̂`` lives inside the FMU: :meth:`get_params` reads its ``theta``
 variable; :meth:`set_params` and ``reset(theta0)`` set the fixed parameter
 ``theta0`` and re-initialise the FMU, which also zeroes an LSTM's
@@ -35,10 +45,13 @@ from plants.fmu.description import read_description
 log = logging.getLogger("cosim.run.fmu_controller")
 _instances = count(1)
 #: The variables an exported controller has (fmus/export/spec.py), in the order they are moved.
-INPUTS, OUTPUTS, AFTER_STEP, START = ("x", "xd", "xd_dot"), ("u", "phi_hat"), ("theta_norm", "theta"), "theta0"
+INPUTS, OUTPUTS, AFTER_STEP, START = (("x", "xd", "xd_dot"), ("u", "phi_hat", "v", "clipped"),
+                                      ("theta_norm", "theta"), "theta0")
+#: Tunable per-channel parameters: the scenario's actuation (set by step_actuated), the state map (identity here).
+LIMITS, STATE_MAP = ("u_min", "u_max", "input_offset"), ("state_scale", "state_offset")
 
 
-def _resolve(path: Path, md, name: str) -> list[int]:
+def _resolve(path: Path, md, name: str, required: bool = True) -> list[int]:
     """Value references of the Real/Float64 variable ``name``: FMI 2.0 scalars ``name[1] …``, or one FMI 3.0 array.
 
     Returns one entry per value (an FMI 3.0 array's reference repeated ``size`` times).
@@ -52,7 +65,7 @@ def _resolve(path: Path, md, name: str) -> list[int]:
     while f"{name}[{i}]" in by_name:
         vrs.append(by_name[f"{name}[{i}]"].valueReference)
         i += 1
-    if not vrs:
+    if not vrs and required:
         raise ConfigError(f"controller FMU {path}: no variable {name!r}; is it an FMU of `lbkan-fmu fmu export`?")
     return vrs
 
@@ -97,13 +110,18 @@ class FMUController:
                               f"scenario's [run] step is {self.dt:g} s (export it again with this scenario)")
         self.fmi_version = "2.0" if md.fmiVersion == "2.0" else "3.0"
         self.name = md.coSimulation.modelIdentifier
-        vrs = {k: _resolve(self.path, md, k) for k in (*INPUTS, *OUTPUTS, *AFTER_STEP, START)}
+        vrs = {k: _resolve(self.path, md, k) for k in (*INPUTS, *OUTPUTS, *AFTER_STEP, START, *LIMITS, *STATE_MAP)}
+        vrs.update({k: _resolve(self.path, md, k, False) for k in ("input_scale", "input_matrix_inverse")})
+        self._vrs = vrs
+        self._bools = {v.name: v.valueReference for v in md.modelVariables if v.type == "Boolean"}
         self.n = len(vrs["x"])
         self.p = len(vrs["theta"])
-        if any(len(vrs[k]) != self.n for k in (*INPUTS, *OUTPUTS)) or len(vrs["theta_norm"]) != 1 \
+        if any(len(vrs[k]) != self.n for k in (*INPUTS, *OUTPUTS, *LIMITS, *STATE_MAP)) \
+                or len(vrs["theta_norm"]) != 1 or "freeze_saturated" not in self._bools \
                 or len(vrs[START]) != self.p:
-            raise ConfigError(f"controller FMU {self.path}: x, xd, xd_dot, u, phi_hat must have one size and "
-                              "theta0 the size of theta")
+            raise ConfigError(f"controller FMU {self.path}: x, xd, xd_dot, u, phi_hat, v, clipped, the limits must "
+                              "have one size, theta0 the size of theta, and freeze_saturated exist (export it "
+                              "again with this version)")
         try:
             if log_file is not None:
                 self._log_fh = open(log_file, "a", buffering=1, encoding="utf-8")
@@ -122,7 +140,8 @@ class FMUController:
         n = self.n
         self._vin = np.frombuffer(self._io["set_in"][1], dtype=float)
         out = np.frombuffer(self._io["get_out"][1], dtype=float)
-        self._u, self._phi = out[:n], out[n:]
+        self._u, self._phi, self._v, self._clipped = out[:n], out[n:2 * n], out[2 * n:3 * n], out[3 * n:]
+        self._applied = None
         after = np.frombuffer(self._io["get_after"][1], dtype=float)
         self._tn, self._theta = after[:1], after[1:]
         self._theta0 = None
@@ -133,8 +152,7 @@ class FMUController:
         """(call, ctypes buffer, FMI function) moving the variables of ``group`` in one call."""
         flat = [vr for name in group for vr in vrs[name]]
         distinct = tuple(dict.fromkeys(flat)) if self.fmi_version == "3.0" else tuple(flat)
-        real = "Real" if self.fmi_version == "2.0" else "Float64"
-        return self._b.typed_io(key[:3], _Selection(real, distinct, len(flat)))
+        return self._b.typed_io(key[:3], _Selection(self._real, distinct, len(flat)))
 
     def _on_log(self, status: int, category: str, message: str) -> None:
         if status >= fmi.DISCARD:
@@ -171,8 +189,10 @@ class FMUController:
         if self._theta0 is not None:
             np.frombuffer(self._io["set_theta0"][1], dtype=float)[:] = self._theta0
             self._io_call("set_theta0", self.t0)
+        self._set(STATE_MAP, np.r_[np.ones(self.n), np.zeros(self.n)], self.t0)
         self._check(b.exit_initialization(), b.name("exit_init"), self.t0)
         self._initialized = self._ready = True
+        self._applied = None        # a reset returns the tunables to the FMU's start values
         self._stepped = False
         self._io_call("get_after", self.t0)
         self.theta_norm = float(self._tn[0])
@@ -189,6 +209,61 @@ class FMUController:
         self.theta_norm = float(self._tn[0])
         self._stepped = True
         return self._u
+
+    def step_actuated(self, t, x, xd, xd_dot, params, u, clipped, counts) -> np.ndarray:
+        """:meth:`step` with the scenario's input map and limits ``params``; fills ``u``, ``clipped``, ``counts``.
+
+        The contract of :func:`lbkan_fmu.lyapunov.lb_step_actuated` as
+        :class:`lbkan_fmu.actuation_kernels.ActuatedController` calls it;
+        returns the law's ``v`` (the FMU does the map, the limits and the freeze rule).
+        """
+        if self._applied is not params:
+            self._apply(params, t)
+        self.step(t, x, xd, xd_dot)
+        u[:] = self._u
+        clipped[:] = self._clipped != 0.0
+        c = int(np.count_nonzero(clipped))
+        if c:
+            counts[:-1] += clipped
+            counts[-1] += 1
+        return self._v
+
+    def _apply(self, params, t: float) -> None:
+        """Set the FMU's tunable actuation to ``params`` (an :class:`lbkan_fmu.actuation.ActuationParams`)."""
+        from lbkan_fmu.actuation import MAP_FULL
+
+        full, has_binv = params.mode == MAP_FULL, bool(self._vrs["input_matrix_inverse"])
+        if full != has_binv:
+            raise ConfigError(f"controller FMU {self.path} was exported with "
+                              f"{'a full' if has_binv else 'no full'} input_matrix, the scenario has "
+                              f"{'one' if full else 'none'} (export it again with this scenario)")
+        if full:
+            call, buf, fname = self._b.typed_io("get", _Selection(self._real, self._distinct("input_matrix_inverse"),
+                                                                  self.n * self.n))
+            self._check(call(), fname, t)
+            if not np.array_equal(np.frombuffer(buf, dtype=float), params.binv.ravel()):
+                raise ConfigError(f"controller FMU {self.path}: its input_matrix_inverse is not the scenario's "
+                                  "B^-1 (export it again with this scenario)")
+        else:
+            self._set(("input_scale",), params.scale, t)
+        self._set(LIMITS, np.r_[params.lo, params.hi, params.offset], t)
+        status, fname = self._b.set_values("Boolean", [self._bools["freeze_saturated"]], [bool(params.freeze)])
+        self._check(status, fname, t)
+        self._applied = params
+
+    @property
+    def _real(self) -> str:
+        return "Real" if self.fmi_version == "2.0" else "Float64"
+
+    def _distinct(self, name: str) -> tuple:
+        vrs = self._vrs[name]
+        return tuple(dict.fromkeys(vrs)) if self.fmi_version == "3.0" else tuple(vrs)
+
+    def _set(self, names, values, t: float) -> None:
+        """Set the Real/Float64 variables ``names`` (each n values) to ``values`` (flat)."""
+        vrs = [vr for name in names for vr in self._distinct(name)]
+        status, fname = self._b.set_values(self._real, vrs, [float(v) for v in values])
+        self._check(status, fname, t)
 
     @property
     def phi_hat(self):

@@ -14,6 +14,14 @@ convention).  The groups are those of ``fmus/export/c/controller.h``.
 ``doStep``) and starts from the fixed parameter ``theta0`` (start value: the
 exported ``θ̂(0)``), which a master may set before initialisation: a warm
 start without re-exporting.
+
+The input map and the actuator limits (:mod:`lbkan_fmu.actuation`) are the
+scenario's at export time: the map's kind (none, diagonal, full ``B``) and
+``B⁻¹`` are compiled in; ``u_min``, ``u_max``, ``input_scale``,
+``input_offset`` and ``freeze_saturated`` are tunable with those defaults,
+``input_matrix_inverse`` is a fixed parameter.  ``state_scale`` /
+``state_offset`` map what the FMU receives as ``x`` (a plant's own outputs)
+into the controller's state, as ``[plant] state_scale`` does for a plant FMU.
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lbkan_fmu.actuation import MAP_FULL, Actuation
 from lbkan_fmu.controller import LawGains
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
@@ -48,6 +57,7 @@ class Variable:
     size: int = 1
     start: tuple = ()
     boolean: bool = False
+    cols: int = 0           # a matrix (row-major): FMI 2.0 names its scalars name[r,c]
 
 
 @dataclass(frozen=True)
@@ -69,6 +79,10 @@ class ExportSpec:
         ``"2.0"`` or ``"3.0"``.
     name : str
         ``modelIdentifier`` (default ``<controller>_controller``).
+    actuation : lbkan_fmu.actuation.Actuation, optional
+        The input map, limits and ``adapt_saturated`` (default: none, ``u = v``).
+    state_scale, state_offset : tuple of float, optional
+        Defaults of the state map ``x = state_scale · x_in + state_offset`` (n values; default 1, 0).
     """
 
     network: object
@@ -77,6 +91,9 @@ class ExportSpec:
     step: float
     fmi_version: str = "2.0"
     name: str = ""
+    actuation: Actuation | None = None
+    state_scale: tuple = ()
+    state_offset: tuple = ()
 
     def __post_init__(self):
         kind = getattr(self.network, "kind", None)
@@ -91,13 +108,32 @@ class ExportSpec:
             raise ConfigError(f"design step must be > 0, got {self.step}")
         if not 1 <= self.n <= 99:
             raise ConfigError(f"the exported controller supports 1 to 99 states, got {self.n}")
+        act = self.actuation if self.actuation is not None else Actuation(self.n)
+        if act.n_u != self.n:
+            raise ConfigError(f"the exported controller drives one input per state ({self.n}), the input map "
+                              f"has {act.n_u}")
+        act.params                  # checked here: a bad map is a ConfigError before any C is written
+        for key, default in (("state_scale", 1.0), ("state_offset", 0.0)):
+            values = tuple(float(v) for v in getattr(self, key)) or (default,)
+            if len(values) == 1:
+                values *= self.n
+            if len(values) != self.n or not all(math.isfinite(v) for v in values):
+                raise ConfigError(f"{key}: expected 1 or {self.n} finite values, got {len(values)}")
+            object.__setattr__(self, key, values)
+        object.__setattr__(self, "actuation", act)
         object.__setattr__(self, "theta0", theta0)
         object.__setattr__(self, "name", self.name or f"{self.controller}_controller")
 
     @classmethod
-    def from_controller(cls, ctrl, fmi_version: str = "2.0", name: str = "") -> "ExportSpec":
-        """The spec of a :class:`lbkan_fmu.controller.LyapunovController` as it is now (its current ``θ̂``)."""
-        return cls(ctrl.network, ctrl.get_params(), ctrl.gains, ctrl.dt, fmi_version, name)
+    def from_controller(cls, ctrl, fmi_version: str = "2.0", name: str = "", **maps) -> "ExportSpec":
+        """The spec of a :class:`lbkan_fmu.controller.LyapunovController` as it is now (its current ``θ̂``);
+        ``maps``: ``actuation``, ``state_scale``, ``state_offset``."""
+        return cls(ctrl.network, ctrl.get_params(), ctrl.gains, ctrl.dt, fmi_version, name, **maps)
+
+    @property
+    def full_map(self) -> bool:
+        """A full ``input_matrix``: ``u = B⁻¹ v + o``, every ``u_i`` mixes every ``v_j``."""
+        return self.actuation.params.mode == MAP_FULL
 
     @property
     def n(self) -> int:
@@ -114,18 +150,20 @@ class ExportSpec:
     def variables(self) -> list[Variable]:
         """All variables in modelDescription order."""
         n, g = self.n, self.gains
-        inf = math.inf
         vec = lambda name, grp, caus, var, text, start=(0.0,): Variable(name, grp, caus, var, text, n, start * n)
         tun = lambda name, grp, text, start, **kw: Variable(name, grp, "parameter", "tunable", text, 1, (start,),
                                                             **kw)
         out = [] if self.fmi_major == 2 else [
             Variable("time", 0, "independent", "continuous", "simulation time")]
+        p = self.actuation.params
+        tup = lambda a: tuple(float(v) for v in a)
         out += [
-            vec("x", 1, "input", "continuous", "measured state (mapped: input_scale*x + input_offset)"),
+            vec("x", 1, "input", "continuous", "measured state, in the plant's units (mapped by state_scale, "
+                "state_offset)"),
             vec("xd", 2, "input", "continuous", "desired state at the current communication point"),
             vec("xd_dot", 3, "input", "continuous", "derivative of the desired state"),
-            vec("u", 4, "output", "continuous",
-                "control input -phi_hat - k_e e - k_s sgn(e) + xd_dot, clipped to [u_min, u_max]", ()),
+            vec("u", 4, "output", "continuous", "the input to apply: the law's v through the input map, clipped "
+                "to [u_min, u_max]", ()),
             vec("phi_hat", 5, "output", "continuous", "the network's estimate of the drift f(x)", ()),
             Variable("theta_norm", 6, "output", "discrete", "norm of the parameter vector theta"),
             tun("k_e", 7, "feedback gain", g.k_e),
@@ -133,15 +171,32 @@ class ExportSpec:
             tun("gamma", 9, "adaptation gain (Gamma = gamma I)", g.gamma),
             tun("theta_bar", 10, "radius of the projection ball", g.theta_bar),
             tun("adapt", 11, "true: theta adapts at every doStep; false: theta frozen", True, boolean=True),
-            vec("u_min", 12, "parameter", "tunable", "lower actuator limit", (-inf,)),
-            vec("u_max", 13, "parameter", "tunable", "upper actuator limit", (inf,)),
-            vec("input_scale", 14, "parameter", "tunable", "measured state x = input_scale*x_in + input_offset",
-                (1.0,)),
-            vec("input_offset", 15, "parameter", "tunable", "see input_scale", (0.0,)),
+            Variable("u_min", 12, "parameter", "tunable", "lower actuator limit", n, tup(p.lo)),
+            Variable("u_max", 13, "parameter", "tunable", "upper actuator limit", n, tup(p.hi)),
+        ]
+        if not self.full_map:
+            out.append(Variable("input_scale", 14, "parameter", "tunable", "input map u = input_scale*v + "
+                                "input_offset (1/B_ii)", n, tup(p.scale)))
+        out += [
+            Variable("input_offset", 15, "parameter", "tunable", "offset of the input map", n, tup(p.offset)),
             Variable("theta0", 16, "parameter", "fixed", "initial parameter vector theta(0)",
-                     self.network.num_params, tuple(float(v) for v in self.theta0)),
+                     self.network.num_params, tup(self.theta0)),
             Variable("theta", 17, "local", "discrete", "current parameter vector theta (adapted by doStep)",
                      self.network.num_params),
+            vec("v", 18, "output", "continuous", "the law's v = -phi_hat - k_e e - k_s sgn(e) + xd_dot", ()),
+            vec("clipped", 19, "output", "continuous", "1 where the limits cut u (it lay strictly outside), else 0",
+                ()),
+            tun("freeze_saturated", 20, "true (adapt_saturated = freeze): clipped channels are left out of the "
+                "update (a full input matrix: no update while any is clipped); false: continue", p.freeze,
+                boolean=True),
+        ]
+        if self.full_map:
+            out.append(Variable("input_matrix_inverse", 21, "parameter", "fixed", "B^-1 of u = B^-1 v + "
+                                "input_offset (row-major)", n * n, tup(p.binv.ravel()), cols=n))
+        out += [
+            Variable("state_scale", 22, "parameter", "tunable", "state map x = state_scale*x_in + state_offset",
+                     n, self.state_scale),
+            Variable("state_offset", 23, "parameter", "tunable", "see state_scale", n, self.state_offset),
         ]
         return out
 
@@ -152,7 +207,8 @@ class ExportSpec:
             if v.size == 1:
                 rows.append((v, 0, v.name, VR_BASE * v.group))
             else:
-                rows += [(v, i, f"{v.name}[{i + 1}]", VR_BASE * v.group + i + 1) for i in range(v.size)]
+                index = (lambda i: f"{i // v.cols + 1},{i % v.cols + 1}") if v.cols else (lambda i: f"{i + 1}")
+                rows += [(v, i, f"{v.name}[{index(i)}]", VR_BASE * v.group + i + 1) for i in range(v.size)]
         return rows
 
     def token(self) -> str:

@@ -9,9 +9,16 @@
  * u_k from x_k; doStep(t_k, h) then advances θ̂ with the error at t_k (the
  * forward pass of those inputs), exactly one lb_step.
  *
- * Beyond the Python controller: the measured state is x = input_scale*x_in
- * + input_offset per channel and the applied u is clipped to [u_min, u_max]
- * (defaults 1, 0, -inf, +inf: no change to any bit).
+ * The input map and the actuator limits are those of lbkan_fmu/actuation.py
+ * (actuate) and lyapunov.py (lb_step_actuated): the law's v is mapped to
+ * u = B⁻¹ v + input_offset (MAP_FULL) or u_i = input_scale_i v_i +
+ * input_offset_i (MAP_DIAG; MAP_NONE: u = v unless a scale or offset was
+ * set), then clipped to [u_min, u_max]; a channel is clipped when it lay
+ * strictly outside (NaN never is). Under freeze the update of the same
+ * doStep leaves clipped channels out: e_i = 0 in Φ̂'ᵀe, or with a full B no
+ * update at all while any channel is clipped (recurrent state still
+ * carried). Beyond the Python controller: the measured state is x =
+ * state_scale*x_in + state_offset per channel (defaults 1, 0).
  */
 #include <math.h>
 #include <stddef.h>
@@ -21,6 +28,12 @@
 #include "net.h"
 
 static const double THETA0[N_PARAMS] = { THETA0_VALUES };
+static const double U_MIN[N_IN] = { U_MIN_VALUES }, U_MAX[N_IN] = { U_MAX_VALUES };
+static const double INPUT_SCALE[N_IN] = { INPUT_SCALE_VALUES }, INPUT_OFFSET[N_IN] = { INPUT_OFFSET_VALUES };
+static const double STATE_SCALE[N_IN] = { STATE_SCALE_VALUES }, STATE_OFFSET[N_IN] = { STATE_OFFSET_VALUES };
+#if MAP_MODE == MAP_FULL
+static const double BINV[N_BINV] = { BINV_VALUES };
+#endif
 
 /* Entries shrunk below this are set to zero (law.py TINY: subnormals). */
 #define TINY 1e-150
@@ -30,30 +43,38 @@ enum { K_TIME, K_INPUT, K_OUTPUT, K_PARAM, K_FIXED, K_LOCAL };
 typedef struct {
     const char *name;
     int kind;
-    int size;           /* 1 or N_IN */
-    size_t offset;      /* of the first double in ModelState (not for adapt) */
+    int size;           /* 1, N_IN, N_PARAMS or N_BINV */
+    size_t offset;      /* of the first double (an int for a Boolean) in ModelState */
+    int present;        /* a variable of this export (input_scale or input_matrix_inverse depend on the map) */
+    int boolean;
 } Group;
 
 #define AT(field) offsetof(ModelState, field)
 static const Group GROUPS[N_GROUPS] = {
-    { "time", K_TIME, 1, AT(time) },
-    { "x", K_INPUT, N_IN, AT(x) },
-    { "xd", K_INPUT, N_IN, AT(xd) },
-    { "xd_dot", K_INPUT, N_IN, AT(xd_dot) },
-    { "u", K_OUTPUT, N_IN, AT(u) },
-    { "phi_hat", K_OUTPUT, N_IN, AT(phi_hat) },
-    { "theta_norm", K_OUTPUT, 1, AT(theta_norm) },
-    { "k_e", K_PARAM, 1, AT(k_e) },
-    { "k_s", K_PARAM, 1, AT(k_s) },
-    { "gamma", K_PARAM, 1, AT(gamma) },
-    { "theta_bar", K_PARAM, 1, AT(theta_bar) },
-    { "adapt", K_PARAM, 1, 0 },     /* Boolean */
-    { "u_min", K_PARAM, N_IN, AT(u_min) },
-    { "u_max", K_PARAM, N_IN, AT(u_max) },
-    { "input_scale", K_PARAM, N_IN, AT(input_scale) },
-    { "input_offset", K_PARAM, N_IN, AT(input_offset) },
-    { "theta0", K_FIXED, N_PARAMS, AT(theta0) },
-    { "theta", K_LOCAL, N_PARAMS, AT(theta) },
+    { "time", K_TIME, 1, AT(time), FMI_MAJOR == 3, 0 },
+    { "x", K_INPUT, N_IN, AT(x), 1, 0 },
+    { "xd", K_INPUT, N_IN, AT(xd), 1, 0 },
+    { "xd_dot", K_INPUT, N_IN, AT(xd_dot), 1, 0 },
+    { "u", K_OUTPUT, N_IN, AT(u), 1, 0 },
+    { "phi_hat", K_OUTPUT, N_IN, AT(phi_hat), 1, 0 },
+    { "theta_norm", K_OUTPUT, 1, AT(theta_norm), 1, 0 },
+    { "k_e", K_PARAM, 1, AT(k_e), 1, 0 },
+    { "k_s", K_PARAM, 1, AT(k_s), 1, 0 },
+    { "gamma", K_PARAM, 1, AT(gamma), 1, 0 },
+    { "theta_bar", K_PARAM, 1, AT(theta_bar), 1, 0 },
+    { "adapt", K_PARAM, 1, AT(adapt), 1, 1 },
+    { "u_min", K_PARAM, N_IN, AT(u_min), 1, 0 },
+    { "u_max", K_PARAM, N_IN, AT(u_max), 1, 0 },
+    { "input_scale", K_PARAM, N_IN, AT(input_scale), MAP_MODE != MAP_FULL, 0 },
+    { "input_offset", K_PARAM, N_IN, AT(input_offset), 1, 0 },
+    { "theta0", K_FIXED, N_PARAMS, AT(theta0), 1, 0 },
+    { "theta", K_LOCAL, N_PARAMS, AT(theta), 1, 0 },
+    { "v", K_OUTPUT, N_IN, AT(v), 1, 0 },
+    { "clipped", K_OUTPUT, N_IN, AT(clipped), 1, 0 },
+    { "freeze_saturated", K_PARAM, 1, AT(freeze), 1, 1 },
+    { "input_matrix_inverse", K_FIXED, N_BINV, AT(binv), MAP_MODE == MAP_FULL, 0 },
+    { "state_scale", K_PARAM, N_IN, AT(state_scale), 1, 0 },
+    { "state_offset", K_PARAM, N_IN, AT(state_offset), 1, 0 },
 };
 
 /*
@@ -145,37 +166,65 @@ static void restart_theta(ModelState *s)
 void core_reset(ModelInstance *m)
 {
     ModelState *s = &m->s;
-    int i;
     memset(s, 0, sizeof(*s));
     s->k_e = K_E_START;
     s->k_s = K_S_START;
     s->gamma = GAMMA_START;
     s->theta_bar = THETA_BAR_START;
     s->adapt = 1;
-    for (i = 0; i < N_IN; i++) {
-        s->u_min[i] = -INFINITY;
-        s->u_max[i] = INFINITY;
-        s->input_scale[i] = 1.0;
-        s->input_offset[i] = 0.0;
-    }
+    s->freeze = FREEZE_START;
+    memcpy(s->u_min, U_MIN, sizeof(U_MIN));
+    memcpy(s->u_max, U_MAX, sizeof(U_MAX));
+    memcpy(s->input_scale, INPUT_SCALE, sizeof(INPUT_SCALE));
+    memcpy(s->input_offset, INPUT_OFFSET, sizeof(INPUT_OFFSET));
+    memcpy(s->state_scale, STATE_SCALE, sizeof(STATE_SCALE));
+    memcpy(s->state_offset, STATE_OFFSET, sizeof(STATE_OFFSET));
+#if MAP_MODE == MAP_FULL
+    memcpy(s->binv, BINV, sizeof(BINV));
+#endif
     memcpy(s->theta0, THETA0, sizeof(THETA0));
     restart_theta(s);
     s->mode = MODE_INSTANTIATED;
 }
 
-/* Forward pass and control law at the current inputs and θ̂ (lb_step's first half). */
+/* u = the map of v (actuation_kernels.py actuate, the same operations in the same order). */
+static void map_input(ModelState *s)
+{
+    int i;
+#if MAP_MODE == MAP_FULL
+    int j;
+    for (i = 0; i < N_IN; i++) {
+        double u = s->input_offset[i];
+        for (j = 0; j < N_IN; j++) u += s->binv[i * N_IN + j] * s->v[j];
+        s->u[i] = u;
+    }
+#else
+    /* MAP_NONE passes v through (bit for bit: 1 v + 0 would turn -0 into +0) until a scale or offset is set. */
+    for (i = 0; i < N_IN; i++)
+        s->u[i] = MAP_MODE == MAP_DIAG || s->input_scale[i] != 1.0 || s->input_offset[i] != 0.0
+                      ? s->input_scale[i] * s->v[i] + s->input_offset[i] : s->v[i];
+#endif
+}
+
+/* Forward pass, control law, map and limits at the current inputs and θ̂ (lb_step_actuated before the update). */
 static void evaluate(ModelState *s)
 {
     double xm[N_IN];
     int i;
-    for (i = 0; i < N_IN; i++) xm[i] = s->input_scale[i] * s->x[i] + s->input_offset[i];
+    for (i = 0; i < N_IN; i++) xm[i] = s->state_scale[i] * s->x[i] + s->state_offset[i];
     net_forward(xm, s->theta, s->rstate, s->work, s->phi_hat);
     for (i = 0; i < N_IN; i++) s->e[i] = xm[i] - s->xd[i];
+    for (i = 0; i < N_IN; i++)
+        s->v[i] = -s->phi_hat[i] - s->k_e * s->e[i] - s->k_s * sign(s->e[i]) + s->xd_dot[i];
+    map_input(s);
+    s->n_clipped = 0;
     for (i = 0; i < N_IN; i++) {
-        double u = -s->phi_hat[i] - s->k_e * s->e[i] - s->k_s * sign(s->e[i]) + s->xd_dot[i];
-        if (u < s->u_min[i]) u = s->u_min[i];
-        if (u > s->u_max[i]) u = s->u_max[i];
-        s->u[i] = u;
+        /* Strictly outside only; a NaN fails both tests and passes unclipped (the master sees it). */
+        const int low = s->u[i] < s->u_min[i], high = s->u[i] > s->u_max[i];
+        if (low) s->u[i] = s->u_min[i];
+        else if (high) s->u[i] = s->u_max[i];
+        s->clipped[i] = low || high ? 1.0 : 0.0;
+        s->n_clipped += low || high;
     }
     s->evaluated = 1;
 }
@@ -191,9 +240,15 @@ Status core_do_step(ModelInstance *m, double t, double h)
         return STATUS_ERROR;
     }
     if (!s->evaluated) evaluate(s);
-    if (s->adapt) {
-        /* θ̂ ← (1 − hγc) θ̂ + hγ Φ̂'ᵀe, then onto the ball (lyapunov.py lb_step). */
-        const double tg = net_backward(s->e, s->theta, s->rstate, s->work, s->g);
+    /* freeze with a full B: every channel mixes into every u_j, so no update while any is clipped. */
+    const int paused = s->adapt && s->freeze && s->n_clipped && MAP_MODE == MAP_FULL;
+    if (s->adapt && !paused) {
+        /* θ̂ ← (1 − hγc) θ̂ + hγ Φ̂'ᵀe, then onto the ball (lyapunov.py lb_update), without the clipped
+         * channels' e_i under freeze. */
+        double e[N_IN];
+        int k;
+        for (k = 0; k < N_IN; k++) e[k] = s->freeze && s->clipped[k] != 0.0 ? 0.0 : s->e[k];
+        const double tg = net_backward(e, s->theta, s->rstate, s->work, s->g);
         const double hg = DESIGN_STEP * s->gamma;
         const double n2 = s->theta_n2;
         const double c = n2 >= s->theta_bar * s->theta_bar && tg > 0.0 ? tg / n2 : 0.0;
@@ -209,7 +264,8 @@ Status core_do_step(ModelInstance *m, double t, double h)
 #if NET_RECURRENT
     net_commit(s->rstate, s->work);
 #endif
-    if (s->adapt) rescale_to_ball(s);
+    if (s->adapt && !paused) rescale_to_ball(s);
+    else if (paused) s->theta_norm = sqrt(s->theta_n2);      /* as lb_step_actuated returns it */
     s->evaluated = 0;
     s->time = t + h;
     s->last_successful_time = s->time;
@@ -227,10 +283,12 @@ static Status check_gains(ModelInstance *m)
         return STATUS_ERROR;
     }
     for (i = 0; i < N_IN; i++)
-        if (!(s->u_min[i] <= s->u_max[i]) || !isfinite(s->input_scale[i]) || !isfinite(s->input_offset[i])) {
+        if (!(s->u_min[i] <= s->u_max[i]) || !isfinite(s->input_scale[i]) || s->input_scale[i] == 0.0
+            || !isfinite(s->input_offset[i]) || !isfinite(s->state_scale[i]) || !isfinite(s->state_offset[i])) {
             core_log(m, STATUS_ERROR, "logStatusError",
-                     "channel %d: need u_min <= u_max (%g, %g) and finite input_scale, input_offset (%g, %g).",
-                     i + 1, s->u_min[i], s->u_max[i], s->input_scale[i], s->input_offset[i]);
+                     "channel %d: need u_min <= u_max (%g, %g), a finite non-zero input_scale (%g) and finite "
+                     "input_offset, state_scale, state_offset (%g, %g, %g).", i + 1, s->u_min[i], s->u_max[i],
+                     s->input_scale[i], s->input_offset[i], s->state_scale[i], s->state_offset[i]);
             return STATUS_ERROR;
         }
     return STATUS_OK;
@@ -247,7 +305,7 @@ static const Group *decode(unsigned vr, int *element)
     const Group *grp;
     if (g >= N_GROUPS) return NULL;
     grp = &GROUPS[g];
-    if (g == G_TIME && FMI_MAJOR == 2) return NULL;
+    if (!grp->present) return NULL;
     if (grp->size == 1 || FMI_MAJOR == 3) {
         if (k != 0) return NULL;
         *element = 0;
@@ -263,7 +321,7 @@ size_t core_real_count(ModelInstance *m, unsigned vr)
     int element;
     const Group *grp = decode(vr, &element);
     (void)m;
-    if (!grp || vr / VR_BASE == G_ADAPT) return 0;
+    if (!grp || grp->boolean) return 0;
     return FMI_MAJOR == 3 ? (size_t)grp->size : 1;
 }
 
@@ -303,7 +361,7 @@ Status core_set_reals(ModelInstance *m, unsigned vr, const double *values)
     field = (double *)((char *)&m->s + grp->offset) + element;
     for (i = 0; i < (int)count; i++) field[i] = values[i];
     m->s.evaluated = 0;
-    if (grp->kind == K_FIXED) restart_theta(&m->s);
+    if (vr / VR_BASE == G_THETA0) restart_theta(&m->s);
     /* Gains are checked as they are set: refused values leave the old ones. */
     if (grp->kind == K_PARAM && grp->size == 1 && check_gains(m) != STATUS_OK) {
         m->s = saved;
@@ -324,18 +382,29 @@ Status core_set_real(ModelInstance *m, unsigned vr, double value)
     return core_set_reals(m, vr, &value);
 }
 
+/* The Boolean parameters (adapt, freeze_saturated); NULL for any other vr. */
+static int *boolean(ModelInstance *m, unsigned vr)
+{
+    int element;
+    const Group *grp = decode(vr, &element);
+    return grp && grp->boolean ? (int *)((char *)&m->s + grp->offset) : NULL;
+}
+
 Status core_get_bool(ModelInstance *m, unsigned vr, int *value)
 {
-    if (vr != VR_BASE * G_ADAPT) return core_unknown_vr(m, vr, "get Boolean");
-    *value = m->s.adapt;
+    const int *field = boolean(m, vr);
+    if (!field) return core_unknown_vr(m, vr, "get Boolean");
+    *value = *field;
     return STATUS_OK;
 }
 
 Status core_set_bool(ModelInstance *m, unsigned vr, int value)
 {
-    if (vr != VR_BASE * G_ADAPT) return core_unknown_vr(m, vr, "set Boolean");
-    if (!core_check_mode(m, MODES_SETUP | MODE_STEP, "adapt")) return STATUS_ERROR;
-    m->s.adapt = value != 0;
+    int *field = boolean(m, vr);
+    if (!field) return core_unknown_vr(m, vr, "set Boolean");
+    if (!core_check_mode(m, MODES_SETUP | MODE_STEP, GROUPS[vr / VR_BASE].name)) return STATUS_ERROR;
+    *field = value != 0;
+    m->s.evaluated = 0;
     return STATUS_OK;
 }
 

@@ -18,9 +18,19 @@
 enum {
     G_TIME = 0, G_X, G_XD, G_XD_DOT, G_U, G_PHI_HAT, G_THETA_NORM,
     G_K_E, G_K_S, G_GAMMA, G_THETA_BAR, G_ADAPT, G_U_MIN, G_U_MAX, G_INPUT_SCALE, G_INPUT_OFFSET,
-    G_THETA0, G_THETA,
+    G_THETA0, G_THETA, G_V, G_CLIPPED, G_FREEZE, G_BINV, G_STATE_SCALE, G_STATE_OFFSET,
     N_GROUPS
 };
+
+/* The input map's kind (model_config.h MAP_MODE; lbkan_fmu/actuation.py MAP_*). */
+#define MAP_NONE 0
+#define MAP_DIAG 1
+#define MAP_FULL 2
+#if MAP_MODE == MAP_FULL
+#define N_BINV (N_IN * N_IN)
+#else
+#define N_BINV 1
+#endif
 
 /* Everything an FMU state snapshot captures (fmu_core.h: plain data), θ̂ and
  * the network's scratch included, so a restored state continues bitwise. */
@@ -32,9 +42,13 @@ typedef struct {
     double x[N_IN], xd[N_IN], xd_dot[N_IN];
     double k_e, k_s, gamma, theta_bar;
     int adapt;
+    int freeze;             /* adapt_saturated = "freeze" */
     double u_min[N_IN], u_max[N_IN], input_scale[N_IN], input_offset[N_IN];
-    int evaluated;          /* u, phi_hat, e and work belong to the current inputs and θ̂ */
-    double u[N_IN], phi_hat[N_IN], e[N_IN];
+    double binv[N_BINV];    /* B⁻¹ of a full input map, row-major */
+    double state_scale[N_IN], state_offset[N_IN];
+    int evaluated;          /* u, v, clipped, phi_hat, e and work belong to the current inputs and θ̂ */
+    int n_clipped;          /* channels clipped at the current evaluation */
+    double u[N_IN], v[N_IN], clipped[N_IN], phi_hat[N_IN], e[N_IN];
     double theta_norm;
     double theta_n2;            /* θ̂ᵀθ̂ of the current θ̂ (kept, not recomputed, for the projection) */
     double theta[N_PARAMS];
