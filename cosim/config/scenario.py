@@ -65,8 +65,10 @@ class RunConfig:
               f"expected a number > 0, got {self.duration}")
         need(self.duration >= self.step, "duration", f"must be at least one step ({self.step}), got {self.duration}")
         # Time is t0 + k h: past ~1e9 h / 1e-16 the sum no longer moves by h.
-        need(math.ulp(abs(self.t0) + self.duration) <= 1e-6 * self.step, "t0",
-             f"too large for the step {self.step}: t0 + k*h would not advance by h, got {self.t0}")
+        key = "t0" if abs(self.t0) >= self.duration else "duration"
+        need(math.ulp(abs(self.t0) + self.duration) <= 1e-6 * self.step, key,
+             f"too large for the step {self.step}: t0 + k*h would not advance by h to 1e-6 of it "
+             f"(|t0| + duration = {abs(self.t0) + self.duration:g} s), got {getattr(self, key)}")
         need(self.seed >= 0, "seed", f"expected an integer >= 0, got {self.seed}")
         need(self.steady_from >= 0, "steady_from", f"expected a number >= 0, got {self.steady_from}")
         need(self.record_every >= 1, "record_every", f"expected an integer >= 1, got {self.record_every}")

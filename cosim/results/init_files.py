@@ -97,13 +97,14 @@ def read_init(path) -> SearchResult:
                           f"that init-search writes)")
     try:
         loaded = np.load(path, allow_pickle=False)
-        if not isinstance(loaded, np.lib.npyio.NpzFile):     # a bare .npy array
-            raise ConfigError(f"{path}: not an lbkan-fmu initialisation file (a single array, expected the "
-                              f".npz that init-search writes)")
-        with loaded as z:
-            data = {k: z[k] for k in z.files}
+        if isinstance(loaded, np.lib.npyio.NpzFile):
+            with loaded as z:
+                data = {k: z[k] for k in z.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise ConfigError(f"{path}: not an lbkan-fmu initialisation file ({exc.__class__.__name__})") from None
+    if not isinstance(loaded, np.lib.npyio.NpzFile):     # a bare .npy array
+        raise ConfigError(f"{path}: not an lbkan-fmu initialisation file (a single array, expected the "
+                          f".npz that init-search writes)")
     if _text(data.get("format")) != FILE_FORMAT:
         raise ConfigError(f"{path}: not an lbkan-fmu initialisation file (no format entry {FILE_FORMAT!r})")
     version = data.get("version")

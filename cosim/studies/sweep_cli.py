@@ -55,7 +55,7 @@ def add_batch_arguments(parser, positive_int, positive_float) -> None:
     parser.add_argument("--retry-failed", action="store_true", help="with --resume: rerun failed runs too")
     parser.add_argument("--force", action="store_true", help="start over in an --out that holds another batch")
     parser.add_argument("--timeout-per-run", type=positive_float, metavar="S",
-                        help="a run taking longer is stopped and marked failed (local executor)")
+                        help="a run taking longer is stopped and marked failed (local executor; default: no limit)")
 
 
 def add_sweep_parser(sub, scenario_arguments, controller_list, positive_int, positive_float, func) -> None:
@@ -66,7 +66,8 @@ def add_sweep_parser(sub, scenario_arguments, controller_list, positive_int, pos
                                      "and, with --keep all, one folder per run.")
     scenario_arguments(swp, "first seed (default: [run] seed)")
     swp.add_argument("--set", action="append", default=[], metavar="KEY=V1,V2,..",
-                     help="an axis: a scenario key and its TOML values (repeat; adds to or replaces the file's)")
+                     help="an axis: a scenario key and its TOML values (repeat; adds to or replaces the file's; "
+                          "default: the file's [sweep] axes only)")
     swp.add_argument("--zip", action="store_true", help="zip the axes (equal lengths) instead of their product")
     swp.add_argument("--runs", type=positive_int, metavar="N", help="seeds per point (default: [sweep] runs, else 1)")
     swp.add_argument("--controllers", type=controller_list, metavar="A,B,..",
