@@ -68,3 +68,21 @@ def test_the_interrupted_folder_reads_like_any_run(tmp_path):
     assert proc.returncode == 130
     run = Run(out)
     assert run.status == "interrupted" and run.e_norm().shape == run.ts["t"].shape
+
+
+def test_sigint_stops_an_fmu_run_in_its_child_process(tmp_path, built):
+    """The FMU plant runs in a child: the parent passes the stop on, the child writes what it did."""
+    scenario = tmp_path / "fmu.toml"
+    text = (Path(__file__).resolve().parent.parent / "scenarios" / "four_state_fmi2_cs.toml").read_text()
+    scenario.write_text(text.replace('"../fmus-build/four_state_fmi2.fmu"', json.dumps(str(built["four_state_fmi2"]))))
+    out = tmp_path / "run"
+    proc = start_run(out, str(scenario), "--duration", "1e5")
+    wait_until_running(proc, out)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, (stdout, stderr)
+    assert "Traceback" not in stderr
+    summary = json.loads((out / SUMMARY).read_text())
+    assert summary["status"] == "interrupted" and 0 < summary["steps"] < 10**8
+    with np.load(out / TIMESERIES) as z:
+        assert len(z["t"]) == -(-summary["steps"] // 10)
