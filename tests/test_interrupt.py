@@ -86,3 +86,18 @@ def test_sigint_stops_an_fmu_run_in_its_child_process(tmp_path, built):
     assert summary["status"] == "interrupted" and 0 < summary["steps"] < 10**8
     with np.load(out / TIMESERIES) as z:
         assert len(z["t"]) == -(-summary["steps"] // 10)
+
+
+def test_sigint_stops_init_search_at_its_next_block(tmp_path):
+    out = tmp_path / "init.npz"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "init-search", "--controller", "lbkan",
+                             "--candidates", "100000", "--horizon", "2", "--workers", "1", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(8.0)                 # imports, the JIT cache, some blocks
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, (stdout, stderr)
+    assert "Traceback" not in stderr
+    assert "no initialisation file written" in stderr or stderr.strip() == "lbkan-fmu: interrupted"
+    assert not out.exists()
