@@ -280,7 +280,9 @@ class FMUController:
         return theta
 
     def get_params(self) -> np.ndarray:
-        self._io_call("get_after", self.t0)
+        """``θ̂`` now (after :meth:`close`: as read after the last step)."""
+        if self._b is not None:
+            self._io_call("get_after", self.t0)
         return self._theta.copy()
 
     def set_params(self, theta) -> None:

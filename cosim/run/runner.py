@@ -271,6 +271,13 @@ def setup(scenario: sc.Scenario, seed: int, kind: str | None = None, log_file=No
     return RunSetup(plant, controller, reference, x0, x0_source)
 
 
+def close_controller(ctrl) -> None:
+    """Free an FMU controller's instance, also behind the input map (ActuatedController.inner)."""
+    close = getattr(ctrl, "close", None) or getattr(getattr(ctrl, "inner", None), "close", None)
+    if close is not None:
+        close()
+
+
 def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | None = None, observers=(),
             log_file=None, out: Path | None = None):
     """Run one seeded scenario with the controller ``kind``; return ``(summary, recorder, outcome, setup)``.
@@ -306,6 +313,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         sink = None if out is None else _sink(out, r, snap_every, scenario.plant.n, drift is not None, sizes)
     except BaseException:
         s.plant.close()
+        close_controller(ctrl)
         raise
     rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=drift,
                    snapshot_every=snap_every, sink=sink, n_u=len(s.plant.input_names), **sizes)
@@ -341,7 +349,10 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
             rec.sink.discard()
         raise
     finally:
-        s.plant.close()
+        try:
+            s.plant.close()
+        finally:
+            close_controller(ctrl)
     wall = time.perf_counter() - start - outcome.compile_s
     outcome = metrics_checked(outcome, rec)
     summary = {
