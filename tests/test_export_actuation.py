@@ -92,7 +92,8 @@ def test_continue_is_not_freeze(runs):
     scen, _, a, path, _, _ = runs["continue"]
     frozen = scen.replace(plant__adapt_saturated="freeze", controller__kind="fmu", controller__fmu=str(path),
                           run__duration=5.0)
-    _, rec, _, _ = execute(frozen, 0)
+    _, rec, _, s = execute(frozen, 0)
+    assert s.controller.inner._b is None            # execute freed the controller FMU's instance
     py, rec_py, _, _ = execute(frozen.replace(controller__kind="lbkan"), 0)
     u, u_cont, u_py = rec.arrays()["u"], a["u"][:len(rec.arrays()["u"])], rec_py.arrays()["u"]
     assert np.abs(u - u_py).max() <= 1e-10            # the FMU's freeze_saturated was set from the scenario
@@ -147,3 +148,21 @@ def test_a_mismatched_input_matrix_is_a_one_line_error(runs):
     diagonal = _scenario(0.01, **LIMITS, **DIAG).replace(controller__kind="fmu", controller__fmu=str(path))
     with pytest.raises(ConfigError, match="exported with a full input_matrix"):
         execute(diagonal, 0)
+
+
+def test_lbkan_fmu_run_with_the_controller_fmu(runs, tmp_path):
+    """Through the CLI (the run goes to a child process, as with an FMU plant): the same clips as in-process."""
+    import json
+    import subprocess
+    import sys
+
+    scen, _, _, path, _, _ = runs["full"]
+    one = scen.replace(controller__kind="fmu", controller__fmu=str(path), run__duration=1.0)
+    (tmp_path / "s.toml").write_text(sc.dumps(one), encoding="utf-8")
+    res = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(tmp_path / "s.toml"), "--out",
+                          str(tmp_path / "out")], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    ref, *_ = execute(one.replace(controller__kind="lbkan"), 0)
+    assert summary["clipped_samples"] == ref["clipped_samples"] > 0
+    assert summary["rms_e"] == pytest.approx(ref["rms_e"], rel=1e-12)
