@@ -71,7 +71,7 @@ def test_run_folder_plots(run_dir, tmp_path):
         check_png(p, size_of(p.name, kan))
 
 
-def test_compare_folder_plots(compare_dir):
+def test_compare_folder_plots(compare_dir, tmp_path):
     paths = plot_folder(compare_dir)             # default: <folder>/plots
     names = {p.name for p in paths}
     assert all(p.parent == compare_dir / "plots" for p in paths)
@@ -81,6 +81,12 @@ def test_compare_folder_plots(compare_dir):
     tag = tagged[0].removeprefix("error_norm_").removesuffix(".png")
     assert {f"approx_error_{tag}.png", f"states_{tag}.png", f"control_{tag}.png"} <= names
     assert any(n.startswith(f"decomposition_lbkan_{tag}_t") for n in names)
+    # The representative run's decomposition at the snapshots its own folder's plot shows
+    # (an early, a middle and the final one; README), not only the final one.
+    own = {p.name.removeprefix("decomposition_")
+           for p in plot_decomposition(compare_dir / "runs" / "lbkan" / tag, tmp_path)}
+    shown = {n.removeprefix(f"decomposition_lbkan_{tag}_") for n in names if n.startswith("decomposition_lbkan")}
+    assert shown == own and len(own) >= 2
     kan, _ = kan_run(compare_dir / "runs" / "lbkan" / "seed0")
     for p in paths:
         check_png(p, size_of(p.name, kan))

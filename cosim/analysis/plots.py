@@ -295,10 +295,10 @@ def plot_batch(folder: Path, out: Path) -> list[Path]:
         written.append(_control_figure(rep, out / f"control_{tag}.png", f"Control input — {desc}"))
         kan = [r for r in rep if r.controller == "lbkan" and (r.folder / SNAPSHOTS).is_file()]
         if kan:
-            from cosim.analysis.decomposition import plot_decomposition, read_snapshots
+            from cosim.analysis.decomposition import plot_decomposition
 
-            t_final = float(read_snapshots(kan[0].folder)["t"][-1])
-            written += plot_decomposition(kan[0].folder, out, times=[t_final], prefix=f"decomposition_lbkan_{tag}")
+            # An early, a middle and the final snapshot, as for a run folder.
+            written += plot_decomposition(kan[0].folder, out, prefix=f"decomposition_lbkan_{tag}")
     return [p for p in written if p is not None]
 
 
