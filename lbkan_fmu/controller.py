@@ -166,6 +166,22 @@ class LyapunovController:
         self._stepped = True
 
 
+def into_ball(theta0, theta_bar: float) -> tuple[np.ndarray, float | None]:
+    """``(θ̂(0) projected onto the ball ‖θ̂‖ ≤ θ̄, its norm before)``; the norm is None when inside.
+
+    The projection law keeps θ̂ in the ball only from a start inside it; a start
+    outside (an init file for another θ̄, a wide ``init_low/high``) would run unbounded.
+    """
+    theta0 = np.asarray(theta0, dtype=float)
+    norm = float(np.linalg.norm(theta0))
+    if not norm > theta_bar:
+        return theta0, None
+    out = theta0 * (theta_bar / norm)
+    while np.linalg.norm(out) > theta_bar:        # rounding: never a hair outside
+        out = np.nextafter(out, 0.0)
+    return out, norm
+
+
 def LbKANController(kan, dt: float, theta0, gains: LawGains = LawGains()) -> LyapunovController:
     """The Lb-KAN controller of the paper (``Γ = 4.2 I`` by default)."""
     return LyapunovController(kan, dt, theta0, gains, name="lbkan")

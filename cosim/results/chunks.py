@@ -61,6 +61,14 @@ def _size(n: float) -> str:
         n /= 1024
 
 
+def open_sink(out: Path, n_steps: int, every: int, snap_every: int, n: int, has_drift: bool, n_params: int,
+              n_nodes: int) -> "ChunkWriter":
+    """The writer of a run streaming into ``out``, once the disk is known to hold what it will write."""
+    rows, snaps = -(-n_steps // every), (n_steps - 1) // snap_every + 2
+    check_space(out, estimate_bytes(rows, n, snaps, n_params, n_nodes, has_drift))
+    return ChunkWriter(out)
+
+
 class ChunkWriter:
     """Appends chunks of named arrays to part files in ``folder/.parts``; :meth:`close` makes the ``.npz`` files."""
 

@@ -74,7 +74,6 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
 def _check_fmu_built(path: str) -> None:
     """A missing FMU that is one of the project's own: say the command that builds it."""
     from fmus import FMU_NAMES
-
     p = Path(path)
     if not p.exists() and p.suffix == ".fmu" and p.stem in FMU_NAMES:
         raise ConfigError(f"FMU file {p} does not exist; it is one of the project's FMUs: build it with "
@@ -199,7 +198,7 @@ def build_controller(scenario: sc.Scenario, rng: np.random.Generator, kind: str 
         theta0 = load_init(cfg.init, kind, architecture(scenario, kind), net.num_params)
     if theta0 is None:
         theta0 = net.init_params(rng, c.init_low, c.init_high)
-    theta0 = into_ball(theta0, c.theta_bar, cfg.init or f"U({c.init_low:g}, {c.init_high:g})^{net.num_params}")
+    theta0 = _into_ball(theta0, c.theta_bar, cfg.init or f"U({c.init_low:g}, {c.init_high:g})^{net.num_params}")
     gains = LawGains(k_e=c.k_e, k_s=c.k_s, gamma=cfg.gamma, theta_bar=c.theta_bar)
     return LyapunovController(net, scenario.run.step, theta0, gains, name=kind)
 
@@ -207,26 +206,16 @@ def build_controller(scenario: sc.Scenario, rng: np.random.Generator, kind: str 
 _said: set = set()
 
 
-def into_ball(theta0, theta_bar: float, origin: str) -> np.ndarray:
-    """``θ̂(0)`` projected onto the ball ``‖θ̂‖ ≤ θ̄`` the law keeps it in (said once per origin).
+def _into_ball(theta0, theta_bar: float, origin: str) -> np.ndarray:
+    """:func:`lbkan_fmu.controller.into_ball`, said once per ``origin`` (the file or the draw)."""
+    from lbkan_fmu.controller import into_ball
 
-    The projection law's bound holds only from a start inside the ball; a
-    start outside (an init file for another ``theta_bar``, a wide
-    ``init_low/high``) would otherwise run unbounded.  ``origin`` names the
-    file or the draw in the warning.
-    """
-    theta0 = np.asarray(theta0, dtype=float)
-    norm = float(np.linalg.norm(theta0))
-    if not norm > theta_bar:
-        return theta0
-    if origin not in _said:
+    theta0, norm = into_ball(theta0, theta_bar)
+    if norm is not None and origin not in _said:
         _said.add(origin)
         _log.warning("θ̂(0) from %s has norm %.4g > theta_bar %g: projected onto the ball (scaled by %.4g)",
                      origin, norm, theta_bar, theta_bar / norm)
-    out = theta0 * (theta_bar / norm)
-    while np.linalg.norm(out) > theta_bar:        # rounding: never a hair outside
-        out = np.nextafter(out, 0.0)
-    return out
+    return theta0
 
 
 def _build_lqr(scenario: sc.Scenario, plant):
@@ -300,6 +289,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     that do not fit (an FMU plant, the LQR) are expected and not logged.
     """
     from cosim.loop.fused import fused_unfit, try_fused
+    from cosim.results.chunks import open_sink
 
     s = setup(scenario, seed, kind, log_file)
     r = scenario.run
@@ -310,7 +300,8 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     # A plant that cannot tell f (an FMU without drift variables): no f, rms_f null.
     drift = s.plant.drift if getattr(s.plant, "has_drift", True) else None
     try:
-        sink = None if out is None else _sink(out, r, snap_every, scenario.plant.n, drift is not None, sizes)
+        sink = None if out is None else open_sink(out, r.n_steps, r.record_every, snap_every, scenario.plant.n,
+                                                  drift is not None, **sizes)
     except BaseException:
         s.plant.close()
         close_controller(ctrl)
@@ -395,29 +386,14 @@ def write_results(out: Path, scenario: sc.Scenario, summary: dict, rec: Recorder
 def run_folder(scenario: sc.Scenario, seed: int, out: Path, kind: str | None = None, progress=None) -> dict:
     """One run streamed into the run folder ``out``; return its summary (a child process's task).
 
-    ``progress``: the shared double of :mod:`cosim.run.isolate` an FMU plant's
-    run reports its time to (for a crash report); an FMU's own output goes to
-    ``out/fmu.log``.
-    """
+    ``progress``: the shared double an FMU plant's run reports its time to (:mod:`cosim.run.isolate`)."""
     from cosim.results.names import FMU_LOG, make_dir
 
-    fmu = scenario.plant.kind == "fmu"
-    observers = []
-    if progress is not None and fmu:
-        from cosim.run.isolate import ProgressObserver
+    from cosim.run.isolate import ProgressObserver
 
-        observers.append(ProgressObserver(progress))
+    fmu = scenario.plant.kind == "fmu"
+    observers = [ProgressObserver(progress)] if progress is not None and fmu else []
     log_file = make_dir(out) / FMU_LOG if fmu else None
     summary, rec, _, _ = execute(scenario, seed, kind=kind, observers=observers, log_file=log_file, out=out)
     write_results(out, scenario, summary, rec)
     return summary
-
-
-def _sink(out: Path, r, snap_every: int, n: int, has_drift: bool, sizes: dict):
-    """The chunk writer of a run streaming into ``out``, once the disk is known to hold it."""
-    from cosim.results.chunks import ChunkWriter, check_space, estimate_bytes
-
-    rows = -(-r.n_steps // r.record_every)
-    snaps = (r.n_steps - 1) // snap_every + 2
-    check_space(out, estimate_bytes(rows, n, snaps, sizes["n_params"], sizes["n_nodes"], has_drift))
-    return ChunkWriter(out)
