@@ -14,6 +14,7 @@ deterministic, so the numbers never depend on it.
 
 from __future__ import annotations
 
+import math
 import multiprocessing as mp
 import shutil
 import signal
@@ -43,6 +44,11 @@ class ChildResult:
     error_type: str = ""
     signal_name: str = ""
     t_reached: float = float("nan")
+
+    @property
+    def where(self) -> str:
+        """``"at t = 1.25 s"``, or ``"before its first step"`` when the child reported no time."""
+        return f"at t = {self.t_reached:g} s" if math.isfinite(self.t_reached) else "before its first step"
 
 
 class ProgressObserver:
