@@ -101,3 +101,21 @@ def test_sigint_stops_init_search_at_its_next_block(tmp_path):
     assert "Traceback" not in stderr
     assert "no initialisation file written" in stderr or stderr.strip() == "lbkan-fmu: interrupted"
     assert not out.exists()
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_a_signal_in_process_stops_at_a_chunk_boundary_and_is_forgotten_after(fast):
+    import threading
+
+    from cosim.config import scenario as sc
+    from cosim.loop import stop
+    from cosim.run.runner import execute
+
+    scen = sc.Scenario().replace(run__duration=1e4, run__record_every=1000)
+    execute(scen.replace(run__duration=0.01), 0, fast=fast)          # compiled before the clock starts
+    with stop.handling():
+        threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT)).start()
+        summary = execute(scen, 0, fast=fast)[0]
+    assert summary["status"] == "interrupted" and 0 < summary["steps"] < scen.run.n_steps
+    assert summary["steps"] % (stop.CHUNK_STEPS if fast else stop.CHECK_EVERY) == 0
+    assert execute(scen.replace(run__duration=0.5), 0, fast=fast)[0]["status"] == "truncated"

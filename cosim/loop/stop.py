@@ -73,6 +73,7 @@ def handling():
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
+        _state["signal"] = 0            # a later run in this process (a library user's) starts afresh
 
 
 def in_child() -> None:
