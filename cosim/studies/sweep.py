@@ -170,7 +170,8 @@ def _sweep(base, axes, mode, kinds, seeds, out, options, progress, write_tables,
         finally:
             signal.signal(signal.SIGTERM, old)
             journal.close()
-            shutil.rmtree(out / ".tmp", ignore_errors=True)
+            # The workers are gone by now (killed on an interrupt): their half-written run folders too.
+            _clean(out, everything=False)
         wall = time.perf_counter() - start
         rows = [done[s.id] for s in specs if s.id in done]
         groups = group_summary(rows, list(axes))
