@@ -94,7 +94,8 @@ def test_out_naming_an_existing_file(tmp_path, capsys, argv):
     f = tmp_path / "a_file"
     f.write_text("keep me")
     code, _, err = run_cli(capsys, *argv, "--out", f)
-    assert code == 2 and one_error(err) == f"lbkan-fmu: error: {f}: exists and is not a folder (expected an output folder)"
+    assert code == 2
+    assert one_error(err) == f"lbkan-fmu: error: {f}: exists and is not a folder (expected an output folder)"
     assert f.read_text() == "keep me"
 
 

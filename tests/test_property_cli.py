@@ -126,8 +126,8 @@ def _prepare(tmp):
     (tmp / "a_file").write_text("")
 
 
-@settings(max_examples=int(os.environ.get("LBKAN_PROPERTY_EXAMPLES", "40")), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
-                                                                 HealthCheck.too_slow])
+@settings(max_examples=int(os.environ.get("LBKAN_PROPERTY_EXAMPLES", "40")), deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(doc=scenarios(), opts=overrides)
 def test_run_never_tracebacks(tmp_path_factory, doc, opts):
     tmp = tmp_path_factory.mktemp("prop")

@@ -61,8 +61,10 @@ def _scenario_arguments(parser, seed_help: str) -> None:
     """SCENARIO and the overrides ``run`` and ``compare`` share."""
     parser.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
     parser.add_argument("--seed", type=_nonneg_int, help=seed_help)
-    parser.add_argument("--duration", type=_positive_float, metavar="S", help="override [run] duration (s; default: the scenario's)")
-    parser.add_argument("--decimate", type=_positive_int, metavar="N", help="keep every N-th sample in timeseries.npz (default: [run] record_every)")
+    parser.add_argument("--duration", type=_positive_float, metavar="S",
+                        help="override [run] duration (s; default: the scenario's)")
+    parser.add_argument("--decimate", type=_positive_int, metavar="N",
+                        help="keep every N-th sample in timeseries.npz (default: [run] record_every)")
     parser.add_argument("--init", action="append", metavar="FILE.npz",
                         help="start a network's θ̂(0) from an init-search file (repeat for several networks; "
                         "default: none, the seed's draw)")
@@ -144,7 +146,8 @@ def build_parser(commands) -> argparse.ArgumentParser:
                                       "error against the learned phi_hat and the true f; writes explain.json and "
                                       "explain.md.")
     expl.add_argument("dir", help="a Lb-KAN run folder (e.g. DIR/runs/lbkan/seed0 of a compare)")
-    expl.add_argument("--r2", type=float, default=0.99, help="R^2 an edge fit must reach to enter the formula (default 0.99)")
+    expl.add_argument("--r2", type=float, default=0.99,
+                      help="R^2 an edge fit must reach to enter the formula (default 0.99)")
     expl.add_argument("--prune", type=float, default=0.02,
                       help="edges below this fraction of their layer's largest magnitude become constants "
                            "(default 0.02)")
