@@ -12,6 +12,7 @@ from lbkan_fmu.controller import LbDNNController
 from lbkan_fmu.networks.dnn import DNN
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.protocol import check_controller
+from tests.numeric import central_fd
 
 widths_st = st.lists(st.integers(1, 5), min_size=2, max_size=5).map(tuple)
 bounded = settings(max_examples=30, deadline=None)
@@ -28,15 +29,6 @@ def numpy_forward(widths, x, theta):
         phi = z if j == len(widths) - 2 else np.append(np.tanh(z), 1.0)
     assert start == theta.size
     return phi
-
-
-def central_fd(f, theta, eps=1e-6):
-    cols = []
-    for k in range(theta.size):
-        d = np.zeros_like(theta)
-        d[k] = eps
-        cols.append((f(theta + d) - f(theta - d)) / (2 * eps))
-    return np.array(cols).T
 
 
 def draw(widths, seed):

@@ -6,6 +6,7 @@ from hypothesis import given, settings, strategies as st
 
 from lbkan_fmu import KAN
 from lbkan_fmu.errors import ConfigError
+from tests.numeric import central_fd
 
 archs = st.tuples(
     st.lists(st.integers(1, 5), min_size=2, max_size=4),
@@ -13,15 +14,6 @@ archs = st.tuples(
     st.integers(0, 4),
     st.integers(0, 2**31 - 1),
 )
-
-
-def central_difference(fun, theta, eps=1e-6):
-    cols = []
-    for p in range(theta.size):
-        d = np.zeros_like(theta)
-        d[p] = eps
-        cols.append((fun(theta + d) - fun(theta - d)) / (2 * eps))
-    return np.array(cols).T
 
 
 def random_case(arch):
@@ -40,7 +32,7 @@ def test_param_jacobian_matches_central_differences(arch):
     kan, theta, x, _ = random_case(arch)
     J = kan.param_jacobian(x, theta)
     assert J.shape == (kan.widths[-1], kan.num_params)
-    Jfd = central_difference(lambda th: kan.forward(x, th), theta)
+    Jfd = central_fd(lambda th: kan.forward(x, th), theta)
     scale = max(np.abs(J).max(), 1e-3)
     assert np.abs(J - Jfd).max() / scale < 1e-6
 

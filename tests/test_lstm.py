@@ -12,6 +12,7 @@ from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.controller import LbLSTMController
 from lbkan_fmu.networks.lstm import LSTM
 from lbkan_fmu.protocol import check_controller
+from tests.numeric import central_fd
 
 shape_st = st.tuples(st.integers(1, 5), st.integers(1, 6))         # (n, units)
 bounded = settings(max_examples=30, deadline=None)
@@ -29,15 +30,6 @@ def numpy_cell(n, U, x, theta, h_prev, c_prev):
     c = f * c_prev + i * np.tanh(W[3].T @ zeta)
     h = o * np.tanh(c)
     return Wh.T @ np.append(h, 1.0), h, c
-
-
-def central_fd(f, theta, eps=1e-6):
-    cols = []
-    for k in range(theta.size):
-        d = np.zeros_like(theta)
-        d[k] = eps
-        cols.append((f(theta + d) - f(theta - d)) / (2 * eps))
-    return np.array(cols).T
 
 
 def draw(shape, seed):
