@@ -27,6 +27,7 @@ import argparse
 import os
 import shutil
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -40,46 +41,16 @@ from cosim.loop.reference import Sinusoid
 from fmus import build_all
 from lbkan_fmu.controller import LbKANController
 from lbkan_fmu.networks.kan import KAN
-from lbkan_fmu.protocol import Sample
 from plants import FourStatePlant
 from plants.fmu.archive import extract_fmu
 from plants.fmu.plant import FMUPlant
 
+# The trivial controller and the constant reference are the FMU-plant tests' own (tests/ is not installed).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tests.fmu_plant_helpers import NegX, const_reference  # noqa: E402
+
 X, U, F = ["x1", "x2", "x3", "x4"], ["u1", "u2", "u3", "u4"], ["f1", "f2", "f3", "f4"]
 H = 1e-3
-
-
-class NegX:
-    """The trivial controller of (a): ``u = -x``, ``Φ̂ = 0``, no parameters."""
-
-    name, n = "neg", 4
-
-    def reset(self, theta0=None):
-        self._u = np.zeros(4)
-        self._phi = np.zeros(4)
-
-    def step(self, t, x, xd, xd_dot):
-        return np.negative(x, out=self._u)
-
-    @property
-    def phi_hat(self):
-        return self._phi
-
-    @property
-    def sample(self):
-        return Sample.estimate_only(self._phi)
-
-    def get_params(self):
-        return np.zeros(0)
-
-    def set_params(self, theta):
-        if np.shape(theta) != (0,):
-            raise ValueError("NegX has no parameters")
-
-
-def constant_reference():
-    zeros = np.zeros(4)
-    return lambda t: (zeros, zeros)
 
 
 def us_per_step(run, steps: int) -> float:
@@ -139,10 +110,10 @@ def overhead(paths, reps: int, steps: int) -> None:
     bare, close_bare = bare_fmpy_run(paths["four_state_fmi2"])
     cs = FMUPlant(paths["four_state_fmi2"], U, X, F, kind="cs")
     me = FMUPlant(paths["four_state_fmi2"], U, X, F, kind="me")
-    runs = {"master + FMUPlant (fmi2 CS)": master_run(cs, NegX(), constant_reference()),
+    runs = {"master + FMUPlant (fmi2 CS)": master_run(cs, NegX(), const_reference()),
             "FMUPlant.step alone (fmi2 CS)": plant_only_run(cs),
             "bare fmpy loop (fmi2 CS)": bare,
-            "master + FMUPlant (fmi2 ME, RK4)": master_run(me, NegX(), constant_reference())}
+            "master + FMUPlant (fmi2 ME, RK4)": master_run(me, NegX(), const_reference())}
     try:
         for run in runs.values():
             run(1000)       # warm-up

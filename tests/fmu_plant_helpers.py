@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from lbkan_fmu.protocol import Sample
 from plants.fmu.plant import FMUPlant
+from tests.mocks import NegX  # noqa: F401  (re-exported for the FMUPlant tests)
 
 X, U, F = ("x1", "x2", "x3", "x4"), ("u1", "u2", "u3", "u4"), ("f1", "f2", "f3", "f4")
 W, U3 = ("w1", "w2", "w3"), ("u1", "u2", "u3")
@@ -34,32 +34,6 @@ def rewrite(src: Path, dst: Path, edit=None, drop=lambda name: False, add: dict 
         for name, data in (add or {}).items():
             zout.writestr(name, data)
     return dst
-
-
-class NegX:
-    """The trivial controller u = -x (Controller contract of lbkan_fmu/protocol.py)."""
-
-    name, n = "neg", 4
-
-    def reset(self, theta0=None):
-        self._u = np.zeros(self.n)
-
-    def step(self, t, x, xd, xd_dot):
-        return np.negative(x, out=self._u)
-
-    @property
-    def phi_hat(self):
-        return np.zeros(self.n)
-
-    @property
-    def sample(self):
-        return Sample.estimate_only(self.phi_hat)
-
-    def get_params(self):
-        return np.zeros(0)
-
-    def set_params(self, theta):
-        pass
 
 
 class Recorder:

@@ -102,6 +102,22 @@ class OracleController(ConstantController):
         return self._u
 
 
+class NegX(ConstantController):
+    """The trivial controller ``u = -x``, ``Φ̂ = 0``, no parameters (the FMU-plant tests and bench_fmu)."""
+
+    name = "neg"
+
+    def __init__(self, n=4):
+        super().__init__(n, 0.0)
+
+    def reset(self, theta0=None):
+        super().reset(theta0)
+        self.phi_hat = np.zeros(self.n)
+
+    def step(self, t, x, xd, xd_dot):
+        return np.negative(x, out=self._u)
+
+
 class TrajectoryObserver:
     """Keeps every sample (t, x, u) and how the run finished."""
 
