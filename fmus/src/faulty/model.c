@@ -22,18 +22,6 @@
 #include "../common/model.h"
 #include "../four_state/paper_drift.h"
 
-void model_drift(const ModelState *s, const double *x, double *f)
-{
-    (void)s;
-    paper_drift(x, f);
-}
-
-Status model_validate(ModelInstance *m)
-{
-    (void)m;
-    return STATUS_OK;
-}
-
 Status model_before_step(ModelInstance *m, double t, double h)
 {
     const int mode = m->s.ip[IP_fault_mode];

@@ -3,22 +3,11 @@
  *
  *   xdot = f(x) + u + d(t),  d_i(t) = d_amp cos(d_freq t),  n = 4
  *
- * with f from paper_drift.h. Variables and value references: fmus/README.md.
+ * with f from paper_drift.h (which defines the model_drift and model_validate
+ * hooks). Variables and value references: fmus/README.md.
  */
 #include "../common/model.h"
 #include "paper_drift.h"
-
-void model_drift(const ModelState *s, const double *x, double *f)
-{
-    (void)s;
-    paper_drift(x, f);
-}
-
-Status model_validate(ModelInstance *m)
-{
-    (void)m;
-    return STATUS_OK;
-}
 
 Status model_before_step(ModelInstance *m, double t, double h)
 {
