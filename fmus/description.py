@@ -62,6 +62,26 @@ def _deps(spec: ModelSpec, state_key, input_key) -> tuple[list[str], list[str]]:
     return f_deps, der_deps
 
 
+def _variable_attrs(v: Var) -> dict[str, str]:
+    """The attributes every variable has (FMI 2.0 ScalarVariable, FMI 3.0 typed element)."""
+    attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
+             "causality": v.causality, "variability": v.variability}
+    if v.initial and v.causality != "input":
+        attrs["initial"] = v.initial
+    return attrs
+
+
+def _real_attrs(v: Var, attrs: dict[str, str], ref) -> dict[str, str]:
+    """``attrs`` with a real variable's start, unit and derivative; ``ref(vr)`` names the derivative's state."""
+    if v.start is not None:
+        attrs["start"] = _num(v.start)
+    if v.unit:
+        attrs["unit"] = v.unit
+    if v.derivative_of is not None:
+        attrs["derivative"] = ref(v.derivative_of)
+    return attrs
+
+
 def model_description_fmi2(spec: ModelSpec) -> str:
     variables = spec.variables()
     index = {v.vr: k + 1 for k, v in enumerate(variables)}   # FMI 2.0 refers to 1-based positions
@@ -83,22 +103,11 @@ def model_description_fmi2(spec: ModelSpec) -> str:
 
     mv = ET.SubElement(root, "ModelVariables")
     for v in variables:
-        attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
-                 "causality": v.causality, "variability": v.variability}
-        if v.initial and v.causality != "input":
-            attrs["initial"] = v.initial
-        sv = ET.SubElement(mv, "ScalarVariable", attrs)
+        sv = ET.SubElement(mv, "ScalarVariable", _variable_attrs(v))
         if v.integer:
             ET.SubElement(sv, "Integer", start=str(v.start), min=str(v.min), max=str(v.max))
             continue
-        typed = {}
-        if v.start is not None:
-            typed["start"] = _num(v.start)
-        if v.unit:
-            typed["unit"] = v.unit
-        if v.derivative_of is not None:
-            typed["derivative"] = str(index[v.derivative_of])
-        ET.SubElement(sv, "Real", typed)
+        ET.SubElement(sv, "Real", _real_attrs(v, {}, lambda vr: str(index[vr])))
 
     f_deps, der_deps = _deps(spec, lambda j: str(index[1 + j]), lambda i: str(index[21 + i]))
     ms = ET.SubElement(root, "ModelStructure")
@@ -133,21 +142,12 @@ def model_description_fmi3(spec: ModelSpec) -> str:
 
     mv = ET.SubElement(root, "ModelVariables")
     for v in variables:
-        attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
-                 "causality": v.causality, "variability": v.variability}
-        if v.initial and v.causality != "input":
-            attrs["initial"] = v.initial
+        attrs = _variable_attrs(v)
         if v.integer:
             attrs.update(start=str(v.start), min=str(v.min), max=str(v.max))
             ET.SubElement(mv, "Int32", attrs)
             continue
-        if v.start is not None:
-            attrs["start"] = _num(v.start)
-        if v.unit:
-            attrs["unit"] = v.unit
-        if v.derivative_of is not None:
-            attrs["derivative"] = str(v.derivative_of)
-        ET.SubElement(mv, "Float64", attrs)
+        ET.SubElement(mv, "Float64", _real_attrs(v, attrs, str))
 
     f_deps, der_deps = _deps(spec, lambda j: str(1 + j), lambda i: str(21 + i))
     ms = ET.SubElement(root, "ModelStructure")
