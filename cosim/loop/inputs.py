@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from cosim.loop.observers import DecimatedSeries
 
-class InputsObserver:
+
+class InputsObserver(DecimatedSeries):
     """Preallocated series of ``v`` (rows, n_u) and ``clipped`` (rows, n_u, bool).
 
     Parameters
@@ -24,13 +26,11 @@ class InputsObserver:
     """
 
     def __init__(self, controller, n_steps: int, every: int):
+        super().__init__(n_steps, every)
         self.controller = controller
-        self.every = int(every)
-        rows = (int(n_steps) + self.every - 1) // self.every
         n_u = controller.actuation.n_u
-        self.v = np.zeros((rows, n_u))
-        self.clipped = np.zeros((rows, n_u), dtype=np.bool_)
-        self.steps = 0
+        self.v = np.zeros((self.capacity, n_u))
+        self.clipped = np.zeros((self.capacity, n_u), dtype=np.bool_)
 
     def observe(self, k, t, x, xd, u, sample) -> None:
         if k % self.every:
@@ -39,10 +39,7 @@ class InputsObserver:
         self.v[r] = self.controller.v
         self.clipped[r] = self.controller.clipped
 
-    def finish(self, steps: int, status: str) -> None:
-        self.steps = int(steps)
-
     def arrays(self) -> dict[str, np.ndarray]:
         """``{"v": ..., "clipped": ...}`` of the samples reached."""
-        r = (self.steps + self.every - 1) // self.every
+        r = self.reached()
         return {"v": self.v[:r], "clipped": self.clipped[:r]}

@@ -231,5 +231,25 @@ class Recorder:
         return self._snaps(np.isfinite(self.snap_t))
 
 
+class DecimatedSeries:
+    """Base of the companion observers that keep the samples ``k = 0, every, 2·every, …``.
+
+    Holds ``every``, ``capacity`` (the rows to allocate for ``n_steps``) and, after
+    ``finish``, ``steps``; :meth:`reached` is the number of rows filled.
+    """
+
+    def __init__(self, n_steps: int, every: int):
+        self.every = int(every)
+        self.capacity = (int(n_steps) + self.every - 1) // self.every
+        self.steps = 0
+
+    def finish(self, steps: int, status: str) -> None:
+        self.steps = int(steps)
+
+    def reached(self) -> int:
+        """Rows of the samples reached: ``ceil(steps / every)``."""
+        return (self.steps + self.every - 1) // self.every
+
+
 def _trim(arrays: dict, rows) -> dict:
     return {k: v[:rows] for k, v in arrays.items()}

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from cosim.loop.observers import DecimatedSeries
 
-class OutputsObserver:
+
+class OutputsObserver(DecimatedSeries):
     """Preallocated series of a plant's observed outputs.
 
     Parameters
@@ -27,14 +29,13 @@ class OutputsObserver:
     """
 
     def __init__(self, plant, n_steps: int, every: int):
+        super().__init__(n_steps, every)
         self.plant = plant
-        self.every = int(every)
-        rows = (int(n_steps) + self.every - 1) // self.every
+        rows = self.capacity
         self.groups = list(plant.observe_groups)
         self.labels = [label for _, labels in self.groups for label in labels]
         self.values = [np.zeros((rows, len(labels)), dtype=dtype) for dtype, labels in self.groups]
         self.t = np.zeros(rows)
-        self.steps = 0
 
     def observe(self, k, t, x, xd, u, sample) -> None:
         if k % self.every:
@@ -44,12 +45,9 @@ class OutputsObserver:
         for dst, src in zip(self.values, self.plant.observed(t)):
             dst[r] = src
 
-    def finish(self, steps: int, status: str) -> None:
-        self.steps = int(steps)
-
     def arrays(self) -> dict[str, np.ndarray]:
         """``{label: (rows,) array}`` of what was reached, each output in its own dtype."""
-        r = (self.steps + self.every - 1) // self.every
+        r = self.reached()
         out = {}
         for (_, labels), values in zip(self.groups, self.values):
             for j, label in enumerate(labels):
