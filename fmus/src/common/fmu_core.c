@@ -113,32 +113,25 @@ Status core_check_nx(ModelInstance *m, size_t nx, const char *function)
 
 /* ---- variable types a component does not have (model_config.h says which it has) ---- */
 
-#if !COMPONENT_HAS_INTS
-Status core_get_int(ModelInstance *m, unsigned vr, int *value)
-{
-    (void)value;
-    return core_unknown_vr(m, vr, "get Integer/Int32");
-}
+/* Every access to a missing type is an unknown value reference. */
+#define NO_ACCESS(type, what)                                                                          \
+    Status core_get_##type(ModelInstance *m, unsigned vr, int *value)                                  \
+    {                                                                                                  \
+        (void)value;                                                                                   \
+        return core_unknown_vr(m, vr, "get " what);                                                    \
+    }                                                                                                  \
+    Status core_set_##type(ModelInstance *m, unsigned vr, int value)                                   \
+    {                                                                                                  \
+        (void)value;                                                                                   \
+        return core_unknown_vr(m, vr, "set " what);                                                    \
+    }
 
-Status core_set_int(ModelInstance *m, unsigned vr, int value)
-{
-    (void)value;
-    return core_unknown_vr(m, vr, "set Integer/Int32");
-}
+#if !COMPONENT_HAS_INTS
+NO_ACCESS(int, "Integer/Int32")
 #endif
 
 #if !COMPONENT_HAS_BOOLS
-Status core_get_bool(ModelInstance *m, unsigned vr, int *value)
-{
-    (void)value;
-    return core_unknown_vr(m, vr, "get Boolean");
-}
-
-Status core_set_bool(ModelInstance *m, unsigned vr, int value)
-{
-    (void)value;
-    return core_unknown_vr(m, vr, "set Boolean");
-}
+NO_ACCESS(bool, "Boolean")
 #endif
 
 /* ---- FMU state snapshots ---- */
