@@ -124,8 +124,15 @@ def test_a_run_the_disk_cannot_hold_is_refused_with_the_estimate(tmp_path, capsy
 
 
 def test_a_duration_time_cannot_resolve_names_the_duration(capsys, tmp_path):
-    code, _, err = run_cli(capsys, "run", "--duration", "1e7", "--out", tmp_path / "o")
+    code, _, err = run_cli(capsys, "run", "--duration", "1e11", "--out", tmp_path / "o")
     assert code == 2 and "run.duration: too large for the step 0.001" in one_error(err)
+
+
+def test_a_long_duration_is_refused_only_for_the_disk(tmp_path, capsys, monkeypatch):
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(2**40, 0, 50 * 2**30))
+    code, _, err = run_cli(capsys, "run", "--duration", "1e7", "--out", tmp_path / "o")
+    assert code == 2 and "would write about" in one_error(err) and "50.0 GiB free" in err
 
 
 def test_theta0_outside_the_ball_is_projected_and_said_once(tmp_path, capsys, caplog):

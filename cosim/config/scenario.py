@@ -64,10 +64,11 @@ class RunConfig:
         need(self.duration > 0 and math.isfinite(self.duration), "duration",
               f"expected a number > 0, got {self.duration}")
         need(self.duration >= self.step, "duration", f"must be at least one step ({self.step}), got {self.duration}")
-        # Time is t0 + k h: past ~1e9 h / 1e-16 the sum no longer moves by h.
+        # Time is t0 + k h: far from 0 a double resolves t no finer than its ulp;
+        # keep that below a thousandth of the step (|t| up to ~1e13 h).
         key = "t0" if abs(self.t0) >= self.duration else "duration"
-        need(math.ulp(abs(self.t0) + self.duration) <= 1e-6 * self.step, key,
-             f"too large for the step {self.step}: t0 + k*h would not advance by h to 1e-6 of it "
+        need(math.ulp(abs(self.t0) + self.duration) <= 1e-3 * self.step, key,
+             f"too large for the step {self.step}: t0 + k*h would not resolve a thousandth of h "
              f"(|t0| + duration = {abs(self.t0) + self.duration:g} s), got {getattr(self, key)}")
         need(self.seed >= 0, "seed", f"expected an integer >= 0, got {self.seed}")
         need(self.steady_from >= 0, "steady_from", f"expected a number >= 0, got {self.steady_from}")
