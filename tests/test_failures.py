@@ -18,23 +18,11 @@ import sys
 import numpy as np
 import pytest
 
-FMU_RUN = """
-[run]
-duration = {duration}
-record_every = 1
-[plant]
-kind = "fmu"
-fmu = "{fmu}"
-interface = "cs"
-inputs = ["u1", "u2", "u3", "u4"]
-states = ["x1", "x2", "x3", "x4"]
-{drift}
-[plant.start_values]
-{start}
-"""
+from tests.scenario_text import paper_fmu
 
 
-DRIFT = 'drift = ["f1", "f2", "f3", "f4"]'
+def fmu_run(fmu, drift, start="", duration=1.0, record_every=1):
+    return paper_fmu(fmu, duration, record_every=record_every, drift=drift) + f"[plant.start_values]\n{start}\n"
 
 
 def write(tmp_path, text, name="s.toml"):
@@ -54,7 +42,7 @@ def summary_of(folder):
 
 
 def test_defect_1_an_fmu_without_drift_runs_under_lbkan(fmu_dir, tmp_path):
-    path = write(tmp_path, FMU_RUN.format(duration=1.0, fmu=fmu_dir["four_state_fmi2"], drift="", start=""))
+    path = write(tmp_path, fmu_run(fmu_dir["four_state_fmi2"], drift=False))
     res = cli("run", str(path), "--out", str(tmp_path / "o"), tmp=tmp_path)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "Traceback" not in res.stderr
@@ -101,7 +89,7 @@ def test_a_metric_sum_overflow_fails_the_run_even_with_a_finite_state(tmp_path):
 
 def faulty(tmp_path, fmu_dir, mode):
     # With drift (defect 1 aside): on d0b7940 these fail for want of summary.json alone.
-    return write(tmp_path, FMU_RUN.format(duration=1.0, fmu=fmu_dir["faulty_fmi2"], drift=DRIFT,
+    return write(tmp_path, fmu_run(fmu_dir["faulty_fmi2"], drift=True,
                                           start=f"fault_mode = {mode}\nfault_time = 0.5"))
 
 
@@ -130,3 +118,20 @@ def test_a_crashed_child_leaves_a_summary_with_the_time_reached(fmu_dir, tmp_pat
     assert res.returncode == 1 and "SIGABRT" in res.stderr
     s = summary_of(tmp_path / "o")
     assert s["status"] == "failed" and "crashed (SIGABRT)" in s["message"] and s["t_end"] == pytest.approx(0.5)
+
+
+def test_a_crashed_child_keeps_every_chunk_it_had_written(fmu_dir, tmp_path):
+    # The fault after more than one chunk of 2^16 steps: the first chunk was on disk when the
+    # FMU aborted its process; the parent assembles it (issue 9: "every complete chunk").
+    path = write(tmp_path, fmu_run(fmu_dir["faulty_fmi2"], drift=True, start="fault_mode = 5\nfault_time = 70.0",
+                                   duration=80.0, record_every=10))
+    res = cli("run", str(path), "--out", str(tmp_path / "o"), tmp=tmp_path)
+    assert res.returncode == 1 and "SIGABRT" in res.stderr and "samples up to t = " in res.stderr
+    s = summary_of(tmp_path / "o")
+    assert s["status"] == "failed" and s["t_end"] == pytest.approx(70.0)
+    ts = np.load(tmp_path / "o" / "timeseries.npz")
+    assert s["samples_kept"] == ts["t"].size >= (1 << 16) // 10
+    assert np.all(np.diff(ts["t"]) > 0) and ts["t"][-1] == pytest.approx(s["t_last_good"]) and ts["t"][-1] < 70.0
+    assert np.all(np.isfinite(ts["x"])) and ts["x"].shape == (ts["t"].size, 4)
+    snaps = np.load(tmp_path / "o" / "snapshots.npz")
+    assert snaps["theta"].shape[1] == 576 and not (tmp_path / "o" / ".parts").exists()

@@ -19,6 +19,8 @@ before the first step, a run the disk cannot hold.
 
 from __future__ import annotations
 
+import json
+import os
 import shutil
 import zipfile
 from pathlib import Path
@@ -33,6 +35,9 @@ from lbkan_fmu.errors import ConfigError, RunError
 COMPRESS_BELOW = 4 * 2**20
 #: The folder of the part files inside a run folder while the run goes.
 PARTS = ".parts"
+#: The parts' index (each array's row shape and dtype), so that another process — the parent of a
+#: run whose process crashed — can assemble what was written (:func:`recover`).
+INDEX = "index.json"
 
 
 def estimate_bytes(rows: int, n: int, snaps: int, n_params: int, n_nodes: int, has_drift: bool = True) -> int:
@@ -79,22 +84,42 @@ class ChunkWriter:
         self._rows: dict[tuple[str, str], int] = {}
 
     def append(self, series: dict, snapshots: dict) -> None:
-        """Rows of one chunk: ``series`` for ``timeseries.npz``, ``snapshots`` for ``snapshots.npz``."""
+        """Rows of one chunk: ``series`` for ``timeseries.npz``, ``snapshots`` for ``snapshots.npz``.
+
+        The chunk is flushed to the operating system before this returns, so
+        a crash of the process afterwards loses nothing of it.
+        """
         for group, arrays in ((TIMESERIES, series), (SNAPSHOTS, snapshots)):
             for name, a in arrays.items():
                 self._write((group, name), np.ascontiguousarray(a))
+        try:
+            for f, _, _ in self._files.values():
+                f.flush()
+        except OSError as exc:
+            raise RunError(f"{self.folder}: cannot write the time series ({exc.strerror or exc})") from None
 
     def _write(self, key, a: np.ndarray) -> None:
         if key not in self._files:
             path = self.parts / f"{key[0]}.{key[1]}"
             self._files[key] = (self._open(path), a.shape[1:], a.dtype)
             self._rows[key] = 0
+            self._write_index()
         f = self._files[key][0]
         try:
             a.tofile(f)
         except OSError as exc:
             raise RunError(f"{self.folder}: cannot write the time series ({exc.strerror or exc})") from None
         self._rows[key] += a.shape[0]
+
+    def _write_index(self) -> None:
+        index = {f"{g}.{n}": {"shape": list(tail), "descr": npy.dtype_to_descr(dtype)}
+                 for (g, n), (_, tail, dtype) in self._files.items()}
+        tmp = self.parts / (INDEX + ".tmp")
+        try:
+            tmp.write_text(json.dumps(index), encoding="utf-8")
+            os.replace(tmp, self.parts / INDEX)
+        except OSError as exc:
+            raise RunError(f"{self.folder}: cannot write the time series ({exc.strerror or exc})") from None
 
     def _open(self, path: Path):
         try:
@@ -121,19 +146,64 @@ class ChunkWriter:
         shutil.rmtree(self.parts, ignore_errors=True)
 
     def _assemble(self, group: str) -> None:
-        keys = [k for k in self._files if k[0] == group]
-        size = sum((self.parts / f"{g}.{n}").stat().st_size for g, n in keys)
-        how = zipfile.ZIP_DEFLATED if size < COMPRESS_BELOW else zipfile.ZIP_STORED
-        with zipfile.ZipFile(self.folder / group, "w", compression=how, compresslevel=1, allowZip64=True) as zf:
-            for key in keys:
-                _, tail, dtype = self._files[key]
-                header = {"descr": npy.dtype_to_descr(dtype), "fortran_order": False,
-                          "shape": (self._rows[key], *tail)}
-                with zf.open(f"{key[1]}.npy", "w", force_zip64=True) as member, \
-                        open(self.parts / f"{key[0]}.{key[1]}", "rb") as part:
-                    npy.write_array_header_1_0(member, header) if _fits_1_0(header) else \
-                        npy.write_array_header_2_0(member, header)
-                    shutil.copyfileobj(part, member, 1 << 20)
+        _assemble(self.folder, group, {n: (tail, dtype, self._rows[(g, n)])
+                                       for (g, n), (_, tail, dtype) in self._files.items() if g == group})
+
+
+def _assemble(folder: Path, group: str, arrays: dict) -> None:
+    """``folder/group`` (an ``.npz``) from the part files: ``arrays`` is ``{name: (row shape, dtype, rows)}``."""
+    parts = folder / PARTS
+    size = sum((parts / f"{group}.{n}").stat().st_size for n in arrays)
+    how = zipfile.ZIP_DEFLATED if size < COMPRESS_BELOW else zipfile.ZIP_STORED
+    with zipfile.ZipFile(folder / group, "w", compression=how, compresslevel=1, allowZip64=True) as zf:
+        for name, (tail, dtype, rows) in arrays.items():
+            header = {"descr": npy.dtype_to_descr(dtype), "fortran_order": False, "shape": (rows, *tail)}
+            nbytes = rows * int(np.prod(tail, dtype=np.int64)) * dtype.itemsize
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as member, \
+                    open(parts / f"{group}.{name}", "rb") as part:
+                npy.write_array_header_1_0(member, header) if _fits_1_0(header) else \
+                    npy.write_array_header_2_0(member, header)
+                while nbytes > 0:           # exactly the rows counted (a recovered part may hold more bytes)
+                    block = part.read(min(nbytes, 1 << 20))
+                    if not block:
+                        break
+                    member.write(block)
+                    nbytes -= len(block)
+
+
+def recover(folder: Path) -> int:
+    """Assemble what a crashed process had written into ``folder/.parts``; return the samples recovered.
+
+    Every chunk the process had appended is on disk (:meth:`ChunkWriter.append`
+    flushes); a chunk it was writing when it died may be in some arrays and not
+    others, so each file keeps the rows that all its arrays have.  Nothing to
+    recover (no parts, no index): 0.
+    """
+    parts = Path(folder) / PARTS
+    try:
+        index = json.loads((parts / INDEX).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return 0
+    kept = 0
+    try:
+        for group in (TIMESERIES, SNAPSHOTS):
+            arrays = {}
+            for key, meta in index.items():
+                if not key.startswith(group + "."):
+                    continue
+                name = key[len(group) + 1:]             # names may hold dots (observe.<label>)
+                dtype, tail = npy.descr_to_dtype(meta["descr"]), tuple(meta["shape"])
+                row = max(1, int(np.prod(tail, dtype=np.int64)) * dtype.itemsize)
+                arrays[name] = (tail, dtype, (parts / key).stat().st_size // row)
+            if arrays:
+                rows = min(r for _, _, r in arrays.values())
+                _assemble(Path(folder), group, {n: (t, d, rows) for n, (t, d, _) in arrays.items()})
+                kept = rows if group == TIMESERIES else kept
+    except OSError:
+        return 0
+    finally:
+        shutil.rmtree(parts, ignore_errors=True)
+    return kept
 
 
 def _fits_1_0(header: dict) -> bool:
