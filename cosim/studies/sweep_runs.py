@@ -121,7 +121,7 @@ def run_spec(shared: tuple, spec: tuple, progress=None) -> dict:
 def failed_message(result) -> str:
     """Why a run whose process did not return a summary failed."""
     if result.status == "crashed":
-        return f"the process crashed ({result.signal_name}) at t = {result.t_reached:g} s"
+        return f"the process crashed ({result.signal_name}) {result.where}"
     return result.message.strip().splitlines()[-1] if result.message else result.status
 
 
