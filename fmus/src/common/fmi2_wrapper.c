@@ -171,46 +171,9 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ---- FMU state ---- */
 
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
-{
-    if (!c || !FMUstate) return fmi2Error;
-    return (fmi2Status)core_get_snapshot(M, FMUstate);
-}
-
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
-{
-    if (!c) return fmi2Error;
-    return (fmi2Status)core_set_snapshot(M, FMUstate);
-}
-
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
-{
-    if (!c || !FMUstate) return fmi2Error;
-    core_free_snapshot(M, FMUstate);
-    return fmi2OK;
-}
-
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
-{
-    (void)FMUstate;
-    if (!c || !size) return fmi2Error;
-    *size = core_serialized_size();
-    return fmi2OK;
-}
-
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
-                                 size_t size)
-{
-    if (!c) return fmi2Error;
-    return (fmi2Status)core_serialize(M, FMUstate, (unsigned char *)serializedState, size);
-}
-
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
-                                   fmi2FMUstate *FMUstate)
-{
-    if (!c || !FMUstate) return fmi2Error;
-    return (fmi2Status)core_deserialize(M, (const unsigned char *)serializedState, size, FMUstate);
-}
+FMU_STATE_FUNCTIONS(fmi2Status, fmi2Component, fmi2FMUstate, fmi2Byte, fmi2OK, fmi2Error, fmi2GetFMUstate,
+                    fmi2SetFMUstate, fmi2FreeFMUstate, fmi2SerializedFMUstateSize, fmi2SerializeFMUstate,
+                    fmi2DeSerializeFMUstate)
 
 static fmi2Status unsupported(fmi2Component c, const char *function)
 {
@@ -331,11 +294,16 @@ static fmi2Status no_status(fmi2Component c, const char *function)
     return fmi2Discard;
 }
 
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
-{
-    (void)s; (void)value;
-    return no_status(c, "fmi2GetStatus");   /* only meaningful after fmi2Pending, never returned */
-}
+#define NO_STATUS(Fn, T)                                                                               \
+    fmi2Status Fn(fmi2Component c, const fmi2StatusKind s, T *value)                                   \
+    {                                                                                                  \
+        (void)s; (void)value;                                                                          \
+        return no_status(c, #Fn);                                                                      \
+    }
+
+NO_STATUS(fmi2GetStatus, fmi2Status)   /* only meaningful after fmi2Pending, never returned */
+NO_STATUS(fmi2GetIntegerStatus, fmi2Integer)
+NO_STATUS(fmi2GetStringStatus, fmi2String)
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
@@ -344,21 +312,9 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     return fmi2OK;
 }
 
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
-{
-    (void)s; (void)value;
-    return no_status(c, "fmi2GetIntegerStatus");
-}
-
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
     if (!c || s != fmi2Terminated) return no_status(c, "fmi2GetBooleanStatus");
     *value = M->s.terminated ? fmi2True : fmi2False;
     return fmi2OK;
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
-{
-    (void)s; (void)value;
-    return no_status(c, "fmi2GetStringStatus");
 }

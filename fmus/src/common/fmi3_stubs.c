@@ -24,6 +24,16 @@ static fmi3Status no_such_type(fmi3Instance instance, size_t nvr, const char *fu
     return fmi3Error;
 }
 
+/* A function on value references of a type (or clock property) the components do not have:
+ * `unused` casts its other parameters to void. */
+#define NO_VALUES(Fn, unused, ...)                                                                     \
+    fmi3Status Fn(fmi3Instance instance, const fmi3ValueReference valueReferences[],                   \
+                  size_t nValueReferences, __VA_ARGS__)                                                \
+    {                                                                                                  \
+        (void)valueReferences; unused;                                                                 \
+        return no_such_type(instance, nValueReferences, #Fn);                                          \
+    }
+
 #define NO_TYPE_ACCESS(Name, T)                                                                          \
     fmi3Status fmi3Get##Name(fmi3Instance instance, const fmi3ValueReference valueReferences[],          \
                              size_t nValueReferences, T values[], size_t nValues)                        \
@@ -63,19 +73,8 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueRe
     return no_such_type(instance, nValueReferences, "fmi3SetBinary");
 }
 
-fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                        size_t nValueReferences, fmi3Clock values[])
-{
-    (void)valueReferences; (void)values;
-    return no_such_type(instance, nValueReferences, "fmi3GetClock");
-}
-
-fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                        size_t nValueReferences, const fmi3Clock values[])
-{
-    (void)valueReferences; (void)values;
-    return no_such_type(instance, nValueReferences, "fmi3SetClock");
-}
+NO_VALUES(fmi3GetClock, (void)values, fmi3Clock values[])
+NO_VALUES(fmi3SetClock, (void)values, const fmi3Clock values[])
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
                                                fmi3String resourcePath, fmi3Boolean visible,
@@ -115,25 +114,19 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
     return fmi3_unsupported(instance, "fmi3GetVariableDependencies");
 }
 
-fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
-                                        size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns,
-                                        const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[],
-                                        size_t nSensitivity)
-{
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity;
-    (void)nSensitivity;
-    return fmi3_unsupported(instance, "fmi3GetDirectionalDerivative");
-}
+/* Directional and adjoint derivatives take the same parameters. */
+#define NO_DERIVATIVE(Fn)                                                                              \
+    fmi3Status Fn(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,        \
+                  const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],         \
+                  size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity)                        \
+    {                                                                                                  \
+        (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;         \
+        (void)sensitivity; (void)nSensitivity;                                                         \
+        return fmi3_unsupported(instance, #Fn);                                                        \
+    }
 
-fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
-                                    size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns,
-                                    const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[],
-                                    size_t nSensitivity)
-{
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity;
-    (void)nSensitivity;
-    return fmi3_unsupported(instance, "fmi3GetAdjointDerivative");
-}
+NO_DERIVATIVE(fmi3GetDirectionalDerivative)
+NO_DERIVATIVE(fmi3GetAdjointDerivative)
 
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)
 {
@@ -155,62 +148,15 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueRefere
 
 /* ---- clocks: the models have none ---- */
 
-fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                  size_t nValueReferences, fmi3Float64 intervals[],
-                                  fmi3IntervalQualifier qualifiers[])
-{
-    (void)valueReferences; (void)intervals; (void)qualifiers;
-    return no_such_type(instance, nValueReferences, "fmi3GetIntervalDecimal");
-}
-
-fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                   size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[],
-                                   fmi3IntervalQualifier qualifiers[])
-{
-    (void)valueReferences; (void)counters; (void)resolutions; (void)qualifiers;
-    return no_such_type(instance, nValueReferences, "fmi3GetIntervalFraction");
-}
-
-fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                               size_t nValueReferences, fmi3Float64 shifts[])
-{
-    (void)valueReferences; (void)shifts;
-    return no_such_type(instance, nValueReferences, "fmi3GetShiftDecimal");
-}
-
-fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[])
-{
-    (void)valueReferences; (void)counters; (void)resolutions;
-    return no_such_type(instance, nValueReferences, "fmi3GetShiftFraction");
-}
-
-fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                  size_t nValueReferences, const fmi3Float64 intervals[])
-{
-    (void)valueReferences; (void)intervals;
-    return no_such_type(instance, nValueReferences, "fmi3SetIntervalDecimal");
-}
-
-fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                   size_t nValueReferences, const fmi3UInt64 counters[],
-                                   const fmi3UInt64 resolutions[])
-{
-    (void)valueReferences; (void)counters; (void)resolutions;
-    return no_such_type(instance, nValueReferences, "fmi3SetIntervalFraction");
-}
-
-fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                               size_t nValueReferences, const fmi3Float64 shifts[])
-{
-    (void)valueReferences; (void)shifts;
-    return no_such_type(instance, nValueReferences, "fmi3SetShiftDecimal");
-}
-
-fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                size_t nValueReferences, const fmi3UInt64 counters[],
-                                const fmi3UInt64 resolutions[])
-{
-    (void)valueReferences; (void)counters; (void)resolutions;
-    return no_such_type(instance, nValueReferences, "fmi3SetShiftFraction");
-}
+NO_VALUES(fmi3GetIntervalDecimal, ((void)intervals, (void)qualifiers), fmi3Float64 intervals[],
+          fmi3IntervalQualifier qualifiers[])
+NO_VALUES(fmi3GetIntervalFraction, ((void)counters, (void)resolutions, (void)qualifiers),
+          fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[])
+NO_VALUES(fmi3GetShiftDecimal, (void)shifts, fmi3Float64 shifts[])
+NO_VALUES(fmi3GetShiftFraction, ((void)counters, (void)resolutions), fmi3UInt64 counters[], fmi3UInt64 resolutions[])
+NO_VALUES(fmi3SetIntervalDecimal, (void)intervals, const fmi3Float64 intervals[])
+NO_VALUES(fmi3SetIntervalFraction, ((void)counters, (void)resolutions), const fmi3UInt64 counters[],
+          const fmi3UInt64 resolutions[])
+NO_VALUES(fmi3SetShiftDecimal, (void)shifts, const fmi3Float64 shifts[])
+NO_VALUES(fmi3SetShiftFraction, ((void)counters, (void)resolutions), const fmi3UInt64 counters[],
+          const fmi3UInt64 resolutions[])

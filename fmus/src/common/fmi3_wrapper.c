@@ -160,31 +160,23 @@ static fmi3Status float64_layout(fmi3Instance instance, const fmi3ValueReference
     return fmi3Error;
 }
 
-fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, fmi3Float64 values[], size_t nValues)
-{
-    size_t k, at = 0;
-    if (float64_layout(instance, valueReferences, nValueReferences, nValues, "fmi3GetFloat64") != fmi3OK)
-        return fmi3Error;
-    for (k = 0; k < nValueReferences; k++) {
-        if (core_get_reals(M, valueReferences[k], &values[at]) != STATUS_OK) return fmi3Error;
-        at += core_real_count(M, valueReferences[k]);
+/* fmi3GetFloat64 and fmi3SetFloat64: one loop over the variables, each taking its size in values[]. */
+#define FLOAT64_ACCESS(Fn, Values, access)                                                             \
+    fmi3Status Fn(fmi3Instance instance, const fmi3ValueReference valueReferences[],                   \
+                  size_t nValueReferences, Values values[], size_t nValues)                            \
+    {                                                                                                  \
+        size_t k, at = 0;                                                                              \
+        if (float64_layout(instance, valueReferences, nValueReferences, nValues, #Fn) != fmi3OK)      \
+            return fmi3Error;                                                                          \
+        for (k = 0; k < nValueReferences; k++) {                                                       \
+            if (access(M, valueReferences[k], &values[at]) != STATUS_OK) return fmi3Error;             \
+            at += core_real_count(M, valueReferences[k]);                                              \
+        }                                                                                              \
+        return fmi3OK;                                                                                 \
     }
-    return fmi3OK;
-}
 
-fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, const fmi3Float64 values[], size_t nValues)
-{
-    size_t k, at = 0;
-    if (float64_layout(instance, valueReferences, nValueReferences, nValues, "fmi3SetFloat64") != fmi3OK)
-        return fmi3Error;
-    for (k = 0; k < nValueReferences; k++) {
-        if (core_set_reals(M, valueReferences[k], &values[at]) != STATUS_OK) return fmi3Error;
-        at += core_real_count(M, valueReferences[k]);
-    }
-    return fmi3OK;
-}
+FLOAT64_ACCESS(fmi3GetFloat64, fmi3Float64, core_get_reals)
+FLOAT64_ACCESS(fmi3SetFloat64, const fmi3Float64, core_set_reals)
 
 /* Int32 and Boolean through the component's int access; one macro so the
  * two types share the loops (the component normalises Booleans). */
@@ -218,46 +210,9 @@ INT_ACCESS(Boolean, fmi3Boolean, core_get_bool, core_set_bool)
 
 /* ---- FMU state ---- */
 
-fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
-{
-    if (!instance || !FMUState) return fmi3Error;
-    return (fmi3Status)core_get_snapshot(M, FMUState);
-}
-
-fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState)
-{
-    if (!instance) return fmi3Error;
-    return (fmi3Status)core_set_snapshot(M, FMUState);
-}
-
-fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
-{
-    if (!instance || !FMUState) return fmi3Error;
-    core_free_snapshot(M, FMUState);
-    return fmi3OK;
-}
-
-fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size)
-{
-    (void)FMUState;
-    if (!instance || !size) return fmi3Error;
-    *size = core_serialized_size();
-    return fmi3OK;
-}
-
-fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
-                                 size_t size)
-{
-    if (!instance) return fmi3Error;
-    return (fmi3Status)core_serialize(M, FMUState, serializedState, size);
-}
-
-fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
-                                   fmi3FMUState *FMUState)
-{
-    if (!instance || !FMUState) return fmi3Error;
-    return (fmi3Status)core_deserialize(M, serializedState, size, FMUState);
-}
+FMU_STATE_FUNCTIONS(fmi3Status, fmi3Instance, fmi3FMUState, fmi3Byte, fmi3OK, fmi3Error, fmi3GetFMUState,
+                    fmi3SetFMUState, fmi3FreeFMUState, fmi3SerializedFMUStateSize, fmi3SerializeFMUState,
+                    fmi3DeserializeFMUState)
 
 /* ---- event mode (model exchange; there are no events) ---- */
 

@@ -50,6 +50,47 @@ size_t core_serialized_size(void);
 Status core_serialize(ModelInstance *m, const void *snapshot, unsigned char *buffer, size_t size);
 Status core_deserialize(ModelInstance *m, const unsigned char *buffer, size_t size, void **snapshot);
 
+/* The six FMU-state functions of either FMI version over the snapshots above; a
+ * wrapper names its types, status values and function names (FMI 2.0 spells
+ * "FMUstate" and "DeSerialize", FMI 3.0 "FMUState" and "Deserialize"). */
+#define FMU_STATE_FUNCTIONS(Status, Instance, FMUState, Byte, OK, Error, Get, Set, Free, Size, Serialize,    \
+                            Deserialize)                                                                 \
+    Status Get(Instance instance, FMUState *state)                                                       \
+    {                                                                                                    \
+        if (!instance || !state) return Error;                                                           \
+        return (Status)core_get_snapshot((ModelInstance *)instance, state);                              \
+    }                                                                                                    \
+    Status Set(Instance instance, FMUState state)                                                        \
+    {                                                                                                    \
+        if (!instance) return Error;                                                                     \
+        return (Status)core_set_snapshot((ModelInstance *)instance, state);                              \
+    }                                                                                                    \
+    Status Free(Instance instance, FMUState *state)                                                      \
+    {                                                                                                    \
+        if (!instance || !state) return Error;                                                           \
+        core_free_snapshot((ModelInstance *)instance, state);                                            \
+        return OK;                                                                                       \
+    }                                                                                                    \
+    Status Size(Instance instance, FMUState state, size_t *size)                                         \
+    {                                                                                                    \
+        (void)state;                                                                                     \
+        if (!instance || !size) return Error;                                                            \
+        *size = core_serialized_size();                                                                  \
+        return OK;                                                                                       \
+    }                                                                                                    \
+    Status Serialize(Instance instance, FMUState state, Byte serializedState[], size_t size)             \
+    {                                                                                                    \
+        if (!instance) return Error;                                                                     \
+        return (Status)core_serialize((ModelInstance *)instance, state, (unsigned char *)serializedState, \
+                                      size);                                                             \
+    }                                                                                                    \
+    Status Deserialize(Instance instance, const Byte serializedState[], size_t size, FMUState *state)    \
+    {                                                                                                    \
+        if (!instance || !state) return Error;                                                           \
+        return (Status)core_deserialize((ModelInstance *)instance, (const unsigned char *)serializedState, \
+                                        size, state);                                                    \
+    }
+
 /* ---- implemented by the component ---- */
 
 /* Start values of every variable, mode Instantiated. */
