@@ -12,25 +12,13 @@ import pytest
 from cosim.config import scenario as sc
 from cosim.studies.compare import compare, run_batch
 from cosim.run.runner import execute
+from tests.scenario_text import paper_fmu
 
-PAPER_FMU = """
-[run]
-duration = {duration}
-[plant]
-kind = "fmu"
-fmu = "{fmu}"
-interface = "{interface}"
-inputs = ["u1", "u2", "u3", "u4"]
-states = ["x1", "x2", "x3", "x4"]
-drift = ["f1", "f2", "f3", "f4"]
-[plant.start_values]
-{extra}
-"""
 
 
 def scenario_file(tmp_path, fmu, interface="cs", duration=10.0, extra="", name="s.toml"):
     path = tmp_path / name
-    path.write_text(PAPER_FMU.format(fmu=fmu, interface=interface, duration=duration, extra=extra))
+    path.write_text(paper_fmu(fmu, duration, interface=interface) + f"[plant.start_values]\n{extra}\n")
     return path
 
 

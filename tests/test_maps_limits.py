@@ -22,6 +22,7 @@ from cosim.run.runner import execute
 from lbkan_fmu.actuation import Actuation
 from lbkan_fmu.actuation_kernels import ActuatedController
 from lbkan_fmu.controller import LawGains, LyapunovController
+from tests.scenario_text import paper_fmu
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 3
@@ -148,26 +149,10 @@ def test_no_limits_keep_the_fused_loop_and_its_numbers():
     assert wide["clipped_samples"] == 0
 
 
-PAPER_FMU = """
-[run]
-duration = {duration}
-record_every = 1
-[plant]
-kind = "fmu"
-fmu = "{fmu}"
-inputs = ["u1", "u2", "u3", "u4"]
-states = ["x1", "x2", "x3", "x4"]
-drift = ["f1", "f2", "f3", "f4"]
-{extra}
-[controller]
-kind = "{kind}"
-{tail}
-"""
-
-
 def fmu_scenario(tmp_path, fmu, extra="", kind="lbkan", duration=2.0, tail="", name="s.toml"):
     path = tmp_path / name
-    path.write_text(PAPER_FMU.format(fmu=fmu, extra=extra, kind=kind, duration=duration, tail=tail))
+    path.write_text(paper_fmu(fmu, duration, interface=None, record_every=1)
+                    + f'{extra}\n[controller]\nkind = "{kind}"\n{tail}\n')
     return path
 
 
