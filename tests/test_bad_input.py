@@ -192,3 +192,12 @@ def test_every_option_with_a_default_says_it():
     missing = [f"{name} {a.option_strings[0]}" for name, a in walk(cli.build_parser(), "lbkan-fmu")
                if "default" not in (a.help or "")]
     assert not missing, missing
+
+
+def test_a_steady_window_beyond_any_run_is_n_a_not_a_crash(tmp_path, capsys):
+    # Found by the property test: steady_from = 1.8e16 s made the steady step index overflow int64.
+    path = tmp_path / "s.toml"
+    path.write_text("[run]\nsteady_from = 1.844675393717107e+16\nduration = 0.01\n")
+    code, out, err = run_cli(capsys, "run", path, "--out", tmp_path / "o")
+    assert code == 0 and "Traceback" not in err
+    assert "(t >= 1.84468e+16 s: n/a)" in out

@@ -111,7 +111,9 @@ class Recorder:
         self.snap_ranges = np.zeros((snaps, 2, n_nodes))
         self.every = int(every)
         self.h = float(h)
-        self.k_steady = max(0, math.ceil(steady_from / h - 1e-9))
+        # A window starting after the last step holds no sample (its metrics are n/a); capped at
+        # n_steps so that the step index stays a machine integer for the compiled loop.
+        self.k_steady = min(max(0, math.ceil(steady_from / h - 1e-9)), self.n_steps)
         self.drift = drift
         self.has_drift = drift is not None
         self.t = np.zeros(rows)

@@ -195,19 +195,26 @@ class _Binding:
         return getattr(self.dll, self.NAMES["free_state"])(self.c, byref(state))
 
 
+#: The C functions both FMI versions name alike (``fmi2`` or ``fmi3`` before each); :func:`_names`
+#: adds a version's own (SetReal / SetFloat64, GetFMUstate / GetFMUState, ...).
+_COMMON_NAMES = {"do_step": "DoStep", "free": "FreeInstance", "terminate": "Terminate", "reset": "Reset",
+                 "instantiate": "Instantiate", "enter_init": "EnterInitializationMode",
+                 "exit_init": "ExitInitializationMode", "set_time": "SetTime", "set_states": "SetContinuousStates",
+                 "get_states": "GetContinuousStates", "get_event_indicators": "GetEventIndicators",
+                 "completed_integrator_step": "CompletedIntegratorStep", "enter_event_mode": "EnterEventMode",
+                 "enter_continuous_time_mode": "EnterContinuousTimeMode"}
+
+
+def _names(prefix: str, **own: str) -> dict[str, str]:
+    """The C function of each operation for the FMI version whose functions start with ``prefix``."""
+    return {op: prefix + name for op, name in {**_COMMON_NAMES, **own}.items()}
+
+
 class Fmi2Binding(_Binding):
     CLASSES = {"cs": FMU2Slave, "me": FMU2Model}
-    NAMES = {"set_real": "fmi2SetReal", "get_real": "fmi2GetReal", "do_step": "fmi2DoStep",
-             "free": "fmi2FreeInstance", "terminate": "fmi2Terminate", "reset": "fmi2Reset",
-             "instantiate": "fmi2Instantiate", "setup": "fmi2SetupExperiment",
-             "enter_init": "fmi2EnterInitializationMode", "exit_init": "fmi2ExitInitializationMode",
-             "get_state": "fmi2GetFMUstate", "set_state": "fmi2SetFMUstate", "free_state": "fmi2FreeFMUstate",
-             "set_time": "fmi2SetTime", "set_states": "fmi2SetContinuousStates",
-             "get_derivatives": "fmi2GetDerivatives", "get_states": "fmi2GetContinuousStates",
-             "get_event_indicators": "fmi2GetEventIndicators",
-             "completed_integrator_step": "fmi2CompletedIntegratorStep", "enter_event_mode": "fmi2EnterEventMode",
-             "new_discrete_states": "fmi2NewDiscreteStates",
-             "enter_continuous_time_mode": "fmi2EnterContinuousTimeMode"}
+    NAMES = _names("fmi2", set_real="SetReal", get_real="GetReal", setup="SetupExperiment",
+                   get_state="GetFMUstate", set_state="SetFMUstate", free_state="FreeFMUstate",
+                   get_derivatives="GetDerivatives", new_discrete_states="NewDiscreteStates")
     SETTERS = {"Real": (c_double, "fmi2SetReal"), "Integer": (c_int, "fmi2SetInteger"),
                "Enumeration": (c_int, "fmi2SetInteger"), "Boolean": (c_int, "fmi2SetBoolean")}
     REAL_TYPES = ("Real",)
@@ -291,16 +298,9 @@ class Fmi2Binding(_Binding):
 
 class Fmi3Binding(_Binding):
     CLASSES = {"cs": FMU3Slave, "me": FMU3Model}
-    NAMES = {"set_real": "fmi3SetFloat64", "get_real": "fmi3GetFloat64", "do_step": "fmi3DoStep",
-             "free": "fmi3FreeInstance", "terminate": "fmi3Terminate", "reset": "fmi3Reset",
-             "instantiate": "fmi3Instantiate", "enter_init": "fmi3EnterInitializationMode",
-             "exit_init": "fmi3ExitInitializationMode", "get_state": "fmi3GetFMUState",
-             "set_state": "fmi3SetFMUState", "free_state": "fmi3FreeFMUState", "set_time": "fmi3SetTime",
-             "set_states": "fmi3SetContinuousStates", "get_derivatives": "fmi3GetContinuousStateDerivatives",
-             "get_states": "fmi3GetContinuousStates", "get_event_indicators": "fmi3GetEventIndicators",
-             "completed_integrator_step": "fmi3CompletedIntegratorStep", "enter_event_mode": "fmi3EnterEventMode",
-             "new_discrete_states": "fmi3UpdateDiscreteStates",
-             "enter_continuous_time_mode": "fmi3EnterContinuousTimeMode"}
+    NAMES = _names("fmi3", set_real="SetFloat64", get_real="GetFloat64", get_state="GetFMUState",
+                   set_state="SetFMUState", free_state="FreeFMUState",
+                   get_derivatives="GetContinuousStateDerivatives", new_discrete_states="UpdateDiscreteStates")
     _INTS = {"Int8": c_int8, "UInt8": c_uint8, "Int16": c_int16, "UInt16": c_uint16, "Int32": c_int32,
              "UInt32": c_uint32, "Int64": c_int64, "UInt64": c_uint64}
     SETTERS = {"Float64": (c_double, "fmi3SetFloat64"), "Float32": (c_float, "fmi3SetFloat32"),
