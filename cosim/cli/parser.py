@@ -57,9 +57,23 @@ def _controller_list(text: str) -> list[str]:
     return kinds
 
 
+def _scenario_positional(parser) -> None:
+    """The optional SCENARIO every scenario-driven command takes."""
+    parser.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
+
+
+def _command(sub, name: str, func, help: str, description: str | None = None, scenario: bool = False):
+    """A subcommand ``name`` running ``func(args)``, with the optional SCENARIO first if ``scenario``."""
+    parser = sub.add_parser(name, help=help, description=description)
+    parser.set_defaults(func=func)
+    if scenario:
+        _scenario_positional(parser)
+    return parser
+
+
 def _scenario_arguments(parser, seed_help: str) -> None:
     """SCENARIO and the overrides ``run`` and ``compare`` share."""
-    parser.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
+    _scenario_positional(parser)
     parser.add_argument("--seed", type=_nonneg_int, help=seed_help)
     parser.add_argument("--duration", type=_positive_float, metavar="S",
                         help="override [run] duration (s; default: the scenario's)")
@@ -85,17 +99,18 @@ def build_parser(commands) -> argparse.ArgumentParser:
     ap = _Parser(prog="lbkan-fmu", description="Lyapunov-based KAN adaptive control in fixed-step co-simulation.")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    run = sub.add_parser("run", help="run one seeded scenario and write its results",
-                         description="Run one scenario (default: the paper's) with one seed; write summary.json, "
-                                     "timeseries.npz and the resolved scenario.toml to --out.")
+    run = _command(sub, "run", commands.cmd_run,
+                   help="run one seeded scenario and write its results",
+                   description="Run one scenario (default: the paper's) with one seed; write summary.json, "
+                               "timeseries.npz and the resolved scenario.toml to --out.")
     _scenario_arguments(run, "the run's seed (default: [run] seed of the scenario)")
     run.add_argument("--out", metavar="DIR", help="output folder (default: results/run-seedN-<time>)")
-    run.set_defaults(func=commands.cmd_run)
 
-    cmp_ = sub.add_parser("compare", help="run several controllers on the same seeded scenarios",
-                          description="Run every controller on the same N seeded scenarios (same x(0) and "
-                                      "trajectory per seed), spread over processes; print mean ± std per "
-                                      "controller and write summary.csv, summary.json and one folder per run.")
+    cmp_ = _command(sub, "compare", commands.cmd_compare,
+                    help="run several controllers on the same seeded scenarios",
+                    description="Run every controller on the same N seeded scenarios (same x(0) and trajectory per "
+                                "seed), spread over processes; print mean ± std per controller and write summary.csv,"
+                                " summary.json and one folder per run.")
     _scenario_arguments(cmp_, "first seed (default: [run] seed)")
     cmp_.add_argument("--runs", type=_positive_int, default=20, metavar="N", help="number of seeds (default 20)")
     cmp_.add_argument("--controllers", type=_controller_list, default=["lbkan", "lbdnn", "lblstm", "lqr"],
@@ -105,46 +120,44 @@ def build_parser(commands) -> argparse.ArgumentParser:
 
     add_batch_arguments(cmp_, _positive_int, _positive_float)
     cmp_.add_argument("--out", metavar="DIR", help="output folder (default: results/compare-<time>)")
-    cmp_.set_defaults(func=commands.cmd_compare)
 
     add_sweep_parser(sub, _scenario_arguments, _controller_list, _positive_int, _positive_float, commands.cmd_sweep)
 
-    ins = sub.add_parser("init-search", help="Monte Carlo initialisation: the best of many random θ̂(0)",
-                         description="Score candidates θ̂(0) ~ U(init_low, init_high) by J = ∫ ||f(x) - phi_hat||² "
-                                     "dt over the horizon of the closed loop on one search scenario (its own "
-                                     "seed); write the best θ̂(0) for run/compare --init.")
-    ins.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
+    ins = _command(sub, "init-search", commands.cmd_init_search,
+                   help="Monte Carlo initialisation: the best of many random θ̂(0)",
+                   description="Score candidates θ̂(0) ~ U(init_low, init_high) by J = ∫ ||f(x) - phi_hat||² dt over "
+                               "the horizon of the closed loop on one search scenario (its own seed); write the best "
+                               "θ̂(0) for run/compare --init.",
+                   scenario=True)
     ins.add_argument("--controller", required=True, choices=("lbkan", "lbdnn", "lblstm"))
     _search_arguments(ins)
     ins.add_argument("--seed", type=_nonneg_int, help="search seed (default 1000000, never an evaluation seed)")
     ins.add_argument("--out", metavar="FILE.npz", help="output file (default: results/init-<controller>.npz)")
-    ins.set_defaults(func=commands.cmd_init_search)
 
-    rep = sub.add_parser("reproduce", help="the paper's Table I: a search per network, then the comparison",
-                         description="For Lb-KAN, Lb-DNN and Lb-LSTM: the best of --candidates θ̂(0) on the search "
-                                     "seed, then --runs evaluation runs of the three from those; prints our "
-                                     "Table I beside the paper's and writes table1.md, table1.csv and what "
-                                     "compare writes.")
-    rep.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
+    rep = _command(sub, "reproduce", commands.cmd_reproduce,
+                   help="the paper's Table I: a search per network, then the comparison",
+                   description="For Lb-KAN, Lb-DNN and Lb-LSTM: the best of --candidates θ̂(0) on the search seed, "
+                               "then --runs evaluation runs of the three from those; prints our Table I beside the "
+                               "paper's and writes table1.md, table1.csv and what compare writes.",
+                   scenario=True)
     rep.add_argument("--runs", type=_positive_int, default=20, metavar="N", help="evaluation seeds (default 20)")
     _search_arguments(rep)
     rep.add_argument("--quick", action="store_true", help="50 candidates, 10-s horizon, 3 runs: under a minute")
     rep.add_argument("--out", metavar="DIR", help="output folder (default: results/reproduce-<time>)")
-    rep.set_defaults(func=commands.cmd_reproduce)
 
-    plot = sub.add_parser("plot", help="draw a run or a batch: errors, states, inputs, the KAN's decomposition",
-                          description="Draw PNGs for a run folder (run) or a batch folder (compare, reproduce): "
-                                      "||e(t)||, ||f(x) - phi_hat(t)||, states against references, u(t), and "
-                                      "for Lb-KAN the learned edge functions (the paper's Fig. 4).")
+    plot = _command(sub, "plot", commands.cmd_plot,
+                    help="draw a run or a batch: errors, states, inputs, the KAN's decomposition",
+                    description="Draw PNGs for a run folder (run) or a batch folder (compare, reproduce): ||e(t)||, "
+                                "||f(x) - phi_hat(t)||, states against references, u(t), and for Lb-KAN the learned "
+                                "edge functions (the paper's Fig. 4).")
     plot.add_argument("dir", help="a folder written by run, compare or reproduce")
     plot.add_argument("--out", metavar="OUTDIR", help="where to write the PNGs (default: DIR/plots)")
-    plot.set_defaults(func=commands.cmd_plot)
 
-    expl = sub.add_parser("explain", help="fit symbolic formulas to a Lb-KAN run's learned edges",
-                          description="Fit a*g(b*x + c) + d to every edge of a Lb-KAN run for a small library of "
-                                      "g, rank the edges, assemble a compact formula per output and report its "
-                                      "error against the learned phi_hat and the true f; writes explain.json and "
-                                      "explain.md.")
+    expl = _command(sub, "explain", commands.cmd_explain,
+                    help="fit symbolic formulas to a Lb-KAN run's learned edges",
+                    description="Fit a*g(b*x + c) + d to every edge of a Lb-KAN run for a small library of g, rank "
+                                "the edges, assemble a compact formula per output and report its error against the "
+                                "learned phi_hat and the true f; writes explain.json and explain.md.")
     expl.add_argument("dir", help="a Lb-KAN run folder (e.g. DIR/runs/lbkan/seed0 of a compare)")
     expl.add_argument("--r2", type=float, default=0.99,
                       help="R^2 an edge fit must reach to enter the formula (default 0.99)")
@@ -152,23 +165,23 @@ def build_parser(commands) -> argparse.ArgumentParser:
                       help="edges below this fraction of their layer's largest magnitude become constants "
                            "(default 0.02)")
     expl.add_argument("--out", metavar="OUTDIR", help="where to write explain.json/.md (default: DIR)")
-    expl.set_defaults(func=commands.cmd_explain)
 
     fmu = sub.add_parser("fmu", help="build and inspect FMUs", description="Build the project's FMUs; inspect FMUs.")
     fsub = fmu.add_subparsers(dest="fmu_command", required=True, parser_class=_Parser)
-    build = fsub.add_parser("build", help="compile the project's plant FMUs with the system C compiler",
-                            description="Compile the project's FMUs (C sources shipped in the package, FMI headers "
-                                        "from fmpy) with the system C compiler and zip them into DIR.")
+    build = _command(fsub, "build", commands.cmd_fmu_build,
+                     help="compile the project's plant FMUs with the system C compiler",
+                     description="Compile the project's FMUs (C sources shipped in the package, FMI headers from "
+                                 "fmpy) with the system C compiler and zip them into DIR.")
     build.add_argument("names", nargs="*", help="FMUs to build (default: all)")
     build.add_argument("--out", metavar="DIR", default="fmus-build", help="output folder (default: ./fmus-build)")
     build.add_argument("--cc", help="C compiler command (default: $CC, else cc/gcc/clang)")
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
-    build.set_defaults(func=commands.cmd_fmu_build)
-    exp = fsub.add_parser("export", help="export a Lyapunov-based controller as a co-simulation FMU (generated C)",
-                          description="Generate C for the scenario's controller (network, gains, θ̂(0) of the seed "
-                                      "or the init file, the law and its update) and build a co-simulation FMU with "
-                                      "the system C compiler; its sources/ and build.sh rebuild it elsewhere.")
-    exp.add_argument("scenario", nargs="?", help="scenario TOML file (default: the embedded paper scenario)")
+    exp = _command(fsub, "export", commands.cmd_fmu_export,
+                   help="export a Lyapunov-based controller as a co-simulation FMU (generated C)",
+                   description="Generate C for the scenario's controller (network, gains, θ̂(0) of the seed or the "
+                               "init file, the law and its update) and build a co-simulation FMU with the system C "
+                               "compiler; its sources/ and build.sh rebuild it elsewhere.",
+                   scenario=True)
     exp.add_argument("--controller", choices=("lbkan", "lbdnn", "lblstm"),
                      help="which controller (default: [controller] kind)")
     exp.add_argument("--seed", type=_nonneg_int, help="θ̂(0) is this run seed's draw (default: [run] seed)")
@@ -176,10 +189,9 @@ def build_parser(commands) -> argparse.ArgumentParser:
     exp.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default 2)")
     exp.add_argument("--out", metavar="FILE.fmu", default="Controller.fmu", help="(default: ./Controller.fmu)")
     exp.add_argument("--cc", help="C compiler command (default: $CC, else cc/gcc/clang)")
-    exp.set_defaults(func=commands.cmd_fmu_export)
-    info = fsub.add_parser("info", help="describe an FMU: version, interfaces, platforms, capabilities, variables",
-                           description="Print an FMU's FMI version, co-simulation / model exchange, model "
-                                       "identifiers, platforms with binaries, capability flags and variables.")
+    info = _command(fsub, "info", commands.cmd_fmu_info,
+                    help="describe an FMU: version, interfaces, platforms, capabilities, variables",
+                    description="Print an FMU's FMI version, co-simulation / model exchange, model identifiers, "
+                                "platforms with binaries, capability flags and variables.")
     info.add_argument("file", help="the .fmu file")
-    info.set_defaults(func=commands.cmd_fmu_info)
     return ap
