@@ -142,6 +142,14 @@ def kan_track_ranges(ip, work, ranges):
             ranges[1, q] = v
 
 
+@inline_kernel
+def _backward_layout(ip):
+    """``(L, k, M1, slot, dlt)`` of the backward kernels: layers, spline order, parameters per edge
+    ``G + k + 1``, work slots per node input, start of the deltas in ``work``."""
+    k = ip[2]
+    return ip[0], k, ip[1] + k + 1, 3 + 2 * (k + 1), _delta_base(ip)
+
+
 @kernel
 def kan_backward(e, theta, ip, fp, work):
     """Back-propagate ``e``: the deltas ``δ_l = Ξ_lᵀ δ_{l+1}`` into ``work``; return ``θᵀ Φ̂'ᵀ e``.
@@ -161,13 +169,8 @@ def kan_backward(e, theta, ip, fp, work):
     -------
     float
     """
-    L, G, k = ip[0], ip[1], ip[2]
-    M1 = G + k + 1
-    slot = 3 + 2 * (k + 1)
-    dlt = _delta_base(ip)
-    toff = 0
-    a_off = 0
-    c_off = 0
+    L, k, M1, slot, dlt = _backward_layout(ip)
+    toff = a_off = c_off = 0
     for l in range(L - 1):          # offsets of the last layer
         toff += ip[3 + l] * M1 * ip[4 + l]
         a_off += ip[3 + l]
@@ -214,13 +217,8 @@ def kan_add_vjp(alpha, target, ip, fp, work):
     ``δ_{l+1,j} X_{l,c}``, non-zero only for the SiLU feature and the
     ``k + 1`` B-splines of each node's span.
     """
-    L, G, k = ip[0], ip[1], ip[2]
-    M1 = G + k + 1
-    slot = 3 + 2 * (k + 1)
-    dlt = _delta_base(ip)
-    toff = 0
-    a_off = 0
-    c_off = 0
+    L, k, M1, slot, dlt = _backward_layout(ip)
+    toff = a_off = c_off = 0
     for l in range(L):
         n_in, n_out = ip[3 + l], ip[4 + l]
         d_out = dlt + a_off + n_in
