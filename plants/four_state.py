@@ -55,35 +55,71 @@ def scratch(C):
 
 
 @inline_kernel
-def drift_lanes(x, f, pt):
-    """``f[:, c] = f(x[:, c])`` for every lane ``c`` (x, f shape (4, C)), through :func:`drift`.
+def _drift_flat(x, f, C, pt):
+    """``f = f(x)`` per lane for ``x``, ``f`` flat views of (4, C) arrays (element ``i·C + c``).
 
-    Each lane is copied into ``pt[0]`` (``pt[1]`` receives its drift): the
-    one-lane kernel then runs on contiguous arrays.
+    One lane is the plant's own state: :func:`drift` on it directly.  Several
+    lanes are copied one by one into ``pt[0]`` (``pt[1]`` receives the drift),
+    so that the one-lane kernel runs on contiguous arrays.
     """
+    if C == 1:
+        drift(x, f)
+        return
     xs, fs = pt[0], pt[1]
-    for c in range(x.shape[1]):
+    for c in range(C):
         for i in range(4):
-            xs[i] = x[i, c]
+            xs[i] = x[i * C + c]
         drift(xs, fs)
         for i in range(4):
-            f[i, c] = fs[i]
+            f[i * C + c] = fs[i]
+
+
+@inline_kernel
+def drift_lanes(x, f, pt):
+    """``f[:, c] = f(x[:, c])`` for every lane ``c`` (x, f C-contiguous, shape (4, C)), through :func:`drift`."""
+    _drift_flat(x.reshape(-1), f.reshape(-1), x.shape[1], pt)
 
 
 @inline_kernel
 def _slope(f, u, d, k):
     """``k = (f + u) + d`` with ``d = d(t)`` (the FMUs' order, for bitwise agreement); ``k`` may be ``f``."""
-    for i in range(4):
-        for c in range(k.shape[1]):
-            k[i, c] = f[i, c] + u[i, c] + d
+    for j in range(k.shape[0]):
+        k[j] = f[j] + u[j] + d
 
 
 @inline_kernel
 def _stage_point(x, a, k, xs):
     """``xs = x + a k`` (the point of the next stage)."""
-    for i in range(4):
-        for c in range(x.shape[1]):
-            xs[i, c] = x[i, c] + a * k[i, c]
+    for j in range(x.shape[0]):
+        xs[j] = x[j] + a * k[j]
+
+
+@inline_kernel
+def _rk4_flat(t, h, x, u, f, C, pp, work, pt):
+    """:func:`advance_lanes` on flat views (element ``i·C + c``); ``work`` (5, 4C)."""
+    hs = h / pp.n_sub
+    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
+    for s in range(pp.n_sub):
+        ts = t + s * hs
+        if s > 0:
+            _drift_flat(x, f, C, pt)
+        _slope(f, u, pp.d_amp * np.cos(pp.d_freq * ts), k1)
+        if pp.integrator == EULER:
+            for j in range(x.shape[0]):
+                x[j] += hs * k1[j]
+            continue
+        d_mid = pp.d_amp * np.cos(pp.d_freq * (ts + hs / 2))     # stages 2 and 3 share their time
+        _stage_point(x, hs / 2, k1, xs)
+        _drift_flat(xs, k2, C, pt)
+        _slope(k2, u, d_mid, k2)
+        _stage_point(x, hs / 2, k2, xs)
+        _drift_flat(xs, k3, C, pt)
+        _slope(k3, u, d_mid, k3)
+        _stage_point(x, hs, k3, xs)
+        _drift_flat(xs, k4, C, pt)
+        _slope(k4, u, pp.d_amp * np.cos(pp.d_freq * (ts + hs)), k4)
+        for j in range(x.shape[0]):
+            x[j] += hs / 6 * (k1[j] + 2 * k2[j] + 2 * k3[j] + k4[j])
 
 
 @inline_kernel
@@ -91,49 +127,23 @@ def advance_lanes(t, h, x, u, f, pp, work, pt):
     """Advance every lane of ``x`` (4, C) in place from ``t`` to ``t + h`` with ``u`` (4, C) held.
 
     The one definition of the plant's integrator, for one state (``C = 1``,
-    :func:`advance_known`) and for a block of candidates.  ``f`` (4, C) holds
-    ``f(x)`` on entry (the caller has it for its cost) and is scratch
-    afterwards; ``work``, ``pt`` come from :func:`scratch`.  ``d(t)`` is
-    computed once for all lanes; substep times are ``t + s·hs`` from the
-    substep index, not accumulated.
+    :func:`advance_known`) and for a block of candidates: every RK4 (or
+    Euler) operation is elementwise, so it runs over the arrays as flat
+    vectors, and only the drift looks at lanes.  ``x``, ``u``, ``f`` are
+    C-contiguous; ``f`` holds ``f(x)`` on entry (the caller has it for its
+    cost) and is scratch afterwards; ``work``, ``pt`` come from
+    :func:`scratch`.  ``d(t)`` is computed once per stage time for all
+    lanes; substep times are ``t + s·hs`` from the substep index, not
+    accumulated.
     """
-    hs = h / pp.n_sub
-    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
-    for s in range(pp.n_sub):
-        ts = t + s * hs
-        if s > 0:
-            drift_lanes(x, f, pt)
-        _slope(f, u, pp.d_amp * np.cos(pp.d_freq * ts), k1)
-        if pp.integrator == EULER:
-            for i in range(4):
-                for c in range(x.shape[1]):
-                    x[i, c] += hs * k1[i, c]
-            continue
-        d_mid = pp.d_amp * np.cos(pp.d_freq * (ts + hs / 2))     # stages 2 and 3 share their time
-        _stage_point(x, hs / 2, k1, xs)
-        drift_lanes(xs, k2, pt)
-        _slope(k2, u, d_mid, k2)
-        _stage_point(x, hs / 2, k2, xs)
-        drift_lanes(xs, k3, pt)
-        _slope(k3, u, d_mid, k3)
-        _stage_point(x, hs, k3, xs)
-        drift_lanes(xs, k4, pt)
-        _slope(k4, u, pp.d_amp * np.cos(pp.d_freq * (ts + hs)), k4)
-        for i in range(4):
-            for c in range(x.shape[1]):
-                x[i, c] += hs / 6 * (k1[i, c] + 2 * k2[i, c] + 2 * k3[i, c] + k4[i, c])
+    C = x.shape[1]
+    _rk4_flat(t, h, x.reshape(-1), u.reshape(-1), f.reshape(-1), C, pp, work.reshape((5, 4 * C)), pt)
 
 
 @inline_kernel
 def advance_known(t, h, x, u, f, pp, work, pt):
-    """:func:`advance_lanes` for one state ``x`` (4,), ``u`` (4,), with ``f = f(x)`` (4,) known.
-
-    ``x`` and ``f`` must be contiguous (they are reshaped to one lane); ``u``
-    is copied into ``pt[2]``.
-    """
-    for i in range(4):
-        pt[2, i] = u[i]
-    advance_lanes(t, h, x.reshape((4, 1)), pt[2].reshape((4, 1)), f.reshape((4, 1)), pp, work, pt)
+    """:func:`advance_lanes` for one state ``x`` (4,), ``u`` (4,), with ``f = f(x)`` (4,) known."""
+    _rk4_flat(t, h, x, u, f, 1, pp, work.reshape((5, 4)), pt)
 
 
 @kernel
