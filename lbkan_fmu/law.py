@@ -1,4 +1,4 @@
-"""The Lyapunov-based control and update laws (SPEC §4), shared by every network.
+"""The Lyapunov-based control and update laws (docs/method.md §3), shared by every network.
 
 Pure functions only.  The compiled ones run inside the step kernels; the
 plain-NumPy :func:`project` is the public, readable statement of the
@@ -88,7 +88,7 @@ def rescale_to_ball(theta, theta_bar):
     """``θ̂ ← min(1, θ̄/‖θ̂‖) θ̂`` in place; return the new ``‖θ̂‖``.
 
     After an Euler step the continuous-time projection alone does not keep
-    ``‖θ̂‖ ≤ θ̄``; this makes the bound hold at every sample (SPEC §4).
+    ``‖θ̂‖ ≤ θ̄``; this makes the bound hold at every sample (docs/method.md §3).
     """
     m2 = 0.0
     for i in range(theta.shape[0]):

@@ -1,6 +1,6 @@
 """One control step of any Lyapunov-based network controller, compiled.
 
-``lb_step`` is the whole per-sample algorithm of SPEC §4 for every network
+``lb_step`` is the whole per-sample algorithm of docs/method.md §3 for every network
 kind: evaluate ``Φ̂``, apply the control law, back-propagate ``e`` and take
 the projected Euler step of ``θ̂``.  Only the network kernels differ between
 kinds, selected by an integer so that a single compiled loop (the fused fast

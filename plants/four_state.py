@@ -1,4 +1,4 @@
-"""The paper's four-state plant (SPEC §2): pure compiled right-hand side, thin stateful shell.
+"""The paper's four-state plant (docs/method.md §1): pure compiled right-hand side, thin stateful shell.
 
 ``ẋ = f(x) + u + d(t)`` with
 

@@ -1,7 +1,7 @@
 """Scenario files: frozen dataclasses loaded from TOML with strict validation.
 
 A scenario is everything a run needs except the seed's draws.  The defaults of
-every dataclass here *are* the paper scenario (SPEC §6), so ``Scenario()`` is
+every dataclass here *are* the paper scenario (docs/method.md §6), so ``Scenario()`` is
 the embedded default the CLI runs with no file; ``scenarios/paper.toml``
 spells the same values out (a test checks they agree).
 

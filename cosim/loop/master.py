@@ -1,4 +1,4 @@
-"""The fixed-step co-simulation master (SPEC §7).
+"""The fixed-step co-simulation master (docs/method.md §5).
 
 Each step ``k``: time ``t_k = t_0 + k h`` from the integer step count, the
 reference at ``t_k``, the controller's input from the plant's outputs, the

@@ -7,7 +7,7 @@ the arrays may be reused afterwards, so an observer copies what it keeps; and
 ``finish(steps, status)`` after the loop.
 
 :class:`Recorder` keeps decimated time series in arrays allocated up front
-and accumulates the metrics over *every* sample (SPEC §6), left Riemann sums
+and accumulates the metrics over *every* sample (docs/method.md §6), left Riemann sums
 over ``k = 0 … N−1``:
 
     rms_e = sqrt((1/T) Σ_k h ‖e_k‖²),   rms_f = sqrt((1/T) Σ_k h ‖f(x_k) − Φ̂_k‖²)

@@ -1,4 +1,4 @@
-"""Initialisation files of ``lbkan-fmu init-search`` (SPEC §6): written, read and checked here.
+"""Initialisation files of ``lbkan-fmu init-search`` (docs/method.md §6): written, read and checked here.
 
 :class:`SearchResult` is what a search found and what a file holds;
 :func:`save_init` writes it (the format), :func:`read_init` reads it back and

@@ -51,7 +51,7 @@ def streams(seed: int):
 
 
 def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
-    """The plant the scenario names; an FMU is checked and instantiated here (SPEC §8 errors)."""
+    """The plant the scenario names; an FMU is checked and instantiated here (one-line errors for bad input)."""
     if cfg.kind == "four_state":
         from plants.four_state import FourStatePlant
 

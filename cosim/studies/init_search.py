@@ -1,4 +1,4 @@
-"""Monte Carlo initialisation (SPEC §6): the best of many random ``θ̂(0)`` on one search scenario.
+"""Monte Carlo initialisation (docs/method.md §6): the best of many random ``θ̂(0)`` on one search scenario.
 
 :func:`search` scores each candidate by the closed loop of ``lbkan-fmu run``
 (plant, reference, control law, online update) started from it:

@@ -21,7 +21,7 @@ from cosim.results.init_files import save_init
 from cosim.results.names import init_file, number, plus_minus
 
 NETWORKS = ("lbkan", "lbdnn", "lblstm")
-#: Paper Table I (20 runs, mean ± std): ``(‖e‖, ‖f − Φ̂‖)`` per network (SPEC §6).
+#: Paper Table I (20 runs, mean ± std): ``(‖e‖, ‖f − Φ̂‖)`` per network (docs/method.md §6).
 PAPER = {"lbkan": ((0.288, 0.0169), (1.04, 0.139)),
          "lblstm": ((0.292, 0.0176), (1.31, 0.195)),
          "lbdnn": ((0.293, 0.0167), (1.27, 0.189))}

@@ -144,7 +144,7 @@ def _start(v, values) -> str:
 
 
 def _head(spec: ExportSpec, **attrs) -> ET.Element:
-    description = (f"{spec.controller} adaptive controller (Lyapunov-based, SPEC 4), exported by lbkan-fmu; "
+    description = (f"{spec.controller} adaptive controller (Lyapunov-based, docs/method.md §3), exported by lbkan-fmu; "
                    f"{spec.network.num_params} parameters, design step {spec.step:g} s")
     return ET.Element("fmiModelDescription", modelName=spec.name, description=description,
                       generationTool=GENERATION_TOOL, **attrs)

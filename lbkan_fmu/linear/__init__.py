@@ -1,4 +1,4 @@
-"""Linear baseline (SPEC §5): linearise the plant's model, design an LQR gain, track with ``u = ẋd − f_lin(xd) − K e``.
+"""Linear baseline (docs/method.md §4): linearise the plant's model, design an LQR gain, track with ``u = ẋd − f_lin(xd) − K e``.
 
 - :mod:`~lbkan_fmu.linear.linearize`: the model a plant provides, as
   ``(A, B, f_op)`` from its drift function (``control.nlsys`` +

@@ -1,4 +1,4 @@
-"""The linear baseline's controller (SPEC §5): ``u = B⁺ (ẋd − f_lin(xd)) − K e``.
+"""The linear baseline's controller (docs/method.md §4): ``u = B⁺ (ẋd − f_lin(xd)) − K e``.
 
 A thin shell holding the gain and the affine drift model
 ``f_lin(x) = f_op + A (x − x_op)``; ``step`` does a few matrix-vector products
@@ -18,7 +18,7 @@ FEEDFORWARDS = ("xd_dot", "model")
 
 
 class LinearController:
-    """``u = B⁺ (ẋd − f_lin(xd)) − K e`` with ``f_lin(x) = f_op + A (x − x_op)`` (SPEC §5).
+    """``u = B⁺ (ẋd − f_lin(xd)) − K e`` with ``f_lin(x) = f_op + A (x − x_op)`` (docs/method.md §4).
 
     Parameters
     ----------
@@ -31,7 +31,7 @@ class LinearController:
         Drift Jacobian (required for ``"model"``).
     B : array_like, shape (n, n), optional
         Input matrix; the feedforward goes through its pseudo-inverse (default
-        the identity, the plant structure ``ẋ = f + u`` of SPEC §2, for which
+        the identity, the plant structure ``ẋ = f + u`` of docs/method.md §1, for which
         this is exactly ``u = ẋd − f_lin(xd) − K e``).
     f_op, x_op : array_like, shape (n,), optional
         Drift and state at the operating point (default zeros).

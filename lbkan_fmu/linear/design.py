@@ -1,4 +1,4 @@
-"""LQR gains for the linear baseline (SPEC §5) and the factories that make a :class:`LinearController`.
+"""LQR gains for the linear baseline (docs/method.md §4) and the factories that make a :class:`LinearController`.
 
 :func:`weight_matrix`, :func:`design_lqr`, :func:`design_dlqr`,
 :func:`design_dlqr_sampled`: ``control.lqr`` / ``control.dlqr`` gains.  The

@@ -1,4 +1,4 @@
-"""Linearisation of a plant's model for the linear baseline (SPEC §5), each call made once before the loop.
+"""Linearisation of a plant's model for the linear baseline (docs/method.md §4), each call made once before the loop.
 
 Two models, whichever the plant provides:
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from lbkan_fmu.errors import ConfigError
 
-#: Network kinds (``network.kind``): the paper's KAN and the two baselines of SPEC §5;
+#: Network kinds (``network.kind``): the paper's KAN and the two baselines of docs/method.md §4;
 #: the step kernel (:mod:`lbkan_fmu.lyapunov`) dispatches on them.
 KIND_KAN = 0
 KIND_DNN = 1

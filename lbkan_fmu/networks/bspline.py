@@ -1,6 +1,6 @@
 """Uniform B-spline bases on a KAN grid: the local (hot-path) kernel and a dense view.
 
-Grid convention (SPEC §3, as pykan's ``extend_grid``): on ``[a, b]`` with
+Grid convention (docs/method.md §2, as pykan's ``extend_grid``): on ``[a, b]`` with
 ``G`` intervals of width ``h = (b - a) / G`` and spline degree ``k`` the knots
 are ``t_i = a + (i - k) h`` for ``i = 0 … G + 2k``, and there are
 ``M = G + k`` basis functions ``B_0 … B_{M-1}``; ``B_m`` is supported on

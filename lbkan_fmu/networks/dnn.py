@@ -1,4 +1,4 @@
-"""The Lb-DNN baseline (Patil et al. 2022; SPEC §5): a fully connected ``tanh`` network.
+"""The Lb-DNN baseline (Patil et al. 2022; docs/method.md §4): a fully connected ``tanh`` network.
 
 :class:`DNN` is an immutable description of the architecture (its widths);
 it holds no parameters, every method takes ``theta`` explicitly, as

@@ -1,4 +1,4 @@
-"""Compiled Lb-DNN kernels: forward pass and the product ``Φ̂'ᵀ e`` (SPEC §5).
+"""Compiled Lb-DNN kernels: forward pass and the product ``Φ̂'ᵀ e`` (docs/method.md §4).
 
 Pure functions of packed arrays, so they run inside any compiled loop (the
 controller's step, the fused fast path, the Monte Carlo batch).  The packing

@@ -1,4 +1,4 @@
-"""The Kolmogorov–Arnold network of the paper (SPEC §3).
+"""The Kolmogorov–Arnold network of the paper (docs/method.md §2).
 
 :class:`KAN` is an immutable description of an architecture: widths, grid,
 spline degree and per-layer grid ranges.  It holds no parameters; every method
@@ -21,7 +21,7 @@ from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.networks.base import KIND_KAN, KernelNetwork
 from lbkan_fmu.networks.kan_kernels import kan_forward, kan_vjp, kan_work_size, silu
 
-#: Default grid range of the first layer: it must cover x(0) ~ U(-8, 8) (SPEC §6).
+#: Default grid range of the first layer: it must cover x(0) ~ U(-8, 8) (docs/method.md §6).
 FIRST_LAYER_RANGE = (-8.0, 8.0)
 #: Default grid range of hidden layers; their inputs are sums of small edge functions.
 HIDDEN_LAYER_RANGE = (-2.0, 2.0)

@@ -1,6 +1,6 @@
 """Batched compiled KAN step: one control sample for a block of ``C`` parameter vectors at once.
 
-The Monte Carlo initialisation (SPEC §6) runs the same closed loop for many
+The Monte Carlo initialisation (docs/method.md §6) runs the same closed loop for many
 candidate ``θ̂(0)``.  Here the candidate index is the innermost, contiguous
 dimension of the arrays — ``θ̂`` is ``thT`` of shape ``(p, C)``, states and
 errors ``(n, C)``, features ``(n_nodes, M+1, C)`` — so that the loops over

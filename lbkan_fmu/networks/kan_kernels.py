@@ -1,4 +1,4 @@
-"""Compiled KAN kernels: forward pass and the product ``Φ̂'ᵀ e`` (SPEC §3).
+"""Compiled KAN kernels: forward pass and the product ``Φ̂'ᵀ e`` (docs/method.md §2).
 
 Everything here is a pure function of packed arrays so that it can run inside
 any compiled loop (the controller's step, the fused fast path, the Monte Carlo

@@ -1,4 +1,4 @@
-"""The Lb-LSTM baseline (Griffis et al. 2023; SPEC §5): one LSTM cell with a linear read-out.
+"""The Lb-LSTM baseline (Griffis et al. 2023; docs/method.md §4): one LSTM cell with a linear read-out.
 
 :class:`LSTM` is an immutable description (state dimension and units); it
 holds neither parameters nor recurrent state, every method takes ``theta``

@@ -1,4 +1,4 @@
-"""Compiled Lb-LSTM kernels: one LSTM cell, its forward pass and ``Φ̂'ᵀ e`` (SPEC §5).
+"""Compiled Lb-LSTM kernels: one LSTM cell, its forward pass and ``Φ̂'ᵀ e`` (docs/method.md §4).
 
 Pure functions of packed arrays, like :mod:`lbkan_fmu.networks.kan_kernels`.  The
 packing is done once, in :mod:`lbkan_fmu.networks.lstm`:

@@ -1,4 +1,4 @@
-"""Safe extraction of FMU archives (SPEC §8: an entry that would extract outside its folder).
+"""Safe extraction of FMU archives (bad input: an entry that would extract outside its folder).
 
 An FMU is a zip file from an arbitrary tool, so it is treated as untrusted
 input: every member is checked *before* anything is written, and the target

@@ -13,7 +13,7 @@ version it drives:
   status ``int`` (no Python list, no exception machinery).
 
 Statuses are never turned into exceptions here: the plant owns the policy
-(SPEC §7).  The raw functions are the ctypes objects fmpy bound with
+(docs/method.md §5).  The raw functions are the ctypes objects fmpy bound with
 ``argtypes``/``restype`` (``fmu.dll.fmi2DoStep`` …); fmpy's own Python
 wrappers would raise ``FMICallException`` and build ctypes arrays per call.
 
@@ -325,7 +325,7 @@ class Fmi3Binding(_Binding):
             update = fmi3IntermediateUpdateCallback()
             required = (c_uint32 * 0)()
             self._keep += [update, required]
-            # No event mode, no early return: a plain fixed-step slave (SPEC §7).
+            # No event mode, no early return: a plain fixed-step slave (docs/method.md §5).
             c = self.dll.fmi3InstantiateCoSimulation(name, token, resources, False, logging_on, False, False,
                                                      required, 0, None, cb, update)
         else:

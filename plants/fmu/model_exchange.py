@@ -5,7 +5,7 @@ communication step, stage times ``ts + hs/2``, ``ts + hs`` with
 ``ts = t + s*hs`` from the substep index (never accumulated) and ``u`` held —
 the arithmetic of :func:`plants.four_state.advance`.
 
-Events (SPEC §7): a time event (``nextEventTime``) inside a solver step is
+Events (docs/method.md §5): a time event (``nextEventTime``) inside a solver step is
 stepped to — the solver step ends there, the event is handled and the rest
 of the step follows.  After each solver step the event indicators are read;
 a sign change is located by bisection in time, re-integrating from the

@@ -10,7 +10,7 @@ step closure built for them), so :meth:`FMUPlant.step` has no version test
 and makes no Python list: it copies ``u`` into a preallocated ctypes array,
 calls the raw ctypes functions and returns a numpy view of the output array.
 
-FMI status policy (SPEC §7): ``Warning`` is logged; ``Discard`` (or a
+FMI status policy (docs/method.md §5): ``Warning`` is logged; ``Discard`` (or a
 ``terminateSimulation`` request) during a step raises
 :class:`PlantTerminated` with the last successful time; ``Error`` frees the
 instance (never ``terminate``) and raises :class:`RunError`; ``Fatal`` makes
