@@ -135,3 +135,17 @@ def test_a_crashed_child_keeps_every_chunk_it_had_written(fmu_dir, tmp_path):
     assert np.all(np.isfinite(ts["x"])) and ts["x"].shape == (ts["t"].size, 4)
     snaps = np.load(tmp_path / "o" / "snapshots.npz")
     assert snaps["theta"].shape[1] == 576 and not (tmp_path / "o" / ".parts").exists()
+
+
+def test_a_crashed_run_in_a_compare_keeps_its_chunks_too(fmu_dir, tmp_path):
+    path = write(tmp_path, fmu_run(fmu_dir["faulty_fmi2"], drift=True, start="fault_mode = 5\nfault_time = 70.0",
+                                   duration=80.0, record_every=10))
+    res = cli("compare", str(path), "--runs", "1", "--controllers", "lbkan", "--workers", "1",
+              "--out", str(tmp_path / "c"), tmp=tmp_path)
+    assert res.returncode == 1 and "Traceback" not in res.stderr
+    folder = tmp_path / "c" / "runs" / "lbkan" / "seed0"
+    s = summary_of(folder)
+    assert s["status"] == "failed" and "SIGABRT" in s["message"]
+    ts = np.load(folder / "timeseries.npz")
+    assert s["samples_kept"] == ts["t"].size >= (1 << 16) // 10 and ts["t"][-1] < 70.0
+    assert not list((tmp_path / "c" / "runs" / "lbkan").glob(".*.tmp"))

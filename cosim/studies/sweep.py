@@ -28,7 +28,7 @@ from cosim.results.sweep_files import (JOURNAL, MANIFEST, RUNS_CSV, RUNS_PARQUET
                                        group_summary, read_journal, scenario_hash, write_group_summary,
                                        write_manifest, write_runs)
 from cosim.run.isolate import run_one
-from cosim.studies.sweep_runs import check_task, failed_row, run_folder, run_spec, warm_up
+from cosim.studies.sweep_runs import check_task, failed_row, run_folder, run_spec, temporary, warm_up
 
 EXECUTORS = ("local", "dask")
 
@@ -203,13 +203,28 @@ def _collect(results, todo, options, out, done, journal, progress, total, failed
         else:
             r = failed_row(spec, res)
             if options.keep == "all":
-                write_summary(run_folder(out, spec[1]), {**r, "status": "failed"})
+                folder = run_folder(out, spec[1])
+                kept = {"samples_kept": _keep_crashed(folder)} if res.status == "crashed" else {}
+                write_summary(folder, {**r, "status": "failed", **kept})
         failed += r.get("status") == "failed"
         done[r["id"]] = r
         journal.append(r)
         if progress:
             left = total - len(done)
             progress(len(done), failed, min(options.workers, left), total)
+
+
+def _keep_crashed(folder: Path) -> int:
+    """The samples a crashed run's process had written (every complete chunk), moved into its folder."""
+    from cosim.results.chunks import recover
+
+    tmp = temporary(folder)
+    if not tmp.is_dir():
+        return 0
+    kept = recover(tmp)
+    shutil.rmtree(folder, ignore_errors=True)
+    tmp.rename(folder)
+    return kept
 
 
 def _spec_tuple(s) -> tuple:

@@ -17,10 +17,11 @@ from pathlib import Path
 
 from cosim.config import scenario as sc
 from cosim.config.sweep import with_params
-from cosim.results.names import FMU_LOG, RUNS
+from cosim.results.names import RUNS
 from cosim.results.sweep_files import SWEEP_METRICS
 from cosim.run.isolate import ProgressObserver
-from cosim.run.runner import execute, setup, write_results
+from cosim.run.runner import execute, setup
+from cosim.run.runner import run_folder as run_folder_of
 
 KEEP = ("all", "summary")
 
@@ -32,14 +33,11 @@ def run_task(scenario: sc.Scenario, kind: str, seed: int, out: Path, progress=No
 
 
 def _execute(scenario, kind, seed, out, progress):
+    if out is not None:             # streamed into its folder: bounded memory, and a crash keeps its chunks
+        return run_folder_of(scenario, seed, out, kind, progress)
     fmu = scenario.plant.kind == "fmu"
     observers = [ProgressObserver(progress)] if progress is not None and fmu else []
-    if fmu and out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-    summary, rec, _, _ = execute(scenario, seed, kind=kind, observers=observers,
-                                 log_file=out / FMU_LOG if fmu and out is not None else None)
-    if out is not None:
-        write_results(out, scenario, summary, rec)
+    summary, _, _, _ = execute(scenario, seed, kind=kind, observers=observers)
     return summary
 
 
