@@ -16,8 +16,8 @@ import pytest
 
 from cosim import cli
 from cosim.config import scenario as sc
-from cosim.results import chunks
-from cosim.results.init_files import SearchResult, save_init
+from cosim.storage import chunks
+from cosim.storage.init_files import SearchResult, save_init
 from cosim.run.runner import architecture, build_network
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -8,8 +8,8 @@ from cosim.loop import stop
 from cosim.loop.fused import try_fused
 from cosim.loop.master import simulate
 from cosim.loop.observers import Recorder
-from cosim.results.chunks import ChunkWriter, check_space, estimate_bytes
-from cosim.results.names import SNAPSHOTS, TIMESERIES
+from cosim.storage.chunks import ChunkWriter, check_space, estimate_bytes
+from cosim.storage.names import SNAPSHOTS, TIMESERIES
 from cosim.run.runner import execute, setup, write_results
 from lbkan_fmu.errors import ConfigError
 

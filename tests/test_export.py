@@ -258,7 +258,7 @@ def test_export_bad_input(tmp_path):
 
 
 def _other_architecture_init(tmp_path):
-    from cosim.results.init_files import SearchResult, save_init
+    from cosim.storage.init_files import SearchResult, save_init
 
     arch = {"widths": [4, 5, 4], "grid_size": 5, "spline_order": 3, "grid_ranges": [[-8.0, 8.0], [-2.0, 2.0]]}
     path = tmp_path / "kan-4-5-4.npz"

@@ -8,7 +8,7 @@ import pytest
 
 from cosim.config import scenario as sc
 from cosim.errors import ConfigError, RunError
-from cosim.results.init_files import read_init, save_init
+from cosim.storage.init_files import read_init, save_init
 from cosim.studies.init_search import (DEFAULT_SEARCH_SEED, draw_candidates, evaluate, format_summary, scenario_hash,
                                        search, search_problem)
 from cosim.loop.master import simulate

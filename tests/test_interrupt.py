@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.results.names import SUMMARY, TIMESERIES
+from cosim.storage.names import SUMMARY, TIMESERIES
 
 PARTS = ".parts"
 
@@ -58,7 +58,7 @@ def test_signal_two_seconds_into_a_long_run(tmp_path, sig):
 
 
 def test_the_interrupted_folder_reads_like_any_run(tmp_path):
-    from cosim.results.run_folder import Run
+    from cosim.storage.run_folder import Run
 
     out = tmp_path / "run"
     proc = start_run(out, "--duration", "1e4", "--decimate", "100")

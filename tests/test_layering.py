@@ -5,7 +5,7 @@ and follow the layering of the README's Design section.
 - ``plants`` imports from ``lbkan_fmu`` only ``errors`` and ``jit``, and never ``cosim``;
 - ``fmus`` never imports ``cosim`` or ``plants``;
 - inside ``cosim`` a module imports its own sub-package or lower ones only, in the order
-  errors < config < loop < results < run < studies < analysis < cli.
+  errors < config < loop < storage < run < studies < analysis < cli.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("lbkan_fmu", "plants", "fmus", "cosim")
-COSIM_ORDER = ("errors", "config", "loop", "results", "run", "studies", "analysis", "cli")
+COSIM_ORDER = ("errors", "config", "loop", "storage", "run", "studies", "analysis", "cli")
 PLANTS_MAY_USE = ("lbkan_fmu.errors", "lbkan_fmu.jit")
 
 
@@ -157,7 +157,7 @@ def test_no_import_cycle(graph):
     ("plants.four_state", "lbkan_fmu.controller", False),
     ("fmus.export.build", "lbkan_fmu.controller", True),
     ("fmus.build", "plants.fmu.plant", False),
-    ("cosim.run.runner", "cosim.results.init_files", True),
+    ("cosim.run.runner", "cosim.storage.init_files", True),
     ("cosim.run.runner", "cosim.studies.init_search", False),
     ("cosim.analysis.plots", "cosim.analysis.figures", True),
     ("cosim.cli", "cosim.analysis.plots", True),

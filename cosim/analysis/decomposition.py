@@ -31,9 +31,9 @@ from pathlib import Path
 import numpy as np
 
 from cosim.analysis.figures import DPI, new_figure, save
-from cosim.results.batch import is_batch
-from cosim.results.names import SCENARIO, SNAPSHOTS, SUMMARY
-from cosim.results.run_folder import read_json, read_npz, scenario_controller
+from cosim.storage.batch import is_batch
+from cosim.storage.names import SCENARIO, SNAPSHOTS, SUMMARY
+from cosim.storage.run_folder import read_json, read_npz, scenario_controller
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.networks.kan import KAN
 

@@ -50,8 +50,8 @@ from pathlib import Path
 import numpy as np
 
 from cosim.analysis.decomposition import kan_run, node_offsets, node_values
-from cosim.results.names import EXPLAIN_JSON, EXPLAIN_MD, SNAPSHOTS, SUMMARY, TIMESERIES, make_dir, write_json
-from cosim.results.run_folder import read_json, read_npz, scenario_values
+from cosim.storage.names import EXPLAIN_JSON, EXPLAIN_MD, SNAPSHOTS, SUMMARY, TIMESERIES, make_dir, write_json
+from cosim.storage.run_folder import read_json, read_npz, scenario_values
 from cosim.analysis.symbolic import LIBRARY, choose, compose, evaluate_formula, fit_edge, fit_text
 from lbkan_fmu.errors import ConfigError
 

@@ -21,7 +21,7 @@
   ``states_seed<N>.png``, ``control_seed<N>.png`` with every controller on
   the same axes, and the decomposition of its Lb-KAN run.
 
-Reading the folders is :mod:`cosim.results`; this module draws.
+Reading the folders is :mod:`cosim.storage`; this module draws.
 
 Choices: norms are drawn on a log scale (the first second's transient is two
 orders of magnitude above the steady part), each as a thin instantaneous
@@ -48,9 +48,9 @@ import numpy as np
 
 from cosim.analysis.figures import (E_LABEL, F_LABEL, T_LABEL, colour, figure, fmt, moving_rms, positive, save,
                                      steady_line, symlog_axis, symlog_threshold, window)
-from cosim.results.batch import batch_runs, controller_order, is_batch
-from cosim.results.names import SNAPSHOTS, SUMMARY, TIMESERIES
-from cosim.results.run_folder import Run, check_dir, is_run, label, scenario_values
+from cosim.storage.batch import batch_runs, controller_order, is_batch
+from cosim.storage.names import SNAPSHOTS, SUMMARY, TIMESERIES
+from cosim.storage.run_folder import Run, check_dir, is_run, label, scenario_values
 from lbkan_fmu.errors import ConfigError
 
 

@@ -20,8 +20,8 @@ import numpy as np
 
 from cosim.analysis.figures import colour, new_figure, save
 from cosim.errors import ConfigError
-from cosim.results.run_folder import label, read_json
-from cosim.results.sweep_files import MANIFEST, read_runs
+from cosim.storage.run_folder import label, read_json
+from cosim.storage.sweep_files import MANIFEST, read_runs
 
 #: Metrics drawn (those of the paper's Table I and their steady-state parts).
 DRAWN = ("rms_e", "rms_f", "rms_e_ss", "rms_f_ss")

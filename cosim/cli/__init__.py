@@ -39,7 +39,7 @@ def load_scenario(path: str | None, duration: float | None = None, decimate: int
     if decimate is not None:
         scen = scen.replace(run__record_every=decimate)
     if inits:
-        from cosim.results.init_files import read_init
+        from cosim.storage.init_files import read_init
         from cosim.run.runner import load_init_for
         from cosim.studies.reproduce import with_inits
 
@@ -62,7 +62,7 @@ def check_inits(scen, kinds, seeds) -> None:
     be ignored); a file whose search seed is one of the evaluation ``seeds``
     is refused (the search scenario must differ from every evaluated one).
     """
-    from cosim.results.init_files import read_init
+    from cosim.storage.init_files import read_init
     from cosim.run.runner import NETWORK_KINDS
     from cosim.studies.init_search import check_search_seed
     from lbkan_fmu.errors import ConfigError
@@ -121,9 +121,9 @@ def _run_isolated(scen, seed: int, out: Path) -> dict:
     if res.status == "crashed":
         import numpy as np
 
-        from cosim.results.chunks import recover
-        from cosim.results.names import TIMESERIES
-        from cosim.results.run_folder import write_summary
+        from cosim.storage.chunks import recover
+        from cosim.storage.names import TIMESERIES
+        from cosim.storage.run_folder import write_summary
 
         message = f"the simulation process crashed ({res.signal_name}) {res.where}"
         kept = recover(out)          # every complete chunk the child had written
@@ -148,7 +148,7 @@ def cmd_run(args) -> int:
 def _run(args) -> int:
     from cosim.loop import stop
     from cosim.loop.master import Outcome
-    from cosim.results.names import number
+    from cosim.storage.names import number
     from cosim.run.runner import run_folder
 
     scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or (), args.fmu_dir)
@@ -209,11 +209,11 @@ def cmd_sweep(args) -> int:
 def cmd_init_search(args) -> int:
     import os
 
-    from cosim.results.init_files import save_init
+    from cosim.storage.init_files import save_init
     from cosim.studies.init_search import DEFAULT_SEARCH_SEED, format_summary, search
 
     from cosim.loop import stop
-    from cosim.results.names import check_out_file
+    from cosim.storage.names import check_out_file
     from cosim.studies.init_search import SearchInterrupted
 
     scen = load_scenario(args.scenario)
@@ -316,7 +316,7 @@ def cmd_fmu_info(args) -> int:
 
 def _checked_out(folder: Path) -> Path:
     """An output folder checked (created, writable) before any work: an existing file is a one-line error."""
-    from cosim.results.names import check_out_dir
+    from cosim.storage.names import check_out_dir
 
     return check_out_dir(folder)
 

@@ -74,7 +74,7 @@ class Recorder:
     n_params, n_nodes : int
         Sizes of the controller's parameter vector and node ranges.
     sink : object, optional
-        Where the rows go as the run goes (:class:`cosim.results.chunks.ChunkWriter`:
+        Where the rows go as the run goes (:class:`cosim.storage.chunks.ChunkWriter`:
         ``append(series, snapshots)``): the arrays then hold one chunk of
         ``chunk_steps`` steps (rounded to a multiple of ``every``), flushed at
         each chunk boundary and at :meth:`finish`, so memory does not grow

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import wait
 
 from cosim.loop import stop
-from cosim.results.names import RUN_TMP_PREFIX
+from cosim.storage.names import RUN_TMP_PREFIX
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ import time
 import traceback
 from multiprocessing.connection import wait
 
-from cosim.results.names import RUN_TMP_PREFIX
+from cosim.storage.names import RUN_TMP_PREFIX
 from cosim.run.isolate import ChildResult, _context
 
 #: The largest chunk a worker takes at once (short runs); long runs go one by one as the queue empties.

@@ -23,8 +23,8 @@ from cosim.loop.master import FAILED, Outcome, simulate
 from cosim.run.companions import companion_arrays, companions, metrics_checked
 from cosim.loop.observers import Recorder
 from cosim.loop.reference import Sinusoid
-from cosim.results.init_files import load_init
-from cosim.results.run_folder import write_run
+from cosim.storage.init_files import load_init
+from cosim.storage.run_folder import write_run
 
 
 #: Names of the loops a run can take (summary.json ``"loop"``).
@@ -274,7 +274,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     ``observers`` are extra observers (they make the run take the generic
     loop); ``log_file`` receives an FMU plant's log messages.  With ``out``
     the time series streams into that run folder as the run goes
-    (:class:`cosim.results.chunks.ChunkWriter`; memory bounded whatever the
+    (:class:`cosim.storage.chunks.ChunkWriter`; memory bounded whatever the
     duration, a run the disk cannot hold refused before it starts) and
     :func:`write_results` completes the folder; without it the recorder keeps
     the whole run in memory.
@@ -289,7 +289,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     that do not fit (an FMU plant, the LQR) are expected and not logged.
     """
     from cosim.loop.fused import fused_unfit, try_fused
-    from cosim.results.chunks import open_sink
+    from cosim.storage.chunks import open_sink
 
     s = setup(scenario, seed, kind, log_file)
     r = scenario.run
@@ -373,7 +373,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
 
 
 def write_results(out: Path, scenario: sc.Scenario, summary: dict, rec: Recorder) -> None:
-    """The run folder ``out`` (:func:`cosim.results.run_folder.write_run`) of a run and its Recorder
+    """The run folder ``out`` (:func:`cosim.storage.run_folder.write_run`) of a run and its Recorder
     (whose time series, when it streamed into ``out``, is assembled there)."""
     if rec.sink is not None:
         rec.sink.append(companion_arrays(rec), {})
@@ -387,7 +387,7 @@ def run_folder(scenario: sc.Scenario, seed: int, out: Path, kind: str | None = N
     """One run streamed into the run folder ``out``; return its summary (a child process's task).
 
     ``progress``: the shared double an FMU plant's run reports its time to (:mod:`cosim.run.isolate`)."""
-    from cosim.results.names import FMU_LOG, make_dir
+    from cosim.storage.names import FMU_LOG, make_dir
 
     from cosim.run.isolate import ProgressObserver
 

@@ -17,11 +17,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cosim.config import scenario as sc
-from cosim.results.batch import METRICS, write_batch
-from cosim.results.names import plus_minus
-from cosim.results.sweep_files import group_summary
+from cosim.storage.batch import METRICS, write_batch
+from cosim.storage.names import plus_minus
+from cosim.storage.sweep_files import group_summary
 from cosim.studies.sweep import Options, sweep
-from cosim.results.run_folder import write_summary
+from cosim.storage.run_folder import write_summary
 from cosim.run.isolate import run_many
 from cosim.studies.sweep_runs import check_task, failed_message, run_task, warm_up  # noqa: F401
 

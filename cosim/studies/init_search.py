@@ -25,8 +25,8 @@ fused loop of :mod:`cosim.loop.fused` keeping only the cost.  The tasks go to
 ``workers`` threads (the kernels release the GIL); a candidate's cost
 depends on nothing but its ``θ̂(0)``.
 
-The result, :class:`~cosim.results.init_files.SearchResult`, is written as an
-initialisation file by :func:`cosim.results.init_files.save_init`.
+The result, :class:`~cosim.storage.init_files.SearchResult`, is written as an
+initialisation file by :func:`cosim.storage.init_files.save_init`.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ from cosim.config import scenario as sc
 from cosim.errors import ConfigError, RunError
 from cosim.loop import stop
 from cosim.loop.search_lanes import SearchLoop, kan_block_costs, serial_costs
-from cosim.results.init_files import SearchResult
+from cosim.storage.init_files import SearchResult
 from cosim.run.runner import NETWORK_KINDS, architecture, build_network
 from lbkan_fmu.networks.base import KIND_KAN
 

@@ -16,9 +16,9 @@ import time
 from pathlib import Path
 
 from cosim.config import scenario as sc
-from cosim.results.batch import write_table
-from cosim.results.init_files import save_init
-from cosim.results.names import init_file, number, plus_minus
+from cosim.storage.batch import write_table
+from cosim.storage.init_files import save_init
+from cosim.storage.names import init_file, number, plus_minus
 
 NETWORKS = ("lbkan", "lbdnn", "lblstm")
 #: Paper Table I (20 runs, mean ± std): ``(‖e‖, ‖f − Φ̂‖)`` per network (docs/method.md §6).

@@ -22,9 +22,9 @@ from pathlib import Path
 from cosim.config import scenario as sc
 from cosim.config.sweep import plan
 from cosim.errors import ConfigError, RunError
-from cosim.results.names import RUNS, SUMMARY, SUMMARY_CSV, make_dir, write_json
-from cosim.results.run_folder import write_summary
-from cosim.results.sweep_files import (JOURNAL, MANIFEST, RUNS_CSV, RUNS_PARQUET, Journal, Lock, check_folder,
+from cosim.storage.names import RUNS, SUMMARY, SUMMARY_CSV, make_dir, write_json
+from cosim.storage.run_folder import write_summary
+from cosim.storage.sweep_files import (JOURNAL, MANIFEST, RUNS_CSV, RUNS_PARQUET, Journal, Lock, check_folder,
                                        group_summary, read_journal, scenario_hash, write_group_summary,
                                        write_manifest, write_runs)
 from cosim.run.isolate import run_one
@@ -216,7 +216,7 @@ def _collect(results, todo, options, out, done, journal, progress, total, failed
 
 def _keep_crashed(folder: Path) -> int:
     """The samples a crashed run's process had written (every complete chunk), moved into its folder."""
-    from cosim.results.chunks import recover
+    from cosim.storage.chunks import recover
 
     tmp = temporary(folder)
     if not tmp.is_dir():

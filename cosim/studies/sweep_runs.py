@@ -17,8 +17,8 @@ from pathlib import Path
 
 from cosim.config import scenario as sc
 from cosim.config.sweep import with_params
-from cosim.results.names import RUNS
-from cosim.results.sweep_files import SWEEP_METRICS
+from cosim.storage.names import RUNS
+from cosim.storage.sweep_files import SWEEP_METRICS
 from cosim.run.isolate import ProgressObserver
 from cosim.run.runner import execute, setup
 from cosim.run.runner import run_folder as run_folder_of

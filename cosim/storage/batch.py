@@ -1,9 +1,9 @@
-"""The batch folder of ``compare`` / ``reproduce`` (:mod:`cosim.results.names`): written and read here.
+"""The batch folder of ``compare`` / ``reproduce`` (:mod:`cosim.storage.names`): written and read here.
 
 Writing: :func:`write_batch` (``summary.csv``, ``summary.json`` with a
 ``runs`` list, ``scenario.toml``), :func:`write_table` (``reproduce``'s
 ``table1.md`` and ``table1.csv``); each run's folder is
-:func:`cosim.results.run_folder.write_run`'s.  Reading: :func:`is_batch`
+:func:`cosim.storage.run_folder.write_run`'s.  Reading: :func:`is_batch`
 tells a batch from a run folder, :func:`batch_runs` lists its runs in its
 order and :func:`controller_order` their controllers.
 """
@@ -15,9 +15,9 @@ import json
 from pathlib import Path
 
 from cosim.config import scenario as sc
-from cosim.results.names import (RUNS, SCENARIO, SUMMARY, SUMMARY_CSV, TABLE_CSV, TABLE_MD, TIMESERIES, make_dir,
+from cosim.storage.names import (RUNS, SCENARIO, SUMMARY, SUMMARY_CSV, TABLE_CSV, TABLE_MD, TIMESERIES, make_dir,
                                  run_dir, write_json)
-from cosim.results.run_folder import Run, check_dir, read_json
+from cosim.storage.run_folder import Run, check_dir, read_json
 from lbkan_fmu.errors import ConfigError
 
 #: The metrics of a run summary a batch aggregates (mean and std per controller).

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from cosim.config import scenario as sc
 from cosim.errors import ConfigError
-from cosim.results.names import RUNS, SUMMARY_CSV, write_json
+from cosim.storage.names import RUNS, SUMMARY_CSV, write_json
 
 #: A sweep's own files: what it is, the runs done so far, the lock, the tidy table.
 MANIFEST, JOURNAL, LOCK = "manifest.json", "runs.jsonl", ".lock"

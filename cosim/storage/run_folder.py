@@ -1,4 +1,4 @@
-"""The run folder (:mod:`cosim.results.names`): :func:`write_run` writes it, the rest reads it.
+"""The run folder (:mod:`cosim.storage.names`): :func:`write_run` writes it, the rest reads it.
 
 :func:`write_run` writes a run's four files, :func:`write_summary` only the
 summary (a run whose process did not return one).  Reading: :func:`is_run`;
@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.config import scenario as sc
-from cosim.results.names import SCENARIO, SNAPSHOTS, SUMMARY, TIMESERIES, make_dir, write_json
+from cosim.storage.names import SCENARIO, SNAPSHOTS, SUMMARY, TIMESERIES, make_dir, write_json
 from lbkan_fmu.errors import ConfigError, RunError
 
 #: Display names.
@@ -34,7 +34,7 @@ def write_run(out: Path, scenario: sc.Scenario, summary: dict, arrays: dict | No
     (``snapshots``, possibly empty) and ``summary.json``, in ``out`` (created).
 
     ``arrays`` None: the ``.npz`` files are there already (streamed by
-    :class:`cosim.results.chunks.ChunkWriter`).  A write that fails (disk
+    :class:`cosim.storage.chunks.ChunkWriter`).  A write that fails (disk
     full, read-only) is a :class:`~lbkan_fmu.errors.RunError` naming the file:
     the run happened, its results are incomplete.
     """

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 from numpy.lib import format as npy
 
-from cosim.results.names import SNAPSHOTS, TIMESERIES, make_dir
+from cosim.storage.names import SNAPSHOTS, TIMESERIES, make_dir
 from lbkan_fmu.errors import ConfigError, RunError
 
 #: Results smaller than this are deflated; larger ones stored.

@@ -1,1 +1,0 @@
-"""Results on disk: the one writer and reader of every file a run, a study or a search leaves."""
