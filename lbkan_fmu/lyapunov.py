@@ -229,7 +229,7 @@ def lb_step_actuated(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gain
 
 
 @inline_kernel
-def lb_step_state(s, x, xd, xd_dot, e, h, u):
-    """:func:`lb_step` on a :class:`KernelState`; fills ``s.phi``, returns ``‖θ̂_{k+1}‖``."""
-    return lb_step(s.kind, x, xd, xd_dot, s.theta, s.state, s.ip, s.fp, s.work, s.g, e, s.gains, h, u, s.phi,
-                   s.ranges)
+def unpack(s):
+    """The arrays of a :class:`KernelState` for :func:`lb_step`: ``(kind, theta, state, ip, fp, work, g, gains,
+    ranges)`` (``phi`` stays in the record).  A compiled loop takes them out once, before its steps."""
+    return s.kind, s.theta, s.state, s.ip, s.fp, s.work, s.g, s.gains, s.ranges

@@ -22,7 +22,7 @@ from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
 from cosim.loop.observers import E2, E2_SS, F2, F2_SS, N_SS, THETA_MAX, Recorder
 from cosim.loop.reference import Sinusoid, sinusoid_into
 from lbkan_fmu.controller import LyapunovController
-from lbkan_fmu.lyapunov import lb_step_state
+from lbkan_fmu.lyapunov import lb_step, unpack
 from plants.four_state import FourStatePlant, advance_known, drift, scratch
 
 
@@ -64,10 +64,12 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
     xd_dot = np.empty(n)
     work, pt = scratch(1)
     phi, acc, every, snap_every = ctrl.phi, rec.acc, rec.every, rec.snapshot_every
+    # The record's arrays taken out once: read from the tuple inside the loop they cost ~7 % of a step.
+    kind, theta, state, ip, fp, wk, g, gains, ranges = unpack(ctrl)
     for k in range(k_begin, k_end):
         t = t0 + k * h
         sinusoid_into(t, ref, xd, xd_dot)
-        tn = lb_step_state(ctrl, x, xd, xd_dot, e, h, u)
+        tn = lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
         drift(x, f)
         e2 = 0.0
         f2 = 0.0
@@ -88,8 +90,8 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
         if k % snap_every == 0 or k == n_steps - 1:
             s = k // snap_every - snap_base if k % snap_every == 0 else rec.snap_t.shape[0] - 1
             rec.snap_t[s] = t
-            rec.snap_theta[s, :] = ctrl.theta
-            rec.snap_ranges[s, :, :] = ctrl.ranges
+            rec.snap_theta[s, :] = theta
+            rec.snap_ranges[s, :, :] = ranges
         if k % every == 0:
             r = k // every - row_base
             rec.t[r] = t

@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from cosim.loop.reference import SinusoidParams, sinusoid_into
-from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step_state
+from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step, unpack
 from lbkan_fmu.networks.kan_batch import kan_batch_arrays, kan_batch_lb_step
 from lbkan_fmu.networks.kan_batch_norm import V_ERR, V_N2, kan_batch_norm_sync
 from plants.four_state import PlantParams, advance_known, advance_lanes, drift, drift_lanes, scratch
@@ -132,6 +132,7 @@ def serial_costs(thetas, loop):
     x, e, u, f = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     xd, xd_dot = np.empty(n), np.empty(n)
     pw, pt = scratch(1)
+    kind, _, state, ip, fp, _, _, gains, ranges = unpack(ctrl)        # once: see fused_loop
     out = np.empty(C)
     for q in range(C):
         arena[:] = 0.0
@@ -145,7 +146,7 @@ def serial_costs(thetas, loop):
         for k in range(loop.n_steps):
             t = loop.t0 + k * h
             sinusoid_into(t, loop.ref, xd, xd_dot)
-            lb_step_state(ctrl, x, xd, xd_dot, e, h, u)
+            lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, ctrl.phi, ranges)
             drift(x, f)
             f2 = 0.0
             usum = 0.0
