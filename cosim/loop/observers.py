@@ -27,6 +27,12 @@ import numpy as np
 E2, F2, E2_SS, F2_SS, N_SS, THETA_MAX = range(6)
 
 
+def record_sizes(n_steps: int, every: int, snapshot_every: int) -> tuple[int, int]:
+    """``(rows, snapshots)`` a whole run records: samples ``k = 0, every, …`` and θ̂ every
+    ``snapshot_every`` steps plus the last step's."""
+    return -(-n_steps // every), (n_steps - 1) // snapshot_every + 2
+
+
 class RecorderArrays(NamedTuple):
     """A :class:`Recorder`'s arrays and strides, as a compiled loop fills them (same meaning as there).
 
@@ -95,10 +101,9 @@ class Recorder:
     def __init__(self, n_steps: int, every: int, n: int, h: float, steady_from: float, drift=None,
                  snapshot_every: int | None = None, n_params: int = 0, n_nodes: int = 0, sink=None,
                  chunk_steps: int = 1 << 16, n_u: int | None = None):
-        rows = (n_steps + every - 1) // every
         self.n_steps = int(n_steps)
         self.snapshot_every = int(snapshot_every or n_steps)
-        snaps = (n_steps - 1) // self.snapshot_every + 2     # the regular ones and the last step
+        rows, snaps = record_sizes(n_steps, every, self.snapshot_every)
         self.sink = sink
         self.chunk_steps = max(1, chunk_steps // every) * every if sink is not None else self.n_steps
         if sink is not None:     # one chunk's rows and snapshots (+1: a chunk need not start on one)

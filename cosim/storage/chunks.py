@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 from numpy.lib import format as npy
 
+from cosim.loop.observers import record_sizes
 from cosim.storage.names import SNAPSHOTS, TIMESERIES, make_dir
 from lbkan_fmu.errors import ConfigError, RunError
 
@@ -69,7 +70,7 @@ def _size(n: float) -> str:
 def open_sink(out: Path, n_steps: int, every: int, snap_every: int, n: int, has_drift: bool, n_params: int,
               n_nodes: int) -> "ChunkWriter":
     """The writer of a run streaming into ``out``, once the disk is known to hold what it will write."""
-    rows, snaps = -(-n_steps // every), (n_steps - 1) // snap_every + 2
+    rows, snaps = record_sizes(n_steps, every, snap_every)
     check_space(out, estimate_bytes(rows, n, snaps, n_params, n_nodes, has_drift))
     return ChunkWriter(out)
 
