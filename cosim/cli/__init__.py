@@ -119,19 +119,17 @@ def _run_isolated(scen, seed: int, out: Path) -> dict:
     if res.status == "error":
         raise (ConfigError if res.error_type == "config" else RunError)(res.message)
     if res.status == "crashed":
-        import numpy as np
-
         from cosim.storage.chunks import recover
         from cosim.storage.names import TIMESERIES
         from cosim.storage.run_folder import write_summary
 
         message = f"the simulation process crashed ({res.signal_name}) {res.where}"
         kept = recover(out)          # every complete chunk the child had written
-        t_last = float(np.load(out / TIMESERIES)["t"][-1]) if kept else None
         write_summary(out, {"controller": scen.controller.kind, "seed": seed, "status": "failed", "message": message,
-                            "t_end": res.t_reached, "t_last_good": t_last, "samples_kept": kept})
-        if kept:
-            message += f"; {kept} samples up to t = {t_last:g} s kept in {out / TIMESERIES}"
+                            "t_end": res.t_reached, **kept})
+        if kept["samples_kept"]:
+            message += (f"; {kept['samples_kept']} samples up to t = {kept['t_last_good']:g} s kept in "
+                        f"{out / TIMESERIES}")
         fmus = [f for kind, f in ((scen.plant.kind, scen.plant.fmu), (scen.controller.kind, scen.controller.fmu))
                 if kind == "fmu"]
         raise RunError(f"{' or '.join(fmus)}: {message}; the FMU's log is in {out / 'fmu.log'}")

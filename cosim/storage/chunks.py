@@ -172,14 +172,24 @@ def _assemble(folder: Path, group: str, arrays: dict) -> None:
                     nbytes -= len(block)
 
 
-def recover(folder: Path) -> int:
-    """Assemble what a crashed process had written into ``folder/.parts``; return the samples recovered.
+def recover(folder: Path) -> dict:
+    """Assemble what a crashed process had written into ``folder/.parts``.
+
+    Returns ``{"samples_kept": rows recovered, "t_last_good": time of the last one, or None}``, the
+    keys the crashed run's ``summary.json`` records.
 
     Every chunk the process had appended is on disk (:meth:`ChunkWriter.append`
     flushes); a chunk it was writing when it died may be in some arrays and not
     others, so each file keeps the rows that all its arrays have.  Nothing to
-    recover (no parts, no index): 0.
+    recover (no parts, no index): no samples.
     """
+    kept = _recover(Path(folder))
+    t_last = float(np.load(Path(folder) / TIMESERIES)["t"][-1]) if kept else None
+    return {"samples_kept": kept, "t_last_good": t_last}
+
+
+def _recover(folder: Path) -> int:
+    """The rows of ``timeseries.npz`` assembled from the parts (:func:`recover`)."""
     parts = Path(folder) / PARTS
     try:
         index = json.loads((parts / INDEX).read_text(encoding="utf-8"))

@@ -204,7 +204,7 @@ def _collect(results, todo, options, out, done, journal, progress, total, failed
             r = failed_row(spec, res)
             if options.keep == "all":
                 folder = run_folder(out, spec[1])
-                kept = {"samples_kept": _keep_crashed(folder)} if res.status == "crashed" else {}
+                kept = _keep_crashed(folder) if res.status == "crashed" else {}
                 write_summary(folder, {**r, "status": "failed", **kept})
         failed += r.get("status") == "failed"
         done[r["id"]] = r
@@ -214,13 +214,14 @@ def _collect(results, todo, options, out, done, journal, progress, total, failed
             progress(len(done), failed, min(options.workers, left), total)
 
 
-def _keep_crashed(folder: Path) -> int:
-    """The samples a crashed run's process had written (every complete chunk), moved into its folder."""
+def _keep_crashed(folder: Path) -> dict:
+    """The samples a crashed run's process had written (every complete chunk), moved into its folder;
+    :func:`cosim.storage.chunks.recover`'s summary keys."""
     from cosim.storage.chunks import recover
 
     tmp = temporary(folder)
     if not tmp.is_dir():
-        return 0
+        return {"samples_kept": 0, "t_last_good": None}
     kept = recover(tmp)
     shutil.rmtree(folder, ignore_errors=True)
     tmp.rename(folder)
