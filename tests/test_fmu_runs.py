@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from cosim.config import scenario as sc
-from cosim.studies.compare import compare, run_batch
+from cosim.studies.compare import compare
+from cosim.studies.sweep import Options, sweep
 from cosim.run.runner import execute
 from tests.scenario_text import paper_fmu
 
@@ -75,14 +76,16 @@ def test_each_fault_mode_ends_cleanly(fmu_dir, tmp_path, mode, code, fragment):
 
 
 def test_a_crashing_run_in_a_batch_fails_alone(fmu_dir, tmp_path):
-    good = sc.load(scenario_file(tmp_path, fmu_dir["faulty_fmi2"], duration=1.0, extra="fault_mode = 0"))
-    bad = sc.load(scenario_file(tmp_path, fmu_dir["faulty_fmi2"], duration=1.0,
-                                extra="fault_mode = 5\nfault_time = 0.5", name="bad.toml"))
-    tasks = [(good, "lbkan", 0, tmp_path / "a"), (bad, "lbkan", 0, tmp_path / "b"), (good, "lbkan", 1, tmp_path / "c")]
-    runs = run_batch(tasks, 2)
-    assert [r["status"] for r in runs] == ["truncated", "failed", "truncated"]
-    assert "SIGABRT" in runs[1]["message"] and "t = 0.5" in runs[1]["message"]
-    assert json.loads((tmp_path / "b" / "summary.json").read_text())["status"] == "failed"
+    # The fault mode as a sweep axis: the runs that abort their process fail, the others complete.
+    base = sc.load(scenario_file(tmp_path, fmu_dir["faulty_fmi2"], duration=1.0, extra="fault_time = 0.5"))
+    res = sweep(base, {"plant.start_values.fault_mode": [0, 5]}, "product", ["lbkan"], [0, 1], tmp_path / "b",
+                Options(workers=2))
+    by = {(r["plant.start_values.fault_mode"], r["seed"]): r for r in res.rows}
+    assert [by[(0, s)]["status"] for s in (0, 1)] == ["truncated", "truncated"]
+    for s in (0, 1):
+        bad = by[(5, s)]
+        assert bad["status"] == "failed" and "SIGABRT" in bad["message"] and "t = 0.5" in bad["message"]
+        assert json.loads((tmp_path / "b" / "runs" / bad["id"] / "summary.json").read_text())["status"] == "failed"
 
 
 def test_compare_on_an_fmu_for_lbkan_and_lqr(fmu_dir, tmp_path):

@@ -21,26 +21,6 @@ from cosim.storage.batch import METRICS, write_batch
 from cosim.storage.names import plus_minus
 from cosim.storage.sweep_files import group_summary
 from cosim.studies.sweep import Options, sweep
-from cosim.storage.run_folder import write_summary
-from cosim.run.isolate import run_many
-from cosim.studies.sweep_runs import check_task, failed_message, run_task, warm_up  # noqa: F401
-
-
-def run_batch(tasks, workers: int) -> list[dict]:
-    """Run ``(scenario, kind, seed, folder)`` tasks, each in its own child process; one summary per task.
-
-    For tasks on different scenarios (the sweep's pool shares one base); a
-    task whose process fails or crashes gets a failed summary, also written
-    to its folder, and the others are unaffected.
-    """
-    summaries = []
-    for (_, kind, seed, folder), res in zip(tasks, run_many(run_task, tasks, workers)):
-        if res.status != "ok":
-            res = {"controller": kind, "seed": seed, "status": "failed", "message": failed_message(res),
-                   **{m: math.nan for m in METRICS}}
-            write_summary(folder, res)
-        summaries.append(res.value if not isinstance(res, dict) else res)
-    return summaries
 
 
 @dataclass(frozen=True)

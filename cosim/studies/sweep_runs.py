@@ -26,12 +26,6 @@ from cosim.run.runner import run_folder as run_folder_of
 KEEP = ("all", "summary")
 
 
-def run_task(scenario: sc.Scenario, kind: str, seed: int, out: Path, progress=None) -> dict:
-    """One run, executed in a child process; writes ``out`` and returns the summary."""
-    scenario = scenario.replace(controller__kind=kind)
-    return _execute(scenario, kind, seed, out, progress)
-
-
 def _execute(scenario, kind, seed, out, progress):
     if out is not None:             # streamed into its folder: bounded memory, and a crash keeps its chunks
         return run_folder_of(scenario, seed, out, kind, progress)
