@@ -56,6 +56,8 @@ class ProgressObserver:
 
     def __init__(self, shared):
         self.shared = shared
+        #: The double the compiled FMU loop writes ``t_k`` into itself (:mod:`cosim.loop.fmu_fast`).
+        self.compiled_time = shared
 
     def observe(self, k, t, x, xd, u, controller):
         self.shared.value = t

@@ -27,9 +27,9 @@ from cosim.storage.init_files import load_init
 from cosim.storage.run_folder import write_run
 
 
-#: Names of the loops a run can take (summary.json ``"loop"``).
-FUSED, GENERIC = "fused", "generic"
-LOOPS = (FUSED, GENERIC)
+#: Names of the loops a run can take (summary.json ``"loop"``; ``fmu-compiled``: :mod:`cosim.loop.fmu_fast`).
+FUSED, FMU_COMPILED, GENERIC = "fused", "fmu-compiled", "generic"
+LOOPS = (FUSED, FMU_COMPILED, GENERIC)
 
 _log = logging.getLogger(__name__)
 
@@ -279,14 +279,12 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     :func:`write_results` completes the folder; without it the recorder keeps
     the whole run in memory.
 
-    The summary's ``"loop"`` names the loop that ran (:data:`LOOPS`):
-    ``"fused"`` (:func:`cosim.loop.fused.try_fused`, the built-in plant with a
-    Lyapunov-based controller) or ``"generic"`` (:func:`cosim.loop.master.simulate`);
-    ``"loop_reason"`` says why the generic one ran (``""`` for the fused
-    loop).  When the objects would fit the fused loop and it still did not
-    run (extra observers, ``try_fused`` declining), the reason is also
-    logged as a warning on this module's logger; ``fast=False`` and objects
-    that do not fit (an FMU plant, the LQR) are expected and not logged.
+    The summary's ``"loop"`` names the loop that ran (:data:`LOOPS`): ``"fused"``
+    (:func:`cosim.loop.fused.try_fused`, the built-in plant), ``"fmu-compiled"``
+    (:func:`cosim.loop.fmu_fast.try_fmu_compiled`, an FMU plant), both with a Lyapunov-based
+    controller, or ``"generic"`` (:func:`cosim.loop.master.simulate`) with ``"loop_reason"``
+    saying why.  Where the objects would have fitted a compiled loop (extra observers, an FMU's
+    features), the reason is also logged as a warning; ``fast=False`` and other controllers are not.
     """
     from cosim.loop.fused import fused_unfit, try_fused
     from cosim.storage.chunks import open_sink
@@ -309,8 +307,12 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=drift,
                    snapshot_every=snap_every, sink=sink, n_u=len(s.plant.input_names), **sizes)
     rec.companions = companions(s.controller, s.plant, r.n_steps, r.record_every)
+    fmu = fast and scenario.plant.kind == "fmu"
     if not fast:
         reason = "fast path off (fast=False)"
+    elif fmu:   # an FMU plant's compiled loop, or why not (logged where the controller would have fitted)
+        from cosim.loop.fmu_fast import fmu_reason, try_fmu_compiled
+        reason = fmu_reason(s.plant, ctrl, s.reference, [rec, *rec.companions, *observers])
     elif hasattr(ctrl, "clipped_summary"):      # expected, not warned about
         reason = "input map or actuator limits ([plant] u_min, u_max, input_*): applied by the generic loop"
     else:
@@ -319,7 +321,10 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     start = time.perf_counter()
     try:
         outcome = None
-        if not reason:
+        if fmu and not reason:
+            outcome = try_fmu_compiled(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec, *observers],
+                                       s.x0, state_limit=r.state_limit)
+        elif not reason:
             if observers:
                 reason = f"extra observers ({', '.join(type(o).__name__ for o in observers)})"
             else:
@@ -354,7 +359,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         "steps": outcome.steps,
         "t_end": outcome.t_end,
         "t_last_good": r.t0 + (outcome.steps - 1) * r.step if outcome.steps else None,
-        "loop": GENERIC if reason else FUSED,
+        "loop": GENERIC if reason else FMU_COMPILED if fmu else FUSED,
         "loop_reason": reason,
         **rec.metrics(),
         "theta_norm_final": float(ctrl.sample.theta_norm),

@@ -113,6 +113,7 @@ class ModelExchange:
             add(x, mul(acc, hs / 6, out=acc), out=x)
 
         substep = rk4 if integrator == "rk4" else euler
+        self.substep = substep      # for the compiled loop, which hands it a step with an event
         apply_u, advance, outputs = self.plant._apply_u, self._advance, self.outputs
 
         def step(t, h, u):

@@ -1,0 +1,179 @@
+"""The closed loop over an FMU plant in compiled code: a Lyapunov controller and the FMU's own C functions.
+
+Same algorithm and order of operations as :func:`cosim.loop.master.simulate`
+with an :class:`plants.fmu.plant.FMUPlant`, a
+:class:`lbkan_fmu.controller.LyapunovController` (behind an input map and
+limits or not), a :class:`cosim.loop.reference.Sinusoid`, the
+:class:`cosim.loop.observers.Recorder` and its companions (the law's ``v`` and
+the clipped channels, the progress of a run's child process) — the kernels
+are the very functions those objects call, and the FMU is called through
+the addresses of its C functions (:mod:`plants.fmu.step_kernels`), in the
+order the plant calls them.  :mod:`cosim.loop.fmu_fast` drives it (the
+status policy, the events of model exchange, chunks, the stop flag);
+``tests/test_fmu_compiled.py`` checks it against the generic loop, bit for bit.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from lbkan_fmu.jit import kernel
+from lbkan_fmu.lyapunov import lb_step, lb_step_actuated, unpack
+
+from cosim.loop.observers import E2, E2_SS, F2, F2_SS, N_SS, THETA_MAX
+from cosim.loop.reference import sinusoid_into
+from plants.fmu.step_kernels import R_NWARN, plant_step, read_drift
+
+#: What :func:`fmu_loop` returns beside the steps: all done, a non-finite input, a state beyond the
+#: limit (as :func:`cosim.loop.fused.fused_loop`), then an FMU status, a model-exchange event
+#: (:mod:`plants.fmu.step_kernels`), the warning buffer full (the caller logs it and goes on).
+DONE, BAD_INPUT, BAD_STATE, FMU_STATUS, HANDOVER, WARNINGS_FULL = 0, 1, 2, 3, 4, 5
+#: Where a stop came from: the plant's step (the state ``x`` is not updated), the drift read.
+IN_STEP, IN_DRIFT = 0, 1
+
+
+class LoopExtras(NamedTuple):
+    """The companions' arrays and the scratch of :func:`fmu_loop`.
+
+    ``actuated`` (0/1) and ``act`` (:class:`lbkan_fmu.actuation.ActuationParams`;
+    an identity one when 0); ``v`` (n,) the law's output, ``u`` (n_u,) the input
+    applied, ``clipped`` (n_u,) bool, ``counts`` (n_u + 1,) int64; ``io_v``,
+    ``io_clipped`` (rows, n_u) the InputsObserver's series (0 rows when not
+    actuated); ``progress`` (1,) the shared time of a child run (or (0,));
+    ``y`` (n,) the FMU's states before the map, ``f`` (n,) the drift;
+    ``warn`` (W, 2) the Warnings (call, t), ``irep`` (8,) int64, ``frep`` (4,)
+    float64 (:mod:`plants.fmu.step_kernels`); ``max_warn`` the most Warnings a
+    step can give (calls per step).
+    """
+
+    actuated: int
+    act: tuple
+    v: np.ndarray
+    u: np.ndarray
+    clipped: np.ndarray
+    counts: np.ndarray
+    io_v: np.ndarray
+    io_clipped: np.ndarray
+    progress: np.ndarray
+    y: np.ndarray
+    f: np.ndarray
+    warn: np.ndarray
+    irep: np.ndarray
+    frep: np.ndarray
+    max_warn: int
+
+
+@kernel
+def fmu_loop(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base, snap_base, limit):
+    """Run steps ``k_begin … k_end − 1`` of ``n_steps``; return ``(k, code, where)``.
+
+    ``code`` (:data:`DONE` …): on :data:`DONE`, :data:`BAD_STATE` and
+    :data:`WARNINGS_FULL` ``k`` steps are complete; on :data:`BAD_INPUT`,
+    :data:`FMU_STATUS` and :data:`HANDOVER` step ``k`` was recorded and its
+    plant step did not complete (``where``: :data:`IN_STEP` or, for a
+    failed drift read, :data:`IN_DRIFT` before the sample was counted).
+
+    Parameters
+    ----------
+    plan : plants.fmu.compiled.FMUKernelPlan
+    ctrl : lbkan_fmu.lyapunov.KernelState
+    ex : LoopExtras
+    x : ndarray, shape (n,)
+        The measured state, advanced in place.
+    t0, h : float
+    k_begin, k_end, n_steps : int
+    ref : cosim.loop.reference.SinusoidParams
+    rec : cosim.loop.observers.RecorderArrays
+    row_base, snap_base : int
+        As for :func:`cosim.loop.fused.fused_loop`.
+    limit : float
+        ``[run] state_limit``.
+    """
+    n = x.shape[0]
+    e = np.empty(n)
+    er = np.empty(n)
+    xd = np.empty(n)
+    xd_dot = np.empty(n)
+    phi, acc, every, snap_every = ctrl.phi, rec.acc, rec.every, rec.snapshot_every
+    kind, theta, state, ip, fp, wk, g, gains, ranges = unpack(ctrl)
+    u, v, f, y = ex.u, ex.v, ex.f, ex.y
+    warn, irep, frep = ex.warn, ex.irep, ex.frep
+    n_u = u.shape[0]
+    for k in range(k_begin, k_end):
+        t = t0 + k * h
+        sinusoid_into(t, ref, xd, xd_dot)
+        if ex.actuated:
+            tn = lb_step_actuated(kind, x, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, v, phi, ranges,
+                                  ex.act, u, ex.clipped, ex.counts)
+        else:
+            tn = lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
+        # The Recorder's sample: its own e = x − xd (the update's e may have clipped channels zeroed).
+        e2 = 0.0
+        for i in range(n):
+            er[i] = x[i] - xd[i]
+            e2 += er[i] * er[i]
+        f2 = np.nan
+        if plan.has_f:
+            if read_drift(plan, f, warn, irep, frep):
+                return k, FMU_STATUS, IN_DRIFT
+            f2 = 0.0
+            for i in range(n):
+                r = f[i] - phi[i]
+                f2 += r * r
+        acc[E2] += e2
+        acc[F2] += f2
+        if k >= rec.k_steady:
+            acc[E2_SS] += e2
+            acc[F2_SS] += f2
+            acc[N_SS] += 1
+        if tn > acc[THETA_MAX]:
+            acc[THETA_MAX] = tn
+        if k % snap_every == 0 or k == n_steps - 1:
+            s = k // snap_every - snap_base if k % snap_every == 0 else rec.snap_t.shape[0] - 1
+            rec.snap_t[s] = t
+            rec.snap_theta[s, :] = theta
+            rec.snap_ranges[s, :, :] = ranges
+        if k % every == 0:
+            r = k // every - row_base
+            rec.t[r] = t
+            rec.theta_norm[r] = tn
+            for i in range(n):
+                rec.x[r, i] = x[i]
+                rec.xd[r, i] = xd[i]
+                rec.e[r, i] = er[i]
+                rec.phi_hat[r, i] = phi[i]
+                if plan.has_f:
+                    rec.f[r, i] = f[i]
+            for i in range(n_u):
+                rec.u[r, i] = u[i]
+            if ex.actuated:
+                ri = k // every
+                for i in range(n_u):
+                    ex.io_v[ri, i] = v[i]
+                    ex.io_clipped[ri, i] = ex.clipped[i]
+        if ex.progress.shape[0]:
+            ex.progress[0] = t
+        usum = 0.0
+        for i in range(n_u):
+            usum += u[i]
+        if not np.isfinite(usum):
+            return k, BAD_INPUT, IN_STEP
+        s = plant_step(plan, t, h, u, y, warn, irep, frep)
+        if s:
+            return k, s, IN_STEP
+        if plan.mapped:
+            for i in range(n):
+                x[i] = y[i] * plan.scale[i]
+                x[i] = x[i] + plan.offset[i]
+        else:
+            for i in range(n):
+                x[i] = y[i]
+        for i in range(n):
+            a = abs(x[i])
+            if not (a <= limit and a < np.inf):     # NaN fails both
+                return k + 1, BAD_STATE, IN_STEP
+        if irep[R_NWARN] + ex.max_warn > warn.shape[0]:
+            return k + 1, WARNINGS_FULL, IN_STEP
+    return k_end, DONE, IN_STEP

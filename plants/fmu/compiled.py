@@ -1,0 +1,171 @@
+"""What a compiled loop needs to drive an :class:`~plants.fmu.plant.FMUPlant` itself: the C addresses and buffers.
+
+:func:`compiled_unfit` says (before the run) whether the plant's features fit
+a compiled loop; :func:`kernel_plan` (after ``reset``) gathers the component
+pointer, the addresses of the FMU's own C functions (the very functions the
+binding's ctypes objects call), the value references and the buffers into an
+:class:`FMUKernelPlan` that :mod:`cosim.loop.fmu_loop` takes, and the names of
+the calls for the messages of the status policy.  For model exchange the
+solver's state lives in the :class:`~plants.fmu.model_exchange.ModelExchange`
+buffers, so that the compiled solver and the Python one (which takes over a
+step with an event) share it.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from plants.fmu.ccall import COMPLETED, DO_STEP, GET_DERIVATIVES, GET_REAL, SET_STATES, SET_TIME, SET_U
+
+#: Call identifiers of the kernel's reports (what :attr:`CompiledFMU.names` names).
+C_SET_U, C_DO_STEP, C_GET_Y, C_SET_TIME, C_SET_STATES, C_GET_DER, C_COMPLETED, C_GET_F = range(8)
+
+
+class FMUKernelPlan(NamedTuple):
+    """One running FMU instance as a compiled loop drives it.
+
+    ``fmi3``, ``me`` (0/1); ``c`` the component; ``fn`` (7,) int64 C
+    addresses by the slots of :mod:`plants.fmu.ccall`; per role (``u``
+    inputs, ``y`` states, ``f`` drift) the value-reference array's address,
+    their count, the float64 buffer (``*_buf``) and its address, the number of
+    values and, for ``y``/``f``, the gather index ``*_idx`` (buffer position
+    of each element); ``has_f``; the state map ``mapped``, ``scale``,
+    ``offset`` (n,); ``flags`` (8,) int32 out-arguments and their address,
+    ``last_addr`` FMI 3.0's ``lastSuccessfulTime`` (the binding's own double).
+    Model exchange: ``nx``, ``n_sub``, ``rk4``, ``me_idx`` (each state's place
+    in x; empty: read the states by get), the solver arrays ``x, xs, k1, k2,
+    k3, k4`` (nx,) and their addresses ``addr`` (6,), ``next_event`` (1,).
+    """
+
+    fmi3: int
+    me: int
+    c: int
+    fn: np.ndarray
+    u_vr: int
+    u_nvr: int
+    u_buf: np.ndarray
+    u_addr: int
+    u_nval: int
+    y_vr: int
+    y_nvr: int
+    y_buf: np.ndarray
+    y_addr: int
+    y_nval: int
+    y_idx: np.ndarray
+    f_vr: int
+    f_nvr: int
+    f_buf: np.ndarray
+    f_addr: int
+    f_nval: int
+    f_idx: np.ndarray
+    has_f: int
+    mapped: int
+    scale: np.ndarray
+    offset: np.ndarray
+    flags: np.ndarray
+    flags_addr: int
+    last_addr: int
+    nx: int
+    n_sub: int
+    rk4: int
+    me_idx: np.ndarray
+    x: np.ndarray
+    xs: np.ndarray
+    k1: np.ndarray
+    k2: np.ndarray
+    k3: np.ndarray
+    k4: np.ndarray
+    addr: np.ndarray
+    next_event: np.ndarray
+
+
+class CompiledFMU(NamedTuple):
+    """:attr:`plan` for the kernel, :attr:`names` (the FMI function of each ``C_*`` call) and :attr:`keep`
+    (the arrays whose addresses the plan holds)."""
+
+    plan: FMUKernelPlan
+    names: tuple
+    keep: tuple
+
+
+def _address(f) -> int:
+    return ctypes.cast(f, ctypes.c_void_p).value
+
+
+def compiled_unfit(plant) -> str:
+    """Why the plant's features need the generic loop (``""`` when a compiled loop can drive it)."""
+    spec = plant._spec
+    reals = plant._binding_cls.REAL_TYPES
+    ins = spec.sel_inputs
+    if not (len(ins) == 1 and ins[0].direct and ins[0].type in reals):
+        return "FMU inputs other than one set of Float64 variables in order (integer, Boolean, array elements)"
+    if spec.sel_states is None or spec.sel_states.type not in reals:
+        return "FMU states that are not Float64 variables"
+    if spec.sel_drift is not None and spec.sel_drift.type not in reals:
+        return "FMU drift outputs that are not Float64 variables"
+    if spec.observe:
+        return "observed FMU outputs ([plant] observe)"
+    if plant.kind == "me" and spec.n_event_indicators:
+        return "a model-exchange FMU with event indicators (state events are located by the generic loop)"
+    return ""
+
+
+def _role(b, sel, keep):
+    """``(vr address, nvr, buffer, buffer address, nvalues, gather index)`` of a Float64 selection (or none)."""
+    if sel is None:
+        vr, buf, idx = np.zeros(1, np.uint32), np.zeros(1), np.zeros(0, np.int64)
+    else:
+        vr = np.array(sel.vrs, dtype=np.uint32)
+        buf, idx = np.zeros(max(sel.n_values, 1)), np.array(sel.index, dtype=np.int64)
+    keep += [vr, buf]
+    n_vr = 0 if sel is None else len(sel.vrs)
+    return vr.ctypes.data, n_vr, buf, buf.ctypes.data, 0 if sel is None else sel.n_values, idx
+
+
+def kernel_plan(plant) -> CompiledFMU:
+    """The :class:`CompiledFMU` of a plant just reset (:func:`compiled_unfit` must be ``""``)."""
+    b, spec = plant._b, plant._spec
+    if b is None or not plant._initialized:
+        raise RuntimeError(f"FMUPlant {plant.path.name}: kernel_plan() needs a running FMU (call reset())")
+    fmi3 = int(plant.fmi_version != "2.0")
+    d, keep = b.dll, []
+    set_name, get_name = b.name("set_real"), b.name("get_real")
+    fn = np.zeros(7, dtype=np.int64)
+    fn[SET_U], fn[GET_REAL] = _address(getattr(d, set_name)), _address(getattr(d, get_name))
+    me = plant._me
+    if me is None:
+        fn[DO_STEP] = _address(getattr(d, b.name("do_step")))
+    else:
+        for slot, op in ((SET_TIME, "set_time"), (SET_STATES, "set_states"), (GET_DERIVATIVES, "get_derivatives"),
+                         (COMPLETED, "completed_integrator_step")):
+            fn[slot] = _address(getattr(d, b.name(op)))
+    u, y, f = (_role(b, sel, keep) for sel in (spec.sel_inputs[0], spec.sel_states, spec.sel_drift))
+    n = len(spec.states)
+    smap = plant._state_map
+    scale, offset = (np.ones(n), np.zeros(n)) if smap is None else (np.array(smap[0]), np.array(smap[1]))
+    flags = np.zeros(8, dtype=np.int32)
+    last = getattr(b, "_last", None)      # FMI 3.0 CS: the double the status policy reads after a Discard
+    last_addr = ctypes.addressof(last) if last is not None else 0
+    if me is None:
+        nx, n_sub, rk4, me_idx = 0, 1, 1, np.zeros(0, np.int64)
+        solver = [np.zeros(1) for _ in range(6)]
+        addr = np.zeros(6, np.int64)
+        next_event = np.full(1, math.inf)
+    else:
+        nx, n_sub, rk4 = me.nx, plant.n_substeps, int(plant.integrator == "rk4")
+        me_idx = np.zeros(0, np.int64) if me.idx is None else np.asarray(me.idx, dtype=np.int64)
+        names = ("x", "xs", "k1", "k2", "k3", "k4")
+        solver = [me.v[k] for k in names]
+        addr = np.array([ctypes.addressof(me._c[k]) for k in names], dtype=np.int64)
+        next_event = np.full(1, me.next_event)
+    keep += [flags, fn, scale, offset, *solver]
+    plan = FMUKernelPlan(fmi3, int(me is not None), int(b.c), fn, u[0], u[1], u[2], u[3], u[4],
+                         *y, *f, int(spec.sel_drift is not None), int(smap is not None), scale, offset,
+                         flags, flags.ctypes.data, last_addr, nx, n_sub, rk4, me_idx, *solver, addr, next_event)
+    names = (set_name, b.name("do_step"), get_name, b.name("set_time"), b.name("set_states"),
+             b.name("get_derivatives"), b.name("completed_integrator_step"), get_name)
+    return CompiledFMU(plan, names, tuple(keep))
