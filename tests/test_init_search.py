@@ -12,6 +12,7 @@ from cosim.storage.init_files import read_init, save_init
 from cosim.studies.init_search import (DEFAULT_SEARCH_SEED, draw_candidates, evaluate, format_summary, scenario_hash,
                                        search, search_problem)
 from cosim.loop.master import simulate
+from cosim.loop.search_lanes import serial_costs
 from cosim.loop.observers import F2, Recorder
 from cosim.run.runner import load_init_for, setup
 
@@ -33,7 +34,9 @@ def ordinary_cost(scen, kind, theta0, seed=SEED):
 
 def batched_vs_ordinary(scen, kind, n, block=4, theta_scale=1.0):
     thetas = draw_candidates(scen, kind, n, SEED) * theta_scale
-    costs = evaluate(search_problem(scen, kind, scen.run.duration, SEED), thetas, block=block)
+    problem = search_problem(scen, kind, scen.run.duration, SEED)
+    costs = evaluate(problem, thetas, block=block)
+    assert np.array_equal(costs, serial_costs(thetas, problem))      # tests/test_search_batch.py: every case
     for i in range(n):
         j_acc, j_rms = ordinary_cost(scen, kind, thetas[i])
         assert costs[i] == pytest.approx(j_acc, rel=1e-9), i
@@ -68,8 +71,8 @@ def test_batched_kan_cost_equals_ordinary_outside_ball():
 
 
 @pytest.mark.parametrize("kind", ["lbdnn", "lblstm"])
-def test_serial_cost_equals_ordinary(kind):
-    batched_vs_ordinary(sc.Scenario().replace(run__duration=1.0), kind, 3)
+def test_dnn_lstm_cost_equals_ordinary(kind):
+    batched_vs_ordinary(sc.Scenario().replace(run__duration=1.0), kind, 3, block=2)
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
@@ -81,17 +84,6 @@ def test_diverged_candidates_cost_inf():
     assert ordinary_cost(scen, "lbkan", draw_candidates(scen, "lbkan", 1, SEED)[0])[0] == math.inf
     with pytest.raises(RunError, match="diverged"):
         search(scen, "lbkan", 2, 200.0)
-
-
-@pytest.mark.parametrize("kind", ["lbkan", "lbdnn"])
-def test_search_independent_of_workers_and_blocks(kind):
-    scen = sc.Scenario()
-    one = search(scen, kind, 20, 0.3, workers=1, block=8)
-    two = search(scen, kind, 20, 0.3, workers=2, block=8)
-    other_block = search(scen, kind, 20, 0.3, workers=2, block=32)
-    for r in (two, other_block):
-        assert np.array_equal(one.costs, r.costs)
-        assert r.index == one.index and np.array_equal(one.theta0, r.theta0)
 
 
 def test_best_candidate_has_lowest_cost():

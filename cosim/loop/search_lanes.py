@@ -1,10 +1,13 @@
 """The compiled loops of the Monte Carlo search (:mod:`cosim.studies.init_search`).
 
-:func:`kan_block_costs` advances a block of KAN candidates together through
-the closed loop of :func:`cosim.loop.fused.fused_loop` (candidate index
-innermost, :mod:`lbkan_fmu.networks.kan_batch`), keeping only each candidate's cost
-``J``; :func:`serial_costs` runs candidates of any network one after the
-other through the per-sample kernels.  Both release the GIL so that the
+:func:`kan_block_costs`, :func:`dnn_block_costs` and :func:`lstm_block_costs`
+advance a block of candidates together through the closed loop of
+:func:`cosim.loop.fused.fused_loop` (candidate index innermost,
+:mod:`lbkan_fmu.networks.kan_batch`, :mod:`~lbkan_fmu.networks.dnn_batch`,
+:mod:`~lbkan_fmu.networks.lstm_batch`), keeping only each candidate's cost
+``J`` — each lane's the very number of :func:`serial_costs`, which runs
+candidates of any network one after the other through the per-sample
+kernels (the reference the tests hold the blocks to).  Both release the GIL so that the
 search can spread blocks over threads.
 """
 
@@ -16,9 +19,13 @@ import numpy as np
 from numba import njit
 
 from cosim.loop.reference import SinusoidParams, sinusoid_into
+from lbkan_fmu.jit import inline_kernel
 from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step, unpack
+from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
+from lbkan_fmu.networks.dnn_batch import dnn_batch_arrays, dnn_batch_lb_step
 from lbkan_fmu.networks.kan_batch import kan_batch_arrays, kan_batch_lb_step
 from lbkan_fmu.networks.kan_batch_norm import V_ERR, V_N2, kan_batch_norm_sync
+from lbkan_fmu.networks.lstm_batch import lstm_batch_arrays, lstm_batch_lb_step
 from plants.four_state import PlantParams, advance_known, advance_lanes, drift, drift_lanes, scratch
 
 #: Steps between re-sums of the batched ``‖θ̂‖²`` estimates (keeps their error bounds tight).
@@ -52,6 +59,82 @@ class SearchLoop(NamedTuple):
     n_nodes: int
 
 
+@inline_kernel
+def _lanes(x0, C):
+    """Per-lane arrays of a block: ``x`` (n, C) every column ``x0``; ``e, u, phi, f`` (n, C);
+    ``acc`` (C,) zero; ``alive`` (C,) true."""
+    n = x0.shape[0]
+    x = np.empty((n, C))
+    for i in range(n):
+        for c in range(C):
+            x[i, c] = x0[i]
+    return (x, np.empty((n, C)), np.empty((n, C)), np.empty((n, C)), np.empty((n, C)), np.zeros(C),
+            np.ones(C, dtype=np.bool_))
+
+
+@inline_kernel
+def _add_costs(f, phi, u, acc, alive):
+    """``acc[c] += ‖f − Φ̂‖²`` (the sum of ``fused_loop``, in its order); a lane with a non-finite ``u`` dies."""
+    for c in range(acc.shape[0]):
+        f2 = 0.0
+        usum = 0.0
+        for i in range(f.shape[0]):
+            r = f[i, c] - phi[i, c]
+            f2 += r * r
+            usum += u[i, c]
+        acc[c] += f2
+        alive[c] = alive[c] and np.isfinite(usum)
+
+
+@inline_kernel
+def _park_diverged(x, thT, state, vec, alive):
+    """Mark a lane with a non-finite state dead and park every dead lane at zero (``x``, ``θ̂``, ``state``,
+    its norm estimate), so that non-finite or huge values cannot slow the block down."""
+    for c in range(alive.shape[0]):
+        sx = 0.0
+        for i in range(x.shape[0]):
+            sx += x[i, c]
+        if not (alive[c] and np.isfinite(sx)):
+            alive[c] = False
+            for i in range(x.shape[0]):
+                x[i, c] = 0.0
+            for r in range(thT.shape[0]):
+                thT[r, c] = 0.0
+            for r in range(state.shape[0]):
+                state[r, c] = 0.0
+            vec[V_N2, c] = 0.0
+            vec[V_ERR, c] = 0.0
+
+
+@inline_kernel
+def _block_result(acc, alive, h):
+    """``J`` (C,): ``h·acc``, ``inf`` for a dead lane."""
+    out = np.empty(acc.shape[0])
+    for c in range(acc.shape[0]):
+        out[c] = h * acc[c] if alive[c] else np.inf
+    return out
+
+
+@inline_kernel
+def _block_head(k, loop, xd, xd_dot, thT, vec):
+    """The part of step ``k`` before the controller: its time ``t0 + k h`` (returned), the reference shared
+    by all lanes, and every :data:`SYNC_EVERY` steps the re-sum of the ``‖θ̂‖²`` estimates."""
+    t = loop.t0 + k * loop.h
+    sinusoid_into(t, loop.ref, xd, xd_dot)
+    if k % SYNC_EVERY == 0:
+        kan_batch_norm_sync(thT, vec)
+    return t
+
+
+@inline_kernel
+def _block_tail(t, loop, x, u, f, phi, thT, state, vec, acc, alive, work, pt):
+    """The part of a step after the controller, for every lane: cost, plant, divergence."""
+    drift_lanes(x, f, pt)
+    _add_costs(f, phi, u, acc, alive)
+    advance_lanes(t, loop.h, x, u, f, loop.plant, work, pt)
+    _park_diverged(x, thT, state, vec, alive)
+
+
 @_loop_kernel
 def kan_block_costs(thT, loop):
     """``J`` of each candidate of a block (KAN, built-in plant) on ``loop`` (:class:`SearchLoop`);
@@ -65,53 +148,56 @@ def kan_block_costs(thT, loop):
     ndarray, shape (C,)
         ``h Σ_k ‖f(x_k) − Φ̂_k‖²``, ``inf`` where the loop diverged.
     """
-    x0, h, ip, fp, gains = loop.x0, loop.h, loop.ip, loop.fp, loop.gains
-    n, C = x0.shape[0], thT.shape[1]
+    h, ip, fp, gains = loop.h, loop.ip, loop.fp, loop.gains
+    C = thT.shape[1]
     act, dlt, X, dX, span, tmp, cols, vec = kan_batch_arrays(ip, C)
-    x = np.empty((n, C))
-    for i in range(n):
-        for c in range(C):
-            x[i, c] = x0[i]
-    e, u, phi, f = np.empty((n, C)), np.empty((n, C)), np.empty((n, C)), np.empty((n, C))
+    x, e, u, phi, f, acc, alive = _lanes(loop.x0, C)
     work, pt = scratch(C)
-    xd, xd_dot = np.empty(n), np.empty(n)
-    acc = np.zeros(C)
-    alive = np.ones(C, dtype=np.bool_)
+    xd, xd_dot = np.empty(x.shape[0]), np.empty(x.shape[0])
+    state = np.empty((0, C))
     for k in range(loop.n_steps):
-        t = loop.t0 + k * h
-        sinusoid_into(t, loop.ref, xd, xd_dot)
-        if k % SYNC_EVERY == 0:
-            kan_batch_norm_sync(thT, vec)
+        t = _block_head(k, loop, xd, xd_dot, thT, vec)
         kan_batch_lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, act, dlt, X, dX, span, tmp, cols, vec, e, u, phi)
-        drift_lanes(x, f, pt)
-        for c in range(C):
-            f2 = 0.0
-            usum = 0.0
-            for i in range(n):
-                r = f[i, c] - phi[i, c]
-                f2 += r * r
-                usum += u[i, c]
-            acc[c] += f2
-            alive[c] = alive[c] and np.isfinite(usum)
-        advance_lanes(t, h, x, u, f, loop.plant, work, pt)
-        for c in range(C):
-            sx = 0.0
-            for i in range(n):
-                sx += x[i, c]
-            if not (alive[c] and np.isfinite(sx)):
-                # Park a diverged lane at zero, so that non-finite or huge
-                # values cannot slow the block down; its cost is inf.
-                alive[c] = False
-                for i in range(n):
-                    x[i, c] = 0.0
-                for r in range(thT.shape[0]):
-                    thT[r, c] = 0.0
-                vec[V_N2, c] = 0.0
-                vec[V_ERR, c] = 0.0
-    out = np.empty(C)
-    for c in range(C):
-        out[c] = h * acc[c] if alive[c] else np.inf
-    return out
+        _block_tail(t, loop, x, u, f, phi, thT, state, vec, acc, alive, work, pt)
+    return _block_result(acc, alive, h)
+
+
+@_loop_kernel
+def dnn_block_costs(thT, loop):
+    """:func:`kan_block_costs` for a DNN (:mod:`lbkan_fmu.networks.dnn_batch`)."""
+    h, ip, gains = loop.h, loop.ip, loop.gains
+    C = thT.shape[1]
+    act, pre, dlt, gl, cols, vec = dnn_batch_arrays(ip, C)
+    x, e, u, phi, f, acc, alive = _lanes(loop.x0, C)
+    work, pt = scratch(C)
+    xd, xd_dot = np.empty(x.shape[0]), np.empty(x.shape[0])
+    state = np.empty((0, C))
+    for k in range(loop.n_steps):
+        t = _block_head(k, loop, xd, xd_dot, thT, vec)
+        dnn_batch_lb_step(x, xd, xd_dot, thT, ip, gains, h, act, pre, dlt, gl, cols, vec, e, u, phi)
+        _block_tail(t, loop, x, u, f, phi, thT, state, vec, acc, alive, work, pt)
+    return _block_result(acc, alive, h)
+
+
+@_loop_kernel
+def lstm_block_costs(thT, loop):
+    """:func:`kan_block_costs` for an LSTM (:mod:`lbkan_fmu.networks.lstm_batch`); ``[ĥ; ĉ]`` per lane from zero."""
+    h, ip, gains = loop.h, loop.ip, loop.gains
+    C = thT.shape[1]
+    zt, ha, cn, z, kq, dh, gl, cols, vec = lstm_batch_arrays(ip, C)
+    x, e, u, phi, f, acc, alive = _lanes(loop.x0, C)
+    work, pt = scratch(C)
+    xd, xd_dot = np.empty(x.shape[0]), np.empty(x.shape[0])
+    state = np.zeros((loop.state_size, C))
+    for k in range(loop.n_steps):
+        t = _block_head(k, loop, xd, xd_dot, thT, vec)
+        lstm_batch_lb_step(x, xd, xd_dot, thT, state, ip, gains, h, zt, ha, cn, z, kq, dh, gl, cols, vec, e, u, phi)
+        _block_tail(t, loop, x, u, f, phi, thT, state, vec, acc, alive, work, pt)
+    return _block_result(acc, alive, h)
+
+
+#: The block loop of each network kind (:func:`cosim.studies.init_search.evaluate`).
+BLOCK_COSTS = {KIND_KAN: kan_block_costs, KIND_DNN: dnn_block_costs, KIND_LSTM: lstm_block_costs}
 
 
 @_loop_kernel

@@ -17,11 +17,11 @@ one ``(C, p)`` draw ``U(init_low, init_high)`` from
 :data:`DEFAULT_SEARCH_SEED` (10⁶) is far from the evaluation seeds
 ``0 … N−1`` of ``compare``; a seed in ``eval_seeds`` is refused.
 
-Evaluation.  ``lbkan``: blocks of 32 … 64 candidates advance together
-through :func:`cosim.loop.search_lanes.kan_block_costs` (candidate index innermost, each lane bitwise
-equal to the per-sample kernels, :mod:`lbkan_fmu.networks.kan_batch`).  ``lbdnn``,
-``lblstm``: one candidate after the other through :func:`serial_costs`, the
-fused loop of :mod:`cosim.loop.fused` keeping only the cost.  The tasks go to
+Evaluation.  Blocks of 32 … 64 candidates advance together through the
+network's loop of :data:`cosim.loop.search_lanes.BLOCK_COSTS` (candidate index innermost,
+each lane bitwise equal to :func:`serial_costs`, the fused loop of
+:mod:`cosim.loop.fused` keeping only the cost: :mod:`lbkan_fmu.networks.kan_batch`,
+:mod:`~lbkan_fmu.networks.dnn_batch`, :mod:`~lbkan_fmu.networks.lstm_batch`).  The tasks go to
 ``workers`` threads (the kernels release the GIL); a candidate's cost
 depends on nothing but its ``θ̂(0)``.
 
@@ -41,16 +41,15 @@ import numpy as np
 from cosim.config import scenario as sc
 from cosim.errors import ConfigError, RunError
 from cosim.loop import stop
-from cosim.loop.search_lanes import SearchLoop, kan_block_costs, serial_costs
+from cosim.loop.search_lanes import BLOCK_COSTS, SearchLoop, serial_costs
 from cosim.storage.init_files import SearchResult
 from cosim.run.runner import NETWORK_KINDS, architecture, build_network
-from lbkan_fmu.networks.base import KIND_KAN
 
 #: Search seed used when none is given: never one of compare's default seeds 0 … N−1.
 DEFAULT_SEARCH_SEED = 10**6
 #: Controllers that have a parameter vector to initialise.
 KINDS = NETWORK_KINDS
-#: KAN candidates per block to choose from, :func:`block_size` (measured, one thread, 30 s:
+#: Candidates per block to choose from, :func:`block_size` (measured, one thread, 30 s:
 #: 16 → 1.12, 24 → 1.01, 32 → 0.98, 48 → 0.91 µs per candidate-step; 8 lanes are 2x slower).
 BLOCK_SIZES = (32, 40, 48, 56, 64)
 #: Candidates per task of the serial path (granularity of progress and load balance).
@@ -120,7 +119,7 @@ def search_problem(scenario: sc.Scenario, kind: str, horizon: float, search_seed
 
 
 def block_size(candidates: int, workers: int) -> int:
-    """KAN candidates per block: the size of :data:`BLOCK_SIZES` that ends soonest on ``workers`` threads.
+    """Candidates per block: the size of :data:`BLOCK_SIZES` that ends soonest on ``workers`` threads.
 
     Padding and a last round with idle workers both cost; ties go to the
     larger block (cheaper per candidate).  Few candidates: one block per worker.
@@ -138,21 +137,22 @@ class SearchInterrupted(RunError):
 def evaluate(problem: dict, thetas: np.ndarray, workers: int = 1, progress=None, block: int | None = None):
     """``J`` (C,) of every row of ``thetas`` (C, p) on ``problem`` (:func:`search_problem`).
 
-    KAN: blocks of ``block`` candidates (default :func:`block_size`; the
-    last block is padded with copies of its first row); others: chunks of
-    :data:`CHUNK`.  ``progress(done, total)`` is called in this thread after
+    Blocks of ``block`` candidates (default :func:`block_size`; the last
+    block is padded with copies of its first row); a network without a
+    block loop: chunks of :data:`CHUNK` through :func:`serial_costs`.  ``progress(done, total)`` is called in this thread after
     each task.
     """
     C = thetas.shape[0]
-    if problem.kind == KIND_KAN:
+    if problem.kind in BLOCK_COSTS:
         size = block or block_size(C, max(1, workers))
+        block_costs = BLOCK_COSTS[problem.kind]
 
         def task(lo):
             rows = thetas[lo:lo + size]
             thT = np.empty((thetas.shape[1], size))
             thT[:, :len(rows)] = rows.T
             thT[:, len(rows):] = rows[:1].T
-            return kan_block_costs(thT, problem)[:len(rows)]
+            return block_costs(thT, problem)[:len(rows)]
     else:
         size = CHUNK
 
@@ -201,7 +201,7 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
     eval_seeds : container of int, optional
         The seeds the initialisation will be evaluated on; ``search_seed`` must not be one.
     block : int, optional
-        KAN candidates per compiled block (the result does not depend on it).
+        Candidates per compiled block (the result does not depend on it).
 
     Returns
     -------

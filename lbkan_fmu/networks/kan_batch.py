@@ -40,8 +40,9 @@ import numpy as np
 
 from lbkan_fmu.networks.bspline import local_basis
 from lbkan_fmu.jit import inline_kernel, kernel
-from lbkan_fmu.law import GAMMA, K_E, K_S, THETA_BAR
-from lbkan_fmu.networks.kan_batch_norm import V_DD, V_G2, V_T1, V_T2, V_TG, kan_batch_finish, kan_batch_gather_near
+from lbkan_fmu.law import GAMMA, THETA_BAR
+from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_T1, V_T2, V_TG, batch_law, batch_norm_finish, kan_batch_finish,
+                                                kan_batch_gather_near)
 
 @kernel
 def kan_batch_arrays(ip, n_cand):
@@ -258,16 +259,11 @@ def kan_batch_lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, act, dlt, X, dX, spa
     e, u, phi : ndarray, shape (n, C)
         Outputs: tracking error, control input and ``Φ̂(x_k, θ̂_k)``.
     """
-    C = thT.shape[1]
     kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, phi)
-    k_e, k_s = gains[K_E], gains[K_S]
-    for i in range(x.shape[0]):
-        for c in range(C):
-            e[i, c] = x[i, c] - xd[i]
-            # lbkan_fmu.law.control_law, term for term
-            u[i, c] = -phi[i, c] - k_e * e[i, c] - k_s * np.sign(e[i, c]) + xd_dot[i]
+    batch_law(x, xd, xd_dot, phi, gains, e, u)
     theta_bar = gains[THETA_BAR]
     hg = h * gains[GAMMA]
     kan_batch_gather_near(thT, theta_bar, vec, cols)
     kan_batch_backward_add(hg, e, thT, ip, X, dX, span, dlt, vec)
     kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols)
+    batch_norm_finish(thT, theta_bar, hg, vec, cols)

@@ -1,4 +1,7 @@
-"""The ``‖θ̂‖²`` estimates of a KAN block and the exact redo near the ball (:mod:`lbkan_fmu.networks.kan_batch`).
+"""The ``‖θ̂‖²`` estimates of a block of candidates and the exact redo near the ball.
+
+Shared by the batched kernels of every network (:mod:`lbkan_fmu.networks.kan_batch`,
+:mod:`~lbkan_fmu.networks.dnn_batch`, :mod:`~lbkan_fmu.networks.lstm_batch`).
 
 ``lb_step`` sums ``θ̂ᵀθ̂`` with a vectorised, reassociated loop
 (:func:`~lbkan_fmu.law.dot`) whose rounding no other order reproduces, and
@@ -11,6 +14,11 @@ value is not used.  So every candidate carries a running estimate of
 ball has its column copied out (:func:`kan_batch_gather_near`) and its
 update redone by the very kernels ``lb_step`` uses (:func:`kan_batch_finish`).
 
+The DNN and the LSTM form ``Φ̂'ᵀe`` densely and ``lb_step`` sums ``θ̂ᵀΦ̂'ᵀe``
+with ``dot`` as well, so their redo (:func:`dense_batch_redo`) takes the
+lane's whole ``Φ̂'ᵀe`` (rebuilt by the network) and both reductions from
+``dot``; the KAN's ``θ̂ᵀΦ̂'ᵀe`` is the batched back-propagation's own, exact sum.
+
 Arrays as in :mod:`lbkan_fmu.networks.kan_batch`: ``thT`` (p, C), ``X``
 (n_nodes, M+1, C), ``span`` (n_nodes, 2), ``dlt`` (n_act, C), ``cols``
 (C, p), ``vec`` (8, C) with rows ``V_*``.
@@ -21,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from lbkan_fmu.jit import inline_kernel, kernel
-from lbkan_fmu.law import dot, projection_coefficient, rescale_to_ball, scale
+from lbkan_fmu.law import K_E, K_S, dot, projection_coefficient, rescale_to_ball, scale
 
 #: Safety band: a candidate whose ``‖θ̂‖²`` may be above ``θ̄²(1 − NEAR)`` gets
 #: the exact reduction.  It covers the difference between the exact sum and
@@ -100,11 +108,69 @@ def kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols):
 
     Candidates flagged by :func:`kan_batch_gather_near` are redone on their
     copy with the very kernels of ``lb_step`` — ``dot``, the projection
-    coefficient, ``scale``, the update, ``rescale_to_ball`` — and copied back
-    when that changed anything.  For the others the projection coefficient
-    is 0 and ``‖θ̂‖²`` advances in closed form, ``‖θ̂ + hγg‖² = ‖θ̂‖² + 2hγ θ̂ᵀg
-    + (hγ)²‖g‖²``; one that may now be at ``θ̄`` goes through
-    ``rescale_to_ball`` too.
+    coefficient, ``scale``, the sparse update, ``rescale_to_ball``; then
+    :func:`batch_norm_finish`.
+    """
+    tg, flag = vec[V_TG], vec[V_NEAR]
+    for c in range(thT.shape[1]):
+        if flag[c] != 0.0:
+            col = cols[c]
+            coef = projection_coefficient(dot(col, col), tg[c], theta_bar)
+            if coef != 0.0:
+                scale(col, 1.0 - hg * coef)
+            _lane_add(hg, col, ip, X, span, dlt, c)
+            changed = rescale_to_ball(col, theta_bar) == theta_bar or coef != 0.0
+            flag[c] = 2.0 if changed else 1.0
+
+
+@kernel
+def dense_batch_redo(gl, theta_bar, hg, vec, cols):
+    """:func:`lbkan_fmu.lyapunov.lb_update` for a dense ``Φ̂'ᵀe`` on each lane flagged by :func:`kan_batch_gather_near`.
+
+    ``cols[c]`` (p,) holds the lane's ``θ̂_k``, ``gl[c]`` (p,) its ``Φ̂'ᵀe``;
+    the same kernels in the same order as ``lb_update`` (``dot`` for
+    ``θ̂ᵀg`` and ``‖θ̂‖²``, the coefficient, ``scale``, the add, the
+    rescale).  Marks the lane 2 if that changed anything against the fused
+    pass (projection or rescale active), else 1; then call :func:`batch_norm_finish`.
+    """
+    flag = vec[V_NEAR]
+    for c in range(cols.shape[0]):
+        if flag[c] != 0.0:
+            col, g = cols[c], gl[c]
+            tg = dot(col, g)
+            coef = projection_coefficient(dot(col, col), tg, theta_bar)
+            if coef != 0.0:
+                scale(col, 1.0 - hg * coef)
+            for i in range(col.shape[0]):
+                col[i] += hg * g[i]
+            changed = rescale_to_ball(col, theta_bar) == theta_bar or coef != 0.0
+            flag[c] = 2.0 if changed else 1.0
+
+
+@inline_kernel
+def batch_law(x, xd, xd_dot, phi, gains, e, u):
+    """``e = x − xd`` and the control law of :func:`lbkan_fmu.law.control_law`, term for term, on every lane.
+
+    ``x``, ``phi``, ``e``, ``u`` (n, C); ``xd``, ``xd_dot`` (n,), shared.
+    """
+    k_e, k_s = gains[K_E], gains[K_S]
+    for i in range(x.shape[0]):
+        for c in range(x.shape[1]):
+            e[i, c] = x[i, c] - xd[i]
+            u[i, c] = -phi[i, c] - k_e * e[i, c] - k_s * np.sign(e[i, c]) + xd_dot[i]
+
+
+@kernel
+def batch_norm_finish(thT, theta_bar, hg, vec, cols):
+    """The norm estimates after a block's step, and the copy-back of the lanes redone exactly.
+
+    On entry ``thT`` holds ``θ̂ + hγ Φ̂'ᵀe`` in every lane (the fused pass) and
+    ``vec[V_NEAR]`` is 0 for a lane left to it, 1 or 2 for a lane the network
+    redid exactly in ``cols[c]`` (2: the redo changed something, so it is
+    copied back).  For the others the projection coefficient was 0 and
+    ``‖θ̂‖²`` advances in closed form, ``‖θ̂ + hγg‖² = ‖θ̂‖² + 2hγ θ̂ᵀg +
+    (hγ)²‖g‖²`` (from ``vec[V_TG]``, ``vec[V_G2]``, in any rounding); one that
+    may now be at ``θ̄`` goes through ``rescale_to_ball`` too.
     """
     C, p = thT.shape[1], thT.shape[0]
     near = theta_bar * theta_bar * (1.0 - NEAR)
@@ -122,12 +188,7 @@ def kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols):
                 cols[c, r] = thT[r, c]
             changed = rescale_to_ball(cols[c], theta_bar) == theta_bar
         else:
-            col = cols[c]
-            coef = projection_coefficient(dot(col, col), tg[c], theta_bar)
-            if coef != 0.0:
-                scale(col, 1.0 - hg * coef)
-            _lane_add(hg, col, ip, X, span, dlt, c)
-            changed = rescale_to_ball(col, theta_bar) == theta_bar or coef != 0.0
+            changed = flag[c] == 2.0
         n2[c] = dot(cols[c], cols[c])
         err[c] = rel * n2[c]
         flag[c] = 2.0 if changed else 0.0
