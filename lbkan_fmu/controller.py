@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lbkan_fmu import jit
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step, lb_step_actuated
 from lbkan_fmu.protocol import Sample
@@ -76,10 +77,10 @@ class LyapunovController:
         self._gains = gains.array()
         self._theta0 = self._checked(theta0)
         # θ̂, the gradient scratch and the work array in one block with a fixed
-        # layout (lbkan_fmu.lyapunov.arena_views says why).
+        # layout (lbkan_fmu.lyapunov.arena_views says why); interpreted, not loaded (jit.interpreted).
         p = network.num_params
-        self._arena = np.zeros(arena_size(p, network.work().size))
-        self._theta, self._g, self._work = arena_views(self._arena, p)
+        self._arena = np.zeros(jit.interpreted(arena_size)(p, network.work().size))
+        self._theta, self._g, self._work = jit.interpreted(arena_views)(self._arena, p)
         self._theta[:] = self._theta0
         self._state = np.zeros(network.state_size)
         self._ranges = np.empty((2, getattr(network, "n_nodes", 0)))

@@ -20,10 +20,77 @@ read-only.
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import os
+import sys
+import types
 from pathlib import Path
 
-from numba import config, njit
+
+def _import_numba():
+    """``import numba`` without the imports of scipy and yaml it does only in case they are needed.
+
+    numba imports scipy, if there, to refuse a version below 1.0 (the
+    project requires >= 1.11), and at its first compiled call of a process
+    ``numba.np.arraymath`` imports ``scipy.linalg`` (0.1-0.3 s, a third of
+    numba's set-up) only to note whether BLAS is there, for compiling
+    ``np.correlate``; no kernel here uses BLAS.  So scipy is hidden during
+    the import, and that one question is answered by whether ``scipy.linalg``
+    can be found (not imported); numba's own check, which imports it, runs
+    for any later use of BLAS (compiling ``np.dot``).  numba imports yaml to
+    read a ``.numba_config.yaml`` in the current folder: without one, it
+    gets yaml imported on first use instead.  Commands that use scipy import it as usual.
+    """
+    if "numba" in sys.modules:
+        return
+    hidden = [m for m in ("scipy", "yaml") if m not in sys.modules]
+    if os.path.isfile(".numba_config.yaml"):        # numba reads it at its import: yaml is needed now
+        hidden = [m for m in hidden if m != "yaml"]
+    for m in hidden:
+        sys.modules[m] = None           # `import m` raises ImportError, which numba allows for
+    try:
+        import numba  # noqa: F401
+    finally:
+        for m in hidden:
+            if sys.modules.get(m, 0) is None:
+                del sys.modules[m]
+    from numba.core import config as numba_config
+
+    if "yaml" in hidden and importlib.util.find_spec("yaml") is not None:
+        numba_config.yaml, numba_config._HAVE_YAML = _Lazy("yaml"), True
+    if "scipy" not in hidden:
+        return
+    try:
+        from numba.np import linalg
+        ensure_blas = linalg.ensure_blas
+    except (ImportError, AttributeError):       # another numba: leave it alone
+        return
+    if "numba.np.arraymath" in sys.modules:
+        return
+
+    def blas_probe():
+        linalg.ensure_blas = ensure_blas        # once: arraymath's probe at its import
+        spec = importlib.util.find_spec("scipy")            # (a submodule's spec would import scipy)
+        folders = (spec.submodule_search_locations or ()) if spec is not None else ()
+        if not any(os.path.isdir(os.path.join(p, "linalg")) for p in folders):
+            raise ImportError("no scipy.linalg")
+
+    linalg.ensure_blas = blas_probe
+
+
+class _Lazy:
+    """A module imported at its first attribute read."""
+
+    def __init__(self, name: str):
+        self._name = name
+
+    def __getattr__(self, attr):
+        return getattr(importlib.import_module(self._name), attr)
+
+
+_import_numba()
+
+from numba import config, njit  # noqa: E402  (after _import_numba)
 
 _PACKAGES = ("lbkan_fmu", "plants", "cosim")
 
@@ -50,3 +117,43 @@ inline_kernel = njit(cache=True, error_model="numpy", inline="always")
 # reductions over θ̂, the only long loops of a step; NaN and infinity
 # semantics are kept so that divergence is still seen.
 vector_kernel = njit(cache=True, error_model="numpy", fastmath={"reassoc", "nsz", "arcp", "contract", "afn"})
+
+
+_interpreted: dict = {}
+
+
+def interpreted(fn):
+    """The kernel ``fn`` run by the interpreter, and so the kernels it calls: for set-up code called from Python.
+
+    A kernel's first call from Python in a process loads its machine code
+    from the cache (an index look-up and linking its object code: 3-10 ms,
+    numba's set-up at the first one); the size and layout helpers called
+    while a run's objects are built are a few integer operations or
+    allocations, the same in NumPy, so interpreted a run loads one
+    function's machine code, its loop's.  ``fn`` unchanged if it is not a kernel.
+    Modules without kernels of their own use it as ``jit.interpreted``
+    (``from lbkan_fmu import jit``), which keeps them out of the cache's key.
+
+    Parameters
+    ----------
+    fn : numba dispatcher or function
+
+    Returns
+    -------
+    function
+        ``fn``'s Python function, with the kernels it names replaced by
+        their interpreted forms (a copy of its globals; ``fn`` itself unchanged).
+    """
+    py = getattr(fn, "py_func", None)
+    if py is None:
+        return fn
+    done = _interpreted.get(id(fn))
+    if done is not None:
+        return done
+    names = dict(py.__globals__)
+    done = _interpreted[id(fn)] = types.FunctionType(py.__code__, names, py.__name__, py.__defaults__,
+                                                     py.__closure__)
+    for name in py.__code__.co_names:
+        if getattr(names.get(name), "py_func", None) is not None:
+            names[name] = interpreted(names[name])
+    return done

@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lbkan_fmu.jit import inline_kernel, kernel
+from lbkan_fmu.jit import inline_kernel, interpreted, kernel
 
 from lbkan_fmu.errors import ConfigError
 
@@ -186,7 +186,7 @@ class FourStatePlant:
         self.d_freq = float(d_freq)
         self.params = PlantParams(self.d_amp, self.d_freq, INTEGRATORS[integrator], self.n_substeps)
         self._x = np.zeros(4)
-        self._work, self._pt = scratch(1)
+        self._work, self._pt = interpreted(scratch)(1)      # interpreted: no machine code to load (jit.interpreted)
         self._live = False
         self._closed = False
 

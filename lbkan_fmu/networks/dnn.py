@@ -25,6 +25,7 @@ from typing import ClassVar
 import numpy as np
 
 from lbkan_fmu.networks.dnn_kernels import dnn_forward, dnn_vjp, dnn_work_size
+from lbkan_fmu import jit
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.networks.base import KIND_DNN, KernelNetwork
 
@@ -78,7 +79,7 @@ class DNN(KernelNetwork):
         return np.array([self.n_layers, *self.widths], dtype=np.int64), np.zeros(0)
 
     def work(self) -> np.ndarray:
-        return np.zeros(dnn_work_size(self.packed()[0]))
+        return np.zeros(jit.interpreted(dnn_work_size)(self.packed()[0]))   # no machine code to load for a size
 
     def layer_matrix(self, theta: np.ndarray, j: int) -> np.ndarray:
         """``V_j`` of shape ``(n_j + 1, n_{j+1})`` (a view of ``theta`` when possible)."""

@@ -17,6 +17,7 @@ from typing import ClassVar
 import numpy as np
 
 from lbkan_fmu.networks.bspline import basis
+from lbkan_fmu import jit
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.networks.base import KIND_KAN, KernelNetwork
 from lbkan_fmu.networks.kan_kernels import kan_forward, kan_vjp, kan_work_size, silu
@@ -109,7 +110,7 @@ class KAN(KernelNetwork):
         return ip, fp
 
     def work(self) -> np.ndarray:
-        return np.zeros(kan_work_size(self.packed()[0]))
+        return np.zeros(jit.interpreted(kan_work_size)(self.packed()[0]))   # no machine code to load for a size
 
     def layer_matrix(self, theta: np.ndarray, l: int) -> np.ndarray:
         """``θ_l`` as the matrix of shape ``(n_{l+1}, n_l (M+1))``."""

@@ -30,6 +30,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from lbkan_fmu import jit
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.networks.base import KIND_LSTM
 from lbkan_fmu.networks.lstm_kernels import lstm_commit, lstm_forward, lstm_vjp, lstm_work_size
@@ -84,7 +85,7 @@ class LSTM:
         return np.array([self.n, self.units], dtype=np.int64), np.zeros(0)
 
     def work(self) -> np.ndarray:
-        return np.zeros(lstm_work_size(self.packed()[0]))
+        return np.zeros(jit.interpreted(lstm_work_size)(self.packed()[0]))   # no machine code to load for a size
 
     def matrices(self, theta) -> dict[str, np.ndarray]:
         """``{"f", "i", "o", "c"}`` of shape ``(m, U)`` and ``"h"`` of shape ``(U + 1, n)``."""
