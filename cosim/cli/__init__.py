@@ -62,14 +62,16 @@ def check_inits(scen, kinds, seeds) -> None:
     be ignored); a file whose search seed is one of the evaluation ``seeds``
     is refused (the search scenario must differ from every evaluated one).
     """
-    from cosim.storage.init_files import read_init
     from cosim.run.runner import NETWORK_KINDS
-    from cosim.studies.init_search import check_search_seed
-    from lbkan_fmu.errors import ConfigError
 
     for kind in NETWORK_KINDS:
         path = getattr(scen.controller, kind).init
         if path and kind in kinds:
+            # Only here: the search's module brings its compiled loops, which a run without init files never uses.
+            from cosim.storage.init_files import read_init
+            from cosim.studies.init_search import check_search_seed
+            from lbkan_fmu.errors import ConfigError
+
             search_seed = read_init(path).search_seed
             try:
                 check_search_seed(search_seed, seeds)
@@ -335,18 +337,38 @@ def build_parser():
 def main(argv=None) -> int:
     """The console script (``argv`` None: ``sys.argv``)."""
     code = _main(argv)
-    if code == 130 and argv is None:
-        # Stopped by the user: what was done is on disk; skip the interpreter's
-        # teardown (freeing numba's modules takes 0.3-0.7 s), so that the
-        # process ends within the promised second of the signal.
-        import logging
-        import os
-
-        logging.shutdown()
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
+    if argv is None:
+        _exit_now(code)
     return code
+
+
+def _exit_now(code: int) -> None:
+    """End the console script's process with ``code`` without the interpreter's teardown.
+
+    Freeing every module at exit (numba's and LLVM's above all) takes
+    0.1-0.7 s, up to a fifth of a warm ``run``; the results are written and
+    closed by then, so skipping it loses nothing.  The ``atexit`` handlers
+    still run (multiprocessing's, temporary folders' finalizers, logging's),
+    except after an interrupt (130), where the process must end within the
+    promised second of the signal.  While other threads run (none of ours
+    do), the ordinary exit, which waits for them, is kept.
+    """
+    import atexit
+    import logging
+    import os
+    import threading
+
+    if code != 130:
+        if threading.active_count() > 1:
+            return
+        atexit._run_exitfuncs()
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):       # a closed pipe (| head): nothing more can be said
+            pass
+    os._exit(code)
 
 
 def _main(argv) -> int:

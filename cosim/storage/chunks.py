@@ -9,9 +9,10 @@ array names and shapes as a run kept in memory writes, read by
 ``numpy.load`` — streaming each part into its ``.npy`` member (never the
 whole array in memory), then removes the parts.  Files below
 :data:`COMPRESS_BELOW` bytes are deflated (level 1), larger ones stored
-uncompressed: float series deflate by only ~20 %, at ~30 MB/s, which would
-make a long run's (or an interrupted one's) last second a minute;
-``numpy.load`` reads both alike.
+uncompressed: float series deflate by only ~20 %, at ~30-60 MB/s, which
+would make a long run's (or an interrupted one's) last second a minute, and
+even the paper run's 2.1 MB would take ~35 ms, 5 % of its wall time
+(``benchmarks/bench_startup.py``); ``numpy.load`` reads both alike.
 
 :func:`estimate_bytes` is what a run will write; :func:`check_space` refuses,
 before the first step, a run the disk cannot hold.
@@ -32,8 +33,8 @@ from cosim.loop.observers import record_sizes
 from cosim.storage.names import SNAPSHOTS, TIMESERIES, make_dir
 from lbkan_fmu.errors import ConfigError, RunError
 
-#: Results smaller than this are deflated; larger ones stored.
-COMPRESS_BELOW = 4 * 2**20
+#: Results smaller than this (θ̂ snapshots, short runs) are deflated; larger ones stored.
+COMPRESS_BELOW = 256 * 2**10
 #: The folder of the part files inside a run folder while the run goes.
 PARTS = ".parts"
 #: The parts' index (each array's row shape and dtype), so that another process — the parent of a
