@@ -8,7 +8,8 @@ loads the JIT cache):
 * µs per step through the generic Python master (the path FMU plants take),
   for scale;
 * wall time of ``lbkan-fmu run`` of the full 100-s paper scenario as a user
-  runs it, a fresh process each time (imports, JIT cache load, writing files).
+  runs it, a fresh process each time (imports, JIT cache load, writing files):
+  :func:`bench_startup.cli_wall_s`, whose script also splits it.
 
 Usage: ``python benchmarks/bench_step.py [--reps 5] [--steps 100000]``
 """
@@ -17,11 +18,8 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import subprocess
-import sys
-import tempfile
-import time
 
+from bench_startup import cli_wall_s          # (this folder: the scripts run as `python benchmarks/...`)
 from cosim.config import scenario as sc
 from cosim.run.runner import execute
 
@@ -33,18 +31,6 @@ def per_step_us(steps: int, fast: bool, reps: int) -> float:
     for _ in range(reps):
         summary, *_ = execute(scen, 0, fast=fast)
         times.append(summary["wall_s"] / summary["steps"] * 1e6)
-    return statistics.median(times)
-
-
-def cli_wall_s(reps: int) -> float:
-    times = []
-    with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "cosim.cli", "run", "--out", tmp]
-        subprocess.run(cmd, check=True, capture_output=True)       # warm the JIT cache
-        for _ in range(reps):
-            t = time.perf_counter()
-            subprocess.run(cmd, check=True, capture_output=True)
-            times.append(time.perf_counter() - t)
     return statistics.median(times)
 
 
