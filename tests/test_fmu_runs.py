@@ -35,7 +35,7 @@ def test_fmu_run_matches_the_builtin_plant(fmu_dir, tmp_path, name, interface):
     fmu, rec_f, out_f, _ = execute(scen, 0)
     builtin, rec_b, out_b, _ = execute(sc.Scenario().replace(run__duration=10.0), 0)
     assert out_f.status == out_b.status == "truncated"
-    assert (fmu["loop"], builtin["loop"]) == ("generic", "fused")
+    assert (fmu["loop"], builtin["loop"]) == ("fmu-compiled", "fused")
     assert np.abs(rec_f.arrays()["x"] - rec_b.arrays()["x"]).max() <= 1e-9
     assert fmu["rms_f"] == pytest.approx(builtin["rms_f"], rel=1e-9)
 

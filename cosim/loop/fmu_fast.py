@@ -13,7 +13,6 @@ and the compiled loop goes on from the next step.
 
 from __future__ import annotations
 
-import ctypes
 import logging
 import math
 import time
@@ -45,7 +44,7 @@ def _inner(controller):
 
 
 def _progress(obs):
-    """The shared time of a child run's progress observer (``compiled_time``), else None."""
+    """The shared time (an ndarray (1,)) of a child run's progress observer (``compiled_time``), else None."""
     return getattr(obs, "compiled_time", None)
 
 
@@ -77,13 +76,15 @@ def fmu_unfit(plant, controller, reference, observers) -> tuple[str, bool]:
         return f"controller {type(inner).__name__} is not a Lyapunov-based network controller", False
     if not isinstance(reference, Sinusoid):
         return f"reference {type(reference).__name__} is not a Sinusoid", False
+    why = compiled_unfit(plant)
+    if why:
+        return why, True
     if not observers or type(observers[0]) is not Recorder:
         return "observers without the Recorder first", True
     for obs in observers[1:]:
         if not (_progress(obs) is not None or (type(obs) is InputsObserver and obs.controller is controller)):
             return f"extra observers ({type(obs).__name__})", True
-    why = compiled_unfit(plant)
-    return why, bool(why)
+    return "", False
 
 
 def _extras(plant, controller, observers, n: int) -> LoopExtras:
@@ -99,7 +100,7 @@ def _extras(plant, controller, observers, n: int) -> LoopExtras:
     io_v = io.v if io is not None else np.zeros((0, len(u)))
     io_c = io.clipped if io is not None else np.zeros((0, len(u)), np.bool_)
     cell = next((_progress(o) for o in observers if _progress(o) is not None), None)
-    progress = np.zeros(0) if cell is None else np.ctypeslib.as_array(ctypes.pointer(cell), shape=(1,))
+    progress = np.zeros(0) if cell is None else cell
     me_calls = 3 * (4 if plant.integrator == "rk4" else 1) + 3
     max_warn = 4 + (me_calls * plant.n_substeps if plant.kind == "me" else 1)
     warn = np.zeros((max(WARN_CAPACITY, 2 * max_warn), 2))

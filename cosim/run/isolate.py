@@ -56,8 +56,20 @@ class ProgressObserver:
 
     def __init__(self, shared):
         self.shared = shared
-        #: The double the compiled FMU loop writes ``t_k`` into itself (:mod:`cosim.loop.fmu_fast`).
-        self.compiled_time = shared
+
+    @property
+    def compiled_time(self):
+        """The shared double as an ndarray (1,), which the compiled FMU loop writes ``t_k`` into itself
+        (:mod:`cosim.loop.fmu_fast`); None for a ``shared`` it cannot see into."""
+        import ctypes
+
+        import numpy as np
+
+        s = self.shared
+        if isinstance(s, ctypes.c_double):      # a RawValue("d") of run_many
+            return np.ctypeslib.as_array(ctypes.pointer(s), shape=(1,))
+        view = getattr(s, "array_view", None)   # a worker's slot (cosim.run.pool)
+        return view() if view is not None else None
 
     def observe(self, k, t, x, xd, u, controller):
         self.shared.value = t

@@ -47,6 +47,12 @@ class _Slot:
     def value(self, t):
         self.state[2] = t
 
+    def array_view(self):
+        """The time slot as an ndarray (1,) (written by the compiled FMU loop: ``ProgressObserver.compiled_time``)."""
+        import numpy as np
+
+        return np.frombuffer(self.state, dtype=np.float64)[2:3]
+
 
 def _die_with_parent() -> None:
     try:

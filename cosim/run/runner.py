@@ -324,6 +324,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         if fmu and not reason:
             outcome = try_fmu_compiled(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec, *observers],
                                        s.x0, state_limit=r.state_limit)
+            reason = "" if outcome is not None else "try_fmu_compiled declined"
         elif not reason:
             if observers:
                 reason = f"extra observers ({', '.join(type(o).__name__ for o in observers)})"
@@ -394,10 +395,12 @@ def run_folder(scenario: sc.Scenario, seed: int, out: Path, kind: str | None = N
     ``progress``: the shared double an FMU plant's run reports its time to (:mod:`cosim.run.isolate`)."""
     from cosim.storage.names import FMU_LOG, make_dir
 
-    from cosim.run.isolate import ProgressObserver
-
     fmu = scenario.plant.kind == "fmu"
-    observers = [ProgressObserver(progress)] if progress is not None and fmu else []
+    observers = []
+    if progress is not None and fmu:
+        from cosim.run.isolate import ProgressObserver      # (multiprocessing: only for an FMU run's child)
+
+        observers = [ProgressObserver(progress)]
     log_file = make_dir(out) / FMU_LOG if fmu else None
     summary, rec, _, _ = execute(scenario, seed, kind=kind, observers=observers, log_file=log_file, out=out)
     write_results(out, scenario, summary, rec)

@@ -212,9 +212,9 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
     if kind not in KINDS:
         raise ConfigError(f"init-search: controller {kind!r} has no parameters to initialise; "
                           f"valid: {', '.join(KINDS)}")
-    if scenario.plant.kind != "four_state":
-        raise ConfigError(f"init-search: needs the built-in four_state plant (J uses the true drift f(x)), "
-                          f"got plant kind {scenario.plant.kind!r}")
+    if scenario.plant.kind not in ("four_state", "fmu"):
+        raise ConfigError(f"init-search: needs the built-in four_state plant or an FMU that outputs its drift "
+                          f"(J uses the true drift f(x)), got plant kind {scenario.plant.kind!r}")
     if isinstance(candidates, bool) or int(candidates) != candidates or candidates < 1:
         raise ConfigError(f"init-search: candidates must be an integer >= 1, got {candidates!r}")
     if not (np.isfinite(horizon) and horizon >= scenario.run.step):
@@ -223,10 +223,18 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
     if block is not None and int(block) < 1:
         raise ConfigError(f"init-search: block must be >= 1, got {block!r}")
     search_seed = check_search_seed(search_seed, eval_seeds)
-    problem = search_problem(scenario, kind, float(horizon), search_seed)
+    fmu = scenario.plant.kind == "fmu"     # one FMU per worker process: cosim.studies.fmu_search
+    if fmu:
+        from cosim.studies.fmu_search import check_fmu_search, fmu_costs
+        check_fmu_search(scenario)
+    else:
+        problem = search_problem(scenario, kind, float(horizon), search_seed)
     thetas = draw_candidates(scenario, kind, int(candidates), search_seed)
     workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
-    costs = evaluate(problem, thetas, workers, progress, block and int(block))
+    if fmu:
+        costs = fmu_costs(scenario, kind, thetas, float(horizon), search_seed, workers, progress)
+    else:
+        costs = evaluate(problem, thetas, workers, progress, block and int(block))
     if stop.requested():
         done = int(np.count_nonzero(~np.isnan(costs)))
         raise SearchInterrupted(f"init-search: stopped by {stop.signal_name()} after {done} of {candidates} "
@@ -240,7 +248,7 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
         theta0=thetas[best].copy(), cost=float(costs[best]), index=best, costs=costs, kind=kind,
         architecture=architecture(scenario, kind), scenario_hash=scenario_hash(scenario),
         search_seed=search_seed, candidates=int(candidates), horizon=float(horizon),
-        wall_s=time.perf_counter() - start, init_range=(c.init_low, c.init_high), step=problem.h,
+        wall_s=time.perf_counter() - start, init_range=(c.init_low, c.init_high), step=float(scenario.run.step),
         scenario_toml=sc.dumps(normalised(scenario)))
 
 

@@ -73,7 +73,8 @@ def read_drift(p, f, warn, irep, frep):
 
 
 @inline_kernel
-def _rhs(p, t, state_addr, k_addr, warn, irep, frep):
+def rhs(p, t, state_addr, k_addr, warn, irep, frep):
+    """One derivative evaluation: ``setTime(t)``, ``setContinuousStates``, ``getDerivatives``; 0 or the status."""
     c, fn, nx = p.c, p.fn, p.nx
     if checked(ccall(fn[SET_TIME], (c, t)), C_SET_TIME, t, 0, warn, irep, frep):
         return 1
@@ -88,25 +89,25 @@ def _substep(p, ts, hs, warn, irep, frep):
     x, xs, k1, k2, k3, k4, a = p.x, p.xs, p.k1, p.k2, p.k3, p.k4, p.addr
     nx = p.nx
     if not p.rk4:
-        if _rhs(p, ts, a[0], a[2], warn, irep, frep):
+        if rhs(p, ts, a[0], a[2], warn, irep, frep):
             return 1
         for i in range(nx):
             x[i] = x[i] + k1[i] * hs
         return 0
     half = hs / 2
-    if _rhs(p, ts, a[0], a[2], warn, irep, frep):
+    if rhs(p, ts, a[0], a[2], warn, irep, frep):
         return 1
     for i in range(nx):
         xs[i] = x[i] + k1[i] * half
-    if _rhs(p, ts + half, a[1], a[3], warn, irep, frep):
+    if rhs(p, ts + half, a[1], a[3], warn, irep, frep):
         return 1
     for i in range(nx):
         xs[i] = x[i] + k2[i] * half
-    if _rhs(p, ts + half, a[1], a[4], warn, irep, frep):
+    if rhs(p, ts + half, a[1], a[4], warn, irep, frep):
         return 1
     for i in range(nx):
         xs[i] = x[i] + k3[i] * hs
-    if _rhs(p, ts + hs, a[1], a[5], warn, irep, frep):
+    if rhs(p, ts + hs, a[1], a[5], warn, irep, frep):
         return 1
     h6 = hs / 6
     for i in range(nx):
