@@ -190,8 +190,12 @@ def load_times(reps: int) -> list[tuple[str, float, int, int]]:
     return rows
 
 
+#: The calibration figure of this VM when quiet (ms).
+QUIET_MS = 120.0
+
+
 def calibration_ms() -> float:
-    """``python -m timeit "sum(range(10**7))"``: the best of 5, in ms (about 120 on this VM when quiet)."""
+    """``python -m timeit "sum(range(10**7))"``: the best of 5, in ms (:data:`QUIET_MS` on this VM when quiet)."""
     text = subprocess.run([sys.executable, "-m", "timeit", "-n", "1", "-r", "5", "sum(range(10**7))"],
                           check=True, capture_output=True, text=True).stdout
     value, unit = re.search(r"best of \d+: ([\d.]+) (\w+)", text).groups()
@@ -286,7 +290,7 @@ def main() -> None:
     print(f"lbkan-fmu run{' ' + ' '.join(extra) if extra else ''} (paper scenario), warm cache, "
           f"medians of {args.reps} fresh processes")
     print(f"calibration  python -m timeit 'sum(range(10**7))': {calib:.0f} ms before, {calib_after:.0f} ms after "
-          f"(~120 ms on a quiet machine)")
+          f"(~{QUIET_MS:.0f} ms on a quiet machine)")
     rows = [("interpreter", s["interpreter"], "python -c pass"),
             ("imports", s["imports"], f"{s['modules']:.0f} modules at the end"),
             ("loading compiled code", s["load"], f"of which numba's target set-up {s['target_init']:.3f} s; "
@@ -298,6 +302,9 @@ def main() -> None:
     for name, value, note in rows:
         print(f"  {name:22s} {value:6.3f} s   {note}")
     print(f"  {'sum':22s} {sum(v for _, v, _ in rows):6.3f} s   (instrumented process: {s['wall']:.3f} s wall)")
+    scale = QUIET_MS / ((calib + calib_after) / 2)
+    print(f"  scaled to a quiet machine (x {QUIET_MS:.0f} ms / mean calibration, a rough guide only): "
+          f"{sum(v for _, v, _ in rows) * scale:.2f} s")
     print(f"total wall   python -m cosim.cli run : {py_m:.3f} s")
     if installed is not None:
         print(f"total wall   {exe} run : {installed:.3f} s")
