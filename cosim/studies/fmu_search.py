@@ -37,12 +37,11 @@ _BUILT: dict = {}
 def _objects(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int):
     """The plant, controller, reference and x(0) of the search scenario in this process (built once)."""
     from cosim.run.runner import setup
-    from cosim.studies.init_search import without_init
 
     key = (sc.dumps(scenario), kind, horizon, search_seed)
     if _BUILT.get("key") != key:
         close()
-        _BUILT["setup"] = setup(without_init(scenario).replace(run__duration=horizon), search_seed, kind)
+        _BUILT["setup"] = setup(scenario.replace(run__duration=horizon), search_seed, kind)
         _BUILT["key"] = key
     return _BUILT["setup"]
 
@@ -91,6 +90,8 @@ def check_fmu_search(scenario: sc.Scenario) -> None:
 def fmu_costs(scenario: sc.Scenario, kind: str, thetas: np.ndarray, horizon: float, search_seed: int,
               workers: int = 1, progress=None) -> np.ndarray:
     """``J`` (C,) of every row of ``thetas`` (C, p) on the FMU search scenario; NaN where not scored (a stop).
+
+    ``scenario`` without ``init`` files (:func:`cosim.studies.init_search.without_init`).
 
     ``workers`` processes (one: in this process); ``progress(done, total)`` as candidates finish.
     """

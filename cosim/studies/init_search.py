@@ -187,7 +187,8 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
     Parameters
     ----------
     scenario : Scenario
-        Built-in plant only (``J`` needs the true drift ``f``).
+        The built-in plant, or an FMU plant with ``drift`` outputs (``J`` needs the true drift ``f``;
+        :mod:`cosim.studies.fmu_search`: worker processes, one FMU each).
     kind : {"lbkan", "lbdnn", "lblstm"}
     candidates : int
     horizon : float
@@ -232,7 +233,7 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
     thetas = draw_candidates(scenario, kind, int(candidates), search_seed)
     workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
     if fmu:
-        costs = fmu_costs(scenario, kind, thetas, float(horizon), search_seed, workers, progress)
+        costs = fmu_costs(without_init(scenario), kind, thetas, float(horizon), search_seed, workers, progress)
     else:
         costs = evaluate(problem, thetas, workers, progress, block and int(block))
     if stop.requested():
