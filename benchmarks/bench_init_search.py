@@ -2,20 +2,26 @@
 
 Prints, after a warm-up that compiles the kernels or loads them from the JIT cache:
 
-* µs per candidate-step of each evaluation path on one thread: the batched
-  KAN kernel (``lbkan``) and the per-candidate fused loop (``lbdnn``,
-  ``lblstm``; also ``lbkan`` through it, for scale);
-* wall time of the full ``lbkan`` search, ``--candidates`` × ``--horizon`` s
-  on ``--workers`` threads (median of ``--reps``; the issue's target is 60 s
-  for 1000 × 60 s on two cores);
-* wall time of a smaller ``lbdnn`` and ``lblstm`` search (``--small``
-  candidates) and its extrapolation to the full size;
-* an estimate of the default ``reproduce``: the three full searches plus
-  ``compare`` of 20 runs × 3 networks × 100 s, the latter measured (into a
-  temporary folder) unless ``--no-compare``.
+* µs per candidate-step of each network's block loop on one thread (a
+  block of ``--block`` candidates × ``--short`` s, repeated ``--reps``
+  times: the minimum and the median of the thread's CPU time, so that a
+  busy machine shows as the spread), beside the per-candidate loop
+  (``serial_costs``, the reference the blocks equal bit for bit) and the
+  ratio of the two, measured alternately in the same run;
+* wall time of the full search of every network, ``--candidates`` ×
+  ``--horizon`` s on ``--workers`` threads, measured (the issue's targets:
+  25 s for Lb-KAN, 35 s for Lb-DNN and Lb-LSTM, 1000 × 60 s on two
+  workers), with its µs per candidate-step (wall × workers / steps);
+* the wall time of ``lbkan-fmu reproduce`` with its defaults, run once in a
+  fresh process into a temporary folder (``--no-reproduce``: the three
+  searches plus ``compare`` of 20 runs × 3 networks × 100 s estimated from
+  the searches just measured and the fused step).
 
-Usage: ``python benchmarks/bench_init_search.py [--reps 3] [--workers 2] [--candidates 1000]
-[--horizon 60] [--small 64] [--no-compare]``
+Per-candidate-step figures compare across sittings; wall times of one
+sitting do not on a shared machine (say how busy it was: ``uptime``).
+
+Usage: ``python benchmarks/bench_init_search.py [--reps 5] [--workers 2] [--candidates 1000] [--horizon 60]
+[--block 64] [--short 2] [--kinds lbkan,lbdnn,lblstm] [--no-reproduce]``
 """
 
 from __future__ import annotations
@@ -23,85 +29,93 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
-from pathlib import Path
+
+import numpy as np
 
 from cosim.config import scenario as sc
-from cosim.loop.search_lanes import serial_costs
-from cosim.studies.init_search import draw_candidates, evaluate, search, search_problem
+from cosim.loop.search_lanes import BLOCK_COSTS, serial_costs
+from cosim.studies.init_search import draw_candidates, search, search_problem
 
 KINDS = ("lbkan", "lbdnn", "lblstm")
+SEED = 10**6
 
 
-def us_per_candidate_step(scen, kind: str, n: int, horizon: float, serial: bool = False) -> float:
-    """One thread: ``n`` candidates × ``horizon`` s; ``serial`` forces the per-candidate loop for the KAN."""
-    problem = search_problem(scen, kind, horizon, 10**6)
-    thetas = draw_candidates(scen, kind, n, 10**6)
-    start = time.perf_counter()
-    if serial:
-        serial_costs(thetas, problem)
-    else:
-        evaluate(problem, thetas, workers=1)
-    return (time.perf_counter() - start) / (n * problem.n_steps) * 1e6
+def thread_us(fn, steps: int) -> float:
+    """µs of this thread's CPU time per candidate-step of ``fn()`` (``steps`` candidate-steps)."""
+    start = time.thread_time()
+    fn()
+    return (time.thread_time() - start) / steps * 1e6
 
 
-def search_wall(scen, kind: str, n: int, horizon: float, workers: int, reps: int) -> list[float]:
-    out = []
+def one_thread(scen, kind: str, block: int, horizon: float, reps: int) -> tuple[list[float], list[float]]:
+    """``reps`` alternating timings of one block and of the same candidates one by one (µs per candidate-step)."""
+    problem = search_problem(scen, kind, horizon, SEED)
+    thetas = draw_candidates(scen, kind, block, SEED)
+    block_costs = BLOCK_COSTS[problem.kind]
+    n_serial = max(1, block // 4)                   # the per-candidate loop costs per candidate: fewer suffice
+    batched, serial = [], []
     for _ in range(reps):
-        out.append(search(scen, kind, n, horizon, workers=workers).wall_s)
-    return out
+        thT = np.ascontiguousarray(thetas.T)
+        batched.append(thread_us(lambda: block_costs(thT, problem), block * problem.n_steps))
+        serial.append(thread_us(lambda: serial_costs(thetas[:n_serial], problem), n_serial * problem.n_steps))
+    return batched, serial
 
 
-def compare_wall(workers: int) -> float:
-    from cosim.studies.compare import compare
-
+def reproduce_wall(workers: int) -> float:
+    """Wall time of ``lbkan-fmu reproduce`` with its defaults, a fresh process, output in a temporary folder."""
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        compare(sc.Scenario(), list(KINDS), 20, 0, workers, Path(tmp))
+        subprocess.run([sys.executable, "-m", "cosim.cli", "reproduce", "--workers", str(workers),
+                        "--out", os.path.join(tmp, "reproduce")], check=True, stdout=subprocess.DEVNULL)
         return time.perf_counter() - start
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--reps", type=int, default=5, help="timings of the one-thread figures")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--candidates", type=int, default=1000)
     ap.add_argument("--horizon", type=float, default=60.0)
-    ap.add_argument("--small", type=int, default=64, help="candidates of the lbdnn / lblstm searches")
-    ap.add_argument("--no-compare", action="store_true", help="estimate compare instead of running it")
+    ap.add_argument("--block", type=int, default=64, help="candidates of the one-thread figures")
+    ap.add_argument("--short", type=float, default=2.0, help="horizon (s) of the one-thread figures")
+    ap.add_argument("--kinds", default=",".join(KINDS))
+    ap.add_argument("--no-reproduce", action="store_true", help="estimate reproduce instead of running it")
     args = ap.parse_args()
+    kinds = [k for k in args.kinds.split(",") if k]
     scen = sc.Scenario()
-    for kind in KINDS:                                      # compile or load the JIT cache
+    for kind in kinds:                                      # compile or load the JIT cache
         search(scen, kind, 2, 0.01)
-    print(f"machine: {os.cpu_count()} CPUs; workers {args.workers}")
-    print("one thread, 64 candidates x 20 s:")
-    for kind, serial in (("lbkan", False), ("lbkan", True), ("lbdnn", False), ("lblstm", False)):
-        us = us_per_candidate_step(scen, kind, 64, 20.0, serial)
-        path = "per-candidate fused loop" if serial or kind != "lbkan" else "batched kernel"
-        print(f"  {kind:7s} {path:25s} {us:.3f} us per candidate-step")
+    print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the start; "
+          f"workers {args.workers}")
+    print(f"one thread, {args.block} candidates x {args.short:g} s, {args.reps} alternating timings "
+          f"(CPU time of the thread: min / median; max/min shows the noise):")
+    for kind in kinds:
+        b, s = one_thread(scen, kind, args.block, args.short, args.reps)
+        print(f"  {kind:7s} block {min(b):.3f} / {statistics.median(b):.3f} us per candidate-step (max/min "
+              f"{max(b) / min(b):.2f}); one by one {min(s):.3f} / {statistics.median(s):.3f}; "
+              f"block {statistics.median(s) / statistics.median(b):.2f}x faster")
     steps = args.candidates * round(args.horizon / scen.run.step)
-    walls = search_wall(scen, "lbkan", args.candidates, args.horizon, args.workers, args.reps)
-    kan = statistics.median(walls)
-    print(f"lbkan  search {args.candidates} x {args.horizon:g} s, {args.workers} workers: {kan:.1f} s "
-          f"(median of {len(walls)}: {', '.join(f'{w:.1f}' for w in walls)}; {kan / steps * 1e6:.3f} us "
-          f"per candidate-step)")
-    full = {"lbkan": kan}
-    for kind in ("lbdnn", "lblstm"):
-        walls = search_wall(scen, kind, args.small, args.horizon, args.workers, max(1, args.reps // 2))
-        w = statistics.median(walls)
-        full[kind] = w * args.candidates / args.small
-        print(f"{kind} search {args.small} x {args.horizon:g} s, {args.workers} workers: {w:.1f} s "
-              f"-> {args.candidates} candidates ~ {full[kind]:.0f} s")
-    if args.no_compare:
+    full = {}
+    for kind in kinds:
+        start = time.perf_counter()
+        search(scen, kind, args.candidates, args.horizon, workers=args.workers)
+        full[kind] = time.perf_counter() - start
+        print(f"{kind:7s} search {args.candidates} x {args.horizon:g} s, {args.workers} workers: "
+              f"{full[kind]:.1f} s wall ({full[kind] * args.workers / steps * 1e6:.3f} us per candidate-step "
+              f"per worker), load average {os.getloadavg()[0]:.2f}")
+    if args.no_reproduce:
         cmp_s = 20 * 3 * 100_000 * 2.5e-6 / args.workers
-        how = "estimated at 2.5 us/step"
+        total = sum(full.values()) + cmp_s
+        print(f"reproduce estimate: the searches above + compare 20 runs x 3 networks x 100 s at 2.5 us/step "
+              f"({cmp_s:.0f} s): {total:.0f} s (target 120 s)")
     else:
-        cmp_s = compare_wall(args.workers)
-        how = "measured"
-    total = sum(full.values()) + cmp_s
-    print(f"compare 20 runs x 3 networks x 100 s: {cmp_s:.1f} s ({how})")
-    print(f"reproduce estimate (3 searches + compare): {total:.0f} s (target 300 s)")
+        wall = reproduce_wall(args.workers)
+        print(f"lbkan-fmu reproduce (defaults, {args.workers} workers, fresh process): {wall:.0f} s wall "
+              f"(target 120 s), load average {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

@@ -15,7 +15,14 @@ and gives the *same numbers*, bit for bit:
   zero adds nothing to a sum, so forward pass, back-propagation and update
   see the non-zero terms of :mod:`lbkan_fmu.networks.kan_kernels` in the same order.
   The active values come from the same closed-form cubic (and, off the
-  interior spans or for ``k ≠ 3``, from :func:`~lbkan_fmu.networks.bspline.local_basis`).
+  interior spans or for ``k ≠ 3``, from :func:`~lbkan_fmu.networks.bspline.local_basis`),
+  computed in a branch-free SIMD loop; where every lane is in the same
+  interior span (most nodes, once the transient is over) they are copied
+  as whole rows instead of scattered lane by lane.  The forward sums take
+  up to four feature rows per pass over the lanes, so the partial sums
+  stay in registers between them (same additions, same order; measured
+  with the rest about 9 % less time per candidate-step than one row per pass
+  and the scatter everywhere, in one sitting).
 * No ``fastmath``: without contraction or reassociation a SIMD lane rounds
   exactly like the scalar code, and NaN/inf propagate as there.
 * One pass for back-propagation and update.  ``θ̂ += hγ Φ̂'ᵀe`` is applied
@@ -75,18 +82,20 @@ def _node_features(act, node, lo, hh, G, k, X, dX, span, tmp, buf):
     for c in range(C):
         tmp[0, c] = np.exp(-act[node, c])       # libm, one call per lane: outside the SIMD loop
     ih = 1.0 / hh
-    for c in range(C):
+    cubic = k == 3
+    kf, Mf = float(k), float(M)
+    for c in range(C):                          # no branches: a SIMD loop
         x = act[node, c]
         sig = 1.0 / (1.0 + tmp[0, c])
         X[node, 0, c] = x * sig
         dX[node, 0, c] = sig * (1.0 + x * (1.0 - sig))
-        z = (x - lo) / hh + k
-        interior = k == 3 and z >= k and z < M  # local_basis's closed-form case (false for NaN)
-        mu = np.floor(z) if interior else k - 1.0
+        z = (x - lo) / hh + kf
+        interior = cubic & (z >= kf) & (z < Mf)  # local_basis's closed-form case (false for NaN)
+        mu = np.floor(z) if interior else kf - 1.0
         s = z - mu
         r_ = 1.0 - s
         s2 = s * s
-        tmp[1, c] = mu - k                      # first active basis; -1 marks the general case
+        tmp[1, c] = mu - kf                     # first active basis; -1 marks the general case
         tmp[2, c] = r_ * r_ * r_ / 6.0
         tmp[3, c] = (3.0 * s2 * s - 6.0 * s2 + 4.0) / 6.0
         tmp[4, c] = (-3.0 * s2 * s + 3.0 * s2 + 3.0 * s + 1.0) / 6.0
@@ -98,13 +107,29 @@ def _node_features(act, node, lo, hh, G, k, X, dX, span, tmp, buf):
     # Rows of X[node] that are zero for every lane are skipped by all the
     # loops over features (exact zeros add nothing): the candidates track
     # the same reference, so their spans are close and most rows are.
-    fmin, fmax = tmp[1, 0], tmp[1, 0]
-    for c in range(1, C):
-        fmin = min(fmin, tmp[1, c])
-        fmax = max(fmax, tmp[1, c])
-    qlo, qhi = (1 + int(fmin), 4 + int(fmax)) if fmin >= 0.0 else (1, M)
+    # The set of first bases as a bit mask (bit f + 1): an integer OR is a
+    # SIMD reduction, a floating-point min/max chain is not.
+    bits = 1 if M > 60 else 0                   # (a grid too fine for the mask: every row)
+    if M <= 60:
+        for c in range(C):
+            bits |= 1 << int(tmp[1, c] + 1.0)
+    b_lo = 0
+    while (bits >> b_lo) & 1 == 0:
+        b_lo += 1
+    b_hi = b_lo
+    while bits >> (b_hi + 1) != 0:
+        b_hi += 1
+    qlo, qhi = (b_lo, 3 + b_hi) if b_lo > 0 else (1, M)
     span[node, 0] = qlo
     span[node, 1] = qhi
+    if b_lo == b_hi and b_lo > 0:
+        # Every lane in the same interior span (most nodes, most steps): the
+        # k + 1 rows are the closed-form values, copied row by row.
+        for r in range(4):
+            for c in range(C):
+                X[node, qlo + r, c] = tmp[2 + r, c]
+                dX[node, qlo + r, c] = tmp[6 + r, c]
+        return
     for m in range(qlo, qhi + 1):
         for c in range(C):
             X[node, m, c] = 0.0
@@ -121,6 +146,45 @@ def _node_features(act, node, lo, hh, G, k, X, dX, span, tmp, buf):
             for r in range(k + 1):
                 X[node, 1 + m0 + r, c] = buf[r]
                 dX[node, 1 + m0 + r, c] = buf[k + 1 + r]
+
+
+@inline_kernel
+def _live_rows(span, a, rows):
+    """``rows[:n] = [0, span[a, 0], …, span[a, 1]]`` (SiLU, then the bases any lane uses); returns ``n``."""
+    rows[0] = 0
+    n = 1
+    for q in range(span[a, 0], span[a, 1] + 1):
+        rows[n] = q
+        n += 1
+    return n
+
+
+@inline_kernel
+def _add_rows(acc, thT, Xa, base, stride, rows, n_rows):
+    """``acc[c] += thT[base + q·stride, c] · Xa[q, c]`` for ``q`` in ``rows[:n_rows]``, in that order, every lane.
+
+    Up to four rows per pass over the lanes: the partial sum stays in a
+    register between them (the same additions in the same order).
+    """
+    C = acc.shape[0]
+    i = 0
+    while i + 4 <= n_rows:
+        t0, t1, t2, t3 = thT[base + rows[i] * stride], thT[base + rows[i + 1] * stride], \
+            thT[base + rows[i + 2] * stride], thT[base + rows[i + 3] * stride]
+        x0, x1, x2, x3 = Xa[rows[i]], Xa[rows[i + 1]], Xa[rows[i + 2]], Xa[rows[i + 3]]
+        for c in range(C):
+            acc[c] = acc[c] + t0[c] * x0[c] + t1[c] * x1[c] + t2[c] * x2[c] + t3[c] * x3[c]
+        i += 4
+    while i + 2 <= n_rows:
+        t0, t1 = thT[base + rows[i] * stride], thT[base + rows[i + 1] * stride]
+        x0, x1 = Xa[rows[i]], Xa[rows[i + 1]]
+        for c in range(C):
+            acc[c] = acc[c] + t0[c] * x0[c] + t1[c] * x1[c]
+        i += 2
+    if i < n_rows:
+        t0, x0 = thT[base + rows[i] * stride], Xa[rows[i]]
+        for c in range(C):
+            acc[c] += t0[c] * x0[c]
 
 
 @kernel
@@ -146,6 +210,7 @@ def kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, phi):
             act[i, c] = x[i, c]
     a_off = 0
     toff = 0
+    rows = np.empty(M1, dtype=np.int64)
     for l in range(L):
         n_in, n_out = ip[3 + l], ip[4 + l]
         for i in range(n_in):
@@ -156,13 +221,8 @@ def kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, phi):
                 act[o, c] = 0.0
             for i in range(n_in):
                 a = a_off + i
-                base = toff + i * M1 * n_out + j
-                for q in range(M1):             # q = 0 SiLU, then the bases in order
-                    if q > 0 and (q < span[a, 0] or q > span[a, 1]):
-                        continue
-                    r = base + q * n_out
-                    for c in range(C):
-                        act[o, c] += thT[r, c] * X[a, q, c]
+                n_rows = _live_rows(span, a, rows)
+                _add_rows(act[o], thT, X[a], toff + i * M1 * n_out + j, n_out, rows, n_rows)
         a_off += n_in
         toff += n_in * M1 * n_out
     for j in range(ip[3 + L]):
