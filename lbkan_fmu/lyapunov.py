@@ -29,7 +29,7 @@ from lbkan_fmu.actuation import MAP_FULL
 from lbkan_fmu.actuation_kernels import actuate
 from lbkan_fmu.networks.dnn_kernels import dnn_forward, dnn_vjp
 from lbkan_fmu.jit import inline_kernel, kernel
-from lbkan_fmu.networks.kan_kernels import kan_add_vjp, kan_backward, kan_forward, kan_track_ranges
+from lbkan_fmu.networks.kan_kernels import kan_add_vjp, kan_backward, kan_backward_add, kan_forward, kan_track_ranges
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
 from lbkan_fmu.law import GAMMA, K_E, K_S, THETA_BAR, control_law, dot, projection_coefficient, rescale_to_ball, scale
 from lbkan_fmu.networks.lstm_kernels import lstm_commit, lstm_forward, lstm_vjp
@@ -177,10 +177,15 @@ def lb_law(kind, x, xd, xd_dot, theta, state, ip, fp, work, e, gains, u, phi, ra
 @inline_kernel
 def lb_update(kind, e, theta, state, ip, fp, work, g, gains, h):
     """The second half of :func:`lb_step`: the projected Euler step of ``θ̂`` along ``Φ̂'ᵀe``; ``‖θ̂‖``."""
-    tg = net_backward(kind, e, theta, state, ip, fp, work, g)
     theta_bar = gains[THETA_BAR]
     hg = h * gains[GAMMA]
-    c = projection_coefficient(dot(theta, theta), tg, theta_bar)
+    n2 = dot(theta, theta)
+    if kind == KIND_KAN and n2 < theta_bar * theta_bar:
+        # Inside the ball the projection is off whatever θ̂ᵀΦ̂'ᵀe: one pass does the back-propagation and the add.
+        kan_backward_add(e, hg, theta, ip, fp, work)
+        return rescale_to_ball(theta, theta_bar)
+    tg = net_backward(kind, e, theta, state, ip, fp, work, g)
+    c = projection_coefficient(n2, tg, theta_bar)
     if c != 0.0:
         scale(theta, 1.0 - hg * c)
     net_add_update(kind, hg, theta, ip, fp, work, g)

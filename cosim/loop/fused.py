@@ -66,6 +66,9 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
     phi, acc, every, snap_every = ctrl.phi, rec.acc, rec.every, rec.snapshot_every
     # The record's arrays taken out once: read from the tuple inside the loop they cost ~7 % of a step.
     kind, theta, state, ip, fp, wk, g, gains, ranges = unpack(ctrl)
+    # The next row's and snapshot's step, counted up: two integer divisions a step less.
+    next_row = -(-k_begin // every) * every
+    next_snap = -(-k_begin // snap_every) * snap_every
     for k in range(k_begin, k_end):
         t = t0 + k * h
         sinusoid_into(t, ref, xd, xd_dot)
@@ -87,12 +90,21 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
             acc[N_SS] += 1
         if tn > acc[THETA_MAX]:
             acc[THETA_MAX] = tn
-        if k % snap_every == 0 or k == n_steps - 1:
-            s = k // snap_every - snap_base if k % snap_every == 0 else rec.snap_t.shape[0] - 1
+        if k == next_snap or k == n_steps - 1:
+            if k == next_snap:
+                s = k // snap_every - snap_base
+                next_snap += snap_every
+            else:
+                s = rec.snap_t.shape[0] - 1
             rec.snap_t[s] = t
-            rec.snap_theta[s, :] = theta
-            rec.snap_ranges[s, :, :] = ranges
-        if k % every == 0:
+            # Element loops, not slice copies: no shape checks with their error paths in the loop's code.
+            for i in range(theta.shape[0]):
+                rec.snap_theta[s, i] = theta[i]
+            for i in range(ranges.shape[0]):
+                for q in range(ranges.shape[1]):
+                    rec.snap_ranges[s, i, q] = ranges[i, q]
+        if k == next_row:
+            next_row += every
             r = k // every - row_base
             rec.t[r] = t
             rec.theta_norm[r] = tn

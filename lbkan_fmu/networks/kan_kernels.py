@@ -101,23 +101,20 @@ def kan_forward(x, theta, ip, fp, work, out):
             work[c] = local_basis(eta, lo, hh, G, k, work, c + 3)
             work[c + 1] = b
             work[c + 2] = db
-        # Then the outputs, feature by feature: the inner loops run over the
-        # n_out contiguous parameters of one feature.
+        # Then each output's sum in a register, over the inputs and their
+        # features in the order (input, SiLU, B-splines): one chain per output
+        # instead of a load-add-store of every output per feature.
         a_out = act + n_in
         for j in range(n_out):
-            work[a_out + j] = 0.0
-        for i in range(n_in):
-            c = cache + i * slot
-            base = toff + i * M1 * n_out
-            b = work[c + 1]
-            for j in range(n_out):
-                work[a_out + j] += theta[base + j] * b
-            col = base + (1 + int(work[c])) * n_out
-            for r in range(k + 1):
-                v = work[c + 3 + r]
-                cr = col + r * n_out
-                for j in range(n_out):
-                    work[a_out + j] += theta[cr + j] * v
+            acc = 0.0
+            for i in range(n_in):
+                c = cache + i * slot
+                base = toff + i * M1 * n_out + j
+                acc += theta[base] * work[c + 1]
+                col = base + (1 + int(work[c])) * n_out
+                for r in range(k + 1):
+                    acc += theta[col + r * n_out] * work[c + 3 + r]
+            work[a_out + j] = acc
         cache += n_in * slot
         act += n_in
         toff += n_in * M1 * n_out
@@ -169,6 +166,25 @@ def kan_backward(e, theta, ip, fp, work):
     -------
     float
     """
+    return _backward(e, theta, ip, work, 0.0, False)
+
+
+@kernel
+def kan_backward_add(e, alpha, theta, ip, fp, work):
+    """:func:`kan_backward` and then :func:`kan_add_vjp` (``θ += α Φ̂'ᵀ e``) in one pass over ``θ``.
+
+    Each entry is read for the back-propagation and then given its update,
+    the very operations of the two calls in their order, so ``θ`` and the
+    deltas are bitwise theirs.  Only for an update that does not depend on
+    ``θᵀ Φ̂'ᵀ e`` (the projection
+    is known to be inactive); returns 0.
+    """
+    return _backward(e, theta, ip, work, alpha, True)
+
+
+@inline_kernel
+def _backward(e, theta, ip, work, alpha, add):
+    """The body of :func:`kan_backward`, with the update of :func:`kan_add_vjp` fused in when ``add``."""
     L, k, M1, slot, dlt = _backward_layout(ip)
     toff = a_off = c_off = 0
     for l in range(L - 1):          # offsets of the last layer
@@ -189,17 +205,33 @@ def kan_backward(e, theta, ip, fp, work):
             # Σ_j θ δ_j per feature gives both δ_in (with the feature
             # derivatives) and θᵀg (with the feature values).
             s = 0.0
-            for j in range(n_out):
-                s += theta[base + j] * work[d_out + j]
+            if add:
+                b = alpha * work[c + 1]
+                for j in range(n_out):
+                    t = theta[base + j]
+                    s += t * work[d_out + j]
+                    theta[base + j] = t + work[d_out + j] * b
+            else:
+                for j in range(n_out):
+                    s += theta[base + j] * work[d_out + j]
             acc = s * work[c + 2]
-            tg += s * work[c + 1]
+            if not add:                 # θᵀΦ̂'ᵀe only where the caller needs it: a chain through the whole pass
+                tg += s * work[c + 1]
             for r in range(k + 1):
                 col = col0 + r * n_out
                 s = 0.0
-                for j in range(n_out):
-                    s += theta[col + j] * work[d_out + j]
+                if add:
+                    v = alpha * work[c + 3 + r]
+                    for j in range(n_out):
+                        t = theta[col + j]
+                        s += t * work[d_out + j]
+                        theta[col + j] = t + work[d_out + j] * v
+                else:
+                    for j in range(n_out):
+                        s += theta[col + j] * work[d_out + j]
                 acc += s * work[c + 4 + k + r]
-                tg += s * work[c + 3 + r]
+                if not add:
+                    tg += s * work[c + 3 + r]
             work[d_in + i] = acc
         if l > 0:
             d_out = d_in
