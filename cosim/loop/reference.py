@@ -26,10 +26,15 @@ class SinusoidParams(NamedTuple):
 @inline_kernel
 def sinusoid_into(t, ref, xd, xd_dot):
     """``xd = offset + a sin(b t + c)`` and ``ẋd = a b cos(b t + c)`` of ``ref`` (:class:`SinusoidParams`)."""
+    sn = cs = arg = np.nan
     for i in range(xd.shape[0]):
-        arg = ref.b[i] * t + ref.c[i]
-        xd[i] = ref.a[i] * np.sin(arg) + ref.offset
-        xd_dot[i] = ref.a[i] * ref.b[i] * np.cos(arg)
+        a = ref.b[i] * t + ref.c[i]
+        # The paper draws one (a, b, c) for every component: the sine and cosine once, not n times.
+        if not a == arg:
+            arg = a
+            sn, cs = np.sin(arg), np.cos(arg)
+        xd[i] = ref.a[i] * sn + ref.offset
+        xd_dot[i] = ref.a[i] * ref.b[i] * cs
 
 
 @dataclass(frozen=True)
