@@ -2,8 +2,8 @@
 
 Prints the wall time of :func:`cosim.studies.init_search.search` (Lb-KAN,
 ``--candidates`` × ``--horizon`` s, ``--workers`` workers) on the project's
-``four_state_fmi2`` co-simulation FMU (worker processes, one FMU each, the
-compiled FMU loop per candidate: :mod:`cosim.studies.fmu_search`) and on
+``four_state_fmi2`` co-simulation FMU (worker processes, each running
+blocks of candidates on one FMU instance each, :mod:`cosim.studies.fmu_search`) and on
 the built-in plant (the batched compiled lanes), their ratio (target ≤ 4)
 and whether both picked the same candidate with the same costs (the FMU
 integrates the same RK4).  Each search is run once after a warm-up search of

@@ -11,11 +11,21 @@ snapshots); the FMU is reset (``fmi2Reset``/``fmi3Reset`` and a new
 initialisation) before every candidate, so a candidate's ``J`` depends on
 nothing but its ``θ̂(0)``.
 
-An FMU instance is not thread-safe, so the candidates go to worker
-processes (:func:`cosim.run.pool.run_chunked`), each building its own plant
-once and scoring the candidates it is handed; candidate ``i`` is row ``i`` of
-the draw whatever the worker count.  A worker that crashes (the FMU killed
-its process) costs only the candidate it was on (``J = inf``).
+Blocks.  Where the candidates can go together (:func:`cosim.studies.fmu_blocks.batch_unfit`:
+co-simulation, Lb-KAN without an input map or limits), a task is a block of
+candidates, each on its own instance of the FMU (``C`` instances per worker,
+built once and reset before every block), advanced together through
+:func:`cosim.loop.fmu_search_lanes.kan_fmu_block_costs`: the built-in
+search's batched controller step with each lane's FMU called in compiled
+code — each lane's ``J`` the very number of :func:`candidate_cost`.  Else a
+task is one candidate through :func:`candidate_cost`.
+
+An FMU instance is not thread-safe, so the tasks go to worker
+processes (:func:`cosim.run.pool.run_chunked`), each building its own plants
+once and scoring the tasks it is handed; candidate ``i`` is row ``i`` of
+the draw whatever the worker count or block size.  A worker that crashes (the FMU killed
+its process) costs only the candidate it was on (``J = inf``): a crashed
+block's candidates are scored again one at a time.
 """
 
 from __future__ import annotations
@@ -50,8 +60,32 @@ def close() -> None:
     """Free this process's FMU instance (the workers' go with their process)."""
     s = _BUILT.pop("setup", None)
     _BUILT.pop("key", None)
+    for plant in _BUILT.pop("extra", []):
+        plant.close()
     if s is not None:
         s.plant.close()
+
+
+def _plants(scenario: sc.Scenario, s, C: int) -> list:
+    """``C`` instances of the scenario's FMU in this process: the set-up's plant and ``C − 1`` more (kept)."""
+    from cosim.run.runner import build_plant
+
+    extra = _BUILT.setdefault("extra", [])
+    while len(extra) < C - 1:
+        extra.append(build_plant(scenario.plant, scenario.run.t0))
+    return [s.plant, *extra[:C - 1]]
+
+
+def block_cost(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int, thetas) -> np.ndarray:
+    """``J`` (B,) of the candidates ``thetas`` (B, p): one block (module docstring), or one at a time."""
+    from cosim.studies.fmu_blocks import batch_unfit, block_costs
+
+    s = _objects(scenario, kind, horizon, search_seed)
+    if batch_unfit(s.plant, s.controller):
+        return np.array([candidate_cost(scenario, kind, horizon, search_seed, th) for th in thetas])
+    r = scenario.replace(run__duration=horizon).run
+    plants = _plants(scenario, s, thetas.shape[0])
+    return block_costs(plants, s.controller, s.reference, s.x0, thetas, r.t0, r.step, r.n_steps)
 
 
 def candidate_cost(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int, theta0) -> float:
@@ -75,9 +109,9 @@ def candidate_cost(scenario: sc.Scenario, kind: str, horizon: float, search_seed
     return r.step * rec.acc[F2]
 
 
-def _task(shared, i, progress=None) -> float:
+def _task(shared, lo, hi, progress=None) -> np.ndarray:
     scenario, kind, horizon, search_seed, thetas = shared
-    return candidate_cost(scenario, kind, horizon, search_seed, thetas[i])
+    return block_cost(scenario, kind, horizon, search_seed, thetas[lo:hi])
 
 
 def check_fmu_search(scenario: sc.Scenario) -> None:
@@ -88,45 +122,60 @@ def check_fmu_search(scenario: sc.Scenario) -> None:
 
 
 def fmu_costs(scenario: sc.Scenario, kind: str, thetas: np.ndarray, horizon: float, search_seed: int,
-              workers: int = 1, progress=None) -> np.ndarray:
+              workers: int = 1, progress=None, block: int | None = None) -> np.ndarray:
     """``J`` (C,) of every row of ``thetas`` (C, p) on the FMU search scenario; NaN where not scored (a stop).
 
     ``scenario`` without ``init`` files (:func:`cosim.studies.init_search.without_init`).
 
-    ``workers`` processes (one: in this process); ``progress(done, total)`` as candidates finish.
+    ``workers`` processes (one: in this process); ``block`` candidates per task
+    (:func:`cosim.studies.init_search.search` passes its ``block_size``; the
+    result does not depend on it); ``progress(done, total)`` as tasks finish.
     """
     check_fmu_search(scenario)
     C = thetas.shape[0]
+    size = block or min(64, -(-C // max(1, workers)))
+    tasks = [(lo, min(C, lo + size)) for lo in range(0, C, size)]
     costs = np.full(C, np.nan)
+    shared = (scenario, kind, horizon, search_seed, thetas)
     if workers <= 1:
         try:
-            for i in range(C):
+            for lo, hi in tasks:
                 if stop.requested():
                     break
-                costs[i] = candidate_cost(scenario, kind, horizon, search_seed, thetas[i])
+                costs[lo:hi] = _task(shared, lo, hi)
                 if progress is not None:
-                    progress(i + 1, C)
+                    progress(hi, C)
         finally:
             close()
         return costs
+    crashed = _in_workers(shared, tasks, costs, workers, progress)
+    if crashed and not stop.requested():      # one at a time: a crash then costs only its candidate
+        _in_workers(shared, [(i, i + 1) for lo, hi in crashed for i in range(lo, hi)], costs, workers, None)
+    return costs
+
+
+def _in_workers(shared, tasks, costs, workers: int, progress) -> list:
+    """Run ``tasks`` ((lo, hi) rows) in worker processes into ``costs``; the crashed tasks (their rows inf)."""
     from cosim.run.pool import run_chunked
 
-    done = 0
-    results = run_chunked(_task, (scenario, kind, horizon, search_seed, thetas), [(i,) for i in range(C)],
-                          min(workers, C))
+    C, done, crashed = costs.shape[0], 0, []
+    results = run_chunked(_task, shared, tasks, min(workers, len(tasks)))
     try:
         for i, res in results:
+            lo, hi = tasks[i]
             if res.status == "ok":
-                costs[i] = res.value
-            elif res.status == "crashed":       # the FMU killed its worker: this candidate only
-                costs[i] = math.inf
+                costs[lo:hi] = res.value
+            elif res.status == "crashed":       # the FMU killed its worker
+                costs[lo:hi] = math.inf
+                if hi - lo > 1:
+                    crashed.append((lo, hi))
             else:
                 raise (ConfigError if res.error_type == "config" else RunError)(res.message.strip().splitlines()[-1])
-            done += 1
+            done += hi - lo
             if progress is not None:
                 progress(done, C)
             if stop.requested():
                 break
     finally:
         results.close()
-    return costs
+    return crashed

@@ -233,7 +233,8 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
     thetas = draw_candidates(scenario, kind, int(candidates), search_seed)
     workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
     if fmu:
-        costs = fmu_costs(without_init(scenario), kind, thetas, float(horizon), search_seed, workers, progress)
+        costs = fmu_costs(without_init(scenario), kind, thetas, float(horizon), search_seed, workers, progress,
+                          int(block) if block else block_size(int(candidates), workers))
     else:
         costs = evaluate(problem, thetas, workers, progress, block and int(block))
     if stop.requested():

@@ -51,9 +51,9 @@ def checked(s, call, t, from_step, warn, irep, frep):
 
 
 @inline_kernel
-def read_reals(p, vr, nvr, buf_addr, nval, buf, idx, out, call, t, warn, irep, frep):
-    """Get a Float64 selection into ``out`` (gathered by ``idx``); 0 or :data:`STOP_STATUS`."""
-    if checked(reals_io(p.fmi3, p.fn[GET_REAL], p.c, vr, nvr, buf_addr, nval), call, t, 0, warn, irep, frep):
+def read_reals_at(p, c, fn, vr, nvr, buf_addr, nval, buf, idx, out, call, t, warn, irep, frep):
+    """:func:`read_reals` of component ``c`` through the address table ``fn`` (7,) (``p``'s buffers)."""
+    if checked(reals_io(p.fmi3, fn[GET_REAL], c, vr, nvr, buf_addr, nval), call, t, 0, warn, irep, frep):
         return STOP_STATUS
     for i in range(out.shape[0]):
         out[i] = buf[idx[i]]
@@ -61,9 +61,22 @@ def read_reals(p, vr, nvr, buf_addr, nval, buf, idx, out, call, t, warn, irep, f
 
 
 @inline_kernel
+def read_reals(p, vr, nvr, buf_addr, nval, buf, idx, out, call, t, warn, irep, frep):
+    """Get a Float64 selection into ``out`` (gathered by ``idx``); 0 or :data:`STOP_STATUS`."""
+    return read_reals_at(p, p.c, p.fn, vr, nvr, buf_addr, nval, buf, idx, out, call, t, warn, irep, frep)
+
+
+@inline_kernel
 def read_drift(p, f, warn, irep, frep):
     """The drift outputs into ``f`` (shape (n,)), mapped ``f_x = S f_y``; 0 or :data:`STOP_STATUS`."""
-    s = read_reals(p, p.f_vr, p.f_nvr, p.f_addr, p.f_nval, p.f_buf, p.f_idx, f, C_GET_F, np.nan, warn, irep, frep)
+    return read_drift_at(p, p.c, p.fn, f, warn, irep, frep)
+
+
+@inline_kernel
+def read_drift_at(p, c, fn, f, warn, irep, frep):
+    """:func:`read_drift` of component ``c`` through the address table ``fn`` (a lane of a search block)."""
+    s = read_reals_at(p, c, fn, p.f_vr, p.f_nvr, p.f_addr, p.f_nval, p.f_buf, p.f_idx, f, C_GET_F, np.nan, warn,
+                      irep, frep)
     if s:
         return s
     if p.mapped:
@@ -164,22 +177,39 @@ def me_outputs(p, y, warn, irep, frep):
 
 
 @inline_kernel
+def set_inputs(p, c, fn, t, u, warn, irep, frep):
+    """``u`` into the FMU's inputs (``fmi2SetReal``/``fmi3SetFloat64`` on component ``c``); 0 or the status."""
+    for i in range(u.shape[0]):
+        p.u_buf[i] = u[i]
+    return checked(reals_io(p.fmi3, fn[SET_U], c, p.u_vr, p.u_nvr, p.u_addr, p.u_nval), C_SET_U, t, 0, warn, irep,
+                   frep)
+
+
+@inline_kernel
+def cs_step(p, c, fn, last_addr, t, h, u, y, warn, irep, frep):
+    """The co-simulation step of :func:`plant_step` on component ``c`` through the address table ``fn`` (7,)
+    and FMI 3.0's ``lastSuccessfulTime`` at ``last_addr``, with ``p``'s value references and buffers (the
+    same calls for a lane of a search block, whose instances share one plan)."""
+    if set_inputs(p, c, fn, t, u, warn, irep, frep):
+        return STOP_STATUS
+    s = do_step(p.fmi3, fn[DO_STEP], c, t, h, p.flags, p.flags_addr, last_addr)
+    if checked(s, C_DO_STEP, t, 1, warn, irep, frep):
+        return STOP_STATUS
+    return read_reals_at(p, c, fn, p.y_vr, p.y_nvr, p.y_addr, p.y_nval, p.y_buf, p.y_idx, y, C_GET_Y, t + h, warn,
+                         irep, frep)
+
+
+@inline_kernel
 def plant_step(p, t, h, u, y, warn, irep, frep):
     """:meth:`FMUPlant.step` from ``t`` to ``t + h`` with ``u`` held; the states into ``y``; 0 or why it stopped.
 
     ``y`` are the FMU's own states (before the state map).
     """
-    c, fn = p.c, p.fn
-    for i in range(u.shape[0]):
-        p.u_buf[i] = u[i]
-    if checked(reals_io(p.fmi3, fn[SET_U], c, p.u_vr, p.u_nvr, p.u_addr, p.u_nval), C_SET_U, t, 0, warn, irep, frep):
+    if not p.me:
+        return cs_step(p, p.c, p.fn, p.last_addr, t, h, u, y, warn, irep, frep)
+    if set_inputs(p, p.c, p.fn, t, u, warn, irep, frep):
         return STOP_STATUS
-    if p.me:
-        s = me_advance(p, t, h, 0, warn, irep, frep)
-        if s:
-            return s
-        return me_outputs(p, y, warn, irep, frep)
-    s = do_step(p.fmi3, fn[DO_STEP], c, t, h, p.flags, p.flags_addr, p.last_addr)
-    if checked(s, C_DO_STEP, t, 1, warn, irep, frep):
-        return STOP_STATUS
-    return read_reals(p, p.y_vr, p.y_nvr, p.y_addr, p.y_nval, p.y_buf, p.y_idx, y, C_GET_Y, t + h, warn, irep, frep)
+    s = me_advance(p, t, h, 0, warn, irep, frep)
+    if s:
+        return s
+    return me_outputs(p, y, warn, irep, frep)

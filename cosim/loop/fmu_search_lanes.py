@@ -1,0 +1,145 @@
+"""The Monte Carlo search's block loop on an FMU plant: ``C`` candidates, ``C`` instances of one FMU.
+
+:func:`kan_fmu_block_costs` is :func:`cosim.loop.search_lanes.kan_block_costs`
+with the plant replaced by co-simulation FMU instances, one per lane: the
+same reference, the same batched Lb-KAN step
+(:func:`lbkan_fmu.networks.kan_batch.kan_batch_lb_step`, each lane bit for
+bit :func:`lbkan_fmu.lyapunov.lb_step`), the same cost sums and divergence
+handling (the pieces of :mod:`cosim.loop.search_lanes`), and per live lane
+the calls of :func:`cosim.loop.fmu_loop.fmu_loop` in its order — the drift
+read after the controller, then ``set u``/``doStep``/``get x`` — through the
+C addresses of that lane's instance (:func:`plants.fmu.step_kernels.cs_step`).
+So each lane's ``J`` is the number the single-candidate FMU loop gives
+(:func:`cosim.studies.fmu_search.candidate_cost`).
+
+A lane stops (``J = inf``, parked as a diverged lane) where the single loop
+would end the candidate: a status worse than Warning from any call (its
+status, call and time left in that lane's ``irep``/``frep`` for the caller's
+status policy), a non-finite ``u`` or a non-finite state.  Warnings are noted
+per lane in ``warn`` (the first ``W``; ``irep[c, R_NWARN]`` counts them all).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from cosim.loop.search_lanes import (_add_costs, _block_result, _loop_kernel, _park_diverged, kan_block_control,
+                                     kan_block_start)
+from cosim.loop.reference import SinusoidParams
+from lbkan_fmu.jit import inline_kernel
+from plants.fmu.compiled import FMUKernelPlan
+from plants.fmu.step_kernels import cs_step, read_drift_at
+
+
+class FMUSearchLoop(NamedTuple):
+    """The FMU search scenario as :func:`kan_fmu_block_costs` takes it.
+
+    ``x0`` (n,) the state the reset FMU reports (after the state map), ``t0``,
+    ``h``, ``n_steps``, ``ref`` (:class:`cosim.loop.reference.SinusoidParams`);
+    the network's ``ip``, ``fp``, ``gains`` (4,).
+    """
+
+    x0: np.ndarray
+    t0: float
+    h: float
+    n_steps: int
+    ref: SinusoidParams
+    ip: np.ndarray
+    fp: np.ndarray
+    gains: np.ndarray
+
+
+class FMULanes(NamedTuple):
+    """``C`` running instances of one co-simulation FMU, one per lane.
+
+    ``plan`` the first instance's :class:`plants.fmu.compiled.FMUKernelPlan`:
+    the value references, the state map, the buffers and out-arguments every
+    lane uses in turn (scratch: a lane's values are copied out before the next
+    lane's call). Per lane ``c``: ``comps[c]`` the component, ``fns[c]`` (7,) the
+    C addresses of its binary, ``lasts[c]`` the address of its FMI 3.0
+    ``lastSuccessfulTime``; ``warn`` (C, W, 2), ``irep`` (C, 8) int64, ``frep``
+    (C, 4) its reports (:mod:`plants.fmu.step_kernels`), zeroed by the caller.
+    ``y``, ``fc`` (n,), ``uc`` (n_u,) scratch.
+    """
+
+    plan: FMUKernelPlan
+    comps: np.ndarray
+    fns: np.ndarray
+    lasts: np.ndarray
+    warn: np.ndarray
+    irep: np.ndarray
+    frep: np.ndarray
+    y: np.ndarray
+    fc: np.ndarray
+    uc: np.ndarray
+
+
+@inline_kernel
+def _lane_drift(f, alive, lanes):
+    """``f[:, c]`` (mapped) read from lane ``c``'s FMU, every live lane; a lane whose read fails dies."""
+    p, fc = lanes.plan, lanes.fc
+    for c in range(f.shape[1]):
+        if alive[c]:
+            if read_drift_at(p, lanes.comps[c], lanes.fns[c], fc, lanes.warn[c], lanes.irep[c], lanes.frep[c]):
+                alive[c] = False
+                continue
+            for i in range(f.shape[0]):
+                f[i, c] = fc[i]
+
+
+@inline_kernel
+def _lane_steps(t, h, x, u, alive, lanes):
+    """Each live lane's FMU from ``t`` to ``t + h`` with ``u[:, c]`` held, ``x[:, c]`` its mapped states (as
+    :func:`cosim.loop.fmu_loop.fmu_loop`); a lane whose call fails or whose state is not finite dies."""
+    p, y, uc = lanes.plan, lanes.y, lanes.uc
+    for c in range(x.shape[1]):
+        if not alive[c]:
+            continue
+        for i in range(uc.shape[0]):
+            uc[i] = u[i, c]
+        if cs_step(p, lanes.comps[c], lanes.fns[c], lanes.lasts[c], t, h, uc, y, lanes.warn[c], lanes.irep[c],
+                   lanes.frep[c]):
+            alive[c] = False
+            continue
+        for i in range(x.shape[0]):
+            if p.mapped:
+                x[i, c] = y[i] * p.scale[i]
+                x[i, c] = x[i, c] + p.offset[i]
+            else:
+                x[i, c] = y[i]
+            if not abs(x[i, c]) < np.inf:        # NaN too: fmu_loop's BAD_STATE with no state limit
+                alive[c] = False
+
+
+@inline_kernel
+def _fmu_tail(t, h, x, u, f, phi, thT, state, vec, acc, alive, lanes):
+    """:func:`cosim.loop.search_lanes._block_tail` with the FMU lanes as the plant."""
+    _lane_drift(f, alive, lanes)
+    _add_costs(f, phi, u, acc, alive)
+    _lane_steps(t, h, x, u, alive, lanes)
+    _park_diverged(x, thT, state, vec, alive)
+
+
+@_loop_kernel
+def kan_fmu_block_costs(thT, loop, lanes):
+    """``J`` of each candidate of a block (KAN) on FMU lanes; ``thT`` (p, C) is advanced in place.
+
+    Parameters
+    ----------
+    thT : ndarray, shape (p, C)
+    loop : FMUSearchLoop
+    lanes : FMULanes
+        ``C`` instances just reset (module docstring).
+
+    Returns
+    -------
+    ndarray, shape (C,)
+        ``h Σ_k ‖f(x_k) − Φ̂_k‖²``, ``inf`` where the candidate stopped.
+    """
+    kb, (x, e, u, phi, f, acc, alive), (xd, xd_dot), state = kan_block_start(thT, loop)
+    for k in range(loop.n_steps):
+        t = kan_block_control(k, loop, thT, kb, x, xd, xd_dot, e, u, phi)
+        _fmu_tail(t, loop.h, x, u, f, phi, thT, state, kb[7], acc, alive, lanes)
+    return _block_result(acc, alive, loop.h)
