@@ -204,18 +204,12 @@ def dnn_batch_lb_step(x, xd, xd_dot, thT, ip, gains, h, act, pre, dlt, gl, cols,
 
     Parameters
     ----------
-    x : ndarray, shape (n, C)
-        Each candidate's measured state.
-    xd, xd_dot : ndarray, shape (n,)
-        Desired state and its derivative (shared by all candidates).
-    thT : ndarray, shape (p, C)
-        ``θ̂_k`` on entry, ``θ̂_{k+1}`` on return.
-    ip, gains, h
-        As for ``lb_step``.
+    x, xd, xd_dot, thT, gains, h, e, u, phi
+        As for :func:`lbkan_fmu.networks.kan_batch.kan_batch_lb_step`.
+    ip : ndarray
+        Packed architecture (:mod:`lbkan_fmu.networks.dnn_kernels`).
     act, pre, dlt, gl, cols, vec : ndarray
         Block arrays (:func:`dnn_batch_arrays`).
-    e, u, phi : ndarray, shape (n, C)
-        Outputs: tracking error, control input and ``Φ̂(x_k, θ̂_k)``.
     """
     dnn_batch_forward(x, thT, ip, act, pre, phi)
     batch_law(x, xd, xd_dot, phi, gains, e, u)

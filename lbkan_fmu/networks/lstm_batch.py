@@ -203,18 +203,14 @@ def lstm_batch_lb_step(x, xd, xd_dot, thT, state, ip, gains, h, zt, ha, cn, z, k
 
     Parameters
     ----------
-    x : ndarray, shape (n, C)
-    xd, xd_dot : ndarray, shape (n,)
-    thT : ndarray, shape (p, C)
-        ``θ̂_k`` on entry, ``θ̂_{k+1}`` on return.
+    x, xd, xd_dot, thT, gains, h, e, u, phi
+        As for :func:`lbkan_fmu.networks.kan_batch.kan_batch_lb_step`.
     state : ndarray, shape (2U, C)
         ``[ĥ; ĉ]`` per lane, carried to the next step.
-    ip, gains, h
-        As for ``lb_step``.
+    ip : ndarray
+        Packed architecture (:mod:`lbkan_fmu.networks.lstm_kernels`).
     zt, ha, cn, z, kq, dh, gl, cols, vec : ndarray
         Block arrays (:func:`lstm_batch_arrays`).
-    e, u, phi : ndarray, shape (n, C)
-        Outputs: tracking error, control input and ``Φ̂(x_k, θ̂_k)``.
     """
     lstm_batch_forward(x, thT, state, ip, zt, ha, cn, z, kq, phi)
     batch_law(x, xd, xd_dot, phi, gains, e, u)
