@@ -62,16 +62,14 @@ class SearchLoop(NamedTuple):
 @inline_kernel
 def _lanes(x0, C):
     """Per-lane arrays of a block: ``x`` (n, C) every column ``x0``; ``e, u, phi, f`` (n, C);
-    ``acc`` (C,) zero; ``alive`` (C,) true; the plant's ``work, pt`` (:func:`plants.four_state.scratch`);
-    ``xd, xd_dot`` (n,)."""
+    ``acc`` (C,) zero; ``alive`` (C,) true."""
     n = x0.shape[0]
     x = np.empty((n, C))
     for i in range(n):
         for c in range(C):
             x[i, c] = x0[i]
-    work, pt = scratch(C)
     return (x, np.empty((n, C)), np.empty((n, C)), np.empty((n, C)), np.empty((n, C)), np.zeros(C),
-            np.ones(C, dtype=np.bool_), work, pt, np.empty(n), np.empty(n))
+            np.ones(C, dtype=np.bool_))
 
 
 @inline_kernel
@@ -150,16 +148,32 @@ def kan_block_costs(thT, loop):
     ndarray, shape (C,)
         ``h Σ_k ‖f(x_k) − Φ̂_k‖²``, ``inf`` where the loop diverged.
     """
-    h, ip, fp, gains = loop.h, loop.ip, loop.fp, loop.gains
-    C = thT.shape[1]
-    act, dlt, X, dX, span, tmp, cols, vec = kan_batch_arrays(ip, C)
-    x, e, u, phi, f, acc, alive, work, pt, xd, xd_dot = _lanes(loop.x0, C)
-    state = np.empty((0, C))
+    kb, (x, e, u, phi, f, acc, alive), (xd, xd_dot), state = kan_block_start(thT, loop)
+    work, pt = scratch(thT.shape[1])
     for k in range(loop.n_steps):
-        t = _block_head(k, loop, xd, xd_dot, thT, vec)
-        kan_batch_lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, act, dlt, X, dX, span, tmp, cols, vec, e, u, phi)
-        _block_tail(t, loop, x, u, f, phi, thT, state, vec, acc, alive, work, pt)
-    return _block_result(acc, alive, h)
+        t = kan_block_control(k, loop, thT, kb, x, xd, xd_dot, e, u, phi)
+        _block_tail(t, loop, x, u, f, phi, thT, state, kb[7], acc, alive, work, pt)
+    return _block_result(acc, alive, loop.h)
+
+
+@inline_kernel
+def kan_block_start(thT, loop):
+    """The arrays of a KAN block of ``thT.shape[1]`` lanes: ``(kan_batch_arrays, _lanes, (xd, xd_dot), state)``
+    (:func:`kan_block_costs`; also the FMU search's block, :mod:`cosim.loop.fmu_search_lanes`)."""
+    C = thT.shape[1]
+    lanes = _lanes(loop.x0, C)
+    n = loop.x0.shape[0]
+    return kan_batch_arrays(loop.ip, C), lanes, (np.empty(n), np.empty(n)), np.empty((0, C))
+
+
+@inline_kernel
+def kan_block_control(k, loop, thT, kb, x, xd, xd_dot, e, u, phi):
+    """Step ``k`` of a KAN block up to the plant: :func:`_block_head` and the batched Lb-KAN step; its time."""
+    act, dlt, X, dX, span, tmp, cols, vec = kb
+    t = _block_head(k, loop, xd, xd_dot, thT, vec)
+    kan_batch_lb_step(x, xd, xd_dot, thT, loop.ip, loop.fp, loop.gains, loop.h, act, dlt, X, dX, span, tmp, cols,
+                      vec, e, u, phi)
+    return t
 
 
 @_loop_kernel
@@ -168,7 +182,9 @@ def dnn_block_costs(thT, loop):
     h, ip, gains = loop.h, loop.ip, loop.gains
     C = thT.shape[1]
     act, pre, dlt, gl, cols, vec = dnn_batch_arrays(ip, C)
-    x, e, u, phi, f, acc, alive, work, pt, xd, xd_dot = _lanes(loop.x0, C)
+    x, e, u, phi, f, acc, alive = _lanes(loop.x0, C)
+    work, pt = scratch(C)
+    xd, xd_dot = np.empty(x.shape[0]), np.empty(x.shape[0])
     state = np.empty((0, C))
     for k in range(loop.n_steps):
         t = _block_head(k, loop, xd, xd_dot, thT, vec)
@@ -183,7 +199,9 @@ def lstm_block_costs(thT, loop):
     h, ip, gains = loop.h, loop.ip, loop.gains
     C = thT.shape[1]
     zt, ha, cn, z, kq, dh, gl, cols, vec = lstm_batch_arrays(ip, C)
-    x, e, u, phi, f, acc, alive, work, pt, xd, xd_dot = _lanes(loop.x0, C)
+    x, e, u, phi, f, acc, alive = _lanes(loop.x0, C)
+    work, pt = scratch(C)
+    xd, xd_dot = np.empty(x.shape[0]), np.empty(x.shape[0])
     state = np.zeros((loop.state_size, C))
     for k in range(loop.n_steps):
         t = _block_head(k, loop, xd, xd_dot, thT, vec)
