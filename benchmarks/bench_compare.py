@@ -13,7 +13,6 @@ Usage: ``python benchmarks/bench_compare.py [--reps 5] [--runs 4] [--duration 20
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import tempfile
 from pathlib import Path
@@ -21,6 +20,7 @@ from pathlib import Path
 from cosim.config import scenario as sc
 from cosim.studies.compare import compare
 from cosim.run.runner import execute
+from options import options  # noqa: E402  (this folder: the scripts run as `python benchmarks/...`)
 
 KINDS = ("lbkan", "lbdnn", "lblstm", "lqr")
 
@@ -41,11 +41,7 @@ def compare_wall_s(workers: int, runs: int, duration: float, reps: int) -> float
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=5)
-    ap.add_argument("--runs", type=int, default=4)
-    ap.add_argument("--duration", type=float, default=20.0)
-    args = ap.parse_args()
+    args = options(__doc__, reps=5, runs=4, duration=20.0)
     us = {k: per_step_us(k, args.reps) for k in KINDS}
     for k in KINDS:
         path = "generic loop" if k == "lqr" else "fused loop"

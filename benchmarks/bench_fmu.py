@@ -23,7 +23,6 @@ Usage: ``PYTHONPATH=. python benchmarks/bench_fmu.py [--reps 5] [--steps 20000] 
 
 from __future__ import annotations
 
-import argparse
 import os
 import shutil
 import statistics
@@ -48,6 +47,7 @@ from plants.fmu.plant import FMUPlant
 # The trivial controller and the constant reference are the FMU-plant tests' own (tests/ is not installed).
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.fmu_plant_helpers import NegX, const_reference  # noqa: E402
+from options import options  # noqa: E402  (this folder: the scripts run as `python benchmarks/...`)
 
 X, U, F = ["x1", "x2", "x3", "x4"], ["u1", "u2", "u3", "u4"], ["f1", "f2", "f3", "f4"]
 H = 1e-3
@@ -184,11 +184,7 @@ def cycles(paths, n_cycles: int) -> None:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=5)
-    ap.add_argument("--steps", type=int, default=20_000)
-    ap.add_argument("--cycles", type=int, default=1000)
-    args = ap.parse_args()
+    args = options(__doc__, reps=5, steps=20_000, cycles=1000)
     with tempfile.TemporaryDirectory(prefix="bench-fmu-") as tmp:
         paths = build_all(Path(tmp) / "fmus")
         overhead(paths, args.reps, args.steps)

@@ -14,7 +14,6 @@ Usage: ``PYTHONPATH=. python benchmarks/bench_fmu_search.py [--candidates 100] [
 
 from __future__ import annotations
 
-import argparse
 import sys
 import tempfile
 import time
@@ -28,14 +27,11 @@ from fmus.build import build_fmu
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.scenario_text import paper_fmu  # noqa: E402
+from options import options  # noqa: E402  (this folder: the scripts run as `python benchmarks/...`)
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--candidates", type=int, default=100)
-    ap.add_argument("--horizon", type=float, default=60.0)
-    ap.add_argument("--workers", type=int, default=2)
-    args = ap.parse_args()
+    args = options(__doc__, candidates=100, horizon=60.0, workers=2)
     with tempfile.TemporaryDirectory(prefix="bench-fmu-search-") as tmp:
         fmu = build_fmu("four_state_fmi2", Path(tmp) / "fmus")
         path = Path(tmp) / "fmu.toml"

@@ -22,7 +22,7 @@ import numpy as np
 from lbkan_fmu.jit import kernel
 from lbkan_fmu.lyapunov import lb_step, lb_step_actuated, unpack
 
-from cosim.loop.observers import E2, E2_SS, F2, F2_SS, N_SS, THETA_MAX
+from cosim.loop.observers import first_marks, record_common, record_row
 from cosim.loop.reference import sinusoid_into
 from plants.fmu.step_kernels import R_NWARN, plant_step, read_drift
 
@@ -92,15 +92,14 @@ def fmu_loop(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_ba
         ``[run] state_limit``.
     """
     n = x.shape[0]
-    e = np.empty(n)
-    er = np.empty(n)
-    xd = np.empty(n)
-    xd_dot = np.empty(n)
-    phi, acc, every, snap_every = ctrl.phi, rec.acc, rec.every, rec.snapshot_every
+    e, er, xd, xd_dot = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    phi, every = ctrl.phi, rec.every
     kind, theta, state, ip, fp, wk, g, gains, ranges = unpack(ctrl)
     u, v, f, y = ex.u, ex.v, ex.f, ex.y
     warn, irep, frep = ex.warn, ex.irep, ex.frep
     n_u = u.shape[0]
+    marks = np.empty(2, np.int64)
+    first_marks(rec, k_begin, marks)
     for k in range(k_begin, k_end):
         t = t0 + k * h
         sinusoid_into(t, ref, xd, xd_dot)
@@ -120,31 +119,13 @@ def fmu_loop(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_ba
                 return k, FMU_STATUS, IN_DRIFT
             f2 = 0.0
             for i in range(n):
-                r = f[i] - phi[i]
-                f2 += r * r
-        acc[E2] += e2
-        acc[F2] += f2
-        if k >= rec.k_steady:
-            acc[E2_SS] += e2
-            acc[F2_SS] += f2
-            acc[N_SS] += 1
-        if tn > acc[THETA_MAX]:
-            acc[THETA_MAX] = tn
-        if k % snap_every == 0 or k == n_steps - 1:
-            s = k // snap_every - snap_base if k % snap_every == 0 else rec.snap_t.shape[0] - 1
-            rec.snap_t[s] = t
-            rec.snap_theta[s, :] = theta
-            rec.snap_ranges[s, :, :] = ranges
-        if k % every == 0:
-            r = k // every - row_base
-            rec.t[r] = t
-            rec.theta_norm[r] = tn
-            for i in range(n):
-                rec.x[r, i] = x[i]
-                rec.xd[r, i] = xd[i]
-                rec.e[r, i] = er[i]
-                rec.phi_hat[r, i] = phi[i]
-                if plan.has_f:
+                d = f[i] - phi[i]
+                f2 += d * d
+        r = record_common(rec, marks, k, t, n_steps, row_base, snap_base, e2, f2, tn, theta, ranges)
+        if r >= 0:
+            record_row(rec, r, x, xd, er, phi)
+            if plan.has_f:
+                for i in range(n):
                     rec.f[r, i] = f[i]
             for i in range(n_u):
                 rec.u[r, i] = u[i]

@@ -19,7 +19,7 @@ from lbkan_fmu.jit import kernel
 
 from cosim.loop import stop
 from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
-from cosim.loop.observers import E2, E2_SS, F2, F2_SS, N_SS, THETA_MAX, Recorder
+from cosim.loop.observers import Recorder, first_marks, record_common, record_row
 from cosim.loop.reference import Sinusoid, sinusoid_into
 from lbkan_fmu.controller import LyapunovController
 from lbkan_fmu.lyapunov import lb_step, unpack
@@ -57,18 +57,13 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
         ``[run] state_limit``.
     """
     n = x.shape[0]
-    e = np.empty(n)
-    u = np.empty(n)
-    f = np.empty(n)
-    xd = np.empty(n)
-    xd_dot = np.empty(n)
+    e, u, f, xd, xd_dot = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     work, pt = scratch(1)
-    phi, acc, every, snap_every = ctrl.phi, rec.acc, rec.every, rec.snapshot_every
+    phi = ctrl.phi
     # The record's arrays taken out once: read from the tuple inside the loop they cost ~7 % of a step.
     kind, theta, state, ip, fp, wk, g, gains, ranges = unpack(ctrl)
-    # The next row's and snapshot's step, counted up: two integer divisions a step less.
-    next_row = -(-k_begin // every) * every
-    next_snap = -(-k_begin // snap_every) * snap_every
+    marks = np.empty(2, np.int64)
+    first_marks(rec, k_begin, marks)
     for k in range(k_begin, k_end):
         t = t0 + k * h
         sinusoid_into(t, ref, xd, xd_dot)
@@ -79,42 +74,15 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
         usum = 0.0
         for i in range(n):
             e2 += e[i] * e[i]
-            r = f[i] - phi[i]
-            f2 += r * r
+            d = f[i] - phi[i]
+            f2 += d * d
             usum += u[i]
-        acc[E2] += e2
-        acc[F2] += f2
-        if k >= rec.k_steady:
-            acc[E2_SS] += e2
-            acc[F2_SS] += f2
-            acc[N_SS] += 1
-        if tn > acc[THETA_MAX]:
-            acc[THETA_MAX] = tn
-        if k == next_snap or k == n_steps - 1:
-            if k == next_snap:
-                s = k // snap_every - snap_base
-                next_snap += snap_every
-            else:
-                s = rec.snap_t.shape[0] - 1
-            rec.snap_t[s] = t
-            # Element loops, not slice copies: no shape checks with their error paths in the loop's code.
-            for i in range(theta.shape[0]):
-                rec.snap_theta[s, i] = theta[i]
-            for i in range(ranges.shape[0]):
-                for q in range(ranges.shape[1]):
-                    rec.snap_ranges[s, i, q] = ranges[i, q]
-        if k == next_row:
-            next_row += every
-            r = k // every - row_base
-            rec.t[r] = t
-            rec.theta_norm[r] = tn
+        r = record_common(rec, marks, k, t, n_steps, row_base, snap_base, e2, f2, tn, theta, ranges)
+        if r >= 0:
+            record_row(rec, r, x, xd, e, phi)
             for i in range(n):
-                rec.x[r, i] = x[i]
-                rec.xd[r, i] = xd[i]
                 rec.u[r, i] = u[i]
-                rec.e[r, i] = e[i]
                 rec.f[r, i] = f[i]
-                rec.phi_hat[r, i] = phi[i]
         if not np.isfinite(usum):
             return k, 1
         # f(x_k) is the first stage's drift: computed once, for the cost and the step.

@@ -22,9 +22,79 @@ from typing import NamedTuple
 
 import numpy as np
 
+from lbkan_fmu.jit import inline_kernel, interpreted
+
 #: Slots of ``Recorder.acc``: sums of ‖e‖², ‖f−Φ̂‖², the same in the steady
 #: window, the number of steady samples, and max ‖θ̂‖ over all steps.
 E2, F2, E2_SS, F2_SS, N_SS, THETA_MAX = range(6)
+
+
+@inline_kernel
+def accumulate(acc, k, k_steady, e2, f2, tn):
+    """Add one sample's ``‖e‖²``, ``‖f − Φ̂‖²`` (NaN without a drift) and ``‖θ̂‖`` to the metric sums ``acc``.
+
+    The one definition of the sums, for the compiled loops and (interpreted) the :class:`Recorder`.
+    """
+    acc[E2] += e2
+    acc[F2] += f2
+    if k >= k_steady:
+        acc[E2_SS] += e2
+        acc[F2_SS] += f2
+        acc[N_SS] += 1
+    if tn > acc[THETA_MAX]:
+        acc[THETA_MAX] = tn
+
+
+_accumulate = interpreted(accumulate)
+
+
+@inline_kernel
+def first_marks(rec, k_begin, marks):
+    """``marks = [next row's step, next snapshot's step]`` from ``k_begin`` on, for :func:`record_common`."""
+    marks[0] = -(-k_begin // rec.every) * rec.every
+    marks[1] = -(-k_begin // rec.snapshot_every) * rec.snapshot_every
+
+
+@inline_kernel
+def record_common(rec, marks, k, t, n_steps, row_base, snap_base, e2, f2, tn, theta, ranges):
+    """A compiled loop's sample ``k`` into ``rec`` (:class:`RecorderArrays`): the metric sums, the θ̂
+    snapshot when one is due, and ``t``, ``‖θ̂‖`` of a row when one is due; return the row (-1: none).
+
+    The steps of the next row and snapshot are counted up in ``marks``
+    (:func:`first_marks`) instead of two integer divisions a step; the caller
+    writes the row's state columns, which differ between loops.
+    """
+    accumulate(rec.acc, k, rec.k_steady, e2, f2, tn)
+    if k == marks[1] or k == n_steps - 1:
+        if k == marks[1]:
+            s = k // rec.snapshot_every - snap_base
+            marks[1] += rec.snapshot_every
+        else:
+            s = rec.snap_t.shape[0] - 1
+        rec.snap_t[s] = t
+        # Element loops, not slice copies: no shape checks with their error paths in the loop's code.
+        for i in range(theta.shape[0]):
+            rec.snap_theta[s, i] = theta[i]
+        for i in range(ranges.shape[0]):
+            for q in range(ranges.shape[1]):
+                rec.snap_ranges[s, i, q] = ranges[i, q]
+    if k != marks[0]:
+        return -1
+    marks[0] += rec.every
+    r = k // rec.every - row_base
+    rec.t[r] = t
+    rec.theta_norm[r] = tn
+    return r
+
+
+@inline_kernel
+def record_row(rec, r, x, xd, e, phi):
+    """Row ``r`` of a compiled loop's state columns every loop has: ``x``, ``xd``, ``e``, ``Φ̂`` (n,)."""
+    for i in range(x.shape[0]):
+        rec.x[r, i] = x[i]
+        rec.xd[r, i] = xd[i]
+        rec.e[r, i] = e[i]
+        rec.phi_hat[r, i] = phi[i]
 
 
 def record_sizes(n_steps: int, every: int, snapshot_every: int) -> tuple[int, int]:
@@ -147,16 +217,8 @@ class Recorder:
             f2 = float(r @ r)
         else:
             f, f2 = None, math.nan
-        acc = self.acc
-        acc[E2] += e2
-        acc[F2] += f2
-        if k >= self.k_steady:
-            acc[E2_SS] += e2
-            acc[F2_SS] += f2
-            acc[N_SS] += 1
         tn = sample.theta_norm
-        if tn > acc[THETA_MAX]:
-            acc[THETA_MAX] = tn
+        _accumulate(self.acc, k, self.k_steady, e2, f2, tn)
         if k % self.snapshot_every == 0 or k == self.n_steps - 1:
             s = k // self.snapshot_every - self.snap_base if k % self.snapshot_every == 0 else self.snap_t.size - 1
             self.snap_t[s] = t

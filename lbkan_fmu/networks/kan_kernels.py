@@ -204,31 +204,27 @@ def _backward(e, theta, ip, work, alpha, add):
             col0 = base + (1 + int(work[c])) * n_out
             # Σ_j θ δ_j per feature gives both δ_in (with the feature
             # derivatives) and θᵀg (with the feature values).
+            # With ``add`` each entry gets its update right after it is read (``add`` is a constant of the
+            # caller: the branches fold away).
             s = 0.0
-            if add:
-                b = alpha * work[c + 1]
-                for j in range(n_out):
-                    t = theta[base + j]
-                    s += t * work[d_out + j]
+            b = alpha * work[c + 1]
+            for j in range(n_out):
+                t = theta[base + j]
+                s += t * work[d_out + j]
+                if add:
                     theta[base + j] = t + work[d_out + j] * b
-            else:
-                for j in range(n_out):
-                    s += theta[base + j] * work[d_out + j]
             acc = s * work[c + 2]
             if not add:                 # θᵀΦ̂'ᵀe only where the caller needs it: a chain through the whole pass
                 tg += s * work[c + 1]
             for r in range(k + 1):
                 col = col0 + r * n_out
                 s = 0.0
-                if add:
-                    v = alpha * work[c + 3 + r]
-                    for j in range(n_out):
-                        t = theta[col + j]
-                        s += t * work[d_out + j]
+                v = alpha * work[c + 3 + r]
+                for j in range(n_out):
+                    t = theta[col + j]
+                    s += t * work[d_out + j]
+                    if add:
                         theta[col + j] = t + work[d_out + j] * v
-                else:
-                    for j in range(n_out):
-                        s += theta[col + j] * work[d_out + j]
                 acc += s * work[c + 4 + k + r]
                 if not add:
                     tg += s * work[c + 3 + r]

@@ -77,11 +77,10 @@ def lstm_batch_forward(x, thT, state, ip, zt, ha, cn, z, kq, phi):
     for u in range(U):
         bf = u * m
         zf, zi, zo, zc = z[u], z[U + u], z[2 * U + u], z[3 * U + u]
-        for c in range(C):
-            zf[c] = 0.0
-            zi[c] = 0.0
-            zo[c] = 0.0
-            zc[c] = 0.0
+        zf[:] = 0.0
+        zi[:] = 0.0
+        zo[:] = 0.0
+        zc[:] = 0.0
         for r in range(m):
             for c in range(C):
                 zz = zt[r, c]
@@ -131,11 +130,10 @@ def lstm_batch_backward_add(alpha, e, thT, ip, zt, ha, z, kq, dh, phi, vec):
     ho = 4 * gs
     C = thT.shape[1]
     tg, g2, dd, zz2 = vec[V_TG], vec[V_G2], vec[V_DD], vec[V_T1]
-    for c in range(C):
-        tg[c] = 0.0
-        dd[c] = 0.0
-        zz2[c] = 0.0
-        g2[c] = 0.0
+    tg[:] = 0.0
+    dd[:] = 0.0
+    zz2[:] = 0.0
+    g2[:] = 0.0
     for u in range(U):
         for c in range(C):
             dh[u, c] = 0.0
