@@ -17,6 +17,8 @@ from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step, lb_step_actuated
 from lbkan_fmu.protocol import Sample
 
+_new_sample = tuple.__new__     # a Sample without namedtuple's Python-level __new__
+
 
 @dataclass(frozen=True)
 class LawGains:
@@ -87,7 +89,7 @@ class LyapunovController:
         self._e = np.empty(self.n)
         self._u = np.empty(self.n)
         self._phi = np.empty(self.n)
-        self._ready = False
+        self._ready = self._stepped = False
         self.theta_norm = float(np.linalg.norm(self._theta))
 
     def _checked(self, theta) -> np.ndarray:
@@ -137,7 +139,9 @@ class LyapunovController:
     @property
     def sample(self) -> Sample:
         """The declared sample (:class:`lbkan_fmu.protocol.Sample`): live ``θ̂`` and node ranges, no copy."""
-        return Sample(self.phi_hat, self.theta_norm, self._theta, self._ranges)
+        # Built every step of the generic loop: the tuple directly, phi_hat inlined (no Python calls).
+        return _new_sample(Sample, (self._phi if self._stepped else None, self.theta_norm, self._theta,
+                                    self._ranges))
 
     def get_params(self) -> np.ndarray:
         return self._theta.copy()

@@ -147,14 +147,17 @@ def advance_known(t, h, x, u, f, pp, work, pt):
 
 
 @kernel
-def advance(t, h, x, u, pp, work, pt):
+def advance(t, h, x, u, d_amp, d_freq, integrator, n_sub, work, pt):
     """Advance one state ``x`` (4,) in place from ``t`` to ``t + h`` with ``u`` (4,) held.
 
     :func:`advance_known` with ``f(x)`` computed here, into ``pt[3]``; ``work, pt = scratch(1)``.
+    The plant's numbers come as scalars, not a :class:`PlantParams`: a Python caller
+    (the generic loop, every step) pays numba's typing of each argument, and a
+    named tuple's is several times a float's.
     """
     f = pt[3]
     drift(x, f)
-    advance_known(t, h, x, u, f, pp, work, pt)
+    advance_known(t, h, x, u, f, PlantParams(d_amp, d_freq, integrator, n_sub), work, pt)
 
 
 class FourStatePlant:
@@ -207,7 +210,8 @@ class FourStatePlant:
     def step(self, t: float, h: float, u) -> np.ndarray:
         if not self._live:
             raise RuntimeError("FourStatePlant: step() before reset() or after close()")
-        advance(t, h, self._x, u, self.params, self._work, self._pt)
+        p = self.params
+        advance(t, h, self._x, u, p.d_amp, p.d_freq, p.integrator, p.n_sub, self._work, self._pt)
         return self._x
 
     def set_x(self, x) -> None:

@@ -83,10 +83,12 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
     bound2 = min(state_limit * state_limit, 1.7e308)
     k = 0
     outcome = None
+    # Looked up once: every step calls them.  np.dot, not @: the same ddot, without matmul's gufunc overhead.
+    every, finite, total, dot = stop.CHECK_EVERY, math.isfinite, np.add.reduce, np.dot
     try:
         for k in range(n_steps):
             t = t0 + k * h
-            if k % stop.CHECK_EVERY == 0 and stop.requested():
+            if k % every == 0 and stop.requested():
                 outcome = Outcome(k, t, stop.INTERRUPTED, f"stopped by {stop.signal_name()} at t={t:g}")
                 break
             xd, xd_dot = reference(t)
@@ -95,7 +97,7 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
                 sample = controller.sample
                 for obs in observers:
                     obs.observe(k, t, y, xd, u, sample)
-            if not math.isfinite(u.sum()):
+            if not finite(total(u)):
                 outcome = Outcome(k, t, FAILED, f"{bad_value('input', plant.input_names, u) or 'non-finite input sum'} at t={t:g}")
                 break
             try:
@@ -103,7 +105,7 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
             except PlantTerminated as exc:
                 outcome = Outcome(k, exc.t, TERMINATED, exc.reason)
                 break
-            if not y @ y <= bound2 and (why := bad_value("state", plant.output_names, y, state_limit)):
+            if not dot(y, y) <= bound2 and (why := bad_value("state", plant.output_names, y, state_limit)):
                 outcome = Outcome(k + 1, t0 + (k + 1) * h, FAILED, f"{why} at t={t0 + (k + 1) * h:g}")
                 break
         else:

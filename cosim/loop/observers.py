@@ -209,12 +209,12 @@ class Recorder:
         if k - self.k_base >= self.chunk_steps:
             self.flush(k)
         e = x - xd
-        e2 = float(e @ e)
+        e2 = float(np.dot(e, e))       # np.dot, not @: the same ddot, without matmul's overhead
         phi = sample.phi_hat
         if self.has_drift and phi is not None:
             f = self.drift(x)
             r = f - phi
-            f2 = float(r @ r)
+            f2 = float(np.dot(r, r))
         else:
             f, f2 = None, math.nan
         tn = sample.theta_norm

@@ -47,17 +47,20 @@ class Sinusoid:
     offset: float = 0.0
 
     def __post_init__(self):
-        object.__setattr__(self, "_xd", np.empty(len(self.a)))
-        object.__setattr__(self, "_xd_dot", np.empty(len(self.a)))
+        # Called every step of the generic loop: no temporaries (a b is the same product each call).
+        for name in ("_xd", "_xd_dot", "_arg"):
+            object.__setattr__(self, name, np.empty(len(self.a)))
+        object.__setattr__(self, "_ab", self.a * self.b)
 
     def __call__(self, t: float):
-        arg = self.b * t + self.c
-        xd, xd_dot = self._xd, self._xd_dot
+        arg, xd, xd_dot = self._arg, self._xd, self._xd_dot
+        np.multiply(self.b, t, out=arg)
+        np.add(arg, self.c, out=arg)
         np.sin(arg, out=xd)
         np.multiply(xd, self.a, out=xd)
         np.add(xd, self.offset, out=xd)
         np.cos(arg, out=xd_dot)
-        np.multiply(xd_dot, self.a * self.b, out=xd_dot)
+        np.multiply(xd_dot, self._ab, out=xd_dot)
         return xd, xd_dot
 
     def params(self) -> SinusoidParams:
