@@ -55,7 +55,7 @@ def _print_from_c(log_file, progress=None):
     import ctypes
 
     from cosim.config.plant import PlantConfig
-    from cosim.run.runner import build_plant
+    from cosim.run.plant_setup import build_plant
 
     plant = build_plant(PlantConfig(kind="fmu", fmu=str(FMU_DIR / "fmi2" / "Dahlquist.fmu"), x0="fmu"),
                         log_file=log_file)

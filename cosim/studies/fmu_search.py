@@ -68,7 +68,7 @@ def close() -> None:
 
 def _plants(scenario: sc.Scenario, s, C: int) -> list:
     """``C`` instances of the scenario's FMU in this process: the set-up's plant and ``C − 1`` more (kept)."""
-    from cosim.run.runner import build_plant
+    from cosim.run.plant_setup import build_plant
 
     extra = _BUILT.setdefault("extra", [])
     while len(extra) < C - 1:

@@ -1,0 +1,87 @@
+"""A run's plant from its ``[plant]`` table: the built-in plant or a checked FMU, and x(0).
+
+:func:`build_plant` gives the plant's bad input its one-line errors (a project
+FMU not built yet names the command that builds it); :func:`initial_state`
+decides between the x(0) given, drawn, or the FMU's own.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from cosim.config import scenario as sc
+from cosim.errors import ConfigError
+
+
+def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
+    """The plant the scenario names; an FMU is checked and instantiated here (one-line errors for bad input)."""
+    if cfg.kind == "four_state":
+        from plants.four_state import FourStatePlant
+
+        return FourStatePlant(integrator=cfg.integrator, n_substeps=cfg.n_substeps, d_amp=cfg.d_amp,
+                              d_freq=cfg.d_freq)
+    from plants.fmu.archive import ArchiveLimits
+    from plants.fmu.plant import FMUPlant
+
+    _check_fmu_built(cfg.fmu)
+
+    limits = ArchiveLimits(max_total_bytes=int(cfg.max_archive_mib * 2**20), max_members=cfg.max_archive_members)
+    if log_file is not None:
+        _fmu_output_to(log_file)
+    return FMUPlant(cfg.fmu, cfg.inputs, cfg.states, cfg.drift or None, kind=cfg.interface,
+                    start_values=cfg.start_values, integrator=cfg.integrator, n_substeps=cfg.n_substeps,
+                    log_file=log_file, limits=limits, t0=t0, observe=cfg.observe, x0_parameters=cfg.x0_parameters,
+                    event_tolerance=cfg.event_tolerance, state_scale=cfg.state_scale, state_offset=cfg.state_offset)
+
+
+def _check_fmu_built(path: str) -> None:
+    """A missing FMU that is one of the project's own: say the command that builds it."""
+    from fmus import FMU_NAMES
+    p = Path(path)
+    if not p.exists() and p.suffix == ".fmu" and p.stem in FMU_NAMES:
+        raise ConfigError(f"FMU file {p} does not exist; it is one of the project's FMUs: build it with "
+                          f"`lbkan-fmu fmu build --out {p.parent} {p.stem}`")
+
+
+def _fmu_output_to(log_file) -> None:
+    """In a run's child process (:mod:`cosim.run.isolate`): file descriptors 1 and 2 into ``log_file``.
+
+    What an FMU's C code prints (``printf``, ``fprintf(stderr, ...)``) then
+    lands in ``fmu.log`` and never in the tool's own output.  Once per run,
+    not around every FMU call; the child reports to its parent through a pipe,
+    so nothing of the tool's own goes to these descriptors.  In the main
+    process (a library user's, or a test's) nothing is redirected.
+    """
+    import multiprocessing
+    import os
+    import sys
+
+    if multiprocessing.parent_process() is None:
+        return
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    fd = os.open(log_file, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.dup2(fd, 1)
+        os.dup2(fd, 2)
+    finally:
+        os.close(fd)
+
+
+def initial_state(cfg: sc.PlantConfig, plant, rng: np.random.Generator) -> tuple[np.ndarray | None, str]:
+    """``(x0, source)``: x(0) given, drawn from ``rng``, or None to keep the plant's own (``"fmu"``).
+
+    The default (``x0`` empty) draws, except for a plant that keeps its own
+    initial state by default (an FMU whose measured outputs are calculated).
+    """
+    how = cfg.x0 if isinstance(cfg.x0, str) else ("given" if cfg.x0 else getattr(plant, "x0_default", "draw"))
+    if how == "given":
+        return np.array(cfg.x0, dtype=float), "given"
+    if how == "fmu":
+        return None, "fmu"
+    return rng.uniform(cfg.x0_low, cfg.x0_high, size=len(plant.output_names)), "drawn"
