@@ -19,7 +19,7 @@ one ``(C, p)`` draw ``U(init_low, init_high)`` from
 
 Evaluation.  Blocks of 32 … 64 candidates advance together through the
 network's loop of :data:`cosim.loop.search_lanes.BLOCK_COSTS` (candidate index innermost,
-each lane bitwise equal to :func:`serial_costs`, the fused loop of
+each lane bitwise equal to :func:`~cosim.loop.search_lanes.serial_costs`, the fused loop of
 :mod:`cosim.loop.fused` keeping only the cost: :mod:`lbkan_fmu.networks.kan_batch`,
 :mod:`~lbkan_fmu.networks.dnn_batch`, :mod:`~lbkan_fmu.networks.lstm_batch`).  The tasks go to
 ``workers`` threads (the kernels release the GIL); a candidate's cost
@@ -41,7 +41,7 @@ import numpy as np
 from cosim.config import scenario as sc
 from cosim.errors import ConfigError, RunError
 from cosim.loop import stop
-from cosim.loop.search_lanes import BLOCK_COSTS, SearchLoop, serial_costs
+from cosim.loop.search_lanes import BLOCK_COSTS, SearchLoop
 from cosim.storage.init_files import SearchResult
 from cosim.run.runner import NETWORK_KINDS, architecture, build_network
 
@@ -52,8 +52,6 @@ KINDS = NETWORK_KINDS
 #: Candidates per block to choose from, :func:`block_size` (measured, one thread, 30 s:
 #: 16 → 1.12, 24 → 1.01, 32 → 0.98, 48 → 0.91 µs per candidate-step; 8 lanes are 2x slower).
 BLOCK_SIZES = (32, 40, 48, 56, 64)
-#: Candidates per task of the serial path (granularity of progress and load balance).
-CHUNK = 8
 
 
 def without_init(scenario: sc.Scenario) -> sc.Scenario:
@@ -138,26 +136,20 @@ def evaluate(problem: dict, thetas: np.ndarray, workers: int = 1, progress=None,
     """``J`` (C,) of every row of ``thetas`` (C, p) on ``problem`` (:func:`search_problem`).
 
     Blocks of ``block`` candidates (default :func:`block_size`; the last
-    block is padded with copies of its first row); a network without a
-    block loop: chunks of :data:`CHUNK` through :func:`serial_costs`.  ``progress(done, total)`` is called in this thread after
-    each task.
+    block is padded with copies of its first row) through the network's block
+    loop (:data:`cosim.loop.search_lanes.BLOCK_COSTS`: every network has one).
+    ``progress(done, total)`` is called in this thread after each task.
     """
     C = thetas.shape[0]
-    if problem.kind in BLOCK_COSTS:
-        size = block or block_size(C, max(1, workers))
-        block_costs = BLOCK_COSTS[problem.kind]
+    size = block or block_size(C, max(1, workers))
+    block_costs = BLOCK_COSTS[problem.kind]
 
-        def task(lo):
-            rows = thetas[lo:lo + size]
-            thT = np.empty((thetas.shape[1], size))
-            thT[:, :len(rows)] = rows.T
-            thT[:, len(rows):] = rows[:1].T
-            return block_costs(thT, problem)[:len(rows)]
-    else:
-        size = CHUNK
-
-        def task(lo):
-            return serial_costs(np.ascontiguousarray(thetas[lo:lo + size]), problem)
+    def task(lo):
+        rows = thetas[lo:lo + size]
+        thT = np.empty((thetas.shape[1], size))
+        thT[:, :len(rows)] = rows.T
+        thT[:, len(rows):] = rows[:1].T
+        return block_costs(thT, problem)[:len(rows)]
     costs = np.empty(C)
     done = 0
     pool = ThreadPoolExecutor(max_workers=max(1, min(workers, -(-C // size))))
