@@ -128,6 +128,11 @@ COMMON_SOURCES = ("common/fmu_types.h", "common/fmu_core.h", "common/fmu_core.c"
 
 _X = ("x1", "x2", "x3", "x4")
 _PAPER_DEPS = ((0, 1), (1, 2), (0, 1, 2, 3), (0, 1, 3))
+#: Time events that change nothing: a model-exchange master must still stop its solver at them.
+_EVENT_PARAMS = (
+    Param("event_period", 0.0, "time events at every multiple of event_period (0: none); nothing changes at "
+          "them, but a model-exchange master must end its solver steps there", "s"),
+)
 _PAPER = "the paper plant xdot = f(x) + u + d(t), n = 4"
 
 _RIGID_PARAMS = (
@@ -148,9 +153,9 @@ _FAULT_PARAMS = (
 MODELS: dict[str, ModelSpec] = {
     spec.name: spec
     for spec in (
-        ModelSpec("four_state_fmi2", "2.0", "four_state", _PAPER, _X, _PAPER_DEPS,
+        ModelSpec("four_state_fmi2", "2.0", "four_state", _PAPER, _X, _PAPER_DEPS, _EVENT_PARAMS,
                   headers=("four_state/paper_drift.h",)),
-        ModelSpec("four_state_fmi3", "3.0", "four_state", _PAPER, _X, _PAPER_DEPS,
+        ModelSpec("four_state_fmi3", "3.0", "four_state", _PAPER, _X, _PAPER_DEPS, _EVENT_PARAMS,
                   headers=("four_state/paper_drift.h",)),
         ModelSpec("rigid_body_fmi2", "2.0", "rigid_body", _RIGID, ("w1", "w2", "w3"), _ALL3, _RIGID_PARAMS,
                   state_unit="rad/s", rate_unit="rad/s2"),

@@ -92,6 +92,36 @@ def test_a_full_input_matrix_and_rk4_substeps(fmu_dir, tmp_path):
     assert_same(compiled, generic)
 
 
+@pytest.mark.parametrize("name", ["four_state_fmi2", "four_state_fmi3"])
+@pytest.mark.parametrize("period,n_sub,inside", [(0.0125, 1, True), (0.004, 1, False), (0.0037, 2, True)])
+def test_time_events_hand_the_step_to_the_plant_solver(fmu_dir, tmp_path, monkeypatch, name, period, n_sub,
+                                                       inside):
+    # A model-exchange FMU announcing time events (event_period; nothing changes at them): the kernel
+    # hands each step with an event to the plant's Python solver, which cuts its solver step there
+    # (inside: events fall inside solver steps; else on step ends, event mode only).
+    from cosim.loop import fmu_fast
+
+    handed = []
+    complete = fmu_fast._complete_me_step
+    monkeypatch.setattr(fmu_fast, "_complete_me_step", lambda *a: handed.append(a[5]) or complete(*a))
+    scen = _scenario(tmp_path, fmu_dir[name], "me", duration=0.5, plant=f"n_substeps = {n_sub}\n",
+                     start=f"event_period = {period}")
+    compiled, generic = _both(scen)
+    assert compiled[0]["loop"] == "fmu-compiled" and compiled[3].status == "truncated"
+    assert len(handed) == pytest.approx(0.5 / period, abs=1)
+    assert_same(compiled, generic)
+    plain = execute(scen.replace(plant__start_values={"event_period": 0.0}), 0)[1].arrays()["x"]
+    assert np.array_equal(plain, compiled[1]["x"]) != inside      # a cut solver step changes the numbers
+
+
+def test_a_negative_event_period_is_refused(fmu_dir, tmp_path):
+    from cosim.errors import RunError
+
+    scen = _scenario(tmp_path, fmu_dir["four_state_fmi2"], "me", start="event_period = -1.0")
+    with pytest.raises(RunError, match="event_period must be >= 0"):
+        execute(scen, 0)
+
+
 @pytest.mark.parametrize("mode,status,fragment", [
     (1, "terminated", "fmi2DoStep returned Discard at t=0.5"),
     (2, "failed", "fmi2DoStep returned Error at t=0.5"),

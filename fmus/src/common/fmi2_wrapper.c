@@ -202,7 +202,8 @@ fmi2Status fmi2EnterEventMode(fmi2Component c)
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
 {
     CHECK(c, MODE_EVENT, "fmi2NewDiscreteStates");
-    memset(eventInfo, 0, sizeof(*eventInfo));   /* no events, no discrete states */
+    memset(eventInfo, 0, sizeof(*eventInfo));   /* no discrete states; time events with event_period */
+    eventInfo->nextEventTimeDefined = core_next_time_event(M, &eventInfo->nextEventTime) ? fmi2True : fmi2False;
     return fmi2OK;
 }
 

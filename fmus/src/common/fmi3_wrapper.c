@@ -233,8 +233,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     *terminateSimulation = fmi3False;
     *nominalsOfContinuousStatesChanged = fmi3False;
     *valuesOfContinuousStatesChanged = fmi3False;
-    *nextEventTimeDefined = fmi3False;
-    *nextEventTime = 0.0;
+    *nextEventTimeDefined = core_next_time_event(M, nextEventTime) ? fmi3True : fmi3False;
     return fmi3OK;
 }
 

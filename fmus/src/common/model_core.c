@@ -47,6 +47,21 @@ void core_rhs(const ModelState *s, double t, const double *x, double *dx)
     for (i = 0; i < N_STATES; i++) dx[i] = f[i] + s->u[i] + d;
 }
 
+int core_next_time_event(const ModelInstance *m, double *next)
+{
+#ifdef RP_event_period
+    const double period = m->s.rp[RP_event_period];
+    if (period > 0.0) {
+        /* The event at the current time is the one being handled: the next multiple after it. */
+        *next = (floor(m->s.time / period + 1e-9) + 1.0) * period;
+        return 1;
+    }
+#endif
+    (void)m;
+    *next = 0.0;
+    return 0;
+}
+
 static void euler_substep(ModelState *s, double ts, double hs)
 {
     double k1[N_STATES];

@@ -31,6 +31,13 @@ void model_drift(const ModelState *s, const double *x, double *f)
 
 Status model_validate(ModelInstance *m)
 {
+#ifdef RP_event_period
+    if (!(m->s.rp[RP_event_period] >= 0.0)) {
+        core_log(m, STATUS_ERROR, "logStatusError", "event_period must be >= 0 (0: no time events), got %g",
+                 m->s.rp[RP_event_period]);
+        return STATUS_ERROR;
+    }
+#endif
     (void)m;
     return STATUS_OK;
 }
