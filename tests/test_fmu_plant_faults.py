@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -113,6 +114,17 @@ def test_no_binary_for_this_platform(fmu_dir, tmp_path, tmp_root):
     other = rewrite(src, tmp_path / "winonly.fmu", drop=lambda n: n.startswith("binaries/"),
                     add={"binaries/win64/four_state_fmi2.dll": b"MZ"})
     bad(lambda: FMUPlant(other, U, X), tmp_root, "winonly.fmu", "binaries for: win64")
+
+
+def test_a_binary_that_does_not_load(fmu_dir, tmp_path, tmp_root):
+    # Not a shared library: the one-line error, and the process still in its own working directory
+    # (fmpy leaves it in the binaries folder, deleted with the extraction, when loading fails).
+    src = fmu_dir["four_state_fmi2"]
+    member = next(n for n in zipfile.ZipFile(src).namelist() if n.endswith(".so"))
+    broken = rewrite(src, tmp_path / "broken.fmu", drop=lambda n: n == member, add={member: b"not a library"})
+    cwd = os.getcwd()
+    bad(lambda: FMUPlant(broken, U, X), tmp_root, "broken.fmu", "cannot load its binary")
+    assert os.getcwd() == cwd
 
 
 def test_unsafe_or_oversized_archive(fmu_dir, tmp_path, tmp_root):

@@ -112,8 +112,14 @@ class _Binding:
         self.md = md
         self.unzipdir = pathlib.Path(unzipdir)
         self.instance_name = instance_name
-        self.fmu = self.CLASSES[kind](guid=md.guid, unzipDirectory=str(unzipdir),
-                                      modelIdentifier=iface.modelIdentifier, instanceName=instance_name)
+        cwd = os.getcwd()
+        try:
+            self.fmu = self.CLASSES[kind](guid=md.guid, unzipDirectory=str(unzipdir),
+                                          modelIdentifier=iface.modelIdentifier, instanceName=instance_name)
+        finally:
+            # fmpy changes into the binaries folder to load the library and, when loading fails, does not
+            # change back: the folder goes with the extraction, leaving the process in no directory.
+            os.chdir(cwd)
         self.dll = self.fmu.dll
         self.c = None
         self._keep: list = []

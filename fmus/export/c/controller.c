@@ -412,6 +412,13 @@ Status core_set_bool(ModelInstance *m, unsigned vr, int value)
 
 size_t core_n_states(void) { return 0; }
 
+int core_next_time_event(const ModelInstance *m, double *next)
+{
+    (void)m;
+    *next = 0.0;
+    return 0;
+}
+
 Status core_get_states(ModelInstance *m, double *x, size_t nx)
 {
     (void)x;

@@ -119,5 +119,7 @@ Status core_get_states(ModelInstance *m, double *x, size_t nx);
 Status core_set_states(ModelInstance *m, const double *x, size_t nx);
 Status core_get_nominals(ModelInstance *m, double *nominals, size_t nx);
 Status core_get_derivatives(ModelInstance *m, double *dx, size_t nx);
+/* Time events: the next one after the current time into *next; 1 if there is one, else 0. */
+int core_next_time_event(const ModelInstance *m, double *next);
 
 #endif

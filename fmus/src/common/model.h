@@ -62,8 +62,4 @@ Status model_before_step(ModelInstance *m, double t, double h);
 
 void core_rhs(const ModelState *s, double t, const double *x, double *dx);
 
-/* The next time event after the current time into *next: 1 if there is one
- * (a model with a positive event_period parameter), else 0. */
-int core_next_time_event(const ModelInstance *m, double *next);
-
 #endif
