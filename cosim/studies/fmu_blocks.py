@@ -32,8 +32,8 @@ def batch_unfit(plant, controller) -> str:
     """Why the search scenario's candidates go one at a time (``""``: they can go in blocks)."""
     if plant.kind != "cs":
         return "model exchange (the solver's events are handled per instance in Python)"
-    if compiled_unfit(plant):
-        return compiled_unfit(plant)
+    if why := compiled_unfit(plant):
+        return why
     if plant.model_description.coSimulation.canBeInstantiatedOnlyOncePerProcess:
         return "the FMU can be instantiated only once per process"
     if not isinstance(controller, LyapunovController) or isinstance(controller, ActuatedController):
