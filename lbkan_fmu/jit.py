@@ -90,6 +90,7 @@ class _Lazy:
 
 _import_numba()
 
+import numpy as np  # noqa: E402
 from numba import config, njit  # noqa: E402  (after _import_numba)
 
 _PACKAGES = ("lbkan_fmu", "plants", "cosim")
@@ -157,3 +158,15 @@ def interpreted(fn):
         if getattr(names.get(name), "py_func", None) is not None:
             names[name] = interpreted(names[name])
     return done
+
+
+@inline_kernel
+def ix(i):
+    """``i`` as an unsigned index: numba then leaves out the wrap-around of negative indices.
+
+    For indices non-negative by construction, which numba cannot know: it
+    gives every signed index a compare-and-select for ``a[-1]`` (in the KAN's
+    forward pass, about a fifth of the instructions).  Add such indices only
+    to each other: numba types ``uint64 + int64`` as a float.
+    """
+    return np.uint64(i)

@@ -29,7 +29,8 @@ from lbkan_fmu.actuation import MAP_FULL
 from lbkan_fmu.actuation_kernels import actuate
 from lbkan_fmu.networks.dnn_kernels import dnn_forward, dnn_vjp
 from lbkan_fmu.jit import inline_kernel, kernel
-from lbkan_fmu.networks.kan_kernels import kan_add_vjp, kan_backward, kan_backward_add, kan_forward, kan_track_ranges
+from lbkan_fmu.networks.kan_backprop import kan_add_vjp, kan_backward, kan_backward_add
+from lbkan_fmu.networks.kan_kernels import kan_forward, kan_track_ranges
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
 from lbkan_fmu.law import GAMMA, K_E, K_S, THETA_BAR, control_law, dot, projection_coefficient, rescale_to_ball, scale
 from lbkan_fmu.networks.lstm_kernels import lstm_commit, lstm_forward, lstm_vjp

@@ -20,7 +20,8 @@ from lbkan_fmu.networks.bspline import basis
 from lbkan_fmu import jit
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.networks.base import KIND_KAN, KernelNetwork
-from lbkan_fmu.networks.kan_kernels import kan_forward, kan_vjp, kan_work_size, silu
+from lbkan_fmu.networks.kan_backprop import kan_vjp
+from lbkan_fmu.networks.kan_kernels import kan_forward, kan_work_size, silu
 
 #: Default grid range of the first layer: it must cover x(0) ~ U(-8, 8) (docs/method.md §6).
 FIRST_LAYER_RANGE = (-8.0, 8.0)

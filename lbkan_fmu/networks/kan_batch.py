@@ -236,8 +236,8 @@ def kan_batch_backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec):
 
     Fills ``dlt``, ``vec[V_TG] = θ̂ᵀΦ̂'ᵀe`` (of the θ̂ before the step) and
     ``vec[V_G2] = ‖Φ̂'ᵀe‖²``.  The sums run in the order of
-    :func:`lbkan_fmu.networks.kan_kernels.kan_backward`; each entry of ``θ̂`` gets its
-    one product after it has been read, as :func:`~lbkan_fmu.networks.kan_kernels.kan_add_vjp`
+    :func:`lbkan_fmu.networks.kan_backprop.kan_backward`; each entry of ``θ̂`` gets its
+    one product after it has been read, as :func:`~lbkan_fmu.networks.kan_backprop.kan_add_vjp`
     adds it (dense: inactive features add exact zeros).  Block ``l`` of
     ``Φ̂'ᵀe`` is ``vec(δ_{l+1} X_lᵀ)``: its squared norm is
     ``Σ_i ‖X_{l,i}‖² ‖δ_{l+1}‖²`` (used only for the norm estimate).
