@@ -64,6 +64,12 @@ def _backward(e, theta, ip, work, alpha, add):
     """
     if ip[2] == 3:
         return _backward_cubic(e, theta, ip, work, alpha, add)
+    return _backward_any(e, theta, ip, work, alpha, add)
+
+
+@inline_kernel
+def _backward_any(e, theta, ip, work, alpha, add):
+    """:func:`_backward` for any spline degree: one feature's sum after the other."""
     L, k, M1, slot, dlt = _backward_layout(ip)
     toff, a_off, c_off, d_out = _backward_start(e, ip, work)
     tg = 0.0
