@@ -114,10 +114,18 @@ config.CACHE_DIR = str(_cache_dir())
 
 kernel = njit(cache=True, error_model="numpy")
 inline_kernel = njit(cache=True, error_model="numpy", inline="always")
+# A kernel of the control step, which makes no arrays (it only reads and
+# writes the ones it is handed), compiled without numba's reference counts:
+# a compiled function counts a reference to every array it is handed and to
+# every array an inlined helper binds, an atomic increment and decrement
+# each, ~58 pairs in a Lb-KAN step, a quarter of the forward pass's time.
+# numba refuses to compile an allocation in such a function.
+step_kernel = njit(cache=True, error_model="numpy", _nrt=False)
 # Relaxed FP (reassociation, FMA, reciprocals) lets LLVM vectorise the
 # reductions over θ̂, the only long loops of a step; NaN and infinity
-# semantics are kept so that divergence is still seen.
-vector_kernel = njit(cache=True, error_model="numpy", fastmath={"reassoc", "nsz", "arcp", "contract", "afn"})
+# semantics are kept so that divergence is still seen.  No reference counts either.
+vector_kernel = njit(cache=True, error_model="numpy", fastmath={"reassoc", "nsz", "arcp", "contract", "afn"},
+                     _nrt=False)
 
 
 _interpreted: dict = {}

@@ -28,7 +28,7 @@ import numpy as np
 from lbkan_fmu.actuation import MAP_FULL
 from lbkan_fmu.actuation_kernels import actuate
 from lbkan_fmu.networks.dnn_kernels import dnn_forward, dnn_vjp
-from lbkan_fmu.jit import inline_kernel, kernel
+from lbkan_fmu.jit import inline_kernel, step_kernel
 from lbkan_fmu.networks.kan_backprop import kan_add_vjp, kan_backward, kan_backward_add
 from lbkan_fmu.networks.kan_kernels import kan_forward, kan_track_ranges
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
@@ -130,7 +130,7 @@ def net_commit(kind, state, work):
         lstm_commit(state, work)
 
 
-@kernel
+@step_kernel
 def lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges):
     """One sample of the adaptive controller; updates ``theta`` and ``state`` in place.
 
@@ -194,7 +194,7 @@ def lb_update(kind, e, theta, state, ip, fp, work, g, gains, h):
     return rescale_to_ball(theta, theta_bar)
 
 
-@kernel
+@step_kernel
 def lb_step_actuated(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, v, phi, ranges, act, u,
                      clipped, counts):
     """:func:`lb_step` with the input map and limits of :mod:`lbkan_fmu.actuation` inside the step.

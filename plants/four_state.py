@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lbkan_fmu.jit import inline_kernel, interpreted, kernel
+from lbkan_fmu.jit import inline_kernel, interpreted, kernel, step_kernel
 
 from lbkan_fmu.errors import ConfigError
 
@@ -140,9 +140,12 @@ def advance_lanes(t, h, x, u, f, pp, work, pt):
     _rk4_flat(t, h, x.reshape(-1), u.reshape(-1), f.reshape(-1), C, pp, work.reshape((5, 4 * C)), pt)
 
 
-@inline_kernel
+@step_kernel
 def advance_known(t, h, x, u, f, pp, work, pt):
-    """:func:`advance_lanes` for one state ``x`` (4,), ``u`` (4,), with ``f = f(x)`` (4,) known."""
+    """:func:`advance_lanes` for one state ``x`` (4,), ``u`` (4,), with ``f = f(x)`` (4,) known.
+
+    A function of its own, without reference counts (:data:`lbkan_fmu.jit.step_kernel`): inlined into
+    a loop that counts them, its views of ``work`` cost an atomic pair each."""
     _rk4_flat(t, h, x, u, f, 1, pp, work.reshape((5, 4)), pt)
 
 

@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lbkan_fmu.jit import kernel
+from lbkan_fmu.jit import kernel, step_kernel
 from lbkan_fmu.lyapunov import lb_step, lb_step_actuated, unpack
 
 from cosim.loop.observers import first_marks, record_common, record_row
@@ -91,15 +91,23 @@ def fmu_loop(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_ba
     limit : float
         ``[run] state_limit``.
     """
+    marks = np.empty(2, np.int64)
+    first_marks(rec, k_begin, marks)
+    return _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base, snap_base, limit,
+                  np.empty((4, x.shape[0])), marks)
+
+
+@step_kernel
+def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base, snap_base, limit, vecs, marks):
+    """The steps of :func:`fmu_loop` on its scratch (``vecs`` (4, n), the record's ``marks``), without
+    reference counts (:data:`lbkan_fmu.jit.step_kernel`, as :func:`cosim.loop.fused.fused_loop`'s)."""
     n = x.shape[0]
-    e, er, xd, xd_dot = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    e, er, xd, xd_dot = vecs[0], vecs[1], vecs[2], vecs[3]
     phi, every = ctrl.phi, rec.every
     kind, theta, state, ip, fp, wk, g, gains, ranges = unpack(ctrl)
     u, v, f, y = ex.u, ex.v, ex.f, ex.y
     warn, irep, frep = ex.warn, ex.irep, ex.frep
     n_u = u.shape[0]
-    marks = np.empty(2, np.int64)
-    first_marks(rec, k_begin, marks)
     for k in range(k_begin, k_end):
         t = t0 + k * h
         sinusoid_into(t, ref, xd, xd_dot)

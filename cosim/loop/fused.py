@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from lbkan_fmu.jit import kernel
+from lbkan_fmu.jit import kernel, step_kernel
 
 from cosim.loop import stop
 from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
@@ -57,13 +57,24 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
         ``[run] state_limit``.
     """
     n = x.shape[0]
-    e, u, f, xd, xd_dot = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     work, pt = scratch(1)
+    marks = np.empty(2, np.int64)
+    first_marks(rec, k_begin, marks)
+    return _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, np.empty((5, n)),
+                  work, pt, marks)
+
+
+@step_kernel
+def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, vecs, work, pt,
+           marks):
+    """The steps of :func:`fused_loop` on its scratch (``vecs`` (5, n), the plant's ``work``, ``pt``, the
+    record's ``marks``): a function without reference counts (:data:`lbkan_fmu.jit.step_kernel`), which
+    cannot make arrays, so the shell above makes them."""
+    n = x.shape[0]
+    e, u, f, xd, xd_dot = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
     phi = ctrl.phi
     # The record's arrays taken out once: read from the tuple inside the loop they cost ~7 % of a step.
     kind, theta, state, ip, fp, wk, g, gains, ranges = unpack(ctrl)
-    marks = np.empty(2, np.int64)
-    first_marks(rec, k_begin, marks)
     for k in range(k_begin, k_end):
         t = t0 + k * h
         sinusoid_into(t, ref, xd, xd_dot)

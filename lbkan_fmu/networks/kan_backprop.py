@@ -10,7 +10,7 @@ closed form ``Ψ̂'_lᵀ e = vec(δ_{l+1} X_lᵀ)`` evaluated right to left
 
 from __future__ import annotations
 
-from lbkan_fmu.jit import inline_kernel, ix, kernel
+from lbkan_fmu.jit import inline_kernel, ix, step_kernel
 from lbkan_fmu.networks.kan_kernels import delta_base
 
 @inline_kernel
@@ -21,7 +21,7 @@ def _backward_layout(ip):
     return ip[0], k, ip[1] + k + 1, 3 + 2 * (k + 1), delta_base(ip)
 
 
-@kernel
+@step_kernel
 def kan_backward(e, theta, ip, fp, work):
     """Back-propagate ``e``: the deltas ``δ_l = Ξ_lᵀ δ_{l+1}`` into ``work``; return ``θᵀ Φ̂'ᵀ e``.
 
@@ -43,7 +43,7 @@ def kan_backward(e, theta, ip, fp, work):
     return _backward(e, theta, ip, work, 0.0, False)
 
 
-@kernel
+@step_kernel
 def kan_backward_add(e, alpha, theta, ip, fp, work):
     """:func:`kan_backward` and then :func:`kan_add_vjp` (``θ += α Φ̂'ᵀ e``) in one pass over ``θ``.
 
@@ -192,7 +192,7 @@ def _backward_cubic(e, theta, ip, work, alpha, add):
     return tg
 
 
-@kernel
+@step_kernel
 def kan_add_vjp(alpha, target, ip, fp, work):
     """``target += α Φ̂'ᵀ e`` touching only the non-zeros (after :func:`kan_backward`).
 
@@ -231,7 +231,7 @@ def _add_vjp(alpha, target, ip, work, k):
         c_off += n_in * slot
 
 
-@kernel
+@step_kernel
 def kan_vjp(e, theta, ip, fp, work, g):
     """``g = Φ̂'(x, θ)ᵀ e`` as a dense vector, for the ``x`` of the last :func:`kan_forward`.
 

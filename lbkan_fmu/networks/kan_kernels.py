@@ -26,7 +26,7 @@ evaluated right to left (``δ_{L+1} = e``, ``δ_l = Ξ_lᵀ δ_{l+1}``), in
 from __future__ import annotations
 
 import numpy as np
-from lbkan_fmu.jit import inline_kernel, ix, kernel
+from lbkan_fmu.jit import inline_kernel, ix, kernel, step_kernel
 
 from lbkan_fmu.networks.bspline import local_basis
 
@@ -69,7 +69,7 @@ def kan_work_size(ip):
     return delta_base(ip) + _n_activations(ip)
 
 
-@kernel
+@step_kernel
 def kan_forward(x, theta, ip, fp, work, out):
     """``out = Φ̂(x, θ)``; caches each node's features in ``work`` for :func:`kan_vjp`.
 
@@ -159,7 +159,7 @@ def _forward(x, theta, ip, fp, work, out, k):
         out[j] = work[act + j]
 
 
-@kernel
+@step_kernel
 def kan_track_ranges(ip, work, ranges):
     """Widen ``ranges`` (2, n_nodes) to the node inputs of the last :func:`kan_forward`.
 
