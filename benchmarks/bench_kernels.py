@@ -48,26 +48,26 @@ except ImportError:         # a tree before the back-propagation had its module 
 from plants.four_state import advance_known, drift, scratch
 
 
-@njit
+@njit(cache=True)
 def _reference(n, ref, xd, xd_dot):
     for k in range(n):
         sinusoid_into(k * 1e-3, ref, xd, xd_dot)
 
 
-@njit
+@njit(cache=True)
 def _forward(n, x, theta, ip, fp, work, phi):
     for k in range(n):
         x[0] = 0.3 + 1e-6 * (k % 7)         # the input moves, so no call can be hoisted
         kan_forward(x, theta, ip, fp, work, phi)
 
 
-@njit
+@njit(cache=True)
 def _backward_add(n, e, theta, ip, fp, work):
     for k in range(n):
         kan_backward_add(e, 1e-12, theta, ip, fp, work)
 
 
-@njit
+@njit(cache=True)
 def _sums(n, theta):
     s = 0.0
     for k in range(n):
@@ -75,14 +75,14 @@ def _sums(n, theta):
     return s
 
 
-@njit
+@njit(cache=True)
 def _drift(n, x, f):
     for k in range(n):
         x[0] = 0.3 + 1e-6 * (k % 7)
         drift(x, f)
 
 
-@njit
+@njit(cache=True)
 def _rk4(n, x, u, f, pp, work, pt):
     for k in range(n):
         x[0] = 0.3 + 1e-6 * (k % 7)
@@ -90,7 +90,7 @@ def _rk4(n, x, u, f, pp, work, pt):
         advance_known(k * 1e-3, 1e-3, x, u, f, pp, work, pt)
 
 
-@njit
+@njit(cache=True)
 def _lb_step(n, kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, u, phi, ranges):
     s = 0.0
     for k in range(n):
@@ -158,7 +158,10 @@ def counted_child(out: str) -> None:
 def counted() -> None:
     if not (shutil.which("valgrind") and shutil.which("callgrind_control")):
         sys.exit("bench_kernels: --callgrind 1 needs valgrind and callgrind_control on PATH")
-    names = list(jobs())                            # compile or load outside valgrind
+    runs = jobs()
+    for run in runs.values():                       # compile (into the cache) outside valgrind
+        run(10)
+    names = list(runs)
     with tempfile.TemporaryDirectory(prefix="bench_kernels_") as tmp:
         out = Path(tmp) / "cg.out"
         p = subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}",
