@@ -47,11 +47,12 @@ def kan_backward(e, theta, ip, fp, work):
 def kan_backward_add(e, alpha, theta, ip, fp, work):
     """:func:`kan_backward` and then :func:`kan_add_vjp` (``θ += α Φ̂'ᵀ e``) in one pass over ``θ``.
 
-    Each entry is read for the back-propagation and then given its update,
-    the very operations of the two calls in their order, so ``θ`` and the
-    deltas are bitwise theirs.  Only for an update that does not depend on
-    ``θᵀ Φ̂'ᵀ e`` (the projection
-    is known to be inactive); returns 0.
+    Each entry is read for the back-propagation before it is given its
+    update, the very operations of the two calls, so ``θ`` and the deltas
+    are bitwise theirs — except the deltas of the first layer's inputs,
+    which nothing reads and the cubic code does not form.  Only for an
+    update that does not depend on ``θᵀ Φ̂'ᵀ e`` (the projection is known to
+    be inactive); returns 0.
     """
     return _backward(e, theta, ip, work, alpha, True)
 

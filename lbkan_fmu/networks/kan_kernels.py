@@ -71,7 +71,8 @@ def kan_work_size(ip):
 
 @step_kernel
 def kan_forward(x, theta, ip, fp, work, out):
-    """``out = Φ̂(x, θ)``; caches each node's features in ``work`` for :func:`kan_vjp`.
+    """``out = Φ̂(x, θ)``; caches each node's features in ``work`` for the back-propagation
+    (:mod:`lbkan_fmu.networks.kan_backprop`).
 
     Parameters
     ----------
