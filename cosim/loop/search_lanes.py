@@ -169,10 +169,8 @@ def kan_block_start(thT, loop):
 @inline_kernel
 def kan_block_control(k, loop, thT, kb, x, xd, xd_dot, e, u, phi):
     """Step ``k`` of a KAN block up to the plant: :func:`_block_head` and the batched Lb-KAN step; its time."""
-    act, dlt, X, dX, span, tmp, cols, vec = kb
-    t = _block_head(k, loop, xd, xd_dot, thT, vec)
-    kan_batch_lb_step(x, xd, xd_dot, thT, loop.ip, loop.fp, loop.gains, loop.h, act, dlt, X, dX, span, tmp, cols,
-                      vec, e, u, phi)
+    t = _block_head(k, loop, xd, xd_dot, thT, kb[7])
+    kan_batch_lb_step(x, xd, xd_dot, thT, loop.ip, loop.fp, loop.gains, loop.h, kb, e, u, phi)
     return t
 
 

@@ -38,7 +38,13 @@ layers, ``n_nodes = Σ_{l<L} n_l`` edge inputs): ``act``, ``dlt`` (n_act, C)
 activations and back-propagated deltas; ``X``, ``dX`` (n_nodes, M+1, C)
 features ``[b, B_0 … B_{M−1}]`` and derivatives; ``span`` (n_nodes, 2) int,
 the rows of ``X`` in use; ``tmp`` (10, C) scratch; ``cols`` (C, p) copies of
-the candidates near the ball; ``vec`` (8, C) per-candidate scalars (rows ``V_*``).
+the candidates near the ball; ``vec`` (8, C) per-candidate scalars (rows ``V_*``);
+``rows`` (M+1,) int and ``buf`` (2(k+1),), the forward pass's scratch.
+
+The kernels of the step make no arrays and are compiled without numba's
+reference counts (:data:`lbkan_fmu.jit.step_kernel`): every view of a row
+(``thT[r]``, ``act[o]``, ``X[a]``) would otherwise count a reference, an
+atomic pair, a few hundred per block step.
 """
 
 from __future__ import annotations
@@ -46,14 +52,14 @@ from __future__ import annotations
 import numpy as np
 
 from lbkan_fmu.networks.bspline import local_basis
-from lbkan_fmu.jit import inline_kernel, kernel
+from lbkan_fmu.jit import inline_kernel, kernel, step_kernel
 from lbkan_fmu.law import GAMMA, THETA_BAR
 from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_T1, V_T2, V_TG, batch_law, batch_norm_finish, kan_batch_finish,
                                                 kan_batch_gather_near)
 
 @kernel
 def kan_batch_arrays(ip, n_cand):
-    """Zeroed scratch of one block of ``n_cand`` candidates: ``(act, dlt, X, dX, span, tmp, cols, vec)``."""
+    """Zeroed scratch of one block of ``n_cand`` candidates: ``(act, dlt, X, dX, span, tmp, cols, vec, rows, buf)``."""
     L, G, k = ip[0], ip[1], ip[2]
     n_act = ip[3]
     n_nodes = 0
@@ -65,7 +71,7 @@ def kan_batch_arrays(ip, n_cand):
     m1 = G + k + 1
     return (np.zeros((n_act, n_cand)), np.zeros((n_act, n_cand)), np.zeros((n_nodes, m1, n_cand)),
             np.zeros((n_nodes, m1, n_cand)), np.zeros((n_nodes, 2), dtype=np.int64), np.zeros((10, n_cand)),
-            np.zeros((n_cand, p)), np.zeros((8, n_cand)))
+            np.zeros((n_cand, p)), np.zeros((8, n_cand)), np.zeros(m1, dtype=np.int64), np.zeros(2 * (k + 1)))
 
 
 @inline_kernel
@@ -187,8 +193,8 @@ def _add_rows(acc, thT, Xa, base, stride, rows, n_rows):
             acc[c] += t0[c] * x0[c]
 
 
-@kernel
-def kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, phi):
+@step_kernel
+def kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi):
     """``phi[:, c] = Φ̂(x[:, c], thT[:, c])`` for every candidate ``c``; fills ``act``, ``X``, ``dX``.
 
     Parameters
@@ -197,20 +203,18 @@ def kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, phi):
     thT : ndarray, shape (p, C)
     ip, fp : ndarray
         Packed architecture (:mod:`lbkan_fmu.networks.kan_kernels`).
-    act, X, dX, span, tmp : ndarray
+    act, X, dX, span, tmp, rows, buf : ndarray
         Block arrays (module docstring).
     phi : ndarray, shape (n_{L+1}, C)
     """
     L, G, k = ip[0], ip[1], ip[2]
     M1 = G + k + 1
     C = thT.shape[1]
-    buf = np.empty(2 * (k + 1))
     for i in range(ip[3]):
         for c in range(C):
             act[i, c] = x[i, c]
     a_off = 0
     toff = 0
-    rows = np.empty(M1, dtype=np.int64)
     for l in range(L):
         n_in, n_out = ip[3 + l], ip[4 + l]
         for i in range(n_in):
@@ -230,7 +234,7 @@ def kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, phi):
             phi[j, c] = act[a_off + j, c]
 
 
-@kernel
+@step_kernel
 def kan_batch_backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec):
     """Back-propagate ``e`` (n_{L+1}, C) and take the step ``thT += α Φ̂'ᵀe``, in one pass over ``θ̂``.
 
@@ -297,8 +301,8 @@ def kan_batch_backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec):
             a_off -= ip[2 + l]
 
 
-@kernel
-def kan_batch_lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, act, dlt, X, dX, span, tmp, cols, vec, e, u, phi):
+@step_kernel
+def kan_batch_lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
     """:func:`lbkan_fmu.lyapunov.lb_step` (KAN) for every candidate of a block; updates ``thT``.
 
     Call :func:`kan_batch_norm_sync` before the first step (and every few
@@ -314,12 +318,13 @@ def kan_batch_lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, act, dlt, X, dX, spa
         ``θ̂_k`` on entry, ``θ̂_{k+1}`` on return.
     ip, fp, gains, h
         As for ``lb_step``.
-    act, dlt, X, dX, span, tmp, cols, vec : ndarray
-        Block arrays (:func:`kan_batch_arrays`).
+    kb : tuple of ndarray
+        The block arrays ``(act, dlt, X, dX, span, tmp, cols, vec, rows, buf)`` (:func:`kan_batch_arrays`).
     e, u, phi : ndarray, shape (n, C)
         Outputs: tracking error, control input and ``Φ̂(x_k, θ̂_k)``.
     """
-    kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, phi)
+    act, dlt, X, dX, span, tmp, cols, vec, rows, buf = kb
+    kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi)
     batch_law(x, xd, xd_dot, phi, gains, e, u)
     theta_bar = gains[THETA_BAR]
     hg = h * gains[GAMMA]

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lbkan_fmu.jit import inline_kernel, kernel
+from lbkan_fmu.jit import inline_kernel, step_kernel
 from lbkan_fmu.law import K_E, K_S, dot, projection_coefficient, rescale_to_ball, scale
 
 #: Safety band: a candidate whose ``‖θ̂‖²`` may be above ``θ̄²(1 − NEAR)`` gets
@@ -47,7 +47,7 @@ def _rel_rounding(p):
     return 4.0 * (p + 64) * 2.0 ** -53
 
 
-@kernel
+@step_kernel
 def kan_batch_norm_sync(thT, vec):
     """Re-sum the ``‖θ̂‖²`` estimates (any order) and reset their error bounds."""
     C = thT.shape[1]
@@ -62,7 +62,7 @@ def kan_batch_norm_sync(thT, vec):
         err[c] = rel * n2[c]
 
 
-@kernel
+@step_kernel
 def kan_batch_gather_near(thT, theta_bar, vec, cols):
     """Copy ``θ̂_k`` of every candidate that may be on the ball into ``cols[c]`` (C, p); flag it.
 
@@ -102,7 +102,7 @@ def _lane_add(alpha, col, ip, X, span, dlt, c):
         a_off += n_in
 
 
-@kernel
+@step_kernel
 def kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols):
     """Complete ``lb_step``'s update after :func:`kan_batch_backward_add`, and the norm estimates.
 
@@ -123,7 +123,7 @@ def kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols):
             flag[c] = 2.0 if changed else 1.0
 
 
-@kernel
+@step_kernel
 def dense_batch_redo(gl, theta_bar, hg, vec, cols):
     """:func:`lbkan_fmu.lyapunov.lb_update` for a dense ``Φ̂'ᵀe`` on each lane flagged by :func:`kan_batch_gather_near`.
 
@@ -160,7 +160,7 @@ def batch_law(x, xd, xd_dot, phi, gains, e, u):
             u[i, c] = -phi[i, c] - k_e * e[i, c] - k_s * np.sign(e[i, c]) + xd_dot[i]
 
 
-@kernel
+@step_kernel
 def batch_norm_finish(thT, theta_bar, hg, vec, cols):
     """The norm estimates after a block's step, and the copy-back of the lanes redone exactly.
 
@@ -195,13 +195,9 @@ def batch_norm_finish(thT, theta_bar, hg, vec, cols):
         n_copy += changed
     if n_copy == 0:
         return
-    lanes = np.empty(n_copy, dtype=np.int64)
-    n_copy = 0
-    for c in range(C):
-        if flag[c] == 2.0:
-            lanes[n_copy] = c
-            n_copy += 1
-    # Row by row for all of them: each row of thT is touched once.
+    # Row by row for all of them: each row of thT is touched once (no list
+    # of the lanes: this kernel makes no arrays, :data:`lbkan_fmu.jit.step_kernel`).
     for r in range(p):
-        for c in lanes:
-            thT[r, c] = cols[c, r]
+        for c in range(C):
+            if flag[c] == 2.0:
+                thT[r, c] = cols[c, r]
