@@ -88,7 +88,59 @@ class _Lazy:
         return getattr(importlib.import_module(self._name), attr)
 
 
+#: The C math functions of the kernels that are bound straight to the C library (:func:`_bind_libm`).
+LIBM_DIRECT = ("exp", "sin", "cos", "tanh")
+
+
+def _bind_libm():
+    """Have compiled code call the C library's ``exp``, ``sin``, ``cos``, ``tanh`` directly.
+
+    numba binds every C math function to a stub in its helper library
+    (``numba_exp`` …, a call that forwards its argument), and that library
+    is linked against glibc 2.17's symbol versions: its ``exp`` is glibc's
+    compatibility wrapper ``exp@GLIBC_2.2.5`` (SVID error handling around the
+    same ``__exp``), not today's ``exp@@GLIBC_2.29``.  The search block calls
+    ~50 of these per candidate-step (the plant's drift, four times; SiLU);
+    perf put the stubs and the wrapper at ~5 % of its time.  The values are
+    the same: the stub adds nothing, and the wrapper returns ``__exp``'s
+    result (errno aside; overflow inf and underflow 0 either way).  So
+    once numba has installed its bindings (at its first compile or cache load)
+    these four are rebound to what the dynamic linker gives for the name,
+    glibc's current versions.  Elsewhere than glibc, or another numba, it
+    does nothing.
+    """
+    try:
+        if not os.confstr("CS_GNU_LIBC_VERSION").startswith("glibc"):
+            return
+        import ctypes
+
+        import llvmlite.binding as ll
+        from numba.core import externals
+
+        installer = externals.c_math_functions
+        numba_install = installer._do_install
+    except (AttributeError, ImportError, OSError, ValueError):
+        return
+    process = ctypes.CDLL(None)         # the process's global symbols: libm is loaded (numpy, Python)
+
+    def bind():
+        for name in LIBM_DIRECT:
+            address = ctypes.cast(getattr(process, name, None), ctypes.c_void_p).value
+            if address:
+                ll.add_symbol(name, address)
+
+    def install(context):
+        numba_install(context)
+        bind()
+
+    if installer._installed:            # numba's target already set up: for the code loaded from now on
+        bind()
+    else:
+        installer._do_install = install
+
+
 _import_numba()
+_bind_libm()
 
 import numpy as np  # noqa: E402
 from numba import config, njit  # noqa: E402  (after _import_numba)
