@@ -5,7 +5,10 @@ and plant, prints per call of each kernel: the reference, the KAN's forward
 pass, its back-propagation with the update fused in (the step inside the
 ball), the two sums over ``θ̂`` (``‖θ̂‖²`` and the rescale), the plant's drift,
 its RK4 step (with the drift of ``x_k``) and the whole ``lb_step`` — each in
-a compiled loop of its own, so that no Python runs between calls.
+a compiled loop of its own, so that no Python runs between calls — and a
+step of the Monte Carlo search's block of 48 candidates (the loop of
+``init-search``, plant and cost included; a call is one step of all 48, so
+per candidate-step divide by 48; ``--calls`` / 100 of them are timed).
 
 * default: ns per call, the median of ``--reps`` interleaved timings of
   ``--calls`` calls (wall time: on a busy machine compare within one run);
@@ -36,7 +39,9 @@ from numba import njit
 
 from cosim.config import scenario as sc
 from cosim.loop.reference import sinusoid_into
+from cosim.loop.search_lanes import kan_block_costs
 from cosim.run.runner import setup
+from cosim.studies.init_search import draw_candidates, search_problem
 from lbkan_fmu.law import dot, rescale_to_ball
 from lbkan_fmu.lyapunov import lb_step, unpack
 from lbkan_fmu.networks.kan_kernels import kan_forward
@@ -99,8 +104,19 @@ def _lb_step(n, kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, u,
     return s
 
 
+#: Candidates of the search block's job; its calls are timed at ``--calls`` / BLOCK_CALLS.
+BLOCK, BLOCK_CALLS = 48, 100
+
+
+def _block(loop, thetas, n):
+    """``n`` steps of a search block from ``thetas`` (C, p) on ``loop`` (a SearchLoop)."""
+    return kan_block_costs(np.ascontiguousarray(thetas.T), loop._replace(n_steps=n))
+
+
 def jobs():
     """``{name: run(n)}`` on the paper scenario's objects (θ̂ scaled into the ball: the fused step's usual path)."""
+    loop = search_problem(sc.Scenario(), "lbkan", 1.0, 10**6)
+    thetas = draw_candidates(sc.Scenario(), "lbkan", BLOCK, 10**6)
     s = setup(sc.Scenario(), 0)
     ctrl = s.controller
     ctrl.reset()
@@ -122,6 +138,7 @@ def jobs():
         "plant RK4 step (with f(x_k))": lambda n: _rk4(n, x.copy(), u, f, pp, pw, pt),
         "lb_step (the controller's whole step)": lambda n: _lb_step(n, kind, x, xd, xd_dot, theta.copy(), state, ip,
                                                                     fp, work, g, e, gains, u, phi, ranges),
+        f"search block step ({BLOCK} candidates)": lambda n: _block(loop, thetas, n),
     }
 
 
@@ -132,9 +149,10 @@ def timed(reps: int, calls: int) -> None:
     ns = {name: [] for name in runs}
     for _ in range(reps):
         for name, run in runs.items():
+            n = max(1, calls // BLOCK_CALLS) if name.startswith("search block") else calls
             start = time.perf_counter()
-            run(calls)
-            ns[name].append((time.perf_counter() - start) / calls * 1e9)
+            run(n)
+            ns[name].append((time.perf_counter() - start) / n * 1e9)
     print(f"ns per call, median of {reps} interleaved timings of {calls} calls:")
     for name, v in ns.items():
         print(f"  {name:40s} {statistics.median(v):9.1f}")
