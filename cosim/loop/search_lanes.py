@@ -169,7 +169,7 @@ def kan_block_start(thT, loop):
 @inline_kernel
 def kan_block_control(k, loop, thT, kb, x, xd, xd_dot, e, u, phi):
     """Step ``k`` of a KAN block up to the plant: :func:`_block_head` and the batched Lb-KAN step; its time."""
-    t = _block_head(k, loop, xd, xd_dot, thT, kb[7])
+    t = _block_head(k, loop, xd, xd_dot, thT, kb[7])        # kb[7]: vec, the per-candidate scalars
     kan_batch_lb_step(x, xd, xd_dot, thT, loop.ip, loop.fp, loop.gains, loop.h, kb, e, u, phi)
     return t
 

@@ -42,9 +42,10 @@ the candidates near the ball; ``vec`` (8, C) per-candidate scalars (rows ``V_*``
 ``rows`` (M+1,) int and ``buf`` (2(k+1),), the forward pass's scratch.
 
 The kernels of the step make no arrays and are compiled without numba's
-reference counts (:data:`lbkan_fmu.jit.step_kernel`): every view of a row
-(``thT[r]``, ``act[o]``, ``X[a]``) would otherwise count a reference, an
-atomic pair, a few hundred per block step.
+reference counts (:data:`lbkan_fmu.jit.step_kernel`): a block step makes
+several hundred views of rows (``thT[r]``, ``act[o]``, ``X[a]``), and each
+would otherwise count a reference, an atomic pair, where numba's pruning
+does not drop it.
 """
 
 from __future__ import annotations
