@@ -11,6 +11,11 @@ Prints every round and the medians over the rounds.  The other tree needs a
 ``benchmarks/bench_step.py`` with ``per_step_us(steps, fast, reps)`` (every
 tree since d0b7940 has it).
 
+``--search 1`` times a step of the Monte Carlo search's block instead (48
+candidates × 2 s, Lb-KAN and Lb-LSTM, the thread's CPU time, median of
+``--reps``, µs per candidate-step; both trees' J are compared and must be
+the same doubles).
+
 ``--callgrind 1`` counts instructions instead, which the machine's load does
 not change: each tree's run of 1000 and of 3000 steps under ``valgrind
 --tool=callgrind``, instrumented only around the run (``callgrind_control``,
@@ -19,7 +24,7 @@ steps is the instructions per step, the set-up cancelling out.  Two runs at
 a time, about 15 minutes in all.
 
 Usage: ``git worktree add /tmp/old d0b7940 && python benchmarks/bench_trees.py --other /tmp/old``
-``[--rounds 4] [--reps 5] [--steps 100000] [--generic-steps 20000] [--serial 0] [--callgrind 0]``
+``[--rounds 4] [--reps 5] [--steps 100000] [--generic-steps 20000] [--serial 0] [--search 0] [--callgrind 0]``
 """
 
 from __future__ import annotations
@@ -39,6 +44,31 @@ HERE = Path(__file__).resolve().parents[1]
 
 _CHILD = ("import sys; sys.path.insert(0, 'benchmarks'); from bench_step import per_step_us; "
           "print(per_step_us({steps}, True, {reps}), per_step_us({gsteps}, False, {reps}))")
+
+#: ``--search 1``: µs per candidate-step of a 48-candidate block of each network, and a hash of the J.
+_SEARCH_CHILD = """
+import hashlib, statistics, time
+import numpy as np
+from cosim.config import scenario as sc
+from cosim.loop.search_lanes import BLOCK_COSTS
+from cosim.studies.init_search import draw_candidates, search, search_problem
+scen, out, digest = sc.Scenario(), [], hashlib.sha256()
+for kind in ("lbkan", "lblstm"):
+    search(scen, kind, 2, 0.01)                                   # load the compiled code
+    problem = search_problem(scen, kind, 2.0, 10**6)
+    thetas = draw_candidates(scen, kind, 48, 10**6)
+    block, us = BLOCK_COSTS[problem.kind], []
+    for _ in range({reps}):
+        thT = np.ascontiguousarray(thetas.T)
+        start = time.thread_time()
+        J = block(thT, problem)
+        us.append((time.thread_time() - start) / (48 * problem.n_steps) * 1e6)
+    digest.update(J.tobytes())
+    out.append(statistics.median(us))
+print(digest.hexdigest()[:16], *out)
+"""
+#: The two figures a round prints, by mode.
+LABELS = {False: ("fused", "generic"), True: ("lbkan block", "lblstm block")}
 
 
 #: One run under callgrind: ``python -c _COUNTED fused|generic STEPS`` (instrumented around the run only).
@@ -90,25 +120,27 @@ def counted(trees: dict) -> None:
 
 def start(tree: Path, cpu: int | None, args) -> subprocess.Popen:
     """One tree's measuring process, on core ``cpu`` (None: unpinned)."""
-    code = _CHILD.format(steps=args.steps, gsteps=args.generic_steps, reps=args.reps)
+    code = (_SEARCH_CHILD.format(reps=args.reps) if args.search else
+            _CHILD.format(steps=args.steps, gsteps=args.generic_steps, reps=args.reps))
     pin = None if cpu is None else (lambda: os.sched_setaffinity(0, {cpu}))
     env = {**os.environ, "PYTHONPATH": str(tree)}
     return subprocess.Popen([sys.executable, "-c", code], cwd=tree, env=env, stdout=subprocess.PIPE, text=True,
                             preexec_fn=pin)
 
 
-def figures(proc: subprocess.Popen, tree: Path) -> tuple[float, float]:
-    """``(fused µs, generic µs)`` a step, as the process printed them."""
+def figures(proc: subprocess.Popen, tree: Path) -> tuple[float, float, str]:
+    """``(fused µs, generic µs, "")`` a step, or with ``--search 1`` the two blocks' µs and the hash of their J,
+    as the process printed them."""
     out, _ = proc.communicate()
     if proc.returncode != 0:
         sys.exit(f"bench_trees: the run in {tree} failed (exit {proc.returncode})")
-    fused, generic = (float(v) for v in out.split()[-2:])
-    return fused, generic
+    words = out.split()
+    return float(words[-2]), float(words[-1]), (words[-3] if len(words) >= 3 else "")
 
 
 def main() -> None:
     args = options(__doc__, other="", rounds=4, reps=5, steps=100_000, generic_steps=20_000, serial=0,
-                   callgrind=0)
+                   search=0, callgrind=0)
     if not args.other or not (Path(args.other) / "benchmarks" / "bench_step.py").is_file():
         sys.exit("bench_trees: --other must name a tree of this project with benchmarks/bench_step.py "
                  f"(e.g. a `git worktree add /tmp/old d0b7940`), got {args.other!r}")
@@ -118,6 +150,7 @@ def main() -> None:
     concurrent = not args.serial and hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) >= 2
     cores = sorted(os.sched_getaffinity(0))[:2] if concurrent else [None, None]
     rows = {"old": [], "new": []}
+    a, b = LABELS[bool(args.search)]
     for i in range(args.rounds):
         cpu = dict(zip(("old", "new"), cores if i % 2 == 0 else cores[::-1]))
         if concurrent:
@@ -125,18 +158,22 @@ def main() -> None:
             got = {name: figures(p, trees[name]) for name, p in procs.items()}
         else:
             got = {name: figures(start(tree, None, args), tree) for name, tree in trees.items()}
+        if args.search and got["old"][2] != got["new"][2]:
+            sys.exit(f"bench_trees: the two trees' search costs J differ (hashes {got['old'][2]}, {got['new'][2]})")
         for name in rows:
             rows[name].append(got[name])
         print(f"round {i + 1}: " + "   ".join(
-            f"{name}{'' if cpu[name] is None else f' (cpu {cpu[name]})'}: fused {f:.3f} generic {g:.2f} us/step"
-            for name, (f, g) in got.items()), flush=True)
+            f"{name}{'' if cpu[name] is None else f' (cpu {cpu[name]})'}: {a} {f:.3f} {b} {g:.3f} us/step"
+            for name, (f, g, _) in got.items()), flush=True)
     for name, tree in trees.items():
-        fused = statistics.median(f for f, _ in rows[name])
-        generic = statistics.median(g for _, g in rows[name])
-        print(f"{name} ({tree}): median fused {fused:.3f} us/step, generic {generic:.2f} us/step")
+        first = statistics.median(r[0] for r in rows[name])
+        second = statistics.median(r[1] for r in rows[name])
+        print(f"{name} ({tree}): median {a} {first:.3f} us/step, {b} {second:.3f} us/step")
     ratio = lambda k: statistics.median(r[k] for r in rows["new"]) / statistics.median(r[k] for r in rows["old"])
-    print(f"new / old: fused {ratio(0):.3f}, generic {ratio(1):.3f} ({'pinned pairs' if concurrent else 'alternated'}, "
-          f"{args.rounds} rounds of {args.reps} runs)")
+    rounds = lambda k: statistics.median(n[k] / o[k] for n, o in zip(rows["new"], rows["old"]))
+    print(f"new / old: {a} {ratio(0):.3f} (median of the rounds' ratios {rounds(0):.3f}), {b} {ratio(1):.3f} "
+          f"({rounds(1):.3f}) ({'pinned pairs' if concurrent else 'alternated'}, {args.rounds} rounds of "
+          f"{args.reps} runs{'; the same J in both' if args.search else ''})")
 
 
 if __name__ == "__main__":
