@@ -29,6 +29,7 @@ from cosim.loop.search_lanes import (_add_costs, _block_result, _loop_kernel, _p
                                      kan_block_start)
 from cosim.loop.reference import SinusoidParams
 from lbkan_fmu.jit import inline_kernel
+from lbkan_fmu.networks.kan_batch import KB_VEC
 from plants.fmu.compiled import FMUKernelPlan
 from plants.fmu.step_kernels import cs_step, read_drift_at
 
@@ -141,5 +142,5 @@ def kan_fmu_block_costs(thT, loop, lanes):
     kb, (x, e, u, phi, f, acc, alive), (xd, xd_dot), state = kan_block_start(thT, loop)
     for k in range(loop.n_steps):
         t = kan_block_control(k, loop, thT, kb, x, xd, xd_dot, e, u, phi)
-        _fmu_tail(t, loop.h, x, u, f, phi, thT, state, kb[7], acc, alive, lanes)
+        _fmu_tail(t, loop.h, x, u, f, phi, thT, state, kb[KB_VEC], acc, alive, lanes)
     return _block_result(acc, alive, loop.h)

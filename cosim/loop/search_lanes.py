@@ -23,7 +23,7 @@ from lbkan_fmu.jit import inline_kernel
 from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step, unpack
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
 from lbkan_fmu.networks.dnn_batch import dnn_batch_arrays, dnn_batch_lb_step
-from lbkan_fmu.networks.kan_batch import kan_batch_arrays, kan_batch_lb_step
+from lbkan_fmu.networks.kan_batch import KB_VEC, kan_batch_arrays, kan_batch_lb_step
 from lbkan_fmu.networks.kan_batch_norm import V_ERR, V_N2, kan_batch_norm_sync
 from lbkan_fmu.networks.lstm_batch import lstm_batch_arrays, lstm_batch_lb_step
 from plants.four_state import PlantParams, advance_known, advance_lanes, drift, drift_lanes, scratch
@@ -152,7 +152,7 @@ def kan_block_costs(thT, loop):
     work, pt = scratch(thT.shape[1])
     for k in range(loop.n_steps):
         t = kan_block_control(k, loop, thT, kb, x, xd, xd_dot, e, u, phi)
-        _block_tail(t, loop, x, u, f, phi, thT, state, kb[7], acc, alive, work, pt)
+        _block_tail(t, loop, x, u, f, phi, thT, state, kb[KB_VEC], acc, alive, work, pt)
     return _block_result(acc, alive, loop.h)
 
 
@@ -169,7 +169,7 @@ def kan_block_start(thT, loop):
 @inline_kernel
 def kan_block_control(k, loop, thT, kb, x, xd, xd_dot, e, u, phi):
     """Step ``k`` of a KAN block up to the plant: :func:`_block_head` and the batched Lb-KAN step; its time."""
-    t = _block_head(k, loop, xd, xd_dot, thT, kb[7])        # kb[7]: vec, the per-candidate scalars
+    t = _block_head(k, loop, xd, xd_dot, thT, kb[KB_VEC])
     kan_batch_lb_step(x, xd, xd_dot, thT, loop.ip, loop.fp, loop.gains, loop.h, kb, e, u, phi)
     return t
 

@@ -58,6 +58,10 @@ from lbkan_fmu.law import GAMMA, THETA_BAR
 from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_T1, V_T2, V_TG, batch_law, batch_norm_finish, kan_batch_finish,
                                                 kan_batch_gather_near)
 
+#: Index of ``vec`` in the tuple of :func:`kan_batch_arrays` (the loops read it beside the step).
+KB_VEC = 7
+
+
 @kernel
 def kan_batch_arrays(ip, n_cand):
     """Zeroed scratch of one block of ``n_cand`` candidates: ``(act, dlt, X, dX, span, tmp, cols, vec, rows, buf)``."""
