@@ -33,7 +33,15 @@ few ms); the totals from plain ones.  Run it outside the source folder when
 The machine's speed is printed beside them (``python -m timeit
 "sum(range(10**7))"``, best of 5) so that sittings can be compared.
 
-Usage: ``python benchmarks/bench_startup.py [--reps 7] [--duration SECONDS]``
+"Warm" includes Python's bytecode cache: a user's installation has the
+``.pyc`` of the project's modules (``pip install`` writes them, an editable
+install writes them at the first import), so the children run without
+``PYTHONDONTWRITEBYTECODE`` even where the shell sets it (this sandbox
+does), and the warm-up run writes them; ``--no-bytecode`` measures the
+other case (every project module compiled from source in every process:
+~0.1 s more on the loaded VM of 2026-12-16, 48 modules).
+
+Usage: ``python benchmarks/bench_startup.py [--reps 7] [--duration SECONDS] [--no-bytecode]``
 (``bench_step.py`` imports :func:`cli_wall_s` from here.)
 """
 
@@ -179,7 +187,8 @@ def load_times(reps: int) -> list[tuple[str, float, int, int]]:
     for module, name in LOOP_PIECES:
         runs = []
         for _ in range(reps):
-            proc = subprocess.run([sys.executable, "-c", LOADER, module, name], capture_output=True, text=True)
+            proc = subprocess.run([sys.executable, "-c", LOADER, module, name], capture_output=True, text=True,
+                                  env=CHILD_ENV)
             if proc.returncode != 0:
                 raise SystemExit(f"loading {module}.{name} failed:\n{proc.stderr}")
             runs.append(json.loads(proc.stdout.splitlines()[-1]))
@@ -188,6 +197,17 @@ def load_times(reps: int) -> list[tuple[str, float, int, int]]:
             continue
         rows.append((name, statistics.median(r["s"] for r in runs), runs[0]["sigs"], runs[0]["bytes"]))
     return rows
+
+
+#: The children's environment (:func:`set_bytecode`): by default the parent's without ``PYTHONDONTWRITEBYTECODE``.
+CHILD_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
+def set_bytecode(cached: bool) -> None:
+    """Children with Python's bytecode cache (a warm installation's state) or, ``cached`` false, without."""
+    CHILD_ENV.pop("PYTHONDONTWRITEBYTECODE", None)
+    if not cached:
+        CHILD_ENV["PYTHONDONTWRITEBYTECODE"] = "1"
 
 
 #: The calibration figure of this VM when quiet (ms).
@@ -204,7 +224,7 @@ def calibration_ms() -> float:
 
 def _wall(cmd: list[str]) -> float:
     start = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=CHILD_ENV)
     return time.perf_counter() - start
 
 
@@ -228,7 +248,7 @@ def cli_wall_s(reps: int, extra: tuple[str, ...] = (), cmd: list[str] | None = N
 def probe(out: str, extra: tuple[str, ...]) -> dict:
     """One instrumented run (:data:`PROBE`) in a fresh process: its split, and its own wall time."""
     start = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", PROBE, out, *extra], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-c", PROBE, out, *extra], capture_output=True, text=True, env=CHILD_ENV)
     wall = time.perf_counter() - start
     lines = proc.stderr.splitlines()
     if proc.returncode != 0 or not lines or not lines[-1].startswith("PROBE_END"):
@@ -265,7 +285,10 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=None, help="run duration (default: the scenario's, 100 s)")
     ap.add_argument("--loads", action="store_true",
                     help="instead: the time to load the fused loop's machine code against each piece's alone")
+    ap.add_argument("--no-bytecode", action="store_true",
+                    help="children without Python's bytecode cache (PYTHONDONTWRITEBYTECODE=1)")
     args = ap.parse_args()
+    set_bytecode(not args.no_bytecode)
     if args.loads:
         print(f"calibration  python -m timeit 'sum(range(10**7))': {calibration_ms():.0f} ms")
         print(f"loading cached machine code in a fresh process, numba's target set up first "
@@ -288,7 +311,7 @@ def main() -> None:
     installed = cli_wall_s(args.reps, extra, [exe]) if exe else None
     calib_after = calibration_ms()
     print(f"lbkan-fmu run{' ' + ' '.join(extra) if extra else ''} (paper scenario), warm cache, "
-          f"medians of {args.reps} fresh processes")
+          f"medians of {args.reps} fresh processes, bytecode cache {'off' if args.no_bytecode else 'on'}")
     print(f"calibration  python -m timeit 'sum(range(10**7))': {calib:.0f} ms before, {calib_after:.0f} ms after "
           f"(~{QUIET_MS:.0f} ms on a quiet machine)")
     rows = [("interpreter", s["interpreter"], "python -c pass"),

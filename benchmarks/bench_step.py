@@ -9,7 +9,8 @@ loads the JIT cache):
   for scale;
 * wall time of ``lbkan-fmu run`` of the full 100-s paper scenario as a user
   runs it, a fresh process each time (imports, JIT cache load, writing files):
-  :func:`bench_startup.cli_wall_s`, whose script also splits it.
+  :func:`bench_startup.cli_wall_s`, whose script also splits it (children with
+  Python's bytecode cache, as a warm installation has it).
 
 Usage: ``python benchmarks/bench_step.py [--reps 5] [--steps 100000]``
 """
