@@ -37,7 +37,8 @@ from lbkan_fmu.law import K_E, K_S, dot, projection_coefficient, rescale_to_ball
 NEAR = 1e-9
 
 #: Rows of ``vec``: ``θ̂ᵀΦ̂'ᵀe``; estimate of ``‖θ̂‖²`` and its error bound;
-#: ``‖Φ̂'ᵀe‖²``; the near-the-ball flag; scratch.
+#: ``‖Φ̂'ᵀe‖²``; the near-the-ball flag; scratch (the networks' backward passes,
+#: then :func:`batch_norm_finish`'s list of lanes in ``V_T1``).
 V_TG, V_N2, V_ERR, V_G2, V_NEAR, V_T1, V_T2, V_DD = range(8)
 
 
@@ -175,6 +176,11 @@ def batch_norm_finish(thT, theta_bar, hg, vec, cols):
     C, p = thT.shape[1], thT.shape[0]
     near = theta_bar * theta_bar * (1.0 - NEAR)
     tg, n2, err, g2, flag = vec[V_TG], vec[V_N2], vec[V_ERR], vec[V_G2], vec[V_NEAR]
+    # The lanes to copy back, as exact float indices in a scratch row (this
+    # kernel makes no arrays, :data:`lbkan_fmu.jit.step_kernel`): a test of
+    # every lane's flag for each of the p rows cost ~1 µs per lane-step once
+    # lanes sit on the ball, a quarter of a block's step.
+    lanes = vec[V_T1]
     rel = _rel_rounding(p)
     n_copy = 0
     for c in range(C):
@@ -192,12 +198,11 @@ def batch_norm_finish(thT, theta_bar, hg, vec, cols):
         n2[c] = dot(cols[c], cols[c])
         err[c] = rel * n2[c]
         flag[c] = 2.0 if changed else 0.0
-        n_copy += changed
-    if n_copy == 0:
-        return
-    # Row by row for all of them: each row of thT is touched once (no list
-    # of the lanes: this kernel makes no arrays, :data:`lbkan_fmu.jit.step_kernel`).
+        if changed:
+            lanes[n_copy] = c
+            n_copy += 1
+    # Row by row for all of them: each row of thT is touched once.
     for r in range(p):
-        for c in range(C):
-            if flag[c] == 2.0:
-                thT[r, c] = cols[c, r]
+        for q in range(n_copy):
+            c = int(lanes[q])
+            thT[r, c] = cols[c, r]
