@@ -201,6 +201,8 @@ def batch_norm_finish(thT, theta_bar, hg, vec, cols):
         if changed:
             lanes[n_copy] = c
             n_copy += 1
+    if n_copy == 0:
+        return
     # Row by row for all of them: each row of thT is touched once.
     for r in range(p):
         for q in range(n_copy):
