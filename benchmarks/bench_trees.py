@@ -11,10 +11,17 @@ Prints every round and the medians over the rounds.  The other tree needs a
 ``benchmarks/bench_step.py`` with ``per_step_us(steps, fast, reps)`` (every
 tree since d0b7940 has it).
 
-``--search 1`` times a step of the Monte Carlo search's block instead (48
-candidates × 2 s, Lb-KAN and Lb-LSTM, the thread's CPU time, median of
-``--reps``, µs per candidate-step; both trees' J are compared and must be
-the same doubles).
+``--search 1`` times a step of the Monte Carlo search's block instead
+(``--candidates`` × ``--horizon`` s, default 48 × 2 s, Lb-KAN and Lb-LSTM,
+the thread's CPU time, median of ``--reps``, µs per candidate-step; both
+trees' J are compared and must be the same doubles).  A 2-s block sees the
+start of a run only: no Lb-KAN lane comes near the ball ‖θ̂‖ = θ̄ before
+~10 s, and the features of 40 lanes spread over more knot spans later
+(``init-search`` scores 60 s; ``--horizon 60`` is that block).  Trees before
+the search's restructuring (d0b7940) lack the child's imports: compare them
+with whole ``init-search`` runs, one pinned to each core
+(``taskset -c 0 lbkan-fmu init-search --controller lbkan --workers 1`` in
+each tree at once, ``PYTHONPATH`` set to it).
 
 ``--callgrind 1`` counts instructions instead, which the machine's load does
 not change: each tree's run of 1000 and of 3000 steps under ``valgrind
@@ -24,7 +31,8 @@ steps is the instructions per step, the set-up cancelling out.  Two runs at
 a time, about 15 minutes in all.
 
 Usage: ``git worktree add /tmp/old d0b7940 && python benchmarks/bench_trees.py --other /tmp/old``
-``[--rounds 4] [--reps 5] [--steps 100000] [--generic-steps 20000] [--serial 0] [--search 0] [--callgrind 0]``
+``[--rounds 4] [--reps 5] [--steps 100000] [--generic-steps 20000] [--serial 0] [--search 0]``
+``[--candidates 48] [--horizon 2] [--callgrind 0]``
 """
 
 from __future__ import annotations
@@ -45,7 +53,7 @@ HERE = Path(__file__).resolve().parents[1]
 _CHILD = ("import sys; sys.path.insert(0, 'benchmarks'); from bench_step import per_step_us; "
           "print(per_step_us({steps}, True, {reps}), per_step_us({gsteps}, False, {reps}))")
 
-#: ``--search 1``: µs per candidate-step of a 48-candidate block of each network, and a hash of the J.
+#: ``--search 1``: µs per candidate-step of a block of each network, and a hash of the J.
 _SEARCH_CHILD = """
 import hashlib, statistics, time
 import numpy as np
@@ -55,14 +63,14 @@ from cosim.studies.init_search import draw_candidates, search, search_problem
 scen, out, digest = sc.Scenario(), [], hashlib.sha256()
 for kind in ("lbkan", "lblstm"):
     search(scen, kind, 2, 0.01)                                   # load the compiled code
-    problem = search_problem(scen, kind, 2.0, 10**6)
-    thetas = draw_candidates(scen, kind, 48, 10**6)
+    problem = search_problem(scen, kind, {horizon}, 10**6)
+    thetas = draw_candidates(scen, kind, {cands}, 10**6)
     block, us = BLOCK_COSTS[problem.kind], []
     for _ in range({reps}):
         thT = np.ascontiguousarray(thetas.T)
         start = time.thread_time()
         J = block(thT, problem)
-        us.append((time.thread_time() - start) / (48 * problem.n_steps) * 1e6)
+        us.append((time.thread_time() - start) / ({cands} * problem.n_steps) * 1e6)
     digest.update(J.tobytes())
     out.append(statistics.median(us))
 print(digest.hexdigest()[:16], *out)
@@ -120,7 +128,7 @@ def counted(trees: dict) -> None:
 
 def start(tree: Path, cpu: int | None, args) -> subprocess.Popen:
     """One tree's measuring process, on core ``cpu`` (None: unpinned)."""
-    code = (_SEARCH_CHILD.format(reps=args.reps) if args.search else
+    code = (_SEARCH_CHILD.format(reps=args.reps, horizon=float(args.horizon), cands=args.candidates) if args.search else
             _CHILD.format(steps=args.steps, gsteps=args.generic_steps, reps=args.reps))
     pin = None if cpu is None else (lambda: os.sched_setaffinity(0, {cpu}))
     env = {**os.environ, "PYTHONPATH": str(tree)}
@@ -140,7 +148,7 @@ def figures(proc: subprocess.Popen, tree: Path) -> tuple[float, float, str]:
 
 def main() -> None:
     args = options(__doc__, other="", rounds=4, reps=5, steps=100_000, generic_steps=20_000, serial=0,
-                   search=0, callgrind=0)
+                   search=0, candidates=48, horizon=2.0, callgrind=0)
     if not args.other or not (Path(args.other) / "benchmarks" / "bench_step.py").is_file():
         sys.exit("bench_trees: --other must name a tree of this project with benchmarks/bench_step.py "
                  f"(e.g. a `git worktree add /tmp/old d0b7940`), got {args.other!r}")
