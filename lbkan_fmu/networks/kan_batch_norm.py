@@ -177,9 +177,9 @@ def batch_norm_finish(thT, theta_bar, hg, vec, cols):
     near = theta_bar * theta_bar * (1.0 - NEAR)
     tg, n2, err, g2, flag = vec[V_TG], vec[V_N2], vec[V_ERR], vec[V_G2], vec[V_NEAR]
     # The lanes to copy back, as exact float indices in a scratch row (this
-    # kernel makes no arrays, :data:`lbkan_fmu.jit.step_kernel`): a test of
-    # every lane's flag for each of the p rows cost ~1 µs per lane-step once
-    # lanes sit on the ball, a quarter of a block's step.
+    # kernel makes no arrays, :data:`lbkan_fmu.jit.step_kernel`): testing
+    # every lane's flag for each of the p rows instead ran on most steps once
+    # lanes sit on the ball, 5 % of a 32-lane, 30-s block's instructions.
     lanes = vec[V_T1]
     rel = _rel_rounding(p)
     n_copy = 0
