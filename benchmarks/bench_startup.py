@@ -38,8 +38,9 @@ The machine's speed is printed beside them (``python -m timeit
 install writes them at the first import), so the children run without
 ``PYTHONDONTWRITEBYTECODE`` even where the shell sets it (this sandbox
 does), and the warm-up run writes them; ``--no-bytecode`` measures the
-other case (every project module compiled from source in every process:
-~0.1 s more on the loaded VM of 2026-12-16, 48 modules).
+other case (every project module compiled from source in every process;
+``/usr/bin/time lbkan-fmu run`` gave 1.93–2.05 s that way against 1.80–1.88 s
+with the cache, on the loaded VM of 2026-12-16).
 
 Usage: ``python benchmarks/bench_startup.py [--reps 7] [--duration SECONDS] [--no-bytecode]``
 (``bench_step.py`` imports :func:`cli_wall_s` from here.)
