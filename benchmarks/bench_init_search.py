@@ -57,6 +57,7 @@ def one_thread(scen, kind: str, block: int, horizon: float, reps: int) -> tuple[
     thetas = draw_candidates(scen, kind, block, SEED)
     block_costs = BLOCK_COSTS[problem.kind]
     n_serial = max(1, block // 4)                   # the per-candidate loop costs per candidate: fewer suffice
+    serial_costs(thetas[:1], problem._replace(n_steps=10))     # compile or load it outside the timings
     batched, serial = [], []
     for _ in range(reps):
         thT = np.ascontiguousarray(thetas.T)

@@ -1,0 +1,174 @@
+"""One Lb-KAN block of the Monte Carlo search, over the search's own horizon: its time, or its instructions.
+
+``init-search`` scores every candidate over 60 s, and a block behaves
+differently late in a run (lanes reach the ball ‖θ̂‖ = θ̄ and are redone
+exactly, the lanes' knot spans spread), so a short block is not a sample of
+a search.  This script runs one block of ``--candidates`` lanes over
+``--horizon`` s (the search's draws of seed 10⁶, the paper scenario) and
+prints the sum of its J, so that trees can be held to the same doubles:
+
+* by default the thread's CPU time per candidate-step, median of ``--reps``;
+* with ``--callgrind 1`` the instructions of the block call alone, under
+  ``valgrind --tool=callgrind --instr-atstart=no`` (instrumented around the
+  call by ``callgrind_control``; a native run first fills the JIT cache, so
+  nothing compiles under valgrind).  Instruction counts do not depend on the
+  machine's load: 32 lanes × 30 s take about 10 minutes;
+* with ``--perf 1`` where the block's time goes: ``perf record -e cpu-clock``
+  around a run compiled afresh (into a temporary cache, so that numba's
+  library can list its functions), each sample in compiled code given to
+  the numba function whose entry address precedes it, those in the C math
+  library to its symbol; shares of the samples in the two (the
+  interpreter's, the compiler's and the kernel's are left out).
+
+Another tree (a ``git worktree`` of an older commit, down to d0b7940, whose
+search had other module names): run this file from there,
+``cd /tmp/old && PYTHONPATH=/tmp/old python /path/to/benchmarks/bench_search_block.py --callgrind 1``.
+
+Usage: ``python benchmarks/bench_search_block.py [--candidates 32] [--horizon 30] [--reps 3] [--callgrind 0] [--perf 0]``
+"""
+
+from __future__ import annotations
+
+import bisect
+import collections
+import json
+import os
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+SEED = 10**6
+
+
+def block_call(candidates: int, horizon: float):
+    """``(run, warm, thetas, block)``: ``run(thT)`` scores the block ``thT`` (p, C), ``warm()`` loads its
+    compiled code; the block's ``θ̂(0)`` (C, p); the compiled block loop (numba's dispatcher)."""
+    try:
+        from cosim.config import scenario as sc
+        from cosim.loop.search_lanes import kan_block_costs
+        from cosim.studies.init_search import draw_candidates, search_problem
+    except ImportError:                         # the layout before the restructuring (d0b7940)
+        from cosim import scenario as sc
+        from cosim.init_search import _LOOP_ARGS, draw_candidates, search_problem
+        from cosim.search_kernels import kan_block_costs
+
+        scen = sc.Scenario()
+        p = search_problem(scen, "lbkan", horizon, SEED)
+        args = [p[k] for k in _LOOP_ARGS]
+        short = [p["x0"], p["t0"], p["h"], 10] + args[4:]
+        return ((lambda thT: kan_block_costs(thT, *args)), (lambda thT: kan_block_costs(thT, *short)),
+                draw_candidates(scen, "lbkan", candidates, SEED), kan_block_costs)
+    scen = sc.Scenario()
+    loop = search_problem(scen, "lbkan", horizon, SEED)
+    return ((lambda thT: kan_block_costs(thT, loop)), (lambda thT: kan_block_costs(thT, loop._replace(n_steps=10))),
+            draw_candidates(scen, "lbkan", candidates, SEED), kan_block_costs)
+
+
+def child(candidates: int, horizon: float, mode: str) -> None:
+    """``mode``: ``warm`` (load or compile only), ``count`` (under callgrind), ``perf`` (write the entry
+    addresses of the block's functions to ``$BENCH_ADDRESSES``, then run), or a number of timed reps."""
+    import numpy as np
+
+    run, warm, thetas, block = block_call(candidates, horizon)
+    warm(np.ascontiguousarray(thetas.T))
+    if mode == "warm":
+        return
+    if mode == "perf":
+        lib = next(iter(block.overloads.values())).library
+        names = [f.name for f in lib._final_module.functions if not f.is_declaration]
+        with open(os.environ["BENCH_ADDRESSES"], "w") as f:
+            json.dump({n: lib.get_pointer_to_function(n) for n in names}, f)
+        print(f"J_sum {float(run(np.ascontiguousarray(thetas.T)).sum())!r}")
+        return
+    if mode == "count":
+        toggle = lambda on: subprocess.run(["callgrind_control", "-i", on, str(os.getpid())], check=True,
+                                           capture_output=True)
+        thT = np.ascontiguousarray(thetas.T)
+        toggle("on")
+        J = run(thT)
+        toggle("off")
+        print(f"J_sum {float(J.sum())!r}")
+        return
+    us = []
+    for _ in range(int(mode)):
+        thT = np.ascontiguousarray(thetas.T)
+        start = time.thread_time()
+        J = run(thT)
+        us.append((time.thread_time() - start) / (candidates * round(horizon * 1000)) * 1e6)
+    print(f"J_sum {float(J.sum())!r} us {statistics.median(us)!r} min {min(us)!r}")
+
+
+def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+        return child(int(sys.argv[2]), float(sys.argv[3]), sys.argv[4])
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from options import options
+
+    args = options(__doc__, candidates=32, horizon=30.0, reps=3, callgrind=0, perf=0)
+    me = [sys.executable, os.path.abspath(__file__), "--child", str(args.candidates), str(args.horizon)]
+    if args.perf:
+        return profile(me, args)
+    if not args.callgrind:
+        out = subprocess.run([*me, str(args.reps)], check=True, capture_output=True, text=True).stdout.split()
+        print(f"Lb-KAN block, {args.candidates} lanes x {args.horizon:g} s: {float(out[3]):.3f} us per "
+              f"candidate-step (median of {args.reps}, min {float(out[5]):.3f}); sum of J {out[1]}")
+        return
+    subprocess.run([*me, "warm"], check=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no",
+                               f"--callgrind-out-file={tmp}/cg.out", *me, "count"], capture_output=True, text=True)
+    got = re.search(r"Collected : (\d+)", proc.stderr)
+    if proc.returncode != 0 or not got:
+        sys.exit(f"bench_search_block: the run under callgrind failed (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
+    n = int(got.group(1))
+    j_sum = proc.stdout.split()[-1]
+    print(f"Lb-KAN block, {args.candidates} lanes x {args.horizon:g} s: {n:,} instructions "
+          f"({n / (args.candidates * round(args.horizon * 1000)):,.0f} per candidate-step); sum of J {j_sum}")
+
+
+def _function_name(mangled: str) -> str:
+    """The last name of numba's mangled ``_ZN<len><name>…`` (``cfunc.`` and ``cpython`` wrappers included)."""
+    s = mangled.removeprefix("cfunc.").removeprefix("_ZN")
+    names, i = [], 0
+    while i < len(s) and s[i].isdigit():
+        j = i
+        while s[j].isdigit():
+            j += 1
+        names.append(s[j:j + int(s[i:j])])
+        i = j + int(s[i:j])
+    return names[-1] if names else mangled[:40]
+
+
+def profile(me: list[str], args) -> None:
+    """``--perf 1``: the shares of the block's samples by compiled function and C math function."""
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {**os.environ, "LBKAN_FMU_CACHE_DIR": f"{tmp}/cache", "BENCH_ADDRESSES": f"{tmp}/addresses.json"}
+        subprocess.run(["perf", "record", "-q", "-e", "cpu-clock", "-F", "4000", "-o", f"{tmp}/perf.data",
+                        *me, "perf"], check=True, env=env, stdout=subprocess.DEVNULL)
+        samples = subprocess.run(["perf", "script", "-i", f"{tmp}/perf.data", "-F", "ip,sym,dso"], check=True,
+                                 capture_output=True, text=True).stdout.splitlines()
+        with open(f"{tmp}/addresses.json") as f:
+            entries = sorted((a, _function_name(n)) for n, a in json.load(f).items() if a)
+    starts = [a for a, _ in entries]
+    count = collections.Counter()
+    for line in samples:
+        words = line.split()
+        if not words:
+            continue
+        if "perf-" in line:                 # numba's compiled code (perf's map of anonymous code)
+            i = bisect.bisect_right(starts, int(words[0], 16)) - 1
+            count[entries[i][1] if i >= 0 else "?"] += 1
+        elif "libm" in line and len(words) > 2:
+            count["C math library: " + words[1]] += 1
+    total = sum(count.values())
+    print(f"Lb-KAN block, {args.candidates} lanes x {args.horizon:g} s: {total} samples in compiled code and "
+          f"the C math library")
+    for name, n in count.most_common():
+        print(f"  {100 * n / total:5.1f} %  {name}")
+
+
+if __name__ == "__main__":
+    main()
