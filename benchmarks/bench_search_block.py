@@ -44,8 +44,9 @@ SEED = 10**6
 
 
 def block_call(candidates: int, horizon: float):
-    """``(run, warm, thetas, block)``: ``run(thT)`` scores the block ``thT`` (p, C), ``warm()`` loads its
-    compiled code; the block's ``θ̂(0)`` (C, p); the compiled block loop (numba's dispatcher)."""
+    """``(run, warm, thetas, block, n_steps)``: ``run(thT)`` scores the block ``thT`` (p, C), ``warm()``
+    loads its compiled code; the block's ``θ̂(0)`` (C, p); the compiled block loop (numba's dispatcher);
+    the steps of the horizon."""
     try:
         from cosim.config import scenario as sc
         from cosim.loop.search_lanes import kan_block_costs
@@ -60,11 +61,11 @@ def block_call(candidates: int, horizon: float):
         args = [p[k] for k in _LOOP_ARGS]
         short = [p["x0"], p["t0"], p["h"], 10] + args[4:]
         return ((lambda thT: kan_block_costs(thT, *args)), (lambda thT: kan_block_costs(thT, *short)),
-                draw_candidates(scen, "lbkan", candidates, SEED), kan_block_costs)
+                draw_candidates(scen, "lbkan", candidates, SEED), kan_block_costs, p["n_steps"])
     scen = sc.Scenario()
     loop = search_problem(scen, "lbkan", horizon, SEED)
     return ((lambda thT: kan_block_costs(thT, loop)), (lambda thT: kan_block_costs(thT, loop._replace(n_steps=10))),
-            draw_candidates(scen, "lbkan", candidates, SEED), kan_block_costs)
+            draw_candidates(scen, "lbkan", candidates, SEED), kan_block_costs, loop.n_steps)
 
 
 def child(candidates: int, horizon: float, mode: str) -> None:
@@ -72,7 +73,7 @@ def child(candidates: int, horizon: float, mode: str) -> None:
     addresses of the block's functions to ``$BENCH_ADDRESSES``, then run), or a number of timed reps."""
     import numpy as np
 
-    run, warm, thetas, block = block_call(candidates, horizon)
+    run, warm, thetas, block, n_steps = block_call(candidates, horizon)
     warm(np.ascontiguousarray(thetas.T))
     if mode == "warm":
         return
@@ -90,14 +91,14 @@ def child(candidates: int, horizon: float, mode: str) -> None:
         toggle("on")
         J = run(thT)
         toggle("off")
-        print(f"J_sum {float(J.sum())!r}")
+        print(f"J_sum {float(J.sum())!r} steps {n_steps}")
         return
     us = []
     for _ in range(int(mode)):
         thT = np.ascontiguousarray(thetas.T)
         start = time.thread_time()
         J = run(thT)
-        us.append((time.thread_time() - start) / (candidates * round(horizon * 1000)) * 1e6)
+        us.append((time.thread_time() - start) / (candidates * n_steps) * 1e6)
     print(f"J_sum {float(J.sum())!r} us {statistics.median(us)!r} min {min(us)!r}")
 
 
@@ -124,9 +125,10 @@ def main() -> None:
     if proc.returncode != 0 or not got:
         sys.exit(f"bench_search_block: the run under callgrind failed (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
     n = int(got.group(1))
-    j_sum = proc.stdout.split()[-1]
+    words = proc.stdout.split()                 # J_sum <value> steps <n>
+    j_sum, steps = words[-3], int(words[-1])
     print(f"Lb-KAN block, {args.candidates} lanes x {args.horizon:g} s: {n:,} instructions "
-          f"({n / (args.candidates * round(args.horizon * 1000)):,.0f} per candidate-step); sum of J {j_sum}")
+          f"({n / (args.candidates * steps):,.0f} per candidate-step); sum of J {j_sum}")
 
 
 def _function_name(mangled: str) -> str:
