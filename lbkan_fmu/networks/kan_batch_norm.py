@@ -197,7 +197,7 @@ def batch_norm_finish(thT, theta_bar, hg, vec, cols):
             changed = flag[c] == 2.0
         n2[c] = dot(cols[c], cols[c])
         err[c] = rel * n2[c]
-        flag[c] = 2.0 if changed else 0.0
+        flag[c] = 0.0                                        # the copy-back reads ``lanes``, not the flag
         if changed:
             lanes[n_copy] = c
             n_copy += 1
