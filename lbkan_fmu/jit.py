@@ -100,10 +100,11 @@ def _bind_libm():
     is linked against glibc 2.17's symbol versions: its ``exp`` is glibc's
     compatibility wrapper ``exp@GLIBC_2.2.5`` (SVID error handling around the
     same ``__exp``), not today's ``exp@@GLIBC_2.29``.  The search block calls
-    40 of these per candidate-step (seven in the plant's drift, four times;
-    twelve for SiLU); perf put the stubs and the wrapper at ~5 % of its time.  The values are
-    the same: the stub adds nothing, and the wrapper returns ``__exp``'s
-    result (errno aside; overflow inf and underflow 0 either way).  So
+    42 of these per candidate-step (seven in the plant's drift, four times;
+    one per node for SiLU, fourteen in the paper's KAN); perf put the stubs
+    and the wrapper at ~5 % of its time.  The values are the same: the stub
+    adds nothing, and the wrapper returns ``__exp``'s result (errno aside;
+    overflow inf and underflow 0 either way).  So
     once numba has installed its bindings (at its first compile or cache load)
     these four are rebound to what the dynamic linker gives for the name,
     glibc's current versions.  Elsewhere than glibc, or another numba, it
