@@ -28,7 +28,7 @@ import numpy as np
 from cosim.loop.search_lanes import (_add_costs, _block_result, _loop_kernel, _park_diverged, kan_block_control,
                                      kan_block_start)
 from cosim.loop.reference import SinusoidParams
-from lbkan_fmu.jit import inline_kernel
+from lbkan_fmu.jit import inline_kernel, step_kernel
 from lbkan_fmu.networks.kan_batch import KB_VEC
 from plants.fmu.compiled import FMUKernelPlan
 from plants.fmu.step_kernels import cs_step, read_drift_at
@@ -139,8 +139,16 @@ def kan_fmu_block_costs(thT, loop, lanes):
     ndarray, shape (C,)
         ``h Σ_k ‖f(x_k) − Φ̂_k‖²``, ``inf`` where the candidate stopped.
     """
-    kb, (x, e, u, phi, f, acc, alive), (xd, xd_dot), state = kan_block_start(thT, loop)
+    kb, block_lanes, (xd, xd_dot), state = kan_block_start(thT, loop)
+    _kan_fmu_block_steps(thT, loop, lanes, kb, block_lanes, xd, xd_dot, state)
+    return _block_result(block_lanes[5], block_lanes[6], loop.h)
+
+
+@step_kernel
+def _kan_fmu_block_steps(thT, loop, lanes, kb, block_lanes, xd, xd_dot, state):
+    """The steps of :func:`kan_fmu_block_costs`, without reference counts, as
+    :func:`cosim.loop.search_lanes._kan_block_steps`."""
+    x, e, u, phi, f, acc, alive = block_lanes
     for k in range(loop.n_steps):
         t = kan_block_control(k, loop, thT, kb, x, xd, xd_dot, e, u, phi)
         _fmu_tail(t, loop.h, x, u, f, phi, thT, state, kb[KB_VEC], acc, alive, lanes)
-    return _block_result(acc, alive, loop.h)

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from cosim.loop.reference import SinusoidParams, sinusoid_into
-from lbkan_fmu.jit import inline_kernel
+from lbkan_fmu.jit import inline_kernel, step_kernel
 from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step, unpack
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
 from lbkan_fmu.networks.dnn_batch import dnn_batch_arrays, dnn_batch_lb_step
@@ -148,12 +148,23 @@ def kan_block_costs(thT, loop):
     ndarray, shape (C,)
         ``h Σ_k ‖f(x_k) − Φ̂_k‖²``, ``inf`` where the loop diverged.
     """
-    kb, (x, e, u, phi, f, acc, alive), (xd, xd_dot), state = kan_block_start(thT, loop)
+    kb, lanes, (xd, xd_dot), state = kan_block_start(thT, loop)
     work, pt = scratch(thT.shape[1])
+    _kan_block_steps(thT, loop, kb, lanes, xd, xd_dot, state, work, pt)
+    return _block_result(lanes[5], lanes[6], loop.h)
+
+
+@step_kernel
+def _kan_block_steps(thT, loop, kb, lanes, xd, xd_dot, state, work, pt):
+    """The steps of :func:`kan_block_costs` on the arrays its shell makes (:func:`_lanes` as ``lanes``).
+
+    Without numba's reference counts (:data:`lbkan_fmu.jit.step_kernel`): each array a step's inlined
+    helpers bind would otherwise count a reference, an atomic pair (1.2 % of a 60-s block's time by perf).
+    """
+    x, e, u, phi, f, acc, alive = lanes
     for k in range(loop.n_steps):
         t = kan_block_control(k, loop, thT, kb, x, xd, xd_dot, e, u, phi)
         _block_tail(t, loop, x, u, f, phi, thT, state, kb[KB_VEC], acc, alive, work, pt)
-    return _block_result(acc, alive, loop.h)
 
 
 @inline_kernel
@@ -177,35 +188,49 @@ def kan_block_control(k, loop, thT, kb, x, xd, xd_dot, e, u, phi):
 @_loop_kernel
 def dnn_block_costs(thT, loop):
     """:func:`kan_block_costs` for a DNN (:mod:`lbkan_fmu.networks.dnn_batch`)."""
-    h, ip, gains = loop.h, loop.ip, loop.gains
     C = thT.shape[1]
-    act, pre, dlt, gl, cols, vec = dnn_batch_arrays(ip, C)
-    x, e, u, phi, f, acc, alive = _lanes(loop.x0, C)
+    nb = dnn_batch_arrays(loop.ip, C)
+    lanes = _lanes(loop.x0, C)
     work, pt = scratch(C)
-    xd, xd_dot = np.empty(x.shape[0]), np.empty(x.shape[0])
-    state = np.empty((0, C))
+    n = loop.x0.shape[0]
+    _dnn_block_steps(thT, loop, nb, lanes, np.empty(n), np.empty(n), np.empty((0, C)), work, pt)
+    return _block_result(lanes[5], lanes[6], loop.h)
+
+
+@step_kernel
+def _dnn_block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt):
+    """The steps of :func:`dnn_block_costs`, as :func:`_kan_block_steps`."""
+    h, ip, gains = loop.h, loop.ip, loop.gains
+    act, pre, dlt, gl, cols, vec = nb
+    x, e, u, phi, f, acc, alive = lanes
     for k in range(loop.n_steps):
         t = _block_head(k, loop, xd, xd_dot, thT, vec)
         dnn_batch_lb_step(x, xd, xd_dot, thT, ip, gains, h, act, pre, dlt, gl, cols, vec, e, u, phi)
         _block_tail(t, loop, x, u, f, phi, thT, state, vec, acc, alive, work, pt)
-    return _block_result(acc, alive, h)
 
 
 @_loop_kernel
 def lstm_block_costs(thT, loop):
     """:func:`kan_block_costs` for an LSTM (:mod:`lbkan_fmu.networks.lstm_batch`); ``[ĥ; ĉ]`` per lane from zero."""
-    h, ip, gains = loop.h, loop.ip, loop.gains
     C = thT.shape[1]
-    zt, ha, cn, z, kq, dh, gl, cols, vec = lstm_batch_arrays(ip, C)
-    x, e, u, phi, f, acc, alive = _lanes(loop.x0, C)
+    nb = lstm_batch_arrays(loop.ip, C)
+    lanes = _lanes(loop.x0, C)
     work, pt = scratch(C)
-    xd, xd_dot = np.empty(x.shape[0]), np.empty(x.shape[0])
-    state = np.zeros((loop.state_size, C))
+    n = loop.x0.shape[0]
+    _lstm_block_steps(thT, loop, nb, lanes, np.empty(n), np.empty(n), np.zeros((loop.state_size, C)), work, pt)
+    return _block_result(lanes[5], lanes[6], loop.h)
+
+
+@step_kernel
+def _lstm_block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt):
+    """The steps of :func:`lstm_block_costs`, as :func:`_kan_block_steps`."""
+    h, ip, gains = loop.h, loop.ip, loop.gains
+    zt, ha, cn, z, kq, dh, gl, cols, vec = nb
+    x, e, u, phi, f, acc, alive = lanes
     for k in range(loop.n_steps):
         t = _block_head(k, loop, xd, xd_dot, thT, vec)
         lstm_batch_lb_step(x, xd, xd_dot, thT, state, ip, gains, h, zt, ha, cn, z, kq, dh, gl, cols, vec, e, u, phi)
         _block_tail(t, loop, x, u, f, phi, thT, state, vec, acc, alive, work, pt)
-    return _block_result(acc, alive, h)
 
 
 #: The block loop of each network kind (:func:`cosim.studies.init_search.evaluate`).
