@@ -141,7 +141,7 @@ def kan_fmu_block_costs(thT, loop, lanes):
     """
     kb, block_lanes, (xd, xd_dot), state = kan_block_start(thT, loop)
     _kan_fmu_block_steps(thT, loop, lanes, kb, block_lanes, xd, xd_dot, state)
-    return _block_result(block_lanes[5], block_lanes[6], loop.h)
+    return _block_result(block_lanes, loop.h)
 
 
 @step_kernel

@@ -107,8 +107,9 @@ def _park_diverged(x, thT, state, vec, alive):
 
 
 @inline_kernel
-def _block_result(acc, alive, h):
-    """``J`` (C,): ``h·acc``, ``inf`` for a dead lane."""
+def _block_result(lanes, h):
+    """``J`` (C,) of a block's ``lanes`` (:func:`_lanes`) after its steps: ``h·acc``, ``inf`` for a dead lane."""
+    acc, alive = lanes[5], lanes[6]
     out = np.empty(acc.shape[0])
     for c in range(acc.shape[0]):
         out[c] = h * acc[c] if alive[c] else np.inf
@@ -151,7 +152,7 @@ def kan_block_costs(thT, loop):
     kb, lanes, (xd, xd_dot), state = kan_block_start(thT, loop)
     work, pt = scratch(thT.shape[1])
     _kan_block_steps(thT, loop, kb, lanes, xd, xd_dot, state, work, pt)
-    return _block_result(lanes[5], lanes[6], loop.h)
+    return _block_result(lanes, loop.h)
 
 
 @step_kernel
@@ -194,7 +195,7 @@ def dnn_block_costs(thT, loop):
     work, pt = scratch(C)
     n = loop.x0.shape[0]
     _dnn_block_steps(thT, loop, nb, lanes, np.empty(n), np.empty(n), np.empty((0, C)), work, pt)
-    return _block_result(lanes[5], lanes[6], loop.h)
+    return _block_result(lanes, loop.h)
 
 
 @step_kernel
@@ -218,7 +219,7 @@ def lstm_block_costs(thT, loop):
     work, pt = scratch(C)
     n = loop.x0.shape[0]
     _lstm_block_steps(thT, loop, nb, lanes, np.empty(n), np.empty(n), np.zeros((loop.state_size, C)), work, pt)
-    return _block_result(lanes[5], lanes[6], loop.h)
+    return _block_result(lanes, loop.h)
 
 
 @step_kernel
