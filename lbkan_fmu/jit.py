@@ -5,7 +5,9 @@ machine code instead of compiling) and with NumPy's error model, so float
 division does not branch to raise ``ZeroDivisionError`` (it gives inf/NaN,
 which the master's divergence check catches).  ``inline_kernel`` is the same
 for small helpers inlined into their callers; ``vector_kernel`` for the
-loops over the whole parameter vector.
+loops over the whole parameter vector; ``step_kernel`` for the kernels of a
+step, without reference counts, and ``disjoint_step_kernel`` for those whose
+array arguments never share memory.
 
 The cache lives in a folder named after a hash of every kernel source file
 (those that import this module or numba, in every sub-package; ``$LBKAN_FMU_CACHE_DIR``, default
@@ -145,6 +147,7 @@ _bind_libm()
 
 import numpy as np  # noqa: E402
 from numba import config, njit  # noqa: E402  (after _import_numba)
+from numba.core.compiler import Compiler  # noqa: E402
 
 _PACKAGES = ("lbkan_fmu", "plants", "cosim")
 
@@ -174,6 +177,36 @@ inline_kernel = njit(cache=True, error_model="numpy", inline="always")
 # each, ~58 pairs in a Lb-KAN step, a quarter of the forward pass's time.
 # numba refuses to compile an allocation in such a function.
 step_kernel = njit(cache=True, error_model="numpy", _nrt=False)
+
+
+class _DisjointArgs(Compiler):
+    """numba's pipeline with every pointer argument of the function marked ``noalias`` in LLVM.
+
+    numba passes an array as its fields, the data pointer one of them.  Without
+    more, LLVM must assume that a store through one array argument can reach
+    another, so each loop over rows of several arrays it vectorises starts
+    with run-time overlap checks of the rows it writes against the others
+    (eight pairs in front of the search back-propagation's inner loop, a loop
+    of 32-64 lanes), or is not vectorised.
+    Marked ``noalias``, arrays handed in as different arguments need no
+    check; rows of one argument still get theirs.  numba sets the same flag
+    for the kernels of its own parallel back end (``parfor_lowering``); it is
+    not a public option, which ``tests/test_disjoint.py`` watches.
+    """
+
+    def __init__(self, typingctx, targetctx, library, args, return_type, flags, locals):
+        flags = flags.copy()
+        flags.noalias = True
+        super().__init__(typingctx, targetctx, library, args, return_type, flags, locals)
+
+
+# A step kernel whose array arguments are distinct arrays: no two of them may
+# share memory that the kernel writes (views of one argument may overlap each
+# other as usual; read-only arguments may alias).  Handing it overlapping
+# arrays is undefined behaviour in LLVM's terms (accesses may be reordered),
+# so it is for internal kernels whose callers allocate every array apart.
+disjoint_step_kernel = njit(cache=True, error_model="numpy", _nrt=False, pipeline_class=_DisjointArgs)
+
 # Relaxed FP (reassociation, FMA, reciprocals) lets LLVM vectorise the
 # reductions over θ̂, the only long loops of a step; NaN and infinity
 # semantics are kept so that divergence is still seen.  No reference counts either.
