@@ -47,7 +47,7 @@ several hundred views of rows (``thT[r]``, ``act[o]``, ``X[a]``), and each
 would otherwise count a reference, an atomic pair, where numba's pruning
 does not drop it.
 The forward pass and the back-propagation are
-:data:`lbkan_fmu.jit.disjoint_step_kernel`\ s: ``θ̂``, the features and the
+compiled as :data:`lbkan_fmu.jit.disjoint_step_kernel`: ``θ̂``, the features and the
 activations are different allocations (:func:`kan_batch_arrays`), and
 told so, LLVM leaves out the run-time overlap checks in front of each of
 their short loops over the lanes (about 14 % of a block's instructions).
