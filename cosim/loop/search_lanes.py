@@ -169,13 +169,20 @@ def _kan_block_steps(thT, loop, kb, lanes, xd, xd_dot, state, work, pt):
 
 
 @inline_kernel
+def _block_arrays(loop, C, state_rows):
+    """The arrays every block loop makes beside its network's: ``(_lanes, (xd, xd_dot), state)``, the
+    reference shared by the lanes (n,) each and the recurrent state ``state`` (state_rows, C), zero."""
+    n = loop.x0.shape[0]
+    return _lanes(loop.x0, C), (np.empty(n), np.empty(n)), np.zeros((state_rows, C))
+
+
+@inline_kernel
 def kan_block_start(thT, loop):
     """The arrays of a KAN block of ``thT.shape[1]`` lanes: ``(kan_batch_arrays, _lanes, (xd, xd_dot), state)``
     (:func:`kan_block_costs`; also the FMU search's block, :mod:`cosim.loop.fmu_search_lanes`)."""
     C = thT.shape[1]
-    lanes = _lanes(loop.x0, C)
-    n = loop.x0.shape[0]
-    return kan_batch_arrays(loop.ip, C), lanes, (np.empty(n), np.empty(n)), np.empty((0, C))
+    lanes, ref, state = _block_arrays(loop, C, 0)
+    return kan_batch_arrays(loop.ip, C), lanes, ref, state
 
 
 @inline_kernel
@@ -191,10 +198,9 @@ def dnn_block_costs(thT, loop):
     """:func:`kan_block_costs` for a DNN (:mod:`lbkan_fmu.networks.dnn_batch`)."""
     C = thT.shape[1]
     nb = dnn_batch_arrays(loop.ip, C)
-    lanes = _lanes(loop.x0, C)
+    lanes, (xd, xd_dot), state = _block_arrays(loop, C, 0)
     work, pt = scratch(C)
-    n = loop.x0.shape[0]
-    _dnn_block_steps(thT, loop, nb, lanes, np.empty(n), np.empty(n), np.empty((0, C)), work, pt)
+    _dnn_block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt)
     return _block_result(lanes, loop.h)
 
 
@@ -215,10 +221,9 @@ def lstm_block_costs(thT, loop):
     """:func:`kan_block_costs` for an LSTM (:mod:`lbkan_fmu.networks.lstm_batch`); ``[ĥ; ĉ]`` per lane from zero."""
     C = thT.shape[1]
     nb = lstm_batch_arrays(loop.ip, C)
-    lanes = _lanes(loop.x0, C)
+    lanes, (xd, xd_dot), state = _block_arrays(loop, C, loop.state_size)
     work, pt = scratch(C)
-    n = loop.x0.shape[0]
-    _lstm_block_steps(thT, loop, nb, lanes, np.empty(n), np.empty(n), np.zeros((loop.state_size, C)), work, pt)
+    _lstm_block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt)
     return _block_result(lanes, loop.h)
 
 
