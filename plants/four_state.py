@@ -50,8 +50,11 @@ class PlantParams(NamedTuple):
 
 @inline_kernel
 def scratch(C):
-    """Scratch of :func:`advance_lanes` for ``C`` lanes: ``work`` (5, 4, C) and ``pt`` (4, 4)."""
-    return np.zeros((5, 4, C)), np.zeros((4, 4))
+    """Scratch of :func:`advance_lanes` for ``C`` lanes: ``work`` (5, 4C), the stages' flat rows, and ``pt`` (4, 4).
+
+    ``work`` is made flat here, not reshaped in the step: numba's ``reshape`` calls its
+    C helper for the strides every time (in the fused loop, once a step)."""
+    return np.zeros((5, 4 * C)), np.zeros((4, 4))
 
 
 @inline_kernel
@@ -96,7 +99,7 @@ def _stage_point(x, a, k, xs):
 
 @inline_kernel
 def _rk4_flat(t, h, x, u, f, C, pp, work, pt):
-    """:func:`advance_lanes` on flat views (element ``i·C + c``); ``work`` (5, 4C)."""
+    """:func:`advance_lanes` on flat views (element ``i·C + c``); ``work`` (5, 4C) from :func:`scratch`."""
     hs = h / pp.n_sub
     k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
     for s in range(pp.n_sub):
@@ -137,7 +140,7 @@ def advance_lanes(t, h, x, u, f, pp, work, pt):
     accumulated.
     """
     C = x.shape[1]
-    _rk4_flat(t, h, x.reshape(-1), u.reshape(-1), f.reshape(-1), C, pp, work.reshape((5, 4 * C)), pt)
+    _rk4_flat(t, h, x.reshape(-1), u.reshape(-1), f.reshape(-1), C, pp, work, pt)
 
 
 @step_kernel
@@ -146,7 +149,7 @@ def advance_known(t, h, x, u, f, pp, work, pt):
 
     A function of its own, without reference counts (:data:`lbkan_fmu.jit.step_kernel`): inlined into
     a loop that counts them, its views of ``work`` cost an atomic pair each."""
-    _rk4_flat(t, h, x, u, f, 1, pp, work.reshape((5, 4)), pt)
+    _rk4_flat(t, h, x, u, f, 1, pp, work, pt)
 
 
 @kernel

@@ -66,3 +66,21 @@ def test_bad_plant_arguments():
         FourStatePlant(x0=(1.0, 2.0))
     with pytest.raises(ConfigError, match="n_substeps"):
         FourStatePlant(n_substeps=0)
+
+
+def test_the_plant_step_of_the_fused_loop_calls_no_reshape_helper():
+    """``advance_known`` takes :func:`~plants.four_state.scratch`'s ``work`` as it is: a ``reshape`` in
+    compiled code calls numba's C helper for the strides (``numba_attempt_nocopy_reshape``) on every call,
+    once a step of the fused loop.  Compiled afresh here: cached code cannot be inspected."""
+    from numba import njit
+
+    from plants.four_state import PlantParams, advance_known, scratch
+
+    options = {k: v for k, v in advance_known.targetoptions.items() if k != "nopython"}   # njit's own
+    fresh = njit(**options)(advance_known.py_func)
+    work, pt = scratch(1)
+    x, f = np.array([0.3, -1.2, 2.0, 0.7]), np.zeros(4)
+    f[:] = FourStatePlant().drift(x)
+    fresh(0.0, 1e-3, x, np.zeros(4), f, PlantParams(0.1, 0.5, 1, 1), work, pt)
+    assert np.all(np.isfinite(x))
+    assert "numba_attempt_nocopy_reshape" not in fresh.inspect_llvm(fresh.signatures[0])
