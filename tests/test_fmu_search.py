@@ -65,6 +65,19 @@ def test_blocks_give_each_candidate_its_one_at_a_time_cost(fmu_dir, tmp_path, fm
         assert np.array_equal(search(scen, "lbkan", 12, 0.5, workers=2, block=4).costs, one)
 
 
+def test_blocks_measure_the_mapped_state_as_one_at_a_time(fmu_dir, tmp_path):
+    # x = 2 y + 0.5 and f_x = 2 f_y: the blocks' lanes map each FMU's outputs as the single-candidate
+    # loop does (which tests/test_fmu_compiled.py holds to the generic loop), bit for bit.
+    path = tmp_path / "m.toml"
+    path.write_text(paper_fmu(fmu_dir["four_state_fmi2"], 1.0) + "state_scale = [2.0]\nstate_offset = [0.5]\n")
+    scen = sc.load(path)
+    one = _one_at_a_time(scen, draw_candidates(scen, "lbkan", 6, SEED), 0.5)
+    blocks = search(scen, "lbkan", 6, 0.5, workers=1, block=4)
+    assert np.all(np.isfinite(one)) and np.array_equal(blocks.costs, one)
+    unmapped = search(_fmu_scenario(tmp_path, fmu_dir["four_state_fmi2"]), "lbkan", 6, 0.5, workers=1, block=4)
+    assert not np.any(blocks.costs == unmapped.costs)        # the map is applied
+
+
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_a_diverging_lane_costs_inf_and_leaves_the_others_alone(fmu_dir, tmp_path):
     scen = _fmu_scenario(tmp_path, fmu_dir["four_state_fmi2"])

@@ -24,7 +24,7 @@ from lbkan_fmu.lyapunov import lb_step, lb_step_actuated, unpack
 
 from cosim.loop.observers import first_marks, record_common, record_row
 from cosim.loop.reference import sinusoid_into
-from plants.fmu.step_kernels import R_NWARN, plant_step, read_drift
+from plants.fmu.step_kernels import R_NWARN, measured_state, plant_step, read_drift
 
 #: What :func:`fmu_loop` returns beside the steps: all done, a non-finite input, a state beyond the
 #: limit (as :func:`cosim.loop.fused.fused_loop`), then an FMU status, a model-exchange event
@@ -152,13 +152,7 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
         s = plant_step(plan, t, h, u, y, warn, irep, frep)
         if s:
             return k, s, IN_STEP
-        if plan.mapped:
-            for i in range(n):
-                x[i] = y[i] * plan.scale[i]
-                x[i] = x[i] + plan.offset[i]
-        else:
-            for i in range(n):
-                x[i] = y[i]
+        measured_state(plan, y, x)
         for i in range(n):
             a = abs(x[i])
             if not (a <= limit and a < np.inf):     # NaN fails both

@@ -31,7 +31,7 @@ from cosim.loop.reference import SinusoidParams
 from lbkan_fmu.jit import inline_kernel, step_kernel
 from lbkan_fmu.networks.kan_batch import KB_VEC
 from plants.fmu.compiled import FMUKernelPlan
-from plants.fmu.step_kernels import cs_step, read_drift_at
+from plants.fmu.step_kernels import cs_step, measured_state, read_drift_at
 
 
 class FMUSearchLoop(NamedTuple):
@@ -104,12 +104,8 @@ def _lane_steps(t, h, x, u, alive, lanes):
                    lanes.frep[c]):
             alive[c] = False
             continue
+        measured_state(p, y, x[:, c])
         for i in range(x.shape[0]):
-            if p.mapped:
-                x[i, c] = y[i] * p.scale[i]
-                x[i, c] = x[i, c] + p.offset[i]
-            else:
-                x[i, c] = y[i]
             if not abs(x[i, c]) < np.inf:        # NaN too: fmu_loop's BAD_STATE with no state limit
                 alive[c] = False
 

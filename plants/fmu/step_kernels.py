@@ -86,6 +86,21 @@ def read_drift_at(p, c, fn, f, warn, irep, frep):
 
 
 @inline_kernel
+def measured_state(p, y, x):
+    """``x = S y + o`` (shape (n,)), the state map of the FMU's outputs ``y``; ``x = y`` when unmapped.
+
+    The product is rounded before the sum, as :func:`plants.fmu.state_map.mapped_step` (NumPy) rounds it.
+    """
+    if p.mapped:
+        for i in range(x.shape[0]):
+            x[i] = y[i] * p.scale[i]
+            x[i] = x[i] + p.offset[i]
+    else:
+        for i in range(x.shape[0]):
+            x[i] = y[i]
+
+
+@inline_kernel
 def rhs(p, t, state_addr, k_addr, warn, irep, frep):
     """One derivative evaluation: ``setTime(t)``, ``setContinuousStates``, ``getDerivatives``; 0 or the status."""
     c, fn, nx = p.c, p.fn, p.nx
