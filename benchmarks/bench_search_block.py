@@ -13,6 +13,10 @@ prints the sum of its J, so that trees can be held to the same doubles:
   call by ``callgrind_control``; a native run first fills the JIT cache, so
   nothing compiles under valgrind).  Instruction counts do not depend on the
   machine's load: 32 lanes × 30 s take about 10 minutes;
+* with ``--same 1`` the thread's CPU time of the block beside that of a block whose lanes are all
+  the first candidate, alternated in one process: without the lanes' spread over knot spans (every
+  node's rows the same for all lanes) a block does the least work it can, which bounds what grouping
+  similar candidates into blocks could gain;
 * with ``--perf 1`` where the block's time goes: ``perf record -e cpu-clock``
   around a run compiled afresh (into a temporary cache, so that numba's
   library can list its functions), each sample in compiled code given to
@@ -25,6 +29,7 @@ search had other module names): run this file from there,
 ``cd /tmp/old && PYTHONPATH=/tmp/old python /path/to/benchmarks/bench_search_block.py --callgrind 1``.
 
 Usage: ``python benchmarks/bench_search_block.py [--candidates 32] [--horizon 30] [--reps 3] [--callgrind 0] [--perf 0]``
+``[--same 0]``
 """
 
 from __future__ import annotations
@@ -93,13 +98,21 @@ def child(candidates: int, horizon: float, mode: str) -> None:
         toggle("off")
         print(f"J_sum {float(J.sum())!r} steps {n_steps}")
         return
-    us = []
-    for _ in range(int(mode)):
-        thT = np.ascontiguousarray(thetas.T)
+    def timed(rows):
+        thT = np.ascontiguousarray(rows.T)
         start = time.thread_time()
         J = run(thT)
-        us.append((time.thread_time() - start) / (candidates * n_steps) * 1e6)
-    print(f"J_sum {float(J.sum())!r} us {statistics.median(us)!r} min {min(us)!r}")
+        return (time.thread_time() - start) / (candidates * n_steps) * 1e6, J
+
+    reps, same = (int(mode[5:]), True) if mode.startswith("same:") else (int(mode), False)
+    us, us_same = [], []
+    for _ in range(reps):
+        t, J = timed(thetas)
+        us.append(t)
+        if same:
+            us_same.append(timed(np.repeat(thetas[:1], candidates, axis=0))[0])
+    tail = f" same {statistics.median(us_same)!r}" if same else ""
+    print(f"J_sum {float(J.sum())!r} us {statistics.median(us)!r} min {min(us)!r}{tail}")
 
 
 def main() -> None:
@@ -108,14 +121,18 @@ def main() -> None:
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from options import options
 
-    args = options(__doc__, candidates=32, horizon=30.0, reps=3, callgrind=0, perf=0)
+    args = options(__doc__, candidates=32, horizon=30.0, reps=3, callgrind=0, perf=0, same=0)
     me = [sys.executable, os.path.abspath(__file__), "--child", str(args.candidates), str(args.horizon)]
     if args.perf:
         return profile(me, args)
     if not args.callgrind:
-        out = subprocess.run([*me, str(args.reps)], check=True, capture_output=True, text=True).stdout.split()
+        mode = f"same:{args.reps}" if args.same else str(args.reps)
+        out = subprocess.run([*me, mode], check=True, capture_output=True, text=True).stdout.split()
         print(f"Lb-KAN block, {args.candidates} lanes x {args.horizon:g} s: {float(out[3]):.3f} us per "
               f"candidate-step (median of {args.reps}, min {float(out[5]):.3f}); sum of J {out[1]}")
+        if args.same:
+            print(f"every lane the first candidate: {float(out[7]):.3f} us per candidate-step "
+                  f"(median of {args.reps}), {float(out[7]) / float(out[3]):.3f} of the block's")
         return
     subprocess.run([*me, "warm"], check=True)
     with tempfile.TemporaryDirectory() as tmp:
