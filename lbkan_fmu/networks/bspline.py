@@ -58,21 +58,84 @@ def local_basis(x, lo, h, G, k, buf, off):
     s = z - mu
     first = mu - k
     M = G + k
-    if k == 3 and first >= 0 and mu < M:
-        # The cubic case in closed form (the paper's k): same values as the
-        # recursion below, a third of the cost; only for interior spans.
-        r_ = 1.0 - s
-        s2 = s * s
-        buf[off + 0] = r_ * r_ * r_ / 6.0
-        buf[off + 1] = (3.0 * s2 * s - 6.0 * s2 + 4.0) / 6.0
-        buf[off + 2] = (-3.0 * s2 * s + 3.0 * s2 + 3.0 * s + 1.0) / 6.0
-        buf[off + 3] = s2 * s / 6.0
-        ih = 1.0 / h
-        buf[off + k + 1 + 0] = -0.5 * r_ * r_ * ih
-        buf[off + k + 1 + 1] = (1.5 * s2 - 2.0 * s) * ih
-        buf[off + k + 1 + 2] = (-1.5 * s2 + s + 0.5) * ih
-        buf[off + k + 1 + 3] = 0.5 * s2 * ih
-        return first
+    if k == 3:
+        # The paper's k: the closed form on the interior spans (a third of
+        # the recursion's cost), the recursion written out near the ends.
+        if first >= 0 and mu < M:
+            vals = cubic_interior(s, 1.0 / h)
+        else:
+            vals = cubic_recursion(s, h)
+        for r in range(8):
+            buf[off + r] = vals[r]
+        if first >= 0 and mu < M:
+            return first
+    else:
+        _recursion(s, h, k, buf, off)
+    # Shift the window inside 0 … M-1 (only one end can need it, as M >= k + 1).
+    shift = -first if first < 0 else min(0, M - 1 - k - first)
+    if shift > 0:           # left end: bases first … -1 do not exist
+        for r in range(k + 1):
+            src = r + shift
+            buf[off + r] = buf[off + src] if src <= k else 0.0
+            buf[off + k + 1 + r] = buf[off + k + 1 + src] if src <= k else 0.0
+    elif shift < 0:         # right end: bases M … first+k do not exist
+        for r in range(k, -1, -1):
+            src = r + shift
+            buf[off + r] = buf[off + src] if src >= 0 else 0.0
+            buf[off + k + 1 + r] = buf[off + k + 1 + src] if src >= 0 else 0.0
+    return first + shift
+
+
+@inline_kernel
+def cubic_interior(s, ih):
+    """The four cubic bases of a span and their derivatives in closed form, at ``s`` in [0, 1).
+
+    ``(B_0, …, B_3, B'_0, …, B'_3)`` of the span (``B_r`` the basis ``mu − 3 + r``), ``ih = 1/h``.
+    Uniform knots make every span's pieces the same polynomials; this rounds
+    differently from :func:`cubic_recursion`, so :func:`local_basis` uses it
+    on the interior spans only (as the exported controller's C code does).
+    """
+    r_ = 1.0 - s
+    s2 = s * s
+    return (r_ * r_ * r_ / 6.0, (3.0 * s2 * s - 6.0 * s2 + 4.0) / 6.0, (-3.0 * s2 * s + 3.0 * s2 + 3.0 * s + 1.0) / 6.0,
+            s2 * s / 6.0, -0.5 * r_ * r_ * ih, (1.5 * s2 - 2.0 * s) * ih, (-1.5 * s2 + s + 0.5) * ih, 0.5 * s2 * ih)
+
+
+@inline_kernel
+def cubic_recursion(s, h):
+    """:func:`_recursion` for ``k = 3`` written out, the same operations in the same order (so the same
+    doubles): the values of :func:`cubic_interior` as the end spans get them.
+
+    Branch-free, so that a loop over many ``s`` compiles to SIMD code (the batched KAN's end spans).
+    """
+    # Degree 1 (1/j = 1).
+    a0 = 1.0 * 1.0
+    b0 = 0.0 + (1.0 - s) * a0
+    b1 = (s + 1.0 - 0.0 - 1.0) * a0
+    # Degree 2.
+    inv = 1.0 / 2.0
+    a0, a1 = b0 * inv, b1 * inv
+    b0 = 0.0 + (1.0 - s) * a0
+    saved = (s + 2.0 - 0.0 - 1.0) * a0
+    b1 = saved + (2.0 - s) * a1
+    b2 = (s + 2.0 - 1.0 - 1.0) * a1
+    # Degree 3, keeping degree 2 for the derivative.
+    d0, d1, d2 = b0, b1, b2
+    inv = 1.0 / 3.0
+    a0, a1, a2 = b0 * inv, b1 * inv, b2 * inv
+    c0 = 0.0 + (1.0 - s) * a0
+    saved = (s + 3.0 - 0.0 - 1.0) * a0
+    c1 = saved + (2.0 - s) * a1
+    saved = (s + 3.0 - 1.0 - 1.0) * a1
+    c2 = saved + (3.0 - s) * a2
+    c3 = (s + 3.0 - 2.0 - 1.0) * a2
+    return c0, c1, c2, c3, (0.0 - d0) / h, (d0 - d1) / h, (d1 - d2) / h, (d2 - 0.0) / h
+
+
+@inline_kernel
+def _recursion(s, h, k, buf, off):
+    """De Boor's triangle for degree ``k`` at ``s`` in the span: ``buf[off + r]`` the bases ``mu − k + r``
+    and ``buf[off + k + 1 + r]`` their derivatives, ``r = 0 … k``."""
     # Degree-0 .. degree-(k-1) triangle; keep degree k-1 for the derivative.
     buf[off + 0] = 1.0
     for j in range(1, k + 1):
@@ -95,19 +158,6 @@ def local_basis(x, lo, h, G, k, buf, off):
             cur = buf[off + k + 1 + r] if r < k else 0.0
             buf[off + k + 1 + r] = (prev - cur) / h
             prev = cur
-    # Shift the window inside 0 … M-1 (only one end can need it, as M >= k + 1).
-    shift = -first if first < 0 else min(0, M - 1 - k - first)
-    if shift > 0:           # left end: bases first … -1 do not exist
-        for r in range(k + 1):
-            src = r + shift
-            buf[off + r] = buf[off + src] if src <= k else 0.0
-            buf[off + k + 1 + r] = buf[off + k + 1 + src] if src <= k else 0.0
-    elif shift < 0:         # right end: bases M … first+k do not exist
-        for r in range(k, -1, -1):
-            src = r + shift
-            buf[off + r] = buf[off + src] if src >= 0 else 0.0
-            buf[off + k + 1 + r] = buf[off + k + 1 + src] if src >= 0 else 0.0
-    return first + shift
 
 
 def basis(x, lo: float, hi: float, G: int, k: int):

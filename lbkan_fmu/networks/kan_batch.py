@@ -14,12 +14,17 @@ and gives the *same numbers*, bit for bit:
   that are zero for every candidate are skipped).  A product with an exact
   zero adds nothing to a sum, so forward pass, back-propagation and update
   see the non-zero terms of :mod:`lbkan_fmu.networks.kan_kernels` in the same order.
-  The active values come from the same closed-form cubic (and, off the
-  interior spans or for ``k ≠ 3``, from :func:`~lbkan_fmu.networks.bspline.local_basis`),
-  computed in a branch-free SIMD loop; where every lane is in the same
-  interior span (most nodes, once the transient is over) they are copied
-  as whole rows instead of scattered lane by lane.  The forward sums take
-  up to four feature rows per pass over the lanes, so the partial sums
+  For ``k = 3`` the active values come from the functions ``local_basis``
+  takes them from — :func:`~lbkan_fmu.networks.bspline.cubic_interior` on the
+  interior spans, :func:`~lbkan_fmu.networks.bspline.cubic_recursion` near the
+  ends of the extended grid, where a lane's window is cut — computed in
+  branch-free SIMD loops (in the paper scenario about 40 % of the last
+  hidden layer's inputs fall off the interior, and before 2026-12-22 each of those went
+  through ``local_basis`` alone); other ``k`` take ``local_basis`` lane by lane.
+  Where every lane is in the same interior span (most nodes, once the transient
+  is over) the values are copied as whole rows instead of scattered lane by lane.
+  The forward sums take up to four feature rows per pass over the lanes,
+  and the back-propagation up to four outputs, so that the partial sums
   stay in registers between them (same additions, same order; measured
   with the rest about 9 % less time per candidate-step than one row per pass
   and the scatter everywhere, in one sitting).
@@ -37,7 +42,8 @@ Arrays of a block (:func:`kan_batch_arrays`; ``n_act = Σ_l n_l`` over all
 layers, ``n_nodes = Σ_{l<L} n_l`` edge inputs): ``act``, ``dlt`` (n_act, C)
 activations and back-propagated deltas; ``X``, ``dX`` (n_nodes, M+1, C)
 features ``[b, B_0 … B_{M−1}]`` and derivatives; ``span`` (n_nodes, 2) int,
-the rows of ``X`` in use; ``tmp`` (10, C) scratch; ``cols`` (C, p) copies of
+the rows of ``X`` in use (an empty range, ``span[a, 1] < span[a, 0]``, where
+no lane has a basis); ``tmp`` (12, C) scratch; ``cols`` (C, p) copies of
 the candidates near the ball; ``vec`` (8, C) per-candidate scalars (rows ``V_*``);
 ``rows`` (M+1,) int and ``buf`` (2(k+1),), the forward pass's scratch.
 
@@ -57,7 +63,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lbkan_fmu.networks.bspline import local_basis
+from lbkan_fmu.networks.bspline import cubic_interior, cubic_recursion, local_basis
 from lbkan_fmu.jit import disjoint_step_kernel, inline_kernel, kernel, step_kernel
 from lbkan_fmu.law import GAMMA, THETA_BAR
 from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_T1, V_T2, V_TG, batch_law, batch_norm_finish, kan_batch_finish,
@@ -80,7 +86,7 @@ def kan_batch_arrays(ip, n_cand):
         p += ip[3 + l] * ip[4 + l] * (G + k + 1)
     m1 = G + k + 1
     return (np.zeros((n_act, n_cand)), np.zeros((n_act, n_cand)), np.zeros((n_nodes, m1, n_cand)),
-            np.zeros((n_nodes, m1, n_cand)), np.zeros((n_nodes, 2), dtype=np.int64), np.zeros((10, n_cand)),
+            np.zeros((n_nodes, m1, n_cand)), np.zeros((n_nodes, 2), dtype=np.int64), np.zeros((12, n_cand)),
             np.zeros((n_cand, p)), np.zeros((8, n_cand)), np.zeros(m1, dtype=np.int64), np.zeros(2 * (k + 1)))
 
 
@@ -88,59 +94,100 @@ def kan_batch_arrays(ip, n_cand):
 def _node_features(act, node, lo, hh, G, k, X, dX, span, tmp, buf):
     """``X[node], dX[node]`` (M+1, C) from the node's inputs ``act[node]`` (C,), every candidate.
 
-    The expressions are those of :func:`lbkan_fmu.networks.kan_kernels.silu` and of
-    the cubic branch of :func:`lbkan_fmu.networks.bspline.local_basis`.  Only rows
+    The values of :func:`lbkan_fmu.networks.kan_kernels.silu` and of
+    :func:`lbkan_fmu.networks.bspline.local_basis`.  Only rows
     ``span[node, 0] … span[node, 1]`` of the splines (and row 0, SiLU) can be
     non-zero; the rows outside are left as they are and must not be read.
     """
     C = act.shape[1]
-    M = G + k
     for c in range(C):
         tmp[0, c] = np.exp(-act[node, c])       # libm, one call per lane: outside the SIMD loop
-    ih = 1.0 / hh
-    cubic = k == 3
-    kf, Mf = float(k), float(M)
     for c in range(C):                          # no branches: a SIMD loop
         x = act[node, c]
         sig = 1.0 / (1.0 + tmp[0, c])
         X[node, 0, c] = x * sig
         dX[node, 0, c] = sig * (1.0 + x * (1.0 - sig))
-        z = (x - lo) / hh + kf
-        interior = cubic & (z >= kf) & (z < Mf)  # local_basis's closed-form case (false for NaN)
-        mu = np.floor(z) if interior else kf - 1.0
+    if k == 3:
+        _cubic_features(act, node, lo, hh, G, X, dX, span, tmp)
+        return
+    M = G + k
+    span[node, 0] = 1
+    span[node, 1] = M
+    for c in range(C):
+        m0 = local_basis(act[node, c], lo, hh, G, k, buf, 0)
+        for m in range(1, M + 1):
+            X[node, m, c] = 0.0
+            dX[node, m, c] = 0.0
+        for r in range(k + 1):
+            X[node, 1 + m0 + r, c] = buf[r]
+            dX[node, 1 + m0 + r, c] = buf[k + 1 + r]
+
+
+@inline_kernel
+def _cubic_features(act, node, lo, hh, G, X, dX, span, tmp):
+    """The spline rows of :func:`_node_features` for ``k = 3``, in SIMD loops over the lanes.
+
+    Each lane's four values come from :func:`~lbkan_fmu.networks.bspline.cubic_interior`
+    on an interior span and from :func:`~lbkan_fmu.networks.bspline.cubic_recursion`
+    near the ends of the extended grid, as ``local_basis`` takes them; there a
+    lane's bases outside ``0 … M−1`` do not exist, and off the extended grid it has none.
+    """
+    C = act.shape[1]
+    M = G + 3
+    ih = 1.0 / hh
+    Mf, Ef = float(M), float(G + 6)
+    n_end = 0
+    for c in range(C):
+        z = (act[node, c] - lo) / hh + 3.0
+        on_grid = (z >= 0.0) & (z < Ef)         # false for NaN
+        interior = (z >= 3.0) & (z < Mf)
+        mu = np.floor(z) if on_grid else -8.0   # off the grid: no basis (first index -11)
         s = z - mu
-        r_ = 1.0 - s
-        s2 = s * s
-        tmp[1, c] = mu - kf                     # first active basis; -1 marks the general case
-        tmp[2, c] = r_ * r_ * r_ / 6.0
-        tmp[3, c] = (3.0 * s2 * s - 6.0 * s2 + 4.0) / 6.0
-        tmp[4, c] = (-3.0 * s2 * s + 3.0 * s2 + 3.0 * s + 1.0) / 6.0
-        tmp[5, c] = s2 * s / 6.0
-        tmp[6, c] = -0.5 * r_ * r_ * ih
-        tmp[7, c] = (1.5 * s2 - 2.0 * s) * ih
-        tmp[8, c] = (-1.5 * s2 + s + 0.5) * ih
-        tmp[9, c] = 0.5 * s2 * ih
+        b0, b1, b2, b3, d0, d1, d2, d3 = cubic_interior(s, ih)
+        tmp[1, c] = mu - 3.0                    # the lane's first basis
+        tmp[2, c], tmp[3, c], tmp[4, c], tmp[5, c] = b0, b1, b2, b3
+        tmp[6, c], tmp[7, c], tmp[8, c], tmp[9, c] = d0, d1, d2, d3
+        tmp[10, c] = s
+        tmp[11, c] = 1.0 if interior else 0.0
+        n_end += 0 if interior else 1
+    if n_end > 0:
+        for c in range(C):                      # the recursion for every lane, kept off the interior
+            b0, b1, b2, b3, d0, d1, d2, d3 = cubic_recursion(tmp[10, c], hh)
+            keep = tmp[11, c] != 0.0
+            tmp[2, c] = tmp[2, c] if keep else b0
+            tmp[3, c] = tmp[3, c] if keep else b1
+            tmp[4, c] = tmp[4, c] if keep else b2
+            tmp[5, c] = tmp[5, c] if keep else b3
+            tmp[6, c] = tmp[6, c] if keep else d0
+            tmp[7, c] = tmp[7, c] if keep else d1
+            tmp[8, c] = tmp[8, c] if keep else d2
+            tmp[9, c] = tmp[9, c] if keep else d3
     # Rows of X[node] that are zero for every lane are skipped by all the
     # loops over features (exact zeros add nothing): the candidates track
     # the same reference, so their spans are close and most rows are.
-    # The set of first bases as a bit mask (bit f + 1): an integer OR is a
-    # SIMD reduction, a floating-point min/max chain is not.
-    bits = 1 if M > 60 else 0                   # (a grid too fine for the mask: every row)
-    if M <= 60:
+    # The bases in use as a bit mask: an integer OR is a SIMD reduction, a
+    # floating-point min/max chain is not.
+    if M > 60:                                  # (a grid too fine for the mask: every row)
+        qlo, qhi = 1, M
+    else:
+        bits = 0
         for c in range(C):
-            bits |= 1 << int(tmp[1, c] + 1.0)
-    b_lo = 0
-    while (bits >> b_lo) & 1 == 0:
-        b_lo += 1
-    b_hi = b_lo
-    while bits >> (b_hi + 1) != 0:
-        b_hi += 1
-    qlo, qhi = (b_lo, 3 + b_hi) if b_lo > 0 else (1, M)
+            f = int(tmp[1, c])
+            lo_b = min(max(f, 0), M - 1)
+            hi_b = min(max(f + 3, 0), M - 1)
+            bits |= ((2 << hi_b) - (1 << lo_b)) if f >= -3 else 0
+        qlo, qhi = 1, 0                         # no basis in use: an empty range
+        if bits != 0:
+            while (bits >> (qlo - 1)) & 1 == 0:
+                qlo += 1
+            qhi = qlo
+            while bits >> qhi != 0:
+                qhi += 1
     span[node, 0] = qlo
     span[node, 1] = qhi
-    if b_lo == b_hi and b_lo > 0:
-        # Every lane in the same interior span (most nodes, most steps): the
-        # k + 1 rows are the closed-form values, copied row by row.
+    if n_end == 0 and qhi - qlo == 3:
+        # Every lane on the same interior span (most nodes, most steps): the
+        # four rows are the closed-form values, copied row by row.
         for r in range(4):
             for c in range(C):
                 X[node, qlo + r, c] = tmp[2 + r, c]
@@ -150,18 +197,17 @@ def _node_features(act, node, lo, hh, G, k, X, dX, span, tmp, buf):
         for c in range(C):
             X[node, m, c] = 0.0
             dX[node, m, c] = 0.0
-    # Scatter each lane's k + 1 active values (a select per row and lane is slower).
+    # Scatter each lane's values (a select per row and lane is slower).
     for c in range(C):
         f = int(tmp[1, c])
-        if f >= 0:
+        if f >= 0 and f + 3 < M:
             for r in range(4):
                 X[node, 1 + f + r, c] = tmp[2 + r, c]
                 dX[node, 1 + f + r, c] = tmp[6 + r, c]
-        else:
-            m0 = local_basis(act[node, c], lo, hh, G, k, buf, 0)
-            for r in range(k + 1):
-                X[node, 1 + m0 + r, c] = buf[r]
-                dX[node, 1 + m0 + r, c] = buf[k + 1 + r]
+        elif f >= -3:
+            for r in range(max(0, -f), min(4, M - f)):
+                X[node, 1 + f + r, c] = tmp[2 + r, c]
+                dX[node, 1 + f + r, c] = tmp[6 + r, c]
 
 
 @inline_kernel
@@ -244,11 +290,47 @@ def kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi):
             phi[j, c] = act[a_off + j, c]
 
 
+@inline_kernel
+def _step_rows(thT, dlt, r, d, n, s, v):
+    """For the ``n`` rows ``j < n`` (1, 2 or 4): ``s += θ̂[r+j]·δ[d+j]`` in order of ``j`` and
+    ``θ̂[r+j] += δ[d+j]·v`` (each entry read before it is stepped), every lane.
+
+    Up to four rows per pass over the lanes, so that ``s`` makes one round
+    trip to memory per four products (the same additions in the same order).
+    """
+    C = s.shape[0]
+    if n == 4:
+        t0, t1, t2, t3 = thT[r], thT[r + 1], thT[r + 2], thT[r + 3]
+        e0, e1, e2, e3 = dlt[d], dlt[d + 1], dlt[d + 2], dlt[d + 3]
+        for c in range(C):
+            a0, a1, a2, a3, vc = t0[c], t1[c], t2[c], t3[c], v[c]
+            s[c] = s[c] + a0 * e0[c] + a1 * e1[c] + a2 * e2[c] + a3 * e3[c]
+            t0[c] = a0 + e0[c] * vc
+            t1[c] = a1 + e1[c] * vc
+            t2[c] = a2 + e2[c] * vc
+            t3[c] = a3 + e3[c] * vc
+    elif n == 2:
+        t0, t1 = thT[r], thT[r + 1]
+        e0, e1 = dlt[d], dlt[d + 1]
+        for c in range(C):
+            a0, a1, vc = t0[c], t1[c], v[c]
+            s[c] = s[c] + a0 * e0[c] + a1 * e1[c]
+            t0[c] = a0 + e0[c] * vc
+            t1[c] = a1 + e1[c] * vc
+    else:
+        t0, e0 = thT[r], dlt[d]
+        for c in range(C):
+            a0 = t0[c]
+            s[c] += a0 * e0[c]
+            t0[c] = a0 + e0[c] * v[c]
+
+
 @disjoint_step_kernel
 def kan_batch_backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec):
     """Back-propagate ``e`` (n_{L+1}, C) and take the step ``thT += α Φ̂'ᵀe``, in one pass over ``θ̂``.
 
-    Fills ``dlt``, ``vec[V_TG] = θ̂ᵀΦ̂'ᵀe`` (of the θ̂ before the step) and
+    Fills ``dlt`` (but for the first layer's inputs, which nothing reads),
+    ``vec[V_TG] = θ̂ᵀΦ̂'ᵀe`` (of the θ̂ before the step) and
     ``vec[V_G2] = ‖Φ̂'ᵀe‖²``.  The sums run in the order of
     :func:`lbkan_fmu.networks.kan_backprop.kan_backward`; each entry of ``θ̂`` gets its
     one product after it has been read, as :func:`~lbkan_fmu.networks.kan_backprop.kan_add_vjp`
@@ -292,13 +374,15 @@ def kan_batch_backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec):
                     s[c] = 0.0
                     v[c] = alpha * X[a, q, c]
                     g2[c] += X[a, q, c] * X[a, q, c] * dd[c]
-                for j in range(n_out):
-                    r = base + q * n_out + j
+                j = 0
+                while j < n_out:
+                    n = 4 if n_out - j >= 4 else (2 if n_out - j >= 2 else 1)
+                    _step_rows(thT, dlt, base + q * n_out + j, d0 + j, n, s, v)
+                    j += n
+                if l == 0:
                     for c in range(C):
-                        th = thT[r, c]
-                        s[c] += th * dlt[d0 + j, c]
-                        thT[r, c] = th + dlt[d0 + j, c] * v[c]
-                if q == 0:
+                        tg[c] += s[c] * X[a, q, c]
+                elif q == 0:
                     for c in range(C):
                         dlt[a, c] = s[c] * dX[a, 0, c]
                         tg[c] += s[c] * X[a, 0, c]
