@@ -43,7 +43,7 @@ layers, ``n_nodes = Σ_{l<L} n_l`` edge inputs): ``act``, ``dlt`` (n_act, C)
 activations and back-propagated deltas; ``X``, ``dX`` (n_nodes, M+1, C)
 features ``[b, B_0 … B_{M−1}]`` and derivatives; ``span`` (n_nodes, 2) int,
 the rows of ``X`` in use (an empty range, ``span[a, 1] < span[a, 0]``, where
-no lane has a basis); ``tmp`` (12, C) scratch; ``cols`` (C, p) copies of
+no lane has a basis); ``tmp`` (10, C) scratch; ``cols`` (C, p) copies of
 the candidates near the ball; ``vec`` (8, C) per-candidate scalars (rows ``V_*``);
 ``rows`` (M+1,) int and ``buf`` (2(k+1),), the forward pass's scratch.
 
@@ -86,7 +86,7 @@ def kan_batch_arrays(ip, n_cand):
         p += ip[3 + l] * ip[4 + l] * (G + k + 1)
     m1 = G + k + 1
     return (np.zeros((n_act, n_cand)), np.zeros((n_act, n_cand)), np.zeros((n_nodes, m1, n_cand)),
-            np.zeros((n_nodes, m1, n_cand)), np.zeros((n_nodes, 2), dtype=np.int64), np.zeros((12, n_cand)),
+            np.zeros((n_nodes, m1, n_cand)), np.zeros((n_nodes, 2), dtype=np.int64), np.zeros((10, n_cand)),
             np.zeros((n_cand, p)), np.zeros((8, n_cand)), np.zeros(m1, dtype=np.int64), np.zeros(2 * (k + 1)))
 
 
@@ -124,6 +124,16 @@ def _node_features(act, node, lo, hh, G, k, X, dX, span, tmp, buf):
 
 
 @inline_kernel
+def _cubic_span(x, lo, hh, Mf, Ef):
+    """``(mu, s, interior)`` of a cubic node input ``x``: the knot span ``mu`` (as a float; -8 off the
+    extended grid, ``Ef = G + 6`` spans), the position ``s`` in it, and whether ``local_basis`` takes
+    the closed form there (``3 ≤ mu < Mf = G + 3``; false for NaN)."""
+    z = (x - lo) / hh + 3.0
+    mu = np.floor(z) if (z >= 0.0) & (z < Ef) else -8.0
+    return mu, z - mu, (z >= 3.0) & (z < Mf)
+
+
+@inline_kernel
 def _cubic_features(act, node, lo, hh, G, X, dX, span, tmp):
     """The spline rows of :func:`_node_features` for ``k = 3``, in SIMD loops over the lanes.
 
@@ -138,30 +148,27 @@ def _cubic_features(act, node, lo, hh, G, X, dX, span, tmp):
     Mf, Ef = float(M), float(G + 6)
     n_end = 0
     for c in range(C):
-        z = (act[node, c] - lo) / hh + 3.0
-        on_grid = (z >= 0.0) & (z < Ef)         # false for NaN
-        interior = (z >= 3.0) & (z < Mf)
-        mu = np.floor(z) if on_grid else -8.0   # off the grid: no basis (first index -11)
-        s = z - mu
+        mu, s, interior = _cubic_span(act[node, c], lo, hh, Mf, Ef)
         b0, b1, b2, b3, d0, d1, d2, d3 = cubic_interior(s, ih)
-        tmp[1, c] = mu - 3.0                    # the lane's first basis
+        tmp[1, c] = mu - 3.0                    # the lane's first basis (off the grid -11: none)
         tmp[2, c], tmp[3, c], tmp[4, c], tmp[5, c] = b0, b1, b2, b3
         tmp[6, c], tmp[7, c], tmp[8, c], tmp[9, c] = d0, d1, d2, d3
-        tmp[10, c] = s
-        tmp[11, c] = 1.0 if interior else 0.0
         n_end += 0 if interior else 1
     if n_end > 0:
-        for c in range(C):                      # the recursion for every lane, kept off the interior
-            b0, b1, b2, b3, d0, d1, d2, d3 = cubic_recursion(tmp[10, c], hh)
-            keep = tmp[11, c] != 0.0
-            tmp[2, c] = tmp[2, c] if keep else b0
-            tmp[3, c] = tmp[3, c] if keep else b1
-            tmp[4, c] = tmp[4, c] if keep else b2
-            tmp[5, c] = tmp[5, c] if keep else b3
-            tmp[6, c] = tmp[6, c] if keep else d0
-            tmp[7, c] = tmp[7, c] if keep else d1
-            tmp[8, c] = tmp[8, c] if keep else d2
-            tmp[9, c] = tmp[9, c] if keep else d3
+        # Again with the recursion where a lane is off the interior.  The loop reads
+        # only ``act``: reading back ``tmp`` too would keep LLVM from making it SIMD code.
+        for c in range(C):
+            mu, s, interior = _cubic_span(act[node, c], lo, hh, Mf, Ef)
+            b0, b1, b2, b3, d0, d1, d2, d3 = cubic_interior(s, ih)
+            e0, e1, e2, e3, f0, f1, f2, f3 = cubic_recursion(s, hh)
+            tmp[2, c] = b0 if interior else e0
+            tmp[3, c] = b1 if interior else e1
+            tmp[4, c] = b2 if interior else e2
+            tmp[5, c] = b3 if interior else e3
+            tmp[6, c] = d0 if interior else f0
+            tmp[7, c] = d1 if interior else f1
+            tmp[8, c] = d2 if interior else f2
+            tmp[9, c] = d3 if interior else f3
     # Rows of X[node] that are zero for every lane are skipped by all the
     # loops over features (exact zeros add nothing): the candidates track
     # the same reference, so their spans are close and most rows are.
