@@ -17,6 +17,11 @@ prints the sum of its J, so that trees can be held to the same doubles:
   the first candidate, alternated in one process: without the lanes' spread over knot spans (every
   node's rows the same for all lanes) a block does the least work it can, which bounds what grouping
   similar candidates into blocks could gain;
+* with ``--all N`` the search itself on one thread: the first ``N`` candidates of that draw
+  (``init-search`` takes 1000) in its blocks of ``--candidates`` lanes (56 on two workers), one
+  after another through ``cosim.studies.init_search.evaluate``: the process's CPU time per
+  candidate-step over all of them, median of ``--reps``.  One block is not a sample of the
+  search (the candidates' blocks differ by ±10 % in the paper scenario), this is;
 * with ``--perf 1`` where the block's time goes: ``perf record -e cpu-clock``
   around a run compiled afresh (into a temporary cache, so that numba's
   library can list its functions), each sample in compiled code given to
@@ -29,7 +34,7 @@ search had other module names): run this file from there,
 ``cd /tmp/old && PYTHONPATH=/tmp/old python /path/to/benchmarks/bench_search_block.py --callgrind 1``.
 
 Usage: ``python benchmarks/bench_search_block.py [--candidates 32] [--horizon 30] [--reps 3] [--callgrind 0] [--perf 0]``
-``[--same 0]``
+``[--same 0] [--all 0]``
 """
 
 from __future__ import annotations
@@ -104,6 +109,8 @@ def child(candidates: int, horizon: float, mode: str) -> None:
         J = run(thT)
         return (time.thread_time() - start) / (candidates * n_steps) * 1e6, J
 
+    if mode.startswith("all:"):
+        return whole_search(candidates, horizon, *map(int, mode[4:].split(":")))
     reps, same = (int(mode[5:]), True) if mode.startswith("same:") else (int(mode), False)
     us, us_same = [], []
     for _ in range(reps):
@@ -115,20 +122,41 @@ def child(candidates: int, horizon: float, mode: str) -> None:
     print(f"J_sum {float(J.sum())!r} us {statistics.median(us)!r} min {min(us)!r}{tail}")
 
 
+def whole_search(block: int, horizon: float, n: int, reps: int) -> None:
+    """``--all n``: the search's ``n`` candidates in blocks of ``block`` on one thread; prints ``J_sum``, ``us``, ``min``."""
+    import numpy as np
+
+    from cosim.config import scenario as sc
+    from cosim.studies.init_search import draw_candidates, evaluate, search_problem
+
+    scen = sc.Scenario()
+    loop = search_problem(scen, "lbkan", horizon, SEED)
+    thetas = draw_candidates(scen, "lbkan", n, SEED)
+    evaluate(loop._replace(n_steps=10), thetas[:block], workers=1, block=block)        # load the compiled code
+    us = []
+    for _ in range(reps):
+        start = time.process_time()
+        J = evaluate(loop, thetas, workers=1, block=block)
+        us.append((time.process_time() - start) / (n * loop.n_steps) * 1e6)
+    print(f"J_sum {float(J.sum())!r} us {statistics.median(us)!r} min {min(us)!r}")
+
+
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "--child":
         return child(int(sys.argv[2]), float(sys.argv[3]), sys.argv[4])
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from options import options
 
-    args = options(__doc__, candidates=32, horizon=30.0, reps=3, callgrind=0, perf=0, same=0)
+    args = options(__doc__, candidates=32, horizon=30.0, reps=3, callgrind=0, perf=0, same=0, all=0)
     me = [sys.executable, os.path.abspath(__file__), "--child", str(args.candidates), str(args.horizon)]
     if args.perf:
         return profile(me, args)
     if not args.callgrind:
-        mode = f"same:{args.reps}" if args.same else str(args.reps)
+        mode = f"all:{args.all}:{args.reps}" if args.all else f"same:{args.reps}" if args.same else str(args.reps)
         out = subprocess.run([*me, mode], check=True, capture_output=True, text=True).stdout.split()
-        print(f"Lb-KAN block, {args.candidates} lanes x {args.horizon:g} s: {float(out[3]):.3f} us per "
+        what = (f"Lb-KAN search, {args.all} candidates in blocks of {args.candidates} on one thread" if args.all
+                else f"Lb-KAN block, {args.candidates} lanes")
+        print(f"{what} x {args.horizon:g} s: {float(out[3]):.3f} us per "
               f"candidate-step (median of {args.reps}, min {float(out[5]):.3f}); sum of J {out[1]}")
         if args.same:
             print(f"every lane the first candidate: {float(out[7]):.3f} us per candidate-step "
