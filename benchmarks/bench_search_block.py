@@ -21,7 +21,7 @@ prints the sum of its J, so that trees can be held to the same doubles:
   (``init-search`` takes 1000) in its blocks of ``--candidates`` lanes (56 on two workers), one
   after another through ``cosim.studies.init_search.evaluate``: the process's CPU time per
   candidate-step over all of them, median of ``--reps``.  One block is not a sample of the
-  search (the candidates' blocks differ by ±10 % in the paper scenario), this is;
+  search (the draw's blocks differ by several per cent), this is;
 * with ``--perf 1`` where the block's time goes: ``perf record -e cpu-clock``
   around a run compiled afresh (into a temporary cache, so that numba's
   library can list its functions), each sample in compiled code given to
