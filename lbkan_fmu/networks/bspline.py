@@ -61,14 +61,12 @@ def local_basis(x, lo, h, G, k, buf, off):
     if k == 3:
         # The paper's k: the closed form on the interior spans (a third of
         # the recursion's cost), the recursion written out near the ends.
-        if first >= 0 and mu < M:
-            vals = cubic_interior(s, 1.0 / h)
-        else:
-            vals = cubic_recursion(s, h)
+        interior = first >= 0 and mu < M
+        vals = cubic_interior(s, 1.0 / h) if interior else cubic_recursion(s, h)
         for r in range(8):
             buf[off + r] = vals[r]
-        if first >= 0 and mu < M:
-            return first
+        if interior:
+            return first            # the window needs no shift
     else:
         _recursion(s, h, k, buf, off)
     # Shift the window inside 0 … M-1 (only one end can need it, as M >= k + 1).
