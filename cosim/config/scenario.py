@@ -87,6 +87,7 @@ class RunConfig:
 class ReferenceConfig:
     """``[reference]``: ``xd(t) = offset + a sin(b t + c)``.
 
+    ``kind``: ``"sinusoid"`` (the one kind); ``offset`` added to every component.
     ``a ~ U(amplitude)``, ``b ~ U(frequency)`` (rad/s), ``c ~ U(phase)`` (rad),
     each a ``[low, high]`` pair.  ``per_component = false`` draws one
     ``(a, b, c)`` for all components (the paper), ``true`` one per component.
@@ -110,6 +111,7 @@ class KANConfig:
     """``[controller.lbkan]``: the KAN and its adaptation gain ``Γ = gamma·I``.
 
     ``widths`` first and last must equal the plant's state dimension.
+    ``grid_size`` G intervals and ``spline_order`` k of every edge's B-splines.
     ``grid_ranges``: one ``[low, high]`` per layer (default ±8 first, ±2 hidden).
     ``init``: a file written by ``lbkan-fmu init-search`` whose ``θ̂(0)`` every
     run starts from (relative to the scenario file; empty: draw ``θ̂(0)``).
@@ -139,7 +141,11 @@ class KANConfig:
 
 @dataclass(frozen=True)
 class DNNConfig:
-    """``[controller.lbdnn]``: the Lb-DNN baseline (Patil et al. 2022), ``tanh``, bias-augmented."""
+    """``[controller.lbdnn]``: the Lb-DNN baseline (Patil et al. 2022), ``tanh``, bias-augmented.
+
+    ``widths`` of the layers (first and last: the plant's state dimension);
+    ``gamma`` the adaptation gain ``Γ = gamma·I``; ``init`` as for the KAN.
+    """
 
     widths: tuple[int, ...] = (4, 5, 5, 5, 4)
     gamma: float = 6.0
@@ -152,7 +158,11 @@ class DNNConfig:
 
 @dataclass(frozen=True)
 class LSTMConfig:
-    """``[controller.lblstm]``: the Lb-LSTM baseline (Griffis et al. 2023), one cell."""
+    """``[controller.lblstm]``: the Lb-LSTM baseline (Griffis et al. 2023), one cell.
+
+    ``units`` the cell's hidden units (ĥ, ĉ carried between steps); ``gamma``
+    the adaptation gain ``Γ = gamma·I``; ``init`` as for the KAN.
+    """
 
     units: int = 5
     gamma: float = 20.0

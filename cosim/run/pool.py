@@ -145,6 +145,8 @@ def run_chunked(fn, shared, arg_list, workers: int, timeout: float | None = None
     tmp_root : path, optional
         Where the workers' temporary folders go (removed when they end).
 
+    Notes
+    -----
     Closing the generator (or an exception in the caller, Ctrl-C) kills
     every worker and removes their temporary folders.
     """

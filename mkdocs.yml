@@ -1,0 +1,65 @@
+site_name: lbkan-fmu
+site_description: Lyapunov-based KAN adaptive control in fixed-step co-simulation with built-in and FMU plants
+docs_dir: docs
+# Build with: pip install ".[docs]" && mkdocs build --strict (tests/test_docs.py does the same).
+exclude_docs: |
+  _hooks/
+hooks:
+  - docs/_hooks/generate.py
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.indexes
+    - content.code.copy
+    - search.highlight
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+  - pymdownx.details
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_signature_annotations: true
+            members_order: source
+            filters: ["!^_"]
+            show_if_no_docstring: false
+            heading_level: 1
+nav:
+  - Home: index.md
+  - User guide:
+      - guide/index.md
+      - Runs and results: guide/running.md
+      - Scenario files: guide/scenarios.md
+      - Every scenario key: guide/scenario-keys.md
+      - FMU plants: guide/fmu-plants.md
+      - Bringing your own FMU: guide/own-fmu.md
+      - The exported controller: guide/export.md
+      - Sweeps: guide/sweeps.md
+      - Monte Carlo and Table I: guide/monte-carlo.md
+      - Plots and explain: guide/plots.md
+  - Method: method.md
+  - Results:
+      - results/index.md
+      - The paper comparison: results/paper.md
+      - The Γ study: results/gamma.md
+  - Design:
+      - design/index.md
+      - Architecture and layering: design/architecture.md
+      - The loops: design/loops.md
+      - Adding a controller or a plant: design/extending.md
+      - Choices where the spec is silent: design/choices.md
+  - Speed:
+      - speed/index.md
+      - The sittings' log: speed-log.md
+  - API reference: []
