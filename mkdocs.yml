@@ -1,6 +1,8 @@
 site_name: lbkan-fmu
 site_description: Lyapunov-based KAN adaptive control in fixed-step co-simulation with built-in and FMU plants
 docs_dir: docs
+validation:
+  anchors: warn        # a link to a heading that is gone fails --strict
 # Build with: pip install ".[docs]" && mkdocs build --strict (tests/test_docs.py does the same).
 exclude_docs: |
   _hooks/
