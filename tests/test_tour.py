@@ -2,10 +2,12 @@
 
 The commands are read from README.md (the code block after the ``<!-- tour`` marker), so the README
 and this test cannot drift apart: each line runs in order, by bash, in a temporary folder holding a
-copy of ``scenarios/`` (the tour writes ``results/`` and ``fmus-build/`` there), with ``lbkan-fmu``
-this tree's CLI.  Every command must exit 0 and print what the README's line says it shows.  The
-third-party step needs the Modelica Reference FMUs: ``$LBKAN_FMU_DIR``, else ``../shared/fmus/
-reference-fmus`` beside the repository; with neither, the tour is skipped naming both.
+copy of ``scenarios/`` (the tour writes ``results/`` and ``fmus-build/`` there) and ``Reference-FMUs``
+(a link to the Modelica Reference FMUs), with ``lbkan-fmu`` this tree's CLI.  Every command must exit
+0 and print what the README's line says it shows.  The Reference FMUs are taken from
+``$LBKAN_FMU_DIR``, else ``../shared/fmus/reference-fmus`` beside the repository; with neither, the
+tour is skipped naming both.  ``LBKAN_FMU_DIR`` itself is not passed on: the tour names the folder
+with ``--fmu-dir`` (the variable would also redirect the project's own scenarios' FMUs).
 """
 
 from __future__ import annotations
@@ -78,7 +80,8 @@ def test_tour_runs(tmp_path):
         pytest.skip(f"the tour's third-party step needs the Reference FMUs: set LBKAN_FMU_DIR, or put them in "
                     f"{SHARED_FMUS} (neither exists)")
     shutil.copytree(ROOT / "scenarios", tmp_path / "scenarios")
-    env = {**os.environ, "LBKAN_FMU_DIR": str(fmu_dir),
+    (tmp_path / "Reference-FMUs").symlink_to(fmu_dir.resolve(), target_is_directory=True)
+    env = {**{k: v for k, v in os.environ.items() if k != "LBKAN_FMU_DIR"},
            "PYTHONPATH": os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
     # lbkan-fmu is this tree's CLI whatever the PATH holds (an installed copy may be another tree's).
     prelude = f'lbkan-fmu() {{ {shlex.quote(sys.executable)} -m cosim.cli "$@"; }}\n'
