@@ -6,7 +6,7 @@ before reading outputs does with the FMU: set ``x``, ``xd``, ``xd_dot``; read
 ``u`` and ``phi_hat`` (a direct feed-through: ``u_k`` from ``x_k``); ``doStep``
 from ``t_k`` (``θ̂`` advances with the error at ``t_k``); read ``theta_norm``
 and ``theta``.  So a run with the FMU equals a run with the Python
-controller of the same ``θ̂(0)`` (the README's "The exported controller"; ``tests/test_export_runs.py``).
+controller of the same ``θ̂(0)`` (docs/guide/export.md; ``tests/test_export_runs.py``).
 
 The input map, the actuator limits and the freeze rule also run inside the
 FMU (its ``u`` is the applied input, ``v`` the law's value, ``clipped`` the
