@@ -78,7 +78,7 @@ def _toml_value(value) -> str:
     if isinstance(value, str):
         return f'"{value}"'
     if isinstance(value, float):
-        return "π" if value == math.pi else repr(value)
+        return "π" if value == math.pi else (f"{value:g}" if abs(value) >= 1e6 else repr(value))
     if isinstance(value, (tuple, list)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     if isinstance(value, dict):
@@ -249,3 +249,11 @@ def on_files(files, config):
     for path, text in api_pages().items():
         files.append(File.generated(config, path, content=text))
     return files
+
+
+_ROLE = re.compile(r":(?:py:)?(?:mod|class|func|data|meth|attr|exc|obj):(<code>)~?([^<]*</code>)")
+
+
+def on_page_content(html, page, config, files):
+    """The docstrings' reST roles (``:class:`X```), which Markdown leaves as text, shown as the code they name."""
+    return _ROLE.sub(r"\1\2", html)
