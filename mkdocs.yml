@@ -37,6 +37,8 @@ plugins:
             filters: ["!^_"]
             show_if_no_docstring: false
             heading_level: 1
+# One page per subject: a new page is a file under docs/ and one line here. The key reference and
+# the API pages are written by docs/_hooks/generate.py (the API list fills itself from the packages).
 nav:
   - Home: index.md
   - User guide:
