@@ -3,7 +3,8 @@
 Exit codes: 0 success; 2 usage or configuration error (a one-line message
 naming the file, key or argument, found before any work starts); 1 a run
 that failed (divergence, a plant error or crash) or whose results could not
-all be written; 130 interrupted (SIGINT/SIGTERM: what was done is written).
+all be written; 130 interrupted (SIGINT/SIGTERM: what was done is written);
+141 standard output closed early (``| head``): quiet, as a Unix tool ended by SIGPIPE.
 The argument parser is :mod:`cosim.cli.parser`.  Heavy modules are imported inside the subcommands so that
 ``--help`` and start-up stay fast.
 """
@@ -15,6 +16,8 @@ import time
 from pathlib import Path
 
 from cosim.cli.parser import EXIT_CONFIG, EXIT_OK, EXIT_RUN_FAILED
+
+EXIT_STDOUT_CLOSED = 141
 
 
 def load_scenario(path: str | None, duration: float | None = None, decimate: int | None = None, inits=(),
@@ -336,10 +339,28 @@ def build_parser():
 
 def main(argv=None) -> int:
     """The console script (``argv`` None: ``sys.argv``)."""
-    code = _main(argv)
+    try:
+        code = _main(argv)
+    except BrokenPipeError:
+        code = _stdout_closed()
     if argv is None:
         _exit_now(code)
     return code
+
+
+def _stdout_closed() -> int:
+    """Exit status 141 (128 + SIGPIPE, as ``yes | head -1``) once the reader of stdout has gone.
+
+    The Python documentation's recipe: point stdout at the null device so the
+    flush at exit cannot raise again; nothing more is said (the reader left).
+    """
+    import os
+
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # no real stdout (in-process caller): nothing to redirect
+        pass
+    return EXIT_STDOUT_CLOSED
 
 
 def _exit_now(code: int) -> None:
