@@ -1,9 +1,11 @@
-"""Independent references (the paper plant, the rigid body; pure-Python Euler and RK4) and fmpy
-low-level access by variable name, shared by the tests of the project's own FMUs."""
+"""Independent references (the paper plant, the rigid body; pure-Python Euler and RK4), fmpy
+low-level access by variable name, shared by the tests of the project's own FMUs, and where the
+tests find the third-party Reference FMUs (:func:`reference_fmus`)."""
 
 from __future__ import annotations
 
 import math
+import os
 import shutil
 from contextlib import contextmanager
 from itertools import count
@@ -16,6 +18,9 @@ from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 
 
+ROOT = Path(__file__).resolve().parents[1]
+# The folder beside the clone that the project's machines share; LBKAN_FMU_DIR comes first.
+SHARED_REFERENCE_FMUS = ROOT.parent / "shared" / "fmus" / "reference-fmus"
 X0 = (1.0, -2.0, 0.5, 3.0)
 U = (0.3, -0.7, 1.1, -0.2)
 _ids = count()
@@ -59,6 +64,43 @@ def reference_run(x0, u, h, n_steps, integrator, n_sub=1):
             k4 = rhs(ts + hs, x + hs * k3, u)
             x = x + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return x
+
+
+# ---------------------------------------------------------------- the Reference FMUs
+
+class ReferenceFMUs:
+    """Where the Modelica Reference FMUs are: ``folder`` (None when absent) and, if absent, ``reason``."""
+
+    def __init__(self, folder: Path | None, reason: str):
+        self.folder, self.reason = folder, reason
+
+    def skipif(self):
+        """The ``pytest`` mark skipping a test (or, as ``pytestmark``, a module) when they are absent."""
+        import pytest
+
+        return pytest.mark.skipif(self.folder is None, reason=self.reason)
+
+
+def reference_fmus(*needed: str, environ=None, shared: Path = SHARED_REFERENCE_FMUS) -> ReferenceFMUs:
+    """The folder holding the Reference FMUs' ``fmi2/`` and ``fmi3/`` folders, for every test that runs them.
+
+    Taken from ``$LBKAN_FMU_DIR`` (the CLI's meaning: the folder a scenario's
+    relative ``[plant] fmu``, e.g. ``fmi3/StateSpace.fmu``, is found in), else
+    from ``../shared/fmus/reference-fmus`` beside the clone: the first of the
+    two that holds every path of ``needed`` (default ``fmi2`` and ``fmi3``).
+    Neither: ``folder`` None and a reason naming both places.
+    """
+    environ = os.environ if environ is None else environ
+    needed = needed or ("fmi2", "fmi3")
+    env = environ.get("LBKAN_FMU_DIR") or None
+    candidates = ([Path(env)] if env else []) + [Path(shared)]
+    for folder in candidates:
+        if all((folder / n).exists() for n in needed):
+            return ReferenceFMUs(folder, "")
+    what = ", ".join(needed)
+    at_env = f"LBKAN_FMU_DIR={env}" if env else "LBKAN_FMU_DIR (not set)"
+    return ReferenceFMUs(None, f"Reference FMUs ({what}) found neither in {at_env} nor in {shared}: "
+                               f"set LBKAN_FMU_DIR to a folder holding the Reference FMUs' fmi2/ and fmi3/")
 
 
 # ---------------------------------------------------------------- FMU access

@@ -3,8 +3,9 @@
 Each check is against an independent reference: fmpy's own ``simulate_fmu``
 (co-simulation: the same FMU stepped by fmpy; model exchange: CVode at a
 tight tolerance), an exact solution, or a numpy model of the FMU's own
-integration scheme.  Skipped, naming the path, when the shared folder of
-Reference FMUs is absent (a user's clone).
+integration scheme.  The FMUs come from ``$LBKAN_FMU_DIR`` or
+``../shared/fmus/reference-fmus`` (tests/fmu_access.py: :func:`reference_fmus`);
+skipped, naming both, when neither holds them.
 """
 
 from __future__ import annotations
@@ -18,10 +19,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.fmu_access import reference_fmus
+
 ROOT = Path(__file__).resolve().parents[1]
-FMU_DIR = ROOT.parent / "shared" / "fmus" / "reference-fmus"
+REFERENCE = reference_fmus()
+FMU_DIR = REFERENCE.folder
 SCEN = ROOT / "scenarios" / "reference-fmus"
-pytestmark = pytest.mark.skipif(not FMU_DIR.is_dir(), reason=f"Reference FMUs not found at {FMU_DIR}")
+pytestmark = REFERENCE.skipif()
 
 
 def load(name: str, **overrides):

@@ -3,8 +3,8 @@
 Checked against an independent numpy model of the same linear system,
 ``x' = A x + B u``, driven by the recorded ``u`` held over each step, in the
 FMU's own scheme (its co-simulation is forward Euler at FIXED_SOLVER_STEP =
-1e-3, see tests/test_reference_fmus.py): equal to rounding.  Skipped, naming
-the path, without the shared folder of Reference FMUs.
+1e-3, see tests/test_reference_fmus.py): equal to rounding.  The FMU comes
+from ``$LBKAN_FMU_DIR`` or ``../shared/fmus/reference-fmus``; skipped, naming both, without it.
 """
 
 from __future__ import annotations
@@ -18,11 +18,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.fmu_access import reference_fmus
+
 ROOT = Path(__file__).resolve().parents[1]
-FMU_DIR = ROOT.parent / "shared" / "fmus" / "reference-fmus"
+REFERENCE = reference_fmus("fmi3/StateSpace.fmu")
+FMU_DIR = REFERENCE.folder
 SCENARIO = ROOT / "scenarios" / "reference-fmus" / "statespace_fmi3_lbkan.toml"
-pytestmark = pytest.mark.skipif(not (FMU_DIR / "fmi3" / "StateSpace.fmu").is_file(),
-                                reason=f"Reference FMU not found at {FMU_DIR / 'fmi3' / 'StateSpace.fmu'}")
+pytestmark = REFERENCE.skipif()
 
 
 def euler(A, B, x0, us, h, h_fmu=1e-3):

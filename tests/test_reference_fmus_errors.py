@@ -9,10 +9,13 @@ from pathlib import Path
 
 import pytest
 
+from tests.fmu_access import reference_fmus
+
 ROOT = Path(__file__).resolve().parents[1]
-FMU_DIR = ROOT.parent / "shared" / "fmus" / "reference-fmus"
+REFERENCE = reference_fmus()
+FMU_DIR = REFERENCE.folder
 SCEN = ROOT / "scenarios" / "reference-fmus"
-pytestmark = pytest.mark.skipif(not FMU_DIR.is_dir(), reason=f"Reference FMUs not found at {FMU_DIR}")
+pytestmark = REFERENCE.skipif()
 
 
 def run_with(tmp_path, base: str, extra: str) -> subprocess.CompletedProcess:
