@@ -17,9 +17,9 @@ inputs the edge saw, its curve ``φ`` there, with opacity and width growing
 with the edge's relative magnitude; the faint grey background is the part
 inside the layer's grid range ``[a_l, b_l]`` (where the B-splines live; white
 beyond it, where only the SiLU term acts), and a bar along the bottom shows
-the grid range (grey) with the seen range in it (colour); the number in the
-corner is the edge's max |φ| over the seen range.  Panels have no ticks —
-the curves' shapes are the point, as in the paper's figure.  Indices in the figure are
+the grid range (grey) with the seen range in it (colour).  The y ticks are the edge's least and largest φ over the seen range, the x
+ticks under each column the seen range of its input node (the drawing:
+:mod:`cosim.analysis.decomposition_figure`).  Indices in the figure are
 the paper's (1-based, layer 1 = the input layer); the data use 0-based
 ``l, j, i`` as :meth:`lbkan_fmu.networks.kan.KAN.edge_function` does.
 """
@@ -30,7 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.analysis.figures import DPI, new_figure, save
+from cosim.analysis.decomposition_figure import figure_size
+from cosim.analysis.figures import save
 from cosim.storage.batch import is_batch
 from cosim.storage.names import SCENARIO, SNAPSHOTS, SUMMARY
 from cosim.storage.run_folder import read_json, read_npz, scenario_controller
@@ -226,110 +227,11 @@ def edge_curves(kan: KAN, theta, eta_min, eta_max, points: int = 100) -> list[di
 
 
 # --------------------------------------------------------------------------- the figure
-PANEL_W, PANEL_H = 0.95, 0.78        # inches per edge panel
-LAYER_COLOURS = ("#1f77b4", "#9467bd", "#d62728", "#2ca02c", "#ff7f0e", "#8c564b")
-
-
-def _node_name(kan: KAN, l: int, i: int) -> str:
-    """Paper notation: layer-1 inputs are the states x_i, the last layer's outputs Φ̂_j."""
-    if l == 0:
-        return f"$x_{{{i + 1}}}$"
-    if l == kan.n_layers:
-        return rf"$\hat{{\Phi}}_{{{i + 1}}}$"
-    return rf"$\eta_{{{l + 1},{i + 1}}}$"
-
-
-def figure_size(kan: KAN) -> tuple[float, float]:
-    """Inches of the decomposition figure of ``kan`` (the PNG is ``DPI`` times this)."""
-    cols = sum(kan.widths[:-1]) + (kan.n_layers - 1) * 0.6 + 0.7
-    rows = max(kan.widths[1:]) + 1.6
-    w, h = max(6.0, cols * PANEL_W), rows * PANEL_H
-    return (round(w * DPI) / DPI, round(h * DPI) / DPI)      # whole pixels
-
-
 def draw_decomposition(kan: KAN, theta, eta_min, eta_max, title: str, path: Path, points: int = 100) -> Path:
-    """Draw one snapshot's decomposition into ``path`` (PNG)."""
-    edges = edge_curves(kan, theta, eta_min, eta_max, points)
-    fig = new_figure(figure_size(kan), layout=None)
-    L = kan.n_layers
-    max_rows = max(kan.widths[1:])
-    gap = 0.6
-    ratios, starts = [], []          # columns: the layer blocks, separated by narrow gap columns
-    for l in range(L):
-        if l:
-            ratios.append(gap)
-        starts.append(len(ratios))
-        ratios += [1.0] * kan.widths[l]
-    H = fig.get_figheight()
-    gs = fig.add_gridspec(max_rows + 1, len(ratios), width_ratios=ratios, height_ratios=[0.35] + [1.0] * max_rows,
-                          left=0.045, right=0.995, top=1 - 0.75 / H, bottom=0.5 / H, wspace=0.12, hspace=0.2)
-    by_key = {(e["l"], e["j"], e["i"]): e for e in edges}
-    for l in range(L):
-        n_in, n_out = kan.widths[l], kan.widths[l + 1]
-        top = (max_rows - n_out) // 2 + 1
-        colour = LAYER_COLOURS[l % len(LAYER_COLOURS)]
-        head = fig.add_subplot(gs[0, starts[l]:starts[l] + n_in])
-        head.axis("off")
-        a, b = kan.grid_ranges[l]
-        head.text(0.5, 1.0, f"layer {l + 1}: {n_in} → {n_out}   (grid [{a:g}, {b:g}])", ha="center", va="bottom",
-                  fontsize=9, weight="bold", color=colour, transform=head.transAxes)
-        for i in range(n_in):
-            head.text((i + 0.5) / n_in, 0.05, _node_name(kan, l, i), ha="center", va="bottom", fontsize=8,
-                      transform=head.transAxes)
-        for j in range(n_out):
-            for i in range(n_in):
-                ax = fig.add_subplot(gs[top + j, starts[l] + i])
-                _panel(ax, by_key[(l, j, i)], colour)
-                if i == 0:
-                    ax.set_ylabel(_node_name(kan, l + 1, j), fontsize=8, rotation=0, ha="right", va="center",
-                                  labelpad=2)
-    fig.suptitle(title, fontsize=11, y=1 - 0.1 / H, va="top")
-    fig.text(0.5, 0.08 / H, "Panel (row j, column i): the edge function φ from input node i to output node j over "
-             "the inputs it saw; opacity and width ∝ its magnitude (std of φ there, relative to the layer's largest); "
-             "number: max |φ|.  Bar under each curve: the grid range (grey) and the seen inputs within it (colour); "
-             "grey background: inside the grid range, white: outside.",
-             ha="center", va="bottom", fontsize=7, alpha=0.85, wrap=True)
-    return save(fig, path)
+    """Draw one snapshot's decomposition into ``path`` (PNG; :func:`decomposition_figure.draw`)."""
+    from cosim.analysis.decomposition_figure import draw
 
-
-def _panel(ax, edge, colour):
-    from matplotlib.patches import Rectangle
-
-    a, b = edge["grid_range"]
-    lo, hi = edge["range"]
-    rel = edge["magnitude_rel"]
-    phi = edge["phi"]
-    if hi > lo:
-        width = hi - lo
-        x0, x1 = lo - 0.04 * width, hi + 0.04 * width
-        ax.plot(edge["eta"], phi, color=colour, lw=0.7 + 1.6 * rel, alpha=0.25 + 0.75 * rel, zorder=2)
-    else:                             # a single input value: a point in the middle
-        width = max(abs(lo), 1.0) * 0.1
-        x0, x1 = lo - width, lo + width
-        ax.plot([lo], [phi[0]], "o", ms=2.5, color=colour, alpha=0.8, zorder=2)
-    ax.axvspan(max(a, x0), min(b, x1), color="0.94", lw=0, zorder=0)
-    ymin, ymax = float(np.min(phi)), float(np.max(phi))
-    span = ymax - ymin
-    pad = max(0.1 * span, 1e-3 * max(1.0, abs(ymax)), 1e-9)
-    ax.set_ylim(ymin - pad - 0.16 * (span + 2 * pad), ymax + pad)      # room for the range bar below
-    ax.set_xlim(x0, x1)
-    ax.set_xticks([])
-    ax.set_yticks([])
-    for side in ax.spines.values():
-        side.set_linewidth(0.4)
-        side.set_color("0.6")
-    # range bar (axes coordinates): the union of grid and seen range mapped to [0.06, 0.94]
-    u0, u1 = min(a, lo), max(b, hi)
-    frac = lambda v: 0.06 + 0.88 * (v - u0) / (u1 - u0)
-    ax.add_patch(Rectangle((frac(a), 0.04), frac(b) - frac(a), 0.05, transform=ax.transAxes, color="0.75", lw=0,
-                           zorder=3))
-    s0, s1 = frac(lo), frac(hi)
-    ax.add_patch(Rectangle((s0, 0.03), max(s1 - s0, 0.012), 0.07, transform=ax.transAxes, color=colour, lw=0,
-                           alpha=0.9, zorder=4))
-    if not edge["seen"]:
-        ax.text(0.5, 0.5, "not seen", ha="center", va="center", fontsize=6, color="0.4", transform=ax.transAxes)
-    ax.text(0.03, 0.97, f"{edge['max_abs']:.2g}", ha="left", va="top", fontsize=5.5, color="0.25",
-            transform=ax.transAxes)
+    return save(draw(kan, edge_curves(kan, theta, eta_min, eta_max, points), title), path)
 
 
 def plot_decomposition(folder: Path, out: Path | None = None, times=None, prefix: str = "decomposition",
