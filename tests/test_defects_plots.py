@@ -31,16 +31,17 @@ AXES = [GAMMA, GRID]
 
 @pytest.fixture(scope="module")
 def snapshot(tmp_path_factory):
-    """The final snapshot of a short Lb-KAN run of the paper scenario: (kan, edges, figure)."""
+    """The final snapshot (t = 12.345 s: the last step's) of a short Lb-KAN run of the paper scenario:
+    (folder, kan, edges, figure)."""
     from cosim.run.runner import execute, write_results
 
-    scen = sc.Scenario().replace(run__duration=2.0, run__snapshot_every=1.0)
+    scen = sc.Scenario().replace(run__duration=12.346, run__snapshot_every=5.0)
     folder = tmp_path_factory.mktemp("decomp") / "run"
     summary, rec, _, _ = execute(scen, 0)
     write_results(folder, scen, summary, rec)
     kan, snaps = kan_run(folder)
     edges = edge_curves(kan, snaps["theta"][-1], snaps["eta_min"][-1], snaps["eta_max"][-1])
-    return kan, edges, draw(kan, edges, "test")
+    return folder, kan, edges, draw(kan, edges, "test")
 
 
 def panels(fig):
@@ -53,7 +54,7 @@ def texts(labels):
 
 
 def test_every_panel_has_its_phi_range_as_y_tick_labels(snapshot):
-    kan, edges, fig = snapshot
+    _, kan, edges, fig = snapshot
     axes = panels(fig)
     assert len(axes) == len(edges) == 64
     for ax, e in zip(axes, edges):
@@ -64,7 +65,7 @@ def test_every_panel_has_its_phi_range_as_y_tick_labels(snapshot):
 
 
 def test_each_column_has_its_input_range_as_x_tick_labels_under_its_bottom_panel(snapshot):
-    kan, edges, fig = snapshot
+    _, kan, edges, fig = snapshot
     for ax, e in zip(panels(fig), edges):
         lo, hi = e["range"]
         bottom = e["j"] == kan.widths[e["l"] + 1] - 1
@@ -74,7 +75,7 @@ def test_each_column_has_its_input_range_as_x_tick_labels_under_its_bottom_panel
 
 
 def test_tick_labels_overlap_nothing_and_stay_in_the_figure(snapshot):
-    kan, edges, fig = snapshot
+    _, kan, edges, fig = snapshot
     fig.canvas.draw()
     r = fig.canvas.get_renderer()
     axes = panels(fig)
@@ -90,6 +91,24 @@ def test_tick_labels_overlap_nothing_and_stay_in_the_figure(snapshot):
             assert m == k or not b.overlaps(ax.get_window_extent(r)), (k, m)
     for (k, a), (m, b) in combinations(boxes, 2):
         assert not a.overlaps(b), (k, m, a, b)
+
+
+def test_the_title_and_explain_give_the_snapshot_time_the_file_name_gives(snapshot, tmp_path, monkeypatch):
+    """The file ``decomposition_t12.345.png`` said "t = 12.35 s" (and t99.999 said "t = 100 s")."""
+    import cosim.analysis.decomposition as dec
+    from cosim.analysis.explain import _header
+
+    titles = []
+    monkeypatch.setattr(dec, "draw_decomposition", lambda kan, th, lo, hi, title, path, points: titles.append(title)
+                        or path)
+    folder = snapshot[0]
+    paths = dec.plot_decomposition(folder, tmp_path, times=[12.345])
+    assert [p.name for p in paths] == ["decomposition_t12.345.png"]
+    assert "θ̂ at t = 12.345 s" in titles[0], titles
+    head = _header({"widths": [4, 6, 4, 4], "seed": 3, "t": 99.999, "theta_norm": 3.98, "samples": 10000,
+                    "counts": {"edges": 64, "fit": 49, "constant": 10, "pruned": 10, "spline": 5},
+                    "r2_threshold": 0.99, "prune": 0.02})
+    assert head[0].startswith("Lb-KAN [4, 6, 4, 4], seed 3: θ̂ at t = 99.999 s (‖θ̂‖ = 3.98)")
 
 
 # ----------------------------------------------------------------- the sweep

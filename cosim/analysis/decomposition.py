@@ -257,7 +257,7 @@ def plot_decomposition(folder: Path, out: Path | None = None, times=None, prefix
             continue
         done.add(k)
         who = f"Lb-KAN{f', seed {seed}' if seed is not None else ''}"
-        title = (f"Functional decomposition — {who}, θ̂ at t = {t[k]:.4g} s "
+        title = (f"Functional decomposition — {who}, θ̂ at t = {t[k]:.6g} s "
                  f"(‖θ̂‖ = {np.linalg.norm(snaps['theta'][k]):.3g}; widths {list(kan.widths)})")
         name = f"{prefix}_t{_time_tag(t[k])}.png"
         written.append(draw_decomposition(kan, snaps["theta"][k], snaps["eta_min"][k], snaps["eta_max"][k], title,

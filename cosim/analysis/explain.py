@@ -240,7 +240,7 @@ def write_explanation(result: dict, folder) -> tuple[Path, Path]:
 def _header(result: dict) -> list[str]:
     c = result["counts"]
     seed = f", seed {result['seed']}" if result.get("seed") is not None else ""
-    return [f"Lb-KAN {result['widths']}{seed}: θ̂ at t = {result['t']:.4g} s (‖θ̂‖ = {result['theta_norm']:.3g}), "
+    return [f"Lb-KAN {result['widths']}{seed}: θ̂ at t = {result['t']:.6g} s (‖θ̂‖ = {result['theta_norm']:.3g}), "
             f"{result['samples']} recorded states",
             f"{c['edges']} edges: {c['fit']} fitted (R² ≥ {result['r2_threshold']:g}), {c['constant']} constant "
             f"({c['pruned']} pruned below {result['prune']:g} × the layer's largest magnitude), "
