@@ -177,6 +177,29 @@ def run_id(kind: str, seed: int, params) -> str:
     return f"{kind}/seed{seed}-{digest}"
 
 
+#: The axis that gives each run's seed (it wins over ``--seed``; ``--runs`` > 1 with it is refused).
+SEED_AXIS = "run.seed"
+
+
+def check_seed_axis(axes: dict, seeds) -> None:
+    """A ``run.seed`` axis gives the seeds: more than one seed per point besides it is refused.
+
+    Without this the runs would take the sweep's seeds and the axis would only
+    label them (rows "seed 2" bit-identical to "seed 1").
+    """
+    if SEED_AXIS in axes and len(seeds) > 1:
+        raise ConfigError(f"sweep axis {SEED_AXIS!r} gives each run's seed; it cannot be combined with "
+                          f"{len(seeds)} seeds per point (--runs {len(seeds)} or [sweep] runs): drop one of them")
+
+
+def _point_seeds(params, seeds):
+    """The seeds of a point's runs: its ``run.seed`` value when the sweep has that axis."""
+    for key, value in params:
+        if key == SEED_AXIS:
+            return (value,)
+    return seeds
+
+
 def plan(base: sc.Scenario, axes: dict, mode: str, kinds, seeds) -> list[RunSpec]:
     """Every run of the sweep, each once; the values of every point checked by the loader first.
 
@@ -190,6 +213,7 @@ def plan(base: sc.Scenario, axes: dict, mode: str, kinds, seeds) -> list[RunSpec
         check_key(base, key)
     if not kinds or not seeds:
         raise ConfigError("an empty sweep: no controllers or no seeds")
+    check_seed_axis(axes, seeds)
     points = combinations(axes, mode)
     specs, seen = [], set()
     cache: dict = {}
@@ -205,7 +229,7 @@ def plan(base: sc.Scenario, axes: dict, mode: str, kinds, seeds) -> list[RunSpec
                     raise ConfigError(f"sweep point {given}: {exc}") from None
                 cache[token] = tuple((k, resolved(scen, k)) for k, _ in used)
             params = cache[token]
-            for seed in seeds:
+            for seed in _point_seeds(params, seeds):
                 rid = run_id(kind, seed, params)
                 if rid not in seen:
                     seen.add(rid)

@@ -100,7 +100,7 @@ def read_sweep_file(path, fmu_dir=None):
 
 
 def run_sweep(args, load_scenario, out: Path) -> int:
-    from cosim.config.sweep import parse_set, sweep_table
+    from cosim.config.sweep import SEED_AXIS, parse_set, sweep_table
     from cosim.errors import ConfigError
     from cosim.studies.sweep import sweep
 
@@ -110,6 +110,8 @@ def run_sweep(args, load_scenario, out: Path) -> int:
     for text in args.set:
         key, values = parse_set(text)
         axes[key] = values
+    if SEED_AXIS in axes and args.seed is not None:
+        raise ConfigError(f"--seed and the sweep axis {SEED_AXIS} are alternatives: the axis gives each run's seed")
     mode = "zip" if args.zip else opts.get("mode", "product")
     kinds = args.controllers or opts.get("controllers") or [scen.controller.kind]
     runs = args.runs or opts.get("runs", 1)
