@@ -43,3 +43,29 @@ def test_a_seed_axis_with_several_seeds_per_point_is_refused(tmp_path):
                               "--out", str(tmp_path / "o")))
     assert "--seed and the sweep axis run.seed are alternatives" in line
     assert not (tmp_path / "o").exists()
+
+
+# -- 4: an axis the plant does not read is warned about (as run warns) and does not multiply the runs -------
+
+def test_an_unused_plant_axis_is_warned_about_and_collapses(caplog):
+    with caplog.at_level("WARNING", logger="cosim.config.sweep"):
+        specs = plan(BASE, {"plant.start_values.mass": [1, 2], "controller.k_e": [5, 11]}, "product",
+                     ["lbkan"], [0])
+    assert [dict(s.params) for s in specs] == [{"controller.k_e": 5.0}, {"controller.k_e": 11.0}]
+    lines = [r.getMessage() for r in caplog.records]
+    assert len(lines) == 1, lines
+    assert "sweep axis plant.start_values.mass: plant.start_values is set but plant.kind is \"four_state\"" \
+        in lines[0] and "left out of the runs" in lines[0]
+    # On an FMU plant the same axis is read: two runs.
+    fmu = sc.from_dict({"plant": {"kind": "fmu", "fmu": "p.fmu", "inputs": ["u"], "states": ["x"]}})
+    assert len(plan(fmu, {"plant.start_values.mass": [1, 2]}, "product", ["lbkan"], [0])) == 2
+
+
+def test_the_cli_warns_for_an_unused_axis_as_run_does(tmp_path):
+    res = cli("--duration", "0.05", "--set", "plant.start_values.mass=1,2", "--workers", "1",
+              "--out", str(tmp_path / "o"))
+    assert res.returncode == 0, res.stderr
+    warn = [ln for ln in res.stderr.splitlines() if ln.startswith("lbkan-fmu: warning:")]
+    assert len(warn) == 1 and "sweep axis plant.start_values.mass: plant.start_values is set but" in warn[0], \
+        res.stderr
+    assert len((tmp_path / "o" / "runs.csv").read_text().strip().splitlines()) == 1 + 1

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 import types
 import typing
@@ -116,9 +117,14 @@ def _convert(value, tp, key: str):
     raise TypeError(f"unsupported field type {tp}")
 
 
+@functools.cache
+def _schema(cls) -> tuple[dict, dict]:
+    """``(type hints, TOML fields by name)`` of a dataclass: resolving the hints is most of a load's time."""
+    return typing.get_type_hints(cls), {f.name: f for f in dataclasses.fields(cls) if f.metadata.get("toml", True)}
+
+
 def build(cls, table: dict, path: str):
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.metadata.get("toml", True)}
+    hints, fields = _schema(cls)
     kwargs = {}
     for key, value in table.items():
         where = f"{path}.{key}" if path else key

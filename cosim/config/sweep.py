@@ -15,7 +15,6 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import hashlib
-import itertools
 import json
 import tomllib
 from dataclasses import dataclass
@@ -142,33 +141,6 @@ def with_params(base: sc.Scenario, kind: str, params) -> sc.Scenario:
     return sc.from_dict(data, source=base.source)
 
 
-def resolved(scenario: sc.Scenario, key: str):
-    """The value of ``key`` in ``scenario`` as the loader made it (``2`` for gamma becomes ``2.0``)."""
-    value = sc.to_dict(scenario)
-    for part in key.split("."):
-        value = value[part]
-    return value
-
-
-def combinations(axes: dict, mode: str) -> list[dict]:
-    """The axis values of every point: the product of the axes, or zipped (equal lengths)."""
-    if mode not in MODES:
-        raise ConfigError(f"sweep mode {mode!r}: expected one of {', '.join(MODES)}")
-    for key, values in axes.items():
-        if not values:
-            raise ConfigError(f"sweep axis {key!r}: no values (an empty sweep)")
-    keys = list(axes)
-    if mode == "zip":
-        lengths = {k: len(v) for k, v in axes.items()}
-        if len(set(lengths.values())) > 1:
-            raise ConfigError("zipped sweep axes of unequal length: "
-                              + ", ".join(f"{k} has {n}" for k, n in lengths.items()))
-        rows = zip(*axes.values())
-    else:
-        rows = itertools.product(*axes.values())
-    return [dict(zip(keys, row)) for row in rows]
-
-
 def run_id(kind: str, seed: int, params) -> str:
     """``<controller>/seed<N>`` and, when the run uses axes, a hash of their resolved values."""
     if not params:
@@ -177,61 +149,5 @@ def run_id(kind: str, seed: int, params) -> str:
     return f"{kind}/seed{seed}-{digest}"
 
 
-#: The axis that gives each run's seed (it wins over ``--seed``; ``--runs`` > 1 with it is refused).
-SEED_AXIS = "run.seed"
-
-
-def check_seed_axis(axes: dict, seeds) -> None:
-    """A ``run.seed`` axis gives the seeds: more than one seed per point besides it is refused.
-
-    Without this the runs would take the sweep's seeds and the axis would only
-    label them (rows "seed 2" bit-identical to "seed 1").
-    """
-    if SEED_AXIS in axes and len(seeds) > 1:
-        raise ConfigError(f"sweep axis {SEED_AXIS!r} gives each run's seed; it cannot be combined with "
-                          f"{len(seeds)} seeds per point (--runs {len(seeds)} or [sweep] runs): drop one of them")
-
-
-def _point_seeds(params, seeds):
-    """The seeds of a point's runs: its ``run.seed`` value when the sweep has that axis."""
-    for key, value in params:
-        if key == SEED_AXIS:
-            return (value,)
-    return seeds
-
-
-def plan(base: sc.Scenario, axes: dict, mode: str, kinds, seeds) -> list[RunSpec]:
-    """Every run of the sweep, each once; the values of every point checked by the loader first.
-
-    Raises
-    ------
-    ConfigError
-        An unknown key (with a suggestion), a value of the wrong type, an empty
-        sweep, zipped axes of unequal length — one line naming the axis.
-    """
-    for key in axes:
-        check_key(base, key)
-    if not kinds or not seeds:
-        raise ConfigError("an empty sweep: no controllers or no seeds")
-    check_seed_axis(axes, seeds)
-    points = combinations(axes, mode)
-    specs, seen = [], set()
-    cache: dict = {}
-    for kind in kinds:
-        for point in points:
-            used = tuple((k, v) for k, v in point.items() if reads(kind, k))
-            token = json.dumps(used)
-            if token not in cache:
-                try:
-                    scen = with_params(base, kind, used)
-                except ConfigError as exc:
-                    given = ", ".join(f"{k}={json.dumps(v)}" for k, v in used)
-                    raise ConfigError(f"sweep point {given}: {exc}") from None
-                cache[token] = tuple((k, resolved(scen, k)) for k, _ in used)
-            params = cache[token]
-            for seed in _point_seeds(params, seeds):
-                rid = run_id(kind, seed, params)
-                if rid not in seen:
-                    seen.add(rid)
-                    specs.append(RunSpec(len(specs), rid, kind, seed, params))
-    return specs
+# The planner (it uses the above): re-exported here, where the sweep's axes are.
+from cosim.config.sweep_plan import SEED_AXIS, check_seed_axis, plan  # noqa: E402,F401
