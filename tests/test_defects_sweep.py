@@ -69,3 +69,26 @@ def test_the_cli_warns_for_an_unused_axis_as_run_does(tmp_path):
     assert len(warn) == 1 and "sweep axis plant.start_values.mass: plant.start_values is set but" in warn[0], \
         res.stderr
     assert len((tmp_path / "o" / "runs.csv").read_text().strip().splitlines()) == 1 + 1
+
+
+# -- 5: an empty value and a key given twice are one-line errors --------------------------------------------
+
+@pytest.mark.parametrize("text,fragment", [
+    ("controller.lbkan.gamma=1,,2", "value 2 is empty"),
+    ("controller.lbkan.gamma=1,2,", "an empty value"),
+    ("controller.lbkan.gamma=,1", "an empty value"),
+])
+def test_an_empty_value_is_refused(text, fragment, tmp_path):
+    from cosim.config.sweep import parse_set
+
+    with pytest.raises(ConfigError, match=fragment):
+        parse_set(text)
+    line = one_error_line(cli("--duration", "0.05", "--set", text, "--out", str(tmp_path / "o")))
+    assert "controller.lbkan.gamma" in line and fragment in line
+
+
+def test_a_key_given_twice_is_refused(tmp_path):
+    line = one_error_line(cli("--duration", "0.05", "--set", "controller.lbkan.gamma=1,2", "--set",
+                              "controller.lbkan.gamma=3,4", "--out", str(tmp_path / "o")))
+    assert "--set controller.lbkan.gamma is given twice" in line and "'controller.lbkan.gamma=3,4'" in line
+    assert not (tmp_path / "o").exists()

@@ -43,21 +43,26 @@ class RunSpec:
 def parse_values(key: str, text: str) -> list:
     """The values of ``--set KEY=TEXT``: a TOML array (``[[4,6],[4,8]]``) or comma-separated TOML values.
 
-    A word that is not a TOML value is taken as a string (``rk4,euler``).
+    A word that is not a TOML value is taken as a string (``rk4,euler``).  An
+    empty value (``1,,2``, ``1,2,``) is a one-line error, not dropped.
     """
     text = text.strip()
+    if text and not text.startswith("[") and (text.endswith(",") or text.startswith(",")):
+        raise ConfigError(f"--set {key}={text}: an empty value (a comma too many); expected V1,V2,...")
     for candidate in ((text,) if text.startswith("[") else ()) + (f"[{text}]",):
         try:
             return tomllib.loads(f"v = {candidate}")["v"]
         except tomllib.TOMLDecodeError:
             pass
     values = []
-    for word in (w.strip() for w in text.split(",")):
+    for i, word in enumerate(w.strip() for w in text.split(",")):
+        if not word:
+            raise ConfigError(f"--set {key}={text}: value {i + 1} is empty (a comma too many); expected V1,V2,...")
         try:
             values.append(tomllib.loads(f"v = {word}")["v"])
         except tomllib.TOMLDecodeError:
             values.append(word)
-    return [v for v in values if v != ""]
+    return values
 
 
 def parse_set(text: str) -> tuple[str, list]:

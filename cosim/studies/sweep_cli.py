@@ -107,9 +107,14 @@ def run_sweep(args, load_scenario, out: Path) -> int:
     source, table = read_sweep_file(args.scenario, args.fmu_dir)
     scen = load_scenario(source, args.duration, args.decimate, args.init or (), args.fmu_dir)
     axes, opts = sweep_table(table, str(args.scenario)) if table else ({}, {})
+    given = {}
     for text in args.set:
         key, values = parse_set(text)
-        axes[key] = values
+        if key in given:            # the last one would win silently
+            raise ConfigError(f"--set {key} is given twice ({given[key]!r} and {text!r}): give all its values "
+                              f"in one --set {key}=V1,V2,...")
+        given[key] = text
+        axes[key] = values          # replaces the [sweep] table's axis of that key
     if SEED_AXIS in axes and args.seed is not None:
         raise ConfigError(f"--seed and the sweep axis {SEED_AXIS} are alternatives: the axis gives each run's seed")
     mode = "zip" if args.zip else opts.get("mode", "product")
