@@ -10,7 +10,12 @@ Prints:
 * the wall time of a sweep of 20-s runs with 1 and 2 workers and the speed-up
   (≥ 1.8 on a quiet 2-core machine).
 
-Usage: ``python benchmarks/bench_sweep.py [--short 10000] [--memory 1000] [--scaling 200]``
+* with ``--plan N`` (and nothing else): the planner's cost in µs per point of an N-point sweep
+  (Γ × k_e × step, each of about N^(1/3) values, one seed; median of ``--repeat`` plans; the issue asks
+  ≤ 20 µs per point).
+
+Usage: ``python benchmarks/bench_sweep.py [--short 10000] [--memory 1000] [--scaling 200]``,
+``python benchmarks/bench_sweep.py --plan 1000000 [--repeat 5]``
 """
 
 from __future__ import annotations
@@ -64,12 +69,41 @@ def scaling(n: int, root: Path) -> tuple[float, float]:
     return walls[0], walls[1]
 
 
+def planning(n: int, repeat: int) -> tuple[int, list]:
+    """µs per point of :func:`cosim.config.sweep_plan.plan` of an ``n``-point sweep, ``repeat`` times."""
+    from cosim.config.sweep_plan import plan
+
+    side = round(n ** (1 / 3))
+    axes = {"controller.lbkan.gamma": [1.0 + 0.01 * i for i in range(side)],
+            "controller.k_e": [1.0 + 0.01 * i for i in range(side)],
+            "run.step": [0.001 * (1 + 0.001 * i) for i in range(n // side // side)]}
+    base = sc.Scenario()
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        specs = plan(base, axes, "product", ["lbkan"], [0], max_runs=None)
+        times.append((time.perf_counter() - start) / len(specs) * 1e6)
+        del specs
+    return side * side * (n // side // side), times
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--short", type=int, default=10_000, help="runs of 0.01 s (default 10000)")
     ap.add_argument("--memory", type=int, default=1_000, help="runs of 5 s (default 1000)")
     ap.add_argument("--scaling", type=int, default=200, help="runs of 20 s per worker count (default 200)")
+    ap.add_argument("--plan", type=int, metavar="N", help="only the planner: µs per point of an N-point sweep")
+    ap.add_argument("--repeat", type=int, default=5, help="plans measured with --plan (default 5)")
     args = ap.parse_args()
+    if args.plan:
+        import statistics
+
+        points, times = planning(args.plan, args.repeat)
+        med = statistics.median(times)
+        print(f"planning a sweep of {points:,} points (3 axes, 1 seed): {med:.1f} µs per point, median of "
+              f"{len(times)} ({', '.join(f'{t:.1f}' for t in times)}); {'ok' if med <= 20 else 'ABOVE'} the 20 "
+              f"µs asked")
+        return
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
         root = Path(tmp)
         rate = throughput(args.short, root)

@@ -17,7 +17,7 @@ import difflib
 import hashlib
 import json
 import tomllib
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from cosim.config import scenario as sc
 from cosim.errors import ConfigError
@@ -29,9 +29,11 @@ MODES = ("product", "zip")
 OPTIONS = ("mode", "controllers", "runs")
 
 
-@dataclass(frozen=True)
-class RunSpec:
-    """One run of a sweep: ``params`` are the axis values it uses, resolved (``(key, value)`` pairs)."""
+class RunSpec(NamedTuple):
+    """One run of a sweep: ``params`` are the axis values it uses, resolved (``(key, value)`` pairs).
+
+    A named tuple, not a dataclass: a plan holds up to millions of them (built in a third of the time).
+    """
 
     index: int
     id: str
@@ -154,5 +156,10 @@ def run_id(kind: str, seed: int, params) -> str:
     return f"{kind}/seed{seed}-{digest}"
 
 
-# The planner (it uses the above): re-exported here, where the sweep's axes are.
-from cosim.config.sweep_plan import SEED_AXIS, check_seed_axis, plan  # noqa: E402,F401
+def __getattr__(name: str):
+    """The planner, :mod:`cosim.config.sweep_plan` (which imports this module), as if it were here."""
+    if name in ("plan", "SEED_AXIS", "check_seed_axis"):
+        from cosim.config import sweep_plan
+
+        return getattr(sweep_plan, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -23,13 +23,17 @@ axis as a warning.
 from __future__ import annotations
 
 import dataclasses
+import gc
+import hashlib
 import itertools
 import json
 import logging
 import math
+from operator import itemgetter
+from typing import NamedTuple
 
 from cosim.config import scenario as sc
-from cosim.config.sweep import RunSpec, check_key, reads, run_id, with_params
+from cosim.config.sweep import RunSpec, check_key, reads, with_params
 from cosim.config.unused import unused_settings
 from cosim.errors import ConfigError
 
@@ -122,11 +126,33 @@ def _plain(v):
     return [_plain(x) for x in v] if isinstance(v, (tuple, list)) else v
 
 
-class _Checked:
-    """The checked combinations of one group's axes for one controller: resolved, unused axes left out.
+class _Entry(NamedTuple):
+    """One checked combination of a group: its ``(key, resolved value)`` pairs (unused axes left out), their
+    JSON texts as the run id hashes them, and the id's tail when it is the only group."""
 
-    :meth:`at` takes the indices of the values in their axes (cheap to hash);
-    combinations of equal values (a zipped sweep's repeats) are checked once.
+    params: tuple
+    texts: tuple
+    tail: str
+
+
+def _tail(texts) -> str:
+    """``-<hash>`` of :func:`cosim.config.sweep.run_id` from the pairs' JSON texts, sorted.
+
+    Sorting the texts ``["key", value]`` sorts by key (a key's characters all come after ``"``), so the
+    document is ``json.dumps(sorted(params), sort_keys=True)``, the id of a run whatever planned it.
+    """
+    if not texts:
+        return ""
+    doc = "[" + ", ".join(sorted(texts)) + "]"
+    return "-" + hashlib.sha1(doc.encode()).hexdigest()[:10]
+
+
+class _Checked:
+    """The checked combinations of one group's axes for one controller (:class:`_Entry`).
+
+    :meth:`at` takes the indices of the values in their axes (an int for a
+    group of one axis: cheap to hash); combinations of equal values (a zipped
+    sweep's repeats) are checked once.
     """
 
     def __init__(self, base: sc.Scenario, kind: str, keys: list, values: list, warned: set):
@@ -134,10 +160,10 @@ class _Checked:
         self.by_index: dict = {}
         self.by_value: dict = {}
 
-    def at(self, index: tuple) -> tuple:
+    def at(self, index) -> _Entry:
         hit = self.by_index.get(index)
         if hit is None:
-            values = tuple(v[i] for v, i in zip(self.values, index))
+            values = tuple(v[i] for v, i in zip(self.values, index if isinstance(index, tuple) else (index,)))
             token = json.dumps(values)
             hit = self.by_value.get(token)
             if hit is None:
@@ -145,7 +171,7 @@ class _Checked:
             self.by_index[index] = hit
         return hit
 
-    def _check(self, values: tuple) -> tuple:
+    def _check(self, values: tuple) -> _Entry:
         given = tuple(zip(self.keys, values))
         try:
             scen = with_params(self.base, self.kind, given)
@@ -163,12 +189,26 @@ class _Checked:
                                  "identical)", self.base.source, key, unused[top])
                 continue
             kept.append((key, resolved(scen, key)))
-        return tuple(kept)
+        texts = tuple(f"[{json.dumps(k)}, {json.dumps(v, sort_keys=True)}]" for k, v in kept)
+        return _Entry(tuple(kept), texts, _tail(texts))
 
 
-def _run_id(kind: str, params: tuple) -> str:
-    """The part of a run's id after its seed (:func:`cosim.config.sweep.run_id`), computed once per point."""
-    return run_id(kind, 0, params)[len(kind) + 6:]
+def _points(parts, rows):
+    """``(params, id tail)`` of every row of value indices, assembled from its groups' entries."""
+    if len(parts) == 1:             # the common case: the row's indices are its only group's
+        at = parts[0][0].at
+        for row in rows:
+            e = at(row[0] if len(row) == 1 else row)
+            yield e.params, e.tail
+        return
+    getters = [(checked.at, itemgetter(*pos)) for checked, pos in parts]
+    for row in rows:
+        params, texts = (), ()
+        for at, get in getters:
+            e = at(get(row))
+            params += e.params
+            texts += e.texts
+        yield params, _tail(texts)
 
 
 def _seeds(params, seeds):
@@ -216,6 +256,21 @@ def plan(base: sc.Scenario, axes: dict, mode: str, kinds, seeds, max_runs: int |
     check_seed_axis(axes, seeds)
     total = check_size(axes, mode, kinds, seeds, max_runs)
     report = progress if progress is not None and total > PROGRESS_FROM else None
+    # Millions of small tuples and no cycles among them: the cyclic collector would only walk them again and again.
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        specs = _plan_points(base, axes, mode, kinds, seeds, total, report)
+    finally:
+        if collecting:
+            gc.enable()
+    if report is not None:
+        report(total, total)
+    return specs
+
+
+def _plan_points(base, axes, mode, kinds, seeds, total, report) -> list[RunSpec]:
+    """The runs of :func:`plan`, checked and in order (module docstring)."""
     specs, seen, warned = [], set(), set()
     done = 0
     per_point = 1 if SEED_AXIS in axes else len(seeds)
@@ -230,17 +285,10 @@ def plan(base: sc.Scenario, axes: dict, mode: str, kinds, seeds, max_runs: int |
             # Every combination of a group occurs in some point: check them all first (errors first).
             for checked, pos in parts:
                 for index in itertools.product(*(range(sizes[p]) for p in pos)):
-                    checked.at(index)
+                    checked.at(index[0] if len(pos) == 1 else index)
             rows = itertools.product(*(range(n) for n in sizes))
-        if len(parts) == 1:             # the common case: one group, its indices are the point's
-            checked = parts[0][0]
-            points = (checked.at(row) for row in rows)
-        else:
-            points = (tuple(p for checked, pos in parts for p in checked.at(tuple(row[i] for i in pos)))
-                      for row in rows)
-        for params in points:
-            tail = _run_id(kind, params)
-            for seed in _seeds(params, seeds):
+        for params, tail in _points(parts, rows):
+            for seed in (_seeds(params, seeds) if per_point == 1 else seeds):
                 rid = f"{kind}/seed{seed}{tail}"
                 if rid not in seen:
                     seen.add(rid)
@@ -248,6 +296,4 @@ def plan(base: sc.Scenario, axes: dict, mode: str, kinds, seeds, max_runs: int |
             done += 1
             if report is not None and done % 10_000 == 0:
                 report(done * per_point, total)
-    if report is not None:
-        report(total, total)
     return specs

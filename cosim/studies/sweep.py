@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.config import scenario as sc
-from cosim.config.sweep import plan
+from cosim.config.sweep_plan import plan
 from cosim.errors import ConfigError, RunError
 from cosim.storage.names import RUNS, SUMMARY, SUMMARY_CSV, make_dir, write_json
 from cosim.storage.run_folder import write_summary
@@ -45,6 +45,8 @@ class Options:
     force: bool = False
     timeout: float | None = None
     keep: str = "all"
+    #: Refuse a sweep of more runs, from the axis lengths, before planning it (``--max-runs``; None: no limit).
+    max_runs: int | None = None
 
 
 @dataclass
@@ -106,7 +108,7 @@ def _check(base: sc.Scenario, kinds, seed: int) -> None:
 
 
 def sweep(base: sc.Scenario, axes: dict, mode: str, kinds, seeds, out: Path, options: Options = Options(),
-          progress=None, write_tables: bool = True) -> SweepResult:
+          progress=None, write_tables: bool = True, plan_progress=None) -> SweepResult:
     """Run the sweep into ``out``; return its rows (also after an interrupt: ``interrupted``).
 
     Parameters
@@ -119,12 +121,14 @@ def sweep(base: sc.Scenario, axes: dict, mode: str, kinds, seeds, out: Path, opt
         ``progress(done, failed, running, total)`` after every finished run.
     write_tables : bool
         ``summary.csv`` grouped by the axes (``compare`` writes its own).
+    plan_progress : callable, optional
+        ``plan_progress(done, total)`` while a sweep of more than 10⁴ points is planned.
     """
     if options.keep not in ("all", "summary"):
         raise ConfigError(f"--keep {options.keep!r}: expected all or summary")
     if options.executor not in EXECUTORS:
         raise ConfigError(f"--executor {options.executor!r}: expected one of {', '.join(EXECUTORS)}")
-    specs = plan(base, axes, mode, kinds, seeds)
+    specs = plan(base, axes, mode, kinds, seeds, options.max_runs, plan_progress)
     digest = scenario_hash(base, axes, mode)
     out = make_dir(out)
     client = None

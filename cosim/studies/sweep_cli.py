@@ -11,6 +11,25 @@ import sys
 from pathlib import Path
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+#: ``--max-runs`` by default: a sweep of more runs is refused at once (a typo's 10⁶ points would run for days).
+MAX_RUNS = 100_000
+
+
+def plan_report(stream=None):
+    """``progress(done, total)`` of the planner: a line on stderr at every tenth and at the end."""
+    import time
+
+    stream = stream or sys.stderr
+    start, step = time.perf_counter(), [0]
+
+    def update(done: int, total: int) -> None:
+        tenth = 10 * done // max(total, 1)
+        if tenth > step[0]:         # each tenth once, the last at the end
+            step[0] = tenth
+            print(f"lbkan-fmu: planning the sweep: {done:,} of {total:,} runs ({time.perf_counter() - start:.1f} s)",
+                  file=stream, flush=True)
+
+    return update
 
 
 def batch_bar(label: str):
@@ -41,7 +60,8 @@ def batch_options(args):
 
     return Options(workers=args.workers or os.cpu_count() or 1, executor=args.executor, scheduler=args.scheduler,
                    resume=args.resume, retry_failed=args.retry_failed, force=args.force,
-                   timeout=args.timeout_per_run, keep=getattr(args, "keep", "all"))
+                   timeout=args.timeout_per_run, keep=getattr(args, "keep", "all"),
+                   max_runs=getattr(args, "max_runs", None))
 
 
 def add_batch_arguments(parser, positive_int, positive_float) -> None:
@@ -75,6 +95,9 @@ def add_sweep_parser(sub, scenario_arguments, controller_list, positive_int, pos
     add_batch_arguments(swp, positive_int, positive_float)
     swp.add_argument("--keep", choices=("summary", "all"), default="all",
                      help="all: a folder per run (default); summary: only the rows of runs.csv")
+    swp.add_argument("--max-runs", type=positive_int, default=MAX_RUNS, metavar="N",
+                     help=f"refuse a sweep of more runs, counted from the axis lengths before anything starts "
+                          f"(default {MAX_RUNS})")
     swp.add_argument("--out", metavar="DIR", help="output folder (default: results/sweep-<time>)")
     swp.set_defaults(func=func)
 
@@ -100,7 +123,8 @@ def read_sweep_file(path, fmu_dir=None):
 
 
 def run_sweep(args, load_scenario, out: Path) -> int:
-    from cosim.config.sweep import SEED_AXIS, parse_set, sweep_table
+    from cosim.config.sweep import parse_set, sweep_table
+    from cosim.config.sweep_plan import SEED_AXIS
     from cosim.errors import ConfigError
     from cosim.studies.sweep import sweep
 
@@ -124,7 +148,8 @@ def run_sweep(args, load_scenario, out: Path) -> int:
         raise ConfigError(f"{args.scenario}: sweep.runs: expected a positive integer, got {runs!r}")
     seed = scen.run.seed if args.seed is None else args.seed
     options = batch_options(args)
-    res = sweep(scen, axes, mode, list(kinds), list(range(seed, seed + runs)), out, options, batch_bar("sweep"))
+    res = sweep(scen, axes, mode, list(kinds), list(range(seed, seed + runs)), out, options, batch_bar("sweep"),
+                plan_progress=plan_report())
     failed = res.failed
     print(f"{len(res.specs)} runs ({len(res.rows)} done, {len(failed)} failed"
           f"{f', {res.reused} from before' if res.reused else ''}), {options.workers} workers "
