@@ -92,3 +92,31 @@ def test_a_key_given_twice_is_refused(tmp_path):
                               "controller.lbkan.gamma=3,4", "--out", str(tmp_path / "o")))
     assert "--set controller.lbkan.gamma is given twice" in line and "'controller.lbkan.gamma=3,4'" in line
     assert not (tmp_path / "o").exists()
+
+
+# -- 11: sweep prints the summary table, as compare does; only the best rows when there are many -----------
+
+def test_sweep_prints_its_summary_table(tmp_path):
+    res = cli("--duration", "0.05", "--set", "controller.lbkan.gamma=2,4.2", "--controllers", "lbkan,lqr",
+              "--runs", "2", "--workers", "1", "--out", str(tmp_path / "o"))
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    head = next(i for i, ln in enumerate(lines) if ln.startswith("controller"))
+    assert lines[head].split()[:4] == ["controller", "controller.lbkan.gamma", "runs", "rms_e"]
+    assert set(lines[head + 1].replace(" ", "")) == {"-"}
+    body = [ln.split() for ln in lines[head + 2:head + 5]]
+    assert [r[:3] for r in body] == [["lbkan", "2", "2/2"], ["lbkan", "4.2", "2/2"], ["lqr", "2/2", body[2][2]]]
+    assert all("±" in " ".join(r) for r in body)
+
+
+def test_a_large_summary_shows_the_best_rows_only():
+    from cosim.studies.sweep_cli import format_groups
+
+    groups = [{"controller": "lbkan", "controller.k_e": float(k), "runs": 1, "count": 1,
+               **{f"{m}_{s}": (30.0 - k if m == "rms_e_ss" else 1.0) if s == "mean" else float("nan")
+                  for m in ("rms_e", "rms_f", "rms_e_ss", "rms_f_ss") for s in ("mean", "std")}}
+              for k in range(1, 31)]
+    text = format_groups(groups, ["controller.k_e"], 10.0, top=5).splitlines()
+    assert len(text) == 2 + 5 + 1
+    assert [r.split()[1] for r in text[2:7]] == ["30", "29", "28", "27", "26"]
+    assert text[-1] == "... the 5 of lowest rms_e (t≥10s) of 30 groups shown; all in summary.csv"

@@ -78,14 +78,27 @@ def compare(scenario: sc.Scenario, kinds, runs: int, seed0: int, workers: int, o
     return BatchResult(res.rows, table, improvement, res.wall_s, res.interrupted)
 
 
-def format_table(result: BatchResult, steady_from: float) -> str:
-    """The comparison as a terminal table (mean ± std over the completed runs)."""
-    pm = lambda row, m: plus_minus(row[m + "_mean"], row[m + "_std"])
-    head = ["controller", "runs", "rms_e", "rms_f", f"rms_e (t≥{steady_from:g}s)", f"rms_f (t≥{steady_from:g}s)"]
-    rows = [[r["controller"], f"{r['completed']}/{r['runs']}", *(pm(r, m) for m in METRICS)] for r in result.table]
+def metric_heads(steady_from: float) -> list[str]:
+    """The headings of the metric columns of a batch table (:data:`cosim.storage.batch.METRICS`)."""
+    return ["rms_e", "rms_f", f"rms_e (t≥{steady_from:g}s)", f"rms_f (t≥{steady_from:g}s)"]
+
+
+def metric_cells(row: dict) -> list[str]:
+    """``mean ± std`` of each metric of a group's row (``<metric>_mean``, ``<metric>_std``)."""
+    return [plus_minus(row[m + "_mean"], row[m + "_std"]) for m in METRICS]
+
+
+def text_table(head: list, rows: list) -> list[str]:
+    """Columns padded to their widest cell, a rule under the heading: the lines of a terminal table."""
     widths = [max(len(str(x)) for x in col) for col in zip(head, *rows)]
     line = lambda cells: "  ".join(str(c).ljust(w) for c, w in zip(cells, widths)).rstrip()
-    text = [line(head), line(["-" * w for w in widths]), *map(line, rows)]
+    return [line(head), line(["-" * w for w in widths]), *map(line, rows)]
+
+
+def format_table(result: BatchResult, steady_from: float) -> str:
+    """The comparison as a terminal table (mean ± std over the completed runs)."""
+    rows = [[r["controller"], f"{r['completed']}/{r['runs']}", *metric_cells(r)] for r in result.table]
+    text = text_table(["controller", "runs", *metric_heads(steady_from)], rows)
     first = result.table[0]["controller"]
     for other, pct in result.improvement.items():
         text.append(f"{first}: rms_f {abs(pct):.1f} % {'lower' if pct >= 0 else 'higher'} than {other}")

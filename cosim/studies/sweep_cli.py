@@ -64,6 +64,41 @@ def batch_options(args):
                    max_runs=getattr(args, "max_runs", None))
 
 
+#: Groups a sweep prints at most (the rest are in summary.csv).
+TOP_ROWS = 20
+
+
+def _cell(v) -> str:
+    import json
+
+    return f"{v:g}" if isinstance(v, float) else json.dumps(v) if isinstance(v, (list, dict)) else str(v)
+
+
+def format_groups(groups: list, axes, steady_from: float, top: int = TOP_ROWS) -> str:
+    """The sweep's ``summary.csv`` as ``compare``'s table: a row per controller and axis values.
+
+    Above ``top`` groups, the ``top`` of least steady-state tracking error
+    (``rms_e_ss`` mean, else ``rms_e`` when no run reached the steady window;
+    undefined last) and a line saying so.
+    """
+    import math
+
+    from cosim.studies.compare import metric_cells, metric_heads, text_table
+
+    shown, by = groups, None
+    if len(groups) > top:
+        finite = lambda g, m: math.isfinite(g[m + "_mean"])
+        m = "rms_e_ss" if any(finite(g, "rms_e_ss") for g in groups) else "rms_e"
+        by = "rms_e" + (f" (t≥{steady_from:g}s)" if m == "rms_e_ss" else "")
+        shown = sorted(groups, key=lambda g: (not finite(g, m), g[m + "_mean"] if finite(g, m) else 0.0))[:top]
+    rows = [[g["controller"], *("" if g.get(a) is None else _cell(g[a]) for a in axes), f"{g['count']}/{g['runs']}",
+             *metric_cells(g)] for g in shown]
+    text = text_table(["controller", *axes, "runs", *metric_heads(steady_from)], rows)
+    if len(groups) > top:
+        text.append(f"... the {top} of lowest {by} of {len(groups)} groups shown; all in summary.csv")
+    return "\n".join(text)
+
+
 def add_batch_arguments(parser, positive_int, positive_float) -> None:
     """How sweep and compare run: workers, executor, resume, timeout."""
     parser.add_argument("--workers", type=positive_int, metavar="W", help="processes (default: the number of CPUs)")
@@ -154,6 +189,8 @@ def run_sweep(args, load_scenario, out: Path) -> int:
     print(f"{len(res.specs)} runs ({len(res.rows)} done, {len(failed)} failed"
           f"{f', {res.reused} from before' if res.reused else ''}), {options.workers} workers "
           f"({options.executor}), {res.wall_s:.1f} s")
+    if res.groups:
+        print(format_groups(res.groups, list(axes), scen.run.steady_from))
     for r in failed[:10]:
         print(f"failed: {r['id']}: {r.get('message')}")
     if len(failed) > 10:
