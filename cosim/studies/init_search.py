@@ -32,6 +32,7 @@ initialisation file by :func:`cosim.storage.init_files.save_init`.
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
@@ -44,6 +45,9 @@ from cosim.loop import stop
 from cosim.loop.search_lanes import BLOCK_COSTS, SearchLoop
 from cosim.storage.init_files import SearchResult
 from cosim.run.runner import NETWORK_KINDS, architecture, build_network
+from cosim.studies.actuated_search import actuated, actuated_costs
+
+_log = logging.getLogger(__name__)
 
 #: Search seed used when none is given: never one of compare's default seeds 0 … N−1.
 DEFAULT_SEARCH_SEED = 10**6
@@ -109,6 +113,9 @@ def search_problem(scenario: sc.Scenario, kind: str, horizon: float, search_seed
     scen = without_init(scenario).replace(run__duration=horizon)
     s = setup(scen, search_seed, kind)
     s.plant.close()
+    if not hasattr(s.controller, "network"):    # an ActuatedController: the blocks would ignore the limits
+        raise ConfigError("init-search: the block loops apply no input map or actuator limits; search() scores "
+                          "such a scenario through the generic loop (cosim.studies.actuated_search)")
     net, r = s.controller.network, scen.run
     ip, fp = net.packed()
     return SearchLoop(np.array(s.x0, dtype=float), float(r.t0), float(r.step), int(r.n_steps),
@@ -180,7 +187,9 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
     ----------
     scenario : Scenario
         The built-in plant, or an FMU plant with ``drift`` outputs (``J`` needs the true drift ``f``;
-        :mod:`cosim.studies.fmu_search`: worker processes, one FMU each).
+        :mod:`cosim.studies.fmu_search`: worker processes, one FMU each).  With an input map or
+        actuator limits on the built-in plant, each candidate runs the generic loop with them
+        (:mod:`cosim.studies.actuated_search`, worker processes).
     kind : {"lbkan", "lbdnn", "lblstm"}
     candidates : int
     horizon : float
@@ -217,16 +226,23 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
         raise ConfigError(f"init-search: block must be >= 1, got {block!r}")
     search_seed = check_search_seed(search_seed, eval_seeds)
     fmu = scenario.plant.kind == "fmu"     # one FMU per worker process: cosim.studies.fmu_search
+    # The built-in plant with an input map or limits: the generic loop per candidate, the limits honoured.
+    limited = not fmu and actuated(scenario)
     if fmu:
         from cosim.studies.fmu_search import check_fmu_search, fmu_costs
         check_fmu_search(scenario)
-    else:
+    elif not limited:
         problem = search_problem(scenario, kind, float(horizon), search_seed)
     thetas = draw_candidates(scenario, kind, int(candidates), search_seed)
     workers = (os.cpu_count() or 1) if workers is None else max(1, int(workers))
     if fmu:
         costs = fmu_costs(without_init(scenario), kind, thetas, float(horizon), search_seed, workers, progress,
                           int(block) if block else block_size(int(candidates), workers))
+    elif limited:
+        _log.warning("init-search: %s: the input map or actuator limits are applied to every candidate, through "
+                     "the generic loop (tens of µs a step, far slower than the blocks, which apply none)",
+                     scenario.source)
+        costs = actuated_costs(without_init(scenario), kind, thetas, float(horizon), search_seed, workers, progress)
     else:
         costs = evaluate(problem, thetas, workers, progress, block and int(block))
     if stop.requested():
