@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.config.plant import MAX_SUBSTEPS, PlantConfig  # noqa: F401  (re-exported)
 from cosim.config.schema import FieldError, build, need, need_span
+from cosim.config.toml_file import TOO_DEEP, read_toml
 from lbkan_fmu.errors import ConfigError
 
 #: Size limits, far above any real use, that keep a typo from asking for
@@ -354,7 +354,10 @@ def from_dict(data: dict, source: str = "<dict>", base: Path | None = None, fmu_
         scenario = build(Scenario, _follow_plant(data, base, fmu_dir), "")
     except FieldError as exc:
         raise ConfigError(f"{source}: {exc.key}: {exc}") from None
+    except RecursionError:          # values nested hundreds deep (the checks walk them recursively)
+        raise ConfigError(f"{source}: {TOO_DEEP}") from None
     return dataclasses.replace(scenario, source=source)
+
 
 
 def load(path, fmu_dir=None) -> Scenario:
@@ -363,16 +366,7 @@ def load(path, fmu_dir=None) -> Scenario:
     ``fmu_dir``: the folder a relative ``[plant] fmu`` names a file in (default: the file's folder).
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: scenario file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read scenario file ({exc.__class__.__name__}: {exc})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path)
     if fmu_dir is not None and not Path(fmu_dir).is_dir():
         raise ConfigError(f"{fmu_dir}: no such FMU folder (given by --fmu-dir or LBKAN_FMU_DIR)")
     return from_dict(data, source=str(path), base=path.parent, fmu_dir=fmu_dir)

@@ -15,6 +15,7 @@ import dataclasses
 import difflib
 import functools
 import math
+import reprlib
 import types
 import typing
 
@@ -66,12 +67,18 @@ def _scalar_or_nested(v) -> bool:
     return isinstance(v, (bool, int, float, str))
 
 
+def _shown(value) -> str:
+    """``repr(value)``, abridged past 200 characters (a value nested hundreds deep would fill the screen)."""
+    text = repr(value)
+    return text if len(text) <= 200 else reprlib.repr(value)
+
+
 def _convert(value, tp, key: str):
     """Check ``value`` against the annotation ``tp``; return it in the dataclass's form."""
     origin = typing.get_origin(tp)
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise FieldError(key, f"expected a number, got {value!r}")
+            raise FieldError(key, f"expected a number, got {_shown(value)}")
         # Every number of a scenario is finite: nan and ±inf (TOML has both)
         # would only fail later, inside a draw or at step 0.
         try:
@@ -79,20 +86,20 @@ def _convert(value, tp, key: str):
         except OverflowError:           # an integer beyond the float range
             value = math.inf
         if not math.isfinite(value):
-            raise FieldError(key, f"expected a finite number, got {value!r}")
+            raise FieldError(key, f"expected a finite number, got {_shown(value)}")
         return value
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise FieldError(key, f"expected an integer, got {value!r}")
+            raise FieldError(key, f"expected an integer, got {_shown(value)}")
         return value
     if tp is bool or tp is str:
         if not isinstance(value, tp):
-            raise FieldError(key, f"expected {_describe(tp)}, got {value!r}")
+            raise FieldError(key, f"expected {_describe(tp)}, got {_shown(value)}")
         return value
     if origin is tuple:
         args = typing.get_args(tp)
         if not isinstance(value, list):
-            raise FieldError(key, f"expected {_describe(tp)}, got {value!r}")
+            raise FieldError(key, f"expected {_describe(tp)}, got {_shown(value)}")
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_convert(v, args[0], key) for v in value)
         if len(value) != len(args):
@@ -101,7 +108,7 @@ def _convert(value, tp, key: str):
     if origin is dict:          # a table of scalars or nested lists of them, e.g. FMU start values (arrays)
         if not isinstance(value, dict) or not all(_scalar_or_nested(v) for v in value.values()):
             raise FieldError(key, f"expected a table of numbers, booleans or strings (arrays as nested lists of "
-                                  f"numbers or booleans), got {value!r}")
+                                  f"numbers or booleans), got {_shown(value)}")
         return dict(value)
     if origin in (typing.Union, types.UnionType):     # the first alternative the value fits
         inner = [a for a in typing.get_args(tp) if a is not type(None)]
@@ -113,7 +120,7 @@ def _convert(value, tp, key: str):
         try:
             return _convert(value, inner[-1], key)
         except FieldError:
-            raise FieldError(key, f"expected {' or '.join(_describe(a) for a in inner)}, got {value!r}") from None
+            raise FieldError(key, f"expected {' or '.join(_describe(a) for a in inner)}, got {_shown(value)}") from None
     raise TypeError(f"unsupported field type {tp}")
 
 

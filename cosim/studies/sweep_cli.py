@@ -140,16 +140,12 @@ def add_sweep_parser(sub, scenario_arguments, controller_list, positive_int, pos
 def read_sweep_file(path, fmu_dir=None):
     """``(scenario or path, [sweep] table)``: a file with a ``[sweep]`` table is loaded without it."""
     import os
-    import tomllib
 
     from cosim.config import scenario as sc
 
     if path is None:
         return None, {}
-    try:
-        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        return path, {}                # the loader reports it
+    data = sc.read_toml(path)
     if "sweep" not in data:
         return path, {}
     table = data.pop("sweep")
