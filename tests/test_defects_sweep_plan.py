@@ -111,3 +111,12 @@ def test_the_checks_across_tables_read_only_the_declared_keys(scen):
     seen = set()
     sc.Scenario.__post_init__(_Spy(scen, "", seen))
     assert seen and all(any(k == r or k.startswith(r + ".") for r in SCENARIO_READS) for k in seen), seen
+
+
+def test_a_dry_run_plans_and_writes_nothing(tmp_path):
+    res = cli("--dry-run", "--set", f"{GAMMA}=2,3", "--set", "controller.k_e=5,11", "--controllers", "lbkan,lqr",
+              "--runs", "2", "--out", str(tmp_path / "o"))
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.startswith("12 runs planned: controller.lbkan.gamma (2), controller.k_e (2), product; "
+                                 "controllers lbkan, lqr; 2 seeds per point (--dry-run: nothing run, nothing written)")
+    assert not (tmp_path / "o").exists()

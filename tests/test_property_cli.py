@@ -1,4 +1,5 @@
-"""Property: whatever scenario file and overrides, ``lbkan-fmu run`` exits 0, 1 or 2, never with a traceback.
+"""Property: whatever scenario file and overrides, ``lbkan-fmu run`` exits 0, 1 or 2, never with a traceback;
+whatever ``--set`` strings, ``lbkan-fmu sweep --dry-run`` plans the sweep or exits 2 with one line.
 
 Random scenario files take keys from the schema (the dataclasses of
 :mod:`cosim.config.scenario`, plus the odd unknown key) with values of every
@@ -6,7 +7,8 @@ TOML type — NaN, ±inf, huge and negative numbers, strings, Booleans, empty
 and nested arrays, tables — half the time of the key's own type; random
 command-line overrides add durations, decimations, seeds, init files and
 output paths.  ``LBKAN_PROPERTY_EXAMPLES`` sets the number of examples
-(default 40), ``LBKAN_PROPERTY_LOG`` a file each example's exit code and
+(default 40), ``LBKAN_PROPERTY_SWEEP_EXAMPLES`` those of the sweep (default 50, in this process:
+planning only, fast), ``LBKAN_PROPERTY_LOG`` a file each example's exit code and
 last stderr line are appended to.  Each run is a subprocess bounded by a timeout (a valid
 scenario may legitimately run long: that is not a failure).  Exit 2 must come
 with a one-line message.
@@ -23,7 +25,7 @@ import pytest
 import tomli_w
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+from hypothesis import HealthCheck, example, given, settings, strategies as st  # noqa: E402
 
 from cosim.config import scenario as sc  # noqa: E402
 
@@ -159,3 +161,83 @@ def test_run_never_tracebacks(tmp_path_factory, doc, opts):
     if proc.returncode == 2:
         errors = [line for line in err.splitlines() if not line.startswith("lbkan-fmu: warning:")]
         assert len(errors) == 1 and errors[0].startswith("lbkan-fmu"), context
+
+
+# --- sweep --set strings: planned (sweep --dry-run) or one line and exit 2, never a traceback ---------------
+
+from cosim.config.sweep import _leaf_keys  # noqa: E402
+
+SWEEP_EXAMPLES = int(os.environ.get("LBKAN_PROPERTY_SWEEP_EXAMPLES", "50"))
+KEYS = _leaf_keys(sc.Scenario())
+_token = st.one_of(
+    st.sampled_from(["1", "2", "0", "-1", "4.2", "1e308", "1e-300", "nan", "inf", "-inf", "true", "false",
+                     '"rk4"', "rk4", "euler", "''", '"', "[", "]", "[]", "[1,2]", "[[4,6,4,4],[4,8,4,4]]",
+                     "[4,6,4]", "{a=1}", "{", "}", "=", " ", "", "0x10", "1_000", "2**70", "18446744073709551616",
+                     "é", "\\", "#", "draw", "fmu"]),
+    st.integers(-10, 10**12).map(str), finite.map(repr))
+_sane = st.lists(st.sampled_from(["1", "2", "3", "0.5", "4.2", "10", "0.001", "true", "rk4", "euler", "[4,6,4,4]",
+                                  "[-1.0,1.0]", "[1]", '"draw"']), min_size=1, max_size=4).map(",".join)
+_values = st.one_of(_sane, _sane, _sane, st.lists(_token, max_size=5).map(",".join), st.text(max_size=12),
+                    st.lists(_token, max_size=4).map(lambda t: "[" + ",".join(t) + "]"))
+_keys = st.one_of(*[st.sampled_from(KEYS)] * 6,
+                  st.sampled_from(["controller.lbkan", "controller.kind", "plant.start_values.mass", "run.seed",
+                                   "controller.lbkan.gama", "bogus", "", " ", "run..step", "plant.start_values"]))
+_pair = st.tuples(_keys, _values).map(lambda kv: f"{kv[0]}={kv[1]}")
+
+
+@st.composite
+def _typed_pair(draw):
+    """A schema key and 1-3 values of its own type (often valid, sometimes out of range), as TOML text."""
+    import json
+
+    table, key, typed = draw(st.sampled_from(FIELDS))
+    values = draw(st.lists(typed, min_size=1, max_size=3))
+    try:
+        text = ",".join(json.dumps(v, allow_nan=False) for v in values)
+    except (TypeError, ValueError):
+        text = "nan"
+    return ".".join((*table, key)) + "=" + text
+
+
+_sets = st.lists(st.one_of(*[_typed_pair()] * 12, *[_pair] * 6, st.text(max_size=10)), min_size=1, max_size=2)
+_extra = st.fixed_dictionaries({}, optional={
+    "--zip": st.just(None), "--runs": st.sampled_from(["1", "2", "3"]),
+    "--controllers": st.sampled_from(["lbkan", "lbkan,lqr", "lbdnn,lblstm", "lqr"]),
+    "--max-runs": st.sampled_from(["1", "100", "100000", "100000"]), "--seed": st.sampled_from(["0", "5"]),
+})
+
+
+@settings(max_examples=SWEEP_EXAMPLES, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(sets=_sets, extra=_extra)
+@example(sets=["controller.lbkan.gamma=2,4.2", "run.step=0.001,0.002"], extra={"--runs": "2"})
+def test_sweep_set_strings_plan_or_give_one_line(sets, extra):
+    import contextlib
+    import io
+
+    from cosim.cli import main
+
+    argv = ["sweep", "--dry-run", "--duration", "0.01"]
+    for text in sets:
+        argv.append(f"--set={text}")            # "=" form: a value starting with "-" stays the value
+    for flag, value in extra.items():
+        argv += [flag] if value is None else [flag, value]
+    err, out = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        try:
+            code = main(argv)
+        except SystemExit as exc:               # argparse's own errors
+            code = exc.code
+    lines = [ln for ln in err.getvalue().splitlines() if not ln.startswith("lbkan-fmu: warning:")
+             and not ln.startswith("lbkan-fmu: planning the sweep:")]
+    context = f"argv {argv}\nstderr:\n{err.getvalue()}"
+    if os.environ.get("LBKAN_PROPERTY_LOG"):
+        with open(os.environ["LBKAN_PROPERTY_LOG"], "a") as log:
+            log.write(f"sweep {code} {lines[-1:] if lines else ''}\n")
+    assert code in (0, 2), context
+    if sets == ["controller.lbkan.gamma=2,4.2", "run.step=0.001,0.002"]:     # the example: planned
+        assert code == 0 and out.getvalue().startswith("8 runs planned"), context
+    if code == 0:
+        assert lines == [], context
+    else:
+        assert len(lines) == 1 and lines[0].startswith("lbkan-fmu") and "Traceback" not in lines[0], context

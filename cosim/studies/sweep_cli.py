@@ -133,6 +133,8 @@ def add_sweep_parser(sub, scenario_arguments, controller_list, positive_int, pos
     swp.add_argument("--max-runs", type=positive_int, default=MAX_RUNS, metavar="N",
                      help=f"refuse a sweep of more runs, counted from the axis lengths before anything starts "
                           f"(default {MAX_RUNS})")
+    swp.add_argument("--dry-run", action="store_true",
+                     help="check and plan the sweep, print how many runs it has; run and write nothing")
     swp.add_argument("--out", metavar="DIR", help="output folder (default: results/sweep-<time>)")
     swp.set_defaults(func=func)
 
@@ -151,6 +153,17 @@ def read_sweep_file(path, fmu_dir=None):
     table = data.pop("sweep")
     fmu_dir = fmu_dir or os.environ.get("LBKAN_FMU_DIR") or None
     return sc.from_dict(data, source=str(path), base=Path(path).parent, fmu_dir=fmu_dir), table
+
+
+def _dry_run(scen, axes: dict, mode: str, kinds: list, seeds: list, options) -> int:
+    """``--dry-run``: every check of the sweep and its plan, a line saying what it would run; nothing written."""
+    from cosim.config.sweep_plan import plan
+
+    specs = plan(scen, axes, mode, kinds, seeds, options.max_runs, plan_report())
+    sizes = ", ".join(f"{k} ({len(v)})" for k, v in axes.items()) or "no axes"
+    print(f"{len(specs)} runs planned: {sizes}, {mode}; controllers {', '.join(kinds)}; "
+          f"{len(seeds)} seeds per point (--dry-run: nothing run, nothing written)")
+    return EXIT_OK
 
 
 def run_sweep(args, load_scenario, out: Path) -> int:
@@ -179,6 +192,8 @@ def run_sweep(args, load_scenario, out: Path) -> int:
         raise ConfigError(f"{args.scenario}: sweep.runs: expected a positive integer, got {runs!r}")
     seed = scen.run.seed if args.seed is None else args.seed
     options = batch_options(args)
+    if getattr(args, "dry_run", False):
+        return _dry_run(scen, axes, mode, list(kinds), list(range(seed, seed + runs)), options)
     res = sweep(scen, axes, mode, list(kinds), list(range(seed, seed + runs)), out, options, batch_bar("sweep"),
                 plan_progress=plan_report())
     failed = res.failed
