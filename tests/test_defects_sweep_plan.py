@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from cosim.config import scenario as sc
-from cosim.config.sweep import run_id, with_params
+from cosim.config.sweep_keys import run_id, with_params
 from cosim.config.sweep_plan import SCENARIO_READS, groups, plan
 from cosim.errors import ConfigError
 from cosim.studies.sweep_cli import plan_report

@@ -165,7 +165,7 @@ def test_run_never_tracebacks(tmp_path_factory, doc, opts):
 
 # --- sweep --set strings: planned (sweep --dry-run) or one line and exit 2, never a traceback ---------------
 
-from cosim.config.sweep import _leaf_keys  # noqa: E402
+from cosim.config.sweep_keys import _leaf_keys  # noqa: E402
 
 SWEEP_EXAMPLES = int(os.environ.get("LBKAN_PROPERTY_SWEEP_EXAMPLES", "50"))
 KEYS = _leaf_keys(sc.Scenario())

@@ -12,34 +12,12 @@ so it is the same whichever other axes the sweep has.
 
 from __future__ import annotations
 
-import dataclasses
-import difflib
-import hashlib
-import json
 import tomllib
-from typing import NamedTuple
 
-from cosim.config import scenario as sc
 from cosim.errors import ConfigError
 
-#: Controller sub-tables: an axis under ``controller.<name>`` is read by controller ``name`` only.
-CONTROLLER_TABLES = ("lbkan", "lbdnn", "lblstm", "lqr")
-MODES = ("product", "zip")
 #: Keys a ``[sweep]`` table may hold besides its axes.
 OPTIONS = ("mode", "controllers", "runs")
-
-
-class RunSpec(NamedTuple):
-    """One run of a sweep: ``params`` are the axis values it uses, resolved (``(key, value)`` pairs).
-
-    A named tuple, not a dataclass: a plan holds up to millions of them (built in a third of the time).
-    """
-
-    index: int
-    id: str
-    controller: str
-    seed: int
-    params: tuple
 
 
 def parse_values(key: str, text: str) -> list:
@@ -98,68 +76,7 @@ def sweep_table(table: dict, source: str) -> tuple[dict, dict]:
     return axes, options
 
 
-def _leaf_keys(obj, prefix: str = "") -> list[str]:
-    if dataclasses.is_dataclass(obj):
-        keys = []
-        for f in dataclasses.fields(obj):
-            if f.metadata.get("toml", True):
-                keys += _leaf_keys(getattr(obj, f.name), f"{prefix}{f.name}.")
-        return keys
-    return [prefix[:-1]]
-
-
-def check_key(base: sc.Scenario, key: str) -> None:
-    """``key`` names a scenario field (or an entry of a mapping field such as ``plant.start_values``)."""
-    obj = base
-    for i, part in enumerate(key.split(".")):
-        if isinstance(obj, dict):
-            return                          # a mapping field: any entry (the loader checks the value)
-        names = [f.name for f in dataclasses.fields(obj) if f.metadata.get("toml", True)] \
-            if dataclasses.is_dataclass(obj) else []
-        if part not in names:
-            close = difflib.get_close_matches(key, _leaf_keys(base), n=1, cutoff=0.6)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ConfigError(f"sweep axis {key!r}: no such scenario key{hint}")
-        obj = getattr(obj, part)
-    if dataclasses.is_dataclass(obj):
-        raise ConfigError(f"sweep axis {key!r}: a whole table, expected one of its keys "
-                          f"(e.g. {_leaf_keys(obj, key + '.')[0]!r})")
-    if key in ("controller.kind",):
-        raise ConfigError("sweep axis 'controller.kind': give the controllers with --controllers instead")
-
-
-def reads(kind: str, key: str) -> bool:
-    """Controller ``kind``'s runs use axis ``key``."""
-    parts = key.split(".")
-    return not (parts[0] == "controller" and len(parts) > 2 and parts[1] in CONTROLLER_TABLES and parts[1] != kind)
-
-
-def with_params(base: sc.Scenario, kind: str, params) -> sc.Scenario:
-    """``base`` for controller ``kind`` with the axis values ``params`` set, validated like a file."""
-    data = sc.to_dict(base)
-    data["controller"]["kind"] = kind
-    for key, value in params:
-        *path, last = key.split(".")
-        table = data
-        for part in path:
-            table[part] = dict(table.get(part) or {})
-            table = table[part]
-        table[last] = value
-    return sc.from_dict(data, source=base.source)
-
-
-def run_id(kind: str, seed: int, params) -> str:
-    """``<controller>/seed<N>`` and, when the run uses axes, a hash of their resolved values."""
-    if not params:
-        return f"{kind}/seed{seed}"
-    digest = hashlib.sha1(json.dumps(sorted(params), sort_keys=True).encode()).hexdigest()[:10]
-    return f"{kind}/seed{seed}-{digest}"
-
-
-def __getattr__(name: str):
-    """The planner, :mod:`cosim.config.sweep_plan` (which imports this module), as if it were here."""
-    if name in ("plan", "SEED_AXIS", "check_seed_axis"):
-        from cosim.config import sweep_plan
-
-        return getattr(sweep_plan, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+# What the planner needs (cosim.config.sweep_keys) and the planner, here with the axes' parsing.
+from cosim.config.sweep_keys import (CONTROLLER_TABLES, MODES, RunSpec, _leaf_keys, check_key,  # noqa: E402,F401
+                                     reads, run_id, with_params)
+from cosim.config.sweep_plan import SEED_AXIS, check_seed_axis, plan  # noqa: E402,F401

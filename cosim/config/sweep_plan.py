@@ -33,7 +33,7 @@ from operator import itemgetter
 from typing import NamedTuple
 
 from cosim.config import scenario as sc
-from cosim.config.sweep import RunSpec, check_key, reads, with_params
+from cosim.config.sweep_keys import MODES, RunSpec, check_key, reads, with_params
 from cosim.config.unused import unused_settings
 from cosim.errors import ConfigError
 
@@ -239,8 +239,6 @@ def plan(base: sc.Scenario, axes: dict, mode: str, kinds, seeds, max_runs: int |
         An unknown key (with a suggestion), a value of the wrong type, an empty
         sweep, zipped axes of unequal length, too many runs — one line naming the axis.
     """
-    from cosim.config.sweep import MODES
-
     if mode not in MODES:
         raise ConfigError(f"sweep mode {mode!r}: expected one of {', '.join(MODES)}")
     for key in axes:

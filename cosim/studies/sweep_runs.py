@@ -16,7 +16,7 @@ import shutil
 from pathlib import Path
 
 from cosim.config import scenario as sc
-from cosim.config.sweep import with_params
+from cosim.config.sweep_keys import with_params
 from cosim.storage.names import RUNS
 from cosim.storage.sweep_files import SWEEP_METRICS
 from cosim.run.isolate import ProgressObserver
