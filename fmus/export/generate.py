@@ -19,7 +19,7 @@ from fmus.description import LOG_CATEGORIES, _serialize, build_description_xml
 from fmus.models import COMMON_SOURCES
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
 
-from .spec import NETWORK_SOURCES, VR_BASE, ExportSpec
+from .spec import NETWORK_SOURCES, ExportSpec
 
 GENERATION_TOOL = "lbkan-fmu fmu export"
 FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
@@ -113,7 +113,7 @@ def model_config_header(spec: ExportSpec) -> str:
         ("COMPONENT_HAS_INTS", 0), ("COMPONENT_HAS_BOOLS", 1),
         ("INSTANTIATION_TOKEN", f'"{spec.token()}"'),
         ("MODEL_HAS_CS", 1), ("MODEL_HAS_ME", 0), ("FMI_MAJOR", spec.fmi_major),
-        ("N_IN", spec.n), ("N_PARAMS", spec.network.num_params),
+        ("N_IN", spec.n), ("N_PARAMS", spec.network.num_params), ("VR_STARTS", _ints(spec.vr_starts())),
         ("N_RSTATE", max(1, spec.network.state_size)), ("NET_RECURRENT", int(spec.network.state_size > 0)),
         ("DESIGN_STEP", float(spec.step).hex()),
         ("K_E_START", float(g.k_e).hex()), ("K_S_START", float(g.k_s).hex()),
@@ -208,7 +208,8 @@ def model_description_fmi3(spec: ExportSpec) -> str:
                   canGetAndSetFMUState="true", canSerializeFMUState="true")
     _tail(spec, root)
     mv = ET.SubElement(root, "ModelVariables")
-    vr = {v.name: str(VR_BASE * v.group) for v in spec.variables()}
+    starts = spec.vr_starts()
+    vr = {v.name: str(starts[v.group]) for v in spec.variables()}
     for v in spec.variables():
         attrs = {"name": v.name, "valueReference": vr[v.name], "description": v.description,
                  "causality": v.causality, "variability": v.variability}

@@ -5,10 +5,14 @@ produces the C configuration header, ``modelDescription.xml`` and the build
 script (:mod:`fmus.export.generate`), so the binary and its description
 agree by construction.
 
-Value references: ``VR_BASE · group`` for a variable (an FMI 3.0 array or a
-scalar), ``VR_BASE · group + i`` for element ``i = 1, 2, …`` of an array in
-FMI 2.0, where the scalars are named ``x[1] … x[n]`` (structured naming
-convention).  The groups are those of ``fmus/export/c/controller.h``.
+Value references (:meth:`ExportSpec.vr_starts`): group ``g`` (those of
+``fmus/export/c/controller.h``) starts at ``VR_BASE · g``, or just after the
+previous group's last reference when that one reaches further (an FMI 2.0
+``θ̂`` of 100 000 parameters or more), so no two variables share a reference.
+A variable (an FMI 3.0 array or a scalar) is its group's start; element
+``i = 1, 2, …`` of an FMI 2.0 array is ``start + i`` (scalars named ``x[1] …
+x[n]``, structured naming convention).  Small exports keep the references
+``VR_BASE · g (+ i)`` they always had.
 
 ``θ̂`` is visible as ``theta`` (local, read-only: it changes at every
 ``doStep``) and starts from the fixed parameter ``theta0`` (start value: the
@@ -41,8 +45,10 @@ from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
 #: Network kind → C file of its kernels and the controller name used in messages.
 NETWORK_SOURCES = {KIND_KAN: "kan.c", KIND_DNN: "dnn.c", KIND_LSTM: "lstm.c"}
 NETWORK_NAMES = {KIND_KAN: "lbkan", KIND_DNN: "lbdnn", KIND_LSTM: "lblstm"}
-#: Value references are ``VR_BASE * group (+ element)`` (as ``controller.h``).
+#: Group ``g`` starts at ``VR_BASE * g`` unless the group before reaches it (:meth:`ExportSpec.vr_starts`).
 VR_BASE = 100000
+#: The variable groups of ``controller.h`` (``G_TIME`` … ``G_STATE_OFFSET``).
+N_GROUPS = 24
 
 
 @dataclass(frozen=True)
@@ -200,15 +206,34 @@ class ExportSpec:
         ]
         return out
 
+    def vr_starts(self) -> tuple[int, ...]:
+        """The first value reference of each of the ``N_GROUPS`` groups (absent groups included), increasing.
+
+        Group ``g`` starts at ``VR_BASE * g``, or at the reference after the
+        previous group's last one if that is further: an FMI 2.0 array takes
+        ``start + 1 … start + size``, a scalar or an FMI 3.0 array only
+        ``start``.  So references never overlap, whatever the network's size,
+        and the C side finds a reference's group by the same table.
+        """
+        sizes = {v.group: v.size for v in self.variables()}
+        starts, end = [], -1        # end: the last reference taken so far
+        for g in range(N_GROUPS):
+            start = max(VR_BASE * g, end + 1)
+            starts.append(start)
+            size = sizes.get(g, 0)
+            end = start + size if self.fmi_major == 2 and size > 1 else start
+        return tuple(starts)
+
     def scalars(self) -> list[tuple[Variable, int, str, int]]:
         """FMI 2.0 view: ``(variable, element, name, vr)`` per scalar, element 0-based."""
-        rows = []
+        rows, starts = [], self.vr_starts()
         for v in self.variables():
+            base = starts[v.group]
             if v.size == 1:
-                rows.append((v, 0, v.name, VR_BASE * v.group))
+                rows.append((v, 0, v.name, base))
             else:
                 index = (lambda i: f"{i // v.cols + 1},{i % v.cols + 1}") if v.cols else (lambda i: f"{i + 1}")
-                rows += [(v, i, f"{v.name}[{index(i)}]", VR_BASE * v.group + i + 1) for i in range(v.size)]
+                rows += [(v, i, f"{v.name}[{index(i)}]", base + i + 1) for i in range(v.size)]
         return rows
 
     def token(self) -> str:

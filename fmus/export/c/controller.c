@@ -296,21 +296,40 @@ static Status check_gains(ModelInstance *m)
 
 Status core_validate(ModelInstance *m) { return check_gains(m); }
 
-/* ---- variables: value reference = VR_BASE * group (+ element in FMI 2.0 arrays) ---- */
+/* ---- variables: value reference = the group's start (+ element in FMI 2.0 arrays) ---- */
+
+static const unsigned VR_START[N_GROUPS] = { VR_STARTS };
+/* model_config.h gives one start per group, increasing (a mismatch does not compile). */
+typedef char vr_starts_per_group[sizeof(VR_START) / sizeof(VR_START[0]) == N_GROUPS ? 1 : -1];
+
+/* The group index of vr (the last group starting at or below it), or -1 below the first. */
+static int group_of(unsigned vr)
+{
+    int lo = 0, hi = N_GROUPS - 1;
+    if (vr < VR_START[0]) return -1;
+    while (lo < hi) {                       /* binary search: θ̂'s scalars are looked up one by one */
+        const int mid = (lo + hi + 1) / 2;
+        if (VR_START[mid] <= vr) lo = mid;
+        else hi = mid - 1;
+    }
+    return lo;
+}
 
 /* The group of vr and the first element it stands for; NULL if vr is not a variable of this FMU. */
 static const Group *decode(unsigned vr, int *element)
 {
-    const unsigned g = vr / VR_BASE, k = vr % VR_BASE;
+    const int g = group_of(vr);
     const Group *grp;
-    if (g >= N_GROUPS) return NULL;
+    unsigned k;
+    if (g < 0) return NULL;
     grp = &GROUPS[g];
+    k = vr - VR_START[g];
     if (!grp->present) return NULL;
     if (grp->size == 1 || FMI_MAJOR == 3) {
         if (k != 0) return NULL;
         *element = 0;
     } else {
-        if (k < 1 || (int)k > grp->size) return NULL;
+        if (k < 1 || k > (unsigned)grp->size) return NULL;
         *element = (int)k - 1;
     }
     return grp;
@@ -332,7 +351,7 @@ Status core_get_reals(ModelInstance *m, unsigned vr, double *values)
     const size_t count = core_real_count(m, vr);
     const double *field;
     if (!count) return core_unknown_vr(m, vr, "get Real/Float64");
-    if (grp->kind == K_OUTPUT && vr / VR_BASE != G_THETA_NORM && !m->s.evaluated) evaluate(&m->s);
+    if (grp->kind == K_OUTPUT && grp != &GROUPS[G_THETA_NORM] && !m->s.evaluated) evaluate(&m->s);
     field = (const double *)((const char *)&m->s + grp->offset) + element;
     for (i = 0; i < (int)count; i++) values[i] = field[i];
     return STATUS_OK;
@@ -361,7 +380,7 @@ Status core_set_reals(ModelInstance *m, unsigned vr, const double *values)
     field = (double *)((char *)&m->s + grp->offset) + element;
     for (i = 0; i < (int)count; i++) field[i] = values[i];
     m->s.evaluated = 0;
-    if (vr / VR_BASE == G_THETA0) restart_theta(&m->s);
+    if (grp == &GROUPS[G_THETA0]) restart_theta(&m->s);
     /* Gains are checked as they are set: refused values leave the old ones. */
     if (grp->kind == K_PARAM && grp->size == 1 && check_gains(m) != STATUS_OK) {
         m->s = saved;
@@ -402,7 +421,7 @@ Status core_set_bool(ModelInstance *m, unsigned vr, int value)
 {
     int *field = boolean(m, vr);
     if (!field) return core_unknown_vr(m, vr, "set Boolean");
-    if (!core_check_mode(m, MODES_SETUP | MODE_STEP, GROUPS[vr / VR_BASE].name)) return STATUS_ERROR;
+    if (!core_check_mode(m, MODES_SETUP | MODE_STEP, GROUPS[group_of(vr)].name)) return STATUS_ERROR;
     *field = value != 0;
     m->s.evaluated = 0;
     return STATUS_OK;

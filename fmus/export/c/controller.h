@@ -12,9 +12,10 @@
 #include "../common/fmu_types.h"
 #include "../common/model_config.h"
 
-/* Variable groups: value reference = VR_BASE * group (+ i for element i = 1 ...
- * of an array in FMI 2.0, whose scalars are named x[1] ... x[n]). */
-#define VR_BASE 100000u
+/* Variable groups: value reference = the group's start VR_STARTS[group] (+ i for
+ * element i = 1 ... of an array in FMI 2.0, whose scalars are named x[1] ... x[n]);
+ * fmus/export/spec.py vr_starts allocates them without overlap (VR_BASE * group
+ * unless the previous group reaches further). */
 enum {
     G_TIME = 0, G_X, G_XD, G_XD_DOT, G_U, G_PHI_HAT, G_THETA_NORM,
     G_K_E, G_K_S, G_GAMMA, G_THETA_BAR, G_ADAPT, G_U_MIN, G_U_MAX, G_INPUT_SCALE, G_INPUT_OFFSET,
