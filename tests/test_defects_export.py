@@ -56,3 +56,108 @@ def test_small_exports_keep_their_value_references():
                                                                        1e-3, "2.0"))))
     assert (by_name["x[1]"], by_name["u[4]"], by_name["k_e"], by_name["theta0[1]"], by_name["theta[1]"],
             by_name["state_offset[4]"]) == (100001, 400004, 700000, 1600001, 1700001, 2300004)
+
+
+# ---------------------------------------------------------------- the export checks (compiler stubbed)
+
+import contextlib  # noqa: E402
+import io  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from cosim.cli import main  # noqa: E402
+from fmus.export import build  # noqa: E402
+
+
+def _stub_compiler(monkeypatch) -> list:
+    """Replace the compile by writing a placeholder library; returns the list of compiles asked for."""
+    calls = []
+
+    def fake(spec, src, library, compiler):
+        calls.append(library)
+        library.parent.mkdir(parents=True, exist_ok=True)
+        library.write_bytes(b"not a library: the compiler is stubbed in this test")
+
+    monkeypatch.setattr(build, "compile_sources", fake)
+    return calls
+
+
+def _cli(*argv) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(argv))
+    return code, out.getvalue(), err.getvalue()
+
+
+def test_an_invalid_export_is_refused_and_not_written(monkeypatch, tmp_path):
+    """Item 12: every export goes through fmpy.validation.validate_fmu; an invalid one leaves ``--out`` alone."""
+    _stub_compiler(monkeypatch)
+    real = generate.model_description
+    # u as a continuous parameter: a combination of causality and variability FMI forbids
+    monkeypatch.setattr(generate, "model_description", lambda spec: real(spec).replace(
+        'name="u[1]" valueReference="400001" description="the input to apply: the law\'s v through the input '
+        'map, clipped to [u_min, u_max]" causality="output"',
+        'name="u[1]" valueReference="400001" description="broken on purpose" causality="parameter"', 1))
+    out = tmp_path / "K.fmu"
+    out.write_bytes(b"an earlier export")
+    code, _, err = _cli("fmu", "export", "--out", str(out))
+    assert code == 1 and len(err.strip().splitlines()) == 1, err
+    assert "the exported FMU is not valid" in err and "validate_fmu" in err and f"{out} was not written" in err
+    assert out.read_bytes() == b"an earlier export"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["K.fmu"]
+
+
+def test_a_valid_export_passes_validation_and_replaces_the_file(monkeypatch, tmp_path):
+    calls = _stub_compiler(monkeypatch)
+    out = tmp_path / "K.fmu"
+    out.write_bytes(b"an earlier export")
+    code, stdout, err = _cli("fmu", "export", "--out", str(out), "--fmi", "3")
+    assert code == 0, err
+    assert len(calls) == 1 and "-> " + str(out) in stdout
+    assert build.problems_of(out) == []
+
+
+@pytest.mark.parametrize("fmi, broken", [
+    ("2.0", None), ("3.0", None),
+    ("2.0", ("causality=\"output\"", "causality=\"parameter\"")),
+    ("3.0", ("causality=\"output\"", "causality=\"parameter\"")),
+    ("2.0", ("name=\"theta[2]\"", "name=\"theta[2\"")),      # a name the grammar refuses
+    ("2.0", ("name=\"theta[2]\"", "name=\"theta[1]\"")),     # a name twice
+    ("3.0", ("name=\"x\"", "name=\"2x\"")),
+])
+def test_the_checks_find_what_validate_fmu_finds(tmp_path, fmi, broken):
+    """problems_of (names once per pattern) reports what fmpy.validation.validate_fmu reports, in seconds at any size."""
+    from fmpy.validation import validate_fmu
+
+    net = KAN((2, 2), grid_size=1, spline_order=1)
+    spec = ExportSpec(net, np.zeros(net.num_params), LawGains(), 1e-3, fmi)
+    root = tmp_path / "fmu"
+    build.stage(spec, root)
+    md = root / "modelDescription.xml"
+    if broken:
+        text = md.read_text()
+        assert broken[0] in text
+        md.write_text(text.replace(broken[0], broken[1], 1))
+    fmu = tmp_path / "K.fmu"
+    build.zip_into(root, fmu)
+    expected = validate_fmu(str(fmu))
+    assert bool(expected) == bool(broken)
+    assert build.problems_of(fmu) == expected
+
+
+@pytest.mark.parametrize("fmi, limit, hidden", [("2", 150_000, 4), ("3", 1_000_000, 30)])
+def test_an_export_larger_than_the_limit_is_refused_before_compiling(monkeypatch, tmp_path, fmi, limit, hidden):
+    """Item 12: the size an export may have is stated, and a larger one refused at once (one line, exit 2)."""
+    calls = _stub_compiler(monkeypatch)
+    assert build.MAX_PARAMS[f"{fmi}.0"] == limit
+    scenario = tmp_path / "big.toml"
+    # 8 * hidden edges of grid_size + 4 coefficients each: just above the limit
+    edges = 8 * hidden
+    grid = limit // edges - 3
+    scenario.write_text(f"[controller.lbkan]\nwidths = [4, {hidden}, 4]\ngrid_size = {grid}\n"
+                        "grid_ranges = [[-8.0, 8.0], [-2.0, 2.0]]\n")
+    code, _, err = _cli("fmu", "export", str(scenario), "--fmi", fmi, "--out", str(tmp_path / "K.fmu"))
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"{edges * (grid + 4):,} parameters; an FMI {fmi}.0 export takes at most {limit:,}" in err
+    if fmi == "2":
+        assert "--fmi 3" in err
+    assert calls == [] and not (tmp_path / "K.fmu").exists()

@@ -6,10 +6,18 @@ the scenario's / the given init file.  Gains, network and the design step
 come from the scenario, and so do the defaults of the input map, the
 actuator limits, ``adapt_saturated`` and the state map (``[plant]`` keys);
 the generator and the build are :mod:`fmus.export`.
+
+Every check comes before the compiler runs (the output path first, then the
+controller, then its size); SIGTERM during an export is a ``KeyboardInterrupt``
+as SIGINT is, so the compiler's process group is killed and the ``export-*``
+temporaries removed either way (the CLI then exits 130 with one line).
 """
 
 from __future__ import annotations
 
+import contextlib
+import signal
+import threading
 from pathlib import Path
 
 from cosim.config import scenario as sc
@@ -40,7 +48,9 @@ def export_controller(scenario: sc.Scenario, out: Path, kind: str | None = None,
         The C compiler (default ``$CC``, else cc/gcc/clang).
     """
     from fmus.export import ExportSpec, export_fmu
+    from fmus.export.build import check_output
 
+    out = check_output(Path(out))
     kind = kind or scenario.controller.kind
     if kind not in EXPORTABLE:
         raise ConfigError(f"cannot export controller {kind!r}: the C generator covers the Lyapunov-based "
@@ -51,4 +61,22 @@ def export_controller(scenario: sc.Scenario, out: Path, kind: str | None = None,
     state_scale, state_offset = scenario.plant.state_map()
     spec = ExportSpec.from_controller(ctrl, fmi_version, actuation=scenario.plant.actuation(),
                                       state_scale=state_scale, state_offset=state_offset)
-    return export_fmu(spec, Path(out), cc), spec
+    with _sigterm_interrupts():
+        return export_fmu(spec, out, cc), spec
+
+
+def _on_sigterm(signum, frame):
+    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts():
+    """SIGTERM raises ``KeyboardInterrupt`` inside the block (main thread only; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
