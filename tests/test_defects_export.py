@@ -161,3 +161,166 @@ def test_an_export_larger_than_the_limit_is_refused_before_compiling(monkeypatch
     if fmi == "2":
         assert "--fmi 3" in err
     assert calls == [] and not (tmp_path / "K.fmu").exists()
+
+
+# ---------------------------------------------------------------- item 13: non-finite inputs (compiled)
+
+from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.fmi1 import FMICallException  # noqa: E402
+from fmpy.fmi2 import FMU2Slave  # noqa: E402
+from fmpy.fmi3 import FMU3Slave  # noqa: E402
+
+from cosim.config import scenario as sc  # noqa: E402
+from cosim.run.export import export_controller  # noqa: E402
+
+H = 1e-3
+FULL_B = [[1.0, 0.2, 0.0, 0.0], [0.0, 1.0, 0.1, 0.0], [0.0, 0.0, 1.0, 0.0], [0.1, 0.0, 0.0, 1.0]]
+#: limits that bind now and then, the freeze rule (the default adapt_saturated); FMI 3.0 with a full B
+EXPORTS = {"2.0": dict(plant__u_min=[-6.0], plant__u_max=[6.0], plant__input_scale=[1.2, 0.8, 1.0, 1.5]),
+           "3.0": dict(plant__u_min=[-6.0], plant__u_max=[6.0], plant__input_matrix=FULL_B)}
+
+
+@pytest.fixture(scope="module")
+def limited(tmp_path_factory):
+    root = tmp_path_factory.mktemp("nonfinite")
+    out = {}
+    for fmi, plant in EXPORTS.items():
+        scen = sc.Scenario().replace(**plant)
+        out[fmi] = export_controller(scen, root / f"K{fmi[0]}.fmu", fmi_version=fmi)[0]
+    return out
+
+
+class Driver:
+    """An fmpy slave of the exported controller with logging on; messages collected in ``log``."""
+
+    def __init__(self, path, name, capfd):
+        self.capfd = capfd
+        self.md = read_model_description(str(path))
+        self.v3 = self.md.fmiVersion.startswith("3")
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.log = []
+        cls = FMU3Slave if self.v3 else FMU2Slave
+        self.fmu = cls(guid=self.md.guid, unzipDirectory=extract(str(path)),
+                       modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        if self.v3:
+            self.fmu.instantiate(loggingOn=True, logMessage=self._log3)
+            self.fmu.enterInitializationMode(startTime=0.0)
+        else:   # fmpy's default logger prints "[STATUS] message" (read back from the captured output)
+            self.fmu.instantiate(loggingOn=True)
+            self.fmu.setupExperiment(startTime=0.0)
+            self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def _log3(self, env, status, category, message):
+        self.log.append(message.decode())
+
+
+    def messages(self) -> list[str]:
+        if not self.v3:
+            self.log += self.capfd.readouterr().out.splitlines()
+        return self.log
+
+    def vrs(self, name):
+        if self.v3:
+            return [self.vars[name].valueReference]
+        if name in self.vars:
+            return [self.vars[name].valueReference]
+        i, out = 1, []
+        while f"{name}[{i}]" in self.vars:
+            out.append(self.vars[f"{name}[{i}]"].valueReference)
+            i += 1
+        return out
+
+    def get(self, name):
+        if self.v3:
+            dims = self.vars[name].dimensions
+            n = int(np.prod([int(d.start) for d in dims])) if dims else 1
+            return np.array(self.fmu.getFloat64(self.vrs(name), nValues=n))
+        return np.array(self.fmu.getReal(self.vrs(name)))
+
+    def set(self, name, values):
+        (self.fmu.setFloat64 if self.v3 else self.fmu.setReal)(self.vrs(name), [float(v) for v in values])
+
+    def inputs(self, k):
+        t = k * H
+        self.set("x", [0.8 * np.cos(3 * t), -0.5 + t, 0.3 * np.sin(t), 1.5])
+        self.set("xd", [0.0, 0.1 * t, 0.0, 0.2])
+        self.set("xd_dot", [0.0, 0.1, 0.0, 0.0])
+
+    def do_step(self, k) -> int:
+        try:
+            self.fmu.doStep(k * H, H)
+            return 0
+        except FMICallException as exc:
+            return exc.status
+
+    def close(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+BAD = [("x", 1, float("nan"), "input x[2] = nan"), ("xd_dot", 2, float("inf"), "input xd_dot[3] = inf"),
+       ("xd", 0, -float("inf"), "input xd[1] = -inf"),
+       ("x", 0, 1e308, "output v[1] = -inf")]     # finite, but -k_e e overflows
+
+
+@pytest.mark.parametrize("fmi", ["2.0", "3.0"])
+@pytest.mark.parametrize("name, index, value, named", BAD)
+def test_a_nonfinite_input_is_discarded_and_leaves_theta(limited, capfd, fmi, name, index, value, named):
+    """Item 13: NaN, inf or an overflowing 1e308 on an input: outputs held (finite), doStep Discard naming the
+    variable, θ̂ untouched; the run then continues exactly as a twin that never saw the bad value."""
+    a, b = Driver(limited[fmi], "a", capfd), Driver(limited[fmi], "b", capfd)
+    try:
+        for k in range(40):
+            for d in (a, b):
+                d.inputs(k)
+                u = d.get("u")
+                assert d.do_step(k) == 0
+        theta, norm = a.get("theta"), a.get("theta_norm")
+        clipped_any = False
+        # the bad value at step 40, twice (a repeated doStep is discarded again), then finite inputs
+        for repeat in range(2):
+            a.inputs(40)
+            values = a.get(name)
+            values[index] = value
+            a.set(name, values)
+            held = a.get("u")
+            assert np.all(np.isfinite(held)) and np.array_equal(held, u)
+            assert np.all(np.isfinite(a.get("v"))) and np.all(np.isfinite(a.get("phi_hat")))
+            assert a.do_step(40) == 2                   # fmi2Discard / fmi3Discard
+            assert np.array_equal(a.get("theta"), theta) and np.array_equal(a.get("theta_norm"), norm)
+        log = a.messages()          # FMI 2.0: both instances' lines; only a saw a bad value
+        assert any(named in m and "not finite" in m and "keep their last finite values" in m for m in log), log
+        assert any("doStep at t = 0.04" in m and named in m and "discarded" in m for m in log), log
+        for k in range(40, 200):
+            for d in (a, b):
+                d.inputs(k)
+                u = d.get("u")
+                assert np.all(np.isfinite(u))
+                assert d.do_step(k) == 0
+            clipped_any |= bool(np.any(b.get("clipped")))
+            assert np.array_equal(a.get("u"), b.get("u"))
+        assert np.array_equal(a.get("theta"), b.get("theta"))
+    finally:
+        a.close(), b.close()
+
+
+def test_an_update_that_overflows_is_discarded(limited, capfd):
+    """Item 13: a finite x of 5e306 gives a finite v but an update whose ‖θ̂‖² overflows: Discard, θ̂ kept."""
+    a = Driver(limited["2.0"], "a", capfd)
+    try:
+        a.fmu.setBoolean([a.vars["freeze_saturated"].valueReference], [False])   # the clipped channel adapts too
+        for k in range(5):
+            a.inputs(k)
+            assert a.do_step(k) == 0
+        theta = a.get("theta")
+        a.set("x", [5e306, -0.5, 0.0, 1.5])
+        u = a.get("u")
+        assert np.all(np.isfinite(u)) and np.all(np.isfinite(a.get("v")))
+        assert a.do_step(5) == 2
+        assert np.array_equal(a.get("theta"), theta)
+        assert any("update of theta overflowed" in m for m in a.messages()), a.log
+        a.inputs(5)
+        assert a.do_step(5) == 0 and np.all(np.isfinite(a.get("theta")))
+    finally:
+        a.close()

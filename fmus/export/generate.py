@@ -152,9 +152,8 @@ def _head(spec: ExportSpec, **attrs) -> ET.Element:
 
 def _tail(spec: ExportSpec, root: ET.Element) -> None:
     cats = ET.SubElement(root, "LogCategories")
-    for name, text in LOG_CATEGORIES.items():
-        if name != "logStatusDiscard":
-            ET.SubElement(cats, "Category", name=name, description=text)
+    for name, text in LOG_CATEGORIES.items():       # Discard: a non-finite input's doStep (controller.c)
+        ET.SubElement(cats, "Category", name=name, description=text)
     ET.SubElement(root, "DefaultExperiment", startTime="0.0", stepSize=repr(float(spec.step)))
 
 

@@ -19,6 +19,18 @@
  * update at all while any channel is clipped (recurrent state still
  * carried). Beyond the Python controller: the measured state is x =
  * state_scale*x_in + state_offset per channel (defaults 1, 0).
+ *
+ * Non-finite values (SPEC: never a silent wrong answer): an evaluation whose
+ * inputs x, xd, xd_dot, mapped state, error e, phi_hat, v or u is NaN or
+ * infinite (a NaN input, inf, or 1e308 that overflows) keeps the outputs u, v,
+ * phi_hat and clipped at their last finite values (u clipped into the current
+ * limits) and logs the variable with a Warning (the getters return OK: the
+ * held values are defined); the doStep after it returns Discard (FMI 2.0 2.1.3 allows it for
+ * fmi2DoStep; FMI 3.0: "the FMU is in the same state as before the call ...
+ * the computation can continue") and leaves θ̂, its norm and the recurrent
+ * state as they were, so the master may set finite inputs and repeat the
+ * step.  An update that would make θ̂ non-finite is undone the same way.  So
+ * u is never NaN while θ̂ is finite, limits and the freeze rule included.
  */
 #include <math.h>
 #include <stddef.h>
@@ -137,10 +149,12 @@ static void scale(double *theta, double factor)
     }
 }
 
-/* θ̂ ← min(1, θ̄/‖θ̂‖) θ̂ (law.py rescale_to_ball); sets theta_norm and theta_n2. */
-static void rescale_to_ball(ModelState *s)
+/* θ̂ ← min(1, θ̄/‖θ̂‖) θ̂ (law.py rescale_to_ball); sets theta_norm and theta_n2.  Returns 0 (and changes
+ * nothing) when ‖θ̂‖² is not finite: an update that overflowed, which the caller undoes. */
+static int rescale_to_ball(ModelState *s)
 {
     const double m2 = net_dot(s->theta, s->theta, N_PARAMS);
+    if (!isfinite(m2)) return 0;
     if (m2 > s->theta_bar * s->theta_bar) {
         scale(s->theta, s->theta_bar / sqrt(m2));
         s->theta_norm = s->theta_bar;
@@ -149,6 +163,7 @@ static void rescale_to_ball(ModelState *s)
         s->theta_norm = sqrt(m2);
         s->theta_n2 = m2;
     }
+    return 1;
 }
 
 static double sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : (v == 0.0 ? 0.0 : v)); }
@@ -206,12 +221,68 @@ static void map_input(ModelState *s)
 #endif
 }
 
-/* Forward pass, control law, map and limits at the current inputs and θ̂ (lb_step_actuated before the update). */
-static void evaluate(ModelState *s)
+/* What an evaluation found non-finite (ModelState.bad), named as a master sees it. */
+enum { BAD_NONE, BAD_X, BAD_XD, BAD_XD_DOT, BAD_XM, BAD_E, BAD_PHI_HAT, BAD_V, BAD_U };
+static const char *const BAD_NAMES[] = {
+    "", "input x", "input xd", "input xd_dot", "mapped state state_scale*x + state_offset",
+    "error e = x - xd", "output phi_hat", "output v", "output u"
+};
+
+/* After a non-finite evaluation: the outputs go back to their last finite values (u into the current limits),
+ * and the Warning names what was not finite. */
+static void hold(ModelInstance *m, double held[4][N_IN])
 {
-    double xm[N_IN];
+    ModelState *s = &m->s;
     int i;
+    memcpy(s->u, held[0], sizeof(s->u));
+    memcpy(s->v, held[1], sizeof(s->v));
+    memcpy(s->phi_hat, held[2], sizeof(s->phi_hat));
+    memcpy(s->clipped, held[3], sizeof(s->clipped));
+    s->n_clipped = 0;
+    for (i = 0; i < N_IN; i++) {
+        if (s->u[i] < s->u_min[i]) s->u[i] = s->u_min[i], s->clipped[i] = 1.0;
+        else if (s->u[i] > s->u_max[i]) s->u[i] = s->u_max[i], s->clipped[i] = 1.0;
+        s->n_clipped += s->clipped[i] != 0.0;
+    }
+    core_log(m, STATUS_WARNING, "logStatusWarning",
+             "%s[%d] = %g is not finite: u, v, phi_hat keep their last finite values and the next doStep is "
+             "discarded (theta is left as it was).", BAD_NAMES[s->bad], s->bad_index + 1, s->bad_value);
+}
+
+
+/* The first non-finite entry of a[0..N_IN) as (what, channel, value) in s; 1 if there is one. */
+static int find_bad(ModelState *s, const double *a, int what)
+{
+    int i;
+    for (i = 0; i < N_IN; i++)
+        if (!isfinite(a[i])) {
+            s->bad = what;
+            s->bad_index = i;
+            s->bad_value = a[i];
+            return 1;
+        }
+    return 0;
+}
+
+/* Forward pass, control law, map and limits at the current inputs and θ̂ (lb_step_actuated before the update).
+ * A non-finite value on the way keeps the last finite outputs (module comment) and sets s->bad. */
+static void evaluate(ModelInstance *m)
+{
+    ModelState *s = &m->s;
+    double xm[N_IN], held[4][N_IN];
+    int i;
+    memcpy(held[0], s->u, sizeof(s->u));
+    memcpy(held[1], s->v, sizeof(s->v));
+    memcpy(held[2], s->phi_hat, sizeof(s->phi_hat));
+    memcpy(held[3], s->clipped, sizeof(s->clipped));
+    s->bad = BAD_NONE;
+    s->evaluated = 1;
     for (i = 0; i < N_IN; i++) xm[i] = s->state_scale[i] * s->x[i] + s->state_offset[i];
+    if (find_bad(s, s->x, BAD_X) || find_bad(s, s->xd, BAD_XD) || find_bad(s, s->xd_dot, BAD_XD_DOT)
+        || find_bad(s, xm, BAD_XM)) {
+        hold(m, held);
+        return;
+    }
     net_forward(xm, s->theta, s->rstate, s->work, s->phi_hat);
     for (i = 0; i < N_IN; i++) s->e[i] = xm[i] - s->xd[i];
     for (i = 0; i < N_IN; i++)
@@ -219,14 +290,16 @@ static void evaluate(ModelState *s)
     map_input(s);
     s->n_clipped = 0;
     for (i = 0; i < N_IN; i++) {
-        /* Strictly outside only; a NaN fails both tests and passes unclipped (the master sees it). */
+        /* Strictly outside only (a NaN fails both tests: it is caught below, never passed on). */
         const int low = s->u[i] < s->u_min[i], high = s->u[i] > s->u_max[i];
         if (low) s->u[i] = s->u_min[i];
         else if (high) s->u[i] = s->u_max[i];
         s->clipped[i] = low || high ? 1.0 : 0.0;
         s->n_clipped += low || high;
     }
-    s->evaluated = 1;
+    if (find_bad(s, s->e, BAD_E) || find_bad(s, s->phi_hat, BAD_PHI_HAT) || find_bad(s, s->v, BAD_V)
+        || find_bad(s, s->u, BAD_U))
+        hold(m, held);
 }
 
 Status core_do_step(ModelInstance *m, double t, double h)
@@ -239,7 +312,14 @@ Status core_do_step(ModelInstance *m, double t, double h)
                  "(re-export it for another step).", h, DESIGN_STEP);
         return STATUS_ERROR;
     }
-    if (!s->evaluated) evaluate(s);
+    if (!s->evaluated) evaluate(m);
+    if (s->bad) {
+        core_log(m, STATUS_DISCARD, "logStatusDiscard",
+                 "doStep at t = %g: %s[%d] = %g is not finite; the step is discarded, theta and the outputs are "
+                 "left as they were (set finite inputs and repeat the step).", t, BAD_NAMES[s->bad],
+                 s->bad_index + 1, s->bad_value);
+        return STATUS_DISCARD;
+    }
     /* freeze with a full B: every channel mixes into every u_j, so no update while any is clipped. */
     const int paused = s->adapt && s->freeze && s->n_clipped && MAP_MODE == MAP_FULL;
     if (s->adapt && !paused) {
@@ -253,6 +333,7 @@ Status core_do_step(ModelInstance *m, double t, double h)
         const double n2 = s->theta_n2;
         const double c = n2 >= s->theta_bar * s->theta_bar && tg > 0.0 ? tg / n2 : 0.0;
         int i;
+        memcpy(s->theta_prev, s->theta, sizeof(s->theta));
         if (c != 0.0) scale(s->theta, 1.0 - hg * c);
 #if NET_SPARSE
         net_add_sparse(hg, s->theta, s->work);
@@ -260,12 +341,19 @@ Status core_do_step(ModelInstance *m, double t, double h)
 #else
         for (i = 0; i < N_PARAMS; i++) s->theta[i] += hg * s->g[i];
 #endif
+        if (!rescale_to_ball(s)) {
+            memcpy(s->theta, s->theta_prev, sizeof(s->theta));
+            core_log(m, STATUS_DISCARD, "logStatusDiscard",
+                     "doStep at t = %g: the update of theta overflowed (|theta|^2 not finite; the inputs are too "
+                     "large); the step is discarded, theta is left as it was.", t);
+            return STATUS_DISCARD;
+        }
     }
+    /* (the projection touches theta only: done before the recurrent state is carried, which a discard keeps) */
 #if NET_RECURRENT
     net_commit(s->rstate, s->work);
 #endif
-    if (s->adapt && !paused) rescale_to_ball(s);
-    else if (paused) s->theta_norm = sqrt(s->theta_n2);      /* as lb_step_actuated returns it */
+    if (paused) s->theta_norm = sqrt(s->theta_n2);      /* as lb_step_actuated returns it */
     s->evaluated = 0;
     s->time = t + h;
     s->last_successful_time = s->time;
@@ -351,9 +439,11 @@ Status core_get_reals(ModelInstance *m, unsigned vr, double *values)
     const size_t count = core_real_count(m, vr);
     const double *field;
     if (!count) return core_unknown_vr(m, vr, "get Real/Float64");
-    if (grp->kind == K_OUTPUT && grp != &GROUPS[G_THETA_NORM] && !m->s.evaluated) evaluate(&m->s);
+    if (grp->kind == K_OUTPUT && grp != &GROUPS[G_THETA_NORM] && !m->s.evaluated) evaluate(m);
     field = (const double *)((const char *)&m->s + grp->offset) + element;
     for (i = 0; i < (int)count; i++) values[i] = field[i];
+    /* held outputs of a non-finite evaluation are defined values (the Warning is logged by hold; the
+     * wrappers report any other status of a getter as Error), and the doStep after it says Discard */
     return STATUS_OK;
 }
 

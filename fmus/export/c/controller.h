@@ -51,9 +51,13 @@ typedef struct {
     int n_clipped;          /* channels clipped at the current evaluation */
     double u[N_IN], v[N_IN], clipped[N_IN], phi_hat[N_IN], e[N_IN];
     double theta_norm;
+    int bad;                /* the evaluation met a non-finite value (BAD_* of controller.c); 0: none */
+    int bad_index;          /* its channel, 0-based */
+    double bad_value;
     double theta_n2;            /* θ̂ᵀθ̂ of the current θ̂ (kept, not recomputed, for the projection) */
     double theta[N_PARAMS];
     double theta0[N_PARAMS];    /* θ̂(0): a fixed parameter, θ̂ starts from it at every (re)initialisation */
+    double theta_prev[N_PARAMS]; /* θ̂ before the update of this doStep: restored if the update overflows */
     double rstate[N_RSTATE];    /* recurrent state carried between steps (LSTM [h; c]) */
     double work[N_WORK];
     double g[N_G];              /* dense Φ̂'ᵀe (networks that form it) */
