@@ -324,3 +324,23 @@ def test_an_update_that_overflows_is_discarded(limited, capfd):
         assert a.do_step(5) == 0 and np.all(np.isfinite(a.get("theta")))
     finally:
         a.close()
+
+
+# ---------------------------------------------------------------- item 14: the output path, before compiling
+
+@pytest.mark.parametrize("out, expected", [
+    ("/proc/K.fmu", "/proc/K.fmu: cannot write in folder /proc (No such file or directory)"),
+    ("/sys/K.fmu", "/sys/K.fmu: cannot write in folder /sys ("),
+    ("{tmp}/no/such/K.fmu", "K.fmu: folder {tmp}/no/such does not exist"),
+    ("{tmp}/folder.fmu", "{tmp}/folder.fmu: is a folder, expected the .fmu file to write"),
+])
+def test_an_output_that_cannot_be_written_is_refused_before_compiling(monkeypatch, tmp_path, out, expected):
+    """Item 14: /proc and /sys gave tracebacks after compiling; now one line, exit 2, nothing compiled."""
+    calls = _stub_compiler(monkeypatch)
+    (tmp_path / "folder.fmu").mkdir()
+    out, expected = out.format(tmp=tmp_path), expected.format(tmp=tmp_path)
+    code, _, err = _cli("fmu", "export", "--out", out)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert err.startswith("lbkan-fmu: error: ") and expected in err
+    assert calls == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder.fmu"]      # no probe or partial file left
