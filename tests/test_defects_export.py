@@ -344,3 +344,61 @@ def test_an_output_that_cannot_be_written_is_refused_before_compiling(monkeypatc
     assert err.startswith("lbkan-fmu: error: ") and expected in err
     assert calls == []
     assert sorted(p.name for p in tmp_path.iterdir()) == ["folder.fmu"]      # no probe or partial file left
+
+
+# ---------------------------------------------------------------- item 15: SIGINT / SIGTERM during the compile
+
+import os  # noqa: E402
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _processes_mentioning(text: str, skip: int) -> list[int]:
+    """Live processes (not zombies) whose command line contains ``text``, except ``skip``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == skip:
+            continue
+        try:
+            if text.encode() in (entry / "cmdline").read_bytes():
+                found.append(int(entry.name))
+        except OSError:
+            pass
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs /proc to see the compiler")
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_the_compile_kills_it_and_removes_the_temporaries(tmp_path, sig):
+    """Item 15: the compiler's process group is killed, no export-* or compiler temporary stays, exit 130."""
+    private = tmp_path / "tmp"
+    private.mkdir()
+    scenario = tmp_path / "wide.toml"        # 36 720 parameters: a compile of some seconds
+    scenario.write_text("[controller.lbkan]\nwidths = [4, 60, 60, 4]\n")
+    env = {**os.environ, "TMPDIR": str(private), "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "fmu", "export", str(scenario), "--out",
+                             str(tmp_path / "K.fmu")], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=tmp_path)
+    try:
+        deadline = time.monotonic() + 300
+        while not _processes_mentioning(str(private), proc.pid):     # the compiler's argv names the folder
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "the compiler never started"
+            time.sleep(0.02)
+        compilers = _processes_mentioning(str(private), proc.pid)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 130, err
+    assert err.splitlines()[-1] == "lbkan-fmu: interrupted" and "Traceback" not in err, err
+    time.sleep(0.2)
+    assert _processes_mentioning(str(private), proc.pid) == [], compilers
+    assert [p.name for p in private.iterdir()] == []          # no export-* folder, no cc* temporary
+    assert not (tmp_path / "K.fmu").exists() and not list(tmp_path.glob(".K.fmu.*"))
