@@ -175,9 +175,9 @@ from cosim.run.export import export_controller  # noqa: E402
 
 H = 1e-3
 FULL_B = [[1.0, 0.2, 0.0, 0.0], [0.0, 1.0, 0.1, 0.0], [0.0, 0.0, 1.0, 0.0], [0.1, 0.0, 0.0, 1.0]]
-#: limits that bind now and then, the freeze rule (the default adapt_saturated); FMI 3.0 with a full B
-EXPORTS = {"2.0": dict(plant__u_min=[-6.0], plant__u_max=[6.0], plant__input_scale=[1.2, 0.8, 1.0, 1.5]),
-           "3.0": dict(plant__u_min=[-6.0], plant__u_max=[6.0], plant__input_matrix=FULL_B)}
+#: limits that bind now and then, the freeze rule (the default adapt_saturated); FMI 2.0 with a full B (item 16)
+EXPORTS = {"2.0": dict(plant__u_min=[-6.0], plant__u_max=[6.0], plant__input_matrix=FULL_B),
+           "3.0": dict(plant__u_min=[-6.0], plant__u_max=[6.0], plant__input_scale=[1.2, 0.8, 1.0, 1.5])}
 
 
 @pytest.fixture(scope="module")
@@ -402,3 +402,39 @@ def test_a_signal_during_the_compile_kills_it_and_removes_the_temporaries(tmp_pa
     assert _processes_mentioning(str(private), proc.pid) == [], compilers
     assert [p.name for p in private.iterdir()] == []          # no export-* folder, no cc* temporary
     assert not (tmp_path / "K.fmu").exists() and not list(tmp_path.glob(".K.fmu.*"))
+
+
+# ---------------------------------------------------------------- item 16: FMI 2.0, a full input_matrix, kind = "fmu"
+
+def test_an_fmi2_export_with_a_full_input_matrix_runs_as_the_controller(limited):
+    """Item 16: its input_matrix_inverse[1,1] … were not found (``no full input_matrix``); now the run is the
+    Python run of the same scenario and seed."""
+    from cosim.run.runner import execute
+
+    scen = sc.Scenario().replace(run__duration=3.0, run__record_every=1, **EXPORTS["2.0"])
+    py, rec_py, out_py, _ = execute(scen, 0)
+    fm, rec_fm, out_fm, _ = execute(scen.replace(controller__kind="fmu", controller__fmu=str(limited["2.0"])), 0)
+    assert out_py.status == out_fm.status == "truncated"
+    a, b = rec_py.arrays(), rec_fm.arrays()
+    assert py["clipped_samples"] > 0 and fm["clipped_samples"] == py["clipped_samples"]
+    for key in ("u", "x", "theta_norm"):
+        assert np.abs(a[key] - b[key]).max() <= 1e-10, key
+
+
+def test_the_elements_of_a_matrix_are_read_row_major(tmp_path):
+    """Item 16, without compiling: the reader takes ``input_matrix_inverse[r,c]`` in the exporter's order."""
+    from fmpy import read_model_description
+
+    from cosim.run.fmu_controller import _real_variables, _resolve
+    from lbkan_fmu.actuation import Actuation
+
+    net = KAN((3, 3), grid_size=1, spline_order=1)
+    act = Actuation(3, input_matrix=((2.0, 1.0, 0.0), (0.0, 4.0, 0.5), (0.25, 0.0, 1.0)))
+    spec = ExportSpec(net, np.zeros(net.num_params), LawGains(), 1e-3, "2.0", actuation=act)
+    xml = tmp_path / "modelDescription.xml"
+    xml.write_text(generate.model_description(spec))
+    md = read_model_description(str(xml))
+    vrs = _resolve(xml, _real_variables(md), "input_matrix_inverse")
+    start = {v.valueReference: float(v.start) for v in md.modelVariables if v.type == "Real" and v.start is not None}
+    assert np.array_equal([start[vr] for vr in vrs], act.params.binv.ravel())
+    assert len(_resolve(xml, _real_variables(md), "x")) == 3

@@ -29,6 +29,7 @@ call, the time and the FMU's last message.
 from __future__ import annotations
 
 import logging
+import re
 import shutil
 from itertools import count
 from pathlib import Path
@@ -43,6 +44,8 @@ from plants.fmu.archive import ArchiveLimits, extract_fmu
 from plants.fmu.description import read_description
 
 log = logging.getLogger("cosim.run.fmu_controller")
+#: An FMI 2.0 element name of the structured convention: ``theta[12]``, ``input_matrix_inverse[2,3]``.
+_INDEX = re.compile(r"(.+)\[([0-9]+(?:,[0-9]+)*)\]")
 _instances = count(1)
 #: The variables an exported controller has (fmus/export/spec.py), in the order they are moved.
 INPUTS, OUTPUTS, AFTER_STEP, START = (("x", "xd", "xd_dot"), ("u", "phi_hat", "v", "clipped"),
@@ -51,20 +54,31 @@ INPUTS, OUTPUTS, AFTER_STEP, START = (("x", "xd", "xd_dot"), ("u", "phi_hat", "v
 LIMITS, STATE_MAP = ("u_min", "u_max", "input_offset"), ("state_scale", "state_offset")
 
 
-def _resolve(path: Path, md, name: str, required: bool = True) -> list[int]:
-    """Value references of the Real/Float64 variable ``name``: FMI 2.0 scalars ``name[1] …``, or one FMI 3.0 array.
+def _real_variables(md) -> tuple[dict, dict]:
+    """The Real/Float64 variables by name, and the FMI 2.0 elements ``base → {index tuple: vr}`` (one pass)."""
+    by_name, elements = {}, {}
+    for v in md.modelVariables:
+        if v.type in ("Real", "Float64"):
+            by_name[v.name] = v
+            index = _INDEX.fullmatch(v.name)
+            if index:
+                elements.setdefault(index[1], {})[tuple(int(i) for i in index[2].split(","))] = v.valueReference
+    return by_name, elements
+
+
+def _resolve(path: Path, table, name: str, required: bool = True) -> list[int]:
+    """Value references of the Real/Float64 variable ``name`` (``table``: :func:`_real_variables`): FMI 2.0
+    scalars ``name[1] …`` (a matrix: ``name[1,1] …``, row-major), or one FMI 3.0 array.
 
     Returns one entry per value (an FMI 3.0 array's reference repeated ``size`` times).
     """
-    by_name = {v.name: v for v in md.modelVariables if v.type in ("Real", "Float64")}
+    by_name, elements = table
     if name in by_name:
         v = by_name[name]
         size = int(np.prod([int(d.start) for d in v.dimensions])) if getattr(v, "dimensions", None) else 1
         return [v.valueReference] * size
-    vrs, i = [], 1
-    while f"{name}[{i}]" in by_name:
-        vrs.append(by_name[f"{name}[{i}]"].valueReference)
-        i += 1
+    found = elements.get(name, {})
+    vrs = [found[k] for k in sorted(found)]       # row-major: (1, 1), (1, 2), … (2, 1), …
     if not vrs and required:
         raise ConfigError(f"controller FMU {path}: no variable {name!r}; is it an FMU of `lbkan-fmu fmu export`?")
     return vrs
@@ -110,8 +124,9 @@ class FMUController:
                               f"scenario's [run] step is {self.dt:g} s (export it again with this scenario)")
         self.fmi_version = "2.0" if md.fmiVersion == "2.0" else "3.0"
         self.name = md.coSimulation.modelIdentifier
-        vrs = {k: _resolve(self.path, md, k) for k in (*INPUTS, *OUTPUTS, *AFTER_STEP, START, *LIMITS, *STATE_MAP)}
-        vrs.update({k: _resolve(self.path, md, k, False) for k in ("input_scale", "input_matrix_inverse")})
+        table = _real_variables(md)
+        vrs = {k: _resolve(self.path, table, k) for k in (*INPUTS, *OUTPUTS, *AFTER_STEP, START, *LIMITS, *STATE_MAP)}
+        vrs.update({k: _resolve(self.path, table, k, False) for k in ("input_scale", "input_matrix_inverse")})
         self._vrs = vrs
         self._bools = {v.name: v.valueReference for v in md.modelVariables if v.type == "Boolean"}
         self.n = len(vrs["x"])
