@@ -132,9 +132,11 @@ def test_nan_is_never_clipped_and_the_limit_itself_is_not_a_clip(runs):
     assert u[1] == 0.8 * v[1] and clipped[1] == 0.0
     fmu.setReal(names("u_max")[1:2], [np.nextafter(0.8 * v[1], -np.inf)])      # one ulp below: clipped
     assert get("clipped")[1] == 1.0
+    held = get("u")
     fmu.setReal(names("x"), [np.nan, 0.0, 0.0, 0.0])
-    u, clipped = get("u"), get("clipped")
-    assert np.isnan(u).all() and not clipped.any()
+    u = get("u")
+    # a NaN input is never passed on (issue 29 item 13): u keeps its last finite value, the doStep is discarded
+    assert np.isfinite(u).all() and np.array_equal(u, held)
     fmu.terminate()
     fmu.freeInstance()
 
