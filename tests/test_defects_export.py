@@ -125,7 +125,7 @@ def test_a_valid_export_passes_validation_and_replaces_the_file(monkeypatch, tmp
     ("3.0", ("name=\"x\"", "name=\"2x\"")),
 ])
 def test_the_checks_find_what_validate_fmu_finds(tmp_path, fmi, broken):
-    """problems_of (names once per pattern) reports what fmpy.validation.validate_fmu reports, in seconds at any size."""
+    """problems_of (names once per pattern) reports what fmpy.validation.validate_fmu reports, at any size."""
     from fmpy.validation import validate_fmu
 
     net = KAN((2, 2), grid_size=1, spline_order=1)

@@ -30,7 +30,7 @@ def sources(spec: ExportSpec) -> tuple[str, ...]:
     """Files under ``sources/`` (C and headers), relative; ``common/*`` come from ``fmus/src``."""
     wrapper = ("common/fmi2_wrapper.c",) if spec.fmi_major == 2 else ("common/fmi3_wrapper.c", "common/fmi3_stubs.c")
     return (*COMMON_SOURCES, *wrapper, "common/model_config.h", "controller/controller.h", "controller/net.h",
-            "controller/controller.c", f"controller/{NETWORK_SOURCES[spec.network.kind]}")
+            "controller/controller.c", "controller/variables.c", f"controller/{NETWORK_SOURCES[spec.network.kind]}")
 
 
 def c_files(spec: ExportSpec) -> list[str]:

@@ -31,9 +31,10 @@
  * state as they were, so the master may set finite inputs and repeat the
  * step.  An update that would make θ̂ non-finite is undone the same way.  So
  * u is never NaN while θ̂ is finite, limits and the freeze rule included.
+ *
+ * The variables (value references, getters and setters) are variables.c.
  */
 #include <math.h>
-#include <stddef.h>
 #include <string.h>
 
 #include "controller.h"
@@ -50,44 +51,6 @@ static const double BINV[N_BINV] = { BINV_VALUES };
 /* Entries shrunk below this are set to zero (law.py TINY: subnormals). */
 #define TINY 1e-150
 
-enum { K_TIME, K_INPUT, K_OUTPUT, K_PARAM, K_FIXED, K_LOCAL };
-
-typedef struct {
-    const char *name;
-    int kind;
-    int size;           /* 1, N_IN, N_PARAMS or N_BINV */
-    size_t offset;      /* of the first double (an int for a Boolean) in ModelState */
-    int present;        /* a variable of this export (input_scale or input_matrix_inverse depend on the map) */
-    int boolean;
-} Group;
-
-#define AT(field) offsetof(ModelState, field)
-static const Group GROUPS[N_GROUPS] = {
-    { "time", K_TIME, 1, AT(time), FMI_MAJOR == 3, 0 },
-    { "x", K_INPUT, N_IN, AT(x), 1, 0 },
-    { "xd", K_INPUT, N_IN, AT(xd), 1, 0 },
-    { "xd_dot", K_INPUT, N_IN, AT(xd_dot), 1, 0 },
-    { "u", K_OUTPUT, N_IN, AT(u), 1, 0 },
-    { "phi_hat", K_OUTPUT, N_IN, AT(phi_hat), 1, 0 },
-    { "theta_norm", K_OUTPUT, 1, AT(theta_norm), 1, 0 },
-    { "k_e", K_PARAM, 1, AT(k_e), 1, 0 },
-    { "k_s", K_PARAM, 1, AT(k_s), 1, 0 },
-    { "gamma", K_PARAM, 1, AT(gamma), 1, 0 },
-    { "theta_bar", K_PARAM, 1, AT(theta_bar), 1, 0 },
-    { "adapt", K_PARAM, 1, AT(adapt), 1, 1 },
-    { "u_min", K_PARAM, N_IN, AT(u_min), 1, 0 },
-    { "u_max", K_PARAM, N_IN, AT(u_max), 1, 0 },
-    { "input_scale", K_PARAM, N_IN, AT(input_scale), MAP_MODE != MAP_FULL, 0 },
-    { "input_offset", K_PARAM, N_IN, AT(input_offset), 1, 0 },
-    { "theta0", K_FIXED, N_PARAMS, AT(theta0), 1, 0 },
-    { "theta", K_LOCAL, N_PARAMS, AT(theta), 1, 0 },
-    { "v", K_OUTPUT, N_IN, AT(v), 1, 0 },
-    { "clipped", K_OUTPUT, N_IN, AT(clipped), 1, 0 },
-    { "freeze_saturated", K_PARAM, 1, AT(freeze), 1, 1 },
-    { "input_matrix_inverse", K_FIXED, N_BINV, AT(binv), MAP_MODE == MAP_FULL, 0 },
-    { "state_scale", K_PARAM, N_IN, AT(state_scale), 1, 0 },
-    { "state_offset", K_PARAM, N_IN, AT(state_offset), 1, 0 },
-};
 
 /*
  * aᵀb in the order numba (LLVM) evaluates law.py's dot on x86-64 with AVX2
@@ -169,7 +132,7 @@ static int rescale_to_ball(ModelState *s)
 static double sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : (v == 0.0 ? 0.0 : v)); }
 
 /* θ̂ ← θ̂(0), recurrent state zero (a fresh controller, lbkan_fmu LyapunovController.reset). */
-static void restart_theta(ModelState *s)
+void ctl_restart_theta(ModelState *s)
 {
     memcpy(s->theta, s->theta0, sizeof(s->theta));
     memset(s->rstate, 0, sizeof(s->rstate));
@@ -198,7 +161,7 @@ void core_reset(ModelInstance *m)
     memcpy(s->binv, BINV, sizeof(BINV));
 #endif
     memcpy(s->theta0, THETA0, sizeof(THETA0));
-    restart_theta(s);
+    ctl_restart_theta(s);
     s->mode = MODE_INSTANTIATED;
 }
 
@@ -266,7 +229,7 @@ static int find_bad(ModelState *s, const double *a, int what)
 
 /* Forward pass, control law, map and limits at the current inputs and θ̂ (lb_step_actuated before the update).
  * A non-finite value on the way keeps the last finite outputs (module comment) and sets s->bad. */
-static void evaluate(ModelInstance *m)
+void ctl_evaluate(ModelInstance *m)
 {
     ModelState *s = &m->s;
     double xm[N_IN], held[4][N_IN];
@@ -312,7 +275,7 @@ Status core_do_step(ModelInstance *m, double t, double h)
                  "(re-export it for another step).", h, DESIGN_STEP);
         return STATUS_ERROR;
     }
-    if (!s->evaluated) evaluate(m);
+    if (!s->evaluated) ctl_evaluate(m);
     if (s->bad) {
         core_log(m, STATUS_DISCARD, "logStatusDiscard",
                  "doStep at t = %g: %s[%d] = %g is not finite; the step is discarded, theta and the outputs are "
@@ -360,7 +323,7 @@ Status core_do_step(ModelInstance *m, double t, double h)
     return STATUS_OK;
 }
 
-static Status check_gains(ModelInstance *m)
+Status ctl_check_gains(ModelInstance *m)
 {
     const ModelState *s = &m->s;
     int i;
@@ -382,172 +345,4 @@ static Status check_gains(ModelInstance *m)
     return STATUS_OK;
 }
 
-Status core_validate(ModelInstance *m) { return check_gains(m); }
-
-/* ---- variables: value reference = the group's start (+ element in FMI 2.0 arrays) ---- */
-
-static const unsigned VR_START[N_GROUPS] = { VR_STARTS };
-/* model_config.h gives one start per group, increasing (a mismatch does not compile). */
-typedef char vr_starts_per_group[sizeof(VR_START) / sizeof(VR_START[0]) == N_GROUPS ? 1 : -1];
-
-/* The group index of vr (the last group starting at or below it), or -1 below the first. */
-static int group_of(unsigned vr)
-{
-    int lo = 0, hi = N_GROUPS - 1;
-    if (vr < VR_START[0]) return -1;
-    while (lo < hi) {                       /* binary search: θ̂'s scalars are looked up one by one */
-        const int mid = (lo + hi + 1) / 2;
-        if (VR_START[mid] <= vr) lo = mid;
-        else hi = mid - 1;
-    }
-    return lo;
-}
-
-/* The group of vr and the first element it stands for; NULL if vr is not a variable of this FMU. */
-static const Group *decode(unsigned vr, int *element)
-{
-    const int g = group_of(vr);
-    const Group *grp;
-    unsigned k;
-    if (g < 0) return NULL;
-    grp = &GROUPS[g];
-    k = vr - VR_START[g];
-    if (!grp->present) return NULL;
-    if (grp->size == 1 || FMI_MAJOR == 3) {
-        if (k != 0) return NULL;
-        *element = 0;
-    } else {
-        if (k < 1 || k > (unsigned)grp->size) return NULL;
-        *element = (int)k - 1;
-    }
-    return grp;
-}
-
-size_t core_real_count(ModelInstance *m, unsigned vr)
-{
-    int element;
-    const Group *grp = decode(vr, &element);
-    (void)m;
-    if (!grp || grp->boolean) return 0;
-    return FMI_MAJOR == 3 ? (size_t)grp->size : 1;
-}
-
-Status core_get_reals(ModelInstance *m, unsigned vr, double *values)
-{
-    int element = 0, i;
-    const Group *grp = decode(vr, &element);
-    const size_t count = core_real_count(m, vr);
-    const double *field;
-    if (!count) return core_unknown_vr(m, vr, "get Real/Float64");
-    if (grp->kind == K_OUTPUT && grp != &GROUPS[G_THETA_NORM] && !m->s.evaluated) evaluate(m);
-    field = (const double *)((const char *)&m->s + grp->offset) + element;
-    for (i = 0; i < (int)count; i++) values[i] = field[i];
-    /* held outputs of a non-finite evaluation are defined values (the Warning is logged by hold; the
-     * wrappers report any other status of a getter as Error), and the doStep after it says Discard */
-    return STATUS_OK;
-}
-
-Status core_set_reals(ModelInstance *m, unsigned vr, const double *values)
-{
-    int element = 0, i;
-    const Group *grp = decode(vr, &element);
-    const size_t count = core_real_count(m, vr);
-    ModelState saved;
-    double *field;
-    if (!count) return core_unknown_vr(m, vr, "set Real/Float64");
-    if (grp->kind == K_INPUT) {
-        if (!core_check_mode(m, MODES_SETUP | MODES_RUNNING, "set input")) return STATUS_ERROR;
-    } else if (grp->kind == K_PARAM) {
-        if (!core_check_mode(m, MODES_SETUP | MODE_STEP, grp->name)) return STATUS_ERROR;
-    } else if (grp->kind == K_FIXED) {
-        if (!core_check_mode(m, MODES_SETUP, grp->name)) return STATUS_ERROR;
-    } else {
-        core_log(m, STATUS_ERROR, "logStatusError", "Variable %s (vr %u) is calculated and cannot be set.",
-                 grp->name, vr);
-        return STATUS_ERROR;
-    }
-    if (grp->kind == K_PARAM) saved = m->s;
-    field = (double *)((char *)&m->s + grp->offset) + element;
-    for (i = 0; i < (int)count; i++) field[i] = values[i];
-    m->s.evaluated = 0;
-    if (grp == &GROUPS[G_THETA0]) restart_theta(&m->s);
-    /* Gains are checked as they are set: refused values leave the old ones. */
-    if (grp->kind == K_PARAM && grp->size == 1 && check_gains(m) != STATUS_OK) {
-        m->s = saved;
-        return STATUS_ERROR;
-    }
-    return STATUS_OK;
-}
-
-Status core_get_real(ModelInstance *m, unsigned vr, double *value)
-{
-    if (core_real_count(m, vr) != 1) return core_unknown_vr(m, vr, "get Real/Float64");
-    return core_get_reals(m, vr, value);
-}
-
-Status core_set_real(ModelInstance *m, unsigned vr, double value)
-{
-    if (core_real_count(m, vr) != 1) return core_unknown_vr(m, vr, "set Real/Float64");
-    return core_set_reals(m, vr, &value);
-}
-
-/* The Boolean parameters (adapt, freeze_saturated); NULL for any other vr. */
-static int *boolean(ModelInstance *m, unsigned vr)
-{
-    int element;
-    const Group *grp = decode(vr, &element);
-    return grp && grp->boolean ? (int *)((char *)&m->s + grp->offset) : NULL;
-}
-
-Status core_get_bool(ModelInstance *m, unsigned vr, int *value)
-{
-    const int *field = boolean(m, vr);
-    if (!field) return core_unknown_vr(m, vr, "get Boolean");
-    *value = *field;
-    return STATUS_OK;
-}
-
-Status core_set_bool(ModelInstance *m, unsigned vr, int value)
-{
-    int *field = boolean(m, vr);
-    if (!field) return core_unknown_vr(m, vr, "set Boolean");
-    if (!core_check_mode(m, MODES_SETUP | MODE_STEP, GROUPS[group_of(vr)].name)) return STATUS_ERROR;
-    *field = value != 0;
-    m->s.evaluated = 0;
-    return STATUS_OK;
-}
-
-/* ---- no continuous states: a co-simulation FMU only ---- */
-
-size_t core_n_states(void) { return 0; }
-
-int core_next_time_event(const ModelInstance *m, double *next)
-{
-    (void)m;
-    *next = 0.0;
-    return 0;
-}
-
-Status core_get_states(ModelInstance *m, double *x, size_t nx)
-{
-    (void)x;
-    return core_check_nx(m, nx, "getContinuousStates");
-}
-
-Status core_set_states(ModelInstance *m, const double *x, size_t nx)
-{
-    (void)x;
-    return core_check_nx(m, nx, "setContinuousStates");
-}
-
-Status core_get_nominals(ModelInstance *m, double *nominals, size_t nx)
-{
-    (void)nominals;
-    return core_check_nx(m, nx, "getNominalsOfContinuousStates");
-}
-
-Status core_get_derivatives(ModelInstance *m, double *dx, size_t nx)
-{
-    (void)dx;
-    return core_check_nx(m, nx, "getDerivatives");
-}
+Status core_validate(ModelInstance *m) { return ctl_check_gains(m); }

@@ -65,4 +65,10 @@ typedef struct {
 
 #include "../common/fmu_core.h"
 
+/* controller.c's side that variables.c calls: u, v, phi_hat at the current inputs and θ̂ (held if not
+ * finite); θ̂ back to θ̂(0); the gains, limits and maps checked (Error and a log line if not valid). */
+void ctl_evaluate(ModelInstance *m);
+void ctl_restart_theta(ModelState *s);
+Status ctl_check_gains(ModelInstance *m);
+
 #endif
