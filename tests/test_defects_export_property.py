@@ -25,7 +25,7 @@ import pytest
 import tomli_w
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+from hypothesis import HealthCheck, event, given, settings, strategies as st  # noqa: E402
 
 from cosim.cli import _main  # noqa: E402
 from fmus.export import build  # noqa: E402
@@ -113,6 +113,7 @@ def test_export_options_pass_every_check_or_say_why_in_one_line(tmp_path_factory
                 code = exc.code
     lines = [ln for ln in err.getvalue().splitlines() if ": warning: " not in ln]
     assert code in (0, 2), (argv, err.getvalue())
+    event(f"exit {code}")           # --hypothesis-show-statistics: how many exported, how many were refused
     if code == 0:
         assert lines == [], (argv, err.getvalue())
         with zipfile.ZipFile(out) as zf:
