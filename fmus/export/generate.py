@@ -19,7 +19,7 @@ from fmus.description import LOG_CATEGORIES, _serialize, build_description_xml
 from fmus.models import COMMON_SOURCES
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
 
-from .spec import NETWORK_SOURCES, VR_BASE, ExportSpec
+from .spec import NETWORK_SOURCES, ExportSpec
 
 GENERATION_TOOL = "lbkan-fmu fmu export"
 FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
@@ -30,7 +30,7 @@ def sources(spec: ExportSpec) -> tuple[str, ...]:
     """Files under ``sources/`` (C and headers), relative; ``common/*`` come from ``fmus/src``."""
     wrapper = ("common/fmi2_wrapper.c",) if spec.fmi_major == 2 else ("common/fmi3_wrapper.c", "common/fmi3_stubs.c")
     return (*COMMON_SOURCES, *wrapper, "common/model_config.h", "controller/controller.h", "controller/net.h",
-            "controller/controller.c", f"controller/{NETWORK_SOURCES[spec.network.kind]}")
+            "controller/controller.c", "controller/variables.c", f"controller/{NETWORK_SOURCES[spec.network.kind]}")
 
 
 def c_files(spec: ExportSpec) -> list[str]:
@@ -113,7 +113,7 @@ def model_config_header(spec: ExportSpec) -> str:
         ("COMPONENT_HAS_INTS", 0), ("COMPONENT_HAS_BOOLS", 1),
         ("INSTANTIATION_TOKEN", f'"{spec.token()}"'),
         ("MODEL_HAS_CS", 1), ("MODEL_HAS_ME", 0), ("FMI_MAJOR", spec.fmi_major),
-        ("N_IN", spec.n), ("N_PARAMS", spec.network.num_params),
+        ("N_IN", spec.n), ("N_PARAMS", spec.network.num_params), ("VR_STARTS", _ints(spec.vr_starts())),
         ("N_RSTATE", max(1, spec.network.state_size)), ("NET_RECURRENT", int(spec.network.state_size > 0)),
         ("DESIGN_STEP", float(spec.step).hex()),
         ("K_E_START", float(g.k_e).hex()), ("K_S_START", float(g.k_s).hex()),
@@ -152,9 +152,8 @@ def _head(spec: ExportSpec, **attrs) -> ET.Element:
 
 def _tail(spec: ExportSpec, root: ET.Element) -> None:
     cats = ET.SubElement(root, "LogCategories")
-    for name, text in LOG_CATEGORIES.items():
-        if name != "logStatusDiscard":
-            ET.SubElement(cats, "Category", name=name, description=text)
+    for name, text in LOG_CATEGORIES.items():       # Discard: a non-finite input's doStep (controller.c)
+        ET.SubElement(cats, "Category", name=name, description=text)
     ET.SubElement(root, "DefaultExperiment", startTime="0.0", stepSize=repr(float(spec.step)))
 
 
@@ -208,7 +207,8 @@ def model_description_fmi3(spec: ExportSpec) -> str:
                   canGetAndSetFMUState="true", canSerializeFMUState="true")
     _tail(spec, root)
     mv = ET.SubElement(root, "ModelVariables")
-    vr = {v.name: str(VR_BASE * v.group) for v in spec.variables()}
+    starts = spec.vr_starts()
+    vr = {v.name: str(starts[v.group]) for v in spec.variables()}
     for v in spec.variables():
         attrs = {"name": v.name, "valueReference": vr[v.name], "description": v.description,
                  "causality": v.causality, "variability": v.variability}

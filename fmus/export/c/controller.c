@@ -19,9 +19,22 @@
  * update at all while any channel is clipped (recurrent state still
  * carried). Beyond the Python controller: the measured state is x =
  * state_scale*x_in + state_offset per channel (defaults 1, 0).
+ *
+ * Non-finite values (SPEC: never a silent wrong answer): an evaluation whose
+ * inputs x, xd, xd_dot, mapped state, error e, phi_hat, v or u is NaN or
+ * infinite (a NaN input, inf, or 1e308 that overflows) keeps the outputs u, v,
+ * phi_hat and clipped at their last finite values (u clipped into the current
+ * limits) and logs the variable with a Warning (the getters return OK: the
+ * held values are defined); the doStep after it returns Discard (FMI 2.0 2.1.3 allows it for
+ * fmi2DoStep; FMI 3.0: "the FMU is in the same state as before the call ...
+ * the computation can continue") and leaves θ̂, its norm and the recurrent
+ * state as they were, so the master may set finite inputs and repeat the
+ * step.  An update that would make θ̂ non-finite is undone the same way.  So
+ * u is never NaN while θ̂ is finite, limits and the freeze rule included.
+ *
+ * The variables (value references, getters and setters) are variables.c.
  */
 #include <math.h>
-#include <stddef.h>
 #include <string.h>
 
 #include "controller.h"
@@ -38,44 +51,6 @@ static const double BINV[N_BINV] = { BINV_VALUES };
 /* Entries shrunk below this are set to zero (law.py TINY: subnormals). */
 #define TINY 1e-150
 
-enum { K_TIME, K_INPUT, K_OUTPUT, K_PARAM, K_FIXED, K_LOCAL };
-
-typedef struct {
-    const char *name;
-    int kind;
-    int size;           /* 1, N_IN, N_PARAMS or N_BINV */
-    size_t offset;      /* of the first double (an int for a Boolean) in ModelState */
-    int present;        /* a variable of this export (input_scale or input_matrix_inverse depend on the map) */
-    int boolean;
-} Group;
-
-#define AT(field) offsetof(ModelState, field)
-static const Group GROUPS[N_GROUPS] = {
-    { "time", K_TIME, 1, AT(time), FMI_MAJOR == 3, 0 },
-    { "x", K_INPUT, N_IN, AT(x), 1, 0 },
-    { "xd", K_INPUT, N_IN, AT(xd), 1, 0 },
-    { "xd_dot", K_INPUT, N_IN, AT(xd_dot), 1, 0 },
-    { "u", K_OUTPUT, N_IN, AT(u), 1, 0 },
-    { "phi_hat", K_OUTPUT, N_IN, AT(phi_hat), 1, 0 },
-    { "theta_norm", K_OUTPUT, 1, AT(theta_norm), 1, 0 },
-    { "k_e", K_PARAM, 1, AT(k_e), 1, 0 },
-    { "k_s", K_PARAM, 1, AT(k_s), 1, 0 },
-    { "gamma", K_PARAM, 1, AT(gamma), 1, 0 },
-    { "theta_bar", K_PARAM, 1, AT(theta_bar), 1, 0 },
-    { "adapt", K_PARAM, 1, AT(adapt), 1, 1 },
-    { "u_min", K_PARAM, N_IN, AT(u_min), 1, 0 },
-    { "u_max", K_PARAM, N_IN, AT(u_max), 1, 0 },
-    { "input_scale", K_PARAM, N_IN, AT(input_scale), MAP_MODE != MAP_FULL, 0 },
-    { "input_offset", K_PARAM, N_IN, AT(input_offset), 1, 0 },
-    { "theta0", K_FIXED, N_PARAMS, AT(theta0), 1, 0 },
-    { "theta", K_LOCAL, N_PARAMS, AT(theta), 1, 0 },
-    { "v", K_OUTPUT, N_IN, AT(v), 1, 0 },
-    { "clipped", K_OUTPUT, N_IN, AT(clipped), 1, 0 },
-    { "freeze_saturated", K_PARAM, 1, AT(freeze), 1, 1 },
-    { "input_matrix_inverse", K_FIXED, N_BINV, AT(binv), MAP_MODE == MAP_FULL, 0 },
-    { "state_scale", K_PARAM, N_IN, AT(state_scale), 1, 0 },
-    { "state_offset", K_PARAM, N_IN, AT(state_offset), 1, 0 },
-};
 
 /*
  * aᵀb in the order numba (LLVM) evaluates law.py's dot on x86-64 with AVX2
@@ -137,10 +112,12 @@ static void scale(double *theta, double factor)
     }
 }
 
-/* θ̂ ← min(1, θ̄/‖θ̂‖) θ̂ (law.py rescale_to_ball); sets theta_norm and theta_n2. */
-static void rescale_to_ball(ModelState *s)
+/* θ̂ ← min(1, θ̄/‖θ̂‖) θ̂ (law.py rescale_to_ball); sets theta_norm and theta_n2.  Returns 0 (and changes
+ * nothing) when ‖θ̂‖² is not finite: an update that overflowed, which the caller undoes. */
+static int rescale_to_ball(ModelState *s)
 {
     const double m2 = net_dot(s->theta, s->theta, N_PARAMS);
+    if (!isfinite(m2)) return 0;
     if (m2 > s->theta_bar * s->theta_bar) {
         scale(s->theta, s->theta_bar / sqrt(m2));
         s->theta_norm = s->theta_bar;
@@ -149,12 +126,13 @@ static void rescale_to_ball(ModelState *s)
         s->theta_norm = sqrt(m2);
         s->theta_n2 = m2;
     }
+    return 1;
 }
 
 static double sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : (v == 0.0 ? 0.0 : v)); }
 
 /* θ̂ ← θ̂(0), recurrent state zero (a fresh controller, lbkan_fmu LyapunovController.reset). */
-static void restart_theta(ModelState *s)
+void ctl_restart_theta(ModelState *s)
 {
     memcpy(s->theta, s->theta0, sizeof(s->theta));
     memset(s->rstate, 0, sizeof(s->rstate));
@@ -183,7 +161,7 @@ void core_reset(ModelInstance *m)
     memcpy(s->binv, BINV, sizeof(BINV));
 #endif
     memcpy(s->theta0, THETA0, sizeof(THETA0));
-    restart_theta(s);
+    ctl_restart_theta(s);
     s->mode = MODE_INSTANTIATED;
 }
 
@@ -206,12 +184,68 @@ static void map_input(ModelState *s)
 #endif
 }
 
-/* Forward pass, control law, map and limits at the current inputs and θ̂ (lb_step_actuated before the update). */
-static void evaluate(ModelState *s)
+/* What an evaluation found non-finite (ModelState.bad), named as a master sees it. */
+enum { BAD_NONE, BAD_X, BAD_XD, BAD_XD_DOT, BAD_XM, BAD_E, BAD_PHI_HAT, BAD_V, BAD_U };
+static const char *const BAD_NAMES[] = {
+    "", "input x", "input xd", "input xd_dot", "mapped state state_scale*x + state_offset",
+    "error e = x - xd", "output phi_hat", "output v", "output u"
+};
+
+/* After a non-finite evaluation: the outputs go back to their last finite values (u into the current limits),
+ * and the Warning names what was not finite. */
+static void hold(ModelInstance *m, double held[4][N_IN])
 {
-    double xm[N_IN];
+    ModelState *s = &m->s;
     int i;
+    memcpy(s->u, held[0], sizeof(s->u));
+    memcpy(s->v, held[1], sizeof(s->v));
+    memcpy(s->phi_hat, held[2], sizeof(s->phi_hat));
+    memcpy(s->clipped, held[3], sizeof(s->clipped));
+    s->n_clipped = 0;
+    for (i = 0; i < N_IN; i++) {
+        if (s->u[i] < s->u_min[i]) s->u[i] = s->u_min[i], s->clipped[i] = 1.0;
+        else if (s->u[i] > s->u_max[i]) s->u[i] = s->u_max[i], s->clipped[i] = 1.0;
+        s->n_clipped += s->clipped[i] != 0.0;
+    }
+    core_log(m, STATUS_WARNING, "logStatusWarning",
+             "%s[%d] = %g is not finite: u, v, phi_hat keep their last finite values and the next doStep is "
+             "discarded (theta is left as it was).", BAD_NAMES[s->bad], s->bad_index + 1, s->bad_value);
+}
+
+
+/* The first non-finite entry of a[0..N_IN) as (what, channel, value) in s; 1 if there is one. */
+static int find_bad(ModelState *s, const double *a, int what)
+{
+    int i;
+    for (i = 0; i < N_IN; i++)
+        if (!isfinite(a[i])) {
+            s->bad = what;
+            s->bad_index = i;
+            s->bad_value = a[i];
+            return 1;
+        }
+    return 0;
+}
+
+/* Forward pass, control law, map and limits at the current inputs and θ̂ (lb_step_actuated before the update).
+ * A non-finite value on the way keeps the last finite outputs (module comment) and sets s->bad. */
+void ctl_evaluate(ModelInstance *m)
+{
+    ModelState *s = &m->s;
+    double xm[N_IN], held[4][N_IN];
+    int i;
+    memcpy(held[0], s->u, sizeof(s->u));
+    memcpy(held[1], s->v, sizeof(s->v));
+    memcpy(held[2], s->phi_hat, sizeof(s->phi_hat));
+    memcpy(held[3], s->clipped, sizeof(s->clipped));
+    s->bad = BAD_NONE;
+    s->evaluated = 1;
     for (i = 0; i < N_IN; i++) xm[i] = s->state_scale[i] * s->x[i] + s->state_offset[i];
+    if (find_bad(s, s->x, BAD_X) || find_bad(s, s->xd, BAD_XD) || find_bad(s, s->xd_dot, BAD_XD_DOT)
+        || find_bad(s, xm, BAD_XM)) {
+        hold(m, held);
+        return;
+    }
     net_forward(xm, s->theta, s->rstate, s->work, s->phi_hat);
     for (i = 0; i < N_IN; i++) s->e[i] = xm[i] - s->xd[i];
     for (i = 0; i < N_IN; i++)
@@ -219,14 +253,16 @@ static void evaluate(ModelState *s)
     map_input(s);
     s->n_clipped = 0;
     for (i = 0; i < N_IN; i++) {
-        /* Strictly outside only; a NaN fails both tests and passes unclipped (the master sees it). */
+        /* Strictly outside only (a NaN fails both tests: it is caught below, never passed on). */
         const int low = s->u[i] < s->u_min[i], high = s->u[i] > s->u_max[i];
         if (low) s->u[i] = s->u_min[i];
         else if (high) s->u[i] = s->u_max[i];
         s->clipped[i] = low || high ? 1.0 : 0.0;
         s->n_clipped += low || high;
     }
-    s->evaluated = 1;
+    if (find_bad(s, s->e, BAD_E) || find_bad(s, s->phi_hat, BAD_PHI_HAT) || find_bad(s, s->v, BAD_V)
+        || find_bad(s, s->u, BAD_U))
+        hold(m, held);
 }
 
 Status core_do_step(ModelInstance *m, double t, double h)
@@ -239,7 +275,14 @@ Status core_do_step(ModelInstance *m, double t, double h)
                  "(re-export it for another step).", h, DESIGN_STEP);
         return STATUS_ERROR;
     }
-    if (!s->evaluated) evaluate(s);
+    if (!s->evaluated) ctl_evaluate(m);
+    if (s->bad) {
+        core_log(m, STATUS_DISCARD, "logStatusDiscard",
+                 "doStep at t = %g: %s[%d] = %g is not finite; the step is discarded, theta and the outputs are "
+                 "left as they were (set finite inputs and repeat the step).", t, BAD_NAMES[s->bad],
+                 s->bad_index + 1, s->bad_value);
+        return STATUS_DISCARD;
+    }
     /* freeze with a full B: every channel mixes into every u_j, so no update while any is clipped. */
     const int paused = s->adapt && s->freeze && s->n_clipped && MAP_MODE == MAP_FULL;
     if (s->adapt && !paused) {
@@ -253,6 +296,7 @@ Status core_do_step(ModelInstance *m, double t, double h)
         const double n2 = s->theta_n2;
         const double c = n2 >= s->theta_bar * s->theta_bar && tg > 0.0 ? tg / n2 : 0.0;
         int i;
+        memcpy(s->theta_prev, s->theta, sizeof(s->theta));
         if (c != 0.0) scale(s->theta, 1.0 - hg * c);
 #if NET_SPARSE
         net_add_sparse(hg, s->theta, s->work);
@@ -260,19 +304,26 @@ Status core_do_step(ModelInstance *m, double t, double h)
 #else
         for (i = 0; i < N_PARAMS; i++) s->theta[i] += hg * s->g[i];
 #endif
+        if (!rescale_to_ball(s)) {
+            memcpy(s->theta, s->theta_prev, sizeof(s->theta));
+            core_log(m, STATUS_DISCARD, "logStatusDiscard",
+                     "doStep at t = %g: the update of theta overflowed (|theta|^2 not finite; the inputs are too "
+                     "large); the step is discarded, theta is left as it was.", t);
+            return STATUS_DISCARD;
+        }
     }
+    /* (the projection touches theta only: done before the recurrent state is carried, which a discard keeps) */
 #if NET_RECURRENT
     net_commit(s->rstate, s->work);
 #endif
-    if (s->adapt && !paused) rescale_to_ball(s);
-    else if (paused) s->theta_norm = sqrt(s->theta_n2);      /* as lb_step_actuated returns it */
+    if (paused) s->theta_norm = sqrt(s->theta_n2);      /* as lb_step_actuated returns it */
     s->evaluated = 0;
     s->time = t + h;
     s->last_successful_time = s->time;
     return STATUS_OK;
 }
 
-static Status check_gains(ModelInstance *m)
+Status ctl_check_gains(ModelInstance *m)
 {
     const ModelState *s = &m->s;
     int i;
@@ -294,151 +345,4 @@ static Status check_gains(ModelInstance *m)
     return STATUS_OK;
 }
 
-Status core_validate(ModelInstance *m) { return check_gains(m); }
-
-/* ---- variables: value reference = VR_BASE * group (+ element in FMI 2.0 arrays) ---- */
-
-/* The group of vr and the first element it stands for; NULL if vr is not a variable of this FMU. */
-static const Group *decode(unsigned vr, int *element)
-{
-    const unsigned g = vr / VR_BASE, k = vr % VR_BASE;
-    const Group *grp;
-    if (g >= N_GROUPS) return NULL;
-    grp = &GROUPS[g];
-    if (!grp->present) return NULL;
-    if (grp->size == 1 || FMI_MAJOR == 3) {
-        if (k != 0) return NULL;
-        *element = 0;
-    } else {
-        if (k < 1 || (int)k > grp->size) return NULL;
-        *element = (int)k - 1;
-    }
-    return grp;
-}
-
-size_t core_real_count(ModelInstance *m, unsigned vr)
-{
-    int element;
-    const Group *grp = decode(vr, &element);
-    (void)m;
-    if (!grp || grp->boolean) return 0;
-    return FMI_MAJOR == 3 ? (size_t)grp->size : 1;
-}
-
-Status core_get_reals(ModelInstance *m, unsigned vr, double *values)
-{
-    int element = 0, i;
-    const Group *grp = decode(vr, &element);
-    const size_t count = core_real_count(m, vr);
-    const double *field;
-    if (!count) return core_unknown_vr(m, vr, "get Real/Float64");
-    if (grp->kind == K_OUTPUT && vr / VR_BASE != G_THETA_NORM && !m->s.evaluated) evaluate(&m->s);
-    field = (const double *)((const char *)&m->s + grp->offset) + element;
-    for (i = 0; i < (int)count; i++) values[i] = field[i];
-    return STATUS_OK;
-}
-
-Status core_set_reals(ModelInstance *m, unsigned vr, const double *values)
-{
-    int element = 0, i;
-    const Group *grp = decode(vr, &element);
-    const size_t count = core_real_count(m, vr);
-    ModelState saved;
-    double *field;
-    if (!count) return core_unknown_vr(m, vr, "set Real/Float64");
-    if (grp->kind == K_INPUT) {
-        if (!core_check_mode(m, MODES_SETUP | MODES_RUNNING, "set input")) return STATUS_ERROR;
-    } else if (grp->kind == K_PARAM) {
-        if (!core_check_mode(m, MODES_SETUP | MODE_STEP, grp->name)) return STATUS_ERROR;
-    } else if (grp->kind == K_FIXED) {
-        if (!core_check_mode(m, MODES_SETUP, grp->name)) return STATUS_ERROR;
-    } else {
-        core_log(m, STATUS_ERROR, "logStatusError", "Variable %s (vr %u) is calculated and cannot be set.",
-                 grp->name, vr);
-        return STATUS_ERROR;
-    }
-    if (grp->kind == K_PARAM) saved = m->s;
-    field = (double *)((char *)&m->s + grp->offset) + element;
-    for (i = 0; i < (int)count; i++) field[i] = values[i];
-    m->s.evaluated = 0;
-    if (vr / VR_BASE == G_THETA0) restart_theta(&m->s);
-    /* Gains are checked as they are set: refused values leave the old ones. */
-    if (grp->kind == K_PARAM && grp->size == 1 && check_gains(m) != STATUS_OK) {
-        m->s = saved;
-        return STATUS_ERROR;
-    }
-    return STATUS_OK;
-}
-
-Status core_get_real(ModelInstance *m, unsigned vr, double *value)
-{
-    if (core_real_count(m, vr) != 1) return core_unknown_vr(m, vr, "get Real/Float64");
-    return core_get_reals(m, vr, value);
-}
-
-Status core_set_real(ModelInstance *m, unsigned vr, double value)
-{
-    if (core_real_count(m, vr) != 1) return core_unknown_vr(m, vr, "set Real/Float64");
-    return core_set_reals(m, vr, &value);
-}
-
-/* The Boolean parameters (adapt, freeze_saturated); NULL for any other vr. */
-static int *boolean(ModelInstance *m, unsigned vr)
-{
-    int element;
-    const Group *grp = decode(vr, &element);
-    return grp && grp->boolean ? (int *)((char *)&m->s + grp->offset) : NULL;
-}
-
-Status core_get_bool(ModelInstance *m, unsigned vr, int *value)
-{
-    const int *field = boolean(m, vr);
-    if (!field) return core_unknown_vr(m, vr, "get Boolean");
-    *value = *field;
-    return STATUS_OK;
-}
-
-Status core_set_bool(ModelInstance *m, unsigned vr, int value)
-{
-    int *field = boolean(m, vr);
-    if (!field) return core_unknown_vr(m, vr, "set Boolean");
-    if (!core_check_mode(m, MODES_SETUP | MODE_STEP, GROUPS[vr / VR_BASE].name)) return STATUS_ERROR;
-    *field = value != 0;
-    m->s.evaluated = 0;
-    return STATUS_OK;
-}
-
-/* ---- no continuous states: a co-simulation FMU only ---- */
-
-size_t core_n_states(void) { return 0; }
-
-int core_next_time_event(const ModelInstance *m, double *next)
-{
-    (void)m;
-    *next = 0.0;
-    return 0;
-}
-
-Status core_get_states(ModelInstance *m, double *x, size_t nx)
-{
-    (void)x;
-    return core_check_nx(m, nx, "getContinuousStates");
-}
-
-Status core_set_states(ModelInstance *m, const double *x, size_t nx)
-{
-    (void)x;
-    return core_check_nx(m, nx, "setContinuousStates");
-}
-
-Status core_get_nominals(ModelInstance *m, double *nominals, size_t nx)
-{
-    (void)nominals;
-    return core_check_nx(m, nx, "getNominalsOfContinuousStates");
-}
-
-Status core_get_derivatives(ModelInstance *m, double *dx, size_t nx)
-{
-    (void)dx;
-    return core_check_nx(m, nx, "getDerivatives");
-}
+Status core_validate(ModelInstance *m) { return ctl_check_gains(m); }

@@ -12,9 +12,10 @@
 #include "../common/fmu_types.h"
 #include "../common/model_config.h"
 
-/* Variable groups: value reference = VR_BASE * group (+ i for element i = 1 ...
- * of an array in FMI 2.0, whose scalars are named x[1] ... x[n]). */
-#define VR_BASE 100000u
+/* Variable groups: value reference = the group's start VR_STARTS[group] (+ i for
+ * element i = 1 ... of an array in FMI 2.0, whose scalars are named x[1] ... x[n]);
+ * fmus/export/spec.py vr_starts allocates them without overlap (VR_BASE * group
+ * unless the previous group reaches further). */
 enum {
     G_TIME = 0, G_X, G_XD, G_XD_DOT, G_U, G_PHI_HAT, G_THETA_NORM,
     G_K_E, G_K_S, G_GAMMA, G_THETA_BAR, G_ADAPT, G_U_MIN, G_U_MAX, G_INPUT_SCALE, G_INPUT_OFFSET,
@@ -50,14 +51,24 @@ typedef struct {
     int n_clipped;          /* channels clipped at the current evaluation */
     double u[N_IN], v[N_IN], clipped[N_IN], phi_hat[N_IN], e[N_IN];
     double theta_norm;
+    int bad;                /* the evaluation met a non-finite value (BAD_* of controller.c); 0: none */
+    int bad_index;          /* its channel, 0-based */
+    double bad_value;
     double theta_n2;            /* θ̂ᵀθ̂ of the current θ̂ (kept, not recomputed, for the projection) */
     double theta[N_PARAMS];
     double theta0[N_PARAMS];    /* θ̂(0): a fixed parameter, θ̂ starts from it at every (re)initialisation */
+    double theta_prev[N_PARAMS]; /* θ̂ before the update of this doStep: restored if the update overflows */
     double rstate[N_RSTATE];    /* recurrent state carried between steps (LSTM [h; c]) */
     double work[N_WORK];
     double g[N_G];              /* dense Φ̂'ᵀe (networks that form it) */
 } ModelState;
 
 #include "../common/fmu_core.h"
+
+/* controller.c's side that variables.c calls: u, v, phi_hat at the current inputs and θ̂ (held if not
+ * finite); θ̂ back to θ̂(0); the gains, limits and maps checked (Error and a log line if not valid). */
+void ctl_evaluate(ModelInstance *m);
+void ctl_restart_theta(ModelState *s);
+Status ctl_check_gains(ModelInstance *m);
 
 #endif
