@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing as mp
+import os
 import shutil
 import signal
 import tempfile
@@ -115,7 +116,8 @@ def _child(conn, fn, args, shared, tmp):
 class _Running:
     def __init__(self, ctx, fn, args):
         self.shared = ctx.RawValue("d", float("nan"))
-        self.tmp = tempfile.mkdtemp(prefix=RUN_TMP_PREFIX)
+        # Absolute whatever tempfile.tempdir says: the child unpacks FMUs here (resources as a file URI).
+        self.tmp = os.path.abspath(tempfile.mkdtemp(prefix=RUN_TMP_PREFIX))
         self.recv, send = ctx.Pipe(duplex=False)
         self.proc = ctx.Process(target=_child, args=(send, fn, args, self.shared, self.tmp), daemon=True)
         self.proc.start()

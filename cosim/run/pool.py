@@ -100,7 +100,9 @@ def _worker(conn, fn, shared, state, tmp):
 class _Worker:
     def __init__(self, ctx, fn, shared, tmp_root):
         self.state = ctx.RawArray("d", [-1.0, 0.0, math.nan])
-        self.tmp = tempfile.mkdtemp(prefix=RUN_TMP_PREFIX, dir=tmp_root)
+        # Absolute: the worker's TMPDIR is where an FMU is unpacked, and an FMU is handed its
+        # resources as a file URI, which a relative path cannot be (a relative --out).
+        self.tmp = os.path.abspath(tempfile.mkdtemp(prefix=RUN_TMP_PREFIX, dir=tmp_root))
         self.conn, child = ctx.Pipe(duplex=True)
         self.proc = ctx.Process(target=_worker, args=(child, fn, shared, self.state, self.tmp), daemon=True)
         self.proc.start()

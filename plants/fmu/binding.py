@@ -239,7 +239,7 @@ class Fmi2Binding(_Binding):
             _add_logger_proxy(byref(cb))
         self._keep.append(cb)       # FMI 2.0: the struct must stay valid until freeInstance
         kind = fmi2CoSimulation if self.kind == "cs" else fmi2ModelExchange
-        uri = (self.unzipdir / "resources").as_uri()
+        uri = (self.unzipdir / "resources").absolute().as_uri()      # as_uri needs an absolute path
         c = self.dll.fmi2Instantiate(self.instance_name.encode(), kind, self.md.guid.encode(), uri.encode(),
                                      byref(cb), 0, 1 if logging_on else 0)
         if not c:
