@@ -154,9 +154,17 @@ def _run(args) -> int:
     scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or (), args.fmu_dir)
     seed = scen.run.seed if args.seed is None else args.seed
     check_inits(scen, [scen.controller.kind], [seed])
+    scen = scen.replace(run__seed=seed)         # the resolved scenario.toml names the seed run
     out = _checked_out(Path(args.out) if args.out else _default_out(f"run-seed{seed}"))
-    isolated = scen.plant.kind == "fmu" or scen.controller.kind == "fmu"
-    summary = _run_isolated(scen, seed, out) if isolated else run_folder(scen, seed, out)
+    from cosim.config.scenario import dumps
+    from cosim.storage.folders import Lock, claim_run_folder
+
+    with Lock(out, "run"):                      # the folder rule of issue 29 (cosim.storage.folders)
+        note = claim_run_folder(out, dumps(scen), args.force)
+        if note:
+            print(f"lbkan-fmu: {note}", file=sys.stderr)
+        isolated = scen.plant.kind == "fmu" or scen.controller.kind == "fmu"
+        summary = _run_isolated(scen, seed, out) if isolated else run_folder(scen, seed, out)
     m = summary
     outcome = Outcome(m["steps"], m["t_end"], m["status"], m["message"])
     how = {"truncated": "reached the end time", "terminated": "ended by the plant", "failed": "FAILED",
@@ -178,11 +186,14 @@ def _run(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from cosim.studies.compare import compare, format_table
+    from cosim.studies.compare import DEFAULT_KINDS, batch_kinds, compare, format_table
     from cosim.studies.sweep_cli import batch_bar, batch_options
 
     scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or (), args.fmu_dir,
-                         kinds=args.controllers)
+                         kinds=args.controllers or list(DEFAULT_KINDS))
+    args.controllers, warning = batch_kinds(scen, args.controllers)   # a controller FMU the scenario names
+    if warning:
+        print(f"lbkan-fmu: warning: {warning}", file=sys.stderr)
     seed = scen.run.seed if args.seed is None else args.seed
     check_inits(scen, args.controllers, range(seed, seed + args.runs))
     out = _checked_out(Path(args.out) if args.out else _default_out("compare"))
@@ -244,7 +255,7 @@ def cmd_reproduce(args) -> int:
     start = time.perf_counter()
     batch, rows, _ = reproduce(load_scenario(args.scenario), settings, out,
                                progress=lambda kind: _progress_bar(f"{kind} init-search"),
-                               batch_progress=batch_bar("reproduce"))
+                               batch_progress=batch_bar("reproduce"), force=args.force)
     print(format_table(rows, batch.improvement, settings, time.perf_counter() - start))
     for r in batch.runs:
         if r["status"] == "failed":

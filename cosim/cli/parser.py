@@ -105,6 +105,8 @@ def build_parser(commands) -> argparse.ArgumentParser:
                                "timeseries.npz and the resolved scenario.toml to --out.")
     _scenario_arguments(run, "the run's seed (default: [run] seed of the scenario)")
     run.add_argument("--out", metavar="DIR", help="output folder (default: results/run-seedN-<time>)")
+    run.add_argument("--force", action="store_true", help="replace the results of another run, sweep or batch "
+                     "in --out (default: refused; a repeat of the same run replaces its folder)")
 
     cmp_ = _command(sub, "compare", commands.cmd_compare,
                     help="run several controllers on the same seeded scenarios",
@@ -113,9 +115,9 @@ def build_parser(commands) -> argparse.ArgumentParser:
                                 " summary.json and one folder per run.")
     _scenario_arguments(cmp_, "first seed (default: [run] seed)")
     cmp_.add_argument("--runs", type=_positive_int, default=20, metavar="N", help="number of seeds (default 20)")
-    cmp_.add_argument("--controllers", type=_controller_list, default=["lbkan", "lbdnn", "lblstm", "lqr"],
-                      metavar="A,B,..", help="controllers, the first compared with the others "
-                                             "(default lbkan,lbdnn,lblstm,lqr)")
+    cmp_.add_argument("--controllers", type=_controller_list, metavar="A,B,..",
+                      help="controllers, the first compared with the others (default lbkan,lbdnn,lblstm,lqr; "
+                           "fmu, the scenario's controller FMU, when its [controller] kind is fmu)")
     from cosim.studies.sweep_cli import add_batch_arguments, add_sweep_parser
 
     add_batch_arguments(cmp_, _positive_int, _positive_float)
@@ -144,6 +146,8 @@ def build_parser(commands) -> argparse.ArgumentParser:
     _search_arguments(rep)
     rep.add_argument("--quick", action="store_true", help="50 candidates, 10-s horizon, 3 runs: under a minute")
     rep.add_argument("--out", metavar="DIR", help="output folder (default: results/reproduce-<time>)")
+    rep.add_argument("--force", action="store_true", help="replace the results an --out folder holds "
+                     "(default: refused)")
 
     plot = _command(sub, "plot", commands.cmd_plot,
                     help="draw a run or a batch: errors, states, inputs, the KAN's decomposition",

@@ -26,6 +26,9 @@ FMU_LOG = "fmu.log"
 SUMMARY_CSV = "summary.csv"
 TABLE_MD, TABLE_CSV = "table1.md", "table1.csv"
 EXPLAIN_JSON, EXPLAIN_MD = "explain.json", "explain.md"
+#: A sweep's (and compare's) own files: what it is, the runs done so far, the tidy table; every writer's lock.
+MANIFEST, JOURNAL, LOCK = "manifest.json", "runs.jsonl", ".lock"
+RUNS_CSV, RUNS_PARQUET = "runs.csv", "runs.parquet"
 #: The sub-folder of a batch holding its run folders.
 RUNS = "runs"
 #: Prefix of the temporary folder of a run in a child process (removed when it ends).

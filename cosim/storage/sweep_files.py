@@ -3,8 +3,9 @@
 ``manifest.json`` says what the sweep is (the scenario's hash, the axes, the
 run ids, the versions); ``runs.jsonl`` gets one line per finished run as it
 finishes (the source of ``--resume``: a line cut short by a kill is ignored);
-``.lock`` is held (``flock``) while a sweep writes, so a second one into the
-same folder is refused and a killed one never leaves a stale lock.
+``.lock`` is held (``flock``, :class:`cosim.storage.folders.Lock`) while a sweep
+writes, so a second writer into the same folder is refused and a killed one
+never leaves a stale lock.
 ``runs.csv`` (and ``runs.parquet`` with pyarrow) has one row per run,
 ``summary.csv`` one per group of runs with the same controller and axis
 values.  Floats are written with ``repr``, so they read back bit for bit.
@@ -22,11 +23,9 @@ from pathlib import Path
 
 from cosim.config import scenario as sc
 from cosim.errors import ConfigError
-from cosim.storage.names import RUNS, SUMMARY_CSV, write_json
-
-#: A sweep's own files: what it is, the runs done so far, the lock, the tidy table.
-MANIFEST, JOURNAL, LOCK = "manifest.json", "runs.jsonl", ".lock"
-RUNS_CSV, RUNS_PARQUET = "runs.csv", "runs.parquet"
+from cosim.storage.folders import Lock, check_folder  # noqa: F401  (the sweep's folder rule and lock)
+from cosim.storage.names import (JOURNAL, LOCK, MANIFEST, RUNS_CSV, RUNS_PARQUET, SUMMARY_CSV,  # noqa: F401
+                                 write_json)
 
 #: Every metric of a run summary the sweep tables carry (empty where undefined).
 SWEEP_METRICS = ("rms_e", "rms_f", "rms_e_ss", "rms_f_ss", "theta_norm_max", "theta_norm_final")
@@ -53,56 +52,6 @@ def versions() -> dict:
         own = "unknown"
     return {"lbkan-fmu": own, "python": platform.python_version(), "numpy": numpy.__version__,
             "numba": numba.__version__}
-
-
-class Lock:
-    """An exclusive ``flock`` on ``DIR/.lock``; released by the kernel when the holder dies."""
-
-    def __init__(self, folder: Path):
-        self.path = Path(folder) / LOCK
-        self.fd = None
-
-    def __enter__(self):
-        import fcntl
-
-        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            holder = os.pread(self.fd, 32, 0).decode(errors="replace").strip() or "?"
-            os.close(self.fd)
-            raise ConfigError(f"{self.path.parent}: another sweep (pid {holder}) is writing into this folder") from None
-        os.ftruncate(self.fd, 0)
-        os.pwrite(self.fd, str(os.getpid()).encode(), 0)
-        return self
-
-    def __exit__(self, *exc):
-        os.close(self.fd)            # closing releases the lock; the file stays (another may hold it now)
-
-
-def check_folder(folder: Path, digest: str, resume: bool, force: bool) -> bool:
-    """May the sweep write into ``folder``?  True when it continues an earlier one (``--resume``).
-
-    A folder holding a sweep or a batch (a manifest, a ``runs/`` folder) is
-    refused unless ``resume`` (same sweep only) or ``force`` (start over);
-    other files (``reproduce``'s ``init-*.npz``) do not count.
-    """
-    folder = Path(folder)
-    manifest = folder / MANIFEST
-    held = manifest.is_file() or (folder / RUNS).is_dir() or (folder / JOURNAL).is_file()
-    if force or not held:
-        return False
-    if not resume:
-        raise ConfigError(f"{folder}: holds an earlier sweep or batch; use --resume to continue it "
-                          f"or --force to start over")
-    try:
-        old = json.loads(manifest.read_text(encoding="utf-8")).get("hash")
-    except (OSError, ValueError, AttributeError):
-        old = None
-    if old != digest:
-        raise ConfigError(f"{folder}: holds another sweep (a different scenario or axes); "
-                          f"--resume continues only the same sweep, --force starts over")
-    return True
 
 
 def write_manifest(folder: Path, digest: str, scenario: sc.Scenario, axes: dict, mode: str, specs,

@@ -18,7 +18,8 @@ from pathlib import Path
 
 from cosim.config import scenario as sc
 from cosim.storage.batch import METRICS, write_batch
-from cosim.storage.names import plus_minus
+from cosim.storage.folders import Lock, check_resume
+from cosim.storage.names import make_dir, plus_minus
 from cosim.storage.sweep_files import group_summary
 from cosim.studies.sweep import Options, sweep
 
@@ -61,6 +62,29 @@ def _finite(x) -> bool:
     return x is not None and math.isfinite(x)
 
 
+#: The controllers of ``compare`` without ``--controllers`` (a scenario naming no controller FMU).
+DEFAULT_KINDS = ("lbkan", "lbdnn", "lblstm", "lqr")
+
+
+def batch_kinds(scenario: sc.Scenario, given) -> tuple[list, str]:
+    """The controllers a compare of ``scenario`` runs (``given``: ``--controllers``, or None) and a warning.
+
+    A scenario whose ``[controller] kind`` is ``"fmu"`` names the controller
+    FMU it is about: without ``--controllers`` that is what runs; a
+    ``--controllers`` without ``fmu`` runs as asked, with a warning that the
+    FMU does not.
+    """
+    if scenario.controller.kind != "fmu":
+        return list(given or DEFAULT_KINDS), ""
+    if given is None:
+        return ["fmu"], ""
+    if "fmu" in given:
+        return list(given), ""
+    names = ",".join(given)
+    return list(given), (f"{scenario.source}: [controller] kind = \"fmu\" ({scenario.controller.fmu}) is not run: "
+                         f"--controllers {names} does not name it (add it: --controllers fmu,{names})")
+
+
 def compare(scenario: sc.Scenario, kinds, runs: int, seed0: int, workers: int, out: Path, progress=None,
             options: Options | None = None) -> BatchResult:
     """Run every controller in ``kinds`` on seeds ``seed0 … seed0 + runs − 1``; write the batch files.
@@ -71,10 +95,13 @@ def compare(scenario: sc.Scenario, kinds, runs: int, seed0: int, workers: int, o
     import dataclasses
 
     options = dataclasses.replace(options or Options(), workers=workers)
-    res = sweep(scenario, {}, "product", list(kinds), list(range(seed0, seed0 + runs)), out, options, progress,
-                write_tables=False)
-    table, improvement = aggregate(kinds, res.rows)
-    write_batch(out, scenario, table, improvement, res.rows, res.wall_s, workers)
+    with Lock(make_dir(out), "compare"):        # held until the batch files are written too
+        if options.resume and not options.force:
+            check_resume(out, list(kinds), [seed0, seed0 + runs])
+        res = sweep(scenario, {}, "product", list(kinds), list(range(seed0, seed0 + runs)), out, options, progress,
+                    write_tables=False)
+        table, improvement = aggregate(kinds, res.rows)
+        write_batch(out, scenario, table, improvement, res.rows, res.wall_s, workers)
     return BatchResult(res.rows, table, improvement, res.wall_s, res.interrupted)
 
 

@@ -18,7 +18,8 @@ from pathlib import Path
 from cosim.config import scenario as sc
 from cosim.storage.batch import write_table
 from cosim.storage.init_files import save_init
-from cosim.storage.names import init_file, number, plus_minus
+from cosim.storage.folders import Lock, claim_folder
+from cosim.storage.names import init_file, make_dir, number, plus_minus
 
 NETWORKS = ("lbkan", "lbdnn", "lblstm")
 #: Paper Table I (20 runs, mean ± std): ``(‖e‖, ‖f − Φ̂‖)`` per network (docs/method.md §6).
@@ -50,16 +51,23 @@ def with_inits(scenario: sc.Scenario, files: dict) -> sc.Scenario:
     return scenario.replace(controller=dataclasses.replace(c, **changes))
 
 
-def reproduce(scenario: sc.Scenario, settings: Settings, out: Path, progress=None, log=print, batch_progress=None):
+def reproduce(scenario: sc.Scenario, settings: Settings, out: Path, progress=None, log=print, batch_progress=None,
+              force: bool = False):
     """Search, compare, tabulate; return ``(batch result, table rows, search results)``.
 
     ``progress(kind)``: the progress callback of each search; ``batch_progress``: the comparison's
-    (:func:`cosim.studies.sweep.sweep`).
+    (:func:`cosim.studies.sweep.sweep`).  A folder holding results is refused before the searches
+    (:func:`cosim.storage.folders.claim_folder`) unless ``force``; the folder's lock is held throughout.
     """
+    with Lock(make_dir(out), "reproduce"):
+        claim_folder(out, "reproduce", force)
+        return _reproduce(scenario, settings, Path(out), progress, log, batch_progress)
+
+
+def _reproduce(scenario, settings, out, progress, log, batch_progress):
     from cosim.studies.compare import compare
     from cosim.studies.init_search import DEFAULT_SEARCH_SEED, format_summary, search
 
-    out.mkdir(parents=True, exist_ok=True)
     files, searches = {}, {}
     start = time.perf_counter()
     for kind in NETWORKS:
