@@ -48,8 +48,12 @@ class ChildResult:
 
     @property
     def where(self) -> str:
-        """``"at t = 1.25 s"``, or ``"before its first step"`` when the child reported no time."""
-        return f"at t = {self.t_reached:g} s" if math.isfinite(self.t_reached) else "before its first step"
+        """``"at t = 1.25 s"``; ``"before its first step"`` when the child reported no time, ``"in its first
+        chunk of steps"`` when it had started stepping (``t_reached`` −inf: a loop that reports its time
+        per chunk written, :func:`cosim.storage.chunks.report_progress_to`)."""
+        if math.isfinite(self.t_reached):
+            return f"at t = {self.t_reached:g} s"
+        return "in its first chunk of steps" if self.t_reached == -math.inf else "before its first step"
 
 
 class ProgressObserver:

@@ -26,6 +26,7 @@ import time
 import traceback
 from multiprocessing.connection import wait
 
+from cosim.storage.chunks import report_progress_to
 from cosim.storage.names import RUN_TMP_PREFIX
 from cosim.run.isolate import ChildResult, _context
 
@@ -76,6 +77,7 @@ def _worker(conn, fn, shared, state, tmp):
     tempfile.tempdir = tmp
     faulthandler.disable()
     slot = _Slot(state)
+    report_progress_to(slot)        # a built-in plant's run reports its time per chunk written
     while True:
         try:
             chunk = conn.recv()
@@ -131,6 +133,14 @@ def _crash_result(worker: _Worker) -> ChildResult:
     return ChildResult("crashed", signal_name=name, t_reached=worker.state[2])
 
 
+def timed_out(timeout: float, t_reached: float) -> ChildResult:
+    """The result of a task stopped after ``timeout`` s: the time it reached, or that it took no step
+    (:attr:`cosim.run.isolate.ChildResult.where`)."""
+    where = f"t = {t_reached:g} s reached" if math.isfinite(t_reached) else \
+        "in the first chunk of steps" if t_reached == -math.inf else "before the first step"
+    return ChildResult("timeout", message=f"timed out after {timeout:g} s ({where})", t_reached=t_reached)
+
+
 def run_chunked(fn, shared, arg_list, workers: int, timeout: float | None = None, tmp_root=None):
     """Yield ``(i, ChildResult)`` for ``fn(shared, *arg_list[i], progress=slot)`` as each task ends.
 
@@ -182,8 +192,7 @@ def run_chunked(fn, shared, arg_list, workers: int, timeout: float | None = None
                     i = w.current()
                     w.proc.kill()
                     w.proc.join()
-                    result = ChildResult("timeout", message=f"timed out after {timeout:g} s "
-                                                            f"(t = {w.state[2]:g} s reached)", t_reached=w.state[2])
+                    result = timed_out(timeout, w.state[2])
                 else:
                     continue
                 if i is None:                    # died between two tasks: blame the next one

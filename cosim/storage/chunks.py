@@ -21,6 +21,7 @@ before the first step, a run the disk cannot hold.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import zipfile
@@ -40,6 +41,38 @@ PARTS = ".parts"
 #: The parts' index (each array's row shape and dtype), so that another process — the parent of a
 #: run whose process crashed — can assemble what was written (:func:`recover`).
 INDEX = "index.json"
+
+
+#: Where the runs of this process report the time of each chunk they write (:func:`report_progress_to`).
+_PROGRESS = {"slot": None}
+
+
+def report_progress_to(slot) -> None:
+    """Every :meth:`ChunkWriter.append` of this process stores its last ``t`` into ``slot.value``.
+
+    A worker's shared time slot (:mod:`cosim.run.pool`): an FMU run reports
+    every step (:class:`cosim.run.isolate.ProgressObserver`), the built-in
+    plant's compiled loop none, so a timeout or a crash of its run can still
+    tell the time reached, to a chunk.  Opening the writer (the loop starts
+    stepping next) stores ``-inf`` over a NaN: "stepping, no time written
+    yet" (:attr:`cosim.run.isolate.ChildResult.where`).  ``None`` stops the reports.
+    """
+    _PROGRESS["slot"] = slot
+
+
+def _report_start() -> None:
+    slot = _PROGRESS["slot"]
+    if slot is not None and slot.value != slot.value:       # NaN: nothing reported by this run yet
+        slot.value = -math.inf
+
+
+def _report(series: dict) -> None:
+    slot, t = _PROGRESS["slot"], series.get("t")
+    if slot is None or t is None or not len(t):
+        return
+    last = float(t[-1])
+    if not slot.value >= last:          # NaN (nothing yet) or behind: a per-step report may be ahead
+        slot.value = last
 
 
 def estimate_bytes(rows: int, n: int, snaps: int, n_params: int, n_nodes: int, has_drift: bool = True) -> int:
@@ -73,7 +106,9 @@ def open_sink(out: Path, n_steps: int, every: int, snap_every: int, n: int, has_
     """The writer of a run streaming into ``out``, once the disk is known to hold what it will write."""
     rows, snaps = record_sizes(n_steps, every, snap_every)
     check_space(out, estimate_bytes(rows, n, snaps, n_params, n_nodes, has_drift))
-    return ChunkWriter(out)
+    writer = ChunkWriter(out)
+    _report_start()
+    return writer
 
 
 class ChunkWriter:
@@ -99,6 +134,7 @@ class ChunkWriter:
                 f.flush()
         except OSError as exc:
             raise RunError(f"{self.folder}: cannot write the time series ({exc.strerror or exc})") from None
+        _report(series)
 
     def _write(self, key, a: np.ndarray) -> None:
         if key not in self._files:
