@@ -12,6 +12,7 @@ not depend on the cluster.  ``dask[distributed]`` is the optional extra
 
 from __future__ import annotations
 
+import time
 import traceback
 
 from cosim.errors import ConfigError
@@ -32,6 +33,57 @@ def _chunk(fn, shared, chunk):
     return out
 
 
+#: The largest first message a Dask scheduler's handshake can plausibly be (it is a few hundred bytes).
+HANDSHAKE_MAX = 1 << 20
+
+
+def _probe(scheduler: str, timeout: float) -> None:
+    """Refuse, within ``timeout`` s, a ``tcp://`` address where no Dask scheduler answers.
+
+    ``distributed`` connects within its timeout but then waits for the
+    scheduler's handshake without one (a port that accepts and says nothing
+    hangs it for good), and reads a non-Dask banner as the size of a frame
+    (``Unable to allocate 2.82 EiB``).  A scheduler sends its handshake as
+    soon as it accepts: an 8-byte length, then the message; so the first 8
+    bytes, read here with a deadline, tell.  Other schemes (tls, ws, ...)
+    are left to ``distributed``.
+    """
+    import socket
+    import struct
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        scheme, loc = parse_address(scheduler)
+        if scheme != "tcp":
+            return
+        host, port = parse_host_port(loc)
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"--scheduler {scheduler}: expected tcp://HOST:PORT ({exc})") from None
+    head = b""
+    try:
+        with socket.create_connection((host, port), timeout=timeout) as conn:
+            conn.settimeout(timeout)
+            while len(head) < 8:
+                chunk = conn.recv(8 - len(head))
+                if not chunk:
+                    break
+                head += chunk
+    except socket.timeout:
+        raise ConfigError(f"--scheduler {scheduler}: no Dask handshake within {timeout:g} s (the port "
+                          f"{'accepts connections but sends nothing' if not head else 'stopped sending'}; "
+                          f"is it a Dask scheduler?)") from None
+    except OSError as exc:
+        raise ConfigError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({exc.strerror or exc})") from None
+    if len(head) < 8:
+        raise ConfigError(f"--scheduler {scheduler}: the port closed the connection without a Dask handshake "
+                          f"(is it a Dask scheduler?)")
+    (size,) = struct.unpack("Q", head)       # as distributed reads it (native order)
+    if not 0 < size <= HANDSHAKE_MAX:
+        raise ConfigError(f"--scheduler {scheduler}: does not speak the Dask protocol (it sent {head!r}...; "
+                          f"is it a Dask scheduler?)")
+
+
 def client_for(scheduler: str | None, workers: int, connect_timeout: float = 5.0):
     """A ``distributed.Client``: to ``scheduler``, or to a new LocalCluster of ``workers`` processes."""
     try:
@@ -39,9 +91,11 @@ def client_for(scheduler: str | None, workers: int, connect_timeout: float = 5.0
     except ImportError:
         raise ConfigError("--executor dask needs dask.distributed: pip install 'lbkan-fmu[dask]'") from None
     if scheduler:
+        deadline = time.monotonic() + connect_timeout
+        _probe(scheduler, connect_timeout)
         try:
-            return Client(scheduler, timeout=connect_timeout)
-        except (OSError, TimeoutError, ValueError) as exc:
+            return Client(scheduler, timeout=max(0.5, deadline - time.monotonic()))
+        except (OSError, TimeoutError, ValueError, MemoryError) as exc:
             raise ConfigError(f"--scheduler {scheduler}: cannot reach the Dask scheduler "
                               f"({exc.__class__.__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
