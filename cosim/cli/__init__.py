@@ -246,16 +246,24 @@ def cmd_init_search(args) -> int:
 def cmd_reproduce(args) -> int:
     import os
 
-    from cosim.studies.reproduce import Settings, format_table, reproduce
+    from cosim.studies.reproduce import ReproduceInterrupted, Settings, format_table, reproduce, sigterm_interrupts
     from cosim.studies.sweep_cli import batch_bar
 
     workers = args.workers or os.cpu_count() or 1
     settings = Settings.quick(workers) if args.quick else Settings(args.runs, args.candidates, args.horizon, workers)
     out = _checked_out(Path(args.out) if args.out else _default_out("reproduce"))
     start = time.perf_counter()
-    batch, rows, _ = reproduce(load_scenario(args.scenario), settings, out,
-                               progress=lambda kind: _progress_bar(f"{kind} init-search"),
-                               batch_progress=batch_bar("reproduce"), force=args.force)
+    # Without a terminal (no progress bars): a line per phase, on stderr (unbuffered), so a log shows it.
+    phase = None if sys.stderr.isatty() else lambda line: print(f"lbkan-fmu: reproduce: {line}", file=sys.stderr)
+    try:
+        with sigterm_interrupts():
+            batch, rows, _ = reproduce(load_scenario(args.scenario), settings, out,
+                                       progress=lambda kind: _progress_bar(f"{kind} init-search"),
+                                       batch_progress=batch_bar("reproduce"), force=args.force, phase=phase,
+                                       log=lambda text: print(text, flush=True))
+    except ReproduceInterrupted as exc:
+        print(f"lbkan-fmu: interrupted: {exc}", file=sys.stderr)
+        return 130
     print(format_table(rows, batch.improvement, settings, time.perf_counter() - start))
     for r in batch.runs:
         if r["status"] == "failed":

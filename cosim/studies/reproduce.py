@@ -11,7 +11,9 @@ writes and the three ``init-<network>.npz`` files.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import signal
 import time
 from pathlib import Path
 
@@ -20,6 +22,7 @@ from cosim.storage.batch import write_table
 from cosim.storage.init_files import save_init
 from cosim.storage.folders import Lock, claim_folder
 from cosim.storage.names import init_file, make_dir, number, plus_minus
+from lbkan_fmu.errors import RunError
 
 NETWORKS = ("lbkan", "lbdnn", "lblstm")
 #: Paper Table I (20 runs, mean ± std): ``(‖e‖, ‖f − Φ̂‖)`` per network (docs/method.md §6).
@@ -51,38 +54,73 @@ def with_inits(scenario: sc.Scenario, files: dict) -> sc.Scenario:
     return scenario.replace(controller=dataclasses.replace(c, **changes))
 
 
+class ReproduceInterrupted(RunError):
+    """``reproduce`` stopped by SIGINT/SIGTERM: what was kept, in the message (the CLI exits 130)."""
+
+
 def reproduce(scenario: sc.Scenario, settings: Settings, out: Path, progress=None, log=print, batch_progress=None,
-              force: bool = False):
+              force: bool = False, phase=None):
     """Search, compare, tabulate; return ``(batch result, table rows, search results)``.
 
     ``progress(kind)``: the progress callback of each search; ``batch_progress``: the comparison's
-    (:func:`cosim.studies.sweep.sweep`).  A folder holding results is refused before the searches
-    (:func:`cosim.storage.folders.claim_folder`) unless ``force``; the folder's lock is held throughout.
+    (:func:`cosim.studies.sweep.sweep`); ``phase(line)``: one line as each phase starts (the search of
+    each network, the runs) and at the end, with the time elapsed.  A folder holding results is refused
+    before the searches (:func:`cosim.storage.folders.claim_folder`) unless ``force``; the folder's lock
+    is held throughout.  SIGINT/SIGTERM during a search or the runs: :class:`ReproduceInterrupted`
+    (the init files of the finished searches and the finished runs stay on disk; no table).
     """
     with Lock(make_dir(out), "reproduce"):
         claim_folder(out, "reproduce", force)
-        return _reproduce(scenario, settings, Path(out), progress, log, batch_progress)
+        return _reproduce(scenario, settings, Path(out), progress, log, batch_progress, phase)
 
 
-def _reproduce(scenario, settings, out, progress, log, batch_progress):
+def _reproduce(scenario, settings, out, progress, log, batch_progress, phase):
+    from cosim.loop import stop
     from cosim.studies.compare import compare
-    from cosim.studies.init_search import DEFAULT_SEARCH_SEED, format_summary, search
+    from cosim.studies.init_search import DEFAULT_SEARCH_SEED, SearchInterrupted, format_summary, search
 
     files, searches = {}, {}
     start = time.perf_counter()
+    say = (lambda text: phase(f"{text} ({time.perf_counter() - start:.1f} s elapsed)")) if phase else (lambda _: None)
     for kind in NETWORKS:
-        res = search(scenario, kind, settings.candidates, settings.horizon, DEFAULT_SEARCH_SEED,
-                     settings.workers, progress(kind) if progress else None, eval_seeds=range(settings.runs))
+        say(f"{kind}: searching {settings.candidates} candidates θ̂(0), J over {settings.horizon:g} s")
+        with stop.handling():           # SIGINT/SIGTERM: no new block of candidates starts
+            try:
+                res = search(scenario, kind, settings.candidates, settings.horizon, DEFAULT_SEARCH_SEED,
+                             settings.workers, progress(kind) if progress else None, eval_seeds=range(settings.runs))
+            except SearchInterrupted:
+                kept = f"{', '.join(f.name for f in files.values())} kept in {out}/" if files else "nothing kept"
+                raise ReproduceInterrupted(f"the {kind} search was stopped by {stop.signal_name()}; {kept}; "
+                                           f"no table written") from None
         files[kind] = init_file(out, kind)
         save_init(files[kind], res)
         searches[kind] = res
         log(format_summary(res))
+    say(f"runs: {settings.runs} seeds x {len(NETWORKS)} networks")
     batch = compare(with_inits(scenario, files), list(NETWORKS), settings.runs, 0, settings.workers, out,
                     batch_progress)
+    if batch.interrupted:
+        raise ReproduceInterrupted(f"{len(batch.runs)} of {settings.runs * len(NETWORKS)} runs done, kept in {out}/ "
+                                   f"with the init files; no table written")
     rows = table_rows(batch)
     write_table(out, format_table(rows, batch.improvement, settings, time.perf_counter() - start), rows,
                 batch.improvement)
+    say("done")
     return batch, rows, searches
+
+
+@contextlib.contextmanager
+def sigterm_interrupts():
+    """SIGTERM raises KeyboardInterrupt inside, as SIGINT does (between the phases that handle both
+    themselves: a search, the runs), so that a terminated ``reproduce`` ends like an interrupted one."""
+    def raise_interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, raise_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 def table_rows(batch) -> list[dict]:
