@@ -147,6 +147,7 @@ def cmd_run(args) -> int:
 
 def _run(args) -> int:
     from cosim.loop import stop
+    from lbkan_fmu.errors import RunError
     from cosim.loop.master import Outcome
     from cosim.storage.names import number
     from cosim.run.runner import run_folder
@@ -164,7 +165,14 @@ def _run(args) -> int:
         if note:
             print(f"lbkan-fmu: {note}", file=sys.stderr)
         isolated = scen.plant.kind == "fmu" or scen.controller.kind == "fmu"
-        summary = _run_isolated(scen, seed, out) if isolated else run_folder(scen, seed, out)
+        try:
+            summary = _run_isolated(scen, seed, out) if isolated else run_folder(scen, seed, out)
+        except RunError as exc:        # results not written (disk full): a summary says why, if it fits
+            from cosim.storage.run_folder import write_failure
+
+            if write_failure(out, scen, seed, str(exc)):
+                raise RunError(f"{exc}; {out / 'summary.json'} says so") from None
+            raise
     m = summary
     outcome = Outcome(m["steps"], m["t_end"], m["status"], m["message"])
     how = {"truncated": "reached the end time", "terminated": "ended by the plant", "failed": "FAILED",

@@ -124,16 +124,24 @@ class ChunkWriter:
         """Rows of one chunk: ``series`` for ``timeseries.npz``, ``snapshots`` for ``snapshots.npz``.
 
         The chunk is flushed to the operating system before this returns, so
-        a crash of the process afterwards loses nothing of it.
+        a crash of the process afterwards loses nothing of it.  A write that
+        fails (disk full) removes the part files before the RunError: they
+        cannot be assembled without as much space again, and a folder of
+        empty parts says nothing (the run's ``summary.json`` says why,
+        :func:`cosim.storage.run_folder.write_failure`).
         """
-        for group, arrays in ((TIMESERIES, series), (SNAPSHOTS, snapshots)):
-            for name, a in arrays.items():
-                self._write((group, name), np.ascontiguousarray(a))
         try:
-            for f, _, _ in self._files.values():
-                f.flush()
-        except OSError as exc:
-            raise RunError(f"{self.folder}: cannot write the time series ({exc.strerror or exc})") from None
+            for group, arrays in ((TIMESERIES, series), (SNAPSHOTS, snapshots)):
+                for name, a in arrays.items():
+                    self._write((group, name), np.ascontiguousarray(a))
+            try:
+                for f, _, _ in self._files.values():
+                    f.flush()
+            except OSError as exc:
+                raise RunError(f"{self.folder}: cannot write the time series ({exc.strerror or exc})") from None
+        except BaseException:
+            self.discard()
+            raise
         _report(series)
 
     def _write(self, key, a: np.ndarray) -> None:
@@ -173,14 +181,19 @@ class ChunkWriter:
             for group in (TIMESERIES, SNAPSHOTS):
                 self._assemble(group)
         except OSError as exc:
+            for group in (TIMESERIES, SNAPSHOTS):       # half written: no file rather than a broken one
+                (self.folder / group).unlink(missing_ok=True)
             raise RunError(f"{self.folder}: cannot write the time series ({exc.strerror or exc})") from None
         finally:
             self.discard()
 
     def discard(self) -> None:
-        """Close and remove the part files (a run whose results are not kept)."""
+        """Close and remove the part files (a run whose results are not kept, or cannot be written)."""
         for f, _, _ in self._files.values():
-            f.close()
+            try:
+                f.close()
+            except OSError:         # a full disk fails the close's last flush too: the file is closed anyway
+                pass
         shutil.rmtree(self.parts, ignore_errors=True)
 
     def _assemble(self, group: str) -> None:

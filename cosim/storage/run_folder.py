@@ -58,6 +58,25 @@ def write_summary(out: Path, summary: dict) -> None:
     write_json(make_dir(out) / SUMMARY, summary)
 
 
+def write_failure(out: Path, scenario: sc.Scenario, seed: int, message: str) -> bool:
+    """``summary.json`` of a run whose results could not be written (disk full): status failed and why.
+
+    Nothing else of the run stays (:class:`cosim.storage.chunks.ChunkWriter`
+    removes its parts).  True when written now; False when a summary is there
+    already (a crashed run's, kept) or even this small file cannot be written.
+    """
+    out = Path(out)
+    if (out / SUMMARY).is_file() or not out.is_dir():
+        return False
+    try:
+        write_json(out / SUMMARY, {"controller": scenario.controller.kind, "seed": int(seed), "status": "failed",
+                                   "message": message, "samples_kept": 0, "scenario": scenario.source})
+    except OSError:
+        (out / SUMMARY).unlink(missing_ok=True)
+        return False
+    return True
+
+
 def label(kind: str) -> str:
     return LABELS.get(kind, kind)
 
