@@ -147,7 +147,6 @@ def cmd_run(args) -> int:
 
 def _run(args) -> int:
     from cosim.loop import stop
-    from lbkan_fmu.errors import RunError
     from cosim.loop.master import Outcome
     from cosim.storage.names import number
     from cosim.run.runner import run_folder
@@ -157,22 +156,11 @@ def _run(args) -> int:
     check_inits(scen, [scen.controller.kind], [seed])
     scen = scen.replace(run__seed=seed)         # the resolved scenario.toml names the seed run
     out = _checked_out(Path(args.out) if args.out else _default_out(f"run-seed{seed}"))
-    from cosim.config.scenario import dumps
-    from cosim.storage.folders import Lock, claim_run_folder
+    from cosim.storage.folders import writing_run
 
-    with Lock(out, "run"):                      # the folder rule of issue 29 (cosim.storage.folders)
-        note = claim_run_folder(out, dumps(scen), args.force)
-        if note:
-            print(f"lbkan-fmu: {note}", file=sys.stderr)
+    with writing_run(out, scen, seed, args.force, lambda note: print(f"lbkan-fmu: {note}", file=sys.stderr)):
         isolated = scen.plant.kind == "fmu" or scen.controller.kind == "fmu"
-        try:
-            summary = _run_isolated(scen, seed, out) if isolated else run_folder(scen, seed, out)
-        except RunError as exc:        # results not written (disk full): a summary says why, if it fits
-            from cosim.storage.run_folder import write_failure
-
-            if write_failure(out, scen, seed, str(exc)):
-                raise RunError(f"{exc}; {out / 'summary.json'} says so") from None
-            raise
+        summary = _run_isolated(scen, seed, out) if isolated else run_folder(scen, seed, out)
     m = summary
     outcome = Outcome(m["steps"], m["t_end"], m["status"], m["message"])
     how = {"truncated": "reached the end time", "terminated": "ended by the plant", "failed": "FAILED",
@@ -199,9 +187,8 @@ def cmd_compare(args) -> int:
 
     scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or (), args.fmu_dir,
                          kinds=args.controllers or list(DEFAULT_KINDS))
-    args.controllers, warning = batch_kinds(scen, args.controllers)   # a controller FMU the scenario names
-    if warning:
-        print(f"lbkan-fmu: warning: {warning}", file=sys.stderr)
+    args.controllers = batch_kinds(scen, args.controllers, lambda text: print(f"lbkan-fmu: warning: {text}",
+                                                                              file=sys.stderr))
     seed = scen.run.seed if args.seed is None else args.seed
     check_inits(scen, args.controllers, range(seed, seed + args.runs))
     out = _checked_out(Path(args.out) if args.out else _default_out("compare"))
@@ -254,24 +241,17 @@ def cmd_init_search(args) -> int:
 def cmd_reproduce(args) -> int:
     import os
 
-    from cosim.studies.reproduce import ReproduceInterrupted, Settings, format_table, reproduce, sigterm_interrupts
+    from cosim.studies.reproduce import Settings, format_table, reproduce
     from cosim.studies.sweep_cli import batch_bar
 
     workers = args.workers or os.cpu_count() or 1
     settings = Settings.quick(workers) if args.quick else Settings(args.runs, args.candidates, args.horizon, workers)
     out = _checked_out(Path(args.out) if args.out else _default_out("reproduce"))
     start = time.perf_counter()
-    # Without a terminal (no progress bars): a line per phase, on stderr (unbuffered), so a log shows it.
     phase = None if sys.stderr.isatty() else lambda line: print(f"lbkan-fmu: reproduce: {line}", file=sys.stderr)
-    try:
-        with sigterm_interrupts():
-            batch, rows, _ = reproduce(load_scenario(args.scenario), settings, out,
-                                       progress=lambda kind: _progress_bar(f"{kind} init-search"),
-                                       batch_progress=batch_bar("reproduce"), force=args.force, phase=phase,
-                                       log=lambda text: print(text, flush=True))
-    except ReproduceInterrupted as exc:
-        print(f"lbkan-fmu: interrupted: {exc}", file=sys.stderr)
-        return 130
+    batch, rows, _ = reproduce(load_scenario(args.scenario), settings, out, batch_progress=batch_bar("reproduce"),
+                               progress=lambda kind: _progress_bar(f"{kind} init-search"), force=args.force,
+                               phase=phase, log=lambda text: print(text, flush=True))   # (interrupted: _main)
     print(format_table(rows, batch.improvement, settings, time.perf_counter() - start))
     for r in batch.runs:
         if r["status"] == "failed":
@@ -415,6 +395,6 @@ def _main(argv) -> int:
     except RunError as exc:
         print(f"lbkan-fmu: run failed: {exc}", file=sys.stderr)
         return EXIT_RUN_FAILED
-    except KeyboardInterrupt:
-        print("lbkan-fmu: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:          # with a message: what was kept (reproduce)
+        print(f"lbkan-fmu: interrupted{': ' + str(exc) if str(exc) else ''}", file=sys.stderr)
         return 130

@@ -15,12 +15,13 @@ refused whatever its kind; a killed holder never leaves a stale lock.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
 from pathlib import Path
 
-from cosim.errors import ConfigError
+from cosim.errors import ConfigError, RunError
 from cosim.storage.names import (EXPLAIN_JSON, EXPLAIN_MD, FMU_LOG, JOURNAL, LOCK, MANIFEST, RUNS, RUNS_CSV,
                                  RUNS_PARQUET, SCENARIO, SNAPSHOTS, SUMMARY, SUMMARY_CSV, TABLE_CSV, TABLE_MD,
                                  TIMESERIES)
@@ -160,6 +161,26 @@ def check_resume(folder: Path, controllers: list, seeds: list) -> None:
         raise ConfigError(f"{folder}: the batch there ran seeds {old[0]}..{old[1] - 1}; --resume continues only the "
                           f"same batch (not seeds {seeds[0]}..{seeds[1] - 1}): use --seed {old[0]} --runs "
                           f"{old[1] - old[0]}, or --force to start over")
+
+
+@contextlib.contextmanager
+def writing_run(out: Path, scenario, seed: int, force: bool, warn):
+    """Around ``run`` writing into ``out``: its lock, the folder rule (:func:`claim_run_folder`; ``warn(note)``
+    says a repeat replaces the folder) and, when the results cannot be written (a RunError: disk full),
+    a ``summary.json`` saying why (:func:`cosim.storage.run_folder.write_failure`)."""
+    from cosim.config.scenario import dumps
+    from cosim.storage.run_folder import write_failure
+
+    with Lock(out, "run"):
+        note = claim_run_folder(out, dumps(scenario), force)
+        if note:
+            warn(note)
+        try:
+            yield
+        except RunError as exc:
+            if write_failure(out, scenario, seed, str(exc)):
+                raise RunError(f"{exc}; {Path(out) / SUMMARY} says so") from None
+            raise
 
 
 #: The folders this process holds the lock of, and how many times (a reproduce holds it over its compare).

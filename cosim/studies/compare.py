@@ -66,23 +66,23 @@ def _finite(x) -> bool:
 DEFAULT_KINDS = ("lbkan", "lbdnn", "lblstm", "lqr")
 
 
-def batch_kinds(scenario: sc.Scenario, given) -> tuple[list, str]:
-    """The controllers a compare of ``scenario`` runs (``given``: ``--controllers``, or None) and a warning.
+def batch_kinds(scenario: sc.Scenario, given, warn=None) -> list:
+    """The controllers a compare of ``scenario`` runs (``given``: ``--controllers``, or None).
 
     A scenario whose ``[controller] kind`` is ``"fmu"`` names the controller
     FMU it is about: without ``--controllers`` that is what runs; a
-    ``--controllers`` without ``fmu`` runs as asked, with a warning that the
-    FMU does not.
+    ``--controllers`` without ``fmu`` runs as asked, and ``warn(text)`` is told
+    that the FMU does not.
     """
     if scenario.controller.kind != "fmu":
-        return list(given or DEFAULT_KINDS), ""
+        return list(given or DEFAULT_KINDS)
     if given is None:
-        return ["fmu"], ""
-    if "fmu" in given:
-        return list(given), ""
-    names = ",".join(given)
-    return list(given), (f"{scenario.source}: [controller] kind = \"fmu\" ({scenario.controller.fmu}) is not run: "
-                         f"--controllers {names} does not name it (add it: --controllers fmu,{names})")
+        return ["fmu"]
+    if "fmu" not in given and warn is not None:
+        names = ",".join(given)
+        warn(f"{scenario.source}: [controller] kind = \"fmu\" ({scenario.controller.fmu}) is not run: "
+             f"--controllers {names} does not name it (add it: --controllers fmu,{names})")
+    return list(given)
 
 
 def compare(scenario: sc.Scenario, kinds, runs: int, seed0: int, workers: int, out: Path, progress=None,

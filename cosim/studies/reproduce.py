@@ -22,7 +22,6 @@ from cosim.storage.batch import write_table
 from cosim.storage.init_files import save_init
 from cosim.storage.folders import Lock, claim_folder
 from cosim.storage.names import init_file, make_dir, number, plus_minus
-from lbkan_fmu.errors import RunError
 
 NETWORKS = ("lbkan", "lbdnn", "lblstm")
 #: Paper Table I (20 runs, mean ± std): ``(‖e‖, ‖f − Φ̂‖)`` per network (docs/method.md §6).
@@ -54,8 +53,8 @@ def with_inits(scenario: sc.Scenario, files: dict) -> sc.Scenario:
     return scenario.replace(controller=dataclasses.replace(c, **changes))
 
 
-class ReproduceInterrupted(RunError):
-    """``reproduce`` stopped by SIGINT/SIGTERM: what was kept, in the message (the CLI exits 130)."""
+class ReproduceInterrupted(KeyboardInterrupt):
+    """``reproduce`` stopped by SIGINT/SIGTERM: what was kept, in the message (the CLI says it, exits 130)."""
 
 
 def reproduce(scenario: sc.Scenario, settings: Settings, out: Path, progress=None, log=print, batch_progress=None,
@@ -67,9 +66,10 @@ def reproduce(scenario: sc.Scenario, settings: Settings, out: Path, progress=Non
     each network, the runs) and at the end, with the time elapsed.  A folder holding results is refused
     before the searches (:func:`cosim.storage.folders.claim_folder`) unless ``force``; the folder's lock
     is held throughout.  SIGINT/SIGTERM during a search or the runs: :class:`ReproduceInterrupted`
-    (the init files of the finished searches and the finished runs stay on disk; no table).
+    (the init files of the finished searches and the finished runs stay on disk; no table); between
+    them, SIGTERM is a KeyboardInterrupt as SIGINT is (main thread only).
     """
-    with Lock(make_dir(out), "reproduce"):
+    with Lock(make_dir(out), "reproduce"), _sigterm_interrupts():
         claim_folder(out, "reproduce", force)
         return _reproduce(scenario, settings, Path(out), progress, log, batch_progress, phase)
 
@@ -110,12 +110,17 @@ def _reproduce(scenario, settings, out, progress, log, batch_progress, phase):
 
 
 @contextlib.contextmanager
-def sigterm_interrupts():
+def _sigterm_interrupts():
     """SIGTERM raises KeyboardInterrupt inside, as SIGINT does (between the phases that handle both
     themselves: a search, the runs), so that a terminated ``reproduce`` ends like an interrupted one."""
+    import threading
+
     def raise_interrupt(signum, frame):
         raise KeyboardInterrupt
 
+    if threading.current_thread() is not threading.main_thread():     # signals reach the main thread only
+        yield
+        return
     old = signal.signal(signal.SIGTERM, raise_interrupt)
     try:
         yield
