@@ -157,9 +157,13 @@ def _run(args) -> int:
     scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or (), args.fmu_dir)
     seed = scen.run.seed if args.seed is None else args.seed
     check_inits(scen, [scen.controller.kind], [seed])
+    scen = scen.replace(run__seed=seed)         # the resolved scenario.toml names the seed run
     out = _checked_out(Path(args.out) if args.out else _default_out(f"run-seed{seed}"))
-    isolated = scen.plant.kind == "fmu" or scen.controller.kind == "fmu"
-    summary = _run_isolated(scen, seed, out) if isolated else run_folder(scen, seed, out)
+    from cosim.storage.folders import writing_run
+
+    with writing_run(out, scen, seed, args.force, lambda note: print(f"lbkan-fmu: {note}", file=sys.stderr)):
+        isolated = scen.plant.kind == "fmu" or scen.controller.kind == "fmu"
+        summary = _run_isolated(scen, seed, out) if isolated else run_folder(scen, seed, out)
     m = summary
     outcome = Outcome(m["steps"], m["t_end"], m["status"], m["message"])
     how = {"truncated": "reached the end time", "terminated": "ended by the plant", "failed": "FAILED",
@@ -181,11 +185,13 @@ def _run(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from cosim.studies.compare import compare, format_table
+    from cosim.studies.compare import DEFAULT_KINDS, batch_kinds, compare, format_table
     from cosim.studies.sweep_cli import batch_bar, batch_options
 
     scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or (), args.fmu_dir,
-                         kinds=args.controllers)
+                         kinds=args.controllers or list(DEFAULT_KINDS))
+    args.controllers = batch_kinds(scen, args.controllers, lambda text: print(f"lbkan-fmu: warning: {text}",
+                                                                              file=sys.stderr))
     seed = scen.run.seed if args.seed is None else args.seed
     check_inits(scen, args.controllers, range(seed, seed + args.runs))
     out = _checked_out(Path(args.out) if args.out else _default_out("compare"))
@@ -245,9 +251,10 @@ def cmd_reproduce(args) -> int:
     settings = Settings.quick(workers) if args.quick else Settings(args.runs, args.candidates, args.horizon, workers)
     out = _checked_out(Path(args.out) if args.out else _default_out("reproduce"))
     start = time.perf_counter()
-    batch, rows, _ = reproduce(load_scenario(args.scenario), settings, out,
-                               progress=lambda kind: _progress_bar(f"{kind} init-search"),
-                               batch_progress=batch_bar("reproduce"))
+    phase = None if sys.stderr.isatty() else lambda line: print(f"lbkan-fmu: reproduce: {line}", file=sys.stderr)
+    batch, rows, _ = reproduce(load_scenario(args.scenario), settings, out, batch_progress=batch_bar("reproduce"),
+                               progress=lambda kind: _progress_bar(f"{kind} init-search"), force=args.force,
+                               phase=phase, log=lambda text: print(text, flush=True))   # (interrupted: _main)
     print(format_table(rows, batch.improvement, settings, time.perf_counter() - start))
     for r in batch.runs:
         if r["status"] == "failed":
@@ -409,6 +416,6 @@ def _main(argv) -> int:
     except RunError as exc:
         print(f"lbkan-fmu: run failed: {exc}", file=sys.stderr)
         return EXIT_RUN_FAILED
-    except KeyboardInterrupt:
-        print("lbkan-fmu: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:          # with a message: what was kept (reproduce)
+        print(f"lbkan-fmu: interrupted{': ' + str(exc) if str(exc) else ''}", file=sys.stderr)
         return 130

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing as mp
+import os
 import shutil
 import signal
 import tempfile
@@ -47,8 +48,12 @@ class ChildResult:
 
     @property
     def where(self) -> str:
-        """``"at t = 1.25 s"``, or ``"before its first step"`` when the child reported no time."""
-        return f"at t = {self.t_reached:g} s" if math.isfinite(self.t_reached) else "before its first step"
+        """``"at t = 1.25 s"``; ``"before its first step"`` when the child reported no time, ``"in its first
+        chunk of steps"`` when it had started stepping (``t_reached`` −inf: a loop that reports its time
+        per chunk written, :func:`cosim.storage.chunks.report_progress_to`)."""
+        if math.isfinite(self.t_reached):
+            return f"at t = {self.t_reached:g} s"
+        return "in its first chunk of steps" if self.t_reached == -math.inf else "before its first step"
 
 
 class ProgressObserver:
@@ -115,7 +120,8 @@ def _child(conn, fn, args, shared, tmp):
 class _Running:
     def __init__(self, ctx, fn, args):
         self.shared = ctx.RawValue("d", float("nan"))
-        self.tmp = tempfile.mkdtemp(prefix=RUN_TMP_PREFIX)
+        # Absolute whatever tempfile.tempdir says: the child unpacks FMUs here (resources as a file URI).
+        self.tmp = os.path.abspath(tempfile.mkdtemp(prefix=RUN_TMP_PREFIX))
         self.recv, send = ctx.Pipe(duplex=False)
         self.proc = ctx.Process(target=_child, args=(send, fn, args, self.shared, self.tmp), daemon=True)
         self.proc.start()

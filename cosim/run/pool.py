@@ -26,6 +26,7 @@ import time
 import traceback
 from multiprocessing.connection import wait
 
+from cosim.storage.chunks import report_progress_to
 from cosim.storage.names import RUN_TMP_PREFIX
 from cosim.run.isolate import ChildResult, _context
 
@@ -76,6 +77,7 @@ def _worker(conn, fn, shared, state, tmp):
     tempfile.tempdir = tmp
     faulthandler.disable()
     slot = _Slot(state)
+    report_progress_to(slot)        # a built-in plant's run reports its time per chunk written
     while True:
         try:
             chunk = conn.recv()
@@ -100,7 +102,9 @@ def _worker(conn, fn, shared, state, tmp):
 class _Worker:
     def __init__(self, ctx, fn, shared, tmp_root):
         self.state = ctx.RawArray("d", [-1.0, 0.0, math.nan])
-        self.tmp = tempfile.mkdtemp(prefix=RUN_TMP_PREFIX, dir=tmp_root)
+        # Absolute: the worker's TMPDIR is where an FMU is unpacked, and an FMU is handed its
+        # resources as a file URI, which a relative path cannot be (a relative --out).
+        self.tmp = os.path.abspath(tempfile.mkdtemp(prefix=RUN_TMP_PREFIX, dir=tmp_root))
         self.conn, child = ctx.Pipe(duplex=True)
         self.proc = ctx.Process(target=_worker, args=(child, fn, shared, self.state, self.tmp), daemon=True)
         self.proc.start()
@@ -127,6 +131,14 @@ def _crash_result(worker: _Worker) -> ChildResult:
     code = worker.proc.exitcode
     name = signal.Signals(-code).name if code is not None and code < 0 else f"exit code {code}"
     return ChildResult("crashed", signal_name=name, t_reached=worker.state[2])
+
+
+def timed_out(timeout: float, t_reached: float) -> ChildResult:
+    """The result of a task stopped after ``timeout`` s: the time it reached, or that it took no step
+    (:attr:`cosim.run.isolate.ChildResult.where`)."""
+    where = f"t = {t_reached:g} s reached" if math.isfinite(t_reached) else \
+        "in the first chunk of steps" if t_reached == -math.inf else "before the first step"
+    return ChildResult("timeout", message=f"timed out after {timeout:g} s ({where})", t_reached=t_reached)
 
 
 def run_chunked(fn, shared, arg_list, workers: int, timeout: float | None = None, tmp_root=None):
@@ -182,8 +194,7 @@ def run_chunked(fn, shared, arg_list, workers: int, timeout: float | None = None
                     i = w.current()
                     w.proc.kill()
                     w.proc.join()
-                    result = ChildResult("timeout", message=f"timed out after {timeout:g} s "
-                                                            f"(t = {w.state[2]:g} s reached)", t_reached=w.state[2])
+                    result = timed_out(timeout, w.state[2])
                 else:
                     continue
                 if i is None:                    # died between two tasks: blame the next one
