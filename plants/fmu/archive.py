@@ -11,10 +11,16 @@ the file and the member:
   component, or whose resolved path leaves the target folder (backslashes
   count as separators, as a Windows tool would read them);
 * a symbolic link member (it could point anywhere once extracted);
-* more members than :attr:`ArchiveLimits.max_members`, or a declared total
+* more members than :attr:`ArchiveLimits.max_members` (duplicates counted), or a declared total
   uncompressed size above :attr:`ArchiveLimits.max_total_bytes` (zip bombs).
   Sizes are checked against the declared sizes first and then counted again
   while copying, so a member that lies about its size cannot exceed the cap.
+
+A name that occurs more than once (some tools write a member twice; ``zipfile``
+allows it, ``unzip -o`` and fmpy accept it) is extracted once, from its *last*
+entry, as ``unzip -o`` and :meth:`zipfile.ZipFile.extractall` leave it.  Every
+entry is still checked against the rules above, and the size caps count all of
+them.
 """
 
 from __future__ import annotations
@@ -118,12 +124,24 @@ def check_archive(path: Path | str, limits: ArchiveLimits = ArchiveLimits()) -> 
     return infos
 
 
+def _last_of_each_name(infos: list[zipfile.ZipInfo]) -> list[tuple[str, zipfile.ZipInfo]]:
+    """``(normalised name, member)`` once per name, the last entry of a name winning (as ``unzip -o``).
+
+    The output keeps the archive order of each name's first entry, so a folder
+    still comes before the files in it.
+    """
+    last: dict[str, zipfile.ZipInfo] = {}
+    for info in infos:
+        last[posixpath.normpath(info.filename.replace("\\", "/"))] = info
+    return list(last.items())
+
+
 def _extract_into(path: Path, zf: zipfile.ZipFile, infos: list[zipfile.ZipInfo], root: Path,
                   limits: ArchiveLimits) -> None:
     resolved_root = root.resolve()
     budget = limits.max_total_bytes
-    for info in infos:
-        rel = posixpath.normpath(info.filename.replace("\\", "/"))
+    # Each target is written once ("xb" still refuses anything already there).
+    for rel, info in _last_of_each_name(infos):
         target = (root / rel).resolve()
         # The string checks above should make this impossible; resolve() is
         # the last word (it also sees through anything already on disk).
