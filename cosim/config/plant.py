@@ -35,7 +35,9 @@ class PlantConfig:
     parameters that receive x(0) (default: the states' own start values),
     n values in all, an array counting by its elements; ``observe`` further
     outputs recorded into the time series (numeric and Boolean; String and
-    Binary changes go to ``fmu.log``); ``event_tolerance`` the width (s) to
+    Binary changes go to ``fmu.log``); ``observe_nonfinite``: ``"fail"`` (the
+    default) ends the run failed at the first NaN or infinite observed output,
+    naming it, ``"allow"`` records it as it is; ``event_tolerance`` the width (s) to
     which a model-exchange state event is located; ``max_archive_mib``,
     ``max_archive_members``: extraction caps.
 
@@ -66,6 +68,7 @@ class PlantConfig:
     start_values: dict[str, float] = field(default_factory=dict)
     x0_parameters: tuple[str, ...] = ()
     observe: tuple[str, ...] = ()
+    observe_nonfinite: str = "fail"
     event_tolerance: float = 1e-10
     max_archive_mib: float = 1024.0
     max_archive_members: int = 10_000
@@ -91,6 +94,8 @@ class PlantConfig:
         need(self.max_archive_mib > 0 and self.max_archive_members > 0, "max_archive_mib", "expected limits > 0")
         need(not isinstance(self.x0, str) or self.x0 in ("draw", "fmu"), "x0",
              f"expected numbers, \"draw\" or \"fmu\", got {self.x0!r}")
+        need(self.observe_nonfinite in ("fail", "allow"), "observe_nonfinite",
+             f"expected \"fail\" or \"allow\", got {self.observe_nonfinite!r}")
         need(self.event_tolerance > 0, "event_tolerance", f"expected a number > 0, got {self.event_tolerance}")
         self.actuation()        # the maps and limits are checked here, at load
         for key in ("state_scale", "state_offset"):

@@ -17,16 +17,16 @@ from cosim.loop.master import FAILED, Outcome
 from cosim.loop.outputs import OutputsObserver
 
 
-def companions(controller, plant, n_steps: int, every: int) -> list:
+def companions(controller, plant, n_steps: int, every: int, nonfinite: str = "fail") -> list:
     """The observers whose series join the Recorder's: ``v`` and the clipped channels
     (:class:`cosim.loop.inputs.InputsObserver`, for a controller behind an input map or
     limits), the plant's observed outputs (:class:`cosim.loop.outputs.OutputsObserver`,
-    written as ``observe.<label>``)."""
+    written as ``observe.<label>``; ``nonfinite``: ``[plant] observe_nonfinite``)."""
     out = []
     if hasattr(controller, "clipped_summary"):
         out.append(InputsObserver(controller, n_steps, every))
     if getattr(plant, "observe_groups", None):
-        out.append(OutputsObserver(plant, n_steps, every))
+        out.append(OutputsObserver(plant, n_steps, every, nonfinite))
     return out
 
 
