@@ -27,6 +27,9 @@ Optional (a plant may offer them; callers test with ``hasattr``):
   sample at ``t``, before the plant advances), one array of that dtype and
   ``len(labels)`` values per group (reused: copy to keep).  For
   :class:`cosim.loop.outputs.OutputsObserver`.
+* ``sent_inputs`` — ``None`` when the plant gets ``u`` as it is, else a
+  function ``u -> what the plant gets`` (floats: an FMU's integer inputs
+  rounded and saturated); the Recorder records that as ``u``.
 * ``event_times`` — the state events located in the run (s), for the summary.
 * ``x0_default`` — ``"fmu"`` when the plant keeps its own initial state
   unless told otherwise, else ``"draw"``.

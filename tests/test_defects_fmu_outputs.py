@@ -20,11 +20,13 @@ pytestmark = pytest.mark.skipif(not (FMU_DIR / "fmi3").is_dir(), reason=f"Refere
                                                                         "(set LBKAN_FMU_DIR)")
 
 
-def cli_run(tmp_path: Path, plant: str, name: str = "s", duration: float = 1.0, step: float = 0.1):
-    """``lbkan-fmu run`` of an observe-only scenario with the ``[plant]`` lines ``plant``; ``(result, out)``."""
+def cli_run(tmp_path: Path, plant: str, name: str = "s", duration: float = 1.0, step: float = 0.1,
+            controller: str = ""):
+    """``lbkan-fmu run`` of an observe-only scenario with the ``[plant]`` lines ``plant`` and the further
+    ``[controller]`` lines ``controller``; ``(result, out)``."""
     scen = tmp_path / f"{name}.toml"
-    scen.write_text(f"[run]\nduration = {duration}\nstep = {step}\nrecord_every = 1\nsteady_from = 0.5\n\n[plant]\nkind = \"fmu\"\n"
-                    f"interface = \"cs\"\nx0 = \"fmu\"\n{plant}\n\n[controller]\nkind = \"none\"\n")
+    scen.write_text(f"[run]\nduration = {duration}\nstep = {step}\nrecord_every = 1\nsteady_from = 0.2\n\n"
+                    f"[plant]\nkind = \"fmu\"\ninterface = \"cs\"\nx0 = \"fmu\"\n{plant}\n\n[controller]\nkind = \"none\"\n{controller}\n")
     out = tmp_path / f"out-{name}"
     res = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(scen), "--fmu-dir", str(FMU_DIR),
                           "--out", str(out)], capture_output=True, text=True, cwd=ROOT, timeout=300,
@@ -61,3 +63,36 @@ def test_observe_nonfinite_is_checked(tmp_path):
     assert res.returncode == 2
     line = res.stderr.strip()
     assert "\n" not in line and "observe_nonfinite" in line and "expected \"fail\" or \"allow\"" in line, line
+
+
+# ---------------------------------------------------------------- 20: integer inputs
+
+def test_round_half_away_is_exact():
+    from plants.fmu.ports import integer_range, round_half_away
+
+    v = np.array([2.5, -2.5, 0.49999999999999994, -0.5, 1.4999999999999998, 4503599627370495.5, 0.0])
+    assert round_half_away(v).tolist() == [3.0, -3.0, 0.0, -1.0, 1.0, 4503599627370496.0, 0.0]
+    lo, hi = integer_range(np.uint64)
+    assert lo == 0.0 and hi == 2.0**64 - 2048 and int(hi) <= 2**64 - 1
+
+
+INTEGERS = ('fmu = "fmi3/Feedthrough.fmu"\n'
+            'inputs = ["Int8_input", "UInt8_input", "UInt64_input", "Int16_input", "Int32_input"]\n'
+            'observe = ["Int8_output", "UInt8_output", "UInt64_output", "Int16_output", "Int32_output"]\n')
+U_CONST = "u_const = [300.0, -1.0, 1.8446744073709552e19, 2.5, -2.5]"
+
+
+def test_integer_inputs_are_rounded_saturated_said_and_recorded_as_sent(tmp_path):
+    res, out = cli_run(tmp_path, INTEGERS, duration=0.5, controller=U_CONST)
+    assert res.returncode == 0, res.stderr
+    with np.load(out / "timeseries.npz") as z:
+        got = {k: z[k][-1] for k in z.files if k.startswith("observe.")}
+        u = z["u"][-1]
+    assert got == {"observe.Int8_output": 127, "observe.UInt8_output": 0,
+                   "observe.UInt64_output": 2**64 - 2048, "observe.Int16_output": 3, "observe.Int32_output": -3}
+    assert u.tolist() == [127.0, 0.0, 2.0**64 - 2048, 3.0, -3.0]       # what the FMU got, not u_const
+    log = (out / "fmu.log").read_text()
+    assert "input Int8_input: u = 300 is outside the Int8 range [-128, 127]: 127 sent (saturated" in log
+    assert "input UInt8_input: u = -1 is outside the UInt8 range [0, 255]: 0 sent" in log
+    assert log.count("input Int8_input: u = 300") <= 2      # once per run (the logger's line and the plant's)
+    assert "Int16_input" not in log                        # rounding is not a saturation

@@ -195,6 +195,8 @@ class Recorder:
         self.x, self.xd, self.e, self.f, self.phi_hat = (np.zeros((rows, n)) for _ in range(5))
         self.u = np.zeros((rows, n if n_u is None else n_u))
         self.companions: list = []
+        #: ``u -> what the plant got`` (``plants.protocol``: ``sent_inputs``), recorded as ``u``; None: ``u``.
+        self.u_map = None
         self.theta_norm = np.zeros(rows)
         self.acc = np.zeros(6)
         self.steps = 0
@@ -231,7 +233,7 @@ class Recorder:
             self.t[r] = t
             self.x[r] = x
             self.xd[r] = xd
-            self.u[r] = u
+            self.u[r] = u if self.u_map is None else self.u_map(u)
             self.e[r] = e
             self.theta_norm[r] = tn
             if phi is not None:

@@ -235,6 +235,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         raise
     rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=drift,
                    snapshot_every=snap_every, sink=sink, n_u=len(s.plant.input_names), **sizes)
+    rec.u_map = getattr(s.plant, "sent_inputs", None)      # an FMU's integer inputs: what it got
     rec.companions = companions(s.controller, s.plant, r.n_steps, r.record_every,
                                 scenario.plant.observe_nonfinite)
     fmu = fast and scenario.plant.kind == "fmu"

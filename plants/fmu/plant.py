@@ -18,16 +18,11 @@ no further call on the instance and raises :class:`RunError`.  In every case
 the extraction folder is removed; ``reset()`` starts over with a fresh copy
 and ``close()`` still works.
 
-Model exchange: the plant integrates the FMU itself with a fixed-step
-classical RK4 (or forward Euler), ``n_substeps`` solver steps per
-communication step, stage times ``ts + hs/2``, ``ts + hs`` with
-``ts = t + s*hs`` from the substep index (never accumulated) and ``u`` held,
-exactly the arithmetic of :class:`plants.FourStatePlant`; time events are
-stepped to and state events located (:mod:`plants.fmu.model_exchange`).
-
-Variables may be FMI 3.0 arrays or their elements (:mod:`plants.fmu.variables`);
-inputs and observed outputs may be of any numeric or Boolean type
-(:mod:`plants.fmu.ports`).
+Model exchange: the plant integrates the FMU itself (:mod:`plants.fmu.model_exchange`,
+fixed-step RK4 or Euler, the arithmetic of :class:`plants.FourStatePlant`;
+time events stepped to, state events located).  Variables may be FMI 3.0
+arrays or their elements (:mod:`plants.fmu.variables`); inputs and observed
+outputs of any numeric or Boolean type (:mod:`plants.fmu.ports`).
 """
 
 from __future__ import annotations
@@ -325,6 +320,13 @@ class FMUPlant(StatusPolicy, StateSnapshots):
         return self._ports.observed(t)
 
     @property
+    def sent_inputs(self):
+        """``u -> what the FMU gets`` (:meth:`plants.fmu.ports.Ports.sent`), None for Float64 inputs only."""
+        if all(sel.type in ("Real", "Float64") for sel in self._spec.sel_inputs):
+            return None
+        return lambda u: self._ports.sent(u)
+
+    @property
     def event_times(self) -> list[float]:
         """Model exchange: the state events located in this run (s); empty for co-simulation."""
         return list(self._me.event_times) if self._me is not None else list(self._event_times)
@@ -349,8 +351,7 @@ class FMUPlant(StatusPolicy, StateSnapshots):
         self.close()
 
     def __del__(self):
-        # A safety net only (the instance is freed and the folder removed even if
-        # the user forgot close()); never raise from a finaliser.
+        # A safety net only (close() forgotten); never raise from a finaliser.
         try:
             if not getattr(self, "_closed", True):
                 self.close()

@@ -9,6 +9,13 @@ are gathered from (or scattered into) the buffer by index — an array input
 of which only some elements are driven keeps the others at the values the
 FMU had after initialisation.
 
+Integer inputs (FMI 2.0 Integer, FMI 3.0 Int8 … UInt64, Enumeration) get ``u``
+rounded to the nearest integer, halves away from zero (2.5 → 3, −2.5 → −3),
+then saturated to the type's range (300 → Int8 127, −1 → UInt8 0); the first
+saturation of each input in a run is logged as a warning.  Boolean inputs get
+``u ≠ 0``.  :meth:`Ports.sent` is what the FMU gets, as floats: the Recorder's
+``u`` (:attr:`plants.fmu.plant.FMUPlant.sent_inputs`).
+
 Observed String and Binary outputs are not recorded: each change is written
 to the plant's log with the time.
 """
@@ -19,7 +26,41 @@ import math
 
 import numpy as np
 
-from plants.fmu.variables import FLOAT_TYPES, TEXT_TYPES
+from plants.fmu.variables import FLOAT_TYPES, INT_TYPES, TEXT_TYPES
+
+def round_half_away(v: np.ndarray) -> np.ndarray:
+    """``v`` rounded to the nearest integer, halves away from zero (exact: ``v − trunc(v)`` is exact)."""
+    r = np.trunc(v)
+    return r + np.sign(v) * (np.abs(v - r) >= 0.5)
+
+
+def integer_range(dtype) -> tuple[float, float]:
+    """The floats nearest inside the range of the integer ``dtype`` (2**64 − 1 is no float: the one below)."""
+    info = np.iinfo(dtype)
+    lo, hi = float(info.min), float(info.max)
+    return lo, (hi if int(hi) <= info.max else float(np.nextafter(hi, 0.0)))
+
+
+class _IntegerWrite:
+    """The conversion of ``u`` for one integer selection: round, saturate, warn once per input."""
+
+    def __init__(self, plant, sel, dtype):
+        self.plant, self.type, self.labels = plant, sel.type, sel.labels
+        self.lo, self.hi = integer_range(dtype)
+        self.warned: set[int] = set()
+
+    def __call__(self, v: np.ndarray, t: float | None = None) -> np.ndarray:
+        r = round_half_away(np.asarray(v, dtype=float))
+        out = np.clip(r, self.lo, self.hi)
+        if t is not None and not np.array_equal(out, r):
+            for j in np.flatnonzero(out != r):
+                if j not in self.warned and r[j] == r[j]:
+                    self.warned.add(j)
+                    self.plant._warn(f"input {self.labels[j]}: u = {v[j]:.17g} is outside the {self.type} range "
+                                     f"[{int(self.lo)}, {int(self.hi)}]: {int(out[j])} sent (saturated; said once "
+                                     "per input and run)")
+        return out
+
 
 def recorded_dtype(type_name: str):
     """The recorded dtype of an observed output: integers stay integers, never rounded through float."""
@@ -40,10 +81,13 @@ class Ports:
         self.y = np.empty(len(spec.states))
         self.f = np.empty(len(spec.drift))
 
-        writes = []
+        writes, convs = [], []
         for sel in spec.sel_inputs:
             call, buf, fname = b.typed_io("set", sel)
             view = np.ctypeslib.as_array(buf)
+            convs.append(_IntegerWrite(plant, sel, view.dtype) if sel.type in INT_TYPES
+                         else (lambda v, t=None: v != 0) if sel.type == "Boolean"
+                         else (lambda v, t=None: v.astype(np.float32)) if sel.type == "Float32" else None)
             if not sel.direct:      # elements not driven keep their values after initialisation
                 get, got, gname = b.typed_io("get", sel)
                 s = get()
@@ -54,10 +98,13 @@ class Ports:
         self.fast_u = (len(writes) == 1 and spec.sel_inputs[0].direct and spec.sel_inputs[0].type in FLOAT_TYPES
                        and spec.sel_inputs[0].type != "Float32")
         self.writes = writes
+        self._convs = convs
+        #: Whether any input is not Float64 (what the FMU gets differs from ``u``: :meth:`sent`).
+        self.converts = any(c is not None for c in convs)
 
         def apply_u(t, u):
-            for call, fname, view, idx, pos in writes:
-                view[idx] = u[pos]
+            for (call, fname, view, idx, pos), conv in zip(writes, convs):
+                view[idx] = u[pos] if conv is None else conv(u[pos], t)
                 s = call()
                 if s:
                     on_status(s, fname, t)
@@ -77,6 +124,14 @@ class Ports:
             self._obs.append((call, fname, np.ctypeslib.as_array(buf), np.array(sel.index, np.intp),
                               np.empty(len(sel.index), recorded_dtype(sel.type))))
             self.observe_groups.append((recorded_dtype(sel.type), sel.labels))
+
+    def sent(self, u: np.ndarray) -> np.ndarray:
+        """What the FMU gets for ``u``, as floats (integers rounded and saturated, Booleans 0/1); no warning."""
+        out = np.array(u, dtype=float)
+        for (_, _, _, _, pos), conv in zip(self.writes, self._convs):
+            if conv is not None:
+                out[pos] = conv(out[pos])
+        return out
 
     def _reader(self, sel, out):
         """``read(t) -> out`` for a real selection (None: nothing to read), and the raw buffer."""
