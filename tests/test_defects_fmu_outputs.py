@@ -96,3 +96,36 @@ def test_integer_inputs_are_rounded_saturated_said_and_recorded_as_sent(tmp_path
     assert "input UInt8_input: u = -1 is outside the UInt8 range [0, 255]: 0 sent" in log
     assert log.count("input Int8_input: u = 300") <= 2      # once per run (the logger's line and the plant's)
     assert "Int16_input" not in log                        # rounding is not a saturation
+
+
+# ---------------------------------------------------------------- 21: String outputs, observe of an input
+
+@pytest.mark.parametrize("version", ["fmi2", "fmi3"])
+def test_string_outputs_as_text_in_the_log_and_strings_csv(tmp_path, version):
+    observe = '["String_output"]' if version == "fmi2" else '["String_output", "Binary_output"]'
+    res, out = cli_run(tmp_path, f'fmu = "{version}/Feedthrough.fmu"\nobserve = {observe}', duration=0.3)
+    assert res.returncode == 0, res.stderr
+    log = (out / "fmu.log").read_text()
+    assert "t=0: String_output = 'Set me!'" in log, log
+    assert "536574206d6521" not in log                    # not as hex
+    rows = (out / "strings.csv").read_text().splitlines()
+    assert rows[0] == "t,name,value" and "0.0,String_output,Set me!" in rows[1:], rows
+    if version == "fmi3":
+        assert "0.0,Binary_output,666f6f" in rows[1:], rows
+
+
+def test_as_text():
+    from plants.fmu.ports import as_text
+
+    assert as_text("String", "Set me!".encode()) == "Set me!"
+    assert as_text("String", "h\u00e9".encode()) == "h\u00e9"
+    assert as_text("String", b"\xff") == "\ufffd"
+    assert as_text("Binary", b"foo") == "666f6f"
+
+
+def test_observe_of_an_input_is_refused(tmp_path):
+    res, _ = cli_run(tmp_path, 'fmu = "fmi3/Feedthrough.fmu"\nobserve = ["Float64_continuous_input"]')
+    assert res.returncode == 2, (res.returncode, res.stderr)
+    line = res.stderr.strip()
+    assert "\n" not in line, line
+    assert "observe: 'Float64_continuous_input' is an input" in line, line

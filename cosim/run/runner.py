@@ -20,7 +20,7 @@ from cosim.config import scenario as sc
 from cosim.errors import ConfigError
 from lbkan_fmu.errors import RunError
 from cosim.loop.master import FAILED, Outcome, simulate
-from cosim.run.companions import companion_arrays, companions, metrics_checked
+from cosim.run.companions import companion_arrays, companions, metrics_checked, write_strings
 from cosim.run.plant_setup import build_plant, initial_state
 from cosim.loop.observers import Recorder
 from cosim.loop.reference import Sinusoid
@@ -333,6 +333,7 @@ def run_folder(scenario: sc.Scenario, seed: int, out: Path, kind: str | None = N
 
         observers = [ProgressObserver(progress)]
     log_file = make_dir(out) / FMU_LOG if fmu else None
-    summary, rec, _, _ = execute(scenario, seed, kind=kind, observers=observers, log_file=log_file, out=out)
+    summary, rec, _, s = execute(scenario, seed, kind=kind, observers=observers, log_file=log_file, out=out)
+    write_strings(out, s.plant)
     write_results(out, scenario, summary, rec)
     return summary

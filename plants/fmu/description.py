@@ -175,7 +175,7 @@ def validate(path, md, names, inputs, states, drift, kind, start_values, integra
     numeric = (*FLOAT_TYPES, *INT_TYPES, "Boolean")
     cands = {"inputs": [v.name for v in mv if v.causality == "input"],
              "states": [v.name for v in mv if v.type in real and v.causality != "input"],
-             "observe": [v.name for v in mv if v.causality != "independent"],
+             "observe": [v.name for v in mv if v.causality not in ("independent", "input")],
              "x0_parameters": [v.name for v in mv if v.type in real and _settable(v)]}
     cands["drift"] = cands["states"]
     one = {"inputs": "an input", "states": "a state", "drift": "a drift", "observe": "an observed output",
@@ -200,6 +200,9 @@ def validate(path, md, names, inputs, states, drift, kind, start_values, integra
                     raise ConfigError(f"FMU {path}: input {v.name!r} is {v.type}; inputs must be numeric or "
                                       "Boolean")
             elif role == "observe":
+                if v.causality == "input":      # what it gets is set by the master: recorded as u when driven
+                    raise ConfigError(f"FMU {path}: observe: {v.name!r} is an input (causality 'input'); observe "
+                                      "records outputs, locals and parameters (a driven input is recorded as u)")
                 if v.type not in (*numeric, *TEXT_TYPES):
                     raise ConfigError(f"FMU {path}: observe: {v.name!r} is {v.type}, which cannot be recorded")
             elif v.type not in real:

@@ -41,8 +41,7 @@ from plants.fmu import binding as fmi
 from plants.fmu.archive import ArchiveLimits, extract_fmu
 from plants.fmu.model_exchange import ModelExchange
 from plants.fmu.description import PlantSpec, fmu_info, format_fmu_info, read_description, validate
-from plants.fmu.ports import Ports, recorded_dtype
-from plants.fmu.variables import TEXT_TYPES
+from plants.fmu.ports import Observing, Ports
 from plants.fmu.status import StateSnapshots, StatusPolicy
 from plants.fmu.state_map import mapped_step, state_map
 
@@ -52,7 +51,7 @@ log = logging.getLogger("plants.fmu.plant")
 _instances = count(1)
 
 
-class FMUPlant(StatusPolicy, StateSnapshots):
+class FMUPlant(StatusPolicy, StateSnapshots, Observing):
     """An FMU as a plant: ``u`` -> the FMU's inputs, outputs = the named state variables.
 
     Parameters
@@ -303,28 +302,7 @@ class FMUPlant(StatusPolicy, StateSnapshots):
         return bool(self.drift_names)
 
     # ------------------------------------------------------------ optional plant methods (plants.protocol)
-
-    @property
-    def observe_groups(self) -> list[tuple[np.dtype, tuple[str, ...]]]:
-        """``(dtype, labels)`` of each array :meth:`observed` returns (numeric and Boolean outputs)."""
-        return [(recorded_dtype(sel.type), sel.labels) for sel in self._spec.sel_observe
-                if sel.type not in TEXT_TYPES]
-
-    def observed(self, t: float) -> list[np.ndarray]:
-        """The ``observe`` outputs now, grouped as :attr:`observe_groups` (reused arrays: copy to keep).
-
-        String and Binary outputs are not returned: each change is written to the log.
-        """
-        if self._ports is None or not self._initialized:
-            raise RuntimeError(f"FMUPlant {self.path.name}: observed() needs a running FMU (call reset())")
-        return self._ports.observed(t)
-
-    @property
-    def sent_inputs(self):
-        """``u -> what the FMU gets`` (:meth:`plants.fmu.ports.Ports.sent`), None for Float64 inputs only."""
-        if all(sel.type in ("Real", "Float64") for sel in self._spec.sel_inputs):
-            return None
-        return lambda u: self._ports.sent(u)
+    # observe_groups, observed, sent_inputs, text_changes: plants.fmu.ports.Observing
 
     @property
     def event_times(self) -> list[float]:

@@ -16,8 +16,10 @@ saturation of each input in a run is logged as a warning.  Boolean inputs get
 ``u ≠ 0``.  :meth:`Ports.sent` is what the FMU gets, as floats: the Recorder's
 ``u`` (:attr:`plants.fmu.plant.FMUPlant.sent_inputs`).
 
-Observed String and Binary outputs are not recorded: each change is written
-to the plant's log with the time.
+Observed String and Binary outputs are read at each recorded sample; each
+change is written to the plant's log with the time, a String as its text
+(FMI 2.0 hands it over as bytes: decoded as UTF-8), a Binary as hex, and kept
+in :attr:`Observing.text_changes` (a run's ``strings.csv``).
 """
 
 from __future__ import annotations
@@ -60,6 +62,53 @@ class _IntegerWrite:
                                      f"[{int(self.lo)}, {int(self.hi)}]: {int(out[j])} sent (saturated; said once "
                                      "per input and run)")
         return out
+
+
+class Observing:
+    """The optional plant methods of :mod:`plants.protocol` an FMU plant offers (mixin of FMUPlant)."""
+
+    #: ``(t, label, text)`` of each change of an observed String or Binary output in the run.
+    _text_log: list = []
+
+    @property
+    def observe_groups(self) -> list[tuple[np.dtype, tuple[str, ...]]]:
+        """``(dtype, labels)`` of each array :meth:`observed` returns (numeric and Boolean outputs)."""
+        return [(recorded_dtype(sel.type), sel.labels) for sel in self._spec.sel_observe
+                if sel.type not in TEXT_TYPES]
+
+    @property
+    def observes_text(self) -> bool:
+        """Whether String or Binary outputs are observed (:attr:`text_changes`)."""
+        return any(sel.type in TEXT_TYPES for sel in self._spec.sel_observe)
+
+    @property
+    def text_changes(self) -> list[tuple[float, str, str]]:
+        """``(t, label, text)`` of each change of an observed String (its text) or Binary (hex) in the
+        last run, its first value included; kept after :meth:`close`."""
+        return list(self._text_log)
+
+    def observed(self, t: float) -> list[np.ndarray]:
+        """The ``observe`` outputs now, grouped as :attr:`observe_groups` (reused arrays: copy to keep).
+
+        String and Binary outputs are not returned: each change goes to the log and :attr:`text_changes`.
+        """
+        if self._ports is None or not self._initialized:
+            raise RuntimeError(f"FMUPlant {self.path.name}: observed() needs a running FMU (call reset())")
+        return self._ports.observed(t)
+
+    @property
+    def sent_inputs(self):
+        """``u -> what the FMU gets`` (:meth:`Ports.sent`), None for Float64 inputs only."""
+        if all(sel.type in ("Real", "Float64") for sel in self._spec.sel_inputs):
+            return None
+        return lambda u: self._ports.sent(u)
+
+
+def as_text(type_name: str, value) -> str:
+    """A String as its text (FMI 2.0 gives bytes: UTF-8, undecodable bytes replaced), a Binary as hex."""
+    if type_name == "String":
+        return value.decode("utf-8", "replace") if isinstance(value, (bytes, bytearray)) else str(value)
+    return bytes(value).hex()
 
 
 def recorded_dtype(type_name: str):
@@ -116,6 +165,7 @@ class Ports:
         self.observe_groups = []     # (dtype, labels) per numeric selection
         self._obs = []
         self._text = []
+        self.text_log = plant._text_log = []       # a new run's (kept by the plant after close)
         for sel in spec.sel_observe:
             if sel.type in TEXT_TYPES:
                 self._text.append((sel, [None] * len(sel.vrs)))
@@ -175,6 +225,7 @@ class Ports:
             for i, value in enumerate(now):
                 if value != last[i]:
                     last[i] = value
-                    shown = value.hex() if isinstance(value, bytes) else value
-                    self.plant._note(f"t={t:g}: {sel.labels[i]} = {shown!r}")
+                    text = as_text(sel.type, value)
+                    self.text_log.append((t, sel.labels[i], text))
+                    self.plant._note(f"t={t:g}: {sel.labels[i]} = {text!r}")
         return out
