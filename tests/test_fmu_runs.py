@@ -72,7 +72,9 @@ def test_each_fault_mode_ends_cleanly(fmu_dir, tmp_path, mode, code, fragment):
     if mode == 1:
         summary = json.loads((tmp_path / "o" / "summary.json").read_text())
         assert summary["status"] == "terminated" and summary["t_end"] == pytest.approx(0.5)
-        assert np.load(tmp_path / "o" / "timeseries.npz")["t"][-1] < 0.5
+        # the state at the stop (the sample of the step the FMU refused) is kept (issue 29 item 22)
+        assert np.load(tmp_path / "o" / "timeseries.npz")["t"][-1] == pytest.approx(0.5)
+        assert summary["t_last_good"] == pytest.approx(0.5)
 
 
 def test_a_crashing_run_in_a_batch_fails_alone(fmu_dir, tmp_path):

@@ -57,8 +57,9 @@ def test_plant_termination_ends_the_run_cleanly():
     out = simulate(IntegratorPlant(2, end_at=500), ConstantController(2), zero_reference(2), 0.0, 1e-3, 1000, [obs])
     assert out.status == TERMINATED and out.steps == 500
     assert out.t_end == pytest.approx(0.5)
-    assert obs.finished == (500, TERMINATED)
-    assert len(obs.t) == 501      # the sample of the step the plant refused is observed, not counted
+    # The sample of the step the plant refused (the state at the stop) is kept, the step not counted.
+    assert obs.finished == (501, TERMINATED)
+    assert len(obs.t) == 501
 
 
 def test_divergence_marks_the_run_failed():

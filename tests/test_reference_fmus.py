@@ -154,7 +154,9 @@ def test_stair_ends_terminated_when_the_fmu_asks(fmi, tmp_path):
     assert summary["status"] == "terminated"
     assert summary["t_end"] == pytest.approx(ref["time"][-1], abs=1e-9)
     ts = np.load(out / "timeseries.npz")
-    assert ts["t"].size == summary["steps"] and ts["t"][-1] < summary["t_end"]
+    # every step's sample and the state the FMU reached (issue 29 item 22)
+    assert ts["t"].size == summary["steps"] + 1 and ts["t"][-1] == pytest.approx(summary["t_end"], abs=1e-12)
+    assert summary["t_last_good"] == summary["t_end"]
 
 
 def test_statespace_observe_only_matches_numpy_euler():

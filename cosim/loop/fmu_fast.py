@@ -22,7 +22,7 @@ import numpy as np
 from cosim.loop import stop
 from cosim.loop.fmu_loop import (BAD_INPUT, BAD_STATE, FMU_STATUS, HANDOVER, IN_DRIFT, LoopExtras, fmu_loop)
 from cosim.loop.inputs import InputsObserver
-from cosim.loop.master import FAILED, TERMINATED, TRUNCATED, Outcome, bad_value
+from cosim.loop.master import FAILED, TERMINATED, TRUNCATED, Outcome, bad_value, ended_by_plant
 from cosim.loop.observers import Recorder
 from cosim.loop.reference import Sinusoid
 from lbkan_fmu.actuation import Actuation
@@ -131,7 +131,7 @@ def try_fmu_compiled(plant, controller, reference, t0: float, h: float, n_steps:
     fmu_loop(plan, ctrl, ex, x, t0, h, 0, 0, n_steps, ref, arrays, 0, 0, limit)   # compile or load, untimed
     compile_s, compiled = time.perf_counter() - start, _cache_misses() > misses
     chunk = min(rec.chunk_steps, stop.CHUNK_STEPS) if rec.sink is None else rec.chunk_steps
-    steps, base, outcome = 0, 0, None
+    steps, base, outcome, ended, kept = 0, 0, None, None, None
     try:
         while outcome is None and steps < n_steps:
             if stop.requested():
@@ -157,6 +157,7 @@ def try_fmu_compiled(plant, controller, reference, t0: float, h: float, n_steps:
                         _status(plant, cf.names, ex)
                     _complete_me_step(plant, cf.names, plan, ex, x, t0 + k * h, h)
                 except PlantTerminated as exc:
+                    ended = (exc, k, t0 + k * h)        # recorded in the finally block, after the sync
                     outcome = Outcome(k, exc.t, TERMINATED, exc.reason)
                     break
                 steps = k + 1
@@ -175,9 +176,11 @@ def try_fmu_compiled(plant, controller, reference, t0: float, h: float, n_steps:
             controller.v = ex.v
         if outcome is None:     # an exception: tell the observers how far we got
             outcome = Outcome(steps, t0 + steps * h, FAILED, "plant error")
+        elif ended is not None:     # as the generic loop: the step's sample and the state reached kept
+            outcome, kept = ended_by_plant(*ended, n_steps, ex.u, reference, controller.sample, observers)
         outcome = Outcome(outcome.steps, outcome.t_end, outcome.status, outcome.message, compile_s, compiled)
         for obs in observers:
-            obs.finish(outcome.steps, outcome.status)
+            obs.finish(outcome.steps if kept is None else kept, outcome.status)
     return outcome
 
 

@@ -5,7 +5,8 @@ reference at ``t_k``, the controller's input from the plant's outputs, the
 observers see the sample (with the controller's declared
 :class:`lbkan_fmu.protocol.Sample`), then the plant advances over ``[t_k, t_k + h]``
 with ``u_k`` held.  The run ends *truncated* at the master's end time,
-*terminated* when the plant ends it (:class:`PlantTerminated`), *failed*
+*terminated* when the plant ends it (:class:`PlantTerminated`; the last
+sample and the state it reached kept: :func:`ended_by_plant`), *failed*
 on a non-finite state or input (divergence), or *interrupted* by a signal
 (:mod:`cosim.loop.stop`).  Plant errors propagate after
 the observers have been told how far the run got.
@@ -82,7 +83,7 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
     # only past it are the components looked at (limit² capped: no overflow to inf).
     bound2 = min(state_limit * state_limit, 1.7e308)
     k = 0
-    outcome = None
+    outcome = kept = None
     # Looked up once: every step calls them.  np.dot, not @: the same ddot, without matmul's gufunc overhead.
     every, finite, total, dot = stop.CHECK_EVERY, math.isfinite, np.add.reduce, np.dot
     try:
@@ -103,7 +104,7 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
             try:
                 y = plant.step(t, h, u)
             except PlantTerminated as exc:
-                outcome = Outcome(k, exc.t, TERMINATED, exc.reason)
+                outcome, kept = ended_by_plant(exc, k, t, n_steps, u, reference, controller.sample, observers)
                 break
             if not dot(y, y) <= bound2 and (why := bad_value("state", plant.output_names, y, state_limit)):
                 outcome = Outcome(k + 1, t0 + (k + 1) * h, FAILED, f"{why} at t={t0 + (k + 1) * h:g}")
@@ -114,5 +115,25 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
         if outcome is None:     # an exception: tell the observers how far we got
             outcome = Outcome(k, t0 + k * h, FAILED, "plant error")
         for obs in observers:
-            obs.finish(outcome.steps, outcome.status)
+            obs.finish(outcome.steps if kept is None else kept, outcome.status)
     return outcome
+
+
+def ended_by_plant(exc: PlantTerminated, k: int, t: float, n_steps: int, u, reference, sample, observers):
+    """``(outcome, samples kept)`` of a run the plant ended in step ``k`` (from ``t``).
+
+    The sample ``k`` (taken before the step) is kept; when the step advanced
+    (``exc.t > t``) it counts as done, and the state the plant reached
+    (``exc.state``, if it could tell it) is given to the observers as the
+    sample ``k + 1`` at ``exc.t``, with ``u`` as held over the step (unless that
+    is past the run's last sample).
+    """
+    advanced = exc.t > t
+    kept = k + 1
+    state = getattr(exc, "state", None)
+    if advanced and state is not None and k + 1 < n_steps:
+        xd, _ = reference(exc.t)
+        for obs in observers:
+            obs.observe(k + 1, exc.t, state, xd, u, sample)
+        kept = k + 2
+    return Outcome(k + 1 if advanced else k, exc.t, TERMINATED, exc.reason), kept

@@ -290,7 +290,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         "message": outcome.message,
         "steps": outcome.steps,
         "t_end": outcome.t_end,
-        "t_last_good": r.t0 + (outcome.steps - 1) * r.step if outcome.steps else None,
+        "t_last_good": _last_sample_time(outcome, rec, r),
         "loop": GENERIC if reason else FMU_COMPILED if fmu else FUSED,
         "loop_reason": reason,
         **rec.metrics(),
@@ -307,6 +307,14 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     if hasattr(s.plant, "event_times"):
         summary["event_times"] = list(s.plant.event_times)
     return summary, rec, outcome, s
+
+
+def _last_sample_time(outcome: Outcome, rec: Recorder, r) -> float | None:
+    """The time of the last sample kept: ``t0 + (steps − 1) h``, or where the plant ended the run when
+    the state it reached is kept beside its last step (:func:`cosim.loop.master.ended_by_plant`)."""
+    if rec.steps > outcome.steps:
+        return outcome.t_end
+    return r.t0 + (outcome.steps - 1) * r.step if outcome.steps else None
 
 
 def write_results(out: Path, scenario: sc.Scenario, summary: dict, rec: Recorder) -> None:

@@ -197,6 +197,7 @@ class FMUPlant(StatusPolicy, StateSnapshots, Observing):
         self._stepper = self._not_ready
         self._ended = None
         self._event_times = []
+        self._final = None
         if self._b is None:
             self._open()
         b, check = self._b, self._check_setup
@@ -291,6 +292,8 @@ class FMUPlant(StatusPolicy, StateSnapshots, Observing):
         """
         if not self.drift_names:
             return None
+        if self._final is not None and not self._initialized:     # ended by the FMU: f where it stopped
+            return self._final[0].copy()
         if not self._initialized or self._ports is None:
             raise RuntimeError(f"FMUPlant {self.path.name}: drift() needs a running FMU (call reset())")
         f = np.array(self._ports.read_drift(math.nan), copy=True)

@@ -69,6 +69,8 @@ class Observing:
 
     #: ``(t, label, text)`` of each change of an observed String or Binary output in the run.
     _text_log: list = []
+    #: After the FMU ended the run: ``(drift, observed)`` where it stopped (:meth:`StatusPolicy.terminated`).
+    _final = None
 
     @property
     def observe_groups(self) -> list[tuple[np.dtype, tuple[str, ...]]]:
@@ -92,6 +94,8 @@ class Observing:
 
         String and Binary outputs are not returned: each change goes to the log and :attr:`text_changes`.
         """
+        if self._final is not None and not self._initialized:      # ended by the FMU: where it stopped
+            return [a.copy() for a in self._final[1]]
         if self._ports is None or not self._initialized:
             raise RuntimeError(f"FMUPlant {self.path.name}: observed() needs a running FMU (call reset())")
         return self._ports.observed(t)
@@ -124,7 +128,7 @@ class Ports:
     """Bound calls of one instance.  ``apply_u(t, u)``, ``read_states(t)``, ``read_drift(t)``, ``observed(t)``."""
 
     def __init__(self, plant, b, spec):
-        self.plant, self.b = plant, b
+        self.plant, self.b, self.spec = plant, b, spec
         on_status = plant._on_status
         self.n_u = len(spec.inputs)
         self.y = np.empty(len(spec.states))
@@ -174,6 +178,28 @@ class Ports:
             self._obs.append((call, fname, np.ctypeslib.as_array(buf), np.array(sel.index, np.intp),
                               np.empty(len(sel.index), recorded_dtype(sel.type))))
             self.observe_groups.append((recorded_dtype(sel.type), sel.labels))
+
+    def reached(self, me=None):
+        """``(states, drift, observed)`` now, read without the status policy (the FMU is ending the run);
+        None when a read is not OK.  ``me``: the model-exchange solver (its states are the solver's)."""
+        spec = self.spec
+        got = []
+        for sel, n in ((spec.sel_states, len(spec.states)), (spec.sel_drift, len(spec.drift))):
+            if sel is None:
+                got.append(np.zeros(n))
+                continue
+            call, buf, _ = self.b.typed_io("get", sel)
+            if call() > 1:      # worse than Warning
+                return None
+            got.append(np.array(np.ctypeslib.as_array(buf)[list(sel.index)], dtype=float))
+        if me is not None and me.idx is not None:
+            got[0] = np.array(me.v["x"][me.idx], dtype=float)
+        observed = []
+        for call, _, view, idx, values in self._obs:
+            if call() > 1:
+                return None
+            observed.append(np.array(view[idx], dtype=values.dtype))
+        return got[0], got[1], observed
 
     def sent(self, u: np.ndarray) -> np.ndarray:
         """What the FMU gets for ``u``, as floats (integers rounded and saturated, Booleans 0/1); no warning."""

@@ -59,7 +59,9 @@ class StatusPolicy:
             if t_reached is None or not math.isfinite(t_reached):
                 t_reached = t
             what = "asked to terminate (terminateSimulation)" if status == fmi.TERMINATE else "returned Discard"
-            self.terminated(t_reached, f"{call} {what} at t={t:g}{detail}")
+            # One time for the event: the time reached (the step's start only when it did not advance).
+            since = f" (in the step from t={t:g})" if t_reached != t else ""
+            self.terminated(t_reached, f"{call} {what} at t={t_reached:g}{since}{detail}")
         label = fmi.LABELS.get(status, f"status {status}")
         message = f"{call} returned {label} at t={t:g}{detail}"
         self._end(message, "fatal" if status == fmi.FATAL else "error")
@@ -71,9 +73,21 @@ class StatusPolicy:
         self._release(how)
 
     def terminated(self, t_reached: float, reason: str):
-        """End the run cleanly at ``t_reached``: terminate, free, raise :class:`PlantTerminated`."""
+        """End the run cleanly at ``t_reached``: terminate, free, raise :class:`PlantTerminated`.
+
+        The values the FMU reached are read first (:meth:`plants.fmu.ports.Ports.reached`): the
+        exception's ``state`` (None when they could not be read), and what :meth:`drift` and
+        :meth:`observed` return until the next :meth:`reset` (the master records them as the last sample).
+        """
+        reached = self._ports.reached(self._me) if self._ports is not None else None
+        if reached is not None and self._state_map is not None:
+            scale, offset = self._state_map
+            reached = (scale * reached[0] + offset, scale * reached[1], reached[2])
         self._end(reason, "ok")
-        raise PlantTerminated(t_reached, reason)
+        self._final = None if reached is None else reached[1:]
+        exc = PlantTerminated(t_reached, reason)
+        exc.state = None if reached is None else reached[0]
+        raise exc
 
     def abort(self, message: str):
         """End a run the FMU itself did not fail: terminate, free, raise :class:`RunError`."""
