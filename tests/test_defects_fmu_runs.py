@@ -49,3 +49,44 @@ def test_terminated_run_keeps_the_last_step_and_the_state_reached(tmp_path, fmi)
     assert t[-2] == pytest.approx(8.99) and t[-1] == pytest.approx(9.0)
     assert counter[-2] == 9 and counter[-1] == 10        # the FMU's state at 9 s, where it stopped
     assert s["t_last_good"] == pytest.approx(9.0)
+
+
+# ---------------------------------------------------------------- 23: a failed run's final θ̂
+
+FAILING = ("[run]\nduration = 20.0\nstate_limit = 1.0\nsnapshot_every = 1.0\nrecord_every = 1\n"
+           "[plant]\nx0 = [0.1, 0.1, 0.1, 0.1]\n{plant}")
+
+
+def _check_final(summary, series_t, series_tn, snaps):
+    assert summary["status"] == "failed" and "beyond state_limit 1" in summary["message"], summary
+    assert 0 < summary["steps"] < 20000
+    assert series_t[-1] == pytest.approx(summary["t_last_good"], abs=1e-12)
+    assert snaps["t"][-1] == pytest.approx(summary["t_last_good"], abs=1e-12) and snaps["t"].size == 2
+    final = float(np.linalg.norm(snaps["theta"][-1]))
+    assert final > 1.0 and summary["theta_norm_final"] == pytest.approx(final, rel=1e-12)
+    assert series_tn[-1] == pytest.approx(final, rel=1e-12)
+
+
+@pytest.mark.parametrize("plant", ["", "u_min = [-100.0]\nu_max = [100.0]\n"], ids=["fused", "generic"])
+def test_failed_run_keeps_its_final_theta(tmp_path, plant):
+    path = tmp_path / "fail.toml"
+    path.write_text(FAILING.format(plant=plant))
+    out = tmp_path / "run"
+    res = cli("run", str(path), "--out", str(out))
+    assert res.returncode == 1, res.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["loop"] == ("fused" if not plant else "generic")
+    with np.load(out / "timeseries.npz") as z, np.load(out / "snapshots.npz") as sn:
+        _check_final(s, z["t"], z["theta_norm"], dict(sn))
+        assert "eta_min" in sn.files and sn["eta_min"].shape[0] == 2
+
+
+def test_failed_run_in_memory_keeps_its_final_theta(tmp_path):
+    from cosim.config import scenario as sc
+    from cosim.run.runner import execute
+
+    path = tmp_path / "fail.toml"
+    path.write_text(FAILING.format(plant=""))
+    summary, rec, _, _ = execute(sc.load(path), 0)
+    series = rec.arrays()
+    _check_final(summary, series["t"], series["theta_norm"], rec.snapshots())

@@ -197,6 +197,7 @@ class Recorder:
         self.companions: list = []
         #: ``u -> what the plant got`` (``plants.protocol``: ``sent_inputs``), recorded as ``u``; None: ``u``.
         self.u_map = None
+        self._flushed_snap_t = math.nan
         self.theta_norm = np.zeros(rows)
         self.acc = np.zeros(6)
         self.steps = 0
@@ -256,11 +257,37 @@ class Recorder:
             return
         rows = -(-k_next // self.every) - self.row_base
         kept = np.isfinite(self.snap_t)
+        if kept.any():
+            self._flushed_snap_t = float(self.snap_t[kept].max())
         self.sink.append(_trim(self._series(), rows), _trim(self._snaps(kept), None))
         self.snap_t[:] = np.nan
         self.k_base = k_next
         self.row_base = k_next // self.every
         self.snap_base = k_next // self.snapshot_every
+
+    def final_snapshot(self, t: float, sample) -> None:
+        """θ̂ (and the node ranges) of ``sample`` at ``t``, the last sample of a run that ended before its
+        last step (whose snapshot the loop takes only at the end time); nothing if ``t`` has one already."""
+        if self.steps >= self.n_steps or not self.snap_theta.shape[1] or t == self.last_snapshot_t():
+            return
+        if self.sink is not None:       # the loop's snapshots are flushed: this one follows them
+            snaps = {"t": np.array([t]), "theta": np.array(sample.theta, dtype=float)[None]}
+            if self.snap_ranges.shape[2]:
+                snaps["eta_min"], snaps["eta_max"] = (np.array(sample.node_ranges[i], dtype=float)[None]
+                                                      for i in (0, 1))
+            self.sink.append({}, snaps)
+            self._flushed_snap_t = t
+            return
+        # The slot of the end time's snapshot, which a run ending early never fills.
+        self.snap_t[-1] = t
+        self.snap_theta[-1] = sample.theta
+        if self.snap_ranges.shape[2]:
+            self.snap_ranges[-1] = sample.node_ranges
+
+    def last_snapshot_t(self) -> float:
+        """The time of the last θ̂ snapshot taken (NaN: none)."""
+        kept = self.snap_t[np.isfinite(self.snap_t)]
+        return float(kept.max()) if kept.size else self._flushed_snap_t
 
     @property
     def rows(self) -> int:

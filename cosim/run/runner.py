@@ -283,6 +283,10 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
             close_controller(ctrl)
     wall = time.perf_counter() - start - outcome.compile_s
     outcome = metrics_checked(outcome, rec)
+    final = ctrl.sample
+    t_last = _last_sample_time(outcome, rec, r)
+    if t_last is not None:      # a run that ended early: θ̂ where it stopped (a full run's last snapshot)
+        rec.final_snapshot(t_last, final)
     summary = {
         "controller": ctrl.name,
         "seed": int(seed),
@@ -290,11 +294,11 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         "message": outcome.message,
         "steps": outcome.steps,
         "t_end": outcome.t_end,
-        "t_last_good": _last_sample_time(outcome, rec, r),
+        "t_last_good": t_last,
         "loop": GENERIC if reason else FMU_COMPILED if fmu else FUSED,
         "loop_reason": reason,
         **rec.metrics(),
-        "theta_norm_final": float(ctrl.sample.theta_norm),
+        "theta_norm_final": _final_norm(final, outcome.steps < r.n_steps),
         "wall_s": wall,
         "compile_s": outcome.compile_s, "compiled": outcome.compiled,
         "steps_per_s": outcome.steps / wall if wall > 0 else float("inf"),
@@ -307,6 +311,14 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     if hasattr(s.plant, "event_times"):
         summary["event_times"] = list(s.plant.event_times)
     return summary, rec, outcome, s
+
+
+def _final_norm(sample, early: bool) -> float:
+    """``theta_norm_final``: the controller's ‖θ̂‖; for a run that ended early, the norm of the θ̂ its
+    final snapshot holds (:meth:`cosim.loop.observers.Recorder.final_snapshot`), whatever loop ran."""
+    if early and np.size(sample.theta):
+        return float(np.linalg.norm(sample.theta))
+    return float(sample.theta_norm)
 
 
 def _last_sample_time(outcome: Outcome, rec: Recorder, r) -> float | None:
