@@ -92,7 +92,7 @@ class Actuation:
         if values.size == 1:
             return np.full(self.n_u, values[0])
         if values.size != self.n_u:
-            raise ConfigError(f"{key}: expected 1 or {self.n_u} values (one per plant input), got {values.size}")
+            raise ConfigError(f"{key}: expected {'1 value' if self.n_u == 1 else f'1 or {self.n_u} values'} (one per plant input), got {values.size}")
         return values
 
     @property

@@ -90,3 +90,71 @@ def test_failed_run_in_memory_keeps_its_final_theta(tmp_path):
     summary, rec, _, _ = execute(sc.load(path), 0)
     series = rec.arrays()
     _check_final(summary, series["t"], series["theta_norm"], rec.snapshots())
+
+
+# ---------------------------------------------------------------- 24: small ones
+
+@needs_fmus
+def test_fmu_info_prints_a_number_as_a_number():
+    res = cli("fmu", "info", str(FMU_DIR / "fmi3" / "StateSpace.fmu"))
+    assert res.returncode == 0, res.stderr
+    line = next(l for l in res.stdout.splitlines() if l.startswith("fixedInternalStepSize"))
+    assert line.split()[1] == "1", line                     # the attribute's value, not True
+
+
+@needs_fmus
+def test_generic_loop_warning_reaches_the_terminal(tmp_path):
+    text = (SCEN / "statespace_fmi3_lbkan.toml").read_text().replace('x0 = "fmu"', 'x0 = "fmu"\nobserve = ["x"]')
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    out = tmp_path / "run"
+    res = cli("run", str(path), "--fmu-dir", str(FMU_DIR), "--duration", "0.2", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    assert "generic loop, not the compiled one: observed FMU outputs" in res.stderr, res.stderr
+    assert "generic loop" not in (out / "fmu.log").read_text()
+
+
+def test_small_metrics_print_with_significant_digits(tmp_path):
+    # one sample, x(0) 1e-5 off a zero reference: rms_e = 1e-5, which 4 decimals print as 0.0000
+    path = tmp_path / "s.toml"
+    path.write_text("[run]\nduration = 0.001\n[plant]\nx0 = [1e-5, 0.0, 0.0, 0.0]\n"
+                    "[reference]\namplitude = [0.0, 0.0]\n")
+    res = cli("run", str(path), "--out", str(tmp_path / "run"))
+    assert res.returncode == 0, res.stderr
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert s["rms_e"] == pytest.approx(1e-5, rel=1e-9), s["rms_e"]
+    line = next(l for l in res.stdout.splitlines() if l.strip().startswith("rms_e"))
+    assert line.split()[1] == format(s["rms_e"], ".5g") and "e-0" in line.split()[1], line
+
+
+def test_one_value_is_not_1_or_1_values(tmp_path):
+    from cosim.config.plant import one_or
+
+    assert one_or(1) == "1 value" and one_or(4) == "1 or 4 values"
+
+
+@needs_fmus
+def test_u_const_count_message_for_one_input(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(f'[run]\nduration = 0.1\n[plant]\nkind = "fmu"\nfmu = "{FMU_DIR / "fmi3" / "Feedthrough.fmu"}"\n'
+                    'interface = "cs"\ninputs = ["Float64_continuous_input"]\n'
+                    '[controller]\nkind = "none"\nu_const = [1.0, 2.0]\n')
+    res = cli("run", str(path), "--out", str(tmp_path / "run"))
+    assert res.returncode == 2, res.stderr
+    assert "controller.u_const: expected 1 value (one per plant input" in res.stderr, res.stderr
+    assert "1 or 1" not in res.stderr
+
+
+@needs_fmus
+def test_observe_only_run_prints_na_and_keeps_the_fmu_state(tmp_path):
+    out = tmp_path / "run"
+    res = cli("run", str(SCEN / "stair_fmi3.toml"), "--fmu-dir", str(FMU_DIR), "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    lines = {l.split()[0]: l for l in res.stdout.splitlines()[1:] if l.strip()}
+    assert lines["rms_e"].split()[1] == "n/a" and lines["|theta|"].split()[1] == "n/a", res.stdout
+    s = json.loads((out / "summary.json").read_text())
+    assert s["x0_source"] == "fmu"
+    # Stair: one time for the one event, in the first line, the message and the summary
+    first = res.stdout.splitlines()[0]
+    assert "(t = 9 s)" in first and first.endswith("at t=9"), first
+    assert s["t_end"] == 9.0 and s["t_last_good"] == 9.0 and s["message"].endswith("at t=9")

@@ -164,9 +164,12 @@ def _run(args) -> int:
     plant = Path(scen.plant.fmu).name if scen.plant.kind == "fmu" else scen.plant.kind
     print(f"{m['controller']} on {plant}, seed {seed}: {how[outcome.status]} after {m['steps']} steps "
           f"(t = {m['t_end']:g} s){': ' + outcome.message if outcome.message else ''}")
-    print(f"  rms_e     {number(m['rms_e'])}   (t >= {scen.run.steady_from:g} s: {number(m['rms_e_ss'])})")
-    print(f"  rms_f     {number(m['rms_f'])}   (t >= {scen.run.steady_from:g} s: {number(m['rms_f_ss'])})")
-    print(f"  |theta|   {number(m['theta_norm_final'])} final, {number(m['theta_norm_max'])} max "
+    # Significant digits (1e-05 is not 0.0000); n/a where the run has no error (no states) or no θ̂.
+    sig = lambda key, defined=True: number(m[key], ".5g") if defined else "n/a"
+    has_e, has_theta = scen.plant.n > 0, scen.controller.kind not in ("none", "lqr")
+    print(f"  rms_e     {sig('rms_e', has_e)}   (t >= {scen.run.steady_from:g} s: {sig('rms_e_ss', has_e)})")
+    print(f"  rms_f     {sig('rms_f')}   (t >= {scen.run.steady_from:g} s: {sig('rms_f_ss')})")
+    print(f"  |theta|   {sig('theta_norm_final', has_theta)} final, {sig('theta_norm_max', has_theta)} max "
           f"(bound {scen.controller.theta_bar:g})")
     print(f"  speed     {number(m['steps_per_s'], ',.0f')} steps/s ({number(m['wall_s'], '.3f')} s)")
     if m.get("compiled"):

@@ -6,6 +6,11 @@ from dataclasses import dataclass, field
 
 from cosim.config.schema import FieldError, need, need_span
 
+def one_or(n: int) -> str:
+    """``"1 or 3 values"``, or ``"1 value"`` when n is 1 (not "1 or 1 values")."""
+    return "1 value" if n == 1 else f"1 or {n} values"
+
+
 #: Substeps per communication step: far above any real use, a typo cannot ask for hours per step.
 MAX_SUBSTEPS = 10_000
 
@@ -100,7 +105,7 @@ class PlantConfig:
         self.actuation()        # the maps and limits are checked here, at load
         for key in ("state_scale", "state_offset"):
             values = getattr(self, key)
-            need(len(values) in (0, 1, self.n), key, f"expected 1 or {self.n} values (one per state), got {len(values)}")
+            need(len(values) in (0, 1, self.n), key, f"expected {one_or(self.n)} (one per state), got {len(values)}")
         need(0.0 not in self.state_scale, "state_scale", f"expected non-zero values, got {list(self.state_scale)}")
         if self.kind == "fmu":
             need(bool(self.fmu), "fmu", "expected the path of the FMU file for kind = \"fmu\"")

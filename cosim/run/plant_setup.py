@@ -51,8 +51,10 @@ def _fmu_output_to(log_file) -> None:
     What an FMU's C code prints (``printf``, ``fprintf(stderr, ...)``) then
     lands in ``fmu.log`` and never in the tool's own output.  Once per run,
     not around every FMU call; the child reports to its parent through a pipe,
-    so nothing of the tool's own goes to these descriptors.  In the main
-    process (a library user's, or a test's) nothing is redirected.
+    so nothing of the tool's own goes to these descriptors — except its
+    warnings (logging): they go on to the terminal, through a copy of the
+    original descriptor 2 (:func:`_keep_tool_stderr`).  In the main process (a
+    library user's, or a test's) nothing is redirected.
     """
     import multiprocessing
     import os
@@ -65,6 +67,7 @@ def _fmu_output_to(log_file) -> None:
             stream.flush()
         except (OSError, ValueError):
             pass
+    _keep_tool_stderr()
     fd = os.open(log_file, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
         os.dup2(fd, 1)
@@ -73,13 +76,41 @@ def _fmu_output_to(log_file) -> None:
         os.close(fd)
 
 
+_TOOL_STDERR: list = []
+
+
+def _keep_tool_stderr() -> None:
+    """Once per child process: the tool's ``sys.stderr`` and logging's stream handlers onto a copy of
+    descriptor 2 as it is now (the terminal), before descriptor 2 goes to ``fmu.log``."""
+    import logging
+    import os
+    import sys
+
+    if _TOOL_STDERR:
+        return
+    old = sys.stderr
+    try:
+        err = os.fdopen(os.dup(2), "w", buffering=1, encoding=getattr(old, "encoding", None) or "utf-8",
+                        errors="backslashreplace")
+    except OSError:
+        return
+    _TOOL_STDERR.append(err)
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, logging.StreamHandler) and handler.stream in (old, sys.__stderr__):
+            handler.setStream(err)
+    sys.stderr = err
+
+
 def initial_state(cfg: sc.PlantConfig, plant, rng: np.random.Generator) -> tuple[np.ndarray | None, str]:
     """``(x0, source)``: x(0) given, drawn from ``rng``, or None to keep the plant's own (``"fmu"``).
 
     The default (``x0`` empty) draws, except for a plant that keeps its own
-    initial state by default (an FMU whose measured outputs are calculated).
+    initial state by default (an FMU whose measured outputs are calculated) or
+    has no states to draw (observe-only).
     """
     how = cfg.x0 if isinstance(cfg.x0, str) else ("given" if cfg.x0 else getattr(plant, "x0_default", "draw"))
+    if how == "draw" and not plant.output_names:      # no states (observe-only): nothing to draw
+        how = "fmu"
     if how == "given":
         return np.array(cfg.x0, dtype=float), "given"
     if how == "fmu":

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.config import scenario as sc
+from cosim.config.plant import one_or
 from cosim.errors import ConfigError
 from lbkan_fmu.errors import RunError
 from cosim.loop.master import FAILED, Outcome, simulate
@@ -119,7 +120,7 @@ def build_controller(scenario: sc.Scenario, rng: np.random.Generator, kind: str 
         n_u = len(plant.input_names) if plant is not None else scenario.plant.n
         u = c.u_const if len(c.u_const) != 1 else c.u_const * n_u
         if u and len(u) != n_u:
-            raise ConfigError(f"{scenario.source}: controller.u_const: expected 1 or {n_u} values (one per plant "
+            raise ConfigError(f"{scenario.source}: controller.u_const: expected {one_or(n_u)} (one per plant "
                               f"input: {', '.join(plant.input_names) if plant else n_u}), got {len(u)}")
         return ConstantInput(scenario.plant.n, u or [0.0] * n_u)
     net, cfg = build_network(scenario, kind)

@@ -33,6 +33,10 @@ _FLAGS = {"2.0": ("needsExecutionTool", "canHandleVariableCommunicationStepSize"
                   "canSerializeFMUState", "providesDirectionalDerivatives", "providesAdjointDerivatives",
                   "canBeInstantiatedOnlyOncePerProcess")}
 
+#: Interface attributes that are numbers, not flags (FMI 2.0 / 3.0).
+_NUMERIC_ATTRS = frozenset({"fixedInternalStepSize", "maxOutputDerivativeOrder",
+                            "recommendedIntermediateInputSmoothness"})
+
 
 def _one_line(exc: BaseException) -> str:
     text = str(exc).strip()
@@ -301,7 +305,9 @@ def _flags(path: Path, version: str) -> dict[str, dict[str, object]]:
         flags: dict[str, object] = {f: False for f in _FLAGS[version]}
         for k, v in el.attrib.items():
             if k != "modelIdentifier":
-                flags[k] = v in ("true", "1") if v in ("true", "false", "1", "0") else v
+                # a number ("1" of fixedInternalStepSize) stays a number: only flags are booleans
+                is_flag = k not in _NUMERIC_ATTRS and v in ("true", "false", "1", "0")
+                flags[k] = v in ("true", "1") if is_flag else v
         out[tag] = flags
     return out
 

@@ -20,7 +20,8 @@ def state_map(path, n: int, scale, offset):
     o = np.zeros(n) if offset is None or not len(offset) else np.array(offset, dtype=float).reshape(-1)
     s, o = (np.full(n, v[0]) if v.size == 1 else v for v in (s, o))
     if s.shape != (n,) or o.shape != (n,) or not np.all(np.isfinite(s) & (s != 0)) or not np.all(np.isfinite(o)):
-        raise ConfigError(f"FMU plant {path}: state_scale and state_offset must be 1 or {n} finite numbers "
+        count = "1 finite number" if n == 1 else f"1 or {n} finite numbers"
+        raise ConfigError(f"FMU plant {path}: state_scale and state_offset must be {count} "
                           f"(scale non-zero), got {np.asarray(scale).tolist()} and {np.asarray(offset).tolist()}")
     return None if np.all(s == 1.0) and np.all(o == 0.0) else (s, o)
 

@@ -59,9 +59,8 @@ class StatusPolicy:
             if t_reached is None or not math.isfinite(t_reached):
                 t_reached = t
             what = "asked to terminate (terminateSimulation)" if status == fmi.TERMINATE else "returned Discard"
-            # One time for the event: the time reached (the step's start only when it did not advance).
-            since = f" (in the step from t={t:g})" if t_reached != t else ""
-            self.terminated(t_reached, f"{call} {what} at t={t_reached:g}{since}{detail}")
+            # One time for the event, the time reached: the run's t_end and its last sample's.
+            self.terminated(t_reached, f"{call} {what} at t={t_reached:g}{detail}")
         label = fmi.LABELS.get(status, f"status {status}")
         message = f"{call} returned {label} at t={t:g}{detail}"
         self._end(message, "fatal" if status == fmi.FATAL else "error")
