@@ -158,3 +158,31 @@ def test_observe_only_run_prints_na_and_keeps_the_fmu_state(tmp_path):
     first = res.stdout.splitlines()[0]
     assert "(t = 9 s)" in first and first.endswith("at t=9"), first
     assert s["t_end"] == 9.0 and s["t_last_good"] == 9.0 and s["message"].endswith("at t=9")
+
+
+# ---------------------------------------------------------------- 25: a missing FMU
+
+def _one_line(res) -> str:
+    assert res.returncode == 2, (res.returncode, res.stdout, res.stderr)
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, res.stderr
+    return lines[0]
+
+
+def test_missing_reference_fmu_names_scenario_key_and_fmu_dir(tmp_path):
+    scen = SCEN / "vanderpol_fmi3_cs.toml"
+    line = _one_line(cli("run", str(scen), "--out", str(tmp_path / "o")))
+    assert f"{scen}: plant.fmu: FMU file {SCEN / 'fmi3' / 'VanDerPol.fmu'} does not exist" in line, line
+    assert "--fmu-dir" in line and "LBKAN_FMU_DIR" in line and "Reference FMUs" in line, line
+    assert not (tmp_path / "o").exists()          # refused before any folder is made
+    line = _one_line(cli("run", str(scen), "--fmu-dir", str(tmp_path), "--out", str(tmp_path / "o")))
+    assert f"FMU file {tmp_path / 'fmi3' / 'VanDerPol.fmu'} does not exist" in line
+    assert f"looked for in the FMU folder {tmp_path}, given by --fmu-dir or LBKAN_FMU_DIR" in line, line
+
+
+def test_missing_fmu_of_a_user_scenario(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text('[plant]\nkind = "fmu"\nfmu = "VanDerPoll.fmu"\nx0 = "fmu"\n[controller]\nkind = "none"\n')
+    line = _one_line(cli("run", str(path), "--out", str(tmp_path / "o")))
+    assert line.startswith(f"lbkan-fmu: error: {path}: plant.fmu: FMU file {tmp_path / 'VanDerPoll.fmu'} does "
+                           "not exist (looked for in the scenario's folder; another folder: --fmu-dir"), line

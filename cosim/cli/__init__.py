@@ -34,6 +34,9 @@ def load_scenario(path: str | None, duration: float | None = None, decimate: int
         scen = path
     else:
         scen = sc.Scenario() if path is None else sc.load(path, fmu_dir or os.environ.get("LBKAN_FMU_DIR") or None)
+    from cosim.run.plant_setup import check_fmu_files
+
+    check_fmu_files(scen, fmu_dir or os.environ.get("LBKAN_FMU_DIR") or None)   # the file and key named
     if duration is not None:
         scen = scen.replace(run__duration=duration)
     if decimate is not None:

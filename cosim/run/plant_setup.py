@@ -36,6 +36,38 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
                     event_tolerance=cfg.event_tolerance, state_scale=cfg.state_scale, state_offset=cfg.state_offset)
 
 
+def check_fmu_files(scen: sc.Scenario, fmu_dir=None) -> None:
+    """Every FMU file the scenario names exists; else a one-line error naming the scenario file, the key
+    and where a relative path was looked for (``fmu_dir``: ``--fmu-dir`` or ``$LBKAN_FMU_DIR``, if given).
+
+    Called as a scenario is loaded (``cosim.cli.load_scenario``), before any output folder is made.
+    """
+    for key, kind, name in (("plant.fmu", scen.plant.kind, scen.plant.fmu),
+                            ("controller.fmu", scen.controller.kind, scen.controller.fmu)):
+        if kind != "fmu" or not name or Path(name).exists():
+            continue
+        where = f"{scen.source}: {key}: "
+        try:
+            _check_fmu_built(name)
+        except ConfigError as exc:
+            raise ConfigError(where + str(exc)) from None
+        raise ConfigError(where + f"FMU file {name} does not exist" + _where_looked(scen, key, name, fmu_dir))
+
+
+def _where_looked(scen: sc.Scenario, key: str, name: str, fmu_dir) -> str:
+    path, source = Path(name), Path(scen.source)
+    if key == "plant.fmu" and fmu_dir is not None and Path(fmu_dir).resolve() in path.parents:
+        return f" (looked for in the FMU folder {fmu_dir}, given by --fmu-dir or LBKAN_FMU_DIR)"
+    if not source.is_file() or source.resolve().parent not in path.parents:
+        return ""
+    if key == "controller.fmu":
+        return " (a relative path is looked for in the scenario's folder)"
+    if "reference-fmus" in source.resolve().parts:
+        return (" (looked for in the scenario's folder: the Modelica Reference FMUs are not in the repository; "
+                "give the folder that holds fmi2/ and fmi3/ with --fmu-dir DIR or LBKAN_FMU_DIR)")
+    return " (looked for in the scenario's folder; another folder: --fmu-dir DIR or LBKAN_FMU_DIR)"
+
+
 def _check_fmu_built(path: str) -> None:
     """A missing FMU that is one of the project's own: say the command that builds it."""
     from fmus import FMU_NAMES
