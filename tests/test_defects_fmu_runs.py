@@ -186,3 +186,12 @@ def test_missing_fmu_of_a_user_scenario(tmp_path):
     line = _one_line(cli("run", str(path), "--out", str(tmp_path / "o")))
     assert line.startswith(f"lbkan-fmu: error: {path}: plant.fmu: FMU file {tmp_path / 'VanDerPoll.fmu'} does "
                            "not exist (looked for in the scenario's folder; another folder: --fmu-dir"), line
+
+
+def test_missing_project_fmu_names_scenario_key_and_build_command(tmp_path):
+    path = tmp_path / "rb.toml"
+    path.write_text('[plant]\nkind = "fmu"\nfmu = "rigid_body_fmi2.fmu"\nx0 = "fmu"\n[controller]\nkind = "none"\n')
+    line = _one_line(cli("run", str(path), "--out", str(tmp_path / "o")))
+    assert line.startswith(f"lbkan-fmu: error: {path}: plant.fmu: FMU file {tmp_path / 'rigid_body_fmi2.fmu'} "
+                           "does not exist"), line
+    assert line.endswith(f"build it with `lbkan-fmu fmu build --out {tmp_path} rigid_body_fmi2`"), line

@@ -15,8 +15,9 @@ from cosim.config import scenario as sc
 from cosim.errors import ConfigError
 
 
-def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
-    """The plant the scenario names; an FMU is checked and instantiated here (one-line errors for bad input)."""
+def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None, source: str = ""):
+    """The plant the scenario names; an FMU is checked and instantiated here (one-line errors for bad input;
+    ``source``: the scenario file, named in the error of a project FMU not built yet)."""
     if cfg.kind == "four_state":
         from plants.four_state import FourStatePlant
 
@@ -25,7 +26,10 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
     from plants.fmu.archive import ArchiveLimits
     from plants.fmu.plant import FMUPlant
 
-    _check_fmu_built(cfg.fmu)
+    try:
+        _check_fmu_built(cfg.fmu)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: plant.fmu: {exc}" if source else str(exc)) from None
 
     limits = ArchiveLimits(max_total_bytes=int(cfg.max_archive_mib * 2**20), max_members=cfg.max_archive_members)
     if log_file is not None:
@@ -46,11 +50,9 @@ def check_fmu_files(scen: sc.Scenario, fmu_dir=None) -> None:
                             ("controller.fmu", scen.controller.kind, scen.controller.fmu)):
         if kind != "fmu" or not name or Path(name).exists():
             continue
+        if Path(name).stem in _project_fmus():
+            continue    # said with the command that builds it as the plant is built (after the --out checks)
         where = f"{scen.source}: {key}: "
-        try:
-            _check_fmu_built(name)
-        except ConfigError as exc:
-            raise ConfigError(where + str(exc)) from None
         raise ConfigError(where + f"FMU file {name} does not exist" + _where_looked(scen, key, name, fmu_dir))
 
 
@@ -68,11 +70,16 @@ def _where_looked(scen: sc.Scenario, key: str, name: str, fmu_dir) -> str:
     return " (looked for in the scenario's folder; another folder: --fmu-dir DIR or LBKAN_FMU_DIR)"
 
 
+def _project_fmus():
+    from fmus import FMU_NAMES
+
+    return FMU_NAMES
+
+
 def _check_fmu_built(path: str) -> None:
     """A missing FMU that is one of the project's own: say the command that builds it."""
-    from fmus import FMU_NAMES
     p = Path(path)
-    if not p.exists() and p.suffix == ".fmu" and p.stem in FMU_NAMES:
+    if not p.exists() and p.suffix == ".fmu" and p.stem in _project_fmus():
         raise ConfigError(f"FMU file {p} does not exist; it is one of the project's FMUs: build it with "
                           f"`lbkan-fmu fmu build --out {p.parent} {p.stem}`")
 

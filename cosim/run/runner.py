@@ -175,7 +175,7 @@ def setup(scenario: sc.Scenario, seed: int, kind: str | None = None, log_file=No
     n = scenario.plant.n
     p = scenario.plant
     reference = Sinusoid.draw(scenario.reference, n, ref_rng)
-    plant = build_plant(p, scenario.run.t0, log_file)
+    plant = build_plant(p, scenario.run.t0, log_file, scenario.source)
     try:
         x0, x0_source = initial_state(p, plant, plant_rng)
         controller = build_controller(scenario, ctrl_rng, kind, plant=plant)
