@@ -99,7 +99,7 @@ class PlantSpec:
     sel_x0: Selection | None        # where x(0) goes: the states' start values or x0_parameters
     x0_base: tuple[float, ...]      # sel_x0's values before x(0) is placed (start values)
     real_type: str
-    start_groups: tuple[tuple[str, tuple[int, ...], tuple, int], ...]   # (type, vrs, values, n_values)
+    start_groups: tuple[tuple[str, tuple[int, ...], tuple, int, bool], ...]  # (type, vrs, values, n, structural)
     x0_problem: str | None
     x0_default: str                 # "fmu" when the measured outputs are calculated, else "draw"
     can_get_set_state: bool
@@ -244,7 +244,7 @@ def validate(path, md, names, inputs, states, drift, kind, start_values, integra
            "x0_parameters, or keep the FMU's own (x0 = \"fmu\")"))
     calculated = any(e.var.initial == "calculated" or not _settable(e.var) for e in elements["states"])
 
-    starts: dict[str, tuple[list, list, list]] = {}
+    starts: dict[tuple[str, bool], tuple[list, list, list]] = {}     # by (type, structural)
     for name, value in start_values.items():
         v = _lookup(path, res.by_name, name, "a start value", [x.name for x in mv if _settable(x)])
         if not _settable(v):
@@ -253,7 +253,7 @@ def validate(path, md, names, inputs, states, drift, kind, start_values, integra
         checked = [_check_value(path, v, x, real) for x in res.flat_start(v, value)]
         if v.type not in setters:
             raise ConfigError(f"FMU {path}: start value for {name!r}: {v.type} variables are not supported")
-        vrs, vals, sizes = starts.setdefault(v.type, ([], [], []))
+        vrs, vals, sizes = starts.setdefault((v.type, v.causality == "structuralParameter"), ([], [], []))
         vrs.append(v.valueReference)
         vals.extend(checked)
         sizes.append(len(checked))
@@ -282,7 +282,7 @@ def validate(path, md, names, inputs, states, drift, kind, start_values, integra
         sel_inputs=tuple(sel["inputs"]), sel_states=first("states"), sel_drift=first("drift"),
         sel_observe=tuple(sel["observe"]), sel_x0=sel_x0, x0_base=tuple(x0_base),
         real_type=real[0],
-        start_groups=tuple((t, tuple(vrs), tuple(vals), sum(sizes)) for t, (vrs, vals, sizes) in starts.items()),
+        start_groups=tuple((t, tuple(vrs), tuple(vals), sum(sizes), st) for (t, st), (vrs, vals, sizes) in starts.items()),
         x0_problem=x0_problem, x0_default="fmu" if calculated and not elements["x0_parameters"] else "draw",
         can_get_set_state=bool(iface.canGetAndSetFMUstate), n_continuous=nx, n_event_indicators=nz,
         state_index=state_index)

@@ -44,6 +44,7 @@ from plants.fmu.description import PlantSpec, fmu_info, format_fmu_info, read_de
 from plants.fmu.ports import Observing, Ports
 from plants.fmu.status import StateSnapshots, StatusPolicy
 from plants.fmu.state_map import mapped_step, state_map
+from plants.fmu.structural import set_start_values
 
 __all__ = ["FMUPlant", "fmu_info", "format_fmu_info"]
 
@@ -206,8 +207,7 @@ class FMUPlant(StatusPolicy, StateSnapshots, Observing):
             self._initialized = False
             check(b.terminate(), b.name("terminate"), t0)
             check(b.reset(), b.name("reset"), t0)
-        for type_name, vrs, values, _ in self._spec.start_groups:
-            check(*b.set_values(type_name, vrs, values), t0)
+        set_start_values(self, b, self._spec.start_groups, t0)
         if x0 is not None and x0.size:
             x0_sel = self._spec.sel_x0
             check(*b.set_values(x0_sel.type, x0_sel.vrs, self._fmu_units(x0, x0_sel)), t0)
