@@ -124,14 +124,14 @@ def ended_by_plant(exc: PlantTerminated, k: int, t: float, n_steps: int, u, refe
 
     The sample ``k`` (taken before the step) is kept; when the step advanced
     (``exc.t > t``) it counts as done, and the state the plant reached
-    (``exc.state``, if it could tell it) is given to the observers as the
+    (``exc.state``, if it could tell it and it is finite) is given to the observers as the
     sample ``k + 1`` at ``exc.t``, with ``u`` as held over the step (unless that
     is past the run's last sample).
     """
     advanced = exc.t > t
     kept = k + 1
     state = getattr(exc, "state", None)
-    if advanced and state is not None and k + 1 < n_steps:
+    if advanced and state is not None and k + 1 < n_steps and np.all(np.isfinite(state)):
         xd, _ = reference(exc.t)
         for obs in observers:
             obs.observe(k + 1, exc.t, state, xd, u, sample)
