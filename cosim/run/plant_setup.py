@@ -137,7 +137,20 @@ def _keep_tool_stderr() -> None:
     for handler in logging.getLogger().handlers:
         if isinstance(handler, logging.StreamHandler) and handler.stream in (old, sys.__stderr__):
             handler.setStream(err)
+            handler.addFilter(_once())      # a batch worker runs many runs: each line said once by it
     sys.stderr = err
+
+
+def _once():
+    seen: set[str] = set()
+
+    def new(record) -> bool:
+        text = record.getMessage()
+        if text in seen:
+            return False
+        seen.add(text)
+        return True
+    return new
 
 
 def initial_state(cfg: sc.PlantConfig, plant, rng: np.random.Generator) -> tuple[np.ndarray | None, str]:
