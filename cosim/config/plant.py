@@ -6,6 +6,11 @@ from dataclasses import dataclass, field
 
 from cosim.config.schema import FieldError, need, need_span
 
+def one_or(n: int) -> str:
+    """``"1 or 3 values"``, or ``"1 value"`` when n is 1 (not "1 or 1 values")."""
+    return "1 value" if n == 1 else f"1 or {n} values"
+
+
 #: Substeps per communication step: far above any real use, a typo cannot ask for hours per step.
 MAX_SUBSTEPS = 10_000
 
@@ -35,7 +40,9 @@ class PlantConfig:
     parameters that receive x(0) (default: the states' own start values),
     n values in all, an array counting by its elements; ``observe`` further
     outputs recorded into the time series (numeric and Boolean; String and
-    Binary changes go to ``fmu.log``); ``event_tolerance`` the width (s) to
+    Binary changes go to ``fmu.log``); ``observe_nonfinite``: ``"fail"`` (the
+    default) ends the run failed at the first NaN or infinite observed output,
+    naming it, ``"allow"`` records it as it is; ``event_tolerance`` the width (s) to
     which a model-exchange state event is located; ``max_archive_mib``,
     ``max_archive_members``: extraction caps.
 
@@ -66,6 +73,7 @@ class PlantConfig:
     start_values: dict[str, float] = field(default_factory=dict)
     x0_parameters: tuple[str, ...] = ()
     observe: tuple[str, ...] = ()
+    observe_nonfinite: str = "fail"
     event_tolerance: float = 1e-10
     max_archive_mib: float = 1024.0
     max_archive_members: int = 10_000
@@ -91,11 +99,13 @@ class PlantConfig:
         need(self.max_archive_mib > 0 and self.max_archive_members > 0, "max_archive_mib", "expected limits > 0")
         need(not isinstance(self.x0, str) or self.x0 in ("draw", "fmu"), "x0",
              f"expected numbers, \"draw\" or \"fmu\", got {self.x0!r}")
+        need(self.observe_nonfinite in ("fail", "allow"), "observe_nonfinite",
+             f"expected \"fail\" or \"allow\", got {self.observe_nonfinite!r}")
         need(self.event_tolerance > 0, "event_tolerance", f"expected a number > 0, got {self.event_tolerance}")
         self.actuation()        # the maps and limits are checked here, at load
         for key in ("state_scale", "state_offset"):
             values = getattr(self, key)
-            need(len(values) in (0, 1, self.n), key, f"expected 1 or {self.n} values (one per state), got {len(values)}")
+            need(len(values) in (0, 1, self.n), key, f"expected {one_or(self.n)} (one per state), got {len(values)}")
         need(0.0 not in self.state_scale, "state_scale", f"expected non-zero values, got {list(self.state_scale)}")
         if self.kind == "fmu":
             need(bool(self.fmu), "fmu", "expected the path of the FMU file for kind = \"fmu\"")

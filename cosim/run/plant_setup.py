@@ -15,8 +15,9 @@ from cosim.config import scenario as sc
 from cosim.errors import ConfigError
 
 
-def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
-    """The plant the scenario names; an FMU is checked and instantiated here (one-line errors for bad input)."""
+def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None, source: str = ""):
+    """The plant the scenario names; an FMU is checked and instantiated here (one-line errors for bad input;
+    ``source``: the scenario file, named in the error of a project FMU not built yet)."""
     if cfg.kind == "four_state":
         from plants.four_state import FourStatePlant
 
@@ -25,7 +26,10 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
     from plants.fmu.archive import ArchiveLimits
     from plants.fmu.plant import FMUPlant
 
-    _check_fmu_built(cfg.fmu)
+    try:
+        _check_fmu_built(cfg.fmu)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: plant.fmu: {exc}" if source else str(exc)) from None
 
     limits = ArchiveLimits(max_total_bytes=int(cfg.max_archive_mib * 2**20), max_members=cfg.max_archive_members)
     if log_file is not None:
@@ -36,11 +40,46 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None):
                     event_tolerance=cfg.event_tolerance, state_scale=cfg.state_scale, state_offset=cfg.state_offset)
 
 
+def check_fmu_files(scen: sc.Scenario, fmu_dir=None) -> None:
+    """Every FMU file the scenario names exists; else a one-line error naming the scenario file, the key
+    and where a relative path was looked for (``fmu_dir``: ``--fmu-dir`` or ``$LBKAN_FMU_DIR``, if given).
+
+    Called as a scenario is loaded (``cosim.cli.load_scenario``), before any output folder is made.
+    """
+    for key, kind, name in (("plant.fmu", scen.plant.kind, scen.plant.fmu),
+                            ("controller.fmu", scen.controller.kind, scen.controller.fmu)):
+        if kind != "fmu" or not name or Path(name).exists():
+            continue
+        if Path(name).stem in _project_fmus():
+            continue    # said with the command that builds it as the plant is built (after the --out checks)
+        where = f"{scen.source}: {key}: "
+        raise ConfigError(where + f"FMU file {name} does not exist" + _where_looked(scen, key, name, fmu_dir))
+
+
+def _where_looked(scen: sc.Scenario, key: str, name: str, fmu_dir) -> str:
+    path, source = Path(name), Path(scen.source)
+    if key == "plant.fmu" and fmu_dir is not None and Path(fmu_dir).resolve() in path.parents:
+        return f" (looked for in the FMU folder {fmu_dir}, given by --fmu-dir or LBKAN_FMU_DIR)"
+    if not source.is_file() or source.resolve().parent not in path.parents:
+        return ""
+    if key == "controller.fmu":
+        return " (a relative path is looked for in the scenario's folder)"
+    if "reference-fmus" in source.resolve().parts:
+        return (" (looked for in the scenario's folder: the Modelica Reference FMUs are not in the repository; "
+                "give the folder that holds fmi2/ and fmi3/ with --fmu-dir DIR or LBKAN_FMU_DIR)")
+    return " (looked for in the scenario's folder; another folder: --fmu-dir DIR or LBKAN_FMU_DIR)"
+
+
+def _project_fmus():
+    from fmus import FMU_NAMES
+
+    return FMU_NAMES
+
+
 def _check_fmu_built(path: str) -> None:
     """A missing FMU that is one of the project's own: say the command that builds it."""
-    from fmus import FMU_NAMES
     p = Path(path)
-    if not p.exists() and p.suffix == ".fmu" and p.stem in FMU_NAMES:
+    if not p.exists() and p.suffix == ".fmu" and p.stem in _project_fmus():
         raise ConfigError(f"FMU file {p} does not exist; it is one of the project's FMUs: build it with "
                           f"`lbkan-fmu fmu build --out {p.parent} {p.stem}`")
 
@@ -51,8 +90,10 @@ def _fmu_output_to(log_file) -> None:
     What an FMU's C code prints (``printf``, ``fprintf(stderr, ...)``) then
     lands in ``fmu.log`` and never in the tool's own output.  Once per run,
     not around every FMU call; the child reports to its parent through a pipe,
-    so nothing of the tool's own goes to these descriptors.  In the main
-    process (a library user's, or a test's) nothing is redirected.
+    so nothing of the tool's own goes to these descriptors — except its
+    warnings (logging): they go on to the terminal, through a copy of the
+    original descriptor 2 (:func:`_keep_tool_stderr`).  In the main process (a
+    library user's, or a test's) nothing is redirected.
     """
     import multiprocessing
     import os
@@ -65,6 +106,7 @@ def _fmu_output_to(log_file) -> None:
             stream.flush()
         except (OSError, ValueError):
             pass
+    _keep_tool_stderr()
     fd = os.open(log_file, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
         os.dup2(fd, 1)
@@ -73,13 +115,54 @@ def _fmu_output_to(log_file) -> None:
         os.close(fd)
 
 
+_TOOL_STDERR: list = []
+
+
+def _keep_tool_stderr() -> None:
+    """Once per child process: the tool's ``sys.stderr`` and logging's stream handlers onto a copy of
+    descriptor 2 as it is now (the terminal), before descriptor 2 goes to ``fmu.log``."""
+    import logging
+    import os
+    import sys
+
+    if _TOOL_STDERR:
+        return
+    old = sys.stderr
+    try:
+        err = os.fdopen(os.dup(2), "w", buffering=1, encoding=getattr(old, "encoding", None) or "utf-8",
+                        errors="backslashreplace")
+    except OSError:
+        return
+    _TOOL_STDERR.append(err)
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, logging.StreamHandler) and handler.stream in (old, sys.__stderr__):
+            handler.setStream(err)
+            handler.addFilter(_once())      # a batch worker runs many runs: each line said once by it
+    sys.stderr = err
+
+
+def _once():
+    seen: set[str] = set()
+
+    def new(record) -> bool:
+        text = record.getMessage()
+        if text in seen:
+            return False
+        seen.add(text)
+        return True
+    return new
+
+
 def initial_state(cfg: sc.PlantConfig, plant, rng: np.random.Generator) -> tuple[np.ndarray | None, str]:
     """``(x0, source)``: x(0) given, drawn from ``rng``, or None to keep the plant's own (``"fmu"``).
 
     The default (``x0`` empty) draws, except for a plant that keeps its own
-    initial state by default (an FMU whose measured outputs are calculated).
+    initial state by default (an FMU whose measured outputs are calculated) or
+    has no states to draw (observe-only).
     """
     how = cfg.x0 if isinstance(cfg.x0, str) else ("given" if cfg.x0 else getattr(plant, "x0_default", "draw"))
+    if how == "draw" and not plant.output_names:      # no states (observe-only): nothing to draw
+        how = "fmu"
     if how == "given":
         return np.array(cfg.x0, dtype=float), "given"
     if how == "fmu":

@@ -17,10 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from cosim.config import scenario as sc
+from cosim.config.plant import one_or
 from cosim.errors import ConfigError
 from lbkan_fmu.errors import RunError
 from cosim.loop.master import FAILED, Outcome, simulate
-from cosim.run.companions import companion_arrays, companions, metrics_checked
+from cosim.run.companions import companion_arrays, companions, metrics_checked, write_strings
 from cosim.run.plant_setup import build_plant, initial_state
 from cosim.loop.observers import Recorder
 from cosim.loop.reference import Sinusoid
@@ -119,7 +120,7 @@ def build_controller(scenario: sc.Scenario, rng: np.random.Generator, kind: str 
         n_u = len(plant.input_names) if plant is not None else scenario.plant.n
         u = c.u_const if len(c.u_const) != 1 else c.u_const * n_u
         if u and len(u) != n_u:
-            raise ConfigError(f"{scenario.source}: controller.u_const: expected 1 or {n_u} values (one per plant "
+            raise ConfigError(f"{scenario.source}: controller.u_const: expected {one_or(n_u)} (one per plant "
                               f"input: {', '.join(plant.input_names) if plant else n_u}), got {len(u)}")
         return ConstantInput(scenario.plant.n, u or [0.0] * n_u)
     net, cfg = build_network(scenario, kind)
@@ -174,7 +175,7 @@ def setup(scenario: sc.Scenario, seed: int, kind: str | None = None, log_file=No
     n = scenario.plant.n
     p = scenario.plant
     reference = Sinusoid.draw(scenario.reference, n, ref_rng)
-    plant = build_plant(p, scenario.run.t0, log_file)
+    plant = build_plant(p, scenario.run.t0, log_file, scenario.source)
     try:
         x0, x0_source = initial_state(p, plant, plant_rng)
         controller = build_controller(scenario, ctrl_rng, kind, plant=plant)
@@ -235,7 +236,9 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         raise
     rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=drift,
                    snapshot_every=snap_every, sink=sink, n_u=len(s.plant.input_names), **sizes)
-    rec.companions = companions(s.controller, s.plant, r.n_steps, r.record_every)
+    rec.u_map = getattr(s.plant, "sent_inputs", None)      # an FMU's integer inputs: what it got
+    rec.companions = companions(s.controller, s.plant, r.n_steps, r.record_every,
+                                scenario.plant.observe_nonfinite)
     fmu = fast and scenario.plant.kind == "fmu"
     if not fast:
         reason = "fast path off (fast=False)"
@@ -281,6 +284,10 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
             close_controller(ctrl)
     wall = time.perf_counter() - start - outcome.compile_s
     outcome = metrics_checked(outcome, rec)
+    final = ctrl.sample
+    t_last = _last_sample_time(outcome, rec, r)
+    if t_last is not None:      # a run that ended early: θ̂ where it stopped (a full run's last snapshot)
+        rec.final_snapshot(t_last, final)
     summary = {
         "controller": ctrl.name,
         "seed": int(seed),
@@ -288,11 +295,11 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         "message": outcome.message,
         "steps": outcome.steps,
         "t_end": outcome.t_end,
-        "t_last_good": r.t0 + (outcome.steps - 1) * r.step if outcome.steps else None,
+        "t_last_good": t_last,
         "loop": GENERIC if reason else FMU_COMPILED if fmu else FUSED,
         "loop_reason": reason,
         **rec.metrics(),
-        "theta_norm_final": float(ctrl.sample.theta_norm),
+        "theta_norm_final": _final_norm(final, outcome.steps < r.n_steps),
         "wall_s": wall,
         "compile_s": outcome.compile_s, "compiled": outcome.compiled,
         "steps_per_s": outcome.steps / wall if wall > 0 else float("inf"),
@@ -305,6 +312,22 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     if hasattr(s.plant, "event_times"):
         summary["event_times"] = list(s.plant.event_times)
     return summary, rec, outcome, s
+
+
+def _final_norm(sample, early: bool) -> float:
+    """``theta_norm_final``: the controller's ‖θ̂‖; for a run that ended early, the norm of the θ̂ its
+    final snapshot holds (:meth:`cosim.loop.observers.Recorder.final_snapshot`), whatever loop ran."""
+    if early and np.size(sample.theta):
+        return float(np.linalg.norm(sample.theta))
+    return float(sample.theta_norm)
+
+
+def _last_sample_time(outcome: Outcome, rec: Recorder, r) -> float | None:
+    """The time of the last sample kept: ``t0 + (steps − 1) h``, or where the plant ended the run when
+    the state it reached is kept beside its last step (:func:`cosim.loop.master.ended_by_plant`)."""
+    if rec.steps > outcome.steps:
+        return outcome.t_end
+    return r.t0 + (outcome.steps - 1) * r.step if outcome.steps else None
 
 
 def write_results(out: Path, scenario: sc.Scenario, summary: dict, rec: Recorder) -> None:
@@ -331,6 +354,7 @@ def run_folder(scenario: sc.Scenario, seed: int, out: Path, kind: str | None = N
 
         observers = [ProgressObserver(progress)]
     log_file = make_dir(out) / FMU_LOG if fmu else None
-    summary, rec, _, _ = execute(scenario, seed, kind=kind, observers=observers, log_file=log_file, out=out)
+    summary, rec, _, s = execute(scenario, seed, kind=kind, observers=observers, log_file=log_file, out=out)
+    write_strings(out, s.plant)
     write_results(out, scenario, summary, rec)
     return summary

@@ -18,16 +18,11 @@ no further call on the instance and raises :class:`RunError`.  In every case
 the extraction folder is removed; ``reset()`` starts over with a fresh copy
 and ``close()`` still works.
 
-Model exchange: the plant integrates the FMU itself with a fixed-step
-classical RK4 (or forward Euler), ``n_substeps`` solver steps per
-communication step, stage times ``ts + hs/2``, ``ts + hs`` with
-``ts = t + s*hs`` from the substep index (never accumulated) and ``u`` held,
-exactly the arithmetic of :class:`plants.FourStatePlant`; time events are
-stepped to and state events located (:mod:`plants.fmu.model_exchange`).
-
-Variables may be FMI 3.0 arrays or their elements (:mod:`plants.fmu.variables`);
-inputs and observed outputs may be of any numeric or Boolean type
-(:mod:`plants.fmu.ports`).
+Model exchange: the plant integrates the FMU itself (:mod:`plants.fmu.model_exchange`,
+fixed-step RK4 or Euler, the arithmetic of :class:`plants.FourStatePlant`;
+time events stepped to, state events located).  Variables may be FMI 3.0
+arrays or their elements (:mod:`plants.fmu.variables`); inputs and observed
+outputs of any numeric or Boolean type (:mod:`plants.fmu.ports`).
 """
 
 from __future__ import annotations
@@ -46,10 +41,10 @@ from plants.fmu import binding as fmi
 from plants.fmu.archive import ArchiveLimits, extract_fmu
 from plants.fmu.model_exchange import ModelExchange
 from plants.fmu.description import PlantSpec, fmu_info, format_fmu_info, read_description, validate
-from plants.fmu.ports import Ports, recorded_dtype
-from plants.fmu.variables import TEXT_TYPES
+from plants.fmu.ports import Observing, Ports
 from plants.fmu.status import StateSnapshots, StatusPolicy
 from plants.fmu.state_map import mapped_step, state_map
+from plants.fmu.structural import set_start_values
 
 __all__ = ["FMUPlant", "fmu_info", "format_fmu_info"]
 
@@ -57,7 +52,7 @@ log = logging.getLogger("plants.fmu.plant")
 _instances = count(1)
 
 
-class FMUPlant(StatusPolicy, StateSnapshots):
+class FMUPlant(StatusPolicy, StateSnapshots, Observing):
     """An FMU as a plant: ``u`` -> the FMU's inputs, outputs = the named state variables.
 
     Parameters
@@ -203,6 +198,7 @@ class FMUPlant(StatusPolicy, StateSnapshots):
         self._stepper = self._not_ready
         self._ended = None
         self._event_times = []
+        self._final = None
         if self._b is None:
             self._open()
         b, check = self._b, self._check_setup
@@ -211,8 +207,7 @@ class FMUPlant(StatusPolicy, StateSnapshots):
             self._initialized = False
             check(b.terminate(), b.name("terminate"), t0)
             check(b.reset(), b.name("reset"), t0)
-        for type_name, vrs, values, _ in self._spec.start_groups:
-            check(*b.set_values(type_name, vrs, values), t0)
+        set_start_values(self, b, self._spec.start_groups, t0)
         if x0 is not None and x0.size:
             x0_sel = self._spec.sel_x0
             check(*b.set_values(x0_sel.type, x0_sel.vrs, self._fmu_units(x0, x0_sel)), t0)
@@ -297,6 +292,8 @@ class FMUPlant(StatusPolicy, StateSnapshots):
         """
         if not self.drift_names:
             return None
+        if self._final is not None and not self._initialized:     # ended by the FMU: f where it stopped
+            return self._final[0].copy()
         if not self._initialized or self._ports is None:
             raise RuntimeError(f"FMUPlant {self.path.name}: drift() needs a running FMU (call reset())")
         f = np.array(self._ports.read_drift(math.nan), copy=True)
@@ -308,21 +305,7 @@ class FMUPlant(StatusPolicy, StateSnapshots):
         return bool(self.drift_names)
 
     # ------------------------------------------------------------ optional plant methods (plants.protocol)
-
-    @property
-    def observe_groups(self) -> list[tuple[np.dtype, tuple[str, ...]]]:
-        """``(dtype, labels)`` of each array :meth:`observed` returns (numeric and Boolean outputs)."""
-        return [(recorded_dtype(sel.type), sel.labels) for sel in self._spec.sel_observe
-                if sel.type not in TEXT_TYPES]
-
-    def observed(self, t: float) -> list[np.ndarray]:
-        """The ``observe`` outputs now, grouped as :attr:`observe_groups` (reused arrays: copy to keep).
-
-        String and Binary outputs are not returned: each change is written to the log.
-        """
-        if self._ports is None or not self._initialized:
-            raise RuntimeError(f"FMUPlant {self.path.name}: observed() needs a running FMU (call reset())")
-        return self._ports.observed(t)
+    # observe_groups, observed, sent_inputs, text_changes: plants.fmu.ports.Observing
 
     @property
     def event_times(self) -> list[float]:
@@ -349,8 +332,7 @@ class FMUPlant(StatusPolicy, StateSnapshots):
         self.close()
 
     def __del__(self):
-        # A safety net only (the instance is freed and the folder removed even if
-        # the user forgot close()); never raise from a finaliser.
+        # A safety net only (close() forgotten); never raise from a finaliser.
         try:
             if not getattr(self, "_closed", True):
                 self.close()
