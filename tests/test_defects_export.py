@@ -397,7 +397,8 @@ def test_a_signal_during_the_compile_kills_it_and_removes_the_temporaries(tmp_pa
             proc.kill()
             proc.communicate()
     assert proc.returncode == 130, err
-    assert err.splitlines()[-1] == "lbkan-fmu: interrupted" and "Traceback" not in err, err
+    assert err.splitlines()[-1] in ("lbkan-fmu: interrupted", f"lbkan-fmu: interrupted: signal {signal.Signals(sig).name}") \
+        and "Traceback" not in err, err
     time.sleep(0.2)
     assert _processes_mentioning(str(private), proc.pid) == [], compilers
     assert [p.name for p in private.iterdir()] == []          # no export-* folder, no cc* temporary

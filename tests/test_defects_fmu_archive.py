@@ -14,12 +14,14 @@ import pytest
 
 from lbkan_fmu.errors import ConfigError
 from plants.fmu.archive import ArchiveLimits, extract_fmu
+from tests.fmu_access import reference_fmus
 
 ROOT = Path(__file__).resolve().parents[1]
-FMU_DIR = Path(os.environ.get("LBKAN_FMU_DIR") or ROOT.parent / "shared" / "fmus" / "reference-fmus")
+REFERENCE = reference_fmus("fmi3/Dahlquist.fmu")
+FMU_DIR = REFERENCE.folder or Path("/nonexistent")
 DAHLQUIST = FMU_DIR / "fmi3" / "Dahlquist.fmu"
 pytestmark = pytest.mark.filterwarnings("ignore:Duplicate name:UserWarning")   # zipfile warns as it writes them
-needs_fmus = pytest.mark.skipif(not DAHLQUIST.is_file(), reason=f"Reference FMUs not found at {FMU_DIR}")
+needs_fmus = REFERENCE.skipif()
 
 
 def rezip_with_duplicate(src: Path, dst: Path, member: str, first: bytes | None = None) -> Path:

@@ -14,10 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.fmu_access import reference_fmus
+
 ROOT = Path(__file__).resolve().parents[1]
-FMU_DIR = Path(os.environ.get("LBKAN_FMU_DIR") or ROOT.parent / "shared" / "fmus" / "reference-fmus")
-pytestmark = pytest.mark.skipif(not (FMU_DIR / "fmi3").is_dir(), reason=f"Reference FMUs not found at {FMU_DIR} "
-                                                                        "(set LBKAN_FMU_DIR)")
+REFERENCE = reference_fmus("fmi2", "fmi3")
+FMU_DIR = REFERENCE.folder or Path("/nonexistent")
+pytestmark = REFERENCE.skipif()
 
 
 def cli_run(tmp_path: Path, plant: str, name: str = "s", duration: float = 1.0, step: float = 0.1,

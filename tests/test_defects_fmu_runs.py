@@ -11,11 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.fmu_access import reference_fmus
+
 ROOT = Path(__file__).resolve().parents[1]
-FMU_DIR = Path(os.environ.get("LBKAN_FMU_DIR") or ROOT.parent / "shared" / "fmus" / "reference-fmus")
+REFERENCE = reference_fmus("fmi2", "fmi3")
+FMU_DIR = REFERENCE.folder or Path("/nonexistent")
 SCEN = ROOT / "scenarios" / "reference-fmus"
-needs_fmus = pytest.mark.skipif(not (FMU_DIR / "fmi3").is_dir(), reason=f"Reference FMUs not found at {FMU_DIR} "
-                                                                         "(set LBKAN_FMU_DIR)")
+needs_fmus = REFERENCE.skipif()
 
 
 def cli(*args, cwd=ROOT, env_dir: bool = False):

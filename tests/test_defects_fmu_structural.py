@@ -20,11 +20,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.fmu_access import reference_fmus
+
 ROOT = Path(__file__).resolve().parents[1]
-FMU_DIR = Path(os.environ.get("LBKAN_FMU_DIR") or ROOT.parent / "shared" / "fmus" / "reference-fmus")
+REFERENCE = reference_fmus("fmi3/StateSpace.fmu")
+FMU_DIR = REFERENCE.folder or Path("/nonexistent")
 STATESPACE = FMU_DIR / "fmi3" / "StateSpace.fmu"
-needs_fmus = pytest.mark.skipif(not STATESPACE.is_file(), reason=f"Reference FMUs not found at {FMU_DIR} "
-                                                                  "(set LBKAN_FMU_DIR)")
+needs_fmus = REFERENCE.skipif()
 
 N2 = """[run]
 duration = 0.5

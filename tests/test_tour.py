@@ -22,8 +22,9 @@ from pathlib import Path
 
 import pytest
 
+from tests.fmu_access import reference_fmus
+
 ROOT = Path(__file__).resolve().parents[1]
-SHARED_FMUS = ROOT.parent / "shared" / "fmus" / "reference-fmus"
 
 
 def tour_commands(readme: str) -> list[str]:
@@ -37,13 +38,6 @@ def tour_commands(readme: str) -> list[str]:
         if words:
             commands.append(shlex.join(words))
     return commands
-
-
-def _fmu_dir() -> Path | None:
-    given = os.environ.get("LBKAN_FMU_DIR")
-    if given:
-        return Path(given)
-    return SHARED_FMUS if SHARED_FMUS.is_dir() else None
 
 
 #: What each step must print (a word of its one-line "what it shows"), by the command's start.
@@ -75,10 +69,10 @@ def test_tour_commands_are_the_readmes():
 
 def test_tour_runs(tmp_path):
     """Every command of the tour exits 0 in a fresh folder and prints what its line says."""
-    fmu_dir = _fmu_dir()
-    if fmu_dir is None or not fmu_dir.is_dir():
-        pytest.skip(f"the tour's third-party step needs the Reference FMUs: set LBKAN_FMU_DIR, or put them in "
-                    f"{SHARED_FMUS} (neither exists)")
+    found = reference_fmus("fmi3/StateSpace.fmu")
+    if found.folder is None:
+        pytest.skip(f"the tour's third-party step: {found.reason}")
+    fmu_dir = found.folder
     shutil.copytree(ROOT / "scenarios", tmp_path / "scenarios")
     (tmp_path / "Reference-FMUs").symlink_to(fmu_dir.resolve(), target_is_directory=True)
     env = {**{k: v for k, v in os.environ.items() if k != "LBKAN_FMU_DIR"},
