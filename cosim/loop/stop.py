@@ -76,6 +76,25 @@ def handling():
         _state["signal"] = 0            # a later run in this process (a library user's) starts afresh
 
 
+@contextlib.contextmanager
+def sigterm_as_interrupt(message: str = ""):
+    """SIGTERM raises ``KeyboardInterrupt(message)`` inside the block, as SIGINT does, for commands
+    with no chunked loop to stop (``fmu export``'s compile, ``reproduce`` between its phases); main
+    thread only, elsewhere a no-op (signals reach the main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def raise_interrupt(signum, frame):
+        raise KeyboardInterrupt(message)
+
+    old = signal.signal(signal.SIGTERM, raise_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
 def in_child() -> None:
     """In a forked child: the parent's children are not this one's (a stop asked before the
     fork stays asked)."""

@@ -15,12 +15,10 @@ temporaries removed either way (the CLI then exits 130 with one line).
 
 from __future__ import annotations
 
-import contextlib
-import signal
-import threading
 from pathlib import Path
 
 from cosim.config import scenario as sc
+from cosim.loop.stop import sigterm_as_interrupt
 from cosim.run.runner import build_controller, load_init_for, streams
 from lbkan_fmu.errors import ConfigError
 
@@ -61,22 +59,6 @@ def export_controller(scenario: sc.Scenario, out: Path, kind: str | None = None,
     state_scale, state_offset = scenario.plant.state_map()
     spec = ExportSpec.from_controller(ctrl, fmi_version, actuation=scenario.plant.actuation(),
                                       state_scale=state_scale, state_offset=state_offset)
-    with _sigterm_interrupts():
+    with sigterm_as_interrupt("signal SIGTERM"):
         return export_fmu(spec, out, cc), spec
 
-
-def _on_sigterm(signum, frame):
-    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
-
-
-@contextlib.contextmanager
-def _sigterm_interrupts():
-    """SIGTERM raises ``KeyboardInterrupt`` inside the block (main thread only; elsewhere a no-op)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.signal(signal.SIGTERM, _on_sigterm)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)

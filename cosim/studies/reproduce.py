@@ -11,13 +11,12 @@ writes and the three ``init-<network>.npz`` files.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import signal
 import time
 from pathlib import Path
 
 from cosim.config import scenario as sc
+from cosim.loop.stop import sigterm_as_interrupt
 from cosim.storage.batch import write_table
 from cosim.storage.init_files import save_init
 from cosim.storage.folders import Lock, claim_folder
@@ -69,7 +68,7 @@ def reproduce(scenario: sc.Scenario, settings: Settings, out: Path, progress=Non
     (the init files of the finished searches and the finished runs stay on disk; no table); between
     them, SIGTERM is a KeyboardInterrupt as SIGINT is (main thread only).
     """
-    with Lock(make_dir(out), "reproduce"), _sigterm_interrupts():
+    with Lock(make_dir(out), "reproduce"), sigterm_as_interrupt():
         claim_folder(out, "reproduce", force)
         return _reproduce(scenario, settings, Path(out), progress, log, batch_progress, phase)
 
@@ -108,24 +107,6 @@ def _reproduce(scenario, settings, out, progress, log, batch_progress, phase):
     say("done")
     return batch, rows, searches
 
-
-@contextlib.contextmanager
-def _sigterm_interrupts():
-    """SIGTERM raises KeyboardInterrupt inside, as SIGINT does (between the phases that handle both
-    themselves: a search, the runs), so that a terminated ``reproduce`` ends like an interrupted one."""
-    import threading
-
-    def raise_interrupt(signum, frame):
-        raise KeyboardInterrupt
-
-    if threading.current_thread() is not threading.main_thread():     # signals reach the main thread only
-        yield
-        return
-    old = signal.signal(signal.SIGTERM, raise_interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
 
 
 def table_rows(batch) -> list[dict]:
