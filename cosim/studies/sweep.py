@@ -146,16 +146,18 @@ def sweep(base: sc.Scenario, axes: dict, mode: str, kinds, seeds, out: Path, opt
 def _sweep(base, axes, mode, kinds, seeds, out, options, progress, write_tables, specs, digest, client):
     with Lock(out):
         resuming = check_folder(out, digest, options.resume, options.force)
-        _clean(out, everything=not resuming)
         wanted = {s.id for s in specs}
         done = {k: v for k, v in read_journal(out).items() if k in wanted} if resuming else {}
         if options.retry_failed:
             done = {k: v for k, v in done.items() if v.get("status") != "failed"}
         reused = len(done)
+        todo = [s for s in specs if s.id not in done]
+        if todo:        # a scenario the controllers cannot be built for is refused before the folder changes
+            _check(base, kinds, seeds[0])
+        _clean(out, everything=not resuming)
         write_manifest(out, digest, base, axes, mode, specs,
                        {"controllers": list(kinds), "seeds": [seeds[0], seeds[-1] + 1] if seeds else [],
                         "keep": options.keep})
-        todo = [s for s in specs if s.id not in done]
         journal = Journal(out, fresh=not resuming)
         for r in done.values():
             journal.append(r)           # the journal of a resumed sweep stays whole after a retry
@@ -164,7 +166,6 @@ def _sweep(base, axes, mode, kinds, seeds, out, options, progress, write_tables,
         old = signal.signal(signal.SIGTERM, _on_sigterm)
         try:
             if todo:
-                _check(base, kinds, seeds[0])
                 if options.executor == "local":
                     warm_up(base, kinds)
                 _run(options, todo, (base, out, options.keep), out, done, journal, progress, len(specs), reused,
