@@ -63,3 +63,18 @@ def test_a_resume_that_changes_the_batch_is_refused(tmp_path, capsys):
     assert (out / "summary.json").read_text() == before
     # the same batch resumes (nothing left to run)
     assert main(["compare", "--runs", "2", "--controllers", "lbkan,lqr", "--resume", *SHORT, "--out", str(out)]) == 0
+
+
+def test_a_sweep_resume_that_changes_the_controllers_is_refused(tmp_path, capsys):
+    """``sweep --resume`` is the same rule as compare's (compare is the sweep without axes)."""
+    out = tmp_path / "s"
+    axis = ["--set", "controller.lbkan.gamma=4.2,10"]
+    assert main(["sweep", *axis, "--runs", "1", "--controllers", "lbkan,lqr", *SHORT, "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["sweep", *axis, "--runs", "1", "--controllers", "lbkan", "--resume", *SHORT,
+                 "--out", str(out)]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"lbkan-fmu: error: {out}: the batch there ran --controllers lbkan,lqr; --resume continues only the same "
+        f"batch (not lbkan): use --controllers lbkan,lqr, or --force to start over")
+    assert main(["sweep", *axis, "--runs", "1", "--controllers", "lbkan,lqr", "--resume", *SHORT,
+                 "--out", str(out)]) == 0

@@ -28,6 +28,7 @@ from cosim.storage.sweep_files import (JOURNAL, MANIFEST, RUNS_CSV, RUNS_PARQUET
                                        group_summary, read_journal, scenario_hash, write_group_summary,
                                        write_manifest, write_runs)
 from cosim.run.isolate import run_one
+from cosim.storage.folders import check_resume
 from cosim.studies.sweep_runs import check_task, failed_row, run_folder, run_spec, temporary, warm_up
 
 EXECUTORS = ("local", "dask")
@@ -146,6 +147,8 @@ def sweep(base: sc.Scenario, axes: dict, mode: str, kinds, seeds, out: Path, opt
 def _sweep(base, axes, mode, kinds, seeds, out, options, progress, write_tables, specs, digest, client):
     with Lock(out):
         resuming = check_folder(out, digest, options.resume, options.force)
+        if resuming:            # the same sweep only: other controllers or seeds are another batch
+            check_resume(out, list(kinds), [seeds[0], seeds[-1] + 1] if seeds else [])
         wanted = {s.id for s in specs}
         done = {k: v for k, v in read_journal(out).items() if k in wanted} if resuming else {}
         if options.retry_failed:
