@@ -82,3 +82,10 @@ def test_package_never_points_at_shared():
                  for p in (ROOT / top).rglob("*") if p.is_file() and p.suffix in (".py", ".toml", ".md", ".c", ".h")
                  and "../shared" in p.read_text(encoding="utf-8", errors="replace")]
     assert offenders == []
+
+
+def test_no_figure_is_left_to_measure():
+    """Every figure of the README and the site was measured: no placeholder token is left."""
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    token = "TODO-" + "MEASURE"
+    assert [p.relative_to(ROOT).as_posix() for p in pages if token in p.read_text(encoding="utf-8")] == []
