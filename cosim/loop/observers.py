@@ -203,6 +203,14 @@ class Recorder:
         self.steps = 0
         self.status = "running"
 
+    @classmethod
+    def for_cost(cls, n_steps: int, n: int, h: float, plant, controller) -> "Recorder":
+        """A Recorder for a search candidate's ``J`` over ``n_steps``: one row and one snapshot kept, the
+        sums ``acc`` that ``J = h · acc[F2]`` reads; ``plant``'s drift, ``controller``'s sample sizes."""
+        sample = controller.sample
+        return cls(n_steps, n_steps, n, h, n_steps * h, drift=plant.drift, snapshot_every=n_steps,
+                   n_params=sample.theta.size, n_nodes=sample.node_ranges.shape[1], n_u=len(plant.input_names))
+
     def kernel_arrays(self) -> RecorderArrays:
         return RecorderArrays(self.every, self.k_steady, self.t, self.x, self.xd, self.u, self.e, self.f,
                               self.phi_hat, self.theta_norm, self.acc, self.snapshot_every, self.snap_t,

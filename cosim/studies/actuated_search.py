@@ -50,10 +50,7 @@ def candidate_cost(scenario: sc.Scenario, kind: str, horizon: float, search_seed
     s = _objects(scenario, kind, horizon, search_seed)
     r = scenario.replace(run__duration=horizon).run
     n_steps = r.n_steps
-    sample = s.controller.sample
-    rec = Recorder(n_steps, n_steps, scenario.plant.n, r.step, horizon, drift=s.plant.drift,
-                   snapshot_every=n_steps, n_params=sample.theta.size, n_nodes=sample.node_ranges.shape[1],
-                   n_u=len(s.plant.input_names))
+    rec = Recorder.for_cost(n_steps, scenario.plant.n, r.step, s.plant, s.controller)
     s.controller.reset(theta0)      # kept as θ̂(0): simulate's reset starts from it
     outcome = simulate(s.plant, s.controller, s.reference, r.t0, r.step, n_steps, [rec], s.x0,
                        state_limit=r.state_limit)

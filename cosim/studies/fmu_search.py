@@ -95,10 +95,7 @@ def candidate_cost(scenario: sc.Scenario, kind: str, horizon: float, search_seed
     s = _objects(scenario, kind, horizon, search_seed)
     r = scenario.replace(run__duration=horizon).run
     n_steps = r.n_steps
-    sample = s.controller.sample
-    rec = Recorder(n_steps, n_steps, scenario.plant.n, r.step, horizon, drift=s.plant.drift,
-                   snapshot_every=n_steps, n_params=sample.theta.size, n_nodes=sample.node_ranges.shape[1],
-                   n_u=len(s.plant.input_names))
+    rec = Recorder.for_cost(n_steps, scenario.plant.n, r.step, s.plant, s.controller)
     why = fmu_reason(s.plant, s.controller, s.reference, [rec])
     if why:
         raise ConfigError(f"init-search on FMU {scenario.plant.fmu}: the compiled FMU loop cannot run it ({why})")
