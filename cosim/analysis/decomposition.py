@@ -35,6 +35,7 @@ from cosim.analysis.figures import save
 from cosim.storage.batch import is_batch
 from cosim.storage.names import SCENARIO, SNAPSHOTS, SUMMARY
 from cosim.storage.run_folder import read_json, read_npz, scenario_controller
+from lbkan_fmu import registry
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.networks.kan import KAN
 
@@ -70,7 +71,7 @@ def load_kan(folder: Path) -> KAN:
         import tomllib
 
         try:
-            table = tomllib.loads(path.read_text(encoding="utf-8"))["controller"]["lbkan"]
+            table = tomllib.loads(path.read_text(encoding="utf-8"))["controller"][registry.KAN]
             d = sc.KANConfig()
             return KAN(tuple(table.get("widths", d.widths)), int(table.get("grid_size", d.grid_size)),
                        int(table.get("spline_order", d.spline_order)),
@@ -94,13 +95,13 @@ def kan_run(folder: Path) -> tuple[KAN, dict]:
     if not folder.is_dir():
         raise ConfigError(f"{folder}: no such folder")
     if is_batch(folder) and not (folder / SNAPSHOTS).is_file():
-        kan_runs = sorted((folder / "runs" / "lbkan").glob("seed*"))
+        kan_runs = sorted((folder / "runs" / registry.KAN).glob("seed*"))
         hint = f", e.g. {kan_runs[0]}" if kan_runs else " (it has no runs/lbkan/)"
         raise ConfigError(f"{folder}: a compare folder; give one of its Lb-KAN run folders{hint}")
     kind = run_controller(folder)
     if kind is None:
         raise ConfigError(f"{folder}: no summary.json or scenario.toml (is this a run folder?)")
-    if kind != "lbkan":
+    if kind != registry.KAN:
         raise ConfigError(f"{folder}: controller is {kind!r}; the functional decomposition needs an Lb-KAN run "
                           "(controller lbkan)")
     kan = load_kan(folder)

@@ -51,6 +51,7 @@ from cosim.analysis.figures import (E_LABEL, F_LABEL, T_LABEL, colour, figure, f
 from cosim.storage.batch import batch_runs, controller_order, is_batch
 from cosim.storage.names import SNAPSHOTS, SUMMARY, TIMESERIES
 from cosim.storage.run_folder import Run, check_dir, is_run, label, scenario_values
+from lbkan_fmu import registry
 from lbkan_fmu.errors import ConfigError
 
 
@@ -118,7 +119,7 @@ def plot_run(folder: Path, out: Path) -> list[Path]:
         ax.legend(loc="lower right")
         written.append(save(fig, out / "theta_norm.png"))
 
-    if run.controller == "lbkan" and (Path(folder) / SNAPSHOTS).is_file():
+    if run.controller == registry.KAN and (Path(folder) / SNAPSHOTS).is_file():
         from cosim.analysis.decomposition import plot_decomposition
 
         written += plot_decomposition(folder, out)
@@ -293,7 +294,7 @@ def plot_batch(folder: Path, out: Path) -> list[Path]:
                                         steady, t_grid[-1], how))
         written.append(_states_figure(rep, out / f"states_{tag}.png", f"States — {desc}"))
         written.append(_control_figure(rep, out / f"control_{tag}.png", f"Control input — {desc}"))
-        kan = [r for r in rep if r.controller == "lbkan" and (r.folder / SNAPSHOTS).is_file()]
+        kan = [r for r in rep if r.controller == registry.KAN and (r.folder / SNAPSHOTS).is_file()]
         if kan:
             from cosim.analysis.decomposition import plot_decomposition
 

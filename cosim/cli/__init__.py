@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from cosim.cli.parser import EXIT_CONFIG, EXIT_OK, EXIT_RUN_FAILED
+from lbkan_fmu import registry
 
 EXIT_STDOUT_CLOSED = 141
 
@@ -46,7 +47,7 @@ def load_scenario(path: str | None, duration: float | None = None, decimate: int
         scen = scen.replace(run__record_every=decimate)
     if inits:
         from cosim.storage.init_files import read_init
-        from cosim.run.runner import load_init_for
+        from cosim.run.build import load_init_for
         from cosim.studies.reproduce import with_inits
 
         files = {read_init(f).kind: Path(f).resolve() for f in inits}
@@ -68,9 +69,7 @@ def check_inits(scen, kinds, seeds) -> None:
     be ignored); a file whose search seed is one of the evaluation ``seeds``
     is refused (the search scenario must differ from every evaluated one).
     """
-    from cosim.run.runner import NETWORK_KINDS
-
-    for kind in NETWORK_KINDS:
+    for kind in registry.networks():
         path = getattr(scen.controller, kind).init
         if path and kind in kinds:
             # Only here: the search's module brings its compiled loops, which a run without init files never uses.
@@ -138,8 +137,9 @@ def _run_isolated(scen, seed: int, out: Path) -> dict:
         if kept["samples_kept"]:
             message += (f"; {kept['samples_kept']} samples up to t = {kept['t_last_good']:g} s kept in "
                         f"{out / TIMESERIES}")
-        fmus = [f for kind, f in ((scen.plant.kind, scen.plant.fmu), (scen.controller.kind, scen.controller.fmu))
-                if kind == "fmu"]
+        fmus = [f for is_fmu, f in ((scen.plant.kind == "fmu", scen.plant.fmu),
+                                    (registry.has_role(scen.controller.kind, registry.FMU), scen.controller.fmu))
+                if is_fmu]
         raise RunError(f"{' or '.join(fmus)}: {message}; the FMU's log is in {out / 'fmu.log'}")
     raise RunError(res.message)
 
@@ -165,7 +165,7 @@ def _run(args) -> int:
     from cosim.storage.folders import writing_run
 
     with writing_run(out, scen, seed, args.force, lambda note: print(f"lbkan-fmu: {note}", file=sys.stderr)):
-        isolated = scen.plant.kind == "fmu" or scen.controller.kind == "fmu"
+        isolated = scen.plant.kind == "fmu" or registry.has_role(scen.controller.kind, registry.FMU)
         summary = _run_isolated(scen, seed, out) if isolated else run_folder(scen, seed, out)
     m = summary
     outcome = Outcome(m["steps"], m["t_end"], m["status"], m["message"])
@@ -176,7 +176,7 @@ def _run(args) -> int:
           f"(t = {m['t_end']:g} s){': ' + outcome.message if outcome.message else ''}")
     # Significant digits (1e-05 is not 0.0000); n/a where the run has no error (no states) or no θ̂.
     sig = lambda key, defined=True: number(m[key], ".5g") if defined else "n/a"
-    has_e, has_theta = scen.plant.n > 0, scen.controller.kind not in ("none", "lqr")
+    has_e, has_theta = scen.plant.n > 0, registry.estimates(scen.controller.kind)
     print(f"  rms_e     {sig('rms_e', has_e)}   (t >= {scen.run.steady_from:g} s: {sig('rms_e_ss', has_e)})")
     print(f"  rms_f     {sig('rms_f')}   (t >= {scen.run.steady_from:g} s: {sig('rms_f_ss')})")
     print(f"  |theta|   {sig('theta_norm_final', has_theta)} final, {sig('theta_norm_max', has_theta)} max "
@@ -191,11 +191,11 @@ def _run(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from cosim.studies.compare import DEFAULT_KINDS, batch_kinds, compare, format_table
+    from cosim.studies.compare import batch_kinds, compare, format_table
     from cosim.studies.sweep_cli import batch_bar, batch_options
 
     scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or (), args.fmu_dir,
-                         kinds=args.controllers or list(DEFAULT_KINDS))
+                         kinds=args.controllers or list(registry.defaults()))
     args.controllers = batch_kinds(scen, args.controllers, lambda text: print(f"lbkan-fmu: warning: {text}",
                                                                               file=sys.stderr))
     seed = scen.run.seed if args.seed is None else args.seed

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 
+from lbkan_fmu import registry
+
 #: Exit codes: success; a run failed (or its results could not all be written); usage or configuration.
 EXIT_OK, EXIT_RUN_FAILED, EXIT_CONFIG = 0, 1, 2
 
@@ -46,14 +48,12 @@ def _positive_float(text: str) -> float:
 
 
 def _controller_list(text: str) -> list[str]:
-    from cosim.config.scenario import CONTROLLER_KINDS
-
-    kinds = [k.strip() for k in text.split(",") if k.strip()]
+    kinds, valid = [k.strip() for k in text.split(",") if k.strip()], ", ".join(registry.names())
     for k in kinds:
-        if k not in CONTROLLER_KINDS:
-            raise argparse.ArgumentTypeError(f"unknown controller {k!r}; valid: {', '.join(CONTROLLER_KINDS)}")
+        if registry.get(k) is None:
+            raise argparse.ArgumentTypeError(f"unknown controller {k!r}; valid: {valid}")
     if not kinds or len(set(kinds)) != len(kinds):
-        raise argparse.ArgumentTypeError(f"expected distinct names from {', '.join(CONTROLLER_KINDS)}, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected distinct names from {valid}, got {text!r}")
     return kinds
 
 
@@ -116,8 +116,9 @@ def build_parser(commands) -> argparse.ArgumentParser:
     _scenario_arguments(cmp_, "first seed (default: [run] seed)")
     cmp_.add_argument("--runs", type=_positive_int, default=20, metavar="N", help="number of seeds (default 20)")
     cmp_.add_argument("--controllers", type=_controller_list, metavar="A,B,..",
-                      help="controllers, the first compared with the others (default lbkan,lbdnn,lblstm,lqr; "
-                           "fmu, the scenario's controller FMU, when its [controller] kind is fmu)")
+                      help=f"controllers ({','.join(registry.names())}), the first compared with the others "
+                           f"(default {','.join(registry.defaults())}; fmu, the scenario's controller FMU, when its "
+                           "[controller] kind is fmu)")
     from cosim.studies.sweep_cli import add_batch_arguments, add_sweep_parser
 
     add_batch_arguments(cmp_, _positive_int, _positive_float)
@@ -131,7 +132,7 @@ def build_parser(commands) -> argparse.ArgumentParser:
                                "the horizon of the closed loop on one search scenario (its own seed); write the best "
                                "θ̂(0) for run/compare --init.",
                    scenario=True)
-    ins.add_argument("--controller", required=True, choices=("lbkan", "lbdnn", "lblstm"))
+    ins.add_argument("--controller", required=True, choices=registry.networks())
     _search_arguments(ins)
     ins.add_argument("--seed", type=_nonneg_int, help="search seed (default 1000000, never an evaluation seed)")
     ins.add_argument("--out", metavar="FILE.npz", help="output file (default: results/init-<controller>.npz)")
@@ -186,7 +187,7 @@ def build_parser(commands) -> argparse.ArgumentParser:
                                "init file, the law and its update) and build a co-simulation FMU with the system C "
                                "compiler; its sources/ and build.sh rebuild it elsewhere.",
                    scenario=True)
-    exp.add_argument("--controller", choices=("lbkan", "lbdnn", "lblstm"),
+    exp.add_argument("--controller", choices=registry.exportable(),
                      help="which controller (default: [controller] kind)")
     exp.add_argument("--seed", type=_nonneg_int, help="θ̂(0) is this run seed's draw (default: [run] seed)")
     exp.add_argument("--init", metavar="FILE.npz", help="θ̂(0) from an init-search file instead (default: none)")

@@ -21,6 +21,7 @@ from pathlib import Path
 from cosim.config.plant import MAX_SUBSTEPS, PlantConfig  # noqa: F401  (re-exported)
 from cosim.config.schema import FieldError, build, need, need_span
 from cosim.config.toml_file import TOO_DEEP, read_toml
+from lbkan_fmu import registry
 from lbkan_fmu.errors import ConfigError
 
 #: Size limits, far above any real use, that keep a typo from asking for
@@ -204,16 +205,12 @@ class LQRConfig:
         need(bool(self.a) == bool(self.b), "a", "give both a and b, or neither")
 
 
-#: The controllers a scenario can name, in the order ``compare`` lists them by default.
-CONTROLLER_KINDS = ("lbkan", "lbdnn", "lblstm", "lqr", "none", "fmu")
-
-
 @dataclass(frozen=True)
 class ControllerConfig:
     """``[controller]``: which controller ``run`` uses and the shared law gains.
 
-    ``kind``: one of :data:`CONTROLLER_KINDS`.  ``k_e``, ``k_s``: feedback
-    and sliding gains (shared by the Lyapunov-based controllers, as in the
+    ``kind``: a kind of :mod:`lbkan_fmu.registry` (its table: the field of its name).  ``k_e``,
+    ``k_s``: feedback and sliding gains (shared by the Lyapunov-based controllers, as in the
     paper's comparison); ``theta_bar``: projection radius; ``init_low``,
     ``init_high``: ``θ̂(0) ~ U(init_low, init_high)``.  ``kind = "none"``
     runs observe-only: the plant's inputs held at zero, or at ``u_const``
@@ -236,16 +233,20 @@ class ControllerConfig:
     fmu: str = ""
 
     def __post_init__(self):
-        need(self.kind in CONTROLLER_KINDS, "kind",
-              f"expected one of {', '.join(CONTROLLER_KINDS)}, got {self.kind!r}")
-        if self.kind == "fmu":
+        need(registry.get(self.kind) is not None, "kind",
+              f"expected one of {', '.join(registry.names())}, got {self.kind!r}")
+        if registry.has_role(self.kind, registry.FMU):
             need(bool(self.fmu) and Path(self.fmu).is_file(), "fmu",
-                 f"expected an existing controller FMU file for kind = \"fmu\", got {self.fmu!r}")
+                 f"expected an existing controller FMU file for kind = \"{self.kind}\", got {self.fmu!r}")
         need(self.k_e > 0, "k_e", f"expected a number > 0, got {self.k_e}")
         need(self.k_s >= 0, "k_s", f"expected a number >= 0, got {self.k_s}")
         need(self.theta_bar > 0, "theta_bar", f"expected a number > 0, got {self.theta_bar}")
         need(self.init_low <= self.init_high, "init_low", f"must not exceed init_high ({self.init_high})")
         need_span(self.init_low, self.init_high, "init_low", strict=False)
+
+
+def _with_widths(ctrl=None) -> list[str]:     # the kinds whose table has ``widths``: the ends are the plant's n
+    return [k for k in registry.tables() if hasattr(getattr(ctrl or ControllerConfig(), k, None), "widths")]
 
 
 @dataclass(frozen=True)
@@ -262,13 +263,13 @@ class Scenario:
         n = self.plant.n
         x0 = self.plant.x0
         need(isinstance(x0, str) or len(x0) in (0, n), "plant.x0", f"expected {n} values or none, got {len(x0)}")
-        if self.controller.kind == "none":      # observe-only: no network, no model, any number of inputs
+        if registry.has_role(self.controller.kind, registry.CONSTANT):   # observe-only: no network, no model
             return
         try:
             self.plant.check_actuated()
         except FieldError as exc:
             raise FieldError(f"plant.{exc.key}", str(exc)) from None
-        for name in ("lbkan", "lbdnn"):
+        for name in _with_widths(self.controller):
             w = getattr(self.controller, name).widths
             need(w[0] == n and w[-1] == n, f"controller.{name}.widths",
                   f"first and last width must equal the plant's state dimension {n}, got {list(w)}")
@@ -311,7 +312,7 @@ def _follow_plant(data: dict, base: Path | None, fmu_base: Path | None = None) -
     ctrl = data.get("controller")
     if isinstance(ctrl, dict) and base is not None:
         ctrl = data["controller"] = dict(ctrl)
-        for name in ("lbkan", "lbdnn", "lblstm"):
+        for name in registry.networks():
             table = ctrl.get(name)
             if isinstance(table, dict) and isinstance(table.get("init"), str) and table["init"]:
                 if not Path(table["init"]).is_absolute():
@@ -333,8 +334,8 @@ def _follow_plant(data: dict, base: Path | None, fmu_base: Path | None = None) -
     if n is None or not isinstance(ctrl, dict):
         return data
     ctrl = data["controller"] = dict(ctrl)
-    for name, cfg in (("lbkan", KANConfig()), ("lbdnn", DNNConfig())):
-        table = ctrl.get(name, {})
+    for name in _with_widths():
+        table, cfg = ctrl.get(name, {}), getattr(ControllerConfig(), name)
         if isinstance(table, dict) and "widths" not in table:
             ctrl[name] = {**table, "widths": [n, *cfg.widths[1:-1], n]}
     return data
@@ -367,7 +368,6 @@ def from_dict(data: dict, source: str = "<dict>", base: Path | None = None, fmu_
     except RecursionError:          # values nested hundreds deep (the checks walk them recursively)
         raise ConfigError(f"{source}: {TOO_DEEP}") from None
     return dataclasses.replace(scenario, source=source)
-
 
 
 def load(path, fmu_dir=None) -> Scenario:

@@ -14,9 +14,10 @@ from typing import NamedTuple
 
 from cosim.config import scenario as sc
 from cosim.errors import ConfigError
+from lbkan_fmu import registry
 
 #: Controller sub-tables: an axis under ``controller.<name>`` is read by controller ``name`` only.
-CONTROLLER_TABLES = ("lbkan", "lbdnn", "lblstm", "lqr")
+CONTROLLER_TABLES = registry.tables()
 MODES = ("product", "zip")
 
 

@@ -1,7 +1,7 @@
 """``lbkan-fmu fmu export``: the controller a seeded run would use, as an FMU.
 
 ``θ̂(0)`` is exactly the one ``lbkan-fmu run --seed N`` starts from: the
-controller's own stream of the seed (:func:`cosim.run.runner.streams`), or
+controller's own stream of the seed (:func:`cosim.run.build.streams`), or
 the scenario's / the given init file.  Gains, network and the design step
 come from the scenario, and so do the defaults of the input map, the
 actuator limits, ``adapt_saturated`` and the state map (``[plant]`` keys);
@@ -21,11 +21,9 @@ import threading
 from pathlib import Path
 
 from cosim.config import scenario as sc
-from cosim.run.runner import build_controller, load_init_for, streams
+from cosim.run.build import build_controller, load_init_for, streams
+from lbkan_fmu import registry
 from lbkan_fmu.errors import ConfigError
-
-#: The controllers the C generator covers (the Lyapunov-based ones).
-EXPORTABLE = ("lbkan", "lbdnn", "lblstm")
 
 
 def export_controller(scenario: sc.Scenario, out: Path, kind: str | None = None, seed: int | None = None,
@@ -38,7 +36,7 @@ def export_controller(scenario: sc.Scenario, out: Path, kind: str | None = None,
     out : Path
         The ``.fmu`` file to write.
     kind : str, optional
-        ``lbkan``, ``lbdnn`` or ``lblstm`` (default ``[controller] kind``).
+        An exportable kind of :mod:`lbkan_fmu.registry` (default ``[controller] kind``).
     seed : int, optional
         The run seed whose ``θ̂(0)`` draw is exported (default ``[run] seed``).
     init : path, optional
@@ -52,9 +50,9 @@ def export_controller(scenario: sc.Scenario, out: Path, kind: str | None = None,
 
     out = check_output(Path(out))
     kind = kind or scenario.controller.kind
-    if kind not in EXPORTABLE:
+    if kind not in registry.exportable():
         raise ConfigError(f"cannot export controller {kind!r}: the C generator covers the Lyapunov-based "
-                          f"controllers {', '.join(EXPORTABLE)}")
+                          f"controllers {', '.join(registry.exportable())}")
     theta0 = None if init is None else load_init_for(init, scenario, kind)
     _, _, ctrl_rng = streams(scenario.run.seed if seed is None else seed)
     ctrl = build_controller(scenario, ctrl_rng, kind, theta0=theta0)

@@ -1,31 +1,26 @@
-"""One run from (scenario, seed): build the objects, simulate, write the results.
+"""One run from (scenario, seed): execute what :mod:`cosim.run.build` builds, write the results.
 
-Random draws come from the seed through independent ``numpy.random.Generator``
-streams, ``SeedSequence(seed).spawn(3)`` → (initial state, reference,
-controller initialisation), so that for a given seed ``x(0)`` and the
-trajectory are the same whatever the controller (whose draw count differs)
-and a run is reproducible from (scenario, seed) alone.
+The objects (plant, controller, reference, x(0), the Recorder) come from the composition root
+:mod:`cosim.run.build`; this module chooses the loop, runs it, and writes the run folder.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from cosim.config import scenario as sc
-from cosim.config.plant import one_or
-from cosim.errors import ConfigError
 from lbkan_fmu.errors import RunError
 from cosim.loop.master import FAILED, Outcome, simulate
-from cosim.run.companions import companion_arrays, companions, metrics_checked, write_strings
-from cosim.run.plant_setup import build_plant, initial_state
+from cosim.run.build import build_recorder, close_controller, setup
+# Re-exported: callers that build a run's objects from here before the composition root existed.
+from cosim.run.build import (RunSetup, architecture, build_controller, build_network,  # noqa: F401
+                             load_init_for, streams)
+from cosim.run.companions import companion_arrays, metrics_checked, write_strings
 from cosim.loop.observers import Recorder
-from cosim.loop.reference import Sinusoid
-from cosim.storage.init_files import load_init
 from cosim.storage.run_folder import write_run
 
 
@@ -34,167 +29,6 @@ FUSED, FMU_COMPILED, GENERIC = "fused", "fmu-compiled", "generic"
 LOOPS = (FUSED, FMU_COMPILED, GENERIC)
 
 _log = logging.getLogger(__name__)
-
-
-@dataclass
-class RunSetup:
-    """The objects of one run and the draws that made them."""
-
-    plant: object
-    controller: object
-    reference: Sinusoid
-    x0: np.ndarray | None
-    x0_source: str = "given"    # "given", "drawn" or "fmu" (the plant's own: x0 None)
-
-
-def streams(seed: int):
-    """The three generators of a run: ``(plant, reference, controller)``."""
-    return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)]
-
-
-def build_network(scenario: sc.Scenario, kind: str):
-    """The network description of the Lyapunov-based controller ``kind`` and its config table."""
-    c = scenario.controller
-    if kind == "lbkan":
-        from lbkan_fmu.networks.kan import KAN
-
-        cfg = c.lbkan
-        return KAN(cfg.widths, cfg.grid_size, cfg.spline_order, cfg.grid_ranges), cfg
-    if kind == "lbdnn":
-        from lbkan_fmu.networks.dnn import DNN
-
-        return DNN(c.lbdnn.widths), c.lbdnn
-    if kind == "lblstm":
-        from lbkan_fmu.networks.lstm import LSTM
-
-        return LSTM(scenario.plant.n, c.lblstm.units), c.lblstm
-    raise ConfigError(f"unknown controller {kind!r}; valid: {', '.join(sc.CONTROLLER_KINDS)}")
-
-
-#: Controllers that have a parameter vector to initialise.
-NETWORK_KINDS = ("lbkan", "lbdnn", "lblstm")
-
-
-def architecture(scenario: sc.Scenario, kind: str) -> dict:
-    """The scenario's network ``kind`` as a JSON-ready dict (what an initialisation file must match)."""
-    c = scenario.controller
-    if kind == "lbkan":
-        k = c.lbkan
-        return {"widths": list(k.widths), "grid_size": k.grid_size, "spline_order": k.spline_order,
-                "grid_ranges": [list(r) for r in k.grid_ranges]}
-    if kind == "lbdnn":
-        return {"widths": list(c.lbdnn.widths)}
-    if kind == "lblstm":
-        return {"n": scenario.plant.n, "units": c.lblstm.units}
-    raise ConfigError(f"controller {kind!r} has no parameters to initialise; valid: {', '.join(NETWORK_KINDS)}")
-
-
-def load_init_for(path, scenario: sc.Scenario, kind: str) -> np.ndarray:
-    """``θ̂(0)`` from the initialisation file ``path``, checked against the scenario's network ``kind``."""
-    arch = architecture(scenario, kind)
-    return load_init(path, kind, arch, build_network(scenario, kind)[0].num_params)
-
-
-def build_controller(scenario: sc.Scenario, rng: np.random.Generator, kind: str | None = None,
-                     theta0=None, plant=None):
-    """The controller ``kind`` (default ``[controller] kind``) as the scenario configures it.
-
-    ``θ̂(0)``: ``theta0`` if given, else the network's ``init`` file, else a
-    draw from ``rng`` (the controller's own stream: x(0) and the reference
-    are the same either way).  ``plant`` is needed only by an LQR without a
-    model in the scenario: it is linearised from the model the plant provides.
-    """
-    from lbkan_fmu.controller import LawGains, LyapunovController
-
-    c = scenario.controller
-    kind = kind or c.kind
-    if kind == "lqr":
-        return _build_lqr(scenario, plant)
-    if kind == "fmu":
-        from cosim.run.fmu_controller import FMUController
-
-        return FMUController(c.fmu, scenario.run.step, scenario.run.t0)
-    if kind == "none":
-        from lbkan_fmu.constant import ConstantInput
-
-        n_u = len(plant.input_names) if plant is not None else scenario.plant.n
-        u = c.u_const if len(c.u_const) != 1 else c.u_const * n_u
-        if u and len(u) != n_u:
-            raise ConfigError(f"{scenario.source}: controller.u_const: expected {one_or(n_u)} (one per plant "
-                              f"input: {', '.join(plant.input_names) if plant else n_u}), got {len(u)}")
-        return ConstantInput(scenario.plant.n, u or [0.0] * n_u)
-    net, cfg = build_network(scenario, kind)
-    if theta0 is None and cfg.init:
-        theta0 = load_init(cfg.init, kind, architecture(scenario, kind), net.num_params)
-    if theta0 is None:
-        theta0 = net.init_params(rng, c.init_low, c.init_high)
-    theta0 = _into_ball(theta0, c.theta_bar, cfg.init or f"U({c.init_low:g}, {c.init_high:g})^{net.num_params}")
-    gains = LawGains(k_e=c.k_e, k_s=c.k_s, gamma=cfg.gamma, theta_bar=c.theta_bar)
-    return LyapunovController(net, scenario.run.step, theta0, gains, name=kind)
-
-
-_said: set = set()
-
-
-def _into_ball(theta0, theta_bar: float, origin: str) -> np.ndarray:
-    """:func:`lbkan_fmu.controller.into_ball`, said once per ``origin`` (the file or the draw)."""
-    from lbkan_fmu.controller import into_ball
-
-    theta0, norm = into_ball(theta0, theta_bar)
-    if norm is not None and origin not in _said:
-        _said.add(origin)
-        _log.warning("θ̂(0) from %s has norm %.4g > theta_bar %g: projected onto the ball (scaled by %.4g)",
-                     origin, norm, theta_bar, theta_bar / norm)
-    return theta0
-
-
-def _build_lqr(scenario: sc.Scenario, plant):
-    from lbkan_fmu import linear
-
-    q = scenario.controller.lqr
-    n = scenario.plant.n
-    Q, R = np.array(q.q), np.array(q.r)
-    x_op = np.array(q.x_op) if q.x_op else None
-    common = dict(design=q.design, feedforward=q.feedforward, x_op=x_op)
-    h = scenario.run.step
-    if q.a:
-        return linear.lqr_for_model(np.array(q.a), np.array(q.b), h, Q if Q.size > 1 else Q[0],
-                                    R if R.size > 1 else R[0], **common)
-    Q = Q if Q.size == n else Q[0]
-    R = R if R.size == n else R[0]
-    act = scenario.plant.actuation()
-    if not act.identity:        # designed on the plant as seen in v, like every controller's output
-        from lbkan_fmu.actuation_kernels import InputMappedPlant
-
-        plant = InputMappedPlant(plant, act)
-    return linear.lqr_for_plant(plant, h, Q, R, **common)
-
-
-def setup(scenario: sc.Scenario, seed: int, kind: str | None = None, log_file=None) -> RunSetup:
-    plant_rng, ref_rng, ctrl_rng = streams(seed)
-    n = scenario.plant.n
-    p = scenario.plant
-    reference = Sinusoid.draw(scenario.reference, n, ref_rng)
-    plant = build_plant(p, scenario.run.t0, log_file, scenario.source)
-    try:
-        x0, x0_source = initial_state(p, plant, plant_rng)
-        controller = build_controller(scenario, ctrl_rng, kind, plant=plant)
-        act = p.actuation()
-        if not act.identity:
-            from lbkan_fmu.actuation_kernels import ActuatedController
-
-            controller = ActuatedController(controller, act)
-    except BaseException:
-        plant.close()
-        raise
-    return RunSetup(plant, controller, reference, x0, x0_source)
-
-
-def close_controller(ctrl) -> None:
-    """Free an FMU controller's instance, also behind the input map (ActuatedController.inner)."""
-    close = getattr(ctrl, "close", None) or getattr(getattr(ctrl, "inner", None), "close", None)
-    if close is not None:
-        close()
 
 
 def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | None = None, observers=(),
@@ -217,28 +51,11 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     features), the reason is also logged as a warning; ``fast=False`` and other controllers are not.
     """
     from cosim.loop.fused import fused_unfit, try_fused
-    from cosim.storage.chunks import open_sink
 
     s = setup(scenario, seed, kind, log_file)
     r = scenario.run
     ctrl = s.controller
-    declared = ctrl.sample
-    snap_every = max(1, round(r.snapshot_every / r.step))
-    sizes = dict(n_params=declared.theta.size, n_nodes=declared.node_ranges.shape[1])
-    # A plant that cannot tell f (an FMU without drift variables): no f, rms_f null.
-    drift = s.plant.drift if getattr(s.plant, "has_drift", True) else None
-    try:
-        sink = None if out is None else open_sink(out, r.n_steps, r.record_every, snap_every, scenario.plant.n,
-                                                  drift is not None, **sizes)
-    except BaseException:
-        s.plant.close()
-        close_controller(ctrl)
-        raise
-    rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=drift,
-                   snapshot_every=snap_every, sink=sink, n_u=len(s.plant.input_names), **sizes)
-    rec.u_map = getattr(s.plant, "sent_inputs", None)      # an FMU's integer inputs: what it got
-    rec.companions = companions(s.controller, s.plant, r.n_steps, r.record_every,
-                                scenario.plant.observe_nonfinite)
+    rec = build_recorder(scenario, s, out)
     fmu = fast and scenario.plant.kind == "fmu"
     if not fast:
         reason = "fast path off (fast=False)"

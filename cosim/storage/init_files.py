@@ -4,7 +4,7 @@
 :func:`save_init` writes it (the format), :func:`read_init` reads it back and
 :func:`load_init` returns its ``θ̂(0)`` after checking it against the network
 it is loaded into — handed its kind, architecture (a JSON-ready dict,
-:func:`cosim.run.runner.architecture`) and parameter count, so that nothing
+:func:`cosim.run.build.architecture`) and parameter count, so that nothing
 here builds a controller.
 """
 
@@ -30,7 +30,7 @@ class SearchResult:
 
     ``theta0`` (p,) the best candidate, ``cost`` its ``J``, ``index`` its row
     in the draw; ``costs`` (C,) every candidate's ``J`` (``inf``: diverged);
-    ``kind`` and ``architecture`` (:func:`cosim.run.runner.architecture`);
+    ``kind`` and ``architecture`` (:func:`cosim.run.build.architecture`);
     ``scenario_hash`` and ``scenario_toml`` of the normalised scenario
     (:func:`cosim.studies.init_search.normalised`); ``search_seed``,
     ``candidates``, ``horizon`` (s); ``wall_s`` the search's wall time;
@@ -139,8 +139,8 @@ def _text(value) -> str | None:
 
 def _describe(kind: str, arch: dict, other_kind: str, other: dict) -> str:
     """``lbkan [4, 6, 4, 4]``, with the grid when only the grid differs from ``other``."""
-    if kind == "lblstm":
-        return f"lblstm {arch.get('units')} units (n = {arch.get('n')})"
+    if "units" in arch:             # a recurrent cell (the LSTM): sized by its units, not by widths
+        return f"{kind} {arch.get('units')} units (n = {arch.get('n')})"
     extra = [f"{key} {arch.get(key)}" for key in ("grid_size", "spline_order", "grid_ranges")
              if kind == other_kind and arch.get(key) != other.get(key)]
     return f"{kind} {arch.get('widths')}" + (f" ({', '.join(extra)})" if extra else "")

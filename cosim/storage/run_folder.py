@@ -22,10 +22,11 @@ import numpy as np
 
 from cosim.config import scenario as sc
 from cosim.storage.names import SCENARIO, SNAPSHOTS, SUMMARY, TIMESERIES, make_dir, write_json
+from lbkan_fmu import registry
 from lbkan_fmu.errors import ConfigError, RunError
 
 #: Display names.
-LABELS = {"lbkan": "Lb-KAN", "lbdnn": "Lb-DNN", "lblstm": "Lb-LSTM", "lqr": "LQR"}
+LABELS = {k.name: k.label for k in registry.KINDS}
 
 
 def write_run(out: Path, scenario: sc.Scenario, summary: dict, arrays: dict | None = None,
@@ -78,7 +79,7 @@ def write_failure(out: Path, scenario: sc.Scenario, seed: int, message: str) -> 
 
 
 def label(kind: str) -> str:
-    return LABELS.get(kind, kind)
+    return registry.label(kind)
 
 
 def check_dir(folder: Path) -> Path:

@@ -36,7 +36,7 @@ def actuated(scenario: sc.Scenario) -> bool:
 
 
 def _objects(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int):
-    from cosim.run.runner import setup
+    from cosim.run.build import setup
 
     key = (sc.dumps(scenario), kind, horizon, search_seed)
     if _BUILT.get("key") != key:

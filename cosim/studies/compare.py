@@ -4,7 +4,7 @@ Every (controller, seed) pair is one run of a sweep without axes
 (:mod:`cosim.studies.sweep`, on the worker pool of :mod:`cosim.run.pool`),
 writing its own folder ``runs/<controller>/seed<N>/``
 with the files of ``lbkan-fmu run``.  For a given seed every controller sees
-the same ``x(0)`` and the same trajectory (:func:`cosim.run.runner.streams`), and
+the same ``x(0)`` and the same trajectory (:func:`cosim.run.build.streams`), and
 the results do not depend on the number of workers.  A run that fails — a
 divergence, a plant error, a crash of the process — is marked failed and the
 others go on.
@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cosim.config import scenario as sc
+from lbkan_fmu import registry
 from cosim.storage.batch import METRICS, write_batch
 from cosim.storage.folders import Lock, check_resume
 from cosim.storage.names import make_dir, plus_minus
@@ -47,15 +48,11 @@ def aggregate(kinds, runs) -> tuple[list, dict]:
     # "% lower than" only between estimators: the LQR and "none" make no estimate Φ̂, so
     # their rms_f (‖f‖ itself, or undefined) is nothing to compare an estimate with.
     first = table[0]["rms_f_mean"]
-    estimates = lambda row: row["controller"] not in NO_ESTIMATE and _finite(row["rms_f_mean"])
+    estimates = lambda row: registry.estimates(row["controller"]) and _finite(row["rms_f_mean"])
     improvement = {} if not estimates(table[0]) else {
         row["controller"]: 100.0 * (row["rms_f_mean"] - first) / row["rms_f_mean"]
         for row in table[1:] if estimates(row) and row["rms_f_mean"] > 0}
     return table, improvement
-
-
-#: Controllers with no estimate of f (no ``% vs`` line with them).
-NO_ESTIMATE = ("lqr", "none")
 
 
 def _finite(x) -> bool:
@@ -63,7 +60,7 @@ def _finite(x) -> bool:
 
 
 #: The controllers of ``compare`` without ``--controllers`` (a scenario naming no controller FMU).
-DEFAULT_KINDS = ("lbkan", "lbdnn", "lblstm", "lqr")
+DEFAULT_KINDS = registry.defaults()
 
 
 def batch_kinds(scenario: sc.Scenario, given, warn=None) -> list:
@@ -74,14 +71,15 @@ def batch_kinds(scenario: sc.Scenario, given, warn=None) -> list:
     ``--controllers`` without ``fmu`` runs as asked, and ``warn(text)`` is told
     that the FMU does not.
     """
-    if scenario.controller.kind != "fmu":
-        return list(given or DEFAULT_KINDS)
+    kind = scenario.controller.kind
+    if not registry.has_role(kind, registry.FMU):
+        return list(given or registry.defaults())
     if given is None:
-        return ["fmu"]
-    if "fmu" not in given and warn is not None:
+        return [kind]
+    if kind not in given and warn is not None:
         names = ",".join(given)
-        warn(f"{scenario.source}: [controller] kind = \"fmu\" ({scenario.controller.fmu}) is not run: "
-             f"--controllers {names} does not name it (add it: --controllers fmu,{names})")
+        warn(f"{scenario.source}: [controller] kind = \"{kind}\" ({scenario.controller.fmu}) is not run: "
+             f"--controllers {names} does not name it (add it: --controllers {kind},{names})")
     return list(given)
 
 

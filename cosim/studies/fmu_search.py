@@ -46,7 +46,7 @@ _BUILT: dict = {}
 
 def _objects(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int):
     """The plant, controller, reference and x(0) of the search scenario in this process (built once)."""
-    from cosim.run.runner import setup
+    from cosim.run.build import setup
 
     key = (sc.dumps(scenario), kind, horizon, search_seed)
     if _BUILT.get("key") != key:

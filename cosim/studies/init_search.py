@@ -9,8 +9,8 @@ the left Riemann sum of the Recorder's ``rms_f`` (``J = rms_f² · horizon``).
 A candidate whose loop diverges (non-finite ``u`` or ``x``) gets ``J = inf``.
 
 Seeding.  The search scenario is the run with seed ``search_seed``: ``x(0)``
-and the reference are drawn by :func:`cosim.run.runner.setup` from
-:func:`cosim.run.runner.streams` exactly as for that run.  The candidates are
+and the reference are drawn by :func:`cosim.run.build.setup` from
+:func:`cosim.run.build.streams` exactly as for that run.  The candidates are
 one ``(C, p)`` draw ``U(init_low, init_high)`` from
 ``default_rng(SeedSequence([search_seed, 1]))``; candidate ``i`` is row
 ``i``, whatever the worker count or block size.  The default
@@ -44,15 +44,16 @@ from cosim.errors import ConfigError, RunError
 from cosim.loop import stop
 from cosim.loop.search_lanes import BLOCK_COSTS, SearchLoop
 from cosim.storage.init_files import SearchResult
-from cosim.run.runner import NETWORK_KINDS, architecture, build_network
+from cosim.run.build import architecture, build_network
 from cosim.studies.actuated_search import actuated, actuated_costs
+from lbkan_fmu import registry
 
 _log = logging.getLogger(__name__)
 
 #: Search seed used when none is given: never one of compare's default seeds 0 … N−1.
 DEFAULT_SEARCH_SEED = 10**6
 #: Controllers that have a parameter vector to initialise.
-KINDS = NETWORK_KINDS
+KINDS = registry.networks()
 #: Candidates per block to choose from, :func:`block_size` (measured, one thread, 30 s:
 #: 16 → 1.12, 24 → 1.01, 32 → 0.98, 48 → 0.91 µs per candidate-step; 8 lanes are 2x slower).
 BLOCK_SIZES = (32, 40, 48, 56, 64)
@@ -107,8 +108,8 @@ def _num_params(scenario: sc.Scenario, kind: str) -> int:
 
 def search_problem(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int) -> SearchLoop:
     """The search scenario as the compiled loops take it (for :func:`evaluate`), from the objects a run
-    with ``search_seed`` and duration ``horizon`` builds (:func:`cosim.run.runner.setup`)."""
-    from cosim.run.runner import setup
+    with ``search_seed`` and duration ``horizon`` builds (:func:`cosim.run.build.setup`)."""
+    from cosim.run.build import setup
 
     scen = without_init(scenario).replace(run__duration=horizon)
     s = setup(scen, search_seed, kind)
@@ -190,7 +191,8 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
         :mod:`cosim.studies.fmu_search`: worker processes, one FMU each).  With an input map or
         actuator limits on the built-in plant, each candidate runs the generic loop with them
         (:mod:`cosim.studies.actuated_search`, worker processes).
-    kind : {"lbkan", "lbdnn", "lblstm"}
+    kind : str
+        A network kind of :mod:`lbkan_fmu.registry` (:data:`KINDS`).
     candidates : int
     horizon : float
         Length of each scored run (s).

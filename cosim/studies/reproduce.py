@@ -22,14 +22,16 @@ from cosim.storage.batch import write_table
 from cosim.storage.init_files import save_init
 from cosim.storage.folders import Lock, claim_folder
 from cosim.storage.names import init_file, make_dir, number, plus_minus
+from lbkan_fmu import registry
 
-NETWORKS = ("lbkan", "lbdnn", "lblstm")
 #: Paper Table I (20 runs, mean ± std): ``(‖e‖, ‖f − Φ̂‖)`` per network (docs/method.md §6).
 PAPER = {"lbkan": ((0.288, 0.0169), (1.04, 0.139)),
          "lblstm": ((0.292, 0.0176), (1.31, 0.195)),
          "lbdnn": ((0.293, 0.0167), (1.27, 0.189))}
 PAPER_IMPROVEMENT = {"lblstm": 20.2, "lbdnn": 18.0}
-LABEL = {"lbkan": "KAN", "lblstm": "LSTM", "lbdnn": "DNN"}
+#: The networks of Table I, in the registry's order, and their names alone (``KAN``).
+NETWORKS = tuple(k for k in registry.networks() if k in PAPER)
+LABEL = {k: registry.get(k).short for k in NETWORKS}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -10,6 +10,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from lbkan_fmu import registry
+
 EXIT_OK, EXIT_RUN_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 #: ``--max-runs`` by default: a sweep of more runs is refused at once (a typo's 10⁶ points would run for days).
 MAX_RUNS = 100_000
@@ -126,7 +128,8 @@ def add_sweep_parser(sub, scenario_arguments, controller_list, positive_int, pos
     swp.add_argument("--zip", action="store_true", help="zip the axes (equal lengths) instead of their product")
     swp.add_argument("--runs", type=positive_int, metavar="N", help="seeds per point (default: [sweep] runs, else 1)")
     swp.add_argument("--controllers", type=controller_list, metavar="A,B,..",
-                     help="controllers (default: [sweep] controllers, else [controller] kind)")
+                     help=f"controllers ({','.join(registry.names())}; default: [sweep] controllers, else "
+                          "[controller] kind)")
     add_batch_arguments(swp, positive_int, positive_float)
     swp.add_argument("--keep", choices=("summary", "all"), default="all",
                      help="all: a folder per run (default); summary: only the rows of runs.csv")

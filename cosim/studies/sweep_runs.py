@@ -17,10 +17,12 @@ from pathlib import Path
 
 from cosim.config import scenario as sc
 from cosim.config.sweep_keys import with_params
+from lbkan_fmu import registry
 from cosim.storage.names import RUNS
 from cosim.storage.sweep_files import SWEEP_METRICS
 from cosim.run.isolate import ProgressObserver
-from cosim.run.runner import execute, setup
+from cosim.run.build import setup
+from cosim.run.runner import execute
 from cosim.run.runner import run_folder as run_folder_of
 
 KEEP = ("all", "summary")
@@ -53,7 +55,7 @@ def warm_up(scenario: sc.Scenario, kinds) -> None:
     for kind in kinds:
         if scenario.plant.kind == "four_state":
             execute(one_step, 0, kind=kind)
-        elif kind == "lqr":
+        elif registry.has_role(kind, registry.LINEAR):
             import lbkan_fmu.linear  # noqa: F401
 
 

@@ -40,11 +40,12 @@ import numpy as np
 from lbkan_fmu.actuation import MAP_FULL, Actuation
 from lbkan_fmu.controller import LawGains
 from lbkan_fmu.errors import ConfigError
-from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
+from lbkan_fmu import registry
 
-#: Network kind → C file of its kernels and the controller name used in messages.
-NETWORK_SOURCES = {KIND_KAN: "kan.c", KIND_DNN: "dnn.c", KIND_LSTM: "lstm.c"}
-NETWORK_NAMES = {KIND_KAN: "lbkan", KIND_DNN: "lbdnn", KIND_LSTM: "lblstm"}
+#: Network kind → C file of its kernels and the controller name used in messages (the exportable
+#: kinds of :mod:`lbkan_fmu.registry`).
+NETWORK_SOURCES = {k.kernel: k.c_source for k in registry.KINDS if k.exportable}
+NETWORK_NAMES = {k.kernel: k.name for k in registry.KINDS if k.exportable}
 #: Group ``g`` starts at ``VR_BASE * g`` unless the group before reaches it (:meth:`ExportSpec.vr_starts`).
 VR_BASE = 100000
 #: The variable groups of ``controller.h`` (``G_TIME`` … ``G_STATE_OFFSET``).

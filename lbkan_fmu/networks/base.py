@@ -12,11 +12,9 @@ import numpy as np
 
 from lbkan_fmu.errors import ConfigError
 
-#: Network kinds (``network.kind``): the paper's KAN and the two baselines of docs/method.md §4;
-#: the step kernel (:mod:`lbkan_fmu.lyapunov`) dispatches on them.
-KIND_KAN = 0
-KIND_DNN = 1
-KIND_LSTM = 2
+# Network kinds (``network.kind``), which the step kernel (:mod:`lbkan_fmu.lyapunov`) dispatches on:
+# defined by the registry of controller kinds, which maps each to its name (re-exported here).
+from lbkan_fmu.registry import KIND_DNN, KIND_KAN, KIND_LSTM  # noqa: E402,F401
 
 
 class KernelNetwork:
