@@ -59,12 +59,9 @@ def _finite(x) -> bool:
     return x is not None and math.isfinite(x)
 
 
-#: The controllers of ``compare`` without ``--controllers`` (a scenario naming no controller FMU).
-DEFAULT_KINDS = registry.defaults()
-
-
 def batch_kinds(scenario: sc.Scenario, given, warn=None) -> list:
-    """The controllers a compare of ``scenario`` runs (``given``: ``--controllers``, or None).
+    """The controllers a compare of ``scenario`` runs (``given``: ``--controllers``, or None: the
+    registry's defaults, :func:`lbkan_fmu.registry.defaults`).
 
     A scenario whose ``[controller] kind`` is ``"fmu"`` names the controller
     FMU it is about: without ``--controllers`` that is what runs; a
