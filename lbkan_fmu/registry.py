@@ -16,8 +16,8 @@ the network descriptions are imported when a network is built.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 #: Network kinds of the compiled step (``network.kind``; :mod:`lbkan_fmu.lyapunov` dispatches on
 #: them): the paper's KAN and the two baselines of docs/method.md §4.

@@ -65,7 +65,7 @@ def test_the_exporter_covers_what_the_registry_says():
 # -- a new kind appears everywhere -------------------------------------------------------------------
 
 HOLD = registry.ControllerKind("hold", "Hold", registry.CONSTANT, default=True)
-NET = dataclasses.replace(registry.get(registry.KAN), name="lbkan2", label="Lb-KAN 2")
+NET = dataclasses.replace(registry.get(registry.KAN), name="lbkan2", label="Lb-KAN 2", default=False)
 
 
 @pytest.fixture
