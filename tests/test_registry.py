@@ -4,7 +4,8 @@
   the compiled step, the tables with ``ControllerConfig``, the roles with the builders;
 - a kind added to it (monkeypatched) appears in the loader, the CLI's choices and help, compare's
   defaults, the labels and the builder, with nothing else edited;
-- no module outside it compares a value with a kind-name literal (the AST of every module).
+- no module outside it compares a value with a kind-name literal (the AST of every module; tables
+  keyed by name, such as the paper's Table I rows or the plot colours, are data, not dispatch).
 """
 
 from __future__ import annotations
