@@ -3,15 +3,16 @@
 A kind is a :class:`ControllerKind` in :data:`KINDS` (the order ``compare`` lists them in); every
 other module asks this one instead of spelling a kind's name (``tests/test_registry.py`` fails on a
 comparison with a kind-name literal anywhere else).  It holds what the lower layers need — the
-network kind of the compiled step (``kernel``, whose integers :data:`KIND_KAN` … are defined here
-and nowhere else), whether the C exporter covers the kind (``c_source``), the human labels, how the
-network is built from its scenario table — and no ``cosim`` import, so ``fmus.export`` reads it too.
+network kind of the compiled step (``kernel``: the integers of :mod:`lbkan_fmu.networks.kinds`,
+which the network descriptions carry too), whether the C exporter covers the kind
+(``c_source``), the human labels, how the network is built from its scenario table — and no
+``cosim`` import, so ``fmus.export`` reads it too.
 The scenario side (the ``[controller.<name>]`` dataclasses, which are the ``ControllerConfig``
 fields of the same names) and the builders of each role (``cosim.run.build``) sit in ``cosim`` and
 look kinds up here by name.
 
-The module imports nothing but the standard library (the CLI's parser reads it for its choices):
-the network descriptions are imported when a network is built.
+The module imports nothing but the standard library and the integers (the CLI's parser reads it
+for its choices): the network descriptions are imported when a network is built.
 """
 
 from __future__ import annotations
@@ -19,11 +20,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-#: Network kinds of the compiled step (``network.kind``; :mod:`lbkan_fmu.lyapunov` dispatches on
-#: them): the paper's KAN and the two baselines of docs/method.md §4.
-KIND_KAN = 0
-KIND_DNN = 1
-KIND_LSTM = 2
+# The network kinds of the compiled step (``network.kind``), which each network entry points at.
+from lbkan_fmu.networks.kinds import KIND_DNN, KIND_KAN, KIND_LSTM  # noqa: E402,F401
 
 #: Roles: how a kind is built (``cosim.run.build`` has one builder per role).  ``network``: a
 #: Lyapunov-based controller over a network description; ``linear``: the LQR, designed on a model;

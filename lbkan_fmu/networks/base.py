@@ -13,8 +13,8 @@ import numpy as np
 from lbkan_fmu.errors import ConfigError
 
 # Network kinds (``network.kind``), which the step kernel (:mod:`lbkan_fmu.lyapunov`) dispatches on:
-# defined by the registry of controller kinds, which maps each to its name (re-exported here).
-from lbkan_fmu.registry import KIND_DNN, KIND_KAN, KIND_LSTM  # noqa: E402,F401
+# defined in lbkan_fmu/networks/kinds.py, which the registry of controller kinds points at (re-exported).
+from lbkan_fmu.networks.kinds import KIND_DNN, KIND_KAN, KIND_LSTM  # noqa: E402,F401
 
 
 class KernelNetwork:
