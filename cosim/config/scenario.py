@@ -1,14 +1,12 @@
 """Scenario files: frozen dataclasses loaded from TOML with strict validation.
 
-A scenario is everything a run needs except the seed's draws.  The defaults of
-every dataclass here *are* the paper scenario (docs/method.md §6), so ``Scenario()`` is
-the embedded default the CLI runs with no file; ``scenarios/paper.toml``
-spells the same values out (a test checks they agree).
+A scenario is everything a run needs except the seed's draws.  The defaults of every dataclass
+here *are* the paper scenario (docs/method.md §6), so ``Scenario()`` is the embedded default the
+CLI runs with no file; ``scenarios/paper.toml`` spells the same values out (a test checks they agree).
 
-Validation happens once, here, at the boundary: an unknown key, a wrong type
-or an out-of-range value raises :class:`ConfigError` with one line naming the
-file, the table and key, and what was expected.  Everything downstream trusts
-the dataclasses.
+Validation happens once, here, at the boundary: an unknown key, a wrong type or an out-of-range
+value raises :class:`ConfigError` with one line naming the file, the table and key, and what was
+expected.  Everything downstream trusts the dataclasses.
 """
 
 from __future__ import annotations
@@ -211,12 +209,11 @@ class ControllerConfig:
 
     ``kind``: a kind of :mod:`lbkan_fmu.registry` (its table: the field of its name).  ``k_e``,
     ``k_s``: feedback and sliding gains (shared by the Lyapunov-based controllers, as in the
-    paper's comparison); ``theta_bar``: projection radius; ``init_low``,
-    ``init_high``: ``θ̂(0) ~ U(init_low, init_high)``.  ``kind = "none"``
-    runs observe-only: the plant's inputs held at zero, or at ``u_const``
-    (one value per input, or one for all).  ``kind = "fmu"`` runs an
-    exported controller FMU (``lbkan-fmu fmu export``), the file ``fmu``
-    (relative to the scenario file).
+    paper's comparison); ``theta_bar``: projection radius; ``init_low``, ``init_high``:
+    ``θ̂(0) ~ U(init_low, init_high)``.  ``kind = "none"`` runs observe-only: the plant's inputs
+    held at zero, or at ``u_const`` (one value per input, or one for all).  ``kind = "fmu"`` runs
+    an exported controller FMU (``lbkan-fmu fmu export``), the file ``fmu`` (relative to the
+    scenario file).
     """
 
     kind: str = "lbkan"
