@@ -94,6 +94,13 @@ def test_a_key_given_twice_is_refused(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_an_axis_and_a_key_inside_it_are_refused(tmp_path):
+    """Found by the property test: a table axis set to a value, and an axis of a key inside it."""
+    line = one_error_line(cli("--dry-run", "--duration", "0.01", "--set=plant.start_values=00",
+                              "--set=plant.start_values.mass=1", "--out", str(tmp_path / "o")))
+    assert "--set plant.start_values.mass: plant.start_values is '00' at this point, not a table" in line, line
+
+
 # -- 11: sweep prints the summary table, as compare does; only the best rows when there are many -----------
 
 def test_sweep_prints_its_summary_table(tmp_path):

@@ -77,8 +77,12 @@ def with_params(base: sc.Scenario, kind: str, params) -> sc.Scenario:
     for key, value in params:
         *path, last = key.split(".")
         table = data
-        for part in path:
-            table[part] = dict(table.get(part) or {})
+        for i, part in enumerate(path):
+            sub = table.get(part)
+            if sub is not None and not isinstance(sub, dict):       # another axis set the table to a value
+                raise ConfigError(f"--set {key}: {'.'.join(path[:i + 1])} is {sub!r} at this point, not a table "
+                                  f"(an axis and a key inside it cannot both be swept)")
+            table[part] = dict(sub or {})
             table = table[part]
         table[last] = value
     return sc.from_dict(data, source=base.source)
