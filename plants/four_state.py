@@ -24,6 +24,7 @@ import numpy as np
 from lbkan_fmu.jit import inline_kernel, interpreted, kernel, step_kernel
 
 from lbkan_fmu.errors import ConfigError
+from plants.rk4 import euler_update, rk4_stepper
 
 EULER, RK4 = 0, 1
 INTEGRATORS = {"euler": EULER, "rk4": RK4}
@@ -91,10 +92,21 @@ def _slope(f, u, d, k):
 
 
 @inline_kernel
-def _stage_point(x, a, k, xs):
-    """``xs = x + a k`` (the point of the next stage)."""
-    for j in range(x.shape[0]):
-        xs[j] = x[j] + a * k[j]
+def _stage_slope(ctx, j, t, xs, k):
+    """The derivative of the RK4 step (:func:`plants.rk4.rk4_stepper`): ``k = (f(xs) + u) + d(t)`` per lane.
+
+    ``ctx = (u, C, pp, pt)``.  The slopes ``k2`` and ``k3`` (``j`` = 1, 2) share their time ``t + h/2``:
+    ``d`` is computed for ``k2`` and kept in ``pt[2, 0]`` for ``k3`` (a ``cos`` less per step; the
+    lanes use ``pt[0]``, ``pt[1]`` only, :func:`advance` ``pt[3]``)."""
+    u, C, pp, pt = ctx
+    _drift_flat(xs, k, C, pt)
+    if j != 2:
+        pt[2, 0] = pp.d_amp * np.cos(pp.d_freq * t)
+    _slope(k, u, pt[2, 0], k)
+    return 0
+
+
+_rk4_step = rk4_stepper(_stage_slope)
 
 
 @inline_kernel
@@ -108,21 +120,9 @@ def _rk4_flat(t, h, x, u, f, C, pp, work, pt):
             _drift_flat(x, f, C, pt)
         _slope(f, u, pp.d_amp * np.cos(pp.d_freq * ts), k1)
         if pp.integrator == EULER:
-            for j in range(x.shape[0]):
-                x[j] += hs * k1[j]
-            continue
-        d_mid = pp.d_amp * np.cos(pp.d_freq * (ts + hs / 2))     # stages 2 and 3 share their time
-        _stage_point(x, hs / 2, k1, xs)
-        _drift_flat(xs, k2, C, pt)
-        _slope(k2, u, d_mid, k2)
-        _stage_point(x, hs / 2, k2, xs)
-        _drift_flat(xs, k3, C, pt)
-        _slope(k3, u, d_mid, k3)
-        _stage_point(x, hs, k3, xs)
-        _drift_flat(xs, k4, C, pt)
-        _slope(k4, u, pp.d_amp * np.cos(pp.d_freq * (ts + hs)), k4)
-        for j in range(x.shape[0]):
-            x[j] += hs / 6 * (k1[j] + 2 * k2[j] + 2 * k3[j] + k4[j])
+            euler_update(x, hs, k1)
+        else:
+            _rk4_step((u, C, pp, pt), ts, hs, x, xs, k1, k2, k3, k4)
 
 
 @inline_kernel

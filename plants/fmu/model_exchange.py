@@ -3,7 +3,7 @@
 Classical RK4 (or forward Euler), ``n_substeps`` solver steps per
 communication step, stage times ``ts + hs/2``, ``ts + hs`` with
 ``ts = t + s*hs`` from the substep index (never accumulated) and ``u`` held —
-the arithmetic of :func:`plants.four_state.advance`.
+the step of :mod:`plants.rk4`, which the built-in plant and the compiled loop share.
 
 Events (docs/method.md §5): a time event (``nextEventTime``) inside a solver step is
 stepped to — the solver step ends there, the event is handled and the rest
@@ -25,6 +25,7 @@ from ctypes import c_double
 import numpy as np
 
 from plants.fmu import binding as fmi
+from plants import rk4
 
 _MAX_EVENT_ITERATIONS = 1000
 
@@ -33,8 +34,7 @@ class ModelExchange:
     """The fixed-step solver of a model-exchange FMU for one run (built by :meth:`FMUPlant.reset`).
 
     Holds the continuous state vector ``x`` (shape (nx,), the FMU's order) in
-    ctypes arrays with numpy views; the stage arithmetic runs in place with
-    ``out=`` ufuncs, as :func:`plants.four_state.advance` spells it.
+    ctypes arrays with numpy views; the stage arithmetic is :func:`plants.rk4.rk4_python`'s, in place.
     """
 
     def __init__(self, plant: FMUPlant, b, t0: float):
@@ -78,8 +78,7 @@ class ModelExchange:
         c, v = self._c, self.v
         x_c, xs_c, k1_c, k2_c, k3_c, k4_c = (c[k] for k in ("x", "xs", "k1", "k2", "k3", "k4"))
         x, xs, k1, k2, k3, k4 = (v[k] for k in ("x", "xs", "k1", "k2", "k3", "k4"))
-        tmp, acc = np.empty(nx), np.empty(nx)
-        mul, add = np.multiply, np.add
+        euler_update = rk4.euler_update.py_func
         y, idx, take = self.y, self.idx, np.take
 
         def rhs(t, state_c, k_c):
@@ -95,24 +94,20 @@ class ModelExchange:
 
         def euler(ts, hs):
             rhs(ts, x_c, k1_c)
-            mul(k1, hs, out=tmp)
-            add(x, tmp, out=x)
+            euler_update(x, hs, k1)
 
-        def rk4(ts, hs):
-            half = hs / 2
+        stage_k = (None, k2_c, k3_c, k4_c)
+
+        def stage(_ctx, j, t, _xs, _k):
+            rhs(t, xs_c, stage_k[j])
+
+        rk4_step = rk4.rk4_python(stage)
+
+        def rk4_substep(ts, hs):
             rhs(ts, x_c, k1_c)
-            add(x, mul(k1, half, out=tmp), out=xs)
-            rhs(ts + half, xs_c, k2_c)
-            add(x, mul(k2, half, out=tmp), out=xs)
-            rhs(ts + half, xs_c, k3_c)
-            add(x, mul(k3, hs, out=tmp), out=xs)
-            rhs(ts + hs, xs_c, k4_c)
-            add(k1, mul(k2, 2.0, out=acc), out=acc)         # ((k1 + 2 k2) + 2 k3) + k4, then * hs/6
-            add(acc, mul(k3, 2.0, out=tmp), out=acc)
-            add(acc, k4, out=acc)
-            add(x, mul(acc, hs / 6, out=acc), out=x)
+            rk4_step(None, ts, hs, x, xs, k1, k2, k3, k4)
 
-        substep = rk4 if integrator == "rk4" else euler
+        substep = rk4_substep if integrator == "rk4" else euler
         self.substep = substep      # for the compiled loop, which hands it a step with an event
         apply_u, advance, outputs = self.plant._apply_u, self._advance, self.outputs
 

@@ -23,6 +23,7 @@ from lbkan_fmu.jit import inline_kernel
 from plants.fmu.ccall import (COMPLETED, DO_STEP, GET_DERIVATIVES, GET_REAL, SET_STATES, SET_TIME, SET_U, WARNING,
                               ccall, completed_step, do_step, reals_io)
 from plants.fmu.compiled import C_COMPLETED, C_DO_STEP, C_GET_DER, C_GET_F, C_GET_Y, C_SET_STATES, C_SET_TIME, C_SET_U
+from plants.rk4 import euler_update, rk4_stepper
 
 #: Why a step stopped: a status worse than Warning, an event for the Python solver.
 STOP_STATUS, STOP_HANDOVER = 3, 4
@@ -112,38 +113,28 @@ def rhs(p, t, state_addr, k_addr, warn, irep, frep):
 
 
 @inline_kernel
-def _substep(p, ts, hs, warn, irep, frep):
-    """One RK4 (or Euler) solver step of ``p.x`` over ``[ts, ts + hs]``, as the Python solver spells it."""
-    x, xs, k1, k2, k3, k4, a = p.x, p.xs, p.k1, p.k2, p.k3, p.k4, p.addr
-    nx = p.nx
-    if not p.rk4:
-        if rhs(p, ts, a[0], a[2], warn, irep, frep):
-            return 1
-        for i in range(nx):
-            x[i] = x[i] + k1[i] * hs
-        return 0
-    half = hs / 2
+def _stage_rhs(ctx, j, t, xs, k):
+    """The derivative of the RK4 step (:func:`plants.rk4.rk4_stepper`): :func:`rhs` at ``p.xs`` into ``p.k{j+1}``.
+
+    ``ctx = (p, warn, irep, frep)``; the stage's arrays are named by their addresses in ``p.addr``."""
+    p, warn, irep, frep = ctx
+    a = p.addr
+    return rhs(p, t, a[1], a[2 + j], warn, irep, frep)
+
+
+_rk4_step = rk4_stepper(_stage_rhs)
+
+
+@inline_kernel
+def solver_step(p, ts, hs, warn, irep, frep):
+    """One RK4 (or Euler) solver step of ``p.x`` over ``[ts, ts + hs]``, as the Python solver takes it."""
+    a = p.addr
     if rhs(p, ts, a[0], a[2], warn, irep, frep):
         return 1
-    for i in range(nx):
-        xs[i] = x[i] + k1[i] * half
-    if rhs(p, ts + half, a[1], a[3], warn, irep, frep):
-        return 1
-    for i in range(nx):
-        xs[i] = x[i] + k2[i] * half
-    if rhs(p, ts + half, a[1], a[4], warn, irep, frep):
-        return 1
-    for i in range(nx):
-        xs[i] = x[i] + k3[i] * hs
-    if rhs(p, ts + hs, a[1], a[5], warn, irep, frep):
-        return 1
-    h6 = hs / 6
-    for i in range(nx):
-        acc = k1[i] + k2[i] * 2.0       # ((k1 + 2 k2) + 2 k3) + k4, then * hs/6
-        acc = acc + k3[i] * 2.0
-        acc = acc + k4[i]
-        x[i] = x[i] + acc * h6
-    return 0
+    if not p.rk4:
+        euler_update(p.x, hs, p.k1)
+        return 0
+    return _rk4_step((p, warn, irep, frep), ts, hs, p.x, p.xs, p.k1, p.k2, p.k3, p.k4)
 
 
 @inline_kernel
@@ -164,7 +155,7 @@ def me_advance(p, t, h, first, warn, irep, frep):
             irep[R_SUB] = i
             irep[R_AFTER] = 0
             return STOP_HANDOVER
-        if _substep(p, ts, hs, warn, irep, frep):
+        if solver_step(p, ts, hs, warn, irep, frep):
             return STOP_STATUS
         if checked(ccall(fn[SET_TIME], (c, te)), C_SET_TIME, te, 0, warn, irep, frep):
             return STOP_STATUS
