@@ -22,6 +22,7 @@ import numpy as np
 from lbkan_fmu.jit import kernel, step_kernel
 from lbkan_fmu.lyapunov import lb_step, lb_step_actuated, unpack
 
+from cosim.loop.divergence import state_diverged
 from cosim.loop.observers import first_marks, record_common, record_row
 from cosim.loop.reference import sinusoid_into
 from plants.fmu.step_kernels import R_NWARN, measured_state, plant_step, read_drift
@@ -68,6 +69,9 @@ class LoopExtras(NamedTuple):
 @kernel
 def fmu_loop(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base, snap_base, limit):
     """Run steps ``k_begin … k_end − 1`` of ``n_steps``; return ``(k, code, where)``.
+
+    Why a loop of its own: an FMU plant's step is C calls with statuses, warnings, events handed
+    back to Python, the input map and a drift read that may fail, none of which the fused loop has.
 
     ``code`` (:data:`DONE` …): on :data:`DONE`, :data:`BAD_STATE` and
     :data:`WARNINGS_FULL` ``k`` steps are complete; on :data:`BAD_INPUT`,
@@ -153,10 +157,8 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
         if s:
             return k, s, IN_STEP
         measured_state(plan, y, x)
-        for i in range(n):
-            a = abs(x[i])
-            if not (a <= limit and a < np.inf):     # NaN fails both
-                return k + 1, BAD_STATE, IN_STEP
+        if state_diverged(x, limit):
+            return k + 1, BAD_STATE, IN_STEP
         if irep[R_NWARN] + ex.max_warn > warn.shape[0]:
             return k + 1, WARNINGS_FULL, IN_STEP
     return k_end, DONE, IN_STEP

@@ -19,6 +19,7 @@ from lbkan_fmu.jit import kernel, step_kernel
 
 from cosim.loop import stop
 from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
+from cosim.loop.divergence import state_diverged
 from cosim.loop.observers import Recorder, first_marks, record_common, record_row
 from cosim.loop.reference import Sinusoid, sinusoid_into
 from lbkan_fmu.controller import LyapunovController
@@ -29,6 +30,9 @@ from plants.four_state import FourStatePlant, advance_known, drift, scratch
 @kernel
 def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit):
     """Run steps ``k_begin … k_end − 1`` of ``n_steps``; return ``(steps completed, code)``.
+
+    Why a loop of its own: the built-in plant's step is a compiled function of the state, so
+    plant, controller and recorder compile into one loop with no call out of it.
 
     ``code``: 0 all good, 1 a non-finite input (``u`` of the last step), 2 a
     state non-finite or beyond ``limit`` in magnitude (left in ``x``).
@@ -98,10 +102,8 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
             return k, 1
         # f(x_k) is the first stage's drift: computed once, for the cost and the step.
         advance_known(t, h, x, u, f, pp, work, pt)
-        for i in range(n):
-            a = abs(x[i])
-            if not (a <= limit and a < np.inf):     # NaN fails both
-                return k + 1, 2
+        if state_diverged(x, limit):
+            return k + 1, 2
     return k_end, 0
 
 
