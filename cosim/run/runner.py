@@ -25,6 +25,7 @@ from cosim.run.companions import companion_arrays, companions, metrics_checked, 
 from cosim.run.plant_setup import build_plant, initial_state
 from cosim.loop.observers import Recorder
 from cosim.loop.reference import Sinusoid
+from cosim.loop.step_size import check_step
 from cosim.storage.init_files import load_init
 from cosim.storage.run_folder import write_run
 
@@ -252,6 +253,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     observers = [*rec.companions, *observers]
     start = time.perf_counter()
     try:
+        check_step(r.step, ctrl, rec)       # the run owns h: the controller's and the recorder's copies agree
         outcome = None
         if fmu and not reason:
             outcome = try_fmu_compiled(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec, *observers],
