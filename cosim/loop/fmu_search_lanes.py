@@ -123,6 +123,9 @@ def _fmu_tail(t, h, x, u, f, phi, thT, state, vec, acc, alive, lanes):
 def kan_fmu_block_costs(thT, loop, lanes):
     """``J`` of each candidate of a block (KAN) on FMU lanes; ``thT`` (p, C) is advanced in place.
 
+    Why a loop of its own: each lane is an FMU instance stepped by its own C calls, and a lane
+    whose call fails dies alone, where the built-in plant's block steps every lane at once.
+
     Parameters
     ----------
     thT : ndarray, shape (p, C)

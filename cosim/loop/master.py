@@ -58,6 +58,9 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
              state_limit: float = math.inf) -> Outcome:
     """Run the closed loop for ``n_steps`` steps of ``h`` from ``t0``.
 
+    Why a loop of its own: it takes any plant, controller, reference and observers as Python
+    objects (the contracts of :mod:`plants` and :mod:`lbkan_fmu`), which no compiled loop can.
+
     Parameters
     ----------
     plant : plants.Plant

@@ -141,6 +141,9 @@ def kan_block_costs(thT, loop):
     """``J`` of each candidate of a block (KAN, built-in plant) on ``loop`` (:class:`SearchLoop`);
     ``thT`` (p, C) is advanced in place.
 
+    Why a loop per network (with :func:`dnn_block_costs`, :func:`lstm_block_costs`): each batched
+    network step takes its own record of arrays, which the loop must name to compile it.
+
     :func:`cosim.loop.fused.fused_loop` with the per-candidate arrays widened
     to ``(·, C)`` and the reference computed once for all lanes.
 
@@ -247,6 +250,9 @@ BLOCK_COSTS = {KIND_KAN: kan_block_costs, KIND_DNN: dnn_block_costs, KIND_LSTM: 
 def serial_costs(thetas, loop):
     """``J`` of each row of ``thetas`` (C, p) on ``loop`` (:class:`SearchLoop`), one candidate after
     the other, for any network kind.
+
+    Why a loop of its own: it is the blocks' reference, the per-sample kernels of the fused loop
+    run one candidate at a time, which the tests hold every lane of a block to.
 
     The loop of :func:`cosim.loop.fused.fused_loop` (same kernels, same order)
     keeping only the cost.  Returns shape (C,), ``inf`` where it diverged.
