@@ -1,11 +1,15 @@
-"""Imports run one way: the ``ast`` imports of every module (lazy ones inside functions too) form no cycle
+"""Imports run one way, and no module reaches into another's private parts.
+
+The ``ast`` imports of every module (lazy ones inside functions too) form no cycle
 and follow the layering of the README's Design section.
 
 - ``lbkan_fmu`` (the controllers and their maths) imports none of ``plants``, ``cosim``, ``fmus``;
 - ``plants`` imports from ``lbkan_fmu`` only ``errors`` and ``jit``, and never ``cosim``;
 - ``fmus`` never imports ``cosim`` or ``plants``;
 - inside ``cosim`` a module imports its own sub-package or lower ones only, in the order
-  errors < config < loop < storage < run < studies < analysis < cli.
+  errors < config < loop < storage < run < studies < analysis < cli;
+- no module uses another module's private (``_name``) attributes or imports its private names
+  (:func:`test_no_reach_into_private_parts`; the rule and its listed exceptions are beside it).
 """
 
 from __future__ import annotations
@@ -165,3 +169,104 @@ def test_no_import_cycle(graph):
 ])
 def test_the_rules_themselves(src, dst, ok):
     assert (violation(src, dst) is None) is ok
+
+
+# ---------------------------------------------------------------- no reach into another module's private parts
+#
+# A leading underscore says "this module's business".  The rule, on the ``ast`` of every module:
+#
+# - ``x._y`` (an attribute read, call or assignment; also ``getattr``/``setattr``/``hasattr`` with a literal
+#   ``"_y"``) is allowed when ``x`` is ``self`` or ``cls``, or when ``_y`` is a private name that a class
+#   *of the same module* defines (a method, a class attribute or a ``self._y = ...`` in one of its methods):
+#   the module then reaches into its own objects (a helper function handing one of its classes around).
+#   It cannot tell types, so a name that two modules both define is judged by the name: kept simple on
+#   purpose, it catches every reach across modules whose name the reaching module does not define itself.
+# - ``from m import _y`` is never allowed (the module would become another's private user).
+# - Dunder names (``__init__``, ``__class__`` ...) are not private.
+#
+# Documented underscore APIs, allowed everywhere, each with why:
+DOCUMENTED_UNDERSCORE = {
+    "_replace": "namedtuple's documented method (a copy with fields replaced)",
+    "_fields": "namedtuple's documented attribute (the field names)",
+    "_asdict": "namedtuple's documented method",
+    "_make": "namedtuple's documented class method",
+    "_exit": "os._exit, documented: leave without the interpreter's shutdown (cosim.cli, after flushing)",
+}
+# Third-party internals that must be used, by (module, name), each with why:
+THIRD_PARTY_INTERNALS = {
+    ("lbkan_fmu.jit", "_HAVE_YAML"): "numba.core.config: numba imports yaml only to read .numba_config.yaml; "
+                                     "the lazy stand-in must be flagged present, and numba has no public switch",
+    ("lbkan_fmu.jit", "_do_install"): "numba.core.externals.c_math_functions: the hook where numba binds the C "
+                                      "math functions; wrapped to rebind exp & co. to glibc's current versions",
+    ("lbkan_fmu.jit", "_installed"): "the same numba installer's flag: whether those bindings are already made",
+    ("cosim.cli", "_run_exitfuncs"): "atexit's runner: the CLI leaves by os._exit (no interpreter shutdown, "
+                                     "which can hang on Dask threads), so it runs the exit functions itself first",
+}
+
+
+def _own_private_names(tree: ast.Module) -> set[str]:
+    """The private names the module's classes define: methods, class attributes, ``self._x = ...``."""
+    names = set()
+    for cls in (n for n in ast.walk(tree) if isinstance(n, ast.ClassDef)):
+        for stmt in cls.body:
+            targets = stmt.targets if isinstance(stmt, ast.Assign) else [stmt.target] if isinstance(
+                stmt, ast.AnnAssign) else []
+            names.update(t.id for t in targets if isinstance(t, ast.Name))
+        for node in ast.walk(cls):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                names.add(node.name)
+            elif (isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store)
+                  and isinstance(node.value, ast.Name) and node.value.id in ("self", "cls")):
+                names.add(node.attr)
+    return {n for n in names if _private(n)}
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not name.startswith("__")
+
+
+def private_reaches(name: str, path: Path) -> list[str]:
+    """``"line: what"`` for every reach of the module into another module's private names."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+    own = _own_private_names(tree)
+
+    def allowed(attr: str) -> bool:
+        return attr in own or attr in DOCUMENTED_UNDERSCORE or (name, attr) in THIRD_PARTY_INTERNALS
+
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and _private(node.attr):
+            if not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls")) and not allowed(node.attr):
+                out.append(f"{node.lineno}: {ast.unparse(node.value)}.{node.attr}")
+        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+              and node.func.id in ("getattr", "setattr", "hasattr") and len(node.args) >= 2
+              and isinstance(node.args[1], ast.Constant) and isinstance(node.args[1].value, str)
+              and _private(node.args[1].value)):
+            obj, attr = node.args[0], node.args[1].value
+            if not (isinstance(obj, ast.Name) and obj.id in ("self", "cls")) and not allowed(attr):
+                out.append(f"{node.lineno}: {node.func.id}({ast.unparse(obj)}, {attr!r})")
+        elif isinstance(node, ast.ImportFrom):
+            for alias in node.names:
+                if _private(alias.name) and (node.module or "", alias.name) not in THIRD_PARTY_INTERNALS:
+                    out.append(f"{node.lineno}: from {'.' * node.level}{node.module or ''} import {alias.name}")
+    return out
+
+
+def test_no_reach_into_private_parts(graph):
+    known, _ = graph
+    bad = [f"{known[m].relative_to(ROOT)}:{where}" for m in sorted(known) for where in private_reaches(m, known[m])]
+    assert not bad, "private names of another module used (give it a public seam):\n" + "\n".join(bad)
+
+
+@pytest.mark.parametrize("source, n_bad", [
+    ("def f(plant):\n    return plant._spec\n", 1),                          # another module's object
+    ("class A:\n    def __init__(self):\n        self._x = 1\n\ndef f(a):\n    return a._x\n", 0),   # its own
+    ("class A:\n    _k = 1\n\ndef f(a):\n    return a._k + a._j\n", 1),       # its own class attribute only
+    ("def f(p):\n    return getattr(p, '_last', None)\n", 1),
+    ("from plants.fmu.description import _serialize\n", 1),
+    ("class A:\n    def f(self, other):\n        return self._y, cls._z, other.__class__, other._replace(a=1)\n", 0),
+])
+def test_the_private_rule_itself(tmp_path, source, n_bad):
+    path = tmp_path / "m.py"
+    path.write_text(source, encoding="utf-8")
+    assert len(private_reaches("m", path)) == n_bad
