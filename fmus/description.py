@@ -124,7 +124,7 @@ def model_description_fmi2(spec: ModelSpec) -> str:
     for v in variables:   # must be in increasing index order
         if v.kind in ("DERIVATIVE", "OUTPUT"):
             ET.SubElement(initial, "Unknown", index=str(index[v.vr]))
-    return _serialize(root)
+    return serialize(root)
 
 
 def model_description_fmi3(spec: ModelSpec) -> str:
@@ -162,7 +162,7 @@ def model_description_fmi3(spec: ModelSpec) -> str:
     for v in variables:
         if v.kind in ("DERIVATIVE", "OUTPUT"):
             ET.SubElement(ms, "InitialUnknown", valueReference=str(v.vr))
-    return _serialize(root)
+    return serialize(root)
 
 
 def model_description(spec: ModelSpec) -> str:
@@ -185,10 +185,11 @@ def build_description_xml(model_identifier: str, c_files, include_dirs=(), libra
         ET.SubElement(fs, "IncludeDirectory", name=d)
     for lib in libraries:
         ET.SubElement(bc, "Library", name=lib)
-    return _serialize(root)
+    return serialize(root)
 
 
-def _serialize(root: ET.Element) -> str:
+def serialize(root: ET.Element) -> str:
+    """``root`` as an indented XML document with its declaration (the written descriptions' one form)."""
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 

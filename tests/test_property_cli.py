@@ -165,10 +165,10 @@ def test_run_never_tracebacks(tmp_path_factory, doc, opts):
 
 # --- sweep --set strings: planned (sweep --dry-run) or one line and exit 2, never a traceback ---------------
 
-from cosim.config.sweep_keys import _leaf_keys  # noqa: E402
+from cosim.config.sweep_keys import leaf_keys  # noqa: E402
 
 SWEEP_EXAMPLES = int(os.environ.get("LBKAN_PROPERTY_SWEEP_EXAMPLES", "50"))
-KEYS = _leaf_keys(sc.Scenario())
+KEYS = leaf_keys(sc.Scenario())
 _token = st.one_of(
     st.sampled_from(["1", "2", "0", "-1", "4.2", "1e308", "1e-300", "nan", "inf", "-inf", "true", "false",
                      '"rk4"', "rk4", "euler", "''", '"', "[", "]", "[]", "[1,2]", "[[4,6,4,4],[4,8,4,4]]",

@@ -77,6 +77,6 @@ def sweep_table(table: dict, source: str) -> tuple[dict, dict]:
 
 
 # What the planner needs (cosim.config.sweep_keys) and the planner, here with the axes' parsing.
-from cosim.config.sweep_keys import (CONTROLLER_TABLES, MODES, RunSpec, _leaf_keys, check_key,  # noqa: E402,F401
+from cosim.config.sweep_keys import (CONTROLLER_TABLES, MODES, RunSpec, leaf_keys, check_key,  # noqa: E402,F401
                                      reads, run_id, with_params)
 from cosim.config.sweep_plan import SEED_AXIS, check_seed_axis, plan  # noqa: E402,F401

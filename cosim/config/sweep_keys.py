@@ -33,12 +33,13 @@ class RunSpec(NamedTuple):
     params: tuple
 
 
-def _leaf_keys(obj, prefix: str = "") -> list[str]:
+def leaf_keys(obj, prefix: str = "") -> list[str]:
+    """The dotted keys of every leaf field of the dataclass ``obj`` (``"plant.x0"`` ...), TOML-written ones only."""
     if dataclasses.is_dataclass(obj):
         keys = []
         for f in dataclasses.fields(obj):
             if f.metadata.get("toml", True):
-                keys += _leaf_keys(getattr(obj, f.name), f"{prefix}{f.name}.")
+                keys += leaf_keys(getattr(obj, f.name), f"{prefix}{f.name}.")
         return keys
     return [prefix[:-1]]
 
@@ -52,13 +53,13 @@ def check_key(base: sc.Scenario, key: str) -> None:
         names = [f.name for f in dataclasses.fields(obj) if f.metadata.get("toml", True)] \
             if dataclasses.is_dataclass(obj) else []
         if part not in names:
-            close = difflib.get_close_matches(key, _leaf_keys(base), n=1, cutoff=0.6)
+            close = difflib.get_close_matches(key, leaf_keys(base), n=1, cutoff=0.6)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise ConfigError(f"sweep axis {key!r}: no such scenario key{hint}")
         obj = getattr(obj, part)
     if dataclasses.is_dataclass(obj):
         raise ConfigError(f"sweep axis {key!r}: a whole table, expected one of its keys "
-                          f"(e.g. {_leaf_keys(obj, key + '.')[0]!r})")
+                          f"(e.g. {leaf_keys(obj, key + '.')[0]!r})")
     if key in ("controller.kind",):
         raise ConfigError("sweep axis 'controller.kind': give the controllers with --controllers instead")
 

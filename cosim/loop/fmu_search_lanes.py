@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from cosim.loop.search_lanes import (_add_costs, _block_result, _loop_kernel, _park_diverged, kan_block_control,
+from cosim.loop.search_lanes import (add_costs, block_result, loop_kernel, park_diverged, kan_block_control,
                                      kan_block_start)
 from cosim.loop.reference import SinusoidParams
 from lbkan_fmu.jit import inline_kernel, step_kernel
@@ -114,12 +114,12 @@ def _lane_steps(t, h, x, u, alive, lanes):
 def _fmu_tail(t, h, x, u, f, phi, thT, state, vec, acc, alive, lanes):
     """:func:`cosim.loop.search_lanes._block_tail` with the FMU lanes as the plant."""
     _lane_drift(f, alive, lanes)
-    _add_costs(f, phi, u, acc, alive)
+    add_costs(f, phi, u, acc, alive)
     _lane_steps(t, h, x, u, alive, lanes)
-    _park_diverged(x, thT, state, vec, alive)
+    park_diverged(x, thT, state, vec, alive)
 
 
-@_loop_kernel
+@loop_kernel
 def kan_fmu_block_costs(thT, loop, lanes):
     """``J`` of each candidate of a block (KAN) on FMU lanes; ``thT`` (p, C) is advanced in place.
 
@@ -137,7 +137,7 @@ def kan_fmu_block_costs(thT, loop, lanes):
     """
     kb, block_lanes, (xd, xd_dot), state = kan_block_start(thT, loop)
     _kan_fmu_block_steps(thT, loop, lanes, kb, block_lanes, xd, xd_dot, state)
-    return _block_result(block_lanes, loop.h)
+    return block_result(block_lanes, loop.h)
 
 
 @step_kernel

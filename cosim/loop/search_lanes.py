@@ -31,8 +31,8 @@ from plants.four_state import PlantParams, advance_known, advance_lanes, drift, 
 #: Steps between re-sums of the batched ``‖θ̂‖²`` estimates (keeps their error bounds tight).
 SYNC_EVERY = 256
 
-# Entry points called from worker threads: released GIL.
-_loop_kernel = njit(cache=True, error_model="numpy", nogil=True)
+#: The decorator of the block loops (entry points called from worker threads: the GIL released).
+loop_kernel = njit(cache=True, error_model="numpy", nogil=True)
 
 
 class SearchLoop(NamedTuple):
@@ -73,7 +73,7 @@ def _lanes(x0, C):
 
 
 @inline_kernel
-def _add_costs(f, phi, u, acc, alive):
+def add_costs(f, phi, u, acc, alive):
     """``acc[c] += ‖f − Φ̂‖²`` (the sum of ``fused_loop``, in its order); a lane with a non-finite ``u`` dies."""
     for c in range(acc.shape[0]):
         f2 = 0.0
@@ -87,7 +87,7 @@ def _add_costs(f, phi, u, acc, alive):
 
 
 @inline_kernel
-def _park_diverged(x, thT, state, vec, alive):
+def park_diverged(x, thT, state, vec, alive):
     """Mark a lane with a non-finite state dead and park every dead lane at zero (``x``, ``θ̂``, ``state``,
     its norm estimate), so that non-finite or huge values cannot slow the block down."""
     for c in range(alive.shape[0]):
@@ -107,7 +107,7 @@ def _park_diverged(x, thT, state, vec, alive):
 
 
 @inline_kernel
-def _block_result(lanes, h):
+def block_result(lanes, h):
     """``J`` (C,) of a block's ``lanes`` (:func:`_lanes`) after its steps: ``h·acc``, ``inf`` for a dead lane."""
     acc, alive = lanes[5], lanes[6]
     out = np.empty(acc.shape[0])
@@ -131,12 +131,12 @@ def _block_head(k, loop, xd, xd_dot, thT, vec):
 def _block_tail(t, loop, x, u, f, phi, thT, state, vec, acc, alive, work, pt):
     """The part of a step after the controller, for every lane: cost, plant, divergence."""
     drift_lanes(x, f, pt)
-    _add_costs(f, phi, u, acc, alive)
+    add_costs(f, phi, u, acc, alive)
     advance_lanes(t, loop.h, x, u, f, loop.plant, work, pt)
-    _park_diverged(x, thT, state, vec, alive)
+    park_diverged(x, thT, state, vec, alive)
 
 
-@_loop_kernel
+@loop_kernel
 def kan_block_costs(thT, loop):
     """``J`` of each candidate of a block (KAN, built-in plant) on ``loop`` (:class:`SearchLoop`);
     ``thT`` (p, C) is advanced in place.
@@ -152,7 +152,7 @@ def kan_block_costs(thT, loop):
     kb, lanes, (xd, xd_dot), state = kan_block_start(thT, loop)
     work, pt = scratch(thT.shape[1])
     _kan_block_steps(thT, loop, kb, lanes, xd, xd_dot, state, work, pt)
-    return _block_result(lanes, loop.h)
+    return block_result(lanes, loop.h)
 
 
 @step_kernel
@@ -193,7 +193,7 @@ def kan_block_control(k, loop, thT, kb, x, xd, xd_dot, e, u, phi):
     return t
 
 
-@_loop_kernel
+@loop_kernel
 def dnn_block_costs(thT, loop):
     """:func:`kan_block_costs` for a DNN (:mod:`lbkan_fmu.networks.dnn_batch`)."""
     C = thT.shape[1]
@@ -201,7 +201,7 @@ def dnn_block_costs(thT, loop):
     lanes, (xd, xd_dot), state = _block_arrays(loop, C, 0)
     work, pt = scratch(C)
     _dnn_block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt)
-    return _block_result(lanes, loop.h)
+    return block_result(lanes, loop.h)
 
 
 @step_kernel
@@ -216,7 +216,7 @@ def _dnn_block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt):
         _block_tail(t, loop, x, u, f, phi, thT, state, vec, acc, alive, work, pt)
 
 
-@_loop_kernel
+@loop_kernel
 def lstm_block_costs(thT, loop):
     """:func:`kan_block_costs` for an LSTM (:mod:`lbkan_fmu.networks.lstm_batch`); ``[ĥ; ĉ]`` per lane from zero."""
     C = thT.shape[1]
@@ -224,7 +224,7 @@ def lstm_block_costs(thT, loop):
     lanes, (xd, xd_dot), state = _block_arrays(loop, C, loop.state_size)
     work, pt = scratch(C)
     _lstm_block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt)
-    return _block_result(lanes, loop.h)
+    return block_result(lanes, loop.h)
 
 
 @step_kernel
@@ -243,7 +243,7 @@ def _lstm_block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt):
 BLOCK_COSTS = {KIND_KAN: kan_block_costs, KIND_DNN: dnn_block_costs, KIND_LSTM: lstm_block_costs}
 
 
-@_loop_kernel
+@loop_kernel
 def serial_costs(thetas, loop):
     """``J`` of each row of ``thetas`` (C, p) on ``loop`` (:class:`SearchLoop`), one candidate after
     the other, for any network kind.

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import time
 import traceback
+import weakref
 
 from cosim.errors import ConfigError
 from cosim.run.isolate import ChildResult
@@ -35,6 +36,10 @@ def _chunk(fn, shared, chunk):
 
 #: The largest first message a Dask scheduler's handshake can plausibly be (it is a few hundred bytes).
 HANDSHAKE_MAX = 1 << 20
+
+# The LocalCluster that client_for made for a client, closed with it by close() (a client of a
+# --scheduler has none); weak keys: a client dropped without close() takes its entry along.
+_OWN_CLUSTERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _probe(scheduler: str, timeout: float) -> None:
@@ -101,7 +106,7 @@ def client_for(scheduler: str | None, workers: int, connect_timeout: float = 5.0
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address=None)
     client = Client(cluster)
-    client._lbkan_cluster = cluster            # closed with the client (run_dask)
+    _OWN_CLUSTERS[client] = cluster            # closed with the client (close)
     return client
 
 
@@ -148,7 +153,7 @@ def run_dask(fn, shared, arg_list, workers: int, scheduler: str | None = None, c
 
 def close(client) -> None:
     """Close ``client`` and the LocalCluster :func:`client_for` made for it, if any."""
-    cluster = getattr(client, "_lbkan_cluster", None)
+    cluster = _OWN_CLUSTERS.pop(client, None)
     client.close()
     if cluster is not None:
         cluster.close()

@@ -83,9 +83,12 @@ class ProgressObserver:
         pass
 
 
-def _context():
-    # fork: children inherit the already-loaded compiled kernels (no JIT start-up
-    # per run); spawn where fork is unavailable.
+def start_context():
+    """The multiprocessing context of the child runs (:func:`run_many`, :func:`run_one`, the process pool).
+
+    Fork: children inherit the already-loaded compiled kernels (no JIT start-up
+    per run); spawn where fork is unavailable.
+    """
     methods = mp.get_all_start_methods()
     return mp.get_context("fork" if "fork" in methods else "spawn")
 
@@ -166,7 +169,7 @@ def run_many(fn, arg_list, workers: int):
     -------
     list of ChildResult, in the order of ``arg_list``.
     """
-    ctx = _context()
+    ctx = start_context()
     pending = list(enumerate(arg_list))[::-1]
     running: dict[object, tuple[int, _Running]] = {}
     results: list[ChildResult | None] = [None] * len(arg_list)

@@ -28,7 +28,7 @@ from multiprocessing.connection import wait
 
 from cosim.storage.chunks import report_progress_to
 from cosim.storage.names import RUN_TMP_PREFIX
-from cosim.run.isolate import ChildResult, _context
+from cosim.run.isolate import ChildResult, start_context
 
 #: The largest chunk a worker takes at once (short runs); long runs go one by one as the queue empties.
 MAX_CHUNK = 64
@@ -162,7 +162,7 @@ def run_chunked(fn, shared, arg_list, workers: int, timeout: float | None = None
     Closing the generator (or an exception in the caller, Ctrl-C) kills
     every worker and removes their temporary folders.
     """
-    ctx = _context()
+    ctx = start_context()
     pending = list(enumerate(arg_list))[::-1]
     pool: list[_Worker] = []
     try:

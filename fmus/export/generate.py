@@ -15,7 +15,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from fmus.build import CFLAGS, LIBS
-from fmus.description import LOG_CATEGORIES, _serialize, build_description_xml
+from fmus.description import LOG_CATEGORIES, serialize, build_description_xml
 from fmus.models import COMMON_SOURCES
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
 
@@ -198,7 +198,7 @@ def model_description_fmi2(spec: ExportSpec) -> str:
             text = " ".join(str(d) for d in sorted(deps))
             ET.SubElement(outputs, "Unknown", index=str(index[(v.name, i)]), dependencies=text)
             ET.SubElement(initial, "Unknown", index=str(index[(v.name, i)]))   # at init: every known
-    return _serialize(root)
+    return serialize(root)
 
 
 def model_description_fmi3(spec: ExportSpec) -> str:
@@ -228,7 +228,7 @@ def model_description_fmi3(spec: ExportSpec) -> str:
         ET.SubElement(ms, "Output", valueReference=vr[v.name], dependencies=deps)
     for v in outs:
         ET.SubElement(ms, "InitialUnknown", valueReference=vr[v.name])     # at init: every known
-    return _serialize(root)
+    return serialize(root)
 
 
 def model_description(spec: ExportSpec) -> str:
