@@ -144,12 +144,12 @@ def calls(monkeypatch) -> list[str]:
     """Record the binding's life-cycle calls (terminate, free, reset, abandon)."""
     seen: list[str] = []
     for op in ("terminate", "free", "reset", "abandon", "set_fmu_state"):
-        original = getattr(fmi._Binding, op)
+        original = getattr(fmi.Binding, op)
 
         def spy(self, *a, _op=op, _f=original):
             seen.append(_op)
             return _f(self, *a)
-        monkeypatch.setattr(fmi._Binding, op, spy)
+        monkeypatch.setattr(fmi.Binding, op, spy)
     return seen
 
 
