@@ -42,7 +42,6 @@ from cosim.run.runner import setup
 from fmus import build_all
 from lbkan_fmu.jit import kernel
 from lbkan_fmu.lyapunov import lb_step, unpack
-from plants.fmu.compiled import kernel_plan
 from plants.fmu.step_kernels import plant_step, read_drift, rhs
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -128,7 +127,7 @@ def _timers(scen):
     def alone(drift):
         def run():
             x = np.array(plant.reset(s.x0))
-            plan = kernel_plan(plant).plan
+            plan = plant.kernel_plan().plan
             start = time.perf_counter()
             assert fmu_alone(plan, x, r.t0, r.step, n, drift, np.empty(4), *scratch) == 0
             return (time.perf_counter() - start) / n * 1e6
@@ -136,7 +135,7 @@ def _timers(scen):
 
     def derivatives():
         plant.reset(s.x0)
-        plan = kernel_plan(plant).plan
+        plan = plant.kernel_plan().plan
         start = time.perf_counter()
         assert derivatives_alone(plan, r.t0, r.step, n, *scratch) == 0
         return (time.perf_counter() - start) / n * 1e6

@@ -76,6 +76,12 @@ class ActuatedController:
     Lyapunov-based ones) maps and clips inside its own compiled step, so that
     the update of the same step knows the clipped channels; for the others
     (LQR, constant, FMU controller) the map and the limits follow the step.
+
+    Attributes
+    ----------
+    limits_inside : bool
+        Whether the inner controller applies the map and the limits in its own
+        step (``step_actuated``): what a compiled loop needs to drive it.
     """
 
     def __init__(self, inner, actuation: Actuation):
@@ -88,7 +94,7 @@ class ActuatedController:
         self.v = np.zeros(n_u)
         self.clipped = np.zeros(n_u, dtype=np.bool_)
         self.counts = np.zeros(n_u + 1, dtype=np.int64)
-        self._inside = hasattr(inner, "step_actuated")
+        self.limits_inside = hasattr(inner, "step_actuated")
 
     def reset(self, theta0=None) -> None:
         self.inner.reset(theta0)
@@ -96,7 +102,7 @@ class ActuatedController:
         self.clipped[:] = False
 
     def step(self, t, x, xd, xd_dot) -> np.ndarray:
-        if self._inside:
+        if self.limits_inside:
             self.v = self.inner.step_actuated(t, x, xd, xd_dot, self.params, self.u, self.clipped, self.counts)
         else:
             self.v = self.inner.step(t, x, xd, xd_dot)

@@ -137,6 +137,11 @@ class LyapunovController:
         return self._phi if self._ready and self._stepped else None
 
     @property
+    def u(self) -> np.ndarray:
+        """The input of the last step (n,): the array :meth:`step` returns, written in place (by compiled loops too)."""
+        return self._u
+
+    @property
     def sample(self) -> Sample:
         """The declared sample (:class:`lbkan_fmu.protocol.Sample`): live ``θ̂`` and node ranges, no copy."""
         # Built every step of the generic loop: the tuple directly, phi_hat inlined (no Python calls).

@@ -94,7 +94,7 @@ class _Binding:
 class _Plant:
     path = Path("StateSpace.fmu")
 
-    def _check_setup(self, status, call, t):
+    def check_setup(self, status, call, t):
         assert status == 0, call
 
 

@@ -4,7 +4,7 @@
 runs the compiled loop in chunks (the recorder's rows flushed, the stop flag
 read between two) and turns what the kernel reports into the generic loop's
 outcomes, through the plant's own status policy
-(:meth:`plants.fmu.status.StatusPolicy._on_status`): the same exceptions,
+(:meth:`plants.fmu.status.StatusPolicy.on_status`): the same exceptions,
 messages and times.  A Warning is logged after the kernel returns (its calls
 and times are noted in order, the buffer emptied before it can overflow). A
 model-exchange step with an event is completed by the plant's Python solver,
@@ -29,7 +29,7 @@ from lbkan_fmu.actuation import Actuation
 from lbkan_fmu.actuation_kernels import ActuatedController
 from lbkan_fmu.controller import LyapunovController
 from lbkan_fmu.errors import PlantTerminated, RunError
-from plants.fmu.compiled import C_COMPLETED, compiled_unfit, kernel_plan
+from plants.fmu.compiled import C_COMPLETED
 from plants.fmu.plant import FMUPlant
 from plants.fmu.step_kernels import R_AFTER, R_CALL, R_FROM_STEP, R_NWARN, R_STATUS, R_SUB, R_T
 
@@ -72,11 +72,11 @@ def fmu_unfit(plant, controller, reference, observers) -> tuple[str, bool]:
     if not isinstance(plant, FMUPlant):
         return f"plant {type(plant).__name__} is not an FMU", False
     inner = _inner(controller)
-    if not isinstance(inner, LyapunovController) or (inner is not controller and not controller._inside):
+    if not isinstance(inner, LyapunovController) or (inner is not controller and not controller.limits_inside):
         return f"controller {type(inner).__name__} is not a Lyapunov-based network controller", False
     if not isinstance(reference, Sinusoid):
         return f"reference {type(reference).__name__} is not a Sinusoid", False
-    why = compiled_unfit(plant)
+    why = plant.compiled_unfit()
     if why:
         return why, True
     if not observers or type(observers[0]) is not Recorder:
@@ -92,10 +92,10 @@ def _extras(plant, controller, observers, n: int) -> LoopExtras:
     io = next((o for o in observers if type(o) is InputsObserver), None)
     if actuated:
         act, u, clipped, counts, v = (controller.params, controller.u, controller.clipped, controller.counts,
-                                      controller.inner._u)
+                                      controller.inner.u)
     else:
         n_u = len(plant.input_names)
-        act, u = Actuation(n_u).params, controller._u
+        act, u = Actuation(n_u).params, controller.u
         clipped, counts, v = np.zeros(n_u, np.bool_), np.zeros(n_u + 1, np.int64), np.zeros(n_u)
     io_v = io.v if io is not None else np.zeros((0, len(u)))
     io_c = io.clipped if io is not None else np.zeros((0, len(u)), np.bool_)
@@ -124,7 +124,7 @@ def try_fmu_compiled(plant, controller, reference, t0: float, h: float, n_steps:
     controller.reset()
     inner = _inner(controller)
     ctrl, ref, arrays = inner.kernel_arrays(), reference.params(), rec.kernel_arrays()
-    cf = kernel_plan(plant)
+    cf = plant.kernel_plan()
     plan, ex = cf.plan, _extras(plant, controller, observers, x.size)
     n_steps, t0, h, limit = int(n_steps), float(t0), float(h), float(state_limit)
     misses, start = _cache_misses(), time.perf_counter()
@@ -197,14 +197,14 @@ def _log_warnings(plant, names, ex) -> None:
     """The Warnings the kernel noted, logged as the generic loop logs them, in order; the buffer emptied."""
     for i in range(int(ex.irep[R_NWARN])):
         call, t = ex.warn[i]
-        plant._warn(f"{names[int(call)]} returned Warning at t={t:g}")
+        plant.warn(f"{names[int(call)]} returned Warning at t={t:g}")
     ex.irep[R_NWARN] = 0
 
 
 def _status(plant, names, ex) -> None:
     """The status policy on the status the kernel stopped at (raises, as in the generic loop)."""
     irep = ex.irep
-    plant._on_status(int(irep[R_STATUS]), names[int(irep[R_CALL])], float(ex.frep[R_T]),
+    plant.on_status(int(irep[R_STATUS]), names[int(irep[R_CALL])], float(ex.frep[R_T]),
                      from_step=bool(irep[R_FROM_STEP]))
 
 
@@ -212,22 +212,22 @@ def _complete_me_step(plant, names, plan, ex, x, t, h) -> None:
     """A model-exchange step the kernel handed over at an event: the plant's own solver completes it.
 
     After the solver step ``R_SUB``: terminate or handle the event as
-    :meth:`ModelExchange._advance` does, then the remaining solver steps;
+    :meth:`ModelExchange.advance` does, then the remaining solver steps;
     before it (a time event inside): from that solver step on.  ``x`` gets the
     mapped states.
     """
-    me, irep = plant._me, ex.irep
+    me, irep = plant.solver, ex.irep
     first = int(irep[R_SUB])
     if irep[R_AFTER]:
         te = float(ex.frep[R_T])
         if plan.flags[4]:
             plant.terminated(te, f"{names[C_COMPLETED]} asked to terminate at t={te:g}")
-        me._check(me.ops.enter_event_mode(), "enter_event_mode", te)
+        me.check(me.ops.enter_event_mode(), "enter_event_mode", te)
         me.event_iteration(te)
         first += 1
     hs = h / plant.n_substeps
     for i in range(first, plant.n_substeps):
-        me._advance(me.substep, t + i * hs, hs)
+        me.advance(me.substep, t + i * hs, hs)
     y = me.outputs() if me.idx is None else np.take(me.v["x"], me.idx, out=me.y)
     if plan.mapped:
         np.multiply(y, plan.scale, out=x)

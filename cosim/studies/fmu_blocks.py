@@ -5,7 +5,7 @@ new initialisation, as :func:`cosim.studies.fmu_search.candidate_cost` does
 per candidate), gathers their C addresses and runs
 :func:`cosim.loop.fmu_search_lanes.kan_fmu_block_costs`; then, per lane, it
 logs the Warnings the kernel noted and hands a status that stopped the lane
-to that instance's status policy (:meth:`plants.fmu.status.StatusPolicy._on_status`),
+to that instance's status policy (:meth:`plants.fmu.status.StatusPolicy.on_status`),
 so the instance is left as the single-candidate loop leaves it (a failed
 one is instantiated again by the next reset) and the candidate's ``J`` is
 ``inf`` as there.  :func:`batch_unfit` says when the candidates must go one
@@ -21,7 +21,6 @@ from lbkan_fmu.actuation_kernels import ActuatedController
 from lbkan_fmu.controller import LyapunovController
 from lbkan_fmu.errors import PlantTerminated, RunError
 from lbkan_fmu.networks.base import KIND_KAN
-from plants.fmu.compiled import compiled_unfit, kernel_plan
 from plants.fmu.step_kernels import R_CALL, R_FROM_STEP, R_NWARN, R_STATUS, R_T
 
 #: Warnings kept per lane and block (all are counted; the rest are summed up in one line).
@@ -32,7 +31,7 @@ def batch_unfit(plant, controller) -> str:
     """Why the search scenario's candidates go one at a time (``""``: they can go in blocks)."""
     if plant.kind != "cs":
         return "model exchange (the solver's events are handled per instance in Python)"
-    if why := compiled_unfit(plant):
+    if why := plant.compiled_unfit():
         return why
     if plant.model_description.coSimulation.canBeInstantiatedOnlyOncePerProcess:
         return "the FMU can be instantiated only once per process"
@@ -54,7 +53,7 @@ def block_costs(plants, controller, reference, x0, thetas: np.ndarray, t0: float
     C = thetas.shape[0]
     plants = plants[:C]
     x0s = [plant.reset(x0) for plant in plants]
-    cfs = [kernel_plan(plant) for plant in plants]
+    cfs = [plant.kernel_plan() for plant in plants]
     plan, n = cfs[0].plan, len(x0s[0])
     lanes = FMULanes(plan, np.array([cf.plan.c for cf in cfs], np.int64), np.stack([cf.plan.fn for cf in cfs]),
                      np.array([cf.plan.last_addr for cf in cfs], np.int64), np.zeros((C, LANE_WARNINGS, 2)),
@@ -74,12 +73,12 @@ def _lane_reports(plant, names, warn, irep, frep) -> None:
     """One lane's Warnings logged as the single loop logs them, and the status that stopped it applied."""
     kept = min(int(irep[R_NWARN]), warn.shape[0])
     for call, t in warn[:kept]:
-        plant._warn(f"{names[int(call)]} returned Warning at t={t:g}")
+        plant.warn(f"{names[int(call)]} returned Warning at t={t:g}")
     if irep[R_NWARN] > kept:
-        plant._warn(f"{int(irep[R_NWARN]) - kept} more Warnings in this search block")
+        plant.warn(f"{int(irep[R_NWARN]) - kept} more Warnings in this search block")
     if irep[R_STATUS]:
         try:
-            plant._on_status(int(irep[R_STATUS]), names[int(irep[R_CALL])], float(frep[R_T]),
+            plant.on_status(int(irep[R_STATUS]), names[int(irep[R_CALL])], float(frep[R_T]),
                              from_step=bool(irep[R_FROM_STEP]))
         except (RunError, PlantTerminated):     # the candidate's J is inf; the instance is ended
             pass

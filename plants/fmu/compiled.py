@@ -1,7 +1,8 @@
 """What a compiled loop needs to drive an :class:`~plants.fmu.plant.FMUPlant` itself: the C addresses and buffers.
 
-:func:`compiled_unfit` says (before the run) whether the plant's features fit
-a compiled loop; :func:`kernel_plan` (after ``reset``) gathers the component
+:meth:`FMUPlant.compiled_unfit` (:func:`unfit_reason`) says (before the run)
+whether the plant's features fit a compiled loop; :meth:`FMUPlant.kernel_plan`
+(:func:`build_plan`, after ``reset``) gathers the component
 pointer, the addresses of the FMU's own C functions (the very functions the
 binding's ctypes objects call), the value references and the buffers into an
 :class:`FMUKernelPlan` that :mod:`cosim.loop.fmu_loop` takes, and the names of
@@ -96,20 +97,18 @@ def _address(f) -> int:
     return ctypes.cast(f, ctypes.c_void_p).value
 
 
-def compiled_unfit(plant) -> str:
-    """Why the plant's features need the generic loop (``""`` when a compiled loop can drive it)."""
-    spec = plant._spec
-    reals = plant._binding_cls.REAL_TYPES
+def unfit_reason(spec, real_types: tuple[str, ...]) -> str:
+    """Why a plant of ``spec`` (its binding's ``REAL_TYPES``) needs the generic loop (``""``: a compiled one fits)."""
     ins = spec.sel_inputs
-    if not (len(ins) == 1 and ins[0].direct and ins[0].type in reals):
+    if not (len(ins) == 1 and ins[0].direct and ins[0].type in real_types):
         return "FMU inputs other than one set of Float64 variables in order (integer, Boolean, array elements)"
-    if spec.sel_states is None or spec.sel_states.type not in reals:
+    if spec.sel_states is None or spec.sel_states.type not in real_types:
         return "FMU states that are not Float64 variables"
-    if spec.sel_drift is not None and spec.sel_drift.type not in reals:
+    if spec.sel_drift is not None and spec.sel_drift.type not in real_types:
         return "FMU drift outputs that are not Float64 variables"
     if spec.observe:
         return "observed FMU outputs ([plant] observe)"
-    if plant.kind == "me" and spec.n_event_indicators:
+    if spec.kind == "me" and spec.n_event_indicators:
         return "a model-exchange FMU with event indicators (state events are located by the generic loop)"
     return ""
 
@@ -126,17 +125,20 @@ def _role(b, sel, keep):
     return vr.ctypes.data, n_vr, buf, buf.ctypes.data, 0 if sel is None else sel.n_values, idx
 
 
-def kernel_plan(plant) -> CompiledFMU:
-    """The :class:`CompiledFMU` of a plant just reset (:func:`compiled_unfit` must be ``""``)."""
-    b, spec = plant._b, plant._spec
-    if b is None or not plant._initialized:
-        raise RuntimeError(f"FMUPlant {plant.path.name}: kernel_plan() needs a running FMU (call reset())")
-    fmi3 = int(plant.fmi_version != "2.0")
+def build_plan(b, spec, me, smap, n_substeps: int, rk4: bool) -> CompiledFMU:
+    """The :class:`CompiledFMU` of a running instance (:func:`unfit_reason` must be ``""``).
+
+    ``b`` its binding (:mod:`plants.fmu.binding`), ``spec`` its
+    :class:`~plants.fmu.description.PlantSpec`, ``me`` its
+    :class:`~plants.fmu.model_exchange.ModelExchange` solver (None: co-simulation),
+    ``smap`` its state map ``(scale, offset)`` or None, ``n_substeps`` and
+    ``rk4`` the model-exchange solver's; what :meth:`KernelPlans.kernel_plan` hands over.
+    """
+    fmi3 = int(spec.fmi_version != "2.0")
     d, keep = b.dll, []
     set_name, get_name = b.name("set_real"), b.name("get_real")
     fn = np.zeros(7, dtype=np.int64)
     fn[SET_U], fn[GET_REAL] = _address(getattr(d, set_name)), _address(getattr(d, get_name))
-    me = plant._me
     if me is None:
         fn[DO_STEP] = _address(getattr(d, b.name("do_step")))
     else:
@@ -145,10 +147,9 @@ def kernel_plan(plant) -> CompiledFMU:
             fn[slot] = _address(getattr(d, b.name(op)))
     u, y, f = (_role(b, sel, keep) for sel in (spec.sel_inputs[0], spec.sel_states, spec.sel_drift))
     n = len(spec.states)
-    smap = plant._state_map
     scale, offset = (np.ones(n), np.zeros(n)) if smap is None else (np.array(smap[0]), np.array(smap[1]))
     flags = np.zeros(8, dtype=np.int32)
-    last = getattr(b, "_last", None)      # FMI 3.0 CS: the double the status policy reads after a Discard
+    last = b.last_time      # FMI 3.0 CS: the double the status policy reads after a Discard
     last_addr = ctypes.addressof(last) if last is not None else 0
     if me is None:
         nx, n_sub, rk4, me_idx = 0, 1, 1, np.zeros(0, np.int64)
@@ -156,11 +157,11 @@ def kernel_plan(plant) -> CompiledFMU:
         addr = np.zeros(6, np.int64)
         next_event = np.full(1, math.inf)
     else:
-        nx, n_sub, rk4 = me.nx, plant.n_substeps, int(plant.integrator == "rk4")
+        nx, n_sub, rk4 = me.nx, int(n_substeps), int(rk4)
         me_idx = np.zeros(0, np.int64) if me.idx is None else np.asarray(me.idx, dtype=np.int64)
         names = ("x", "xs", "k1", "k2", "k3", "k4")
         solver = [me.v[k] for k in names]
-        addr = np.array([ctypes.addressof(me._c[k]) for k in names], dtype=np.int64)
+        addr = np.array([a.ctypes.data for a in solver], dtype=np.int64)     # numpy views of the ctypes arrays
         next_event = np.full(1, me.next_event)
     keep += [flags, fn, scale, offset, *solver]
     plan = FMUKernelPlan(fmi3, int(me is not None), int(b.c), fn, u[0], u[1], u[2], u[3], u[4],
@@ -169,3 +170,22 @@ def kernel_plan(plant) -> CompiledFMU:
     names = (set_name, b.name("do_step"), get_name, b.name("set_time"), b.name("set_states"),
              b.name("get_derivatives"), b.name("completed_integrator_step"), get_name)
     return CompiledFMU(plan, names, tuple(keep))
+
+
+class KernelPlans:
+    """The compiled loops' seam of :class:`plants.fmu.plant.FMUPlant` (a mixin): fit and plan, both public.
+
+    The loops take what they need through these two methods, never from the
+    plant's private attributes.
+    """
+
+    def compiled_unfit(self) -> str:
+        """Why this plant's features need the generic loop (``""`` when a compiled loop can drive it)."""
+        return unfit_reason(self._spec, self._binding_cls.REAL_TYPES)
+
+    def kernel_plan(self) -> CompiledFMU:
+        """The :class:`CompiledFMU` of this plant, just reset (:meth:`compiled_unfit` must be ``""``)."""
+        if self._b is None or not self._initialized:
+            raise RuntimeError(f"FMUPlant {self.path.name}: kernel_plan() needs a running FMU (call reset())")
+        return build_plan(self._b, self._spec, self._me, self._state_map, self.n_substeps,
+                           self.integrator == "rk4")

@@ -38,7 +38,7 @@ class ModelExchange:
     """
 
     def __init__(self, plant: FMUPlant, b, t0: float):
-        spec = plant._spec
+        spec = plant.spec
         self.plant, self.ops = plant, b.me_ops()
         self.names = {op: b.name(op) for op in fmi.MEOps._fields}
         self.nx, self.nz = nx, nz = spec.n_continuous, spec.n_event_indicators
@@ -55,24 +55,25 @@ class ModelExchange:
         self.step = self._make_step(plant.integrator, plant.n_substeps)
         self.event_iteration(t0)    # exitInitializationMode leaves the FMU in event mode
 
-    def _check(self, s: int, op: str, t: float) -> None:
+    def check(self, s: int, op: str, t: float) -> None:
+        """The plant's status policy on a non-OK status ``s`` of the call ``op`` at ``t``."""
         if s:
-            self.plant._on_status(s, self.names[op], t)
+            self.plant.on_status(s, self.names[op], t)
 
     def outputs(self) -> np.ndarray:
         if self.idx is None:
-            return self.plant._read_states(math.nan)
+            return self.plant.ports.read_states(math.nan)
         np.take(self.v["x"], self.idx, out=self.y)
         return self.y
 
     def refresh(self, t: float = math.nan) -> None:
         """Re-read x and the event indicators from the FMU (after an event, or a restored FMU state)."""
-        self._check(self.ops.get_states(self._c["x"], self.nx), "get_states", t)
+        self.check(self.ops.get_states(self._c["x"], self.nx), "get_states", t)
         if self.nz:
-            self._check(self.ops.get_event_indicators(self._zc["z"], self.nz), "get_event_indicators", t)
+            self.check(self.ops.get_event_indicators(self._zc["z"], self.nz), "get_event_indicators", t)
 
     def _make_step(self, integrator: str, n_sub: int):
-        ops, nx, on_status = self.ops, self.nx, self.plant._on_status
+        ops, nx, on_status = self.ops, self.nx, self.plant.on_status
         set_time, set_states, get_der = ops.set_time, ops.set_states, ops.get_derivatives
         n_time, n_states, n_der = (self.names[k] for k in ("set_time", "set_states", "get_derivatives"))
         c, v = self._c, self.v
@@ -114,7 +115,7 @@ class ModelExchange:
 
         substep = rk4 if integrator == "rk4" else euler
         self.substep = substep      # for the compiled loop, which hands it a step with an event
-        apply_u, advance, outputs = self.plant._apply_u, self._advance, self.outputs
+        apply_u, advance, outputs = self.plant.ports.apply_u, self.advance, self.outputs
 
         def step(t, h, u):
             apply_u(t, u)
@@ -129,9 +130,9 @@ class ModelExchange:
 
         return step
 
-    def _advance(self, substep, ts: float, hs: float) -> None:
+    def advance(self, substep, ts: float, hs: float) -> None:
         """One solver step ``[ts, ts + hs]``, cut at time events and located state events."""
-        ops, check, x, xa = self.ops, self._check, self.v["x"], self.v["xs0"]
+        ops, check, x, xa = self.ops, self.check, self.v["x"], self.v["xs0"]
         te = ts + hs
         slack = 1e-9 * hs
         a = ts
@@ -165,7 +166,7 @@ class ModelExchange:
 
     def _locate(self, substep, a: float, b: float, xa: np.ndarray) -> float:
         """Bisect ``(a, b]`` for the first sign change of an indicator; leave x and the FMU at the end."""
-        ops, check, x, z = self.ops, self._check, self.v["x"], self.z
+        ops, check, x, z = self.ops, self.check, self.v["x"], self.z
         lo, hi = a, b
         x_hi = x.copy()
         while hi - lo > self.tolerance:
@@ -188,7 +189,7 @@ class ModelExchange:
 
     def event_iteration(self, t: float) -> None:
         """Event mode at ``t``: new discrete states until no more, back to continuous time, re-read x."""
-        ops, check = self.ops, self._check
+        ops, check = self.ops, self.check
         for _ in range(_MAX_EVENT_ITERATIONS):
             s, again, terminate, _x_changed, defined, next_time = ops.new_discrete_states()
             check(s, "new_discrete_states", t)

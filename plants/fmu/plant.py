@@ -39,6 +39,7 @@ import numpy as np
 from lbkan_fmu.errors import ConfigError
 from plants.fmu import binding as fmi
 from plants.fmu.archive import ArchiveLimits, extract_fmu
+from plants.fmu.compiled import KernelPlans
 from plants.fmu.model_exchange import ModelExchange
 from plants.fmu.description import PlantSpec, fmu_info, format_fmu_info, read_description, validate
 from plants.fmu.ports import Observing, Ports
@@ -52,7 +53,7 @@ log = logging.getLogger("plants.fmu.plant")
 _instances = count(1)
 
 
-class FMUPlant(StatusPolicy, StateSnapshots, Observing):
+class FMUPlant(StatusPolicy, StateSnapshots, Observing, KernelPlans):
     """An FMU as a plant: ``u`` -> the FMU's inputs, outputs = the named state variables.
 
     Parameters
@@ -201,7 +202,7 @@ class FMUPlant(StatusPolicy, StateSnapshots, Observing):
         self._final = None
         if self._b is None:
             self._open()
-        b, check = self._b, self._check_setup
+        b, check = self._b, self.check_setup
         self._last_problem = None
         if self._initialized:
             self._initialized = False
@@ -215,7 +216,6 @@ class FMUPlant(StatusPolicy, StateSnapshots, Observing):
         check(b.exit_initialization(), b.name("exit_init"), t0)
         self._initialized = True
         self._ports = ports = Ports(self, b, self._spec)
-        self._apply_u, self._read_states = ports.apply_u, ports.read_states
         if self.kind == "me":   # once per run, not per step
             self._me = ModelExchange(self, b, t0)
             self._stepper = self._me.step
@@ -259,7 +259,7 @@ class FMUPlant(StatusPolicy, StateSnapshots, Observing):
     def _make_cs_step(self, b, ports: Ports):
         """The co-simulation step: raw calls with preallocated buffers, statuses tested as ints."""
         do_step = b.do_step()
-        on_status = self._on_status
+        on_status = self.on_status
         step_name = b.name("do_step")
         read = ports.read_states
         if ports.fast_u:    # one real selection in order: the hot path of the closed loop, inlined
@@ -300,12 +300,28 @@ class FMUPlant(StatusPolicy, StateSnapshots, Observing):
         return f if self._state_map is None else f * self._state_map[0]     # f_x = S f_y
 
     @property
+    def spec(self) -> PlantSpec:
+        """The validated variables and capabilities (:class:`plants.fmu.description.PlantSpec`)."""
+        return self._spec
+
+    @property
+    def ports(self) -> Ports | None:
+        """The run's typed reads and writes (:class:`plants.fmu.ports.Ports`); None outside a run."""
+        return self._ports
+
+    @property
+    def solver(self) -> ModelExchange | None:
+        """Model exchange: the run's solver (:class:`plants.fmu.model_exchange.ModelExchange`); else None."""
+        return self._me
+
+    @property
     def has_drift(self) -> bool:
         """Whether :meth:`drift` tells ``f`` (``drift`` variables were named)."""
         return bool(self.drift_names)
 
     # ------------------------------------------------------------ optional plant methods (plants.protocol)
-    # observe_groups, observed, sent_inputs, text_changes: plants.fmu.ports.Observing
+    # observe_groups, observed, sent_inputs, text_changes: plants.fmu.ports.Observing;
+    # compiled_unfit, kernel_plan (the compiled loops' seam): plants.fmu.compiled.KernelPlans
 
     @property
     def event_times(self) -> list[float]:

@@ -2,7 +2,7 @@
 
 Each role of a :class:`plants.fmu.description.PlantSpec` (inputs, states,
 drift, observe) becomes bound ``fmiGet*``/``fmiSet*`` calls over
-preallocated ctypes buffers (:meth:`plants.fmu.binding._Binding.typed_io`),
+preallocated ctypes buffers (:meth:`plants.fmu.binding_base.Binding.typed_io`),
 one per FMI type.  Where a selection is *direct* (scalars, or whole arrays in
 order) the numpy view of the buffer is the value itself; otherwise elements
 are gathered from (or scattered into) the buffer by index — an array input
@@ -58,7 +58,7 @@ class _IntegerWrite:
             for j in np.flatnonzero(out != r):
                 if j not in self.warned and r[j] == r[j]:
                     self.warned.add(j)
-                    self.plant._warn(f"input {self.labels[j]}: u = {v[j]:.17g} is outside the {self.type} range "
+                    self.plant.warn(f"input {self.labels[j]}: u = {v[j]:.17g} is outside the {self.type} range "
                                      f"[{int(self.lo)}, {int(self.hi)}]: {int(out[j])} sent (saturated; said once "
                                      "per input and run)")
         return out
@@ -129,7 +129,7 @@ class Ports:
 
     def __init__(self, plant, b, spec):
         self.plant, self.b, self.spec = plant, b, spec
-        on_status = plant._on_status
+        on_status = plant.on_status
         self.n_u = len(spec.inputs)
         self.y = np.empty(len(spec.states))
         self.f = np.empty(len(spec.drift))
@@ -145,7 +145,7 @@ class Ports:
                 get, got, gname = b.typed_io("get", sel)
                 s = get()
                 if s:
-                    plant._check_setup(s, gname, math.nan)
+                    plant.check_setup(s, gname, math.nan)
                 view[:] = np.ctypeslib.as_array(got)
             writes.append((call, fname, view, np.array(sel.index, np.intp), np.array(sel.positions, np.intp)))
         self.fast_u = (len(writes) == 1 and spec.sel_inputs[0].direct and spec.sel_inputs[0].type in FLOAT_TYPES
@@ -215,7 +215,7 @@ class Ports:
             return (lambda t: out), None
         call, buf, fname = self.b.typed_io("get", sel)
         view = np.ctypeslib.as_array(buf)
-        on_status = self.plant._on_status
+        on_status = self.plant.on_status
         if sel.direct and view.dtype == out.dtype:
             def read(t):
                 s = call()
@@ -240,7 +240,7 @@ class Ports:
         for call, fname, view, idx, values in self._obs:
             s = call()
             if s:
-                self.plant._on_status(s, fname, t)
+                self.plant.on_status(s, fname, t)
             values[:] = view[idx]
             out.append(values)
         for sel, last in self._text:
@@ -253,5 +253,5 @@ class Ports:
                     last[i] = value
                     text = as_text(sel.type, value)
                     self.text_log.append((t, sel.labels[i], text))
-                    self.plant._note(f"t={t:g}: {sel.labels[i]} = {text!r}")
+                    self.plant.note(f"t={t:g}: {sel.labels[i]} = {text!r}")
         return out

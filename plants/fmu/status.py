@@ -34,24 +34,24 @@ class StatusPolicy:
         if self._log_fh is not None:
             self._log_fh.write(f"[{label}] {category}: {message}\n")
 
-    def _note(self, text: str) -> None:
+    def note(self, text: str) -> None:
         """An informational line in the FMU log (observed String/Binary changes)."""
         log.info("FMU %s: %s", self.path.name, text)
         if self._log_fh is not None:
             self._log_fh.write(f"[Info] plants.fmu.plant: {text}\n")
 
-    def _warn(self, text: str) -> None:
+    def warn(self, text: str) -> None:
         log.warning("FMU %s: %s", self.path, text)
         if self._log_fh is not None:
             self._log_fh.write(f"[Warning] plants.fmu.plant: {text}\n")
 
-    def _on_status(self, status: int, call: str, t: float, from_step: bool = False, in_run: bool = True) -> None:
+    def on_status(self, status: int, call: str, t: float, from_step: bool = False, in_run: bool = True) -> None:
         """Apply the status policy to a non-OK status of ``call`` at time ``t`` (returns on Warning).
 
         ``in_run`` False (set-up calls, FMU state): a Discard there is a failure, there is no run to end.
         """
         if status == fmi.WARNING:
-            self._warn(f"{call} returned Warning at t={t:g}")
+            self.warn(f"{call} returned Warning at t={t:g}")
             return
         detail = f" ({self._last_problem})" if self._last_problem else ""
         if in_run and status in (fmi.DISCARD, fmi.TERMINATE):
@@ -93,10 +93,10 @@ class StatusPolicy:
         self._end(message, "ok")
         raise RunError(f"FMU {self.path}: {message}")
 
-    def _check_setup(self, status: int, call: str, t: float) -> None:
+    def check_setup(self, status: int, call: str, t: float) -> None:
         """Statuses outside a step: Discard there is a failure too (nothing to end cleanly)."""
         if status:
-            self._on_status(status, call, t, in_run=False)
+            self.on_status(status, call, t, in_run=False)
 
 
 class StateSnapshots:
@@ -122,13 +122,13 @@ class StateSnapshots:
         """Snapshot the whole FMU state; an opaque handle for :meth:`set_state` / :meth:`free_state`."""
         b = self._state_call("get_state()")
         s, state = b.get_fmu_state()
-        self._check_setup(s, b.name("get_state"), math.nan)
+        self.check_setup(s, b.name("get_state"), math.nan)
         return state
 
     def set_state(self, state) -> None:
         """Restore a snapshot taken by :meth:`get_state` on this plant."""
         b = self._state_call("set_state()")
-        self._check_setup(b.set_fmu_state(state), b.name("set_state"), math.nan)
+        self.check_setup(b.set_fmu_state(state), b.name("set_state"), math.nan)
         if self._me is not None:    # the solver keeps x on the Python side
             self._me.refresh()
 
@@ -137,4 +137,4 @@ class StateSnapshots:
         if self._b is None or not state:
             return
         b = self._state_call("free_state()")
-        self._check_setup(b.free_fmu_state(state), b.name("free_state"), math.nan)
+        self.check_setup(b.free_fmu_state(state), b.name("free_state"), math.nan)

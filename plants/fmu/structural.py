@@ -21,7 +21,7 @@ def set_start_values(plant, b, groups, t0: float) -> None:
 
     Status problems go through the plant's set-up policy (one-line errors).
     """
-    check = plant._check_setup
+    check = plant.check_setup
     structural = [g for g in groups if g[4]]
     if structural:
         enter, leave = "fmi3EnterConfigurationMode", "fmi3ExitConfigurationMode"
@@ -45,7 +45,7 @@ def _check_taken(plant, b, group, t0: float) -> None:
     sel = Selection(type_name, tuple(vrs), (1,) * len(vrs), tuple(range(n)), tuple(map(str, vrs)),
                     tuple(range(n)))
     call, buf, fname = b.typed_io("get", sel)
-    plant._check_setup(call(), fname, t0)
+    plant.check_setup(call(), fname, t0)
     got = [int(v) for v in buf]
     if got != [int(v) for v in values]:
         raise ConfigError(f"FMU {plant.path}: the structural parameters (value references {list(vrs)}) read "
