@@ -247,7 +247,7 @@ def private_reaches(name: str, path: Path) -> list[str]:
                 out.append(f"{node.lineno}: {node.func.id}({ast.unparse(obj)}, {attr!r})")
         elif isinstance(node, ast.ImportFrom):
             for alias in node.names:
-                if _private(alias.name) and (node.module or "", alias.name) not in THIRD_PARTY_INTERNALS:
+                if _private(alias.name) and (name, alias.name) not in THIRD_PARTY_INTERNALS:
                     out.append(f"{node.lineno}: from {'.' * node.level}{node.module or ''} import {alias.name}")
     return out
 
@@ -264,6 +264,8 @@ def test_no_reach_into_private_parts(graph):
     ("class A:\n    _k = 1\n\ndef f(a):\n    return a._k + a._j\n", 1),       # its own class attribute only
     ("def f(p):\n    return getattr(p, '_last', None)\n", 1),
     ("from plants.fmu.description import _serialize\n", 1),
+    ("def f():\n    from .search_lanes import _loop_kernel, block_result\n", 1),   # lazy and relative too
+    ("import os\nos._exit(0)\n", 0),                                        # a documented underscore API
     ("class A:\n    def f(self, other):\n        return self._y, cls._z, other.__class__, other._replace(a=1)\n", 0),
 ])
 def test_the_private_rule_itself(tmp_path, source, n_bad):

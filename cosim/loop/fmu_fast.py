@@ -4,7 +4,7 @@
 runs the compiled loop in chunks (the recorder's rows flushed, the stop flag
 read between two) and turns what the kernel reports into the generic loop's
 outcomes, through the plant's own status policy
-(:meth:`plants.fmu.status.StatusPolicy.on_status`): the same exceptions,
+(:meth:`plants.fmu.status.StatusPolicy.kernel_status`): the same exceptions,
 messages and times.  A Warning is logged after the kernel returns (its calls
 and times are noted in order, the buffer emptied before it can overflow). A
 model-exchange step with an event is completed by the plant's Python solver,
@@ -195,17 +195,14 @@ def _bad_state(plant, x, steps, t0, h, limit) -> Outcome:
 
 def _log_warnings(plant, names, ex) -> None:
     """The Warnings the kernel noted, logged as the generic loop logs them, in order; the buffer emptied."""
-    for i in range(int(ex.irep[R_NWARN])):
-        call, t = ex.warn[i]
-        plant.warn(f"{names[int(call)]} returned Warning at t={t:g}")
+    plant.kernel_warnings(names, ex.warn, int(ex.irep[R_NWARN]))
     ex.irep[R_NWARN] = 0
 
 
 def _status(plant, names, ex) -> None:
     """The status policy on the status the kernel stopped at (raises, as in the generic loop)."""
     irep = ex.irep
-    plant.on_status(int(irep[R_STATUS]), names[int(irep[R_CALL])], float(ex.frep[R_T]),
-                     from_step=bool(irep[R_FROM_STEP]))
+    plant.kernel_status(names, irep[R_STATUS], irep[R_CALL], ex.frep[R_T], irep[R_FROM_STEP])
 
 
 def _complete_me_step(plant, names, plan, ex, x, t, h) -> None:

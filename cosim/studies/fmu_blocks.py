@@ -5,7 +5,7 @@ new initialisation, as :func:`cosim.studies.fmu_search.candidate_cost` does
 per candidate), gathers their C addresses and runs
 :func:`cosim.loop.fmu_search_lanes.kan_fmu_block_costs`; then, per lane, it
 logs the Warnings the kernel noted and hands a status that stopped the lane
-to that instance's status policy (:meth:`plants.fmu.status.StatusPolicy.on_status`),
+to that instance's status policy (:meth:`plants.fmu.status.StatusPolicy.kernel_status`),
 so the instance is left as the single-candidate loop leaves it (a failed
 one is instantiated again by the next reset) and the candidate's ``J`` is
 ``inf`` as there.  :func:`batch_unfit` says when the candidates must go one
@@ -72,13 +72,11 @@ def block_costs(plants, controller, reference, x0, thetas: np.ndarray, t0: float
 def _lane_reports(plant, names, warn, irep, frep) -> None:
     """One lane's Warnings logged as the single loop logs them, and the status that stopped it applied."""
     kept = min(int(irep[R_NWARN]), warn.shape[0])
-    for call, t in warn[:kept]:
-        plant.warn(f"{names[int(call)]} returned Warning at t={t:g}")
+    plant.kernel_warnings(names, warn, kept)
     if irep[R_NWARN] > kept:
         plant.warn(f"{int(irep[R_NWARN]) - kept} more Warnings in this search block")
     if irep[R_STATUS]:
         try:
-            plant.on_status(int(irep[R_STATUS]), names[int(irep[R_CALL])], float(frep[R_T]),
-                             from_step=bool(irep[R_FROM_STEP]))
+            plant.kernel_status(names, irep[R_STATUS], irep[R_CALL], frep[R_T], irep[R_FROM_STEP])
         except (RunError, PlantTerminated):     # the candidate's J is inf; the instance is ended
             pass

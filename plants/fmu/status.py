@@ -4,7 +4,12 @@
 is logged, Discard and Terminate inside a run end it cleanly
 (:class:`~lbkan_fmu.errors.PlantTerminated` at the last successful time),
 Error and Fatal end it as a :class:`~lbkan_fmu.errors.RunError`; the FMU's
-messages go to the logger ``plants.fmu.plant`` and the run's log file.
+messages go to the logger ``plants.fmu.plant`` and the run's log file.  Its
+public methods are what the rest of the plant and the compiled loops call:
+:meth:`~StatusPolicy.on_status` for a status of a Python call,
+:meth:`~StatusPolicy.kernel_warnings` and :meth:`~StatusPolicy.kernel_status`
+for what a compiled loop reports, :meth:`~StatusPolicy.warn` and
+:meth:`~StatusPolicy.note` for the plant's own lines.
 :class:`StateSnapshots` is ``get_state`` / ``set_state`` / ``free_state``
 (``canGetAndSetFMUstate``), what linearisation by finite differences needs.
 Both use the plant's attributes (``path``, ``_b`` the binding, ``_spec``,
@@ -65,6 +70,19 @@ class StatusPolicy:
         message = f"{call} returned {label} at t={t:g}{detail}"
         self._end(message, "fatal" if status == fmi.FATAL else "error")
         raise RunError(f"FMU {self.path}: {message}")
+
+    def kernel_warnings(self, names, warn, n: int) -> None:
+        """The first ``n`` Warnings a compiled loop noted, logged in order as the Python loop logs them.
+
+        ``warn`` holds rows ``(call, t)``: the call's number in ``names`` (the FMI
+        functions, :attr:`plants.fmu.compiled.CompiledFMU.names`) and its time.
+        """
+        for call, t in warn[:n]:
+            self.on_status(fmi.WARNING, names[int(call)], t)
+
+    def kernel_status(self, names, status: int, call: int, t: float, from_step: bool) -> None:
+        """The policy on the status a compiled loop stopped at, ``call`` its number in ``names`` (raises)."""
+        self.on_status(int(status), names[int(call)], float(t), from_step=bool(from_step))
 
     def _end(self, why: str, how: str) -> None:
         self._stepper = self._not_ready
