@@ -4,7 +4,12 @@
 is logged, Discard and Terminate inside a run end it cleanly
 (:class:`~lbkan_fmu.errors.PlantTerminated` at the last successful time),
 Error and Fatal end it as a :class:`~lbkan_fmu.errors.RunError`; the FMU's
-messages go to the logger ``plants.fmu.plant`` and the run's log file.
+messages go to the logger ``plants.fmu.plant`` and the run's log file.  Its
+public methods are what the rest of the plant and the compiled loops call:
+:meth:`~StatusPolicy.on_status` for a status of a Python call,
+:meth:`~StatusPolicy.kernel_warnings` and :meth:`~StatusPolicy.kernel_status`
+for what a compiled loop reports, :meth:`~StatusPolicy.warn` and
+:meth:`~StatusPolicy.note` for the plant's own lines.
 :class:`StateSnapshots` is ``get_state`` / ``set_state`` / ``free_state``
 (``canGetAndSetFMUstate``), what linearisation by finite differences needs.
 Both use the plant's attributes (``path``, ``_b`` the binding, ``_spec``,
@@ -34,24 +39,24 @@ class StatusPolicy:
         if self._log_fh is not None:
             self._log_fh.write(f"[{label}] {category}: {message}\n")
 
-    def _note(self, text: str) -> None:
+    def note(self, text: str) -> None:
         """An informational line in the FMU log (observed String/Binary changes)."""
         log.info("FMU %s: %s", self.path.name, text)
         if self._log_fh is not None:
             self._log_fh.write(f"[Info] plants.fmu.plant: {text}\n")
 
-    def _warn(self, text: str) -> None:
+    def warn(self, text: str) -> None:
         log.warning("FMU %s: %s", self.path, text)
         if self._log_fh is not None:
             self._log_fh.write(f"[Warning] plants.fmu.plant: {text}\n")
 
-    def _on_status(self, status: int, call: str, t: float, from_step: bool = False, in_run: bool = True) -> None:
+    def on_status(self, status: int, call: str, t: float, from_step: bool = False, in_run: bool = True) -> None:
         """Apply the status policy to a non-OK status of ``call`` at time ``t`` (returns on Warning).
 
         ``in_run`` False (set-up calls, FMU state): a Discard there is a failure, there is no run to end.
         """
         if status == fmi.WARNING:
-            self._warn(f"{call} returned Warning at t={t:g}")
+            self.warn(f"{call} returned Warning at t={t:g}")
             return
         detail = f" ({self._last_problem})" if self._last_problem else ""
         if in_run and status in (fmi.DISCARD, fmi.TERMINATE):
@@ -65,6 +70,19 @@ class StatusPolicy:
         message = f"{call} returned {label} at t={t:g}{detail}"
         self._end(message, "fatal" if status == fmi.FATAL else "error")
         raise RunError(f"FMU {self.path}: {message}")
+
+    def kernel_warnings(self, names, warn, n: int) -> None:
+        """The first ``n`` Warnings a compiled loop noted, logged in order as the Python loop logs them.
+
+        ``warn`` holds rows ``(call, t)``: the call's number in ``names`` (the FMI
+        functions, :attr:`plants.fmu.compiled.CompiledFMU.names`) and its time.
+        """
+        for call, t in warn[:n]:
+            self.on_status(fmi.WARNING, names[int(call)], t)
+
+    def kernel_status(self, names, status: int, call: int, t: float, from_step: bool) -> None:
+        """The policy on the status a compiled loop stopped at, ``call`` its number in ``names`` (raises)."""
+        self.on_status(int(status), names[int(call)], float(t), from_step=bool(from_step))
 
     def _end(self, why: str, how: str) -> None:
         self._stepper = self._not_ready
@@ -93,10 +111,10 @@ class StatusPolicy:
         self._end(message, "ok")
         raise RunError(f"FMU {self.path}: {message}")
 
-    def _check_setup(self, status: int, call: str, t: float) -> None:
+    def check_setup(self, status: int, call: str, t: float) -> None:
         """Statuses outside a step: Discard there is a failure too (nothing to end cleanly)."""
         if status:
-            self._on_status(status, call, t, in_run=False)
+            self.on_status(status, call, t, in_run=False)
 
 
 class StateSnapshots:
@@ -122,13 +140,13 @@ class StateSnapshots:
         """Snapshot the whole FMU state; an opaque handle for :meth:`set_state` / :meth:`free_state`."""
         b = self._state_call("get_state()")
         s, state = b.get_fmu_state()
-        self._check_setup(s, b.name("get_state"), math.nan)
+        self.check_setup(s, b.name("get_state"), math.nan)
         return state
 
     def set_state(self, state) -> None:
         """Restore a snapshot taken by :meth:`get_state` on this plant."""
         b = self._state_call("set_state()")
-        self._check_setup(b.set_fmu_state(state), b.name("set_state"), math.nan)
+        self.check_setup(b.set_fmu_state(state), b.name("set_state"), math.nan)
         if self._me is not None:    # the solver keeps x on the Python side
             self._me.refresh()
 
@@ -137,4 +155,4 @@ class StateSnapshots:
         if self._b is None or not state:
             return
         b = self._state_call("free_state()")
-        self._check_setup(b.free_fmu_state(state), b.name("free_state"), math.nan)
+        self.check_setup(b.free_fmu_state(state), b.name("free_state"), math.nan)
