@@ -19,7 +19,6 @@ from numba import njit
 
 from plants import rk4
 from plants.four_state import PlantParams, advance, advance_lanes, drift, scratch
-from plants.fmu.compiled import kernel_plan
 from plants.fmu.step_kernels import solver_step
 from tests.fmu_plant_helpers import four_state
 
@@ -143,8 +142,8 @@ def test_the_model_exchange_steps_python_and_compiled_step_as_before(fmu_dir, na
         plant.reset(np.array([1.0, -2.0, 0.5, 3.0]))
         h = 0.01
         plant.step(0.0, h, np.array([0.3, -0.2, 0.1, 0.4]))     # the inputs are set, and held from here
-        me = plant._me
-        compiled = kernel_plan(plant)
+        me = plant.solver
+        compiled = plant.kernel_plan()
         warn, irep, frep = np.zeros((64, 2)), np.zeros(8, np.int64), np.zeros(4)
         old, x = old_me_substep(me, integrator), me.v["x"]
         assert compiled.plan.x.ctypes.data == x.ctypes.data     # the compiled step works on the same state
