@@ -21,6 +21,7 @@ from cosim.run.build import (RunSetup, architecture, build_controller, build_net
                              load_init_for, streams)
 from cosim.run.companions import companion_arrays, metrics_checked, write_strings
 from cosim.loop.observers import Recorder
+from cosim.loop.step_size import check_step
 from cosim.storage.run_folder import write_run
 
 
@@ -69,6 +70,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     observers = [*rec.companions, *observers]
     start = time.perf_counter()
     try:
+        check_step(r.step, ctrl, rec)       # the run owns h: the controller's and the recorder's copies agree
         outcome = None
         if fmu and not reason:
             outcome = try_fmu_compiled(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec, *observers],

@@ -3,7 +3,7 @@
 Classical RK4 (or forward Euler), ``n_substeps`` solver steps per
 communication step, stage times ``ts + hs/2``, ``ts + hs`` with
 ``ts = t + s*hs`` from the substep index (never accumulated) and ``u`` held —
-the arithmetic of :func:`plants.four_state.advance`.
+the step of :mod:`plants.rk4`, which the built-in plant and the compiled loop share.
 
 Events (docs/method.md §5): a time event (``nextEventTime``) inside a solver step is
 stepped to — the solver step ends there, the event is handled and the rest
@@ -25,6 +25,7 @@ from ctypes import c_double
 import numpy as np
 
 from plants.fmu import binding as fmi
+from plants import rk4
 
 _MAX_EVENT_ITERATIONS = 1000
 
@@ -33,12 +34,11 @@ class ModelExchange:
     """The fixed-step solver of a model-exchange FMU for one run (built by :meth:`FMUPlant.reset`).
 
     Holds the continuous state vector ``x`` (shape (nx,), the FMU's order) in
-    ctypes arrays with numpy views; the stage arithmetic runs in place with
-    ``out=`` ufuncs, as :func:`plants.four_state.advance` spells it.
+    ctypes arrays with numpy views; the stage arithmetic is :func:`plants.rk4.rk4_python`'s, in place.
     """
 
     def __init__(self, plant: FMUPlant, b, t0: float):
-        spec = plant._spec
+        spec = plant.spec
         self.plant, self.ops = plant, b.me_ops()
         self.names = {op: b.name(op) for op in fmi.MEOps._fields}
         self.nx, self.nz = nx, nz = spec.n_continuous, spec.n_event_indicators
@@ -55,31 +55,31 @@ class ModelExchange:
         self.step = self._make_step(plant.integrator, plant.n_substeps)
         self.event_iteration(t0)    # exitInitializationMode leaves the FMU in event mode
 
-    def _check(self, s: int, op: str, t: float) -> None:
+    def check(self, s: int, op: str, t: float) -> None:
+        """The plant's status policy on a non-OK status ``s`` of the call ``op`` at ``t``."""
         if s:
-            self.plant._on_status(s, self.names[op], t)
+            self.plant.on_status(s, self.names[op], t)
 
     def outputs(self) -> np.ndarray:
         if self.idx is None:
-            return self.plant._read_states(math.nan)
+            return self.plant.ports.read_states(math.nan)
         np.take(self.v["x"], self.idx, out=self.y)
         return self.y
 
     def refresh(self, t: float = math.nan) -> None:
         """Re-read x and the event indicators from the FMU (after an event, or a restored FMU state)."""
-        self._check(self.ops.get_states(self._c["x"], self.nx), "get_states", t)
+        self.check(self.ops.get_states(self._c["x"], self.nx), "get_states", t)
         if self.nz:
-            self._check(self.ops.get_event_indicators(self._zc["z"], self.nz), "get_event_indicators", t)
+            self.check(self.ops.get_event_indicators(self._zc["z"], self.nz), "get_event_indicators", t)
 
     def _make_step(self, integrator: str, n_sub: int):
-        ops, nx, on_status = self.ops, self.nx, self.plant._on_status
+        ops, nx, on_status = self.ops, self.nx, self.plant.on_status
         set_time, set_states, get_der = ops.set_time, ops.set_states, ops.get_derivatives
         n_time, n_states, n_der = (self.names[k] for k in ("set_time", "set_states", "get_derivatives"))
         c, v = self._c, self.v
         x_c, xs_c, k1_c, k2_c, k3_c, k4_c = (c[k] for k in ("x", "xs", "k1", "k2", "k3", "k4"))
         x, xs, k1, k2, k3, k4 = (v[k] for k in ("x", "xs", "k1", "k2", "k3", "k4"))
-        tmp, acc = np.empty(nx), np.empty(nx)
-        mul, add = np.multiply, np.add
+        euler_update = rk4.euler_update.py_func
         y, idx, take = self.y, self.idx, np.take
 
         def rhs(t, state_c, k_c):
@@ -95,26 +95,22 @@ class ModelExchange:
 
         def euler(ts, hs):
             rhs(ts, x_c, k1_c)
-            mul(k1, hs, out=tmp)
-            add(x, tmp, out=x)
+            euler_update(x, hs, k1)
 
-        def rk4(ts, hs):
-            half = hs / 2
+        stage_k = (None, k2_c, k3_c, k4_c)
+
+        def stage(_ctx, j, t, _xs, _k):
+            rhs(t, xs_c, stage_k[j])
+
+        rk4_step = rk4.rk4_python(stage)
+
+        def rk4_substep(ts, hs):
             rhs(ts, x_c, k1_c)
-            add(x, mul(k1, half, out=tmp), out=xs)
-            rhs(ts + half, xs_c, k2_c)
-            add(x, mul(k2, half, out=tmp), out=xs)
-            rhs(ts + half, xs_c, k3_c)
-            add(x, mul(k3, hs, out=tmp), out=xs)
-            rhs(ts + hs, xs_c, k4_c)
-            add(k1, mul(k2, 2.0, out=acc), out=acc)         # ((k1 + 2 k2) + 2 k3) + k4, then * hs/6
-            add(acc, mul(k3, 2.0, out=tmp), out=acc)
-            add(acc, k4, out=acc)
-            add(x, mul(acc, hs / 6, out=acc), out=x)
+            rk4_step(None, ts, hs, x, xs, k1, k2, k3, k4)
 
-        substep = rk4 if integrator == "rk4" else euler
+        substep = rk4_substep if integrator == "rk4" else euler
         self.substep = substep      # for the compiled loop, which hands it a step with an event
-        apply_u, advance, outputs = self.plant._apply_u, self._advance, self.outputs
+        apply_u, advance, outputs = self.plant.ports.apply_u, self.advance, self.outputs
 
         def step(t, h, u):
             apply_u(t, u)
@@ -129,9 +125,9 @@ class ModelExchange:
 
         return step
 
-    def _advance(self, substep, ts: float, hs: float) -> None:
+    def advance(self, substep, ts: float, hs: float) -> None:
         """One solver step ``[ts, ts + hs]``, cut at time events and located state events."""
-        ops, check, x, xa = self.ops, self._check, self.v["x"], self.v["xs0"]
+        ops, check, x, xa = self.ops, self.check, self.v["x"], self.v["xs0"]
         te = ts + hs
         slack = 1e-9 * hs
         a = ts
@@ -165,7 +161,7 @@ class ModelExchange:
 
     def _locate(self, substep, a: float, b: float, xa: np.ndarray) -> float:
         """Bisect ``(a, b]`` for the first sign change of an indicator; leave x and the FMU at the end."""
-        ops, check, x, z = self.ops, self._check, self.v["x"], self.z
+        ops, check, x, z = self.ops, self.check, self.v["x"], self.z
         lo, hi = a, b
         x_hi = x.copy()
         while hi - lo > self.tolerance:
@@ -188,7 +184,7 @@ class ModelExchange:
 
     def event_iteration(self, t: float) -> None:
         """Event mode at ``t``: new discrete states until no more, back to continuous time, re-read x."""
-        ops, check = self.ops, self._check
+        ops, check = self.ops, self.check
         for _ in range(_MAX_EVENT_ITERATIONS):
             s, again, terminate, _x_changed, defined, next_time = ops.new_discrete_states()
             check(s, "new_discrete_states", t)
