@@ -11,3 +11,9 @@ network descriptions (which need numpy) both import it without importing each ot
 KIND_KAN = 0
 KIND_DNN = 1
 KIND_LSTM = 2
+
+#: Controller kernels that are not networks, dispatched by :mod:`lbkan_fmu.control_step` on the same
+#: integer: the linear rivals' state-space law (:mod:`lbkan_fmu.linear.kernels`, issue 26) and MRAC
+#: (:mod:`lbkan_fmu.mrac_kernels`).  Far from the network kinds so that a new network keeps its slot.
+KIND_LINEAR = 8
+KIND_MRAC = 9
