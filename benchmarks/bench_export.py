@@ -29,7 +29,7 @@ from fmpy.fmi2 import FMU2Slave
 
 from cosim.config import scenario as sc
 from cosim.run.export import export_controller
-from cosim.run.runner import build_controller, streams
+from cosim.run.build import build_controller, streams
 
 
 def _median_us(run, steps: int, reps: int) -> float:

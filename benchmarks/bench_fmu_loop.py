@@ -38,7 +38,7 @@ from cosim.loop.fmu_fast import try_fmu_compiled
 from cosim.loop.master import simulate
 from cosim.loop.observers import Recorder
 from cosim.loop.reference import sinusoid_into
-from cosim.run.runner import setup
+from cosim.run.build import setup
 from fmus import build_all
 from lbkan_fmu.jit import kernel
 from lbkan_fmu.lyapunov import lb_step, unpack

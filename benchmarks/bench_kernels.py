@@ -40,7 +40,7 @@ from numba import njit
 from cosim.config import scenario as sc
 from cosim.loop.reference import sinusoid_into
 from cosim.loop.search_lanes import kan_block_costs
-from cosim.run.runner import setup
+from cosim.run.build import setup
 from cosim.studies.init_search import draw_candidates, search_problem
 from lbkan_fmu.law import dot, rescale_to_ball
 from lbkan_fmu.lyapunov import lb_step, unpack

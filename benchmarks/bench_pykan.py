@@ -33,7 +33,7 @@ import numpy as np
 from bench_fmu_loop import controller_alone
 from bench_step import per_step_us
 from cosim.config import scenario as sc
-from cosim.run.runner import setup
+from cosim.run.build import setup
 
 H, GAMMA = 1e-3, 4.2
 

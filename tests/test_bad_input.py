@@ -18,7 +18,7 @@ from cosim import cli
 from cosim.config import scenario as sc
 from cosim.storage import chunks
 from cosim.storage.init_files import SearchResult, save_init
-from cosim.run.runner import architecture, build_network
+from cosim.run.build import architecture, build_network
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU_SCENARIO = ROOT / "scenarios" / "four_state_fmi2_cs.toml"

@@ -10,7 +10,8 @@ from cosim.loop.master import simulate
 from cosim.loop.observers import Recorder
 from cosim.storage.chunks import ChunkWriter, check_space, estimate_bytes
 from cosim.storage.names import SNAPSHOTS, TIMESERIES
-from cosim.run.runner import execute, setup, write_results
+from cosim.run.build import setup
+from cosim.run.runner import execute, write_results
 from lbkan_fmu.errors import ConfigError
 
 

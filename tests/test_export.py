@@ -23,7 +23,7 @@ from fmpy.validation import validate_fmu
 from cosim.config import scenario as sc
 from cosim.run.export import export_controller
 from cosim.run.fmu_controller import FMUController
-from cosim.run.runner import build_controller, streams
+from cosim.run.build import build_controller, streams
 from lbkan_fmu.protocol import check_controller
 from plants.four_state import FourStatePlant
 
@@ -163,7 +163,7 @@ def _run(slave, steps=500):
 def test_limits_and_input_maps_against_numpy(exported):
     """v = −Φ̂(Sx+o) − k_e e − k_s sgn(e) + ẋd with e = Sx + o − xd (state map S, o), u = clip(s v + c, u_min, u_max)
     (input map s, c); Φ̂ by the Python KAN."""
-    from cosim.run.runner import build_network
+    from cosim.run.build import build_network
 
     net, _ = build_network(sc.Scenario(), "lbkan")
     s = Slave(exported["2.0"])

@@ -25,7 +25,8 @@ from fmpy.fmi2 import FMU2Slave
 
 from cosim.config import scenario as sc
 from cosim.run.export import export_controller
-from cosim.run.runner import execute, setup
+from cosim.run.build import setup
+from cosim.run.runner import execute
 from fmus.export.ssp import X0_RESOURCE, write_ssp
 
 DURATION, H = 20.0, 1e-3

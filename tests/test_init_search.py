@@ -14,7 +14,7 @@ from cosim.studies.init_search import (DEFAULT_SEARCH_SEED, draw_candidates, eva
 from cosim.loop.master import simulate
 from cosim.loop.search_lanes import serial_costs
 from cosim.loop.observers import F2, Recorder
-from cosim.run.runner import load_init_for, setup
+from cosim.run.build import load_init_for, setup
 
 SEED = DEFAULT_SEARCH_SEED
 

@@ -42,7 +42,7 @@ def observed_run(scen):
     """
     from cosim.loop.master import simulate
     from cosim.loop.outputs import OutputsObserver
-    from cosim.run.runner import setup
+    from cosim.run.build import setup
     from tests.mocks import TrajectoryObserver
 
     r = scen.run

@@ -17,7 +17,7 @@ from cosim.config import scenario as sc
 from cosim.loop.master import simulate
 from cosim.loop.observers import Recorder
 from cosim.loop.search_lanes import serial_costs
-from cosim.run.runner import setup
+from cosim.run.build import setup
 from cosim.studies.init_search import DEFAULT_SEARCH_SEED, draw_candidates, evaluate, search, search_problem
 from lbkan_fmu.networks.kan_batch_norm import NEAR, V_ERR, V_N2, kan_batch_norm_sync
 from lbkan_fmu.law import dot

@@ -111,7 +111,7 @@ def test_numba_set_up_without_scipy_still_knows_blas_is_there():
 
 def test_interpreted_helpers_give_what_the_compiled_ones_give():
     from cosim.config.scenario import Scenario
-    from cosim.run.runner import build_network
+    from cosim.run.build import build_network
     from lbkan_fmu.jit import interpreted
     from lbkan_fmu.lyapunov import arena_size, arena_views
     from lbkan_fmu.networks.dnn_kernels import dnn_work_size

@@ -16,9 +16,6 @@ from cosim.config import scenario as sc
 from lbkan_fmu.errors import RunError
 from cosim.loop.master import FAILED, Outcome, simulate
 from cosim.run.build import build_recorder, close_controller, setup
-# Re-exported: callers that build a run's objects from here before the composition root existed.
-from cosim.run.build import (RunSetup, architecture, build_controller, build_network,  # noqa: F401
-                             load_init_for, streams)
 from cosim.run.companions import companion_arrays, metrics_checked, write_strings
 from cosim.loop.observers import Recorder
 from cosim.loop.step_size import check_step
