@@ -210,3 +210,42 @@ def run_chunked(fn, shared, arg_list, workers: int, timeout: float | None = None
     finally:
         for w in pool:
             w.kill()
+
+
+def costs_in_workers(fn, shared, tasks, costs, workers: int, progress, failed) -> list:
+    """Run ``fn(shared, lo, hi)`` for each ``(lo, hi)`` of ``tasks`` in worker processes into ``costs[lo:hi]``.
+
+    The one result loop of the searches that score candidates in workers
+    (:mod:`cosim.studies.fmu_search`, :mod:`cosim.studies.actuated_search`);
+    they differ only in what a task that did not end ``"ok"`` means, which
+    ``failed(result, lo, hi)`` decides: it raises (the run fails), or returns
+    True (a crashed task: its rows ``inf``, and returned for a rescoring one
+    at a time when it held more than one row).  ``progress(done, total)``
+    as tasks end; stops early when :func:`cosim.loop.stop.requested`.
+
+    Returns
+    -------
+    list of (int, int)
+        The crashed tasks of more than one row.
+    """
+    from cosim.loop import stop
+
+    total, done, crashed = costs.shape[0], 0, []
+    results = run_chunked(fn, shared, tasks, min(workers, len(tasks)))
+    try:
+        for i, res in results:
+            lo, hi = tasks[i]
+            if res.status == "ok":
+                costs[lo:hi] = res.value
+            elif failed(res, lo, hi):
+                costs[lo:hi] = math.inf
+                if hi - lo > 1:
+                    crashed.append((lo, hi))
+            done += hi - lo
+            if progress is not None:
+                progress(done, total)
+            if stop.requested():
+                break
+    finally:
+        results.close()
+    return crashed

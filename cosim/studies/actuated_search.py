@@ -70,7 +70,7 @@ def actuated_costs(scenario: sc.Scenario, kind: str, thetas: np.ndarray, horizon
     ``progress(done, total)`` as candidates finish.  The result does not
     depend on ``workers``.
     """
-    from cosim.run.pool import run_chunked
+    from cosim.run.pool import costs_in_workers
 
     C = thetas.shape[0]
     costs = np.full(C, np.nan)
@@ -88,20 +88,11 @@ def actuated_costs(scenario: sc.Scenario, kind: str, thetas: np.ndarray, horizon
         finally:
             _BUILT.clear()
         return costs
-    done = 0
-    results = run_chunked(_task, shared, tasks, min(workers, len(tasks)))
-    try:
-        for i, res in results:
-            lo, hi = tasks[i]
-            if res.status != "ok":
-                raise (ConfigError if res.error_type == "config" else RunError)(
-                    f"init-search: candidates {lo}..{hi - 1}: {(res.message or res.status).strip().splitlines()[-1]}")
-            costs[lo:hi] = res.value
-            done += hi - lo
-            if progress is not None:
-                progress(done, C)
-            if stop.requested():
-                break
-    finally:
-        results.close()
+    costs_in_workers(_task, shared, tasks, costs, workers, progress, _failed)
     return costs
+
+
+def _failed(res, lo: int, hi: int) -> bool:
+    """A task that did not end "ok" (a crash too) fails the search, naming its candidates."""
+    raise (ConfigError if res.error_type == "config" else RunError)(
+        f"init-search: candidates {lo}..{hi - 1}: {(res.message or res.status).strip().splitlines()[-1]}")

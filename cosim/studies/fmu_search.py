@@ -153,26 +153,13 @@ def fmu_costs(scenario: sc.Scenario, kind: str, thetas: np.ndarray, horizon: flo
 
 def _in_workers(shared, tasks, costs, workers: int, progress) -> list:
     """Run ``tasks`` ((lo, hi) rows) in worker processes into ``costs``; the crashed tasks (their rows inf)."""
-    from cosim.run.pool import run_chunked
+    from cosim.run.pool import costs_in_workers
 
-    C, done, crashed = costs.shape[0], 0, []
-    results = run_chunked(_task, shared, tasks, min(workers, len(tasks)))
-    try:
-        for i, res in results:
-            lo, hi = tasks[i]
-            if res.status == "ok":
-                costs[lo:hi] = res.value
-            elif res.status == "crashed":       # the FMU killed its worker
-                costs[lo:hi] = math.inf
-                if hi - lo > 1:
-                    crashed.append((lo, hi))
-            else:
-                raise (ConfigError if res.error_type == "config" else RunError)(res.message.strip().splitlines()[-1])
-            done += hi - lo
-            if progress is not None:
-                progress(done, C)
-            if stop.requested():
-                break
-    finally:
-        results.close()
-    return crashed
+    return costs_in_workers(_task, shared, tasks, costs, workers, progress, _crashed)
+
+
+def _crashed(res, lo: int, hi: int) -> bool:
+    """A crashed task (the FMU killed its worker) costs inf; any other failure fails the search."""
+    if res.status == "crashed":
+        return True
+    raise (ConfigError if res.error_type == "config" else RunError)(res.message.strip().splitlines()[-1])
