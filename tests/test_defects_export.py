@@ -426,7 +426,8 @@ def test_the_elements_of_a_matrix_are_read_row_major(tmp_path):
     """Item 16, without compiling: the reader takes ``input_matrix_inverse[r,c]`` in the exporter's order."""
     from fmpy import read_model_description
 
-    from cosim.run.fmu_controller import _real_variables, _resolve
+    from cosim.run.fmu_controller import real_elements
+    from plants.fmu.variables import Resolver
     from lbkan_fmu.actuation import Actuation
 
     net = KAN((3, 3), grid_size=1, spline_order=1)
@@ -435,7 +436,7 @@ def test_the_elements_of_a_matrix_are_read_row_major(tmp_path):
     xml = tmp_path / "modelDescription.xml"
     xml.write_text(generate.model_description(spec))
     md = read_model_description(str(xml))
-    vrs = _resolve(xml, _real_variables(md), "input_matrix_inverse")
+    vrs = [e.var.valueReference for e in real_elements(xml, Resolver(xml, md, {}), "input_matrix_inverse")]
     start = {v.valueReference: float(v.start) for v in md.modelVariables if v.type == "Real" and v.start is not None}
     assert np.array_equal([start[vr] for vr in vrs], act.params.binv.ravel())
-    assert len(_resolve(xml, _real_variables(md), "x")) == 3
+    assert len(real_elements(xml, Resolver(xml, md, {}), "x")) == 3

@@ -29,11 +29,9 @@ call, the time and the FMU's last message.
 from __future__ import annotations
 
 import logging
-import re
 import shutil
 from itertools import count
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 
@@ -42,10 +40,9 @@ from lbkan_fmu.protocol import Sample
 from plants.fmu import binding as fmi
 from plants.fmu.archive import ArchiveLimits, extract_fmu
 from plants.fmu.description import read_description
+from plants.fmu.variables import Element, Resolver, Selection, select, structural_values
 
 log = logging.getLogger("cosim.run.fmu_controller")
-#: An FMI 2.0 element name of the structured convention: ``theta[12]``, ``input_matrix_inverse[2,3]``.
-_INDEX = re.compile(r"(.+)\[([0-9]+(?:,[0-9]+)*)\]")
 _instances = count(1)
 #: The variables an exported controller has (fmus/export/spec.py), in the order they are moved.
 INPUTS, OUTPUTS, AFTER_STEP, START = (("x", "xd", "xd_dot"), ("u", "phi_hat", "v", "clipped"),
@@ -54,42 +51,19 @@ INPUTS, OUTPUTS, AFTER_STEP, START = (("x", "xd", "xd_dot"), ("u", "phi_hat", "v
 LIMITS, STATE_MAP = ("u_min", "u_max", "input_offset"), ("state_scale", "state_offset")
 
 
-def _real_variables(md) -> tuple[dict, dict]:
-    """The Real/Float64 variables by name, and the FMI 2.0 elements ``base → {index tuple: vr}`` (one pass)."""
-    by_name, elements = {}, {}
-    for v in md.modelVariables:
-        if v.type in ("Real", "Float64"):
-            by_name[v.name] = v
-            index = _INDEX.fullmatch(v.name)
-            if index:
-                elements.setdefault(index[1], {})[tuple(int(i) for i in index[2].split(","))] = v.valueReference
-    return by_name, elements
+#: The FMI types of an exported controller's real variables (FMI 2.0, FMI 3.0).
+_REALS = ("Real", "Float64")
 
 
-def _resolve(path: Path, table, name: str, required: bool = True) -> list[int]:
-    """Value references of the Real/Float64 variable ``name`` (``table``: :func:`_real_variables`): FMI 2.0
-    scalars ``name[1] …`` (a matrix: ``name[1,1] …``, row-major), or one FMI 3.0 array.
-
-    Returns one entry per value (an FMI 3.0 array's reference repeated ``size`` times).
+def real_elements(path: Path, res: Resolver, name: str, required: bool = True) -> list[Element]:
+    """The values of the Real/Float64 variable ``name``, through the plant's resolver ``res``
+    (:meth:`plants.fmu.variables.Resolver.whole`): FMI 2.0 scalars ``name[1] …`` (a matrix:
+    ``name[1,1] …``, row-major), or the elements of one FMI 3.0 array.
     """
-    by_name, elements = table
-    if name in by_name:
-        v = by_name[name]
-        size = int(np.prod([int(d.start) for d in v.dimensions])) if getattr(v, "dimensions", None) else 1
-        return [v.valueReference] * size
-    found = elements.get(name, {})
-    vrs = [found[k] for k in sorted(found)]       # row-major: (1, 1), (1, 2), … (2, 1), …
-    if not vrs and required:
+    els = [e for e in res.whole(name) if e.var.type in _REALS]
+    if not els and required:
         raise ConfigError(f"controller FMU {path}: no variable {name!r}; is it an FMU of `lbkan-fmu fmu export`?")
-    return vrs
-
-
-class _Selection(NamedTuple):
-    """What :meth:`plants.fmu.binding.Fmi2Binding.typed_io` needs of a selection."""
-
-    type: str
-    vrs: tuple
-    n_values: int
+    return els
 
 
 class FMUController:
@@ -124,19 +98,22 @@ class FMUController:
                               f"scenario's [run] step is {self.dt:g} s (export it again with this scenario)")
         self.fmi_version = "2.0" if md.fmiVersion == "2.0" else "3.0"
         self.name = md.coSimulation.modelIdentifier
-        table = _real_variables(md)
-        vrs = {k: _resolve(self.path, table, k) for k in (*INPUTS, *OUTPUTS, *AFTER_STEP, START, *LIMITS, *STATE_MAP)}
-        vrs.update({k: _resolve(self.path, table, k, False) for k in ("input_scale", "input_matrix_inverse")})
-        self._vrs = vrs
+        res = Resolver(self.path, md, structural_values(md, {}))
+        els = {k: real_elements(self.path, res, k)
+               for k in (*INPUTS, *OUTPUTS, *AFTER_STEP, START, *LIMITS, *STATE_MAP)}
+        els.update({k: real_elements(self.path, res, k, False) for k in ("input_scale", "input_matrix_inverse")})
+        self._elements, self._shape = els, res.shape
         self._bools = {v.name: v.valueReference for v in md.modelVariables if v.type == "Boolean"}
-        self.n = len(vrs["x"])
-        self.p = len(vrs["theta"])
-        if any(len(vrs[k]) != self.n for k in (*INPUTS, *OUTPUTS, *LIMITS, *STATE_MAP)) \
-                or len(vrs["theta_norm"]) != 1 or "freeze_saturated" not in self._bools \
-                or len(vrs[START]) != self.p:
+        self.n = len(els["x"])
+        self.p = len(els["theta"])
+        if any(len(els[k]) != self.n for k in (*INPUTS, *OUTPUTS, *LIMITS, *STATE_MAP)) \
+                or len(els["theta_norm"]) != 1 or "freeze_saturated" not in self._bools \
+                or len(els[START]) != self.p:
             raise ConfigError(f"controller FMU {self.path}: x, xd, xd_dot, u, phi_hat, v, clipped, the limits must "
                               "have one size, theta0 the size of theta, and freeze_saturated exist (export it "
                               "again with this version)")
+        io = {k: self._selection(*group) for k, group in
+              (("set_in", INPUTS), ("get_out", OUTPUTS), ("get_after", AFTER_STEP), ("set_theta0", (START,)))}
         try:
             if log_file is not None:
                 self._log_fh = open(log_file, "a", buffering=1, encoding="utf-8")
@@ -149,8 +126,7 @@ class FMUController:
         except Exception as exc:
             self.close()
             raise ConfigError(f"controller FMU {self.path}: cannot load or instantiate it ({exc})") from None
-        self._io = {k: self._bind(vrs, group, k) for k, group in
-                    (("set_in", INPUTS), ("get_out", OUTPUTS), ("get_after", AFTER_STEP), ("set_theta0", (START,)))}
+        self._io = {k: self._b.typed_io(k[:3], sel) for k, sel in io.items()}
         self._do_step = self._b.do_step()
         n = self.n
         self._vin = np.frombuffer(self._io["set_in"][1], dtype=float)
@@ -163,11 +139,14 @@ class FMUController:
         self._ready = self._stepped = self._initialized = False
         self.theta_norm = float("nan")
 
-    def _bind(self, vrs, group, key):
-        """(call, ctypes buffer, FMI function) moving the variables of ``group`` in one call."""
-        flat = [vr for name in group for vr in vrs[name]]
-        distinct = tuple(dict.fromkeys(flat)) if self.fmi_version == "3.0" else tuple(flat)
-        return self._b.typed_io(key[:3], _Selection(self._real, distinct, len(flat)))
+    def _selection(self, *names) -> Selection:
+        """The variables ``names`` as one :class:`plants.fmu.variables.Selection` (moved in one call), their
+        values in order in the buffer (a controller FMU's variables share no value reference)."""
+        sel, = select([e for name in names for e in self._elements[name]], self._shape)
+        if not sel.direct:
+            raise ConfigError(f"controller FMU {self.path}: {', '.join(names)} share value references (export "
+                              "it again with this version)")
+        return sel
 
     def _on_log(self, status: int, category: str, message: str) -> None:
         if status >= fmi.DISCARD:
@@ -247,14 +226,13 @@ class FMUController:
         """Set the FMU's tunable actuation to ``params`` (an :class:`lbkan_fmu.actuation.ActuationParams`)."""
         from lbkan_fmu.actuation import MAP_FULL
 
-        full, has_binv = params.mode == MAP_FULL, bool(self._vrs["input_matrix_inverse"])
+        full, has_binv = params.mode == MAP_FULL, bool(self._elements["input_matrix_inverse"])
         if full != has_binv:
             raise ConfigError(f"controller FMU {self.path} was exported with "
                               f"{'a full' if has_binv else 'no full'} input_matrix, the scenario has "
                               f"{'one' if full else 'none'} (export it again with this scenario)")
         if full:
-            call, buf, fname = self._b.typed_io("get", _Selection(self._real, self._distinct("input_matrix_inverse"),
-                                                                  self.n * self.n))
+            call, buf, fname = self._b.typed_io("get", self._selection("input_matrix_inverse"))
             self._check(call(), fname, t)
             if not np.array_equal(np.frombuffer(buf, dtype=float), params.binv.ravel()):
                 raise ConfigError(f"controller FMU {self.path}: its input_matrix_inverse is not the scenario's "
@@ -266,18 +244,10 @@ class FMUController:
         self._check(status, fname, t)
         self._applied = params
 
-    @property
-    def _real(self) -> str:
-        return "Real" if self.fmi_version == "2.0" else "Float64"
-
-    def _distinct(self, name: str) -> tuple:
-        vrs = self._vrs[name]
-        return tuple(dict.fromkeys(vrs)) if self.fmi_version == "3.0" else tuple(vrs)
-
     def _set(self, names, values, t: float) -> None:
         """Set the Real/Float64 variables ``names`` (each n values) to ``values`` (flat)."""
-        vrs = [vr for name in names for vr in self._distinct(name)]
-        status, fname = self._b.set_values(self._real, vrs, [float(v) for v in values])
+        sel = self._selection(*names)
+        status, fname = self._b.set_values(sel.type, sel.vrs, [float(v) for v in values])
         self._check(status, fname, t)
 
     @property

@@ -168,17 +168,29 @@ class Binding:
             return self._set(getattr(self.dll, fname), vr, n, val), fname
         return self._bind(getattr(self.dll, fname), vr, n, val, len(values))(), fname
 
+    def buffers(self, sel, keep: bool = True) -> tuple[object, object]:
+        """The value-reference array (``uint32``, ``len(sel.vrs)``) and the zeroed value buffer (the type's
+        C type, ``sel.n_values`` long) of one :class:`plants.fmu.variables.Selection`: the one binding of a
+        selection, for :meth:`typed_io` and the compiled loops' plan (:func:`plants.fmu.compiled.build_plan`).
+
+        ``keep``: kept alive with the instance (else the caller keeps them: a plan, built once per run).
+        """
+        ctype, _ = self.SETTERS[sel.type]
+        vr = (c_uint32 * len(sel.vrs))(*sel.vrs)
+        buf = (ctype * sel.n_values)()
+        if keep:
+            self._keep += [vr, buf]
+        return vr, buf
+
     def typed_io(self, op: str, sel) -> tuple[Callable[[], int], object, str]:
         """Get or set (``op``) the values of one :class:`plants.fmu.variables.Selection`.
 
-        Returns the bound call (status ``int``), its value buffer (ctypes, the
-        type's C type, ``sel.n_values`` long) and the FMI function's name.
+        Returns the bound call (status ``int``), its value buffer (:meth:`buffers`)
+        and the FMI function's name.
         """
-        ctype, setter = self.SETTERS[sel.type]
+        setter = self.SETTERS[sel.type][1]
         fname = setter if op == "set" else setter.replace("Set", "Get", 1)
-        vr = (c_uint32 * len(sel.vrs))(*sel.vrs)
-        buf = (ctype * sel.n_values)()
-        self._keep += [vr, buf]
+        vr, buf = self.buffers(sel)
         return self._bind(getattr(self.dll, fname), vr, len(sel.vrs), buf, sel.n_values), buf, fname
 
     def get_text(self, type_name: str, vrs) -> list:

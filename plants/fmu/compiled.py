@@ -114,15 +114,17 @@ def unfit_reason(spec, real_types: tuple[str, ...]) -> str:
 
 
 def _role(b, sel, keep):
-    """``(vr address, nvr, buffer, buffer address, nvalues, gather index)`` of a Float64 selection (or none)."""
+    """``(vr address, nvr, buffer, buffer address, nvalues, gather index)`` of a Float64 selection (or none),
+    bound by the binding's own :meth:`~plants.fmu.binding_base.Binding.buffers`."""
     if sel is None:
-        vr, buf, idx = np.zeros(1, np.uint32), np.zeros(1), np.zeros(0, np.int64)
-    else:
-        vr = np.array(sel.vrs, dtype=np.uint32)
-        buf, idx = np.zeros(max(sel.n_values, 1)), np.array(sel.index, dtype=np.int64)
-    keep += [vr, buf]
-    n_vr = 0 if sel is None else len(sel.vrs)
-    return vr.ctypes.data, n_vr, buf, buf.ctypes.data, 0 if sel is None else sel.n_values, idx
+        vr, buf = np.zeros(1, np.uint32), np.zeros(1)
+        keep += [vr, buf]
+        return vr.ctypes.data, 0, buf, buf.ctypes.data, 0, np.zeros(0, np.int64)
+    c_vr, c_buf = b.buffers(sel, keep=False)     # the plan keeps them (CompiledFMU.keep)
+    buf = np.ctypeslib.as_array(c_buf)      # float64: unfit_reason admits only the binding's REAL_TYPES
+    keep += [c_vr, c_buf, buf]
+    return (ctypes.addressof(c_vr), len(sel.vrs), buf, buf.ctypes.data, sel.n_values,
+            np.array(sel.index, dtype=np.int64))
 
 
 def build_plan(b, spec, me, smap, n_substeps: int, rk4: bool) -> CompiledFMU:

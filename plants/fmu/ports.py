@@ -74,7 +74,8 @@ class Observing:
 
     @property
     def observe_groups(self) -> list[tuple[np.dtype, tuple[str, ...]]]:
-        """``(dtype, labels)`` of each array :meth:`observed` returns (numeric and Boolean outputs)."""
+        """``(dtype, labels)`` of each array :meth:`observed` returns (numeric and Boolean outputs): the one
+        definition (:meth:`Ports.observed` returns its arrays in this order)."""
         return [(recorded_dtype(sel.type), sel.labels) for sel in self._spec.sel_observe
                 if sel.type not in TEXT_TYPES]
 
@@ -155,19 +156,12 @@ class Ports:
         #: Whether any input is not Float64 (what the FMU gets differs from ``u``: :meth:`sent`).
         self.converts = any(c is not None for c in convs)
 
-        def apply_u(t, u):
-            for (call, fname, view, idx, pos), conv in zip(writes, convs):
-                view[idx] = u[pos] if conv is None else conv(u[pos], t)
-                s = call()
-                if s:
-                    on_status(s, fname, t)
-        self.apply_u = apply_u if writes else (lambda t, u: None)
+        self.apply_u = self._writer(writes, convs, on_status)
 
         self.read_states, self.state_buffer = self._reader(spec.sel_states, self.y)
         self.read_drift, _ = self._reader(spec.sel_drift, self.f)
 
-        self.observe_groups = []     # (dtype, labels) per numeric selection
-        self._obs = []
+        self._obs = []      # one per numeric selection: the groups of the plant's observe_groups
         self._text = []
         self.text_log = plant._text_log = []       # a new run's (kept by the plant after close)
         for sel in spec.sel_observe:
@@ -177,7 +171,34 @@ class Ports:
             call, buf, fname = b.typed_io("get", sel)
             self._obs.append((call, fname, np.ctypeslib.as_array(buf), np.array(sel.index, np.intp),
                               np.empty(len(sel.index), recorded_dtype(sel.type))))
-            self.observe_groups.append((recorded_dtype(sel.type), sel.labels))
+
+    def _writer(self, writes, convs, on_status):
+        """``apply_u(t, u)``: the plain Float64 paths (one direct view; views by index) need no conversion."""
+        if not writes:
+            return lambda t, u: None
+        if self.fast_u:         # one Float64 selection in order: the buffer is u
+            call, fname, view, _, _ = writes[0]
+
+            def apply_u(t, u):
+                view[:] = u
+                s = call()
+                if s:
+                    on_status(s, fname, t)
+        elif not self.converts:
+            def apply_u(t, u):
+                for call, fname, view, idx, pos in writes:
+                    view[idx] = u[pos]
+                    s = call()
+                    if s:
+                        on_status(s, fname, t)
+        else:
+            def apply_u(t, u):
+                for (call, fname, view, idx, pos), conv in zip(writes, convs):
+                    view[idx] = u[pos] if conv is None else conv(u[pos], t)
+                    s = call()
+                    if s:
+                        on_status(s, fname, t)
+        return apply_u
 
     def reached(self, me=None):
         """``(states, drift, observed)`` now, read without the status policy (the FMU is ending the run);

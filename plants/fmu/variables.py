@@ -124,24 +124,50 @@ def element_label(name: str, shape: tuple[int, ...], flat: int) -> str:
 
 
 class Resolver:
-    """Resolves names against one model description (``by_name``), dimensions fixed by ``structural``."""
+    """Resolves names against one model description (``by_name``), dimensions fixed by ``structural``.
 
-    def __init__(self, path, md, structural: dict[int, int], lookup):
+    The one resolver of FMU variable names: the plant's roles (:meth:`elements`,
+    through :func:`plants.fmu.description.plant_spec`) and an exported
+    controller's variables (:meth:`whole`, :class:`cosim.run.fmu_controller.FMUController`).
+    ``lookup`` raises the "no such variable" error (:func:`lookup`: did you mean ...).
+    """
+
+    def __init__(self, path, md, structural: dict[int, int], lookup=lookup):
         self.path, self.md = path, md
         self.by_name = {v.name: v for v in md.modelVariables}
         self.structural = structural
-        self._lookup = lookup      # description._lookup: the "no such variable, did you mean" error
+        self._lookup = lookup
+        self._scalars: dict[str, dict[tuple[int, ...], object]] | None = None
 
     def shape(self, v) -> tuple[int, ...]:
         return shape_of(self.path, v, self.structural)
+
+    def _all(self, v) -> list[Element]:
+        """Every element of ``v``, row-major."""
+        shape = self.shape(v)
+        return [Element(element_label(v.name, shape, i), v, i) for i in range(math.prod(shape))]
+
+    def whole(self, name: str) -> list[Element]:
+        """The whole variable ``name``: a variable of that name (all its elements, row-major), else an FMI 2.0
+        export's scalars ``name[1] …`` (a matrix: ``name[1,1] …``) in row-major order; ``[]`` for neither."""
+        v = self.by_name.get(name)
+        if v is not None:
+            return self._all(v)
+        if self._scalars is None:       # base -> {index tuple: variable}, one pass over the description
+            self._scalars = {}
+            for x in self.md.modelVariables:
+                m = _ELEMENT.match(x.name)
+                if m is not None:
+                    idx = tuple(int(i) for i in m.group("idx").split(","))
+                    self._scalars.setdefault(m.group("base"), {})[idx] = x
+        found = self._scalars.get(name, {})
+        return [Element(found[k].name, found[k], 0) for k in sorted(found)]     # (1, 1), (1, 2), … (2, 1), …
 
     def elements(self, name: str, role: str, key: str, candidates) -> list[Element]:
         """The elements ``name`` stands for; a one-line error naming ``key`` when it stands for none."""
         v = self.by_name.get(name)
         if v is not None:
-            shape = self.shape(v)
-            n = math.prod(shape)
-            return [Element(element_label(name, shape, i), v, i) for i in range(n)]
+            return self._all(v)
         m = _ELEMENT.match(name) if isinstance(name, str) else None
         if m is None or m.group("base") not in self.by_name:
             self._lookup(self.path, self.by_name, name, role, candidates)    # raises
@@ -240,7 +266,7 @@ def element_names(path, names, start_values) -> list[str] | None:
     try:
         check_archive(path)
         md = fmpy.read_model_description(str(path))
-        res = Resolver(path, md, structural_values(md, start_values or {}), lookup)
+        res = Resolver(path, md, structural_values(md, start_values or {}))
         return [e.label for n in names for e in res.elements(n, "a name", "names", [])]
     except Exception:       # unreadable FMU or name: the plant's own checks report it
         return None
