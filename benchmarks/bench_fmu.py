@@ -42,7 +42,7 @@ from lbkan_fmu.controller import LbKANController
 from lbkan_fmu.networks.kan import KAN
 from plants import FourStatePlant
 from plants.fmu.archive import extract_fmu
-from plants.fmu.plant import FMUPlant
+from plants.fmu.plant import FMUPlant, FMUPlantOptions
 
 # The trivial controller and the constant reference are the FMU-plant tests' own (tests/ is not installed).
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -108,8 +108,8 @@ def bare_fmpy_run(path: Path):
 
 def overhead(paths, reps: int, steps: int) -> None:
     bare, close_bare = bare_fmpy_run(paths["four_state_fmi2"])
-    cs = FMUPlant(paths["four_state_fmi2"], U, X, F, kind="cs")
-    me = FMUPlant(paths["four_state_fmi2"], U, X, F, kind="me")
+    cs = FMUPlant(paths["four_state_fmi2"], U, X, F, options=FMUPlantOptions(kind="cs"))
+    me = FMUPlant(paths["four_state_fmi2"], U, X, F, options=FMUPlantOptions(kind="me"))
     runs = {"master + FMUPlant (fmi2 CS)": master_run(cs, NegX(), const_reference()),
             "FMUPlant.step alone (fmi2 CS)": plant_only_run(cs),
             "bare fmpy loop (fmi2 CS)": bare,
@@ -139,7 +139,7 @@ def closed_loop(paths, reps: int, steps: int) -> None:
     kan = KAN((4, 6, 4, 4))
     theta0 = kan.init_params(np.random.default_rng(0))
     ref = Sinusoid(np.full(4, 1.0), np.full(4, 0.3), np.full(4, 0.5))
-    fmu = FMUPlant(paths["four_state_fmi2"], U, X, F, kind="cs")
+    fmu = FMUPlant(paths["four_state_fmi2"], U, X, F, options=FMUPlantOptions(kind="cs"))
     plants = {"Lb-KAN + FMU (fmi2 CS)": fmu, "Lb-KAN + built-in plant, same master": FourStatePlant()}
     ctrl = LbKANController(kan, H, theta0)
     try:

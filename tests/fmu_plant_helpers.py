@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from plants.fmu.plant import FMUPlant
+from plants.fmu.plant import FMUPlant, FMUPlantOptions
 from tests.mocks import NegX  # noqa: F401  (re-exported for the FMUPlant tests)
 
 X, U, F = ("x1", "x2", "x3", "x4"), ("u1", "u2", "u3", "u4"), ("f1", "f2", "f3", "f4")
@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def four_state(fmu_dir, name="four_state_fmi2", kind="cs", **kw) -> FMUPlant:
-    return FMUPlant(fmu_dir[name], U, X, F, kind=kind, **kw)
+    return FMUPlant(fmu_dir[name], U, X, F, options=FMUPlantOptions(kind=kind, **kw))
 
 
 def rewrite(src: Path, dst: Path, edit=None, drop=lambda name: False, add: dict | None = None) -> Path:

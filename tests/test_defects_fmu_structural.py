@@ -204,12 +204,12 @@ def test_statespace_with_n_2_runs_and_matches_numpy_euler(tmp_path):
 @needs_fmus
 @pytest.mark.skipif(sys.platform != "linux" or os.uname().machine != "x86_64", reason="rebuilds the x86_64-linux binary")
 def test_statespace_n_2_reset_configures_again(tmp_path):
-    from plants.fmu.plant import FMUPlant
+    from plants.fmu.plant import FMUPlant, FMUPlantOptions
 
     fmu = _fixed_statespace(tmp_path) / "fmi3" / "StateSpace.fmu"
     sv = {"m": 2, "n": 2, "r": 2, "A": [[-1.0, 0.5], [0.0, -2.0]], "B": [[2.0, 0.0], [0.0, -1.0]],
           "C": [[1.0, 0.0], [0.0, 1.0]], "D": [[0.0, 0.0], [0.0, 0.0]]}
-    with FMUPlant(fmu, ["u"], ["y"], kind="cs", start_values=sv) as plant:
+    with FMUPlant(fmu, ["u"], ["y"], options=FMUPlantOptions(kind="cs", start_values=sv)) as plant:
         runs = []
         for _ in range(2):      # fmi3Reset returns to Instantiated: Configuration Mode again
             plant.reset()

@@ -19,7 +19,7 @@ from lbkan_fmu.controller import LbKANController
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.networks.kan import KAN
 from plants import FourStatePlant, Plant, check_plant
-from plants.fmu.plant import FMUPlant, fmu_info, format_fmu_info
+from plants.fmu.plant import FMUPlant, FMUPlantOptions, fmu_info, format_fmu_info
 
 from tests.fmu_plant_helpers import X, U, F, W, U3, X0, four_state, rewrite, Recorder
 
@@ -33,7 +33,7 @@ from tests.fmu_plant_helpers import X, U, F, W, U3, X0, four_state, rewrite, Rec
     ("faulty_fmi2", "auto", U, X, F),
 ])
 def test_meets_the_plant_contract(fmu_dir, tmp_root, name, kind, inputs, states, drift):
-    plant = FMUPlant(fmu_dir[name], inputs, states, drift, kind=kind)
+    plant = FMUPlant(fmu_dir[name], inputs, states, drift, options=FMUPlantOptions(kind=kind))
     assert isinstance(plant, Plant)
     assert (plant.input_names, plant.output_names) == (inputs, states)
     check_plant(plant)
@@ -103,7 +103,8 @@ def test_reset_is_repeatable_and_takes_t0(fmu_dir):
 
 
 def test_start_values_and_no_drift(fmu_dir):
-    with FMUPlant(fmu_dir["rigid_body_fmi2"], U3, W, start_values={"c": 0.0, "d_amp": 0.0}) as plant:
+    options = FMUPlantOptions(start_values={"c": 0.0, "d_amp": 0.0})
+    with FMUPlant(fmu_dir["rigid_body_fmi2"], U3, W, options=options) as plant:
         assert plant.drift(None) is None
         plant.reset([0.3, 1.0, -0.5])
         for k in range(10):

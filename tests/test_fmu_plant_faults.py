@@ -21,7 +21,7 @@ from lbkan_fmu.errors import ConfigError, PlantTerminated, RunError
 from plants import FourStatePlant, check_plant
 from plants.fmu import binding as fmi
 from plants.fmu.archive import ArchiveLimits
-from plants.fmu.plant import FMUPlant
+from plants.fmu.plant import FMUPlant, FMUPlantOptions
 
 from tests.fmu_plant_helpers import X, U, F, X0, H_FAULT, T_FAULT, REPO, four_state, rewrite, NegX, Recorder, const_reference
 
@@ -61,11 +61,13 @@ def test_malformed_model_description(fmu_dir, tmp_path, tmp_root):
 def test_interface_not_offered(fmu_dir, tmp_path, tmp_root, name):
     me_only = rewrite(fmu_dir[name], tmp_path / "me_only.fmu",
                       edit=lambda xml: re.sub(r"<CoSimulation\b[^>]*?(/>|>.*?</CoSimulation>)", "", xml, flags=re.S))
-    bad(lambda: FMUPlant(me_only, U, X, kind="cs"), tmp_root, "me_only.fmu", "offers only model exchange",
+    bad(lambda: FMUPlant(me_only, U, X, options=FMUPlantOptions(kind="cs")), tmp_root, "me_only.fmu",
+        "offers only model exchange",
         "co-simulation (kind='cs') was asked for")
     cs_only = rewrite(fmu_dir[name], tmp_path / "cs_only.fmu",
                       edit=lambda xml: re.sub(r"<ModelExchange\b[^>]*?(/>|>.*?</ModelExchange>)", "", xml, flags=re.S))
-    bad(lambda: FMUPlant(cs_only, U, X, kind="me"), tmp_root, "cs_only.fmu", "offers only co-simulation",
+    bad(lambda: FMUPlant(cs_only, U, X, options=FMUPlantOptions(kind="me")), tmp_root, "cs_only.fmu",
+        "offers only co-simulation",
         "model exchange (kind='me') was asked for")
     with FMUPlant(me_only, U, X) as auto:    # auto takes what is offered
         assert auto.kind == "me"
@@ -78,7 +80,8 @@ def test_unknown_variables_suggest_close_matches(fmu_dir, tmp_root):
               "did you mean", "'x4'")
     assert "given as a state" in msg
     bad(lambda: FMUPlant(path, ("u1", "u2", "u3", "U4"), X), tmp_root, "'U4'", "'u4'")
-    bad(lambda: FMUPlant(path, U, X, start_values={"fault_mod": 1}), tmp_root, "'fault_mod'", "'fault_mode'")
+    bad(lambda: FMUPlant(path, U, X, options=FMUPlantOptions(start_values={"fault_mod": 1})), tmp_root,
+        "'fault_mod'", "'fault_mode'")
     bad(lambda: FMUPlant(path, U, X, ("f1", "f2", "f3", "zzz")), tmp_root, "'zzz'", "drift")
 
 
@@ -88,15 +91,19 @@ def test_wrong_variables(fmu_dir, tmp_root):
     FMUPlant(path, U, X[:3]).close()     # a plant may have more inputs than measured states (observe-only)
     bad(lambda: FMUPlant(path, U, ("x1", "x1", "x2", "x3")), tmp_root, "names 'x1' twice")
     # model exchange reads a state that is no continuous state from the FMU; x(0) cannot go there
-    with FMUPlant(path, U, F, kind="me") as plant, pytest.raises(ConfigError, match="'f1' cannot receive x0"):
+    with FMUPlant(path, U, F, options=FMUPlantOptions(kind="me")) as plant, \
+            pytest.raises(ConfigError, match="'f1' cannot receive x0"):
         plant.reset(X0)
     bad(lambda: FMUPlant(path, U, ("x1", "x2", "x3", "integrator")), tmp_root, "'integrator' is Integer")
-    bad(lambda: FMUPlant(path, U, X, start_values={"integrator": 0.5}), tmp_root, "'integrator'", "int")
-    bad(lambda: FMUPlant(path, U, X, start_values={"f1": 1.0}), tmp_root, "'f1' cannot be given a start value")
-    bad(lambda: FMUPlant(path, U, X, kind="xyz"), tmp_root, "kind must be one of")
-    bad(lambda: FMUPlant(path, U, X, integrator="heun"), tmp_root, "integrator must be")
-    bad(lambda: FMUPlant(path, U, X, n_substeps=0), tmp_root, "n_substeps")
-    bad(lambda: FMUPlant(path, U, X, log_file=Path("/no/such/dir/log.txt")), tmp_root, "cannot open log file")
+    bad(lambda: FMUPlant(path, U, X, options=FMUPlantOptions(start_values={"integrator": 0.5})), tmp_root,
+        "'integrator'", "int")
+    bad(lambda: FMUPlant(path, U, X, options=FMUPlantOptions(start_values={"f1": 1.0})), tmp_root,
+        "'f1' cannot be given a start value")
+    bad(lambda: FMUPlant(path, U, X, options=FMUPlantOptions(kind="xyz")), tmp_root, "kind must be one of")
+    bad(lambda: FMUPlant(path, U, X, options=FMUPlantOptions(integrator="heun")), tmp_root, "integrator must be")
+    bad(lambda: FMUPlant(path, U, X, options=FMUPlantOptions(n_substeps=0)), tmp_root, "n_substeps")
+    bad(lambda: FMUPlant(path, U, X, options=FMUPlantOptions(log_file=Path("/no/such/dir/log.txt"))), tmp_root,
+        "cannot open log file")
 
 
 def test_bad_x0(fmu_dir, tmp_root):
@@ -132,8 +139,10 @@ def test_unsafe_or_oversized_archive(fmu_dir, tmp_path, tmp_root):
     evil = rewrite(src, tmp_path / "evil.fmu", add={"../../evil.txt": b"owned"})
     bad(lambda: FMUPlant(evil, U, X), tmp_root, "evil.fmu", "'../../evil.txt'", "'..' component")
     assert not (tmp_path / "evil.txt").exists()
-    bad(lambda: FMUPlant(src, U, X, limits=ArchiveLimits(max_members=3)), tmp_root, "members", "limit of 3")
-    bad(lambda: FMUPlant(src, U, X, limits=ArchiveLimits(max_total_bytes=1000)), tmp_root, "bytes",
+    bad(lambda: FMUPlant(src, U, X, options=FMUPlantOptions(limits=ArchiveLimits(max_members=3))), tmp_root,
+        "members", "limit of 3")
+    bad(lambda: FMUPlant(src, U, X, options=FMUPlantOptions(limits=ArchiveLimits(max_total_bytes=1000))), tmp_root,
+        "bytes",
         "limit of 1000")
 
 
@@ -154,7 +163,8 @@ def calls(monkeypatch) -> list[str]:
 
 
 def faulty(fmu_dir, mode, **kw) -> FMUPlant:
-    plant = FMUPlant(fmu_dir["faulty_fmi2"], U, X, F, start_values={"fault_mode": mode, "fault_time": T_FAULT}, **kw)
+    options = FMUPlantOptions(start_values={"fault_mode": mode, "fault_time": T_FAULT}, **kw)
+    plant = FMUPlant(fmu_dir["faulty_fmi2"], U, X, F, options=options)
     plant.reset(X0)
     for k in range(4):
         plant.step(k * H_FAULT, H_FAULT, np.zeros(4))
@@ -218,9 +228,9 @@ ABORT_CHILD = textwrap.dedent("""
     import resource, sys
     import numpy as np
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))    # no core file
-    from plants.fmu.plant import FMUPlant
+    from plants.fmu.plant import FMUPlant, FMUPlantOptions
     plant = FMUPlant(sys.argv[1], ["u1", "u2", "u3", "u4"], ["x1", "x2", "x3", "x4"],
-                     start_values={"fault_mode": 5, "fault_time": 0.5})
+                     options=FMUPlantOptions(start_values={"fault_mode": 5, "fault_time": 0.5}))
     plant.reset()
     for k in range(4):
         plant.step(k * 0.125, 0.125, np.zeros(4))

@@ -106,11 +106,11 @@ def test_the_plant_chooses_its_model():
 @pytest.mark.parametrize("name, kind", [("four_state_fmi2", "cs"), ("four_state_fmi3", "me")])
 def test_fd_of_the_project_fmus(fmu_dir, name, kind):
     """On a real FMU (get/set FMU state): the same step model as the built-in plant, and a bitwise restore."""
-    from plants.fmu.plant import FMUPlant
+    from plants.fmu.plant import FMUPlant, FMUPlantOptions
 
     runs = []
     for linearise in (False, True):
-        with FMUPlant(fmu_dir[name], U_NAMES, X_NAMES, kind=kind) as plant:
+        with FMUPlant(fmu_dir[name], U_NAMES, X_NAMES, options=FMUPlantOptions(kind=kind)) as plant:
             plant.reset([1.0, -2.0, 0.5, 3.0])
             for k in range(10):
                 plant.step(k * H, H, np.ones(4))

@@ -17,7 +17,7 @@ import pytest
 from lbkan_fmu.errors import PlantTerminated, RunError
 from plants.fmu import binding as fmi
 from plants.fmu.compiled import C_DO_STEP, C_SET_U
-from plants.fmu.plant import FMUPlant
+from plants.fmu.plant import FMUPlant, FMUPlantOptions
 from tests.fmu_plant_helpers import F, U, X, X0, four_state
 
 
@@ -55,7 +55,7 @@ def test_the_fmi3_plan_points_at_the_last_successful_time(fmu_dir):
 
 
 def test_compiled_unfit_names_the_feature(fmu_dir):
-    with FMUPlant(fmu_dir["four_state_fmi2"], U, X, F, observe=("f1",)) as plant:
+    with FMUPlant(fmu_dir["four_state_fmi2"], U, X, F, options=FMUPlantOptions(observe=("f1",))) as plant:
         assert plant.compiled_unfit() == "observed FMU outputs ([plant] observe)"
 
 

@@ -200,12 +200,13 @@ def test_feedthrough_constant_inputs_of_every_type_come_back(fmi):
     from cosim.loop.reference import Sinusoid
     from cosim.config.scenario import ReferenceConfig
     from lbkan_fmu.constant import ConstantInput
-    from plants.fmu.plant import FMUPlant
+    from plants.fmu.plant import FMUPlant, FMUPlantOptions
 
     values = FEED if fmi == 2 else FEED3
     ins = list(values)
     outs = [n.replace("_input", "_output") for n in ins]
-    plant = FMUPlant(FMU_DIR / f"fmi{fmi}" / "Feedthrough.fmu", ins, (), kind="cs", observe=outs)
+    plant = FMUPlant(FMU_DIR / f"fmi{fmi}" / "Feedthrough.fmu", ins, (),
+                     options=FMUPlantOptions(kind="cs", observe=outs))
     ctrl = ConstantInput(0, list(values.values()))
     ref = Sinusoid.draw(ReferenceConfig(), 0, np.random.default_rng(0))
     obs = OutputsObserver(plant, 20, 1)

@@ -24,7 +24,7 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None, source: str
         return FourStatePlant(integrator=cfg.integrator, n_substeps=cfg.n_substeps, d_amp=cfg.d_amp,
                               d_freq=cfg.d_freq)
     from plants.fmu.archive import ArchiveLimits
-    from plants.fmu.plant import FMUPlant
+    from plants.fmu.plant import FMUPlant, FMUPlantOptions
 
     try:
         _check_fmu_built(cfg.fmu)
@@ -34,10 +34,12 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None, source: str
     limits = ArchiveLimits(max_total_bytes=int(cfg.max_archive_mib * 2**20), max_members=cfg.max_archive_members)
     if log_file is not None:
         _fmu_output_to(log_file)
-    return FMUPlant(cfg.fmu, cfg.inputs, cfg.states, cfg.drift or None, kind=cfg.interface,
-                    start_values=cfg.start_values, integrator=cfg.integrator, n_substeps=cfg.n_substeps,
-                    log_file=log_file, limits=limits, t0=t0, observe=cfg.observe, x0_parameters=cfg.x0_parameters,
-                    event_tolerance=cfg.event_tolerance, state_scale=cfg.state_scale, state_offset=cfg.state_offset)
+    options = FMUPlantOptions(kind=cfg.interface, start_values=cfg.start_values, integrator=cfg.integrator,
+                              n_substeps=cfg.n_substeps, log_file=log_file, limits=limits, t0=t0,
+                              observe=cfg.observe, x0_parameters=cfg.x0_parameters,
+                              event_tolerance=cfg.event_tolerance, state_scale=cfg.state_scale,
+                              state_offset=cfg.state_offset)
+    return FMUPlant(cfg.fmu, cfg.inputs, cfg.states, cfg.drift or None, options)
 
 
 def check_fmu_files(scen: sc.Scenario, fmu_dir=None) -> None:

@@ -32,22 +32,23 @@ import math
 import shutil
 from itertools import count
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from lbkan_fmu.errors import ConfigError
 from plants.fmu import binding as fmi
-from plants.fmu.archive import ArchiveLimits, extract_fmu
+from plants.fmu.archive import extract_fmu
 from plants.fmu.compiled import KernelPlans
 from plants.fmu.model_exchange import ModelExchange
+from plants.fmu.options import FMUPlantOptions
 from plants.fmu.description import PlantSpec, fmu_info, format_fmu_info, read_description, validate
 from plants.fmu.ports import Observing, Ports
 from plants.fmu.status import StateSnapshots, StatusPolicy
 from plants.fmu.state_map import mapped_step, state_map
 from plants.fmu.structural import set_start_values
 
-__all__ = ["FMUPlant", "fmu_info", "format_fmu_info"]
+__all__ = ["FMUPlant", "FMUPlantOptions", "fmu_info", "format_fmu_info"]
 
 log = logging.getLogger("plants.fmu.plant")
 _instances = count(1)
@@ -68,23 +69,10 @@ class FMUPlant(StatusPolicy, StateSnapshots, Observing, KernelPlans):
         be continuous states (ModelStructure ``<Derivatives>``).
     drift : sequence of str, length n, optional
         Variables holding the true drift ``f(x)`` (for the metrics).
-    kind : {"auto", "cs", "me"}
-        Co-simulation, model exchange, or co-simulation when offered.
-    start_values : mapping of str to float, int or bool
-        Start values and parameters applied before every initialisation.
-    integrator : {"rk4", "euler"}
-        Model exchange only: the plant's fixed-step solver.
-    n_substeps : int
-        Model exchange only: solver steps per communication step.
-    log_file : path-like, optional
-        Where the FMU's own log messages go (``loggingOn`` is then true).
-    limits : ArchiveLimits
-        Caps for the extraction.
-    t0 : float
-        Start time for :meth:`reset` (``reset(t0=...)`` overrides it).
-    state_scale, state_offset : array_like, shape (n,), optional
-        The measured state ``x = state_scale · y + state_offset`` of the state
-        variables ``y`` (default ``x = y``; :mod:`plants.fmu.state_map`).
+    options : FMUPlantOptions
+        How it runs (:class:`plants.fmu.options.FMUPlantOptions`: interface,
+        start values, solver, log, archive caps, ``t0``, observed outputs,
+        ``x0`` parameters, event tolerance, state map).
 
     Attributes
     ----------
@@ -104,11 +92,8 @@ class FMUPlant(StatusPolicy, StateSnapshots, Observing, KernelPlans):
     """
 
     def __init__(self, path, inputs: Sequence[str], states: Sequence[str], drift: Sequence[str] | None = None,
-                 kind: str = "auto", start_values: Mapping[str, object] | None = None,
-                 integrator: str = "rk4", n_substeps: int = 1, log_file=None,
-                 limits: ArchiveLimits = ArchiveLimits(), t0: float = 0.0, observe: Sequence[str] = (),
-                 x0_parameters: Sequence[str] = (), event_tolerance: float = 1e-10, state_scale=None,
-                 state_offset=None):
+                 options: FMUPlantOptions = FMUPlantOptions()):
+        o = options
         self._b = None
         self._dir: Path | None = None
         self._log_fh = None
@@ -118,12 +103,13 @@ class FMUPlant(StatusPolicy, StateSnapshots, Observing, KernelPlans):
         self._last_problem: str | None = None
         self._ended: str | None = None
         self.path = Path(path)
-        self.limits = limits
+        self.limits = o.limits
         self._me = None
         self._event_times: list[float] = []
-        md, names = read_description(self.path, limits)
-        spec = validate(self.path, md, names, inputs, states, drift, kind, start_values or {}, integrator,
-                        n_substeps, observe, x0_parameters)
+        md, names = read_description(self.path, o.limits)
+        spec = validate(self.path, md, names, inputs, states, drift, o.kind, o.start_values or {}, o.integrator,
+                        o.n_substeps, o.observe, o.x0_parameters)
+        t0, event_tolerance = o.t0, o.event_tolerance
         if not (isinstance(t0, (int, float)) and math.isfinite(t0)):
             raise ConfigError(f"FMU plant {self.path}: t0 must be a finite number, got {t0!r}")
         if not (isinstance(event_tolerance, (int, float)) and 0 < event_tolerance < math.inf):
@@ -137,9 +123,9 @@ class FMUPlant(StatusPolicy, StateSnapshots, Observing, KernelPlans):
         self.input_names, self.output_names, self.drift_names = spec.inputs, spec.states, spec.drift
         self.observe_names = spec.observe
         self.x0_default = spec.x0_default
-        self._state_map = state_map(self.path, len(spec.states), state_scale, state_offset)
-        self.integrator, self.n_substeps = integrator, int(n_substeps)
-        self.log_file = None if log_file is None else Path(log_file)
+        self._state_map = state_map(self.path, len(spec.states), o.state_scale, o.state_offset)
+        self.integrator, self.n_substeps = o.integrator, int(o.n_substeps)
+        self.log_file = None if o.log_file is None else Path(o.log_file)
         self._binding_cls = fmi.binding_class(spec.fmi_version)
         try:
             if self.log_file is not None:
