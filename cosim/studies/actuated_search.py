@@ -25,6 +25,7 @@ from cosim.errors import ConfigError, RunError
 from cosim.loop import stop
 from cosim.loop.master import TRUNCATED, simulate
 from cosim.loop.observers import F2, Recorder
+from cosim.loop.step_size import check_step
 
 #: The search scenario's objects in this process, built once: ``(key, setup)``.
 _BUILT: dict = {}
@@ -40,7 +41,13 @@ def _objects(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int)
 
     key = (sc.dumps(scenario), kind, horizon, search_seed)
     if _BUILT.get("key") != key:
-        _BUILT["setup"] = setup(scenario.replace(run__duration=horizon), search_seed, kind)
+        built = setup(scenario.replace(run__duration=horizon), search_seed, kind)
+        try:
+            check_step(scenario.run.step, built.controller)     # the search owns h, as a run does
+        except ConfigError:
+            built.plant.close()
+            raise
+        _BUILT["setup"] = built
         _BUILT["key"] = key
     return _BUILT["setup"]
 
