@@ -28,7 +28,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from cosim.config import scenario as sc
-from cosim.run.export import export_controller
+from cosim.run.export_controller import export_controller
 from cosim.run.build import build_controller, streams
 
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from cosim.config import scenario as sc
 from cosim.studies.init_search import search
-from fmus.build import build_fmu
+from fmus.build_fmus import build_fmu
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.scenario_text import paper_fmu  # noqa: E402

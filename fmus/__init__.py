@@ -6,6 +6,6 @@
 See ``fmus/README.md`` for the models, their variables and value references.
 """
 
-from .build import FMU_NAMES, build_all, build_fmu
+from .build_fmus import FMU_NAMES, build_all, build_fmu
 
 __all__ = ["FMU_NAMES", "build_all", "build_fmu"]

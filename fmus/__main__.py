@@ -1,5 +1,5 @@
 """``python -m fmus OUT_DIR [NAME ...]``: build the project's FMUs into OUT_DIR."""
 
-from .build import main
+from .build_fmus import main
 
 raise SystemExit(main())

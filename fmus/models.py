@@ -1,6 +1,6 @@
 """The table of the project's FMUs: the single source of truth for their variables.
 
-From one :class:`ModelSpec`, :mod:`fmus.description` generates both the
+From one :class:`ModelSpec`, :mod:`fmus.write_description` generates both the
 ``modelDescription.xml`` and the C header ``model_config.h`` compiled into the
 binary, so value references, start values and sizes cannot disagree.
 

@@ -6,7 +6,7 @@ import pytest
 
 from cosim.cli import main
 from cosim.config import scenario as sc
-from cosim.run.export import export_controller
+from cosim.run.export_controller import export_controller
 
 SHORT = ["--duration", "0.2", "--workers", "1"]
 

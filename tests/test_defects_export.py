@@ -65,7 +65,7 @@ import io  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from cosim.cli import main  # noqa: E402
-from fmus.export import build  # noqa: E402
+from fmus.export import package_fmu as build  # noqa: E402
 
 
 def _stub_compiler(monkeypatch) -> list:
@@ -171,7 +171,7 @@ from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from fmpy.fmi3 import FMU3Slave  # noqa: E402
 
 from cosim.config import scenario as sc  # noqa: E402
-from cosim.run.export import export_controller  # noqa: E402
+from cosim.run.export_controller import export_controller  # noqa: E402
 
 H = 1e-3
 FULL_B = [[1.0, 0.2, 0.0, 0.0], [0.0, 1.0, 0.1, 0.0], [0.0, 0.0, 1.0, 0.0], [0.1, 0.0, 0.0, 1.0]]
@@ -426,7 +426,7 @@ def test_the_elements_of_a_matrix_are_read_row_major(tmp_path):
     """Item 16, without compiling: the reader takes ``input_matrix_inverse[r,c]`` in the exporter's order."""
     from fmpy import read_model_description
 
-    from cosim.run.fmu_controller import real_elements
+    from cosim.run.controller_fmu import real_elements
     from plants.fmu.variables import Resolver
     from lbkan_fmu.actuation import Actuation
 

@@ -8,7 +8,7 @@ folders, other suffixes) and ``--cc`` — either export (exit 0: the file is
 there, a zip with ``modelDescription.xml`` that passes the checks of
 ``fmpy.validation.validate_fmu``) or exit 2 with one error line and no file.
 Every check comes before the compile (issue 29 item 14), so the compiler is
-stubbed (``fmus.export.build.compile_sources`` writes a placeholder library)
+stubbed (``fmus.export.package_fmu.compile_sources`` writes a placeholder library)
 and the run stays in-process.  ``LBKAN_PROPERTY_EXAMPLES`` sets the number of
 examples (default 50).
 """
@@ -28,7 +28,7 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, event, given, settings, strategies as st  # noqa: E402
 
 from cosim.cli import _main  # noqa: E402
-from fmus.export import build  # noqa: E402
+from fmus.export import package_fmu as build  # noqa: E402
 from tests.test_property_cli import scenarios  # noqa: E402
 
 B = [[1.0, 0.2, 0.0, 0.0], [0.0, 1.0, 0.1, 0.0], [0.0, 0.0, 1.0, 0.0], [0.1, 0.0, 0.0, 1.0]]

@@ -1,7 +1,7 @@
 """The exported controller FMU on its own: validation, fmpy's slaves, FMU state, rebuild, limits, bad input.
 
 The FMUs are driven through fmpy's ``FMU2Slave`` / ``FMU3Slave`` directly (not
-through :mod:`cosim.run.fmu_controller`), and checked against the Python
+through :mod:`cosim.run.controller_fmu`), and checked against the Python
 controller or plain NumPy.
 """
 
@@ -21,8 +21,8 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
 from cosim.config import scenario as sc
-from cosim.run.export import export_controller
-from cosim.run.fmu_controller import FMUController
+from cosim.run.export_controller import export_controller
+from cosim.run.controller_fmu import FMUController
 from cosim.run.build import build_controller, streams
 from lbkan_fmu.protocol import check_controller
 from plants.four_state import FourStatePlant

@@ -20,7 +20,7 @@ from fmpy.fmi2 import FMU2Slave
 
 from cosim.config import scenario as sc
 from cosim.run.companions import companion_arrays
-from cosim.run.export import export_controller
+from cosim.run.export_controller import export_controller
 from cosim.run.runner import execute
 from lbkan_fmu.errors import ConfigError
 

@@ -6,7 +6,7 @@ paper-plant FMU, each with a ``θ̄`` the run never reaches (``max |Δu|, |Δx|
 relative, the first 10 s within 1e-8).  The reference is always the Python
 controller (:class:`lbkan_fmu.controller.LyapunovController`) on the same
 plant, seed and scenario; the FMU is exported from that scenario and seed by
-:func:`cosim.run.export.export_controller`, which draws ``θ̂(0)`` as ``run`` does.
+:func:`cosim.run.export_controller.export_controller`, which draws ``θ̂(0)`` as ``run`` does.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from cosim.config import scenario as sc
-from cosim.run.export import export_controller
+from cosim.run.export_controller import export_controller
 from cosim.run.runner import execute
 
 NEVER = 1000.0      # the paper run's ‖θ̂‖ peaks near 6.5 without the ball

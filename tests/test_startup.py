@@ -54,7 +54,7 @@ def test_run_of_the_built_in_plant_imports_no_heavy_package(run_imports):
     # Nor the parts of the tool it does not use: the search (its compiled loops), the child-process runs,
     # the figures, the FMU plant.
     for module in ("cosim.studies.init_search", "cosim.loop.search_lanes", "cosim.run.isolate", "cosim.analysis",
-                   "plants.fmu", "cosim.run.fmu_controller"):
+                   "plants.fmu", "cosim.run.controller_fmu"):
         assert not any(m == module or m.startswith(module + ".") for m in run_imports["modules"]), module
     assert "multiprocessing" not in run_imports["packages"]
 

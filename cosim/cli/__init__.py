@@ -291,7 +291,7 @@ def cmd_fmu_build(args) -> int:
 
 
 def cmd_fmu_export(args) -> int:
-    from cosim.run.export import export_controller
+    from cosim.run.export_controller import export_controller
 
     if args.seed is not None and args.init:
         raise _usage("--seed and --init are alternatives: θ̂(0) is either the seed's draw or the file's")

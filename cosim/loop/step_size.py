@@ -6,7 +6,7 @@ A run's step is ``[run] step``.  The loops take it as their ``h`` argument
 own copy, made when they were built: a Lyapunov-based controller's ``dt``
 (:class:`lbkan_fmu.controller.LyapunovController`, the step of its
 adaptation law in the generic loop; the compiled loops pass theirs), an FMU
-controller's ``dt`` (:class:`cosim.run.fmu_controller.FMUController`, its
+controller's ``dt`` (:class:`cosim.run.controller_fmu.FMUController`, its
 ``doStep`` size) and the recorder's ``h`` (:class:`cosim.loop.observers.Recorder`,
 the cost integrals).  Were one of them another number the loops would
 disagree with each other, the fused loop with the generic one, silently; so

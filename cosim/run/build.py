@@ -104,7 +104,7 @@ def _build_lyapunov(scenario: sc.Scenario, kind: str, rng, theta0, plant):
 
 
 def _build_fmu(scenario: sc.Scenario, kind: str, rng, theta0, plant):
-    from cosim.run.fmu_controller import FMUController
+    from cosim.run.controller_fmu import FMUController
 
     return FMUController(scenario.controller.fmu, scenario.run.step, scenario.run.t0)
 

@@ -14,8 +14,8 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from fmus.build import CFLAGS, LIBS
-from fmus.description import LOG_CATEGORIES, serialize, build_description_xml
+from fmus.build_fmus import CFLAGS, LIBS
+from fmus.write_description import LOG_CATEGORIES, serialize, build_description_xml
 from fmus.models import COMMON_SOURCES
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
 

@@ -128,7 +128,7 @@ class Resolver:
 
     The one resolver of FMU variable names: the plant's roles (:meth:`elements`,
     through :func:`plants.fmu.description.plant_spec`) and an exported
-    controller's variables (:meth:`whole`, :class:`cosim.run.fmu_controller.FMUController`).
+    controller's variables (:meth:`whole`, :class:`cosim.run.controller_fmu.FMUController`).
     ``lookup`` raises the "no such variable" error (:func:`lookup`: did you mean ...).
     """
 

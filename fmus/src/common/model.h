@@ -8,7 +8,7 @@
  * and continuous states are written once in model_core.c, the FMI state
  * machine and snapshots once in fmu_core.c.
  *
- * model_config.h is generated per FMU by fmus/build.py from the Python table
+ * model_config.h is generated per FMU by fmus/build_fmus.py from the Python table
  * in fmus/models.py (the same table that produces modelDescription.xml), so
  * value references, start values and sizes cannot drift apart.
  */

@@ -24,7 +24,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from . import description
+from . import write_description as description
 from .models import MODELS, ModelSpec
 
 SRC_DIR = Path(__file__).parent / "src"
@@ -72,8 +72,8 @@ def platform_dir(fmi_version: str) -> str:
 
 def _inputs(spec: ModelSpec) -> list[Path]:
     here = Path(__file__).parent
-    return [SRC_DIR / f for f in spec.sources()] + [here / "build.py", here / "models.py",
-                                                    here / "description.py"]
+    return [SRC_DIR / f for f in spec.sources()] + [here / "build_fmus.py", here / "models.py",
+                                                    here / "write_description.py"]
 
 
 def _up_to_date(fmu: Path, spec: ModelSpec) -> bool:

@@ -44,7 +44,7 @@ def export_controller(scenario: sc.Scenario, out: Path, kind: str | None = None,
         The C compiler (default ``$CC``, else cc/gcc/clang).
     """
     from fmus.export import ExportSpec, export_fmu
-    from fmus.export.build import check_output
+    from fmus.export.package_fmu import check_output
 
     out = check_output(Path(out))
     kind = kind or scenario.controller.kind

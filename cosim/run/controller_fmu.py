@@ -42,7 +42,7 @@ from plants.fmu.archive import ArchiveLimits, extract_fmu
 from plants.fmu.description import read_description
 from plants.fmu.variables import Element, Resolver, Selection, select, structural_values
 
-log = logging.getLogger("cosim.run.fmu_controller")
+log = logging.getLogger("cosim.run.controller_fmu")
 _instances = count(1)
 #: The variables an exported controller has (fmus/export/spec.py), in the order they are moved.
 INPUTS, OUTPUTS, AFTER_STEP, START = (("x", "xd", "xd_dot"), ("u", "phi_hat", "v", "clipped"),

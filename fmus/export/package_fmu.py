@@ -24,7 +24,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from fmus.build import SRC_DIR, find_compiler, fmi_headers, platform_dir, zip_into
+from fmus.build_fmus import SRC_DIR, find_compiler, fmi_headers, platform_dir, zip_into
 from lbkan_fmu.errors import ConfigError, RunError
 
 from . import generate
@@ -60,7 +60,7 @@ def stage(spec: ExportSpec, root: Path) -> Path:
 
 
 def compiler_argv(cc: str | None = None) -> list[str]:
-    """The compiler command (:func:`fmus.build.find_compiler`); a missing compiler is a :class:`ConfigError`."""
+    """The compiler command (:func:`fmus.build_fmus.find_compiler`); a missing compiler is a :class:`ConfigError`."""
     try:
         return find_compiler(cc)
     except FileNotFoundError as exc:
