@@ -25,7 +25,7 @@ from cosim.errors import ConfigError, RunError
 from cosim.loop import stop
 from cosim.loop.master import TRUNCATED, simulate
 from cosim.loop.observers import F2, Recorder
-from cosim.loop.step_size import check_step
+from cosim.studies.search_objects import built_once
 
 #: The search scenario's objects in this process, built once: ``(key, setup)``.
 _BUILT: dict = {}
@@ -37,19 +37,8 @@ def actuated(scenario: sc.Scenario) -> bool:
 
 
 def _objects(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int):
-    from cosim.run.build import setup
-
-    key = (sc.dumps(scenario), kind, horizon, search_seed)
-    if _BUILT.get("key") != key:
-        built = setup(scenario.replace(run__duration=horizon), search_seed, kind)
-        try:
-            check_step(scenario.run.step, built.controller)     # the search owns h, as a run does
-        except ConfigError:
-            built.plant.close()
-            raise
-        _BUILT["setup"] = built
-        _BUILT["key"] = key
-    return _BUILT["setup"]
+    """The plant, controller, reference and x(0) of the search scenario in this process (built once)."""
+    return built_once(_BUILT, scenario, kind, horizon, search_seed)
 
 
 def candidate_cost(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int, theta0) -> float:

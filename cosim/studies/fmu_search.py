@@ -39,7 +39,7 @@ from cosim.errors import ConfigError, RunError
 from cosim.loop import stop
 from cosim.loop.master import TRUNCATED
 from cosim.loop.observers import F2, Recorder
-from cosim.loop.step_size import check_step
+from cosim.studies.search_objects import built_once
 
 #: The objects of the search scenario in this process, built once: ``(key, setup)``.
 _BUILT: dict = {}
@@ -47,20 +47,7 @@ _BUILT: dict = {}
 
 def _objects(scenario: sc.Scenario, kind: str, horizon: float, search_seed: int):
     """The plant, controller, reference and x(0) of the search scenario in this process (built once)."""
-    from cosim.run.build import setup
-
-    key = (sc.dumps(scenario), kind, horizon, search_seed)
-    if _BUILT.get("key") != key:
-        close()
-        built = setup(scenario.replace(run__duration=horizon), search_seed, kind)
-        try:
-            check_step(scenario.run.step, built.controller)     # the search owns h, as a run does
-        except ConfigError:
-            built.plant.close()
-            raise
-        _BUILT["setup"] = built
-        _BUILT["key"] = key
-    return _BUILT["setup"]
+    return built_once(_BUILT, scenario, kind, horizon, search_seed, close)
 
 
 def close() -> None:
