@@ -5,7 +5,8 @@ naming the file, key or argument, found before any work starts); 1 a run
 that failed (divergence, a plant error or crash) or whose results could not
 all be written; 130 interrupted (SIGINT/SIGTERM: what was done is written);
 141 standard output closed early (``| head``): quiet, as a Unix tool ended by SIGPIPE.
-The argument parser is :mod:`cosim.cli.parser`.  Heavy modules are imported inside the subcommands so that
+The argument parser is :mod:`cosim.cli.parser`; the commands on folders and FMU files
+(``plot``, ``explain``, ``fmu build|info``) are :mod:`cosim.cli.tools`.  Heavy modules are imported inside the subcommands so that
 ``--help`` and start-up stay fast.
 """
 
@@ -16,9 +17,15 @@ import time
 from pathlib import Path
 
 from cosim.cli.parser import EXIT_CONFIG, EXIT_OK, EXIT_RUN_FAILED
+from cosim.cli.tools import checked_out, cmd_explain, cmd_fmu_build, cmd_fmu_info, cmd_plot, usage_error
 from lbkan_fmu import registry
 
 EXIT_STDOUT_CLOSED = 141
+
+#: The commands the parser dispatches to (those of :mod:`cosim.cli.tools` re-exported), and the entry point.
+__all__ = ["main", "build_parser", "load_scenario", "check_inits", "cmd_run", "cmd_compare", "cmd_sweep",
+           "cmd_init_search", "cmd_reproduce", "cmd_fmu_export", "cmd_plot", "cmd_explain", "cmd_fmu_build",
+           "cmd_fmu_info"]
 
 
 def load_scenario(path: str | None, duration: float | None = None, decimate: int | None = None, inits=(),
@@ -81,13 +88,13 @@ def check_inits(scen, kinds, seeds) -> None:
             try:
                 check_search_seed(search_seed, seeds)
             except ConfigError as exc:
-                raise _usage(f"{path}: {exc}") from None
+                raise usage_error(f"{path}: {exc}") from None
 
 
 def _init_kinds(files: dict, kinds) -> None:
     for kind, path in files.items():
         if kinds is not None and kind not in kinds:
-            raise _usage(f"--init {path}: the file initialises {kind}, but the run's controllers are "
+            raise usage_error(f"--init {path}: the file initialises {kind}, but the run's controllers are "
                          f"{', '.join(kinds)}")
 
 
@@ -161,7 +168,7 @@ def _run(args) -> int:
     seed = scen.run.seed if args.seed is None else args.seed
     check_inits(scen, [scen.controller.kind], [seed])
     scen = scen.replace(run__seed=seed)         # the resolved scenario.toml names the seed run
-    out = _checked_out(Path(args.out) if args.out else _default_out(f"run-seed{seed}"))
+    out = checked_out(Path(args.out) if args.out else _default_out(f"run-seed{seed}"))
     from cosim.storage.folders import writing_run
 
     with writing_run(out, scen, seed, args.force, lambda note: print(f"lbkan-fmu: {note}", file=sys.stderr)):
@@ -200,7 +207,7 @@ def cmd_compare(args) -> int:
                                                                               file=sys.stderr))
     seed = scen.run.seed if args.seed is None else args.seed
     check_inits(scen, args.controllers, range(seed, seed + args.runs))
-    out = _checked_out(Path(args.out) if args.out else _default_out("compare"))
+    out = checked_out(Path(args.out) if args.out else _default_out("compare"))
     options = batch_options(args)
     workers = options.workers
     result = compare(scen, args.controllers, args.runs, seed, workers, out, batch_bar("compare"), options)
@@ -255,7 +262,7 @@ def cmd_reproduce(args) -> int:
 
     workers = args.workers or os.cpu_count() or 1
     settings = Settings.quick(workers) if args.quick else Settings(args.runs, args.candidates, args.horizon, workers)
-    out = _checked_out(Path(args.out) if args.out else _default_out("reproduce"))
+    out = checked_out(Path(args.out) if args.out else _default_out("reproduce"))
     start = time.perf_counter()
     phase = None if sys.stderr.isatty() else lambda line: print(f"lbkan-fmu: reproduce: {line}", file=sys.stderr)
     batch, rows, _ = reproduce(load_scenario(args.scenario), settings, out, batch_progress=batch_bar("reproduce"),
@@ -269,32 +276,11 @@ def cmd_reproduce(args) -> int:
     return EXIT_RUN_FAILED if any(r["status"] == "failed" for r in batch.runs) else EXIT_OK
 
 
-def cmd_fmu_build(args) -> int:
-    from fmus import FMU_NAMES, build_all, build_fmu
-
-    out = _checked_out(Path(args.out))
-    names = args.names or list(FMU_NAMES)
-    unknown = [n for n in names if n not in FMU_NAMES]
-    if unknown:
-        raise _usage(f"unknown FMU {unknown[0]!r}; the project's FMUs are: {', '.join(FMU_NAMES)}")
-    try:
-        built = build_all(out, cc=args.cc, force=args.force) if not args.names else \
-            {n: build_fmu(n, out, cc=args.cc, force=args.force) for n in names}
-    except FileNotFoundError as exc:
-        raise _usage(str(exc)) from None
-    except RuntimeError as exc:            # the compiler failed: its output follows the first line
-        print(f"lbkan-fmu: FMU build failed: {exc}", file=sys.stderr)
-        return EXIT_RUN_FAILED
-    for name, path in built.items():
-        print(f"{name:18s} {path}")
-    return EXIT_OK
-
-
 def cmd_fmu_export(args) -> int:
     from cosim.run.export import export_controller
 
     if args.seed is not None and args.init:
-        raise _usage("--seed and --init are alternatives: θ̂(0) is either the seed's draw or the file's")
+        raise usage_error("--seed and --init are alternatives: θ̂(0) is either the seed's draw or the file's")
     scen = load_scenario(args.scenario)
     path, spec = export_controller(scen, Path(args.out), args.controller, args.seed, args.init,
                                    f"{args.fmi}.0", args.cc)
@@ -302,45 +288,6 @@ def cmd_fmu_export(args) -> int:
     print(f"{spec.controller} ({spec.network.num_params} parameters, θ̂(0) of {origin}, step {spec.step:g} s) "
           f"-> {path}  [FMI {spec.fmi_version} co-simulation, modelIdentifier {spec.name}]")
     return EXIT_OK
-
-
-def cmd_plot(args) -> int:
-    from cosim.analysis.plots import plot_folder
-
-    for path in plot_folder(Path(args.dir), _checked_out(Path(args.out)) if args.out else None):
-        print(path)
-    return EXIT_OK
-
-
-def cmd_explain(args) -> int:
-    from cosim.analysis.explain import explain_folder, format_explanation, write_explanation
-
-    out = _checked_out(Path(args.out)) if args.out else Path(args.dir)
-    result = explain_folder(Path(args.dir), r2_threshold=args.r2, prune=args.prune)
-    print(format_explanation(result))
-    for path in write_explanation(result, out):
-        print(f"wrote {path}")
-    return EXIT_OK
-
-
-def cmd_fmu_info(args) -> int:
-    from plants.fmu.description import fmu_info, format_fmu_info
-
-    print(format_fmu_info(fmu_info(args.file)))
-    return EXIT_OK
-
-
-def _checked_out(folder: Path) -> Path:
-    """An output folder checked (created, writable) before any work: an existing file is a one-line error."""
-    from cosim.storage.names import check_out_dir
-
-    return check_out_dir(folder)
-
-
-def _usage(message: str):
-    from cosim.errors import UsageError
-
-    return UsageError(message)
 
 
 def build_parser():
