@@ -1,6 +1,6 @@
 """The Monte Carlo search's block loop on an FMU plant: ``C`` candidates, ``C`` instances of one FMU.
 
-:func:`kan_fmu_block_costs` is :func:`cosim.loop.search_lanes.kan_block_costs`
+:func:`kan_fmu_block_costs` is :func:`cosim.loop.search_lanes.block_costs`
 with the plant replaced by co-simulation FMU instances, one per lane: the
 same reference, the same batched Lb-KAN step
 (:func:`lbkan_fmu.networks.kan_batch.kan_batch_lb_step`, each lane bit for
@@ -25,11 +25,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from cosim.loop.search_lanes import (add_costs, block_result, loop_kernel, park_diverged, kan_block_control,
-                                     kan_block_start)
+from cosim.loop.search_lanes import add_costs, block_control, block_result, block_start, loop_kernel, park_diverged
 from cosim.loop.reference import SinusoidParams
 from lbkan_fmu.jit import inline_kernel, step_kernel
-from lbkan_fmu.networks.kan_batch import KB_VEC
+from lbkan_fmu.networks.kan_batch import kan_batch_arrays
 from plants.fmu.compiled import FMUKernelPlan
 from plants.fmu.step_kernels import cs_step, measured_state, read_drift_at
 
@@ -138,7 +137,8 @@ def kan_fmu_block_costs(thT, loop, lanes):
     ndarray, shape (C,)
         ``h Σ_k ‖f(x_k) − Φ̂_k‖²``, ``inf`` where the candidate stopped.
     """
-    kb, block_lanes, (xd, xd_dot), state = kan_block_start(thT, loop)
+    block_lanes, (xd, xd_dot), state = block_start(loop, thT.shape[1], 0)
+    kb = kan_batch_arrays(loop.ip, thT.shape[1])
     _kan_fmu_block_steps(thT, loop, lanes, kb, block_lanes, xd, xd_dot, state)
     return block_result(block_lanes, loop.h)
 
@@ -146,8 +146,8 @@ def kan_fmu_block_costs(thT, loop, lanes):
 @step_kernel
 def _kan_fmu_block_steps(thT, loop, lanes, kb, block_lanes, xd, xd_dot, state):
     """The steps of :func:`kan_fmu_block_costs`, without reference counts, as
-    :func:`cosim.loop.search_lanes._kan_block_steps`."""
+    :func:`cosim.loop.search_lanes.block_costs`' steps."""
     x, e, u, phi, f, acc, alive = block_lanes
     for k in range(loop.n_steps):
-        t = kan_block_control(k, loop, thT, kb, x, xd, xd_dot, e, u, phi)
-        _fmu_tail(t, loop.h, x, u, f, phi, thT, state, kb[KB_VEC], acc, alive, lanes)
+        t = block_control(k, loop, thT, kb, state, x, xd, xd_dot, e, u, phi)
+        _fmu_tail(t, loop.h, x, u, f, phi, thT, state, kb.vec, acc, alive, lanes)

@@ -1,7 +1,6 @@
 """The compiled loops of the Monte Carlo search (:mod:`cosim.studies.init_search`).
 
-:func:`kan_block_costs`, :func:`dnn_block_costs` and :func:`lstm_block_costs`
-advance a block of candidates together through the closed loop of
+:func:`block_costs` advances a block of candidates of any network together through the closed loop of
 :func:`cosim.loop.fused.fused_loop` (candidate index innermost,
 :mod:`lbkan_fmu.networks.kan_batch`, :mod:`~lbkan_fmu.networks.dnn_batch`,
 :mod:`~lbkan_fmu.networks.lstm_batch`), keeping only each candidate's cost
@@ -17,15 +16,16 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+from numba.extending import overload
 
 from cosim.loop.reference import SinusoidParams, sinusoid_into
 from lbkan_fmu.jit import inline_kernel, step_kernel
 from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step, unpack
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
-from lbkan_fmu.networks.dnn_batch import dnn_batch_arrays, dnn_batch_lb_step
-from lbkan_fmu.networks.kan_batch import KB_VEC, kan_batch_arrays, kan_batch_lb_step
+from lbkan_fmu.networks.dnn_batch import DnnBlock, dnn_batch_arrays, dnn_batch_lb_step
+from lbkan_fmu.networks.kan_batch import KanBlock, kan_batch_arrays, kan_batch_lb_step
 from lbkan_fmu.networks.kan_batch_norm import V_ERR, V_N2, kan_batch_norm_sync
-from lbkan_fmu.networks.lstm_batch import lstm_batch_arrays, lstm_batch_lb_step
+from lbkan_fmu.networks.lstm_batch import LstmBlock, lstm_batch_arrays, lstm_batch_lb_step
 from plants.four_state import PlantParams, advance_known, advance_lanes, drift, drift_lanes, scratch
 
 #: Steps between re-sums of the batched ``‖θ̂‖²`` estimates (keeps their error bounds tight).
@@ -136,13 +136,45 @@ def _block_tail(t, loop, x, u, f, phi, thT, state, vec, acc, alive, work, pt):
     park_diverged(x, thT, state, vec, alive)
 
 
-@loop_kernel
-def kan_block_costs(thT, loop):
-    """``J`` of each candidate of a block (KAN, built-in plant) on ``loop`` (:class:`SearchLoop`);
-    ``thT`` (p, C) is advanced in place.
+def batch_lb_step(nb, x, xd, xd_dot, thT, state, loop, e, u, phi):
+    """The batched Lyapunov-based step of the network whose block arrays ``nb`` are, every lane.
 
-    Why a loop per network (with :func:`dnn_block_costs`, :func:`lstm_block_costs`): each batched
-    network step takes its own record of arrays, which the loop must name to compile it.
+    Compiled code only: numba picks the network's kernel by the type of the
+    record ``nb`` (:class:`~lbkan_fmu.networks.kan_batch.KanBlock`,
+    :class:`~lbkan_fmu.networks.dnn_batch.DnnBlock`,
+    :class:`~lbkan_fmu.networks.lstm_batch.LstmBlock`) as it compiles the
+    caller, and inlines the choice, so one block loop serves the three.
+    ``loop`` gives ``ip``, ``fp``, ``gains`` and ``h``; ``state`` (rows, C) is
+    the LSTM's ``[ĥ; ĉ]`` (no rows for the others).
+    """
+    raise TypeError("batch_lb_step is called from compiled code only")
+
+
+@overload(batch_lb_step, inline="always", jit_options={"error_model": "numpy"})
+def _batch_lb_step_of(nb, x, xd, xd_dot, thT, state, loop, e, u, phi):
+    record = getattr(nb, "instance_class", None)
+    if record is KanBlock:
+        def kan(nb, x, xd, xd_dot, thT, state, loop, e, u, phi):
+            kan_batch_lb_step(x, xd, xd_dot, thT, loop.ip, loop.fp, loop.gains, loop.h, nb, e, u, phi)
+        return kan
+    if record is DnnBlock:
+        def dnn(nb, x, xd, xd_dot, thT, state, loop, e, u, phi):
+            dnn_batch_lb_step(x, xd, xd_dot, thT, loop.ip, loop.gains, loop.h, nb, e, u, phi)
+        return dnn
+    if record is LstmBlock:
+        def lstm(nb, x, xd, xd_dot, thT, state, loop, e, u, phi):
+            lstm_batch_lb_step(x, xd, xd_dot, thT, state, loop.ip, loop.gains, loop.h, nb, e, u, phi)
+        return lstm
+    return None
+
+
+@loop_kernel
+def block_costs(thT, loop, nb):
+    """``J`` of each candidate of a block (built-in plant) on ``loop`` (:class:`SearchLoop`); ``thT`` (p, C)
+    is advanced in place; ``nb`` the network's block arrays (:data:`BLOCK_ARRAYS`).
+
+    Why a loop of its own: the built-in plant steps every lane at once, beside the FMU lanes'
+    per-instance C calls and the serial reference; numba compiles it once per network record.
 
     :func:`cosim.loop.fused.fused_loop` with the per-candidate arrays widened
     to ``(·, C)`` and the reference computed once for all lanes.
@@ -152,98 +184,56 @@ def kan_block_costs(thT, loop):
     ndarray, shape (C,)
         ``h Σ_k ‖f(x_k) − Φ̂_k‖²``, ``inf`` where the loop diverged.
     """
-    kb, lanes, (xd, xd_dot), state = kan_block_start(thT, loop)
+    lanes, (xd, xd_dot), state = block_start(loop, thT.shape[1], loop.state_size)
     work, pt = scratch(thT.shape[1])
-    _kan_block_steps(thT, loop, kb, lanes, xd, xd_dot, state, work, pt)
+    _block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt)
     return block_result(lanes, loop.h)
 
 
 @step_kernel
-def _kan_block_steps(thT, loop, kb, lanes, xd, xd_dot, state, work, pt):
-    """The steps of :func:`kan_block_costs` on the arrays its shell makes (:func:`_lanes` as ``lanes``).
+def _block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt):
+    """The steps of :func:`block_costs` on the arrays its shell makes (:func:`_lanes` as ``lanes``).
 
     Without numba's reference counts (:data:`lbkan_fmu.jit.step_kernel`): each array a step's inlined
     helpers bind would otherwise count a reference, an atomic pair (1.2 % of a 60-s block's time by perf).
     """
     x, e, u, phi, f, acc, alive = lanes
     for k in range(loop.n_steps):
-        t = kan_block_control(k, loop, thT, kb, x, xd, xd_dot, e, u, phi)
-        _block_tail(t, loop, x, u, f, phi, thT, state, kb[KB_VEC], acc, alive, work, pt)
+        t = block_control(k, loop, thT, nb, state, x, xd, xd_dot, e, u, phi)
+        _block_tail(t, loop, x, u, f, phi, thT, state, nb.vec, acc, alive, work, pt)
 
 
 @inline_kernel
-def _block_arrays(loop, C, state_rows):
+def block_start(loop, C, state_rows):
     """The arrays every block loop makes beside its network's: ``(_lanes, (xd, xd_dot), state)``, the
-    reference shared by the lanes (n,) each and the recurrent state ``state`` (state_rows, C), zero."""
+    reference shared by the lanes (n,) each and the recurrent state ``state`` (state_rows, C), zero
+    (:func:`block_costs`; also the FMU search's block, :mod:`cosim.loop.fmu_search_lanes`)."""
     n = loop.x0.shape[0]
     return _lanes(loop.x0, C), (np.empty(n), np.empty(n)), np.zeros((state_rows, C))
 
 
 @inline_kernel
-def kan_block_start(thT, loop):
-    """The arrays of a KAN block of ``thT.shape[1]`` lanes: ``(kan_batch_arrays, _lanes, (xd, xd_dot), state)``
-    (:func:`kan_block_costs`; also the FMU search's block, :mod:`cosim.loop.fmu_search_lanes`)."""
-    C = thT.shape[1]
-    lanes, ref, state = _block_arrays(loop, C, 0)
-    return kan_batch_arrays(loop.ip, C), lanes, ref, state
-
-
-@inline_kernel
-def kan_block_control(k, loop, thT, kb, x, xd, xd_dot, e, u, phi):
-    """Step ``k`` of a KAN block up to the plant: :func:`_block_head` and the batched Lb-KAN step; its time."""
-    t = _block_head(k, loop, xd, xd_dot, thT, kb[KB_VEC])
-    kan_batch_lb_step(x, xd, xd_dot, thT, loop.ip, loop.fp, loop.gains, loop.h, kb, e, u, phi)
+def block_control(k, loop, thT, nb, state, x, xd, xd_dot, e, u, phi):
+    """Step ``k`` of a block up to the plant: :func:`_block_head` and the network's batched step; its time."""
+    t = _block_head(k, loop, xd, xd_dot, thT, nb.vec)
+    batch_lb_step(nb, x, xd, xd_dot, thT, state, loop, e, u, phi)
     return t
 
 
-@loop_kernel
-def dnn_block_costs(thT, loop):
-    """:func:`kan_block_costs` for a DNN (:mod:`lbkan_fmu.networks.dnn_batch`)."""
-    C = thT.shape[1]
-    nb = dnn_batch_arrays(loop.ip, C)
-    lanes, (xd, xd_dot), state = _block_arrays(loop, C, 0)
-    work, pt = scratch(C)
-    _dnn_block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt)
-    return block_result(lanes, loop.h)
+#: The block arrays of each network kind, ``arrays(ip, C)``, the record :func:`block_costs` takes.
+BLOCK_ARRAYS = {KIND_KAN: kan_batch_arrays, KIND_DNN: dnn_batch_arrays, KIND_LSTM: lstm_batch_arrays}
 
 
-@step_kernel
-def _dnn_block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt):
-    """The steps of :func:`dnn_block_costs`, as :func:`_kan_block_steps`."""
-    h, ip, gains = loop.h, loop.ip, loop.gains
-    act, pre, dlt, gl, cols, vec = nb
-    x, e, u, phi, f, acc, alive = lanes
-    for k in range(loop.n_steps):
-        t = _block_head(k, loop, xd, xd_dot, thT, vec)
-        dnn_batch_lb_step(x, xd, xd_dot, thT, ip, gains, h, act, pre, dlt, gl, cols, vec, e, u, phi)
-        _block_tail(t, loop, x, u, f, phi, thT, state, vec, acc, alive, work, pt)
+def costs_of_block(thT, loop):
+    """``J`` (C,) of the candidates ``thT`` (p, C) on ``loop``: :func:`block_costs` with the arrays of
+    ``loop.kind``'s network (made here; releases the GIL while the block runs)."""
+    return block_costs(thT, loop, BLOCK_ARRAYS[loop.kind](loop.ip, thT.shape[1]))
 
 
-@loop_kernel
-def lstm_block_costs(thT, loop):
-    """:func:`kan_block_costs` for an LSTM (:mod:`lbkan_fmu.networks.lstm_batch`); ``[ĥ; ĉ]`` per lane from zero."""
-    C = thT.shape[1]
-    nb = lstm_batch_arrays(loop.ip, C)
-    lanes, (xd, xd_dot), state = _block_arrays(loop, C, loop.state_size)
-    work, pt = scratch(C)
-    _lstm_block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt)
-    return block_result(lanes, loop.h)
-
-
-@step_kernel
-def _lstm_block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt):
-    """The steps of :func:`lstm_block_costs`, as :func:`_kan_block_steps`."""
-    h, ip, gains = loop.h, loop.ip, loop.gains
-    zt, ha, cn, z, kq, dh, gl, cols, vec = nb
-    x, e, u, phi, f, acc, alive = lanes
-    for k in range(loop.n_steps):
-        t = _block_head(k, loop, xd, xd_dot, thT, vec)
-        lstm_batch_lb_step(x, xd, xd_dot, thT, state, ip, gains, h, zt, ha, cn, z, kq, dh, gl, cols, vec, e, u, phi)
-        _block_tail(t, loop, x, u, f, phi, thT, state, vec, acc, alive, work, pt)
-
-
-#: The block loop of each network kind (:func:`cosim.studies.init_search.evaluate`).
-BLOCK_COSTS = {KIND_KAN: kan_block_costs, KIND_DNN: dnn_block_costs, KIND_LSTM: lstm_block_costs}
+#: The block loop of each network kind (:func:`cosim.studies.init_search.evaluate`): all :func:`costs_of_block`.
+BLOCK_COSTS = {KIND_KAN: costs_of_block, KIND_DNN: costs_of_block, KIND_LSTM: costs_of_block}
+#: The KAN's (the name the benchmarks use).
+kan_block_costs = costs_of_block
 
 
 @loop_kernel

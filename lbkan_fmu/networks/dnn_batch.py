@@ -31,6 +31,8 @@ before ``tanh`` and their deltas (layer ``j``'s outputs at ``o_j = Σ_{i≤j} n_
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from lbkan_fmu.jit import kernel
@@ -39,9 +41,20 @@ from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_NEAR, V_T1, V_TG, b
                                                dense_batch_redo, kan_batch_gather_near)
 
 
+class DnnBlock(NamedTuple):
+    """The arrays of one DNN block (module docstring), the record :func:`dnn_batch_lb_step` takes."""
+
+    act: np.ndarray
+    pre: np.ndarray
+    dlt: np.ndarray
+    gl: np.ndarray
+    cols: np.ndarray
+    vec: np.ndarray
+
+
 @kernel
 def dnn_batch_arrays(ip, n_cand):
-    """Zeroed scratch of one block of ``n_cand`` candidates: ``(act, pre, dlt, gl, cols, vec)``."""
+    """Zeroed scratch of one block of ``n_cand`` candidates: a :class:`DnnBlock`."""
     L = ip[0]
     S = 0
     N = 0
@@ -50,8 +63,8 @@ def dnn_batch_arrays(ip, n_cand):
         S += ip[1 + j] + 1
         N += ip[2 + j]
         p += (ip[1 + j] + 1) * ip[2 + j]
-    return (np.zeros((S, n_cand)), np.zeros((N, n_cand)), np.zeros((N, n_cand)), np.zeros((n_cand, p)),
-            np.zeros((n_cand, p)), np.zeros((8, n_cand)))
+    return DnnBlock(np.zeros((S, n_cand)), np.zeros((N, n_cand)), np.zeros((N, n_cand)), np.zeros((n_cand, p)),
+                    np.zeros((n_cand, p)), np.zeros((8, n_cand)))
 
 
 @kernel
@@ -195,7 +208,7 @@ def dnn_lane_vjp(ip, act, dlt, c, g):
 
 
 @kernel
-def dnn_batch_lb_step(x, xd, xd_dot, thT, ip, gains, h, act, pre, dlt, gl, cols, vec, e, u, phi):
+def dnn_batch_lb_step(x, xd, xd_dot, thT, ip, gains, h, nb, e, u, phi):
     """:func:`lbkan_fmu.lyapunov.lb_step` (DNN) for every candidate of a block; updates ``thT``.
 
     Call :func:`~lbkan_fmu.networks.kan_batch_norm.kan_batch_norm_sync` before
@@ -208,9 +221,10 @@ def dnn_batch_lb_step(x, xd, xd_dot, thT, ip, gains, h, act, pre, dlt, gl, cols,
         As for :func:`lbkan_fmu.networks.kan_batch.kan_batch_lb_step`.
     ip : ndarray
         Packed architecture (:mod:`lbkan_fmu.networks.dnn_kernels`).
-    act, pre, dlt, gl, cols, vec : ndarray
+    nb : DnnBlock
         Block arrays (:func:`dnn_batch_arrays`).
     """
+    act, pre, dlt, gl, cols, vec = nb
     dnn_batch_forward(x, thT, ip, act, pre, phi)
     batch_law(x, xd, xd_dot, phi, gains, e, u)
     theta_bar = gains[THETA_BAR]

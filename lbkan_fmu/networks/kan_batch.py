@@ -61,6 +61,8 @@ their short loops over the lanes (about 14 % of a block's instructions).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from lbkan_fmu.jit import disjoint_step_kernel, inline_kernel, kernel, step_kernel
@@ -69,13 +71,28 @@ from lbkan_fmu.networks.kan_batch_features import node_features
 from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_T1, V_T2, V_TG, batch_law, batch_norm_finish, kan_batch_finish,
                                                 kan_batch_gather_near)
 
-#: Index of ``vec`` in the tuple of :func:`kan_batch_arrays` (the loops read it beside the step).
+#: Index of ``vec`` in :class:`KanBlock` (the loops read it beside the step).
 KB_VEC = 7
+
+
+class KanBlock(NamedTuple):
+    """The arrays of one KAN block (module docstring), the record :func:`kan_batch_lb_step` takes."""
+
+    act: np.ndarray
+    dlt: np.ndarray
+    X: np.ndarray
+    dX: np.ndarray
+    span: np.ndarray
+    tmp: np.ndarray
+    cols: np.ndarray
+    vec: np.ndarray
+    rows: np.ndarray
+    buf: np.ndarray
 
 
 @kernel
 def kan_batch_arrays(ip, n_cand):
-    """Zeroed scratch of one block of ``n_cand`` candidates: ``(act, dlt, X, dX, span, tmp, cols, vec, rows, buf)``."""
+    """Zeroed scratch of one block of ``n_cand`` candidates: a :class:`KanBlock`."""
     L, G, k = ip[0], ip[1], ip[2]
     n_act = ip[3]
     n_nodes = 0
@@ -85,9 +102,9 @@ def kan_batch_arrays(ip, n_cand):
         n_nodes += ip[3 + l]
         p += ip[3 + l] * ip[4 + l] * (G + k + 1)
     m1 = G + k + 1
-    return (np.zeros((n_act, n_cand)), np.zeros((n_act, n_cand)), np.zeros((n_nodes, m1, n_cand)),
-            np.zeros((n_nodes, m1, n_cand)), np.zeros((n_nodes, 2), dtype=np.int64), np.zeros((10, n_cand)),
-            np.zeros((n_cand, p)), np.zeros((8, n_cand)), np.zeros(m1, dtype=np.int64), np.zeros(2 * (k + 1)))
+    return KanBlock(np.zeros((n_act, n_cand)), np.zeros((n_act, n_cand)), np.zeros((n_nodes, m1, n_cand)),
+                    np.zeros((n_nodes, m1, n_cand)), np.zeros((n_nodes, 2), dtype=np.int64), np.zeros((10, n_cand)),
+                    np.zeros((n_cand, p)), np.zeros((8, n_cand)), np.zeros(m1, dtype=np.int64), np.zeros(2 * (k + 1)))
 
 
 @inline_kernel
@@ -292,8 +309,8 @@ def kan_batch_lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
         ``θ̂_k`` on entry, ``θ̂_{k+1}`` on return.
     ip, fp, gains, h
         As for ``lb_step``.
-    kb : tuple of ndarray
-        The block arrays ``(act, dlt, X, dX, span, tmp, cols, vec, rows, buf)`` (:func:`kan_batch_arrays`).
+    kb : KanBlock
+        The block arrays (:func:`kan_batch_arrays`).
     e, u, phi : ndarray, shape (n, C)
         Outputs: tracking error, control input and ``Φ̂(x_k, θ̂_k)``.
     """

@@ -26,6 +26,8 @@ is the caller's, zero at the start of a run.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from lbkan_fmu.jit import kernel
@@ -35,15 +37,29 @@ from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_NEAR, V_T1, V_TG, b
 from lbkan_fmu.networks.lstm_kernels import sigmoid
 
 
+class LstmBlock(NamedTuple):
+    """The arrays of one LSTM block (module docstring), the record :func:`lstm_batch_lb_step` takes."""
+
+    zt: np.ndarray
+    ha: np.ndarray
+    cn: np.ndarray
+    z: np.ndarray
+    kq: np.ndarray
+    dh: np.ndarray
+    gl: np.ndarray
+    cols: np.ndarray
+    vec: np.ndarray
+
+
 @kernel
 def lstm_batch_arrays(ip, n_cand):
-    """Zeroed scratch of one block of ``n_cand`` candidates: ``(zt, ha, cn, z, kq, dh, gl, cols, vec)``."""
+    """Zeroed scratch of one block of ``n_cand`` candidates: a :class:`LstmBlock`."""
     n, U = ip[0], ip[1]
     m = n + U + 1
     p = 4 * m * U + (U + 1) * n
     C = n_cand
-    return (np.zeros((m, C)), np.zeros((U + 1, C)), np.zeros((U, C)), np.zeros((4 * U, C)),
-            np.zeros((4 * U, C)), np.zeros((U, C)), np.zeros((C, p)), np.zeros((C, p)), np.zeros((8, C)))
+    return LstmBlock(np.zeros((m, C)), np.zeros((U + 1, C)), np.zeros((U, C)), np.zeros((4 * U, C)),
+                     np.zeros((4 * U, C)), np.zeros((U, C)), np.zeros((C, p)), np.zeros((C, p)), np.zeros((8, C)))
 
 
 @kernel
@@ -77,10 +93,7 @@ def lstm_batch_forward(x, thT, state, ip, zt, ha, cn, z, kq, phi):
     for u in range(U):
         bf = u * m
         zf, zi, zo, zc = z[u], z[U + u], z[2 * U + u], z[3 * U + u]
-        zf[:] = 0.0
-        zi[:] = 0.0
-        zo[:] = 0.0
-        zc[:] = 0.0
+        z[u::U] = 0.0                           # the four gates' rows of unit u
         for r in range(m):
             for c in range(C):
                 zz = zt[r, c]
@@ -193,7 +206,7 @@ def lstm_lane_vjp(ip, zt, ha, kq, dh, e, c, g):
 
 
 @kernel
-def lstm_batch_lb_step(x, xd, xd_dot, thT, state, ip, gains, h, zt, ha, cn, z, kq, dh, gl, cols, vec, e, u, phi):
+def lstm_batch_lb_step(x, xd, xd_dot, thT, state, ip, gains, h, nb, e, u, phi):
     """:func:`lbkan_fmu.lyapunov.lb_step` (LSTM) for every candidate of a block; updates ``thT`` and ``state``.
 
     Call :func:`~lbkan_fmu.networks.kan_batch_norm.kan_batch_norm_sync` before
@@ -207,9 +220,10 @@ def lstm_batch_lb_step(x, xd, xd_dot, thT, state, ip, gains, h, zt, ha, cn, z, k
         ``[ĥ; ĉ]`` per lane, carried to the next step.
     ip : ndarray
         Packed architecture (:mod:`lbkan_fmu.networks.lstm_kernels`).
-    zt, ha, cn, z, kq, dh, gl, cols, vec : ndarray
+    nb : LstmBlock
         Block arrays (:func:`lstm_batch_arrays`).
     """
+    zt, ha, cn, z, kq, dh, gl, cols, vec = nb
     lstm_batch_forward(x, thT, state, ip, zt, ha, cn, z, kq, phi)
     batch_law(x, xd, xd_dot, phi, gains, e, u)
     theta_bar = gains[THETA_BAR]
