@@ -93,7 +93,8 @@ def net_forward(kind, x, theta, state, ip, fp, work, phi):
 def net_backward(kind, e, theta, state, ip, fp, work, g):
     """Back-propagate ``e`` at the point of the last :func:`net_forward`; return ``θᵀ Φ̂'ᵀ e``.
 
-    The KAN keeps its deltas in ``work``; the others fill ``g = Φ̂'ᵀ e``.
+    The KAN keeps its deltas in ``work``; the others fill ``g = Φ̂'ᵀ e``.  An
+    unknown ``kind`` has been refused by that :func:`net_forward`.
     """
     if kind == KIND_KAN:
         return kan_backward(e, theta, ip, fp, work)
@@ -101,8 +102,6 @@ def net_backward(kind, e, theta, state, ip, fp, work, g):
         dnn_vjp(e, theta, ip, fp, work, g)
     elif kind == KIND_LSTM:
         lstm_vjp(e, theta, state, ip, fp, work, g)
-    else:
-        raise ValueError("unknown network kind")
     return dot(theta, g)
 
 

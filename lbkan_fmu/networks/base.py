@@ -1,6 +1,6 @@
 """What the feed-forward network descriptions (KAN, DNN) share: the initial draw and kernel-backed evaluation.
 
-A description supplies ``widths``, ``num_params``, ``packed()``, ``work()``
+A description supplies ``widths`` (checked by ``_set_widths``; ``n_layers`` follows), ``num_params``, ``packed()``, ``work()``
 and its two compiled kernels (``_kernels()``: forward and vector–Jacobian
 product with the ABI of :mod:`lbkan_fmu.lyapunov`); this mixin turns them
 into the checked public ``forward`` and ``vjp``.
@@ -21,6 +21,19 @@ class KernelNetwork:
     """Mixin for frozen network descriptions; ``label`` names the network in messages."""
 
     label = "network"
+
+    def _set_widths(self) -> tuple:
+        """``widths`` as a tuple of ints, checked (at least two, all positive), set on the frozen description."""
+        widths = tuple(int(w) for w in self.widths)
+        if len(widths) < 2 or min(widths) < 1:
+            raise ConfigError(f"{self.label} widths must be at least two positive integers, got {list(self.widths)}")
+        object.__setattr__(self, "widths", widths)
+        return widths
+
+    @property
+    def n_layers(self) -> int:
+        """``L = len(widths) − 1``: weight matrices (DNN) or layers of edges (KAN)."""
+        return len(self.widths) - 1
 
     def init_params(self, rng: np.random.Generator, low: float = -0.1, high: float = 0.1) -> np.ndarray:
         """``θ̂(0) ~ U(low, high)^num_params`` drawn from ``rng``."""

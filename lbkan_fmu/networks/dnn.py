@@ -26,7 +26,6 @@ import numpy as np
 
 from lbkan_fmu.networks.dnn_kernels import dnn_forward, dnn_vjp, dnn_work_size
 from lbkan_fmu import jit
-from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.networks.base import KIND_DNN, KernelNetwork
 
 
@@ -49,17 +48,9 @@ class DNN(KernelNetwork):
     state_size: ClassVar[int] = 0
 
     def __post_init__(self):
-        widths = tuple(int(w) for w in self.widths)
-        if len(widths) < 2 or min(widths) < 1:
-            raise ConfigError(f"DNN widths must be at least two positive integers, got {list(self.widths)}")
-        object.__setattr__(self, "widths", widths)
+        self._set_widths()
 
     # -- sizes and packing -------------------------------------------------
-    @property
-    def n_layers(self) -> int:
-        """``L``, the number of weight matrices."""
-        return len(self.widths) - 1
-
     @property
     def num_params(self) -> int:
         w = self.widths

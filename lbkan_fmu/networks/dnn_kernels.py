@@ -54,10 +54,13 @@ def dnn_forward(x, theta, ip, fp, work, out):
     Parameters
     ----------
     x : ndarray, shape (n_0,)
+        The input, ``φ_0`` without its bias entry.
     theta : ndarray, shape (num_params,)
+        ``[vec(V_0); …; vec(V_{L−1})]`` (module docstring).
     ip, fp : ndarray
         Packed architecture (module docstring).
     work : ndarray, shape (dnn_work_size(ip),)
+        Output: ``φ_0 … φ_{L−1}`` back to back.
     out : ndarray, shape (n_L,)
     """
     L = ip[0]
@@ -92,8 +95,8 @@ def dnn_vjp(e, theta, ip, fp, work, g):
     Parameters
     ----------
     e : ndarray, shape (n_L,)
-    theta : ndarray, shape (num_params,)
-    ip, fp : ndarray
+    theta, ip, fp : ndarray
+        As for :func:`dnn_forward`.
     work : ndarray
         The work array filled by :func:`dnn_forward` at the same ``θ``.
     g : ndarray, shape (num_params,)

@@ -57,9 +57,7 @@ class KAN(KernelNetwork):
     state_size: ClassVar[int] = 0
 
     def __post_init__(self):
-        widths = tuple(int(w) for w in self.widths)
-        if len(widths) < 2 or min(widths) < 1:
-            raise ConfigError(f"KAN widths must be at least two positive integers, got {list(self.widths)}")
+        widths = self._set_widths()
         if self.grid_size < 1 or self.spline_order < 0:
             raise ConfigError("KAN grid_size must be >= 1 and spline_order >= 0")
         L = len(widths) - 1
@@ -72,14 +70,9 @@ class KAN(KernelNetwork):
         for a, b in ranges:
             if not (np.isfinite(a) and np.isfinite(b) and a < b):
                 raise ConfigError(f"KAN grid range [{a}, {b}] must be finite with low < high")
-        object.__setattr__(self, "widths", widths)
         object.__setattr__(self, "grid_ranges", ranges)
 
     # -- sizes and packing -------------------------------------------------
-    @property
-    def n_layers(self) -> int:
-        return len(self.widths) - 1
-
     @property
     def n_basis(self) -> int:
         """``M = G + k`` B-splines per edge."""

@@ -71,8 +71,7 @@ def _backward(e, theta, ip, work, alpha, add):
 @inline_kernel
 def _backward_any(e, theta, ip, work, alpha, add):
     """:func:`_backward` for any spline degree: one feature's sum after the other."""
-    L, k, M1, slot, dlt = _backward_layout(ip)
-    toff, a_off, c_off, d_out = _backward_start(e, ip, work)
+    L, k, M1, slot, dlt, toff, a_off, c_off, d_out = _backward_start(e, ip, work)
     tg = 0.0
     for l in range(L - 1, -1, -1):
         n_in, n_out = ip[3 + l], ip[4 + l]
@@ -113,7 +112,8 @@ def _backward_any(e, theta, ip, work, alpha, add):
 
 @inline_kernel
 def _backward_start(e, ip, work):
-    """``(toff, a_off, c_off, d_out)`` of the last layer, its output deltas set to ``e``."""
+    """``(L, k, M1, slot, dlt)`` (:func:`_backward_layout`) and ``(toff, a_off, c_off, d_out)`` of the last
+    layer, its output deltas set to ``e``: what both forms of the backward pass start from."""
     L, k, M1, slot, dlt = _backward_layout(ip)
     toff = a_off = c_off = 0
     for l in range(L - 1):
@@ -123,7 +123,7 @@ def _backward_start(e, ip, work):
     d_out = dlt + a_off + ip[2 + L]
     for j in range(ip[3 + L]):
         work[d_out + j] = e[j]
-    return toff, a_off, c_off, d_out
+    return L, k, M1, slot, dlt, toff, a_off, c_off, d_out
 
 
 @inline_kernel
@@ -145,12 +145,10 @@ def _backward_cubic(e, theta, ip, work, alpha, add):
     read before it changes, and the loop vectorises).  With ``add``, the
     deltas of the first layer's inputs, which nothing reads, are not formed.
     """
-    L, k, M1, slot, dlt = _backward_layout(ip)
-    toff, a_off, c_off, d_out = _backward_start(e, ip, work)
+    L, k, M1, slot, dlt, toff, a_off, c_off, d_out = _backward_start(e, ip, work)
     tg = 0.0
     for l in range(L - 1, -1, -1):
-        n_in, n_out = ip[3 + l], ip[4 + l]
-        d_in = dlt + a_off
+        n_in, n_out, d_in = ip[3 + l], ip[4 + l], dlt + a_off
         for i in range(n_in):
             c = ix(c_off + i * slot)
             p0 = ix(toff + i * M1 * n_out)            # the SiLU's column, then the four B-splines'

@@ -126,10 +126,10 @@ def lstm_vjp(e, theta, state, ip, fp, work, g):
     Parameters
     ----------
     e : ndarray, shape (n,)
-    theta : ndarray, shape (num_params,)
+    theta, ip, fp : ndarray
+        As for :func:`lstm_forward`.
     state : ndarray, shape (2U,)
         Unused (the forward pass cached what is needed); part of the ABI.
-    ip, fp : ndarray
     work : ndarray
         The work array filled by :func:`lstm_forward` at the same ``θ``.
     g : ndarray, shape (num_params,)
