@@ -128,8 +128,10 @@ def _block_head(k, loop, xd, xd_dot, thT, vec):
 
 
 @inline_kernel
-def _block_tail(t, loop, x, u, f, phi, thT, state, vec, acc, alive, work, pt):
-    """The part of a step after the controller, for every lane: cost, plant, divergence."""
+def _block_tail(t, loop, lanes, thT, state, vec, work, pt):
+    """The part of a step after the controller, for every lane (``lanes``, :func:`_lanes`): cost, plant,
+    divergence."""
+    x, _, u, phi, f, acc, alive = lanes
     drift_lanes(x, f, pt)
     add_costs(f, phi, u, acc, alive)
     advance_lanes(t, loop.h, x, u, f, loop.plant, work, pt)
@@ -200,7 +202,7 @@ def _block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt):
     x, e, u, phi, f, acc, alive = lanes
     for k in range(loop.n_steps):
         t = block_control(k, loop, thT, nb, state, x, xd, xd_dot, e, u, phi)
-        _block_tail(t, loop, x, u, f, phi, thT, state, nb.vec, acc, alive, work, pt)
+        _block_tail(t, loop, lanes, thT, state, nb.vec, work, pt)
 
 
 @inline_kernel
