@@ -86,6 +86,11 @@ class Scenario:
         n = self.plant.n
         x0 = self.plant.x0
         need(isinstance(x0, str) or len(x0) in (0, n), "plant.x0", f"expected {n} values or none, got {len(x0)}")
+        try:
+            self.reference.check(n, self.plant.states if self.plant.kind == "fmu" else
+                                 tuple(f"x{i + 1}" for i in range(n)))
+        except FieldError as exc:
+            raise FieldError(f"reference.{exc.key}", str(exc)) from None
         if registry.has_role(self.controller.kind, registry.CONSTANT):   # observe-only: no network, no model
             return
         try:
@@ -142,6 +147,10 @@ def _follow_plant(data: dict, base: Path | None, fmu_base: Path | None = None) -
                     ctrl[name] = {**table, "init": str((base / table["init"]).resolve())}
         if isinstance(ctrl.get("fmu"), str) and ctrl["fmu"] and not Path(ctrl["fmu"]).is_absolute():
             ctrl["fmu"] = str((base / ctrl["fmu"]).resolve())
+    ref = data.get("reference")
+    if isinstance(ref, dict) and isinstance(ref.get("file"), str) and ref["file"] and base is not None:
+        if not Path(ref["file"]).is_absolute():     # a reference CSV, relative to the scenario file
+            data = {**data, "reference": {**ref, "file": str((base / ref["file"]).resolve())}}
     plant = data.get("plant")
     if not isinstance(plant, dict) or plant.get("kind") not in ("fmu", "linear"):
         return data

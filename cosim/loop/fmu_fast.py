@@ -24,7 +24,6 @@ from cosim.loop.fmu_loop import (BAD_INPUT, BAD_STATE, FMU_STATUS, HANDOVER, IN_
 from cosim.loop.inputs import InputsObserver
 from cosim.loop.master import FAILED, TERMINATED, TRUNCATED, Outcome, bad_value, ended_by_plant
 from cosim.loop.observers import Recorder
-from cosim.loop.reference import Sinusoid
 from lbkan_fmu.actuation import Actuation
 from lbkan_fmu.actuation_kernels import ActuatedController
 from lbkan_fmu.controller import LyapunovController
@@ -74,8 +73,8 @@ def fmu_unfit(plant, controller, reference, observers) -> tuple[str, bool]:
     inner = _inner(controller)
     if not isinstance(inner, LyapunovController) or (inner is not controller and not controller.limits_inside):
         return f"controller {type(inner).__name__} is not a Lyapunov-based network controller", False
-    if not isinstance(reference, Sinusoid):
-        return f"reference {type(reference).__name__} is not a Sinusoid", False
+    if not hasattr(reference, "kernel_params"):
+        return f"reference {type(reference).__name__} has no compiled form (kernel_params)", False
     why = plant.compiled_unfit()
     if why:
         return why, True
@@ -123,7 +122,7 @@ def try_fmu_compiled(plant, controller, reference, t0: float, h: float, n_steps:
     x = np.array(plant.reset(x0), dtype=float)
     controller.reset()
     inner = _inner(controller)
-    ctrl, ref, arrays = inner.kernel_arrays(), reference.params(), rec.kernel_arrays()
+    ctrl, ref, arrays = inner.kernel_arrays(), reference.kernel_params(), rec.kernel_arrays()
     cf = plant.kernel_plan()
     plan, ex = cf.plan, _extras(plant, controller, observers, x.size)
     n_steps, t0, h, limit = int(n_steps), float(t0), float(h), float(state_limit)

@@ -3,7 +3,7 @@
 Same algorithm and order of operations as :func:`cosim.loop.master.simulate`
 with an :class:`plants.fmu.plant.FMUPlant`, a
 :class:`lbkan_fmu.controller.LyapunovController` (behind an input map and
-limits or not), a :class:`cosim.loop.reference.Sinusoid`, the
+limits or not), a reference with ``kernel_params()`` (:mod:`cosim.loop.reference`), the
 :class:`cosim.loop.observers.Recorder` and its companions (the law's ``v`` and
 the clipped channels, the progress of a run's child process) — the kernels
 are the very functions those objects call, and the FMU is called through
@@ -24,7 +24,7 @@ from lbkan_fmu.lyapunov import lb_step, lb_step_actuated, unpack
 
 from cosim.loop.divergence import state_diverged
 from cosim.loop.observers import first_marks, record_common, record_row
-from cosim.loop.reference import sinusoid_into
+from cosim.loop.reference import reference_into
 from plants.fmu.step_kernels import R_NWARN, measured_state, plant_step, read_drift
 
 #: What :func:`fmu_loop` returns beside the steps: all done, a non-finite input, a state beyond the
@@ -88,7 +88,7 @@ def fmu_loop(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_ba
         The measured state, advanced in place.
     t0, h : float
     k_begin, k_end, n_steps : int
-    ref : cosim.loop.reference.SinusoidParams
+    ref : cosim.loop.signals.ReferenceParams
     rec : cosim.loop.observers.RecorderArrays
     row_base, snap_base : int
         As for :func:`cosim.loop.fused.fused_loop`.
@@ -114,7 +114,7 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
     n_u = u.shape[0]
     for k in range(k_begin, k_end):
         t = t0 + k * h
-        sinusoid_into(t, ref, xd, xd_dot)
+        reference_into(t, ref, xd, xd_dot)
         if ex.actuated:
             tn = lb_step_actuated(kind, x, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, v, phi, ranges,
                                   ex.act, u, ex.clipped, ex.counts)

@@ -2,7 +2,7 @@
 
 Same algorithm and order of operations as :func:`cosim.loop.master.simulate` with a
 :class:`plants.FourStatePlant`, a :class:`lbkan_fmu.controller.LyapunovController`,
-a :class:`cosim.loop.reference.Sinusoid` and a :class:`cosim.loop.observers.Recorder` —
+a reference with ``kernel_params()`` (:mod:`cosim.loop.reference`) and a :class:`cosim.loop.observers.Recorder` —
 the kernels are the very functions those objects call — but with no Python
 between steps.  ``tests/test_fastpath.py`` checks that both give the same
 numbers.  :func:`try_fused` runs it when the objects allow and returns
@@ -21,7 +21,7 @@ from cosim.loop import stop
 from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
 from cosim.loop.divergence import state_diverged
 from cosim.loop.observers import Recorder, first_marks, record_common, record_row
-from cosim.loop.reference import Sinusoid, sinusoid_into
+from cosim.loop.reference import reference_into
 from lbkan_fmu.controller import LyapunovController
 from lbkan_fmu.lyapunov import lb_step, unpack
 from plants.four_state import FourStatePlant, advance_known, drift, scratch
@@ -51,7 +51,7 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
         The plant state, advanced in place.
     t0, h : float
     k_begin, k_end, n_steps : int
-    ref : cosim.loop.reference.SinusoidParams
+    ref : cosim.loop.signals.ReferenceParams
     pp : plants.four_state.PlantParams
     rec : cosim.loop.observers.RecorderArrays
         Filled in place.
@@ -81,7 +81,7 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
     kind, theta, state, ip, fp, wk, g, gains, ranges = unpack(ctrl)
     for k in range(k_begin, k_end):
         t = t0 + k * h
-        sinusoid_into(t, ref, xd, xd_dot)
+        reference_into(t, ref, xd, xd_dot)
         tn = lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
         drift(x, f)
         e2 = 0.0
@@ -113,8 +113,8 @@ def fused_unfit(plant, controller, reference, observers) -> str:
         return f"plant {type(plant).__name__} is not the built-in four_state plant"
     if not isinstance(controller, LyapunovController):
         return f"controller {type(controller).__name__} is not a Lyapunov-based network controller"
-    if not isinstance(reference, Sinusoid):
-        return f"reference {type(reference).__name__} is not a Sinusoid"
+    if not hasattr(reference, "kernel_params"):
+        return f"reference {type(reference).__name__} has no compiled form (kernel_params)"
     if not (len(observers) == 1 and type(observers[0]) is Recorder):
         return "observers other than the one Recorder"
     if not observers[0].has_drift:
@@ -134,7 +134,7 @@ def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, o
     rec = observers[0]
     x = plant.reset(x0)
     controller.reset()
-    ctrl, ref, arrays = controller.kernel_arrays(), reference.params(), rec.kernel_arrays()
+    ctrl, ref, arrays = controller.kernel_arrays(), reference.kernel_params(), rec.kernel_arrays()
     steps, diverged, n_steps = 0, 0, int(n_steps)
     # Zero steps: numba compiles (or loads) the loop for these argument types
     # here, so that the caller can keep that time out of the run's.

@@ -11,7 +11,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lbkan_fmu.jit import inline_kernel
+from cosim.loop.signals import SINUSOID, ReferenceParams, reference_params, signal_into, signal_params
+from lbkan_fmu.jit import inline_kernel, kernel
 
 
 class SinusoidParams(NamedTuple):
@@ -35,6 +36,24 @@ def sinusoid_into(t, ref, xd, xd_dot):
             sn, cs = np.sin(arg), np.cos(arg)
         xd[i] = ref.a[i] * sn + ref.offset
         xd_dot[i] = ref.a[i] * ref.b[i] * cs
+
+
+@inline_kernel
+def reference_into(t, ref, xd, xd_dot):
+    """Any reference (a :class:`cosim.loop.signals.ReferenceParams`) at ``t`` into ``xd``, ``xd_dot`` (n,).
+
+    The sinusoid is :func:`sinusoid_into` itself (the same arithmetic as before the other kinds).
+    """
+    if ref.kind == SINUSOID:
+        sinusoid_into(t, ref, xd, xd_dot)
+    else:
+        signal_into(t, ref, xd, xd_dot)
+
+
+@kernel
+def reference_at(t, ref, xd, xd_dot):
+    """:func:`reference_into` for a Python caller (:class:`Signal`, every step of the generic loop)."""
+    reference_into(t, ref, xd, xd_dot)
 
 
 @dataclass(frozen=True)
@@ -66,6 +85,14 @@ class Sinusoid:
     def params(self) -> SinusoidParams:
         return SinusoidParams(self.a, self.b, self.c, float(self.offset))
 
+    def kernel_params(self) -> ReferenceParams:
+        """The record of the compiled loops (:func:`reference_into`)."""
+        return reference_params(SINUSOID, len(self.a), self.a, self.b, self.c, float(self.offset))
+
+    def summary(self) -> dict:
+        """What ``summary.json`` says of the reference: the drawn ``a``, ``b``, ``c``."""
+        return {"a": self.a.tolist(), "b": self.b.tolist(), "c": self.c.tolist()}
+
     @classmethod
     def draw(cls, cfg, n: int, rng: np.random.Generator) -> "Sinusoid":
         """Draw ``(a, b, c)`` from ``rng`` as ``cfg`` (a ``ReferenceConfig``) says.
@@ -79,3 +106,36 @@ class Sinusoid:
         c = rng.uniform(*cfg.phase, size=size)
         full = lambda v: np.broadcast_to(v, (n,)).astype(float)
         return cls(full(a), full(b), full(c), float(cfg.offset))
+
+
+class Signal:
+    """A test-signal reference (step, ramp, square, multisine, file) for the generic loop.
+
+    Calls :func:`reference_at`, the kernel the compiled loops inline, so every
+    loop gives the same numbers.  ``kernel_params()`` is the record they take.
+    """
+
+    def __init__(self, kind: str, params: ReferenceParams, n: int):
+        self.kind, self._p = kind, params
+        self._xd, self._xd_dot = np.empty(n), np.empty(n)
+
+    def __call__(self, t: float):
+        reference_at(float(t), self._p, self._xd, self._xd_dot)
+        return self._xd, self._xd_dot
+
+    def kernel_params(self) -> ReferenceParams:
+        return self._p
+
+    def summary(self) -> dict:
+        """``{"kind": ...}``: the signal is the scenario's (nothing is drawn)."""
+        return {"kind": self.kind}
+
+
+def reference_for(cfg, n: int, rng: np.random.Generator, names: tuple[str, ...] = ()):
+    """The run's reference from its ``[reference]`` (``cfg``): a drawn :class:`Sinusoid` or a :class:`Signal`.
+
+    Only the sinusoid draws from ``rng`` (the reference's own stream), as before the other kinds.
+    """
+    if cfg.kind == "sinusoid":
+        return Sinusoid.draw(cfg, n, rng)
+    return Signal(cfg.kind, signal_params(cfg, n, names), n)

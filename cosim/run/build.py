@@ -22,7 +22,7 @@ from cosim.config import scenario as sc
 from cosim.config.plant import one_or
 from cosim.errors import ConfigError
 from cosim.loop.observers import Recorder
-from cosim.loop.reference import Sinusoid
+from cosim.loop.reference import Signal, Sinusoid, reference_for
 from cosim.run.companions import companions
 from cosim.run.plant_setup import build_plant, initial_state
 from cosim.storage.init_files import load_init
@@ -37,7 +37,7 @@ class RunSetup:
 
     plant: object
     controller: object
-    reference: Sinusoid
+    reference: Sinusoid | Signal
     x0: np.ndarray | None
     x0_source: str = "given"    # "given", "drawn" or "fmu" (the plant's own: x0 None)
 
@@ -167,8 +167,12 @@ def setup(scenario: sc.Scenario, seed: int, kind: str | None = None, log_file=No
     plant_rng, ref_rng, ctrl_rng = streams(seed)
     n = scenario.plant.n
     p = scenario.plant
-    reference = Sinusoid.draw(scenario.reference, n, ref_rng)
     plant = build_plant(p, scenario.run.t0, log_file, scenario.source)
+    try:
+        reference = reference_for(scenario.reference, n, ref_rng, tuple(plant.output_names))
+    except BaseException:
+        plant.close()
+        raise
     try:
         x0, x0_source = initial_state(p, plant, plant_rng)
         controller = build_controller(scenario, ctrl_rng, kind, plant=plant)

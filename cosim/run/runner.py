@@ -123,7 +123,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         "compile_s": outcome.compile_s, "compiled": outcome.compiled,
         "steps_per_s": outcome.steps / wall if wall > 0 else float("inf"),
         "x0": None if s.x0 is None else s.x0.tolist(), "x0_source": s.x0_source,
-        "reference": {"a": s.reference.a.tolist(), "b": s.reference.b.tolist(), "c": s.reference.c.tolist()},
+        "reference": s.reference.summary(),
         "scenario": scenario.source,
     }
     if hasattr(ctrl, "clipped_summary"):
