@@ -46,6 +46,7 @@ nav:
       - Runs and results: guide/running.md
       - Scenario files: guide/scenarios.md
       - Every scenario key: guide/scenario-keys.md
+      - Test signals: guide/signals.md
       - FMU plants: guide/fmu-plants.md
       - Bringing your own FMU: guide/own-fmu.md
       - The exported controller: guide/export.md

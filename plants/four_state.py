@@ -6,7 +6,8 @@
     f2 = 5 exp(−(x2² + x3²)) − 2
     f3 = 3 sin(π (x1 + x4)) + 2 cos(π (x3 + x2))
     f4 = 4 / (1 + exp(−(x1 − x2))) + sin(2 x4) − 2
-    d(t) = d_amp cos(d_freq t) on every component (paper: 0.1, 0.5)
+    d(t) = d_amp cos(d_freq t) on every component (paper: 0.1, 0.5), or any kind of
+           :mod:`plants.disturbance` (evaluated at the stage times)
 
 The input is held over each step.  ``integrator`` is ``"euler"`` (one forward
 Euler step) or ``"rk4"`` (classical Runge–Kutta, ``d`` evaluated at the stage
@@ -24,6 +25,7 @@ import numpy as np
 from lbkan_fmu.jit import inline_kernel, interpreted, kernel, step_kernel
 
 from lbkan_fmu.errors import ConfigError
+from plants.disturbance import PAPER, DisturbanceParams, disturbance_into, paper
 from plants.rk4 import euler_update, rk4_stepper
 
 EULER, RK4 = 0, 1
@@ -41,12 +43,17 @@ def drift(x, out):
 
 
 class PlantParams(NamedTuple):
-    """The plant's numbers a compiled loop needs (``integrator``: :data:`EULER` or :data:`RK4`)."""
+    """The plant's numbers a compiled loop needs (``integrator``: :data:`EULER` or :data:`RK4`).
+
+    ``dist``: the disturbance; of kind ``paper`` (the default) ``d_amp``, ``d_freq`` are used, as
+    before the other kinds, else :func:`plants.disturbance.disturbance_into` per channel.
+    """
 
     d_amp: float
     d_freq: float
     integrator: int
     n_sub: int
+    dist: DisturbanceParams = paper(4)
 
 
 @inline_kernel
@@ -92,6 +99,13 @@ def _slope(f, u, d, k):
 
 
 @inline_kernel
+def _slope_vec(f, u, d, C, k):
+    """``k = (f + u) + d_i`` per channel, ``d`` (4,) for every lane (element ``i·C + c`` of the flat arrays)."""
+    for j in range(k.shape[0]):
+        k[j] = f[j] + u[j] + d[j // C]
+
+
+@inline_kernel
 def _stage_slope(ctx, j, t, xs, k):
     """The derivative of the RK4 step (:func:`plants.rk4.rk4_stepper`): ``k = (f(xs) + u) + d(t)`` per lane.
 
@@ -100,9 +114,14 @@ def _stage_slope(ctx, j, t, xs, k):
     lanes use ``pt[0]``, ``pt[1]`` only, :func:`advance` ``pt[3]``)."""
     u, C, pp, pt = ctx
     _drift_flat(xs, k, C, pt)
-    if j != 2:
-        pt[2, 0] = pp.d_amp * np.cos(pp.d_freq * t)
-    _slope(k, u, pt[2, 0], k)
+    if pp.dist.kind == PAPER:
+        if j != 2:
+            pt[2, 0] = pp.d_amp * np.cos(pp.d_freq * t)
+        _slope(k, u, pt[2, 0], k)
+    else:
+        if j != 2:
+            disturbance_into(pp.dist, t, pt[2])
+        _slope_vec(k, u, pt[2], C, k)
     return 0
 
 
@@ -118,7 +137,11 @@ def _rk4_flat(t, h, x, u, f, C, pp, work, pt):
         ts = t + s * hs
         if s > 0:
             _drift_flat(x, f, C, pt)
-        _slope(f, u, pp.d_amp * np.cos(pp.d_freq * ts), k1)
+        if pp.dist.kind == PAPER:
+            _slope(f, u, pp.d_amp * np.cos(pp.d_freq * ts), k1)
+        else:
+            disturbance_into(pp.dist, ts, pt[2])
+            _slope_vec(f, u, pt[2], C, k1)
         if pp.integrator == EULER:
             euler_update(x, hs, k1)
         else:
@@ -163,7 +186,22 @@ def advance(t, h, x, u, d_amp, d_freq, integrator, n_sub, work, pt):
     """
     f = pt[3]
     drift(x, f)
-    advance_known(t, h, x, u, f, PlantParams(d_amp, d_freq, integrator, n_sub), work, pt)
+    advance_known(t, h, x, u, f, PlantParams(d_amp, d_freq, integrator, n_sub, _paper_of(pt)), work, pt)
+
+
+@inline_kernel
+def _paper_of(pt):
+    """A ``paper`` :class:`DisturbanceParams` for :func:`advance` (its arrays unread: ``d_amp``, ``d_freq`` are)."""
+    v = pt[3]
+    return DisturbanceParams(PAPER, v, 0.0, v, v, v, v, 1.0, np.uint64(0))
+
+
+@kernel
+def advance_with(t, h, x, u, pp, work, pt):
+    """:func:`advance` with the whole :class:`PlantParams` (a disturbance other than the paper's)."""
+    f = pt[3]
+    drift(x, f)
+    advance_known(t, h, x, u, f, pp, work, pt)
 
 
 class FourStatePlant:
@@ -177,13 +215,15 @@ class FourStatePlant:
     n_substeps : int
     d_amp, d_freq : float
         Disturbance ``d(t) = d_amp cos(d_freq t)``.
+    disturbance : plants.disturbance.DisturbanceParams, optional
+        Any other disturbance (4 channels); ``d_amp``, ``d_freq`` are then unused.
     """
 
     input_names = ("u1", "u2", "u3", "u4")
     output_names = ("x1", "x2", "x3", "x4")
 
     def __init__(self, x0=(0.0, 0.0, 0.0, 0.0), integrator: str = "rk4", n_substeps: int = 1,
-                 d_amp: float = 0.1, d_freq: float = 0.5):
+                 d_amp: float = 0.1, d_freq: float = 0.5, disturbance: DisturbanceParams | None = None):
         if integrator not in INTEGRATORS:
             raise ConfigError(f"plant integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
         if int(n_substeps) < 1:
@@ -193,7 +233,9 @@ class FourStatePlant:
         self.n_substeps = int(n_substeps)
         self.d_amp = float(d_amp)
         self.d_freq = float(d_freq)
-        self.params = PlantParams(self.d_amp, self.d_freq, INTEGRATORS[integrator], self.n_substeps)
+        self.disturbance = paper(4, self.d_amp, self.d_freq) if disturbance is None else disturbance
+        self.params = PlantParams(self.d_amp, self.d_freq, INTEGRATORS[integrator], self.n_substeps,
+                                  self.disturbance)
         self._x = np.zeros(4)
         self._work, self._pt = interpreted(scratch)(1)      # interpreted: no machine code to load (jit.interpreted)
         self._live = False
@@ -217,7 +259,10 @@ class FourStatePlant:
         if not self._live:
             raise RuntimeError("FourStatePlant: step() before reset() or after close()")
         p = self.params
-        advance(t, h, self._x, u, p.d_amp, p.d_freq, p.integrator, p.n_sub, self._work, self._pt)
+        if p.dist.kind == PAPER:        # scalars: numba types a named tuple of arrays slowly, every step
+            advance(t, h, self._x, u, p.d_amp, p.d_freq, p.integrator, p.n_sub, self._work, self._pt)
+        else:
+            advance_with(t, h, self._x, u, p, self._work, self._pt)
         return self._x
 
     def set_x(self, x) -> None:

@@ -5,7 +5,7 @@ rivals against python-control: the dynamics are exactly linear, so one RK4
 step of ``ẋ = A x`` is the degree-4 Taylor polynomial of ``exp(A h)``.
 
 ``d(t)`` is the paper's ``d_amp cos(d_freq t)`` on every component, as for
-:class:`plants.FourStatePlant`.  The input is held over each step;
+:class:`plants.FourStatePlant`, or any kind of :mod:`plants.disturbance`.  The input is held over each step;
 ``integrator`` is ``"euler"`` or ``"rk4"`` (the project's one RK4,
 :func:`plants.rk4.rk4_stepper`, ``d`` evaluated at the stage times) with
 ``n_substeps`` equal substeps per communication step, substep times
@@ -23,6 +23,7 @@ import numpy as np
 
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.jit import inline_kernel, kernel
+from plants.disturbance import DisturbanceParams, disturbance_into, paper
 from plants.rk4 import euler_update, rk4_stepper
 
 EULER, RK4 = 0, 1
@@ -34,8 +35,7 @@ class LinearParams(NamedTuple):
 
     a: np.ndarray
     b: np.ndarray
-    d_amp: float
-    d_freq: float
+    dist: DisturbanceParams
     integrator: int
     n_sub: int
 
@@ -53,17 +53,19 @@ def linear_drift(a, x, out):
 
 @inline_kernel
 def _slope(f, bu, d, k):
-    """``k = (A x + B u) + d``; ``f`` holds ``A x`` (``k`` may be ``f``)."""
+    """``k = (A x + B u) + d``; ``f`` holds ``A x``, ``d`` = d(t) (``k`` may be ``f``)."""
     for i in range(k.shape[0]):
-        k[i] = f[i] + bu[i] + d
+        k[i] = f[i] + bu[i] + d[i]
 
 
 @inline_kernel
 def _stage_slope(ctx, j, t, xs, k):
-    """The derivative of the RK4 step: ``k = (A xs + B u) + d(t)``; ``ctx = (bu, lp)``."""
-    bu, lp = ctx
+    """The derivative of the RK4 step: ``k = (A xs + B u) + d(t)``; ``ctx = (bu, lp, d)``."""
+    bu, lp, d = ctx
     linear_drift(lp.a, xs, k)
-    _slope(k, bu, lp.d_amp * np.cos(lp.d_freq * t), k)
+    if j != 2:      # k3's time is k2's
+        disturbance_into(lp.dist, t, d)
+    _slope(k, bu, d, k)
     return 0
 
 
@@ -74,19 +76,20 @@ _rk4_step = rk4_stepper(_stage_slope)
 def linear_advance(t, h, x, u, lp, work):
     """Advance ``x`` (n,) in place from ``t`` to ``t + h`` with ``u`` (n,) held.
 
-    ``work`` (6, n) scratch: ``B u`` (constant over the step), then ``k1``-``k4`` and the stage point.
+    ``work`` (7, n) scratch: ``B u`` (constant over the step), ``k1``-``k4``, the stage point, ``d``.
     """
-    bu, k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4], work[5]
+    bu, k1, k2, k3, k4, xs, d = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
     linear_drift(lp.b, u, bu)
     hs = h / lp.n_sub
     for s in range(lp.n_sub):
         ts = t + s * hs
         linear_drift(lp.a, x, k1)
-        _slope(k1, bu, lp.d_amp * np.cos(lp.d_freq * ts), k1)
+        disturbance_into(lp.dist, ts, d)
+        _slope(k1, bu, d, k1)
         if lp.integrator == EULER:
             euler_update(x, hs, k1)
         else:
-            _rk4_step((bu, lp), ts, hs, x, xs, k1, k2, k3, k4)
+            _rk4_step((bu, lp, d), ts, hs, x, xs, k1, k2, k3, k4)
 
 
 def _matrix(m, name: str, n: int | None = None) -> np.ndarray:
@@ -102,7 +105,7 @@ def _matrix(m, name: str, n: int | None = None) -> np.ndarray:
 
 
 class LinearPlant:
-    """``ẋ = A x + B u + d(t)``, ``d(t) = d_amp cos(d_freq t)`` on every component.
+    """``ẋ = A x + B u + d(t)``, ``d(t) = d_amp cos(d_freq t)`` on every component unless ``disturbance``.
 
     Parameters
     ----------
@@ -114,10 +117,12 @@ class LinearPlant:
     integrator : {"euler", "rk4"}
     n_substeps : int
     d_amp, d_freq : float
+    disturbance : plants.disturbance.DisturbanceParams, optional
+        Any other disturbance (n channels); ``d_amp``, ``d_freq`` are then unused.
     """
 
     def __init__(self, a, b, x0=None, integrator: str = "rk4", n_substeps: int = 1, d_amp: float = 0.1,
-                 d_freq: float = 0.5):
+                 d_freq: float = 0.5, disturbance: DisturbanceParams | None = None):
         if integrator not in INTEGRATORS:
             raise ConfigError(f"plant integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
         if int(n_substeps) < 1:
@@ -133,10 +138,10 @@ class LinearPlant:
         self.integrator = integrator
         self.n_substeps = int(n_substeps)
         self.d_amp, self.d_freq = float(d_amp), float(d_freq)
-        self.params = LinearParams(self.a, self.b, self.d_amp, self.d_freq, INTEGRATORS[integrator],
-                                   self.n_substeps)
+        self.disturbance = paper(n, self.d_amp, self.d_freq) if disturbance is None else disturbance
+        self.params = LinearParams(self.a, self.b, self.disturbance, INTEGRATORS[integrator], self.n_substeps)
         self._x = np.zeros(n)
-        self._work = np.zeros((6, n))
+        self._work = np.zeros((7, n))
         self._live = False
         self._closed = False
 

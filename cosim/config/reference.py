@@ -14,9 +14,6 @@ from cosim.config.schema import FieldError, need, need_span
 #: The reference kinds (:mod:`cosim.loop.signals` evaluates them).
 KINDS = ("sinusoid", "step", "ramp", "square", "multisine", "file")
 
-Lists = tuple[float, ...] | tuple[tuple[float, ...], ...]
-
-
 def _per_channel(values, n: int, key: str) -> tuple[tuple[float, ...], ...]:
     """``values`` (one list for all channels, or n lists) as n tuples; a FieldError naming ``key``."""
     if not values or not isinstance(values[0], tuple):
@@ -78,8 +75,8 @@ class ReferenceConfig:
     phase: tuple[float, float] = (0.0, math.pi)
     per_component: bool = False
     offset: float = 0.0
-    times: Lists = (1.0,)
-    levels: Lists = (1.0,)
+    times: tuple[float, ...] | tuple[tuple[float, ...], ...] = (1.0,)
+    levels: tuple[float, ...] | tuple[tuple[float, ...], ...] = (1.0,)
     slopes: tuple[float, ...] = (1.0,)
     start: float = 0.0
     square_amplitude: tuple[float, ...] = (1.0,)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from cosim.config.controllers import (MAX_GRID, MAX_LAYERS, MAX_PARAMS, MAX_WIDTH, ControllerConfig,  # noqa: F401
                                       DNNConfig, KANConfig, LQRConfig, LSTMConfig, kinds_with_widths, need_widths)
+from cosim.config.disturbance import DisturbanceConfig, resolve as resolve_disturbance
 from cosim.config.plant import MAX_SUBSTEPS, PlantConfig  # noqa: F401  (re-exported)
 from cosim.config.reference import ReferenceConfig  # noqa: F401  (re-exported)
 from cosim.config.schema import FieldError, build, need
@@ -35,7 +36,10 @@ class RunConfig:
     ``record_every`` keep every N-th sample in the time series (metrics use
     every sample); ``snapshot_every`` interval of the θ̂ snapshots (s; the
     first and the last step are always kept); ``state_limit``: the run ends
-    *failed* when a state component's magnitude exceeds it (divergence).
+    *failed* when a state component's magnitude exceeds it (divergence);
+    ``measurement_noise``: the standard deviation σ (one value, or one per
+    state) of the white Gaussian noise on what the controller sees, ``x_k +
+    σ w_k`` (the recorded ``x`` and ``e`` stay the true ones; docs/guide/signals.md).
     """
 
     duration: float = 100.0
@@ -46,6 +50,7 @@ class RunConfig:
     record_every: int = 10
     snapshot_every: float = 10.0
     state_limit: float = 1e9
+    measurement_noise: float | tuple[float, ...] = 0.0
 
     def __post_init__(self):
         need(self.step > 0 and math.isfinite(self.step), "step", f"expected a number > 0, got {self.step}")
@@ -62,8 +67,17 @@ class RunConfig:
         need(self.steady_from >= 0, "steady_from", f"expected a number >= 0, got {self.steady_from}")
         need(self.record_every >= 1, "record_every", f"expected an integer >= 1, got {self.record_every}")
         need(self.state_limit > 0, "state_limit", f"expected a number > 0, got {self.state_limit}")
+        sigma = (self.measurement_noise,) if isinstance(self.measurement_noise, float) else self.measurement_noise
+        need(len(sigma) >= 1 and all(s >= 0 for s in sigma), "measurement_noise",
+             f"expected a number >= 0 or one per state, got {self.measurement_noise}")
         need(self.snapshot_every >= self.step, "snapshot_every",
              f"expected a number >= the step ({self.step}), got {self.snapshot_every}")
+
+    def noise_sigma(self, n: int) -> tuple[float, ...]:
+        """``measurement_noise`` as n values (a FieldError naming the key when they are not 1 or n)."""
+        sigma = (self.measurement_noise,) if isinstance(self.measurement_noise, float) else self.measurement_noise
+        need(len(sigma) in (1, n), "measurement_noise", f"expected 1 or {n} values (one per state), got {len(sigma)}")
+        return tuple(sigma) * n if len(sigma) == 1 else tuple(sigma)
 
     @property
     def n_steps(self) -> int:
@@ -80,6 +94,7 @@ class Scenario:
     plant: PlantConfig = field(default_factory=PlantConfig)
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     source: str = field(default="<paper default>", compare=False, metadata={"toml": False})
 
     def __post_init__(self):
@@ -91,6 +106,15 @@ class Scenario:
                                  tuple(f"x{i + 1}" for i in range(n)))
         except FieldError as exc:
             raise FieldError(f"reference.{exc.key}", str(exc)) from None
+        try:
+            self.disturbance.check(n)
+        except FieldError as exc:
+            raise FieldError(f"disturbance.{exc.key}", str(exc)) from None
+        self.applied_disturbance()
+        try:
+            self.run.noise_sigma(n)
+        except FieldError as exc:
+            raise FieldError(f"run.{exc.key}", str(exc)) from None
         if registry.has_role(self.controller.kind, registry.CONSTANT):   # observe-only: no network, no model
             return
         try:
@@ -111,6 +135,10 @@ class Scenario:
                   f"expected an {n}x{n} matrix")
             need(len(lqr.b) == n and all(len(row) == n for row in lqr.b), "controller.lqr.b",
                   f"expected an {n}x{n} matrix")
+
+    def applied_disturbance(self, warn: bool = False) -> DisturbanceConfig:
+        """The ``[disturbance]`` the run applies (kind filled in for the plant, the old ``[plant] d_amp``)."""
+        return resolve_disturbance(self.disturbance, self.plant, self.source, warn)
 
     def replace(self, **sections) -> "Scenario":
         """A copy with whole sections, or ``section__key`` values, replaced.

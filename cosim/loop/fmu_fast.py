@@ -28,6 +28,7 @@ from lbkan_fmu.actuation import Actuation
 from lbkan_fmu.actuation_kernels import ActuatedController
 from lbkan_fmu.controller import LyapunovController
 from lbkan_fmu.errors import PlantTerminated, RunError
+from plants.disturbance import disturbance_params
 from plants.fmu.compiled import C_COMPLETED
 from plants.fmu.plant import FMUPlant
 from plants.fmu.step_kernels import R_AFTER, R_CALL, R_FROM_STEP, R_NWARN, R_STATUS, R_SUB, R_T
@@ -86,7 +87,7 @@ def fmu_unfit(plant, controller, reference, observers) -> tuple[str, bool]:
     return "", False
 
 
-def _extras(plant, controller, observers, n: int) -> LoopExtras:
+def _extras(plant, controller, observers, n: int, inject=None, measure=None) -> LoopExtras:
     actuated = isinstance(controller, ActuatedController)
     io = next((o for o in observers if type(o) is InputsObserver), None)
     if actuated:
@@ -103,12 +104,17 @@ def _extras(plant, controller, observers, n: int) -> LoopExtras:
     me_calls = 3 * (4 if plant.integrator == "rk4" else 1) + 3
     max_warn = 4 + (me_calls * plant.n_substeps if plant.kind == "me" else 1)
     warn = np.zeros((max(WARN_CAPACITY, 2 * max_warn), 2))
+    dist = inject.dist if inject is not None else observers[0].disturbance
+    dist = dist if dist is not None else disturbance_params("none", n)
+    binv = inject.binv if inject is not None else np.zeros((0, 0))
+    key, sigma = (measure.key, measure.sigma) if measure is not None else (np.uint64(0), np.zeros(0))
     return LoopExtras(int(actuated), act, v, u, clipped, counts, io_v, io_c, progress, np.empty(n), np.empty(n),
-                      warn, np.zeros(8, np.int64), np.zeros(4), max_warn)
+                      warn, np.zeros(8, np.int64), np.zeros(4), max_warn, dist, binv, np.zeros(len(u)), np.zeros(n),
+                      key, sigma, np.zeros(n))
 
 
 def try_fmu_compiled(plant, controller, reference, t0: float, h: float, n_steps: int, observers, x0=None,
-                     state_limit: float = math.inf):
+                     state_limit: float = math.inf, inject=None, measure=None):
     """Run the compiled FMU loop if the objects fit (:func:`fmu_unfit`); else return ``None``.
 
     Resets the plant and the controller like :func:`cosim.loop.master.simulate`.
@@ -124,7 +130,7 @@ def try_fmu_compiled(plant, controller, reference, t0: float, h: float, n_steps:
     inner = _inner(controller)
     ctrl, ref, arrays = inner.kernel_arrays(), reference.kernel_params(), rec.kernel_arrays()
     cf = plant.kernel_plan()
-    plan, ex = cf.plan, _extras(plant, controller, observers, x.size)
+    plan, ex = cf.plan, _extras(plant, controller, observers, x.size, inject, measure)
     n_steps, t0, h, limit = int(n_steps), float(t0), float(h), float(state_limit)
     misses, start = _cache_misses(), time.perf_counter()
     fmu_loop(plan, ctrl, ex, x, t0, h, 0, 0, n_steps, ref, arrays, 0, 0, limit)   # compile or load, untimed

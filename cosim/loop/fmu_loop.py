@@ -25,6 +25,7 @@ from lbkan_fmu.lyapunov import lb_step, lb_step_actuated, unpack
 from cosim.loop.divergence import state_diverged
 from cosim.loop.observers import first_marks, record_common, record_row
 from cosim.loop.reference import reference_into
+from plants.disturbance import DisturbanceParams, disturbance_into, inject_into, measured_into
 from plants.fmu.step_kernels import R_NWARN, measured_state, plant_step, read_drift
 
 #: What :func:`fmu_loop` returns beside the steps: all done, a non-finite input, a state beyond the
@@ -46,7 +47,10 @@ class LoopExtras(NamedTuple):
     ``y`` (n,) the FMU's states before the map, ``f`` (n,) the drift;
     ``warn`` (W, 2) the Warnings (call, t), ``irep`` (8,) int64, ``frep`` (4,)
     float64 (:mod:`plants.fmu.step_kernels`); ``max_warn`` the most Warnings a
-    step can give (calls per step).
+    step can give (calls per step); ``dist`` the disturbance, ``binv`` (n_u, n) ``B⁻¹`` of its
+    injection ``u + B⁻¹ d(t_k)`` ((0, 0): none), ``ud`` (n_u,) the inputs with it, ``dv`` (n,)
+    ``d(t_k)``; ``noise_key``, ``sigma`` (n,) ((0,): none) the measurement noise, ``xm`` (n,) what the
+    controller sees.
     """
 
     actuated: int
@@ -64,6 +68,13 @@ class LoopExtras(NamedTuple):
     irep: np.ndarray
     frep: np.ndarray
     max_warn: int
+    dist: DisturbanceParams
+    binv: np.ndarray
+    ud: np.ndarray
+    dv: np.ndarray
+    noise_key: np.uint64
+    sigma: np.ndarray
+    xm: np.ndarray
 
 
 @kernel
@@ -115,11 +126,15 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
     for k in range(k_begin, k_end):
         t = t0 + k * h
         reference_into(t, ref, xd, xd_dot)
+        xc = x
+        if ex.sigma.shape[0]:       # the controller sees x + σ w_k; the record keeps the true x
+            measured_into(ex.noise_key, ex.sigma, k, x, ex.xm)
+            xc = ex.xm
         if ex.actuated:
-            tn = lb_step_actuated(kind, x, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, v, phi, ranges,
+            tn = lb_step_actuated(kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, v, phi, ranges,
                                   ex.act, u, ex.clipped, ex.counts)
         else:
-            tn = lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
+            tn = lb_step(kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
         # The Recorder's sample: its own e = x − xd (the update's e may have clipped channels zeroed).
         e2 = 0.0
         for i in range(n):
@@ -141,6 +156,10 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
                     rec.f[r, i] = f[i]
             for i in range(n_u):
                 rec.u[r, i] = u[i]
+            if rec.d.shape[0]:
+                disturbance_into(ex.dist, t, ex.dv)
+                for i in range(n):
+                    rec.d[r, i] = ex.dv[i]
             if ex.actuated:
                 ri = k // every
                 for i in range(n_u):
@@ -153,7 +172,11 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
             usum += u[i]
         if not np.isfinite(usum):
             return k, BAD_INPUT, IN_STEP
-        s = plant_step(plan, t, h, u, y, warn, irep, frep)
+        up = u
+        if ex.binv.shape[0]:        # u_fmu = clip(B⁻¹ v + offset) + B⁻¹ d(t_k); the record keeps u
+            inject_into(ex.dist, ex.binv, t, u, ex.dv, ex.ud)
+            up = ex.ud
+        s = plant_step(plan, t, h, up, y, warn, irep, frep)
         if s:
             return k, s, IN_STEP
         measured_state(plan, y, x)

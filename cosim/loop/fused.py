@@ -12,6 +12,7 @@ numbers.  :func:`try_fused` runs it when the objects allow and returns
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -24,11 +25,26 @@ from cosim.loop.observers import Recorder, first_marks, record_common, record_ro
 from cosim.loop.reference import reference_into
 from lbkan_fmu.controller import LyapunovController
 from lbkan_fmu.lyapunov import lb_step, unpack
+from plants.disturbance import disturbance_into, measured_into
 from plants.four_state import FourStatePlant, advance_known, drift, scratch
 
 
+class MeasureParams(NamedTuple):
+    """Measurement noise of a compiled loop: ``key`` (uint64) and ``sigma`` (n,), or (0,) for none."""
+
+    key: np.uint64
+    sigma: np.ndarray
+
+
+def measure_params(measure) -> MeasureParams:
+    """The :class:`MeasureParams` of a :class:`cosim.loop.noise.Measurement` (or None: no noise)."""
+    if measure is None:
+        return MeasureParams(np.uint64(0), np.zeros(0))
+    return MeasureParams(measure.key, measure.sigma)
+
+
 @kernel
-def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit):
+def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas):
     """Run steps ``k_begin … k_end − 1`` of ``n_steps``; return ``(steps completed, code)``.
 
     Why a loop of its own: the built-in plant's step is a compiled function of the state, so
@@ -59,45 +75,64 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
         Index of the first row and snapshot the arrays hold (0 for a whole run in memory).
     limit : float
         ``[run] state_limit``.
+    meas : MeasureParams
+        The controller sees ``x + σ w_k`` (:func:`plants.disturbance.measured_into`); the
+        recorded ``x``, ``e`` are the true ones.
     """
     n = x.shape[0]
     work, pt = scratch(1)
     marks = np.empty(2, np.int64)
     first_marks(rec, k_begin, marks)
-    return _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, np.empty((5, n)),
-                  work, pt, marks)
+    return _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas,
+                  np.empty((8, n)), work, pt, marks)
 
 
 @step_kernel
-def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, vecs, work, pt,
-           marks):
+def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas, vecs, work,
+           pt, marks):
     """The steps of :func:`fused_loop` on its scratch (``vecs`` (5, n), the plant's ``work``, ``pt``, the
     record's ``marks``): a function without reference counts (:data:`lbkan_fmu.jit.step_kernel`), which
     cannot make arrays, so the shell above makes them."""
     n = x.shape[0]
     e, u, f, xd, xd_dot = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
+    xm, er, dv = vecs[5], vecs[6], vecs[7]
+    noisy = meas.sigma.shape[0] > 0
     phi = ctrl.phi
     # The record's arrays taken out once: read from the tuple inside the loop they cost ~7 % of a step.
     kind, theta, state, ip, fp, wk, g, gains, ranges = unpack(ctrl)
     for k in range(k_begin, k_end):
         t = t0 + k * h
         reference_into(t, ref, xd, xd_dot)
-        tn = lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
+        xc = x
+        if noisy:
+            measured_into(meas.key, meas.sigma, k, x, xm)
+            xc = xm
+        tn = lb_step(kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
+        if noisy:       # the recorded e is the true x − xd, as the Recorder's
+            for i in range(n):
+                er[i] = x[i] - xd[i]
+        else:
+            for i in range(n):
+                er[i] = e[i]
         drift(x, f)
         e2 = 0.0
         f2 = 0.0
         usum = 0.0
         for i in range(n):
-            e2 += e[i] * e[i]
+            e2 += er[i] * er[i]
             d = f[i] - phi[i]
             f2 += d * d
             usum += u[i]
         r = record_common(rec, marks, k, t, n_steps, row_base, snap_base, e2, f2, tn, theta, ranges)
         if r >= 0:
-            record_row(rec, r, x, xd, e, phi)
+            record_row(rec, r, x, xd, er, phi)
             for i in range(n):
                 rec.u[r, i] = u[i]
                 rec.f[r, i] = f[i]
+            if rec.d.shape[0]:
+                disturbance_into(pp.dist, t, dv)
+                for i in range(n):
+                    rec.d[r, i] = dv[i]
         if not np.isfinite(usum):
             return k, 1
         # f(x_k) is the first stage's drift: computed once, for the cost and the step.
@@ -123,7 +158,7 @@ def fused_unfit(plant, controller, reference, observers) -> str:
 
 
 def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, observers, x0=None,
-              state_limit: float = np.inf):
+              state_limit: float = np.inf, measure=None):
     """Run the fused loop if the objects are the built-in kinds (:func:`fused_unfit`); else return ``None``.
 
     Resets the plant and the controller like :func:`cosim.loop.master.simulate`
@@ -135,18 +170,21 @@ def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, o
     x = plant.reset(x0)
     controller.reset()
     ctrl, ref, arrays = controller.kernel_arrays(), reference.kernel_params(), rec.kernel_arrays()
+    meas = measure_params(measure)
     steps, diverged, n_steps = 0, 0, int(n_steps)
     # Zero steps: numba compiles (or loads) the loop for these argument types
     # here, so that the caller can keep that time out of the run's.
     misses, start = _cache_misses(), time.perf_counter()
-    fused_loop(ctrl, x, float(t0), float(h), 0, 0, n_steps, ref, plant.params, arrays, 0, 0, float(state_limit))
+    fused_loop(ctrl, x, float(t0), float(h), 0, 0, n_steps, ref, plant.params, arrays, 0, 0, float(state_limit),
+               meas)
     compile_s, compiled = time.perf_counter() - start, _cache_misses() > misses
     # Chunks of the recorder's size (streamed to disk) or of CHUNK_STEPS: between
     # two, the rows are flushed and the stop flag is read.
     chunk = min(rec.chunk_steps, stop.CHUNK_STEPS) if rec.sink is None else rec.chunk_steps
     while steps < n_steps and not diverged and not stop.requested():
         steps, diverged = fused_loop(ctrl, x, float(t0), float(h), steps, min(n_steps, steps + chunk), n_steps,
-                                     ref, plant.params, arrays, rec.row_base, rec.snap_base, float(state_limit))
+                                     ref, plant.params, arrays, rec.row_base, rec.snap_base, float(state_limit),
+                                     meas)
         if steps < n_steps and not diverged:
             rec.flush(steps)
     plant.set_x(x)

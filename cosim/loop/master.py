@@ -55,7 +55,7 @@ class Outcome:
 
 
 def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, observers=(), x0=None,
-             state_limit: float = math.inf) -> Outcome:
+             state_limit: float = math.inf, inject=None, measure=None) -> Outcome:
     """Run the closed loop for ``n_steps`` steps of ``h`` from ``t0``.
 
     Why a loop of its own: it takes any plant, controller, reference and observers as Python
@@ -75,6 +75,12 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
         Initial state passed to ``plant.reset``.
     state_limit : float
         The run fails when a state component's magnitude exceeds it (or is not finite).
+    inject : callable, optional
+        ``inject(t, u) -> what the plant gets`` (:class:`cosim.loop.noise.Injection`: an FMU's
+        disturbance); the observers see ``u``.
+    measure : callable, optional
+        ``measure(k, y) -> what the controller sees`` (:class:`cosim.loop.noise.Measurement`);
+        the observers see the true ``y``.
 
     Returns
     -------
@@ -96,7 +102,7 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
                 outcome = Outcome(k, t, stop.INTERRUPTED, f"stopped by {stop.signal_name()} at t={t:g}")
                 break
             xd, xd_dot = reference(t)
-            u = controller.step(t, y, xd, xd_dot)
+            u = controller.step(t, y if measure is None else measure(k, y), xd, xd_dot)
             if observers:
                 sample = controller.sample
                 for obs in observers:
@@ -105,7 +111,7 @@ def simulate(plant, controller, reference, t0: float, h: float, n_steps: int, ob
                 outcome = Outcome(k, t, FAILED, f"{bad_value('input', plant.input_names, u) or 'non-finite input sum'} at t={t:g}")
                 break
             try:
-                y = plant.step(t, h, u)
+                y = plant.step(t, h, u if inject is None else inject(t, u))
             except PlantTerminated as exc:
                 outcome, kept = ended_by_plant(exc, k, t, n_steps, u, reference, controller.sample, observers)
                 break

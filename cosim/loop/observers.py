@@ -23,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 
 from lbkan_fmu.jit import inline_kernel, interpreted
+from plants.disturbance import disturbance_at
 
 #: Slots of ``Recorder.acc``: sums of ‖e‖², ‖f−Φ̂‖², the same in the steady
 #: window, the number of steady samples, and max ‖θ̂‖ over all steps.
@@ -108,7 +109,8 @@ class RecorderArrays(NamedTuple):
 
     ``every`` and ``k_steady`` (int); rows ``t``, ``theta_norm`` (R,) and
     ``x, xd, u, e, f, phi_hat`` (R, n); ``acc`` (6,); ``snapshot_every``;
-    ``snap_t`` (S,), ``snap_theta`` (S, p), ``snap_ranges`` (S, 2, n_nodes).
+    ``snap_t`` (S,), ``snap_theta`` (S, p), ``snap_ranges`` (S, 2, n_nodes);
+    ``d`` (R, n) the disturbance ``d(t_k)`` (0 rows when the Recorder has none).
     """
 
     every: int
@@ -126,6 +128,7 @@ class RecorderArrays(NamedTuple):
     snap_t: np.ndarray
     snap_theta: np.ndarray
     snap_ranges: np.ndarray
+    d: np.ndarray
 
 
 class Recorder:
@@ -160,6 +163,8 @@ class Recorder:
     n_u : int, optional
         Columns of ``u``: the number of plant inputs (default ``n``; an
         observe-only run's may differ).
+    disturbance : plants.disturbance.DisturbanceParams, optional
+        The run's ``d(t)``: recorded at the sample times as the series ``d`` (none without it).
 
     Attributes
     ----------
@@ -170,7 +175,7 @@ class Recorder:
 
     def __init__(self, n_steps: int, every: int, n: int, h: float, steady_from: float, drift=None,
                  snapshot_every: int | None = None, n_params: int = 0, n_nodes: int = 0, sink=None,
-                 chunk_steps: int = 1 << 16, n_u: int | None = None):
+                 chunk_steps: int = 1 << 16, n_u: int | None = None, disturbance=None):
         self.n_steps = int(n_steps)
         self.snapshot_every = int(snapshot_every or n_steps)
         rows, snaps = record_sizes(n_steps, every, self.snapshot_every)
@@ -194,6 +199,8 @@ class Recorder:
         self.t = np.zeros(rows)
         self.x, self.xd, self.e, self.f, self.phi_hat = (np.zeros((rows, n)) for _ in range(5))
         self.u = np.zeros((rows, n if n_u is None else n_u))
+        self.disturbance = disturbance
+        self.d = np.zeros((rows if disturbance is not None else 0, n))
         self.companions: list = []
         #: ``u -> what the plant got`` (``plants.protocol``: ``sent_inputs``), recorded as ``u``; None: ``u``.
         self.u_map = None
@@ -214,7 +221,7 @@ class Recorder:
     def kernel_arrays(self) -> RecorderArrays:
         return RecorderArrays(self.every, self.k_steady, self.t, self.x, self.xd, self.u, self.e, self.f,
                               self.phi_hat, self.theta_norm, self.acc, self.snapshot_every, self.snap_t,
-                              self.snap_theta, self.snap_ranges)
+                              self.snap_theta, self.snap_ranges, self.d)
 
     def observe(self, k, t, x, xd, u, sample) -> None:
         if k - self.k_base >= self.chunk_steps:
@@ -249,6 +256,8 @@ class Recorder:
                 self.phi_hat[r] = phi
             if f is not None:
                 self.f[r] = f
+            if self.disturbance is not None:
+                disturbance_at(self.disturbance, float(t), self.d[r])
 
     def finish(self, steps: int, status: str) -> None:
         self.steps = int(steps)
@@ -319,6 +328,8 @@ class Recorder:
                "theta_norm": self.theta_norm}
         if self.has_drift:
             out["f"] = self.f
+        if self.disturbance is not None:
+            out["d"] = self.d
         return out
 
     def _snaps(self, kept) -> dict:

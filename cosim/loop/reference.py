@@ -126,6 +126,13 @@ class Signal:
     def kernel_params(self) -> ReferenceParams:
         return self._p
 
+    def params(self):
+        """The search loops take the sinusoid's :class:`SinusoidParams` only: a one-line error for the others."""
+        from lbkan_fmu.errors import ConfigError
+
+        raise ConfigError(f"[reference] kind = {self.kind!r}: the initialisation searches run the sinusoid only "
+                          f"(kind = \"sinusoid\")")
+
     def summary(self) -> dict:
         """``{"kind": ...}``: the signal is the scenario's (nothing is drawn)."""
         return {"kind": self.kind}

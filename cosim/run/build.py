@@ -25,6 +25,7 @@ from cosim.loop.observers import Recorder
 from cosim.loop.reference import Signal, Sinusoid, reference_for
 from cosim.run.companions import companions
 from cosim.run.plant_setup import build_plant, initial_state
+from cosim.run.signal_setup import disturbance_for, injection_for, measurement_for, signal_keys
 from cosim.storage.init_files import load_init
 from lbkan_fmu import registry
 
@@ -40,6 +41,9 @@ class RunSetup:
     reference: Sinusoid | Signal
     x0: np.ndarray | None
     x0_source: str = "given"    # "given", "drawn" or "fmu" (the plant's own: x0 None)
+    disturbance: object = None  # plants.disturbance.DisturbanceParams: d(t) of the run (recorded as d)
+    inject: object = None       # cosim.loop.noise.Injection: an FMU's u + B⁻¹ d, or None
+    measure: object = None      # cosim.loop.noise.Measurement: the controller's x + σ w_k, or None
 
 
 def streams(seed: int):
@@ -167,9 +171,12 @@ def setup(scenario: sc.Scenario, seed: int, kind: str | None = None, log_file=No
     plant_rng, ref_rng, ctrl_rng = streams(seed)
     n = scenario.plant.n
     p = scenario.plant
-    plant = build_plant(p, scenario.run.t0, log_file, scenario.source)
+    dist_key, noise_key = signal_keys(seed)     # streams spawned after the three above: nothing else moves
+    dist = disturbance_for(scenario, n, dist_key)
+    plant = build_plant(p, scenario.run.t0, log_file, scenario.source, disturbance=dist)
     try:
         reference = reference_for(scenario.reference, n, ref_rng, tuple(plant.output_names))
+        inject, measure = injection_for(scenario, plant, dist), measurement_for(scenario, noise_key, n)
     except BaseException:
         plant.close()
         raise
@@ -184,7 +191,7 @@ def setup(scenario: sc.Scenario, seed: int, kind: str | None = None, log_file=No
     except BaseException:
         plant.close()
         raise
-    return RunSetup(plant, controller, reference, x0, x0_source)
+    return RunSetup(plant, controller, reference, x0, x0_source, dist, inject, measure)
 
 
 def close_controller(ctrl) -> None:
@@ -218,7 +225,8 @@ def build_recorder(scenario: sc.Scenario, s: RunSetup, out=None) -> Recorder:
         close_controller(s.controller)
         raise
     rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=drift,
-                   snapshot_every=snap_every, sink=sink, n_u=len(s.plant.input_names), **sizes)
+                   snapshot_every=snap_every, sink=sink, n_u=len(s.plant.input_names), disturbance=s.disturbance,
+                   **sizes)
     rec.u_map = getattr(s.plant, "sent_inputs", None)      # an FMU's integer inputs: what it got
     rec.companions = companions(s.controller, s.plant, r.n_steps, r.record_every,
                                 scenario.plant.observe_nonfinite)

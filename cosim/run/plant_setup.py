@@ -15,19 +15,22 @@ from cosim.config import scenario as sc
 from cosim.errors import ConfigError
 
 
-def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None, source: str = ""):
+def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None, source: str = "", disturbance=None):
     """The plant the scenario names; an FMU is checked and instantiated here (one-line errors for bad input;
-    ``source``: the scenario file, named in the error of a project FMU not built yet)."""
+    ``source``: the scenario file, named in the error of a project FMU not built yet).  ``disturbance``
+    (:class:`plants.disturbance.DisturbanceParams`): a built-in plant's d(t), default the paper's from
+    ``d_amp``, ``d_freq`` (an FMU's is injected by the loop)."""
+    d_amp, d_freq, disturbance = _paper_numbers(cfg, disturbance)
     if cfg.kind == "four_state":
         from plants.four_state import FourStatePlant
 
-        return FourStatePlant(integrator=cfg.integrator, n_substeps=cfg.n_substeps, d_amp=cfg.d_amp,
-                              d_freq=cfg.d_freq)
+        return FourStatePlant(integrator=cfg.integrator, n_substeps=cfg.n_substeps, d_amp=d_amp,
+                              d_freq=d_freq, disturbance=disturbance)
     if cfg.kind == "linear":
         from plants.linear import LinearPlant
 
-        return LinearPlant(cfg.a, cfg.b, integrator=cfg.integrator, n_substeps=cfg.n_substeps, d_amp=cfg.d_amp,
-                           d_freq=cfg.d_freq)
+        return LinearPlant(cfg.a, cfg.b, integrator=cfg.integrator, n_substeps=cfg.n_substeps, d_amp=d_amp,
+                           d_freq=d_freq, disturbance=disturbance)
     from plants.fmu.archive import ArchiveLimits
     from plants.fmu.plant import FMUPlant
 
@@ -43,6 +46,18 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None, source: str
                     start_values=cfg.start_values, integrator=cfg.integrator, n_substeps=cfg.n_substeps,
                     log_file=log_file, limits=limits, t0=t0, observe=cfg.observe, x0_parameters=cfg.x0_parameters,
                     event_tolerance=cfg.event_tolerance, state_scale=cfg.state_scale, state_offset=cfg.state_offset)
+
+
+def _paper_numbers(cfg, dist):
+    """``(d_amp, d_freq, dist)``: a ``paper`` disturbance as the plant's two numbers (its scalar path, the
+    numbers the paper runs always had) and ``dist`` None; any other kind as it is."""
+    from plants.disturbance import PAPER
+
+    if dist is None:
+        return cfg.d_amp, cfg.d_freq, None
+    if dist.kind == PAPER:
+        return float(dist.amp[0]), float(dist.freq[0]), None
+    return cfg.d_amp, cfg.d_freq, dist
 
 
 def check_fmu_files(scen: sc.Scenario, fmu_dir=None) -> None:

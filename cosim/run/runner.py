@@ -74,14 +74,14 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         outcome = None
         if fmu and not reason:
             outcome = try_fmu_compiled(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec, *observers],
-                                       s.x0, state_limit=r.state_limit)
+                                       s.x0, state_limit=r.state_limit, inject=s.inject, measure=s.measure)
             reason = "" if outcome is not None else "try_fmu_compiled declined"
         elif not reason:
             if observers:
                 reason = f"extra observers ({', '.join(type(o).__name__ for o in observers)})"
             else:
                 outcome = try_fused(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0,
-                                    state_limit=r.state_limit)
+                                    state_limit=r.state_limit, measure=s.measure)
                 reason = "" if outcome is not None else "try_fused declined"
             if reason:
                 _log.warning("%s on %s: generic loop, not the fused one: %s", ctrl.name, scenario.plant.kind,
@@ -89,7 +89,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         if outcome is None:
             try:
                 outcome = simulate(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec, *observers], s.x0,
-                                   state_limit=r.state_limit)
+                                   state_limit=r.state_limit, inject=s.inject, measure=s.measure)
             except RunError as exc:     # an FMI Error or Fatal: the samples up to the last good step are kept
                 outcome = Outcome(rec.steps, r.t0 + rec.steps * r.step, FAILED, str(exc))
     except BaseException:
