@@ -56,8 +56,8 @@ class ReferenceConfig:
     ``start``; ``ẋd = 0`` (the flats; the jumps are steps).
 
     ``"multisine"``: ``xd = offset + Σ_j amplitudes_j sin(frequencies_j t +
-    phases_j)`` (rad/s, rad; as many of each; the same sum on every channel),
-    ``ẋd`` its exact derivative.
+    phases_j)`` with ``amplitudes``, ``frequencies`` (rad/s) and ``phases`` (rad),
+    as many of each, the same sum on every channel; ``ẋd`` its exact derivative.
 
     ``"file"``: ``file`` a CSV (relative to the scenario file) with the header
     ``t, xd1, …, xdn`` (or the state names: ``x1 …`` for the built-in plants,
