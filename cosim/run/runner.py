@@ -71,14 +71,14 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         outcome = None
         if fmu and not reason:
             outcome = try_fmu_compiled(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec, *observers],
-                                       s.x0, state_limit=r.state_limit)
+                                       s.x0, state_limit=r.state_limit, inject=s.inject, measure=s.measure)
             reason = "" if outcome is not None else "try_fmu_compiled declined"
         elif not reason:
             if observers:
                 reason = f"extra observers ({', '.join(type(o).__name__ for o in observers)})"
             else:
                 outcome = try_fused(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0,
-                                    state_limit=r.state_limit)
+                                    state_limit=r.state_limit, measure=s.measure)
                 reason = "" if outcome is not None else "try_fused declined"
             if reason:
                 _log.warning("%s on %s: generic loop, not the fused one: %s", ctrl.name, scenario.plant.kind,
@@ -86,7 +86,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         if outcome is None:
             try:
                 outcome = simulate(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec, *observers], s.x0,
-                                   state_limit=r.state_limit)
+                                   state_limit=r.state_limit, inject=s.inject, measure=s.measure)
             except RunError as exc:     # an FMI Error or Fatal: the samples up to the last good step are kept
                 outcome = Outcome(rec.steps, r.t0 + rec.steps * r.step, FAILED, str(exc))
     except BaseException:
@@ -120,7 +120,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         "compile_s": outcome.compile_s, "compiled": outcome.compiled,
         "steps_per_s": outcome.steps / wall if wall > 0 else float("inf"),
         "x0": None if s.x0 is None else s.x0.tolist(), "x0_source": s.x0_source,
-        "reference": {"a": s.reference.a.tolist(), "b": s.reference.b.tolist(), "c": s.reference.c.tolist()},
+        "reference": s.reference.summary(),
         "scenario": scenario.source,
     }
     if hasattr(ctrl, "clipped_summary"):
