@@ -62,7 +62,8 @@ def _design(fn, A, B, Q, R, what: str) -> np.ndarray:
     Q, R = weight_matrix(Q, A.shape[0], "Q", definite=False), weight_matrix(R, B.shape[1], "R", definite=True)
     try:
         K, _, _ = fn(A, B, Q, R)
-    except (ValueError, TypeError, np.linalg.LinAlgError) as exc:   # python-control's errors subclass these
+    except (ValueError, TypeError, ArithmeticError, np.linalg.LinAlgError) as exc:   # python-control's and
+        # slycot's errors (SlycotArithmeticError when slycot is installed) subclass these
         raise ConfigError(f"{what} design failed (is (A, B) stabilisable?): {exc}") from None
     return np.array(K, dtype=float)
 
@@ -101,7 +102,7 @@ def lqr_for_model(A, B, dt: float, Q, R, design: str = "continuous", feedforward
         raise ConfigError(f"control step dt must be > 0, got {dt}")
     A, B = model(A, B, square_B=True)      # the Controller contract: as many inputs as states
     K = design_lqr(A, B, Q, R) if design == "continuous" else design_dlqr_sampled(A, B, dt, Q, R)
-    return LinearController(K, feedforward, A=A, B=B, f_op=f_op, x_op=x_op)
+    return LinearController(K, feedforward, A=A, B=B, f_op=f_op, x_op=x_op, dt=dt)
 
 
 def lqr_for_drift(drift, n: int, dt: float, Q, R, design: str = "continuous", feedforward: str = "xd_dot",
@@ -133,7 +134,7 @@ def lqr_for_plant_fd(plant, dt: float, Q, R, design: str = "discrete", feedforwa
     Phi, Gamma, c = linearize_discrete_fd(plant, x_op, u_op, t, dt, eps)
     A, B, f_op = euler_equivalent(Phi, Gamma, c, x_op, u_op, dt)
     K = design_dlqr(Phi, Gamma, Q, R) if design == "discrete" else design_lqr(A, B, Q, R)
-    return LinearController(K, feedforward, A=A, B=B, f_op=f_op, x_op=x_op)
+    return LinearController(K, feedforward, A=A, B=B, f_op=f_op, x_op=x_op, dt=dt)
 
 
 def lqr_for_plant(plant, dt: float, Q, R, design: str, feedforward: str = "xd_dot", x_op=None) -> LinearController:

@@ -141,3 +141,19 @@ class LinearLaw:
                    integrator_channel=np.zeros(0, np.int64), anti_windup="none", feedforward=feedforward,
                    A_f=(np.zeros((n, n)) if A_f is None else A_f)[None], b0=(np.zeros(n) if b0 is None else b0)[None],
                    G=np.eye(n) if G is None else G, s_grid=np.zeros(1), schedule_index=0, h=h, name=name)
+
+
+def pack(law: LinearLaw) -> tuple[np.ndarray, np.ndarray]:
+    """``(ip, fp)``: the law in the layout of :mod:`lbkan_fmu.linear.kernels` (its module docstring).
+
+    Kept free of numba (the kernels' module compiles): the codes are the positions in
+    :data:`ANTI_WINDUPS` (``"none"`` 0, ``"freeze"`` 1, ``"back-calculation"`` 2).
+    """
+    n, nz, N = law.n, law.nz, law.D.shape[0]
+    aw = {"none": 0, "freeze": 1, "back-calculation": 2}[law.anti_windup]
+    use_g = int(not np.array_equal(law.G, np.eye(n)))
+    ip = np.concatenate([[n, nz, N, law.schedule_index, int(law.feedforward == "model"), aw, use_g],
+                         law.integrator_channel]).astype(np.int64)
+    fp = np.concatenate([a.ravel() for a in (law.D, law.A, law.B, law.C, law.K_aw, law.A_f, law.b0, law.G,
+                                             law.s_grid)]).astype(float)
+    return ip, fp
