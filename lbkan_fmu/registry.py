@@ -121,6 +121,10 @@ KINDS: tuple[ControllerKind, ...] = (
     ControllerKind("lblstm", "Lb-LSTM", NETWORK, table=True, estimates=True, default=True, kernel=KIND_LSTM,
                    short="LSTM", network=_lstm, architecture=_lstm_arch, c_source="lstm.c"),
     ControllerKind("lqr", "LQR", LINEAR, table=True, default=True),
+    ControllerKind("lqi", "LQI", LINEAR, table=True),
+    ControllerKind("pid", "PID", LINEAR, table=True),
+    ControllerKind("place", "place", LINEAR, table=True),
+    ControllerKind("gain_scheduled", "gain-sched.", LINEAR, table=True),
     ControllerKind("none", "none", CONSTANT),
     ControllerKind("fmu", "fmu", FMU, estimates=True),
 )

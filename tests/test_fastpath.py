@@ -61,8 +61,10 @@ def test_summary_names_the_loop_and_why_not_the_fused_one(caplog):
     scen = sc.Scenario().replace(run__duration=0.05)
     fused, *_ = execute(scen, 0)
     assert (fused["loop"], fused["loop_reason"]) == ("fused", "")
-    lqr, *_ = execute(scen.replace(controller__kind="lqr"), 0)
-    assert lqr["loop"] == "generic" and "LinearController" in lqr["loop_reason"]
+    lqr, *_ = execute(scen.replace(controller__kind="lqr"), 0)      # a linear rival: the fused loop too
+    assert (lqr["loop"], lqr["loop_reason"]) == ("fused", "")
+    held, *_ = execute(scen.replace(controller__kind="none"), 0)
+    assert held["loop"] == "generic" and "ConstantInput has no compiled step" in held["loop_reason"]
     off, *_ = execute(scen, 0, fast=False)
     assert off["loop"] == "generic" and "fast=False" in off["loop_reason"]
     assert not caplog.records                  # expected generic runs are not logged

@@ -165,5 +165,5 @@ def test_an_expected_fallback_is_not_logged(fmu_dir, tmp_path, caplog):
     scen = _scenario(tmp_path, fmu_dir["four_state_fmi2"], tail='[controller]\nkind = "none"\n')
     with caplog.at_level(logging.WARNING, logger="cosim.run.runner"):
         summary, _, _, _ = execute(scen, 0)
-    assert summary["loop"] == "generic" and "not a Lyapunov-based" in summary["loop_reason"]
+    assert summary["loop"] == "generic" and "has no compiled step" in summary["loop_reason"]
     assert not caplog.records

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from cosim.config.rivals import GainScheduledConfig, LQIConfig, PIDConfig, PlaceConfig
 from cosim.config.schema import need, need_span
 from lbkan_fmu import registry
 
@@ -149,6 +150,10 @@ class ControllerConfig:
     lbdnn: DNNConfig = field(default_factory=DNNConfig)
     lblstm: LSTMConfig = field(default_factory=LSTMConfig)
     lqr: LQRConfig = field(default_factory=LQRConfig)
+    lqi: LQIConfig = field(default_factory=LQIConfig)
+    pid: PIDConfig = field(default_factory=PIDConfig)
+    place: PlaceConfig = field(default_factory=PlaceConfig)
+    gain_scheduled: GainScheduledConfig = field(default_factory=GainScheduledConfig)
     u_const: tuple[float, ...] = ()
     fmu: str = ""
 

@@ -27,7 +27,6 @@ from cosim.loop.observers import Recorder
 from cosim.loop.reference import Sinusoid
 from lbkan_fmu.actuation import Actuation
 from lbkan_fmu.actuation_kernels import ActuatedController
-from lbkan_fmu.controller import LyapunovController
 from lbkan_fmu.errors import PlantTerminated, RunError
 from plants.fmu.compiled import C_COMPLETED
 from plants.fmu.plant import FMUPlant
@@ -65,15 +64,15 @@ def fmu_reason(plant, controller, reference, observers) -> str:
 def fmu_unfit(plant, controller, reference, observers) -> tuple[str, bool]:
     """``(why the objects need the generic loop, whether to say so)``; ``("", False)`` when they fit.
 
-    An expected fallback (not a Lyapunov-based controller, another reference)
+    An expected fallback (a controller without a compiled step, another reference)
     is not said; one due to the FMU's features or the observers is (the
     controller and the reference would have fitted).
     """
     if not isinstance(plant, FMUPlant):
         return f"plant {type(plant).__name__} is not an FMU", False
     inner = _inner(controller)
-    if not isinstance(inner, LyapunovController) or (inner is not controller and not controller.limits_inside):
-        return f"controller {type(inner).__name__} is not a Lyapunov-based network controller", False
+    if not callable(getattr(inner, "kernel_arrays", None)) or (inner is not controller and not controller.limits_inside):
+        return f"controller {type(inner).__name__} has no compiled step (kernel_arrays)", False
     if not isinstance(reference, Sinusoid):
         return f"reference {type(reference).__name__} is not a Sinusoid", False
     why = plant.compiled_unfit()

@@ -1,9 +1,9 @@
-"""The closed loop over an FMU plant in compiled code: a Lyapunov controller and the FMU's own C functions.
+"""The closed loop over an FMU plant in compiled code: a compiled controller step and the FMU's own C functions.
 
 Same algorithm and order of operations as :func:`cosim.loop.master.simulate`
 with an :class:`plants.fmu.plant.FMUPlant`, a
-:class:`lbkan_fmu.controller.LyapunovController` (behind an input map and
-limits or not), a :class:`cosim.loop.reference.Sinusoid`, the
+controller with a compiled step (``kernel_arrays()``, :func:`lbkan_fmu.control_step.control_step`;
+behind an input map and limits or not), a :class:`cosim.loop.reference.Sinusoid`, the
 :class:`cosim.loop.observers.Recorder` and its companions (the law's ``v`` and
 the clipped channels, the progress of a run's child process) — the kernels
 are the very functions those objects call, and the FMU is called through
@@ -20,7 +20,8 @@ from typing import NamedTuple
 import numpy as np
 
 from lbkan_fmu.jit import kernel, step_kernel
-from lbkan_fmu.lyapunov import lb_step, lb_step_actuated, unpack
+from lbkan_fmu.control_step import control_step, control_step_actuated
+from lbkan_fmu.lyapunov import unpack
 
 from cosim.loop.divergence import state_diverged
 from cosim.loop.observers import first_marks, record_common, record_row
@@ -116,10 +117,10 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
         t = t0 + k * h
         sinusoid_into(t, ref, xd, xd_dot)
         if ex.actuated:
-            tn = lb_step_actuated(kind, x, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, v, phi, ranges,
-                                  ex.act, u, ex.clipped, ex.counts)
+            tn = control_step_actuated(kind, x, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, v, phi, ranges,
+                                       ex.act, u, ex.clipped, ex.counts)
         else:
-            tn = lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
+            tn = control_step(kind, x, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
         # The Recorder's sample: its own e = x − xd (the update's e may have clipped channels zeroed).
         e2 = 0.0
         for i in range(n):

@@ -22,8 +22,8 @@ from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
 from cosim.loop.divergence import state_diverged
 from cosim.loop.observers import Recorder, first_marks, record_common, record_row
 from cosim.loop.reference import Sinusoid, sinusoid_into
-from lbkan_fmu.controller import LyapunovController
-from lbkan_fmu.lyapunov import lb_step, unpack
+from lbkan_fmu.control_step import control_step
+from lbkan_fmu.lyapunov import unpack
 from plants.four_state import FourStatePlant, advance_known, drift, scratch
 
 
@@ -82,7 +82,7 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
     for k in range(k_begin, k_end):
         t = t0 + k * h
         sinusoid_into(t, ref, xd, xd_dot)
-        tn = lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
+        tn = control_step(kind, x, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
         drift(x, f)
         e2 = 0.0
         f2 = 0.0
@@ -111,8 +111,8 @@ def fused_unfit(plant, controller, reference, observers) -> str:
     """Why the objects cannot take :func:`fused_loop` (``""`` when they can)."""
     if type(plant) is not FourStatePlant:
         return f"plant {type(plant).__name__} is not the built-in four_state plant"
-    if not isinstance(controller, LyapunovController):
-        return f"controller {type(controller).__name__} is not a Lyapunov-based network controller"
+    if not callable(getattr(controller, "kernel_arrays", None)):
+        return f"controller {type(controller).__name__} has no compiled step (kernel_arrays)"
     if not isinstance(reference, Sinusoid):
         return f"reference {type(reference).__name__} is not a Sinusoid"
     if not (len(observers) == 1 and type(observers[0]) is Recorder):

@@ -121,7 +121,18 @@ def _build_constant(scenario: sc.Scenario, kind: str, rng, theta0, plant):
     return ConstantInput(scenario.plant.n, u or [0.0] * n_u)
 
 
-def _build_lqr(scenario: sc.Scenario, kind: str, rng, theta0, plant):
+def _build_linear(scenario: sc.Scenario, kind: str, rng, theta0, plant):
+    """A linear rival (:func:`cosim.run.rivals.build_rival`) or the LQR, with its margins."""
+    from cosim.run.rivals import build_rival, lqr_margins
+
+    ctrl = build_rival(scenario, kind, plant)
+    if ctrl is None:
+        ctrl = _build_lqr(scenario, kind, plant)
+        lqr_margins(scenario, kind, ctrl, plant)
+    return ctrl
+
+
+def _build_lqr(scenario: sc.Scenario, kind: str, plant):
     from lbkan_fmu import linear
 
     q = getattr(scenario.controller, kind)
@@ -144,7 +155,7 @@ def _build_lqr(scenario: sc.Scenario, kind: str, rng, theta0, plant):
 
 
 #: The builder of each role of :mod:`lbkan_fmu.registry`: ``(scenario, kind, rng, theta0, plant)``.
-BUILDERS = {registry.NETWORK: _build_lyapunov, registry.LINEAR: _build_lqr,
+BUILDERS = {registry.NETWORK: _build_lyapunov, registry.LINEAR: _build_linear,
             registry.CONSTANT: _build_constant, registry.FMU: _build_fmu}
 
 _said: set = set()

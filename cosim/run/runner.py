@@ -128,6 +128,9 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     }
     if hasattr(ctrl, "clipped_summary"):
         summary.update(ctrl.clipped_summary())
+    margins = getattr(getattr(ctrl, "inner", ctrl), "margins", None)    # a linear rival's, per channel
+    if margins is not None:
+        summary["margins"] = margins
     if hasattr(s.plant, "event_times"):
         summary["event_times"] = list(s.plant.event_times)
     return summary, rec, outcome, s
