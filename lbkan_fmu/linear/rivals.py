@@ -154,11 +154,14 @@ def place(A, B, f_op, x_op, h: float, poles, feedforward: str = "xd_dot", key: s
     poles = np.asarray(poles, dtype=float).reshape(-1)
     if poles.size != n:
         raise ConfigError(f"{key}: expected {n} poles (one per state), got {poles.size}")
+    if not np.all(np.isfinite(poles)):
+        raise ConfigError(f"{key}: the poles {poles.tolist()} cannot be placed: expected finite values")
     try:
         K = np.asarray(control.place(A, B, poles), dtype=float)
+        closed = np.linalg.eigvals(A - B @ K)
     except (ValueError, np.linalg.LinAlgError, ArithmeticError) as exc:
         raise ConfigError(f"{key}: the poles {poles.tolist()} cannot be placed: {str(exc).splitlines()[0]}") from None
-    closed = np.linalg.eigvals(A - B @ K)
+    # an uncontrollable mode keeps its eigenvalue whatever K: the check that the poles were placed
     if not np.allclose(np.sort_complex(closed), np.sort_complex(poles.astype(complex)), rtol=1e-6, atol=1e-8):
         raise ConfigError(f"{key}: the poles {poles.tolist()} cannot be placed (got {np.round(closed, 6).tolist()})")
     A_f, b0, G = _feedforward(feedforward, A, f_op, x_op, B)
