@@ -31,7 +31,7 @@ def test_results_do_not_depend_on_the_worker_count(short, tmp_path):
             assert {p.name for p in folder.iterdir()} == {"summary.json", "timeseries.npz", "snapshots.npz", "scenario.toml"}
             assert sc.load(folder / "scenario.toml").controller.kind == kind
             loop = json.loads((folder / "summary.json").read_text())["loop"]
-            assert loop == ("generic" if kind == "lqr" else "fused"), (kind, loop)
+            assert loop == "fused", (kind, loop)          # the LQR too: a compiled linear law
 
 
 def test_every_controller_sees_the_same_initial_state_and_trajectory(short, tmp_path):
@@ -59,7 +59,7 @@ def cli(*args):
 
 
 @pytest.mark.parametrize("args,fragment", [
-    (["--controllers", "lbkan,pid"], "unknown controller 'pid'; valid: lbkan, lbdnn, lblstm, lqr"),
+    (["--controllers", "lbkan,nope"], "unknown controller 'nope'; valid: lbkan, lbdnn, lblstm, lqr"),
     (["--runs", "0"], "expected a positive integer"),
     (["--workers", "-2"], "expected a positive integer"),
     (["--controllers", "lbkan,lbkan"], "expected distinct names"),
