@@ -25,8 +25,9 @@ from lbkan_fmu.networks.kinds import KIND_DNN, KIND_KAN, KIND_LSTM  # noqa: E402
 
 #: Roles: how a kind is built (``cosim.run.build`` has one builder per role).  ``network``: a
 #: Lyapunov-based controller over a network description; ``linear``: the LQR, designed on a model;
-#: ``constant``: inputs held (observe-only); ``fmu``: an exported controller FMU run in our master.
-NETWORK, LINEAR, CONSTANT, FMU = "network", "linear", "constant", "fmu"
+#: ``constant``: inputs held (observe-only); ``fmu``: an exported controller FMU run in our master;
+#: ``adaptive``: a classical adaptive law with its own design (MRAC), no network, no θ̂(0) search.
+NETWORK, LINEAR, CONSTANT, FMU, ADAPTIVE = "network", "linear", "constant", "fmu", "adaptive"
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,7 @@ class ControllerKind:
     label : str
         The label tables and figures print (``Lb-KAN``).
     role : str
-        One of :data:`NETWORK`, :data:`LINEAR`, :data:`CONSTANT`, :data:`FMU`.
+        One of :data:`NETWORK`, :data:`LINEAR`, :data:`CONSTANT`, :data:`FMU`, :data:`ADAPTIVE`.
     table : bool
         It has its own ``[controller.<name>]`` table (a sweep axis under it is read by it only).
     estimates : bool
@@ -121,6 +122,7 @@ KINDS: tuple[ControllerKind, ...] = (
     ControllerKind("lblstm", "Lb-LSTM", NETWORK, table=True, estimates=True, default=True, kernel=KIND_LSTM,
                    short="LSTM", network=_lstm, architecture=_lstm_arch, c_source="lstm.c"),
     ControllerKind("lqr", "LQR", LINEAR, table=True, default=True),
+    ControllerKind("mrac", "MRAC", ADAPTIVE, table=True, estimates=True),
     ControllerKind("none", "none", CONSTANT),
     ControllerKind("fmu", "fmu", FMU, estimates=True),
 )

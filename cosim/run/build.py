@@ -143,9 +143,20 @@ def _build_lqr(scenario: sc.Scenario, kind: str, rng, theta0, plant):
     return linear.lqr_for_plant(plant, h, Q, R, **common)
 
 
+def _build_mrac(scenario: sc.Scenario, kind: str, rng, theta0, plant):
+    from lbkan_fmu import mrac
+
+    m, n = getattr(scenario.controller, kind), scenario.plant.n
+    try:
+        law = mrac.design(n, m.am, m.bm, m.q, m.b, m.rate, m.gammas, m.theta_bar, m.regressor)
+    except ConfigError as exc:      # "mrac: am must be ..." → the file and the key
+        raise ConfigError(f"{scenario.source}: controller.{kind}.{str(exc).removeprefix('mrac: ')}") from None
+    return mrac.MRACController(law, scenario.run.step, theta0, scenario.run.steady_from, name=kind)
+
+
 #: The builder of each role of :mod:`lbkan_fmu.registry`: ``(scenario, kind, rng, theta0, plant)``.
 BUILDERS = {registry.NETWORK: _build_lyapunov, registry.LINEAR: _build_lqr,
-            registry.CONSTANT: _build_constant, registry.FMU: _build_fmu}
+            registry.CONSTANT: _build_constant, registry.FMU: _build_fmu, registry.ADAPTIVE: _build_mrac}
 
 _said: set = set()
 

@@ -128,6 +128,8 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     }
     if hasattr(ctrl, "clipped_summary"):
         summary.update(ctrl.clipped_summary())
+    if hasattr(getattr(ctrl, "inner", ctrl), "model_error"):       # MRAC: x − xm, beside rms_e's x − xd
+        summary.update(getattr(ctrl, "inner", ctrl).model_error())
     if hasattr(s.plant, "event_times"):
         summary["event_times"] = list(s.plant.event_times)
     return summary, rec, outcome, s
