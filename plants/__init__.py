@@ -6,8 +6,9 @@ use of ``plants.FMUPlant``, so importing the package stays cheap.
 
 from plants.protocol import Plant, check_plant
 from plants.four_state import FourStatePlant
+from plants.linear import LinearPlant
 
-__all__ = ["Plant", "check_plant", "FourStatePlant", "FMUPlant"]
+__all__ = ["Plant", "check_plant", "FourStatePlant", "LinearPlant", "FMUPlant"]
 
 
 def __getattr__(name):

@@ -11,6 +11,9 @@ def one_or(n: int) -> str:
     return "1 value" if n == 1 else f"1 or {n} values"
 
 
+#: The plant kinds: the two built in, and an FMU.
+KINDS = ("four_state", "linear", "fmu")
+
 #: Substeps per communication step: far above any real use, a typo cannot ask for hours per step.
 MAX_SUBSTEPS = 10_000
 
@@ -19,7 +22,12 @@ MAX_SUBSTEPS = 10_000
 class PlantConfig:
     """``[plant]``: the plant and its initial state.
 
-    ``kind``: ``"four_state"`` (the paper plant, built in) or ``"fmu"``.
+    ``kind``: ``"four_state"`` (the paper plant, built in), ``"linear"`` (the
+    built-in linear plant ``ẋ = A x + B u + d(t)``, :class:`plants.linear.LinearPlant`,
+    with ``a`` the n×n matrix A and ``b`` the n×n invertible matrix B, as
+    lists of rows; the input map then defaults to ``u = B⁻¹ v``, so the
+    controller sees ``ẋ = A x + v + d``, unless ``input_matrix`` or
+    ``input_scale`` is given) or ``"fmu"``.
     ``integrator``: ``"euler"`` or ``"rk4"`` with ``n_substeps`` per
     communication step (the built-in plant, and model-exchange FMUs, which
     the master integrates).  ``d_amp``, ``d_freq``: the built-in plant's
@@ -58,6 +66,8 @@ class PlantConfig:
     """
 
     kind: str = "four_state"
+    a: tuple[tuple[float, ...], ...] = ()
+    b: tuple[tuple[float, ...], ...] = ()
     integrator: str = "rk4"
     n_substeps: int = 1
     d_amp: float = 0.1
@@ -87,7 +97,8 @@ class PlantConfig:
     state_offset: tuple[float, ...] = ()
 
     def __post_init__(self):
-        need(self.kind in ("four_state", "fmu"), "kind", f"expected \"four_state\" or \"fmu\", got {self.kind!r}")
+        need(self.kind in KINDS, "kind", f"expected \"four_state\", \"linear\" or \"fmu\", got {self.kind!r}")
+        self._check_linear()
         need(self.integrator in ("euler", "rk4"), "integrator",
              f"expected \"euler\" or \"rk4\", got {self.integrator!r}")
         need(1 <= self.n_substeps <= MAX_SUBSTEPS, "n_substeps",
@@ -114,6 +125,22 @@ class PlantConfig:
         else:
             need(self.x0 != "fmu", "x0", "\"fmu\" keeps an FMU's own initial state; this plant is not an FMU")
 
+    def _check_linear(self) -> None:
+        """``a``, ``b`` square, of one size n, finite (the schema) and ``b`` invertible, for ``kind = "linear"``."""
+        if self.kind != "linear":
+            need(not self.a and not self.b, "a" if self.a else "b",
+                 f"applies to kind = \"linear\" only, got kind = {self.kind!r}")
+            return
+        import numpy as np
+
+        n = len(self.a)
+        need(n >= 1 and all(len(row) == n for row in self.a), "a",
+             f"expected a square matrix (n lists of n numbers), got rows of {[len(r) for r in self.a]}")
+        need(len(self.b) == n and all(len(row) == n for row in self.b), "b",
+             f"expected a {n}x{n} matrix (the size of a), got rows of {[len(r) for r in self.b]}")
+        need(np.linalg.cond(np.array(self.b)) <= 1e12, "b", "expected an invertible matrix (u = B⁻¹ v), got a "
+                                                             "singular one")
+
     def check_actuated(self) -> None:
         """The Lyapunov-based and LQR controllers are fully actuated: one input per state, n >= 1."""
         if self.kind == "fmu":
@@ -127,8 +154,12 @@ class PlantConfig:
         from lbkan_fmu.actuation import Actuation
         from lbkan_fmu.errors import ConfigError
 
+        matrix = self.input_matrix
+        eye = tuple(tuple(float(i == j) for j in range(self.n)) for i in range(self.n))
+        if self.kind == "linear" and not matrix and not self.input_scale and self.b != eye:
+            matrix = self.b         # the controller sees ẋ = A x + v + d: u = B⁻¹ v
         try:
-            act = Actuation(self.n_u, self.input_matrix, self.input_scale, self.input_offset, self.u_min, self.u_max,
+            act = Actuation(self.n_u, matrix, self.input_scale, self.input_offset, self.u_min, self.u_max,
                             self.adapt_saturated)
             act.params
         except ConfigError as exc:
@@ -144,9 +175,9 @@ class PlantConfig:
     @property
     def n_u(self) -> int:
         """The number of plant inputs."""
-        return 4 if self.kind == "four_state" else len(self.inputs)
+        return 4 if self.kind == "four_state" else len(self.a) if self.kind == "linear" else len(self.inputs)
 
     @property
     def n(self) -> int:
         """The state (and input) dimension."""
-        return 4 if self.kind == "four_state" else len(self.states)
+        return 4 if self.kind == "four_state" else len(self.a) if self.kind == "linear" else len(self.states)

@@ -143,15 +143,18 @@ def _follow_plant(data: dict, base: Path | None, fmu_base: Path | None = None) -
         if isinstance(ctrl.get("fmu"), str) and ctrl["fmu"] and not Path(ctrl["fmu"]).is_absolute():
             ctrl["fmu"] = str((base / ctrl["fmu"]).resolve())
     plant = data.get("plant")
-    if not isinstance(plant, dict) or plant.get("kind") != "fmu":
+    if not isinstance(plant, dict) or plant.get("kind") not in ("fmu", "linear"):
         return data
     data = {**data, "plant": dict(plant)}
-    fmu = data["plant"].get("fmu")
-    fmu_base = fmu_base or base     # an FMU folder given on the command line, else the scenario's folder
-    if isinstance(fmu, str) and fmu and fmu_base is not None and not Path(fmu).is_absolute():
-        data["plant"]["fmu"] = str((Path(fmu_base) / fmu).resolve())
-    _expand_arrays(data["plant"])
-    states = data["plant"].get("states")
+    if plant.get("kind") == "linear":     # n is the size of the matrix a
+        states = plant.get("a")
+    else:
+        fmu = data["plant"].get("fmu")
+        fmu_base = fmu_base or base     # an FMU folder given on the command line, else the scenario's folder
+        if isinstance(fmu, str) and fmu and fmu_base is not None and not Path(fmu).is_absolute():
+            data["plant"]["fmu"] = str((Path(fmu_base) / fmu).resolve())
+        _expand_arrays(data["plant"])
+        states = data["plant"].get("states")
     n = len(states) if isinstance(states, list) and states else None
     ctrl = data.get("controller", {})
     if n is None or not isinstance(ctrl, dict):

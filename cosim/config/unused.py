@@ -15,7 +15,7 @@ import dataclasses
 from cosim.config.scenario import PlantConfig, Scenario
 
 #: ``[plant]`` keys the built-in plant reads; every other key is for FMU plants.
-BUILTIN_PLANT_KEYS = frozenset({"kind", "integrator", "n_substeps", "d_amp", "d_freq", "x0", "x0_low", "x0_high",
+BUILTIN_PLANT_KEYS = frozenset({"kind", "a", "b", "integrator", "n_substeps", "d_amp", "d_freq", "x0", "x0_low", "x0_high",
                                 "input_matrix", "input_scale", "input_offset", "u_min", "u_max", "adapt_saturated"})
 #: ``[plant]`` keys only the built-in plant reads (an FMU has its own dynamics).
 BUILTIN_ONLY_KEYS = frozenset({"d_amp", "d_freq"})
@@ -48,8 +48,8 @@ def unused_settings(scenario: Scenario, interface: str | None = None) -> list[tu
     changed = _changed(p, PlantConfig())
     out = []
     for key in changed:
-        if p.kind == "four_state" and key not in BUILTIN_PLANT_KEYS:
-            out.append((key, f"plant.{key} is set but plant.kind is \"four_state\": it applies to FMU plants only"))
+        if p.kind != "fmu" and key not in BUILTIN_PLANT_KEYS:
+            out.append((key, f"plant.{key} is set but plant.kind is \"{p.kind}\": it applies to FMU plants only"))
         elif p.kind == "fmu" and key in BUILTIN_ONLY_KEYS:
             out.append((key, f"plant.{key} is set but applies to the built-in plant only (an FMU has its own dynamics)"))
         elif p.kind == "fmu" and key in SOLVER_KEYS and (interface or p.interface) == "cs":

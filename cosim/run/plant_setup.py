@@ -23,6 +23,11 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None, source: str
 
         return FourStatePlant(integrator=cfg.integrator, n_substeps=cfg.n_substeps, d_amp=cfg.d_amp,
                               d_freq=cfg.d_freq)
+    if cfg.kind == "linear":
+        from plants.linear import LinearPlant
+
+        return LinearPlant(cfg.a, cfg.b, integrator=cfg.integrator, n_substeps=cfg.n_substeps, d_amp=cfg.d_amp,
+                           d_freq=cfg.d_freq)
     from plants.fmu.archive import ArchiveLimits
     from plants.fmu.plant import FMUPlant
 
