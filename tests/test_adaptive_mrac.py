@@ -226,3 +226,25 @@ def test_bad_mrac_tables_are_one_line_exit_2(tmp_path, capsys, table, fragment):
 def test_a_non_hurwitz_am_given_directly_is_refused():
     with pytest.raises(ConfigError, match=r"mrac: am: must be Hurwitz .* got eigenvalues 0.5\+2j, 0.5-2j"):
         mrac.design(2, am=[[0.5, 2.0], [-2.0, 0.5]])
+
+
+def test_lyapunov_function_on_the_built_in_linear_plant():
+    # The same statement on [plant] kind = "linear" (RK4, 10 substeps: the plant's step is exact to ~1e-13),
+    # through the run's composition root: the input map u = B⁻¹ v makes the controller's B the identity.
+    from cosim.run.build import setup
+
+    h = 1e-3
+    s = sc.Scenario().replace(
+        run={"duration": 20.0, "step": h},
+        plant={"kind": "linear", "a": A_TRUE.tolist(), "b": B_TRUE.tolist(), "x0": [0.5, -0.3], "d_amp": 0.0,
+               "n_substeps": 10},
+        controller={"kind": MRAC, "mrac": {"rate": 2.0, "gammas": [5.0, 5.0, 5.0], "theta_bar": 1e3}})
+    run = setup(s, 0)
+    ctrl = run.controller.inner                      # behind the input map
+    np.testing.assert_array_equal(ctrl.design.b, np.eye(2))
+    obs = LyapunovObserver(ctrl, ctrl.design, A_TRUE)         # in v-space: ẋ = A x + v
+    out = simulate(run.plant, run.controller, run.reference, 0.0, h, s.run.n_steps, [obs], x0=run.x0)
+    V = np.array(obs.V)
+    assert out.status == "truncated"
+    assert np.diff(V).max() <= 5 * h * h * V[0], (np.diff(V).max(), V[0])
+    assert V[-1] < 0.8 * V[0]
