@@ -122,6 +122,7 @@ KINDS: tuple[ControllerKind, ...] = (
     ControllerKind("lblstm", "Lb-LSTM", NETWORK, table=True, estimates=True, default=True, kernel=KIND_LSTM,
                    short="LSTM", network=_lstm, architecture=_lstm_arch, c_source="lstm.c"),
     ControllerKind("lqr", "LQR", LINEAR, table=True, default=True),
+    ControllerKind("hinf", "Hinf", LINEAR, table=True),
     ControllerKind("mrac", "MRAC", ADAPTIVE, table=True, estimates=True),
     ControllerKind("none", "none", CONSTANT),
     ControllerKind("fmu", "fmu", FMU, estimates=True),

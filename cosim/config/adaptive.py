@@ -13,6 +13,33 @@ from cosim.config.schema import need
 
 
 @dataclass(frozen=True)
+class HinfConfig:
+    """``[controller.hinf]``: mixed-sensitivity H∞ (``control.mixsyn``, needs slycot: ``pip install
+    'lbkan-fmu[robust]'``) on the plant's linearisation (:mod:`lbkan_fmu.linear.hinf`).
+
+    Weights ``W1 = (s/M + ω_b)/(s + 10⁻³ ω_b)`` on ``S`` and ``W2 = effort`` on ``K S``, per channel:
+    ``bandwidth`` ω_b (rad/s), ``margin`` M (> 1, the peak of |S| allowed), ``effort``.  ``shift``: the
+    design is made on ``A − shift·I`` (poles on the imaginary axis) and refused unless it stabilises
+    the unshifted linearisation.  ``feedforward``, ``x_op``: as for ``[controller.lqr]``.
+    """
+
+    bandwidth: float = 10.0
+    margin: float = 2.0
+    effort: float = 0.1
+    shift: float = 0.01
+    feedforward: str = "xd_dot"
+    x_op: tuple[float, ...] = ()
+
+    def __post_init__(self):
+        need(self.bandwidth > 0, "bandwidth", f"expected a number > 0 (rad/s), got {self.bandwidth}")
+        need(self.margin > 1, "margin", f"expected a number > 1 (the peak of |S|), got {self.margin}")
+        need(self.effort > 0, "effort", f"expected a number > 0, got {self.effort}")
+        need(self.shift >= 0, "shift", f"expected a number >= 0, got {self.shift}")
+        need(self.feedforward in ("xd_dot", "model"), "feedforward",
+             f"expected \"xd_dot\" or \"model\", got {self.feedforward!r}")
+
+
+@dataclass(frozen=True)
 class MRACConfig:
     """``[controller.mrac]``: direct model-reference adaptive control (:mod:`lbkan_fmu.mrac`).
 

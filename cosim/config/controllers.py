@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cosim.config.adaptive import MRACConfig
+from cosim.config.adaptive import HinfConfig, MRACConfig
 from cosim.config.schema import need, need_span
 from lbkan_fmu import registry
 
@@ -150,6 +150,7 @@ class ControllerConfig:
     lbdnn: DNNConfig = field(default_factory=DNNConfig)
     lblstm: LSTMConfig = field(default_factory=LSTMConfig)
     lqr: LQRConfig = field(default_factory=LQRConfig)
+    hinf: HinfConfig = field(default_factory=HinfConfig)
     mrac: MRACConfig = field(default_factory=MRACConfig)
     u_const: tuple[float, ...] = ()
     fmu: str = ""

@@ -18,7 +18,8 @@ synthesis' assumptions, so the design is made on ``A − εI`` (``shift`` = ε, 
 unless the controller stabilises the *unshifted* linearisation, both in continuous time and sampled
 (the plant by zero-order hold at ``h``, the controller as stepped).
 
-The controller is discretised by zero-order hold at the control step ``h`` (``control.c2d(K, h,
+The controller's modes faster than ``100/h`` are first residualised (:func:`residualize`: their DC
+gain moves into ``D``), then it is discretised by zero-order hold at the control step ``h`` (``control.c2d(K, h,
 "zoh")``: exact for ``e`` held over the step, and its very fast poles, which H∞ controllers often have,
 map to ``e^{λh} ≈ 0`` instead of Tustin's ``≈ −1``).  With ``K_d = (A_k, B_k, C_k, D_k)`` acting on
 ``xd − x`` and ``z = −z_k``, the law is :class:`LinearLaw` ``v = ff − (D_k e + C_k z)``,
@@ -39,6 +40,9 @@ from lbkan_fmu.linear.linearize import (euler_equivalent, linearize_discrete_fd,
 
 #: ``a`` of ``W1``: the low-frequency bound of |S|, the steady-state error allowed.
 STEADY = 1e-3
+#: The controller's modes faster than ``FAST / h`` are residualised before it is discretised
+#: (:func:`residualize`): ``e^{λh} < e^{−100}``, nothing a step ``h`` can resolve.
+FAST = 100.0
 
 
 def require_slycot() -> None:
@@ -62,6 +66,40 @@ def weights(n: int, bandwidth: float, margin: float, effort: float):
     return W1, control.ss([], [], [], effort * np.eye(n))
 
 
+def residualize(K, limit: float):
+    """``K`` with its modes faster than ``limit`` (|λ| > limit, rad/s) residualised: their DC gain moved into ``D``.
+
+    Singular perturbation: with ``K.A`` brought to real Schur form with the slow eigenvalues first and
+    the coupling removed (a Sylvester equation), the fast part ``ż_f = A_f z_f + B_f e`` is set to its
+    steady state ``z_f = −A_f⁻¹ B_f e``, so ``D ← D − C_f A_f⁻¹ B_f``.  H∞ controllers often have a mode
+    at 10⁸-10¹⁰ rad/s (the entries of ``C`` as large), which no step ``h`` resolves and which makes every
+    later eigenvalue computation lose digits.
+
+    Parameters
+    ----------
+    K : control.StateSpace (continuous)
+    limit : float
+
+    Returns
+    -------
+    control.StateSpace
+    """
+    import control
+    from scipy.linalg import schur, solve_sylvester
+
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (K.A, K.B, K.C, K.D))
+    T, Z, slow = schur(A, output="real", sort=lambda re, im: np.hypot(re, im) <= limit)
+    if slow == A.shape[0]:
+        return K
+    T11, T12, T22 = T[:slow, :slow], T[:slow, slow:], T[slow:, slow:]
+    X = solve_sylvester(T11, -T22, -T12)            # T11 X − X T22 = −T12: [[I, X], [0, I]] decouples
+    Bt, Ct = Z.T @ B, C @ Z
+    B1, B2 = Bt[:slow] - X @ Bt[slow:], Bt[slow:]
+    C1, C2 = Ct[:, :slow], Ct[:, :slow] @ X + Ct[:, slow:]
+    D = D - C2 @ np.linalg.solve(T22, B2)
+    return control.ss(T11, B1, C1, D)
+
+
 def _closed_loop_poles(G, K):
     """Poles of ``G`` under ``v = K(xd − x)`` (negative feedback, python-control's convention)."""
     import control
@@ -69,7 +107,7 @@ def _closed_loop_poles(G, K):
     return np.linalg.eigvals(control.feedback(G * K, np.eye(G.noutputs)).A)
 
 
-def design_hinf(A, B, bandwidth: float, margin: float, effort: float, shift: float = 0.01):
+def design_hinf(A, B, bandwidth: float, margin: float, effort: float, shift: float = 0.01, fast: float | None = None):
     """The continuous H∞ controller ``K(s)`` (``control.StateSpace``, input ``xd − x``) for ``ẋ = A x + B v``.
 
     Parameters
@@ -79,6 +117,9 @@ def design_hinf(A, B, bandwidth: float, margin: float, effort: float, shift: flo
         :func:`weights`.
     shift : float
         ε of the design on ``A − εI`` (module docstring).
+    fast : float, optional
+        Residualise the controller's modes faster than this (rad/s, :func:`residualize`) before the
+        stability check.
 
     Raises
     ------
@@ -97,9 +138,12 @@ def design_hinf(A, B, bandwidth: float, margin: float, effort: float, shift: flo
     try:
         K, _, (gamma, _) = control.mixsyn(G_shift, W1, W2, None)
     except Exception as exc:            # slycot's SlycotArithmeticError / ValueError: no admissible solution
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        # slycot's messages span lines (a matrix drawn in ASCII): one line of its words.
+        words = " ".join(w for w in str(exc).replace("::", " ").split() if w not in ("|",)) or type(exc).__name__
         raise ConfigError(f"hinf: mixsyn found no stabilising solution for bandwidth {bandwidth:g}, margin "
-                          f"{margin:g}, shift {shift:g} ({first})") from None
+                          f"{margin:g}, shift {shift:g} (slycot: {words})") from None
+    if fast is not None:
+        K = residualize(K, fast)
     poles = _closed_loop_poles(control.ss(A, B, np.eye(n), np.zeros((n, n))), K)
     worst = float(np.max(poles.real))
     if not worst < 0:
@@ -124,7 +168,7 @@ def hinf_law(A, B, h: float, bandwidth: float = 10.0, margin: float = 2.0, effor
         raise ConfigError(f"hinf: the control step h must be > 0, got {h}")
     A, B = model(A, B, square_B=True)
     n = A.shape[0]
-    K, _ = design_hinf(A, B, bandwidth, margin, effort, shift)
+    K, _ = design_hinf(A, B, bandwidth, margin, effort, shift, fast=FAST / h)
     Kd = control.c2d(K, h, "zoh")
     Gd = control.c2d(control.ss(A, B, np.eye(n), np.zeros((n, n))), h, "zoh")
     worst = float(np.max(np.abs(_closed_loop_poles(Gd, Kd))))
