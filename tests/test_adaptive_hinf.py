@@ -124,8 +124,9 @@ def _cli_error(tmp_path, capsys, table, plant=None):
 def test_bad_hinf_input_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
     assert "controller.hinf.margin: expected a number > 1 (the peak of |S|), got 0.5" in \
         _cli_error(tmp_path, capsys, {"margin": 0.5})
-    assert "controller.hinf: the controller designed on A - 0 I does not stabilise the unshifted" in \
-        _cli_error(tmp_path, capsys, {"shift": 0.0})
+    double_integrator = {"kind": "linear", "a": [[0.0, 1.0], [0.0, 0.0]], "b": [[1.0, 0.0], [0.0, 1.0]]}
+    assert "controller.hinf: mixsyn found no stabilising solution for bandwidth 10, margin 2, shift 0 (slycot: " in \
+        _cli_error(tmp_path, capsys, {"shift": 0.0}, double_integrator)
     monkeypatch.setitem(sys.modules, "slycot", None)
     assert _cli_error(tmp_path, capsys, {}).endswith(": controller.hinf: hinf needs slycot (the SLICOT routines of "
                                                      "control.mixsyn), which is not installed: pip install "
@@ -156,7 +157,7 @@ def test_our_loop_equals_python_controls_sampled_data_loop():
     law = st.controller.inner.law if hasattr(st.controller, "inner") else st.controller.law
     arrays = rec.arrays()
     t, x, u, xd = arrays["t"], arrays["x"], arrays["u"], arrays["xd"]
-    xd_dot = np.array([st.reference(tk)[1] for tk in t])
+    xd_dot = np.array([st.reference(tk)[1].copy() for tk in t])      # (the reference reuses its arrays)
     n = 2
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -193,7 +193,7 @@ def test_the_fused_loop_equals_the_generic_one():
     from cosim.loop.fused import fused_unfit
     from cosim.run.runner import execute
 
-    s = paper().replace(run__duration=3.0)
+    s = paper().replace(run__duration=3.0, run__steady_from=1.0)
     fused, rec_f, _, st = execute(s, 0)
     if fused["loop"] != "fused":
         pytest.skip(f"the fused loop does not take MRAC yet ({fused['loop_reason']}): h4 switches it to "
