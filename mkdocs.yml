@@ -52,6 +52,7 @@ nav:
       - Sweeps: guide/sweeps.md
       - Monte Carlo and Table I: guide/monte-carlo.md
       - Plots and explain: guide/plots.md
+      - H∞ and MRAC: guide/adaptive-rivals.md
   - Method: method.md
   - Results:
       - results/index.md

@@ -9,7 +9,7 @@ driven by ``r = Bm⁻¹(ẋd − Am xd)``, for which ``xm = xd`` is a solution: 
     K̇x = −Γx x eᵀ P B,   K̇r = −Γr r eᵀ P B,   θ̇ = −Γθ φ eᵀ P B,      e = x − xm,
 
 with ``P`` from ``Amᵀ P + P Am = −Q``, is the Lyapunov design of Ioannou & Sun (Robust Adaptive
-Control, §8.4) and Lavretsky & Wise (Robust and Adaptive Control, ch. 9): with ideal gains
+Control, ch. 6) and Lavretsky & Wise (Robust and Adaptive Control, ch. 9): with ideal gains
 ``A + B Kx*ᵀ = Am``, ``B Kr*ᵀ = Bm`` (a linear ``f = A x``), ``V = eᵀPe + Σ tr(ΔKᵀ Γ⁻¹ ΔK)`` has
 ``V̇ = −eᵀQe``.  The stacked ``Θ = [Kx; Kr; θ]`` is kept in one ball ``‖Θ‖ ≤ θ̄`` by the projection
 and the rescale of :mod:`lbkan_fmu.law` (Γ-weighted, :mod:`lbkan_fmu.mrac_kernels`).
