@@ -44,6 +44,14 @@ class LawGains:
         return np.array([self.k_e, self.k_s, self.gamma, self.theta_bar])
 
 
+def checked_params(theta, p: int, name: str) -> np.ndarray:
+    """A float copy of ``theta``; a ConfigError (a ValueError) naming ``name`` unless its shape is ``(p,)``."""
+    theta = np.array(theta, dtype=float, copy=True)
+    if theta.shape != (p,):
+        raise ConfigError(f"{name}: parameters must have shape ({p},), got {theta.shape}")
+    return theta
+
+
 class LyapunovController:
     """Adaptive controller ``u = −Φ̂ − k_e e − k_s sgn(e) + ẋd``, ``θ̂̇ = proj(Γ Φ̂'ᵀ e)``.
 
@@ -93,10 +101,7 @@ class LyapunovController:
         self.theta_norm = float(np.linalg.norm(self._theta))
 
     def _checked(self, theta) -> np.ndarray:
-        theta = np.array(theta, dtype=float, copy=True)
-        if theta.shape != (self.network.num_params,):
-            raise ConfigError(f"{self.name}: parameters must have shape ({self.network.num_params},), got {theta.shape}")
-        return theta
+        return checked_params(theta, self.network.num_params, self.name)
 
     def reset(self, theta0=None) -> None:
         if theta0 is not None:

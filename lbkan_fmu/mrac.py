@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lbkan_fmu.controller import checked_params
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.lyapunov import KernelState
 from lbkan_fmu.mrac_design import MRACDesign, design, reference_step
@@ -76,41 +77,40 @@ class MRACController:
         self.theta_norm = float(np.linalg.norm(self._theta))
 
     def _checked(self, theta) -> np.ndarray:
-        theta = np.array(theta, dtype=float, copy=True)
-        if theta.shape != (self.p_size,):
-            raise ValueError(f"{self.name}: parameters must have shape ({self.p_size},), got {theta.shape}")
-        return theta
+        return checked_params(theta, self.p_size, self.name)
 
     def reset(self, theta0=None) -> None:
-        if theta0 is not None:
-            self._theta0 = self._checked(theta0)
+        """Back to ``Θ(0)`` (or ``theta0``, kept for later resets), the reference model to restart at the next ``x``."""
+        self._theta0 = self._theta0 if theta0 is None else self._checked(theta0)
         self._theta[:] = self._theta0
-        self._state[:] = 0.0
+        self._state[:] = 0.0          # started = 0: xm ← x at the next step; the model-error sums
         self.theta_norm = float(np.linalg.norm(self._theta))
         self._ready, self._stepped = True, False
 
     def step(self, t, x, xd, xd_dot) -> np.ndarray:
         if not self._ready:
             raise RuntimeError(f"{self.name}: step() called before reset()")
-        self.theta_norm = mrac_step(x, xd, xd_dot, self._theta, self._state, self._ip, self._fp, self._work, self._g,
-                                    self._e, self._gains, self.dt, self._u, self._phi)
-        self._stepped = True
-        return self._u
+        return self._stepped_to(mrac_step(x, xd, xd_dot, self._theta, self._state, self._ip, self._fp, self._work,
+                                          self._g, self._e, self._gains, self.dt, self._u, self._phi))
 
     def step_actuated(self, t, x, xd, xd_dot, act, u, clipped, counts) -> np.ndarray:
         """:meth:`step` with the input map and limits ``act`` inside (:func:`~lbkan_fmu.mrac_kernels.mrac_step_actuated`);
         fills ``u``, ``clipped``, ``counts``; returns the law's ``v``."""
         if not self._ready:
             raise RuntimeError(f"{self.name}: step() called before reset()")
-        self.theta_norm = mrac_step_actuated(x, xd, xd_dot, self._theta, self._state, self._ip, self._fp, self._work,
-                                             self._g, self._e, self._gains, self.dt, self._u, self._phi, act, u,
-                                             clipped, counts)
-        self._stepped = True
+        return self._stepped_to(mrac_step_actuated(x, xd, xd_dot, self._theta, self._state, self._ip, self._fp,
+                                                   self._work, self._g, self._e, self._gains, self.dt, self._u,
+                                                   self._phi, act, u, clipped, counts))
+
+    def _stepped_to(self, theta_norm: float) -> np.ndarray:
+        """After a kernel step: ``‖Θ‖`` kept, ``Φ̂`` valid; the law's output."""
+        self.theta_norm, self._stepped = theta_norm, True
         return self._u
 
     @property
     def phi_hat(self):
-        return self._phi if self._ready and self._stepped else None
+        """``Φ̂`` of the last step (n,), None before the first."""
+        return self._phi if self._stepped else None
 
     @property
     def sample(self) -> Sample:
