@@ -113,6 +113,11 @@ class MRACController:
         return self._phi if self._stepped else None
 
     @property
+    def u(self) -> np.ndarray:
+        """The law's output of the last step (n,), the array :meth:`step` returns (written by compiled loops too)."""
+        return self._u
+
+    @property
     def sample(self) -> Sample:
         return Sample(self.phi_hat, self.theta_norm, self._theta, self._ranges)
 
