@@ -54,6 +54,7 @@ nav:
       - Monte Carlo and Table I: guide/monte-carlo.md
       - Plots and explain: guide/plots.md
       - The linear rivals: guide/rivals.md
+      - H∞ and MRAC: guide/adaptive-rivals.md
   - Method: method.md
   - Results:
       - results/index.md

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.config.rivals import GainScheduledConfig, LQIConfig, PIDConfig, PlaceConfig
+from cosim.config.adaptive import HinfConfig, MRACConfig
 from cosim.config.schema import need, need_span
 from lbkan_fmu import registry
 
@@ -154,6 +155,8 @@ class ControllerConfig:
     pid: PIDConfig = field(default_factory=PIDConfig)
     place: PlaceConfig = field(default_factory=PlaceConfig)
     gain_scheduled: GainScheduledConfig = field(default_factory=GainScheduledConfig)
+    hinf: HinfConfig = field(default_factory=HinfConfig)
+    mrac: MRACConfig = field(default_factory=MRACConfig)
     u_const: tuple[float, ...] = ()
     fmu: str = ""
 

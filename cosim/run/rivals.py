@@ -131,7 +131,7 @@ def lqr_margins(scenario, kind: str, ctrl, plant) -> None:
     from lbkan_fmu.linear.margins import channel_margins
 
     q = getattr(scenario.controller, kind)
-    if q.a:
+    if getattr(q, "a", ()):
         A, B = np.array(q.a, dtype=float), np.array(q.b, dtype=float)
     else:
         A, B, _, _ = linear_model(scenario, plant, q.x_op)

@@ -128,6 +128,8 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     margins = getattr(getattr(ctrl, "inner", ctrl), "margins", None)    # a linear rival's, per channel
     if margins is not None:
         summary["margins"] = margins
+    if hasattr(getattr(ctrl, "inner", ctrl), "model_error"):       # MRAC: x − xm, beside rms_e's x − xd
+        summary.update(getattr(ctrl, "inner", ctrl).model_error())
     if hasattr(s.plant, "event_times"):
         summary["event_times"] = list(s.plant.event_times)
     return summary, rec, outcome, s
