@@ -23,7 +23,7 @@ from lbkan_fmu.jit import kernel, step_kernel
 from lbkan_fmu.lyapunov import lb_step, lb_step_actuated, unpack
 
 from cosim.loop.divergence import state_diverged
-from cosim.loop.observers import first_marks, record_common, record_row
+from cosim.loop.observers import accumulate_step, first_marks, record_common, record_row
 from cosim.loop.reference import sinusoid_into
 from plants.fmu.step_kernels import R_NWARN, measured_state, plant_step, read_drift
 
@@ -134,6 +134,7 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
                 d = f[i] - phi[i]
                 f2 += d * d
         r = record_common(rec, marks, k, t, n_steps, row_base, snap_base, e2, f2, tn, theta, ranges)
+        accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er, u)
         if r >= 0:
             record_row(rec, r, x, xd, er, phi)
             if plan.has_f:

@@ -20,7 +20,7 @@ from lbkan_fmu.jit import kernel, step_kernel
 from cosim.loop import stop
 from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
 from cosim.loop.divergence import state_diverged
-from cosim.loop.observers import Recorder, first_marks, record_common, record_row
+from cosim.loop.observers import Recorder, accumulate_step, first_marks, record_common, record_row
 from cosim.loop.reference import Sinusoid, sinusoid_into
 from lbkan_fmu.controller import LyapunovController
 from lbkan_fmu.lyapunov import lb_step, unpack
@@ -93,6 +93,7 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
             f2 += d * d
             usum += u[i]
         r = record_common(rec, marks, k, t, n_steps, row_base, snap_base, e2, f2, tn, theta, ranges)
+        accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, e, u)
         if r >= 0:
             record_row(rec, r, x, xd, e, phi)
             for i in range(n):

@@ -12,7 +12,11 @@ over ``k = 0 … N−1``:
 
     rms_e = sqrt((1/T) Σ_k h ‖e_k‖²),   rms_f = sqrt((1/T) Σ_k h ‖f(x_k) − Φ̂_k‖²)
 
-and the same over the steady window ``t_k − t_0 ≥ steady_from``.
+and the same over the steady window ``t_k − t_0 ≥ steady_from``; also, over every sample, the step
+metrics of :func:`accumulate_step` (docs/guide/metrics.md): ``max |e_i|`` over the steady window, the
+control effort ``∫‖u‖² dt ≈ h Σ_k ‖u_k‖²`` (``u_k`` held over step ``k``), the total variation
+``Σ_{k≥1} |u_k,i − u_{k−1},i|`` of the applied input ``u`` it records, and the time in saturation
+``h ×`` the steps the actuator limits clipped each input (the controller's ``counts``).
 """
 
 from __future__ import annotations
@@ -25,8 +29,10 @@ import numpy as np
 from lbkan_fmu.jit import inline_kernel, interpreted
 
 #: Slots of ``Recorder.acc``: sums of ‖e‖², ‖f−Φ̂‖², the same in the steady
-#: window, the number of steady samples, and max ‖θ̂‖ over all steps.
-E2, F2, E2_SS, F2_SS, N_SS, THETA_MAX = range(6)
+#: window, the number of steady samples, max ‖θ̂‖ over all steps, and the sum of ‖u‖².
+E2, F2, E2_SS, F2_SS, N_SS, THETA_MAX, U2 = range(7)
+#: Rows of ``Recorder.u_var`` (2, n_u): the total variation of each input so far, and its last value.
+TV, U_LAST = 0, 1
 
 
 @inline_kernel
@@ -46,6 +52,34 @@ def accumulate(acc, k, k_steady, e2, f2, tn):
 
 
 _accumulate = interpreted(accumulate)
+
+
+@inline_kernel
+def accumulate_step(acc, e_peak, u_var, k, k_steady, e, u):
+    """Add sample ``k``'s per-channel figures: ``e_peak[i] = max |e_i|`` over the steady window
+    (``k ≥ k_steady``), ``acc[U2] += ‖u‖²`` (a plain sum over the inputs in order), and per input
+    ``u_var[TV, i] += |u_i − u_var[U_LAST, i]|`` (from ``k = 1`` on), ``u_var[U_LAST, i] = u_i``.
+
+    The one definition, for the compiled loops and (interpreted) the :class:`Recorder`: per
+    channel the same IEEE operations in the same order, so every loop gives the same numbers bit
+    for bit from the same samples.  ``e`` (n,) is ``x − xd``, ``u`` (n_u,) the applied input the
+    Recorder records.  A NaN ``e_i`` leaves ``e_peak[i]`` as it was.
+    """
+    if k >= k_steady:
+        for i in range(e.shape[0]):
+            a = abs(e[i])
+            if a > e_peak[i]:
+                e_peak[i] = a
+    s = 0.0
+    for i in range(u.shape[0]):
+        s += u[i] * u[i]
+        if k > 0:
+            u_var[TV, i] += abs(u[i] - u_var[U_LAST, i])
+        u_var[U_LAST, i] = u[i]
+    acc[U2] += s
+
+
+_accumulate_step = interpreted(accumulate_step)
 
 
 @inline_kernel
@@ -107,7 +141,8 @@ class RecorderArrays(NamedTuple):
     """A :class:`Recorder`'s arrays and strides, as a compiled loop fills them (same meaning as there).
 
     ``every`` and ``k_steady`` (int); rows ``t``, ``theta_norm`` (R,) and
-    ``x, xd, u, e, f, phi_hat`` (R, n); ``acc`` (6,); ``snapshot_every``;
+    ``x, xd, u, e, f, phi_hat`` (R, n); ``acc`` (7,); ``e_peak`` (n,) and ``u_var`` (2, n_u)
+    (:func:`accumulate_step`); ``snapshot_every``;
     ``snap_t`` (S,), ``snap_theta`` (S, p), ``snap_ranges`` (S, 2, n_nodes).
     """
 
@@ -122,6 +157,8 @@ class RecorderArrays(NamedTuple):
     phi_hat: np.ndarray
     theta_norm: np.ndarray
     acc: np.ndarray
+    e_peak: np.ndarray
+    u_var: np.ndarray
     snapshot_every: int
     snap_t: np.ndarray
     snap_theta: np.ndarray
@@ -199,7 +236,16 @@ class Recorder:
         self.u_map = None
         self._flushed_snap_t = math.nan
         self.theta_norm = np.zeros(rows)
-        self.acc = np.zeros(6)
+        self.acc = np.zeros(7)
+        #: :func:`accumulate_step`'s per-channel figures: max |e_i| over the steady window, (TV, last u).
+        self.e_peak = np.zeros(n)
+        self.u_var = np.zeros((2, self.u.shape[1]))
+        #: The controller's clipped-sample counts (n_u + 1,) (:func:`lbkan_fmu.actuation_kernels.actuate`),
+        #: read for the time in saturation; None without limits (no input is ever clipped).
+        self.clip_counts = None
+        #: Fed the recorded ``t`` and ``x`` as they are flushed (``feed(t, x)``; a step reference's
+        #: :class:`cosim.analysis.step_response.StepResponse`), or None.
+        self.step_response = None
         self.steps = 0
         self.status = "running"
 
@@ -213,7 +259,8 @@ class Recorder:
 
     def kernel_arrays(self) -> RecorderArrays:
         return RecorderArrays(self.every, self.k_steady, self.t, self.x, self.xd, self.u, self.e, self.f,
-                              self.phi_hat, self.theta_norm, self.acc, self.snapshot_every, self.snap_t,
+                              self.phi_hat, self.theta_norm, self.acc, self.e_peak, self.u_var,
+                              self.snapshot_every, self.snap_t,
                               self.snap_theta, self.snap_ranges)
 
     def observe(self, k, t, x, xd, u, sample) -> None:
@@ -230,6 +277,9 @@ class Recorder:
             f, f2 = None, math.nan
         tn = sample.theta_norm
         _accumulate(self.acc, k, self.k_steady, e2, f2, tn)
+        if self.u_map is not None:
+            u = self.u_map(u)
+        _accumulate_step(self.acc, self.e_peak, self.u_var, k, self.k_steady, e, u)
         if k % self.snapshot_every == 0 or k == self.n_steps - 1:
             s = k // self.snapshot_every - self.snap_base if k % self.snapshot_every == 0 else self.snap_t.size - 1
             self.snap_t[s] = t
@@ -242,7 +292,7 @@ class Recorder:
             self.t[r] = t
             self.x[r] = x
             self.xd[r] = xd
-            self.u[r] = u if self.u_map is None else self.u_map(u)
+            self.u[r] = u
             self.e[r] = e
             self.theta_norm[r] = tn
             if phi is not None:
@@ -254,6 +304,8 @@ class Recorder:
         self.steps = int(steps)
         self.status = status
         self.flush(self.steps)
+        if self.sink is None and self.step_response is not None:
+            self.step_response.feed(self.t[:self.rows], self.x[:self.rows])
 
     def flush(self, k_next: int) -> None:
         """Steps ``k_base … k_next − 1`` are done: hand their rows to the sink and start a chunk at ``k_next``.
@@ -267,7 +319,10 @@ class Recorder:
         kept = np.isfinite(self.snap_t)
         if kept.any():
             self._flushed_snap_t = float(self.snap_t[kept].max())
-        self.sink.append(_trim(self._series(), rows), _trim(self._snaps(kept), None))
+        series = _trim(self._series(), rows)
+        if self.step_response is not None:
+            self.step_response.feed(series["t"], series["x"])
+        self.sink.append(series, _trim(self._snaps(kept), None))
         self.snap_t[:] = np.nan
         self.k_base = k_next
         self.row_base = k_next // self.every
@@ -312,6 +367,28 @@ class Recorder:
             "rms_e_ss": rms(acc[E2_SS], n_ss),
             "rms_f_ss": rms(acc[F2_SS], n_ss) if self.has_drift else math.nan,
             "theta_norm_max": float(acc[THETA_MAX]),
+            **self.step_metrics(),
+        }
+
+    def step_metrics(self) -> dict:
+        """The sums of :func:`accumulate_step` and the time in saturation as the summary's figures.
+
+        ``steady_error`` (max over the states; NaN when no sample is in the steady window) and
+        ``steady_error_per_state``; ``control_effort = h Σ_k ‖u_k‖²``; ``u_variation`` (summed over
+        the inputs) and ``u_variation_per_input``; ``saturation_time = h ×`` the samples with any
+        input clipped and ``saturation_time_per_input`` (0 without limits).
+        """
+        n_u = self.u_var.shape[1]
+        peak = self.e_peak.tolist() if self.acc[N_SS] > 0 else [math.nan] * self.e_peak.size
+        counts = self.clip_counts if self.clip_counts is not None else np.zeros(n_u + 1, np.int64)
+        return {
+            "steady_error": max(peak) if peak else math.nan,
+            "steady_error_per_state": peak,
+            "control_effort": float(self.acc[U2]) * self.h,
+            "u_variation": float(sum(self.u_var[TV].tolist())),
+            "u_variation_per_input": self.u_var[TV].tolist(),
+            "saturation_time": int(counts[n_u]) * self.h,
+            "saturation_time_per_input": [int(c) * self.h for c in counts[:n_u]],
         }
 
     def _series(self) -> dict:

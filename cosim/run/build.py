@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.analysis.step_response import tracker_for
 from cosim.config import scenario as sc
 from cosim.config.plant import one_or
 from cosim.errors import ConfigError
@@ -216,6 +217,8 @@ def build_recorder(scenario: sc.Scenario, s: RunSetup, out=None) -> Recorder:
     rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=drift,
                    snapshot_every=snap_every, sink=sink, n_u=len(s.plant.input_names), **sizes)
     rec.u_map = getattr(s.plant, "sent_inputs", None)      # an FMU's integer inputs: what it got
+    rec.clip_counts = s.controller.counts if hasattr(s.controller, "clipped_summary") else None
+    rec.step_response = tracker_for(scenario.reference, scenario.plant.n)
     rec.companions = companions(s.controller, s.plant, r.n_steps, r.record_every,
                                 scenario.plant.observe_nonfinite)
     return rec

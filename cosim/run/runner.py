@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.analysis.step_response import step_summary
 from cosim.config import scenario as sc
 from lbkan_fmu.errors import RunError
 from cosim.loop.master import FAILED, Outcome, simulate
@@ -117,7 +118,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         "t_last_good": t_last,
         "loop": GENERIC if reason else FMU_COMPILED if fmu else FUSED,
         "loop_reason": reason,
-        **rec.metrics(),
+        **rec.metrics(), **step_summary(rec.step_response),
         "theta_norm_final": _final_norm(final, outcome.steps < r.n_steps),
         "wall_s": wall,
         "compile_s": outcome.compile_s, "compiled": outcome.compiled,
