@@ -22,8 +22,12 @@ from lbkan_fmu.errors import ConfigError
 
 #: The metrics of a run summary a batch aggregates (mean and std per controller).
 METRICS = ("rms_e", "rms_f", "rms_e_ss", "rms_f_ss")
+#: The step and input metrics of a run summary (docs/guide/metrics.md), aggregated alike: ``compare``'s
+#: second table; the step-response ones are the worst channel's, null without a step reference.
+STEP_METRICS = ("steady_error", "control_effort", "u_variation", "saturation_time", "rise_time",
+                "settling_time", "overshoot")
 #: What ``summary.json`` of a batch keeps of each run's summary.
-RUN_KEYS = ("controller", "seed", "status", "message", *METRICS, "steps", "wall_s")
+RUN_KEYS = ("controller", "seed", "status", "message", *METRICS, *STEP_METRICS, "steps", "wall_s")
 
 
 def _write_csv(path: Path, rows, fieldnames) -> None:

@@ -22,13 +22,14 @@ import statistics
 from pathlib import Path
 
 from cosim.config import scenario as sc
+from cosim.storage.batch import STEP_METRICS
 from cosim.errors import ConfigError
 from cosim.storage.folders import Lock, check_folder  # noqa: F401  (the sweep's folder rule and lock)
 from cosim.storage.names import (JOURNAL, LOCK, MANIFEST, RUNS_CSV, RUNS_PARQUET, SUMMARY_CSV,  # noqa: F401
                                  write_json)
 
 #: Every metric of a run summary the sweep tables carry (empty where undefined).
-SWEEP_METRICS = ("rms_e", "rms_f", "rms_e_ss", "rms_f_ss", "theta_norm_max", "theta_norm_final")
+SWEEP_METRICS = ("rms_e", "rms_f", "rms_e_ss", "rms_f_ss", "theta_norm_max", "theta_norm_final", *STEP_METRICS)
 #: Statistics of each metric per group in ``summary.csv``.
 STATS = ("mean", "std", "median", "max")
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from cosim.config import scenario as sc
 from lbkan_fmu import registry
-from cosim.storage.batch import METRICS, write_batch
+from cosim.storage.batch import METRICS, STEP_METRICS, write_batch
 from cosim.storage.folders import Lock, check_resume
 from cosim.storage.names import make_dir, plus_minus
 from cosim.storage.sweep_files import group_summary
@@ -110,6 +110,22 @@ def metric_cells(row: dict) -> list[str]:
     return [plus_minus(row[m + "_mean"], row[m + "_std"]) for m in METRICS]
 
 
+def step_metric_heads(steady_from: float) -> list[str]:
+    """The headings of the second table's columns (:data:`cosim.storage.batch.STEP_METRICS`)."""
+    return [f"max|e| (t≥{steady_from:g}s)", "∫‖u‖²dt", "TV(u)", "saturated (s)", "rise (s)", "settling (s)",
+            "overshoot (%)"]
+
+
+def step_metric_cells(row: dict) -> list[str]:
+    """``mean ± std`` (4 significant digits) of each step metric of a group's row; ``--`` where undefined
+    (no completed run has it: the step-response ones without a step reference)."""
+    out = []
+    for m in STEP_METRICS:
+        mean = row.get(m + "_mean")
+        out.append("--" if mean is None or not math.isfinite(mean) else plus_minus(mean, row[m + "_std"], ".4g"))
+    return out
+
+
 def text_table(head: list, rows: list) -> list[str]:
     """Columns padded to their widest cell, a rule under the heading: the lines of a terminal table."""
     widths = [max(len(str(x)) for x in col) for col in zip(head, *rows)]
@@ -124,6 +140,8 @@ def format_table(result: BatchResult, steady_from: float) -> str:
     first = result.table[0]["controller"]
     for other, pct in result.improvement.items():
         text.append(f"{first}: rms_f {abs(pct):.1f} % {'lower' if pct >= 0 else 'higher'} than {other}")
+    steps = [[r["controller"], *step_metric_cells(r)] for r in result.table]
+    text += ["", *text_table(["controller", *step_metric_heads(steady_from)], steps)]
     for r in result.runs:
         if r["status"] == "failed":
             text.append(f"failed: {r['controller']} seed {r['seed']}: {r['message']}")
