@@ -37,6 +37,7 @@ from cosim.config import scenario as sc
 from cosim.loop.fmu_fast import try_fmu_compiled
 from cosim.loop.master import simulate
 from cosim.loop.observers import Recorder
+from cosim.loop.recording import RecordingPlan
 from cosim.loop.reference import sinusoid_into
 from cosim.run.runner import setup
 from fmus import build_all
@@ -98,9 +99,10 @@ def _scenario(fmu: Path, interface: str, steps: int, tmp: Path) -> sc.Scenario:
 
 def _recorder(scen, ctrl, drift) -> Recorder:
     r, sample = scen.run, ctrl.sample
-    return Recorder(r.n_steps, r.record_every, scen.plant.n, r.step, r.steady_from, drift=drift,
-                    snapshot_every=max(1, round(r.snapshot_every / r.step)), n_params=sample.theta.size,
-                    n_nodes=sample.node_ranges.shape[1])
+    plan = RecordingPlan(r.n_steps, r.record_every, scen.plant.n, r.step, r.steady_from,
+                         snapshot_every=max(1, round(r.snapshot_every / r.step)), n_params=sample.theta.size,
+                         n_nodes=sample.node_ranges.shape[1])
+    return Recorder(plan, drift=drift)
 
 
 def _timers(scen):

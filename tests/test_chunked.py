@@ -8,6 +8,7 @@ from cosim.loop import stop
 from cosim.loop.fused import try_fused
 from cosim.loop.master import simulate
 from cosim.loop.observers import Recorder
+from cosim.loop.recording import RecordingPlan
 from cosim.storage.chunks import ChunkWriter, check_space, estimate_bytes
 from cosim.storage.names import SNAPSHOTS, TIMESERIES
 from cosim.run.runner import execute, setup, write_results
@@ -17,9 +18,10 @@ from lbkan_fmu.errors import ConfigError
 def _recorder(scen, s, sink=None, chunk_steps=1 << 16):
     r = scen.run
     declared = s.controller.sample
-    return Recorder(r.n_steps, r.record_every, scen.plant.n, r.step, r.steady_from, drift=s.plant.drift,
-                    snapshot_every=max(1, round(r.snapshot_every / r.step)), n_params=declared.theta.size,
-                    n_nodes=declared.node_ranges.shape[1], sink=sink, chunk_steps=chunk_steps)
+    plan = RecordingPlan(r.n_steps, r.record_every, scen.plant.n, r.step, r.steady_from,
+                         snapshot_every=max(1, round(r.snapshot_every / r.step)), n_params=declared.theta.size,
+                         n_nodes=declared.node_ranges.shape[1], chunk_steps=chunk_steps)
+    return Recorder(plan, drift=s.plant.drift, sink=sink)
 
 
 def _load(path):

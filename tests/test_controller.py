@@ -5,6 +5,7 @@ import pytest
 
 from cosim.loop.master import TRUNCATED, simulate
 from cosim.loop.observers import Recorder
+from cosim.loop.recording import RecordingPlan
 from cosim.loop.reference import Sinusoid
 from lbkan_fmu import KAN, LbKANController, check_controller
 from lbkan_fmu.controller import LawGains
@@ -83,7 +84,7 @@ def test_closed_loop_smoke(make):
     ctrl = make(rng, h)
     plant = FourStatePlant()
     ref = Sinusoid(np.full(4, 1.0), np.full(4, 0.35), np.full(4, np.pi / 4))
-    rec = Recorder(n_steps, 10, 4, h, steady_from=2.0, drift=plant.drift)
+    rec = Recorder(RecordingPlan(n_steps, 10, 4, h, steady_from=2.0), drift=plant.drift)
     outcome = simulate(plant, ctrl, ref, 0.0, h, n_steps, [rec], x0=x0)
     assert outcome.status == TRUNCATED and outcome.steps == n_steps
     m = rec.metrics()

@@ -7,6 +7,7 @@ import pytest
 from cosim.config import scenario as sc
 from cosim.errors import ConfigError
 from cosim.loop.observers import Recorder
+from cosim.loop.recording import RecordingPlan
 from cosim.loop.step_size import check_step, step_copies
 from cosim.run import runner
 from lbkan_fmu.actuation import Actuation
@@ -21,7 +22,7 @@ def _scenario():
 
 def _recorder(scen, h=H):
     r = scen.run
-    return Recorder(r.n_steps, r.record_every, scen.plant.n, h, r.steady_from)
+    return Recorder(RecordingPlan(r.n_steps, r.record_every, scen.plant.n, h, r.steady_from))
 
 
 def test_a_run_built_from_its_scenario_holds_one_step():

@@ -14,6 +14,7 @@ from cosim.studies.init_search import (DEFAULT_SEARCH_SEED, draw_candidates, eva
 from cosim.loop.master import simulate
 from cosim.loop.search_lanes import serial_costs
 from cosim.loop.observers import F2, Recorder
+from cosim.loop.recording import RecordingPlan
 from cosim.run.runner import load_init_for, setup
 
 SEED = DEFAULT_SEARCH_SEED
@@ -24,7 +25,7 @@ def ordinary_cost(scen, kind, theta0, seed=SEED):
     s = setup(scen, seed, kind)
     s.controller.reset(theta0)
     r = scen.run
-    rec = Recorder(r.n_steps, r.record_every, scen.plant.n, r.step, r.steady_from, drift=s.plant.drift)
+    rec = Recorder(RecordingPlan(r.n_steps, r.record_every, scen.plant.n, r.step, r.steady_from), drift=s.plant.drift)
     outcome = simulate(s.plant, s.controller, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0)
     s.plant.close()
     if outcome.status == "failed":

@@ -8,6 +8,7 @@ import pytest
 
 from cosim.loop.master import TRUNCATED, simulate
 from cosim.loop.observers import Recorder
+from cosim.loop.recording import RecordingPlan
 from cosim.loop.reference import Sinusoid
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.linear import (LinearController,
@@ -160,7 +161,7 @@ def paper_run(ctrl, T=100.0, seed=0):
     x0 = np.random.default_rng(seed).uniform(-8, 8, 4)
     plant = FourStatePlant()
     n = int(round(T / H))
-    rec = Recorder(n, 100, 4, H, 10.0, drift=plant.drift)
+    rec = Recorder(RecordingPlan(n, 100, 4, H, 10.0), drift=plant.drift)
     outcome = simulate(plant, ctrl, ref, 0.0, H, n, [rec], x0=x0)
     return outcome, rec.metrics()
 

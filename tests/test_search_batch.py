@@ -16,6 +16,7 @@ import pytest
 from cosim.config import scenario as sc
 from cosim.loop.master import simulate
 from cosim.loop.observers import Recorder
+from cosim.loop.recording import RecordingPlan
 from cosim.loop.search_lanes import serial_costs
 from cosim.run.runner import setup
 from cosim.studies.init_search import DEFAULT_SEARCH_SEED, draw_candidates, evaluate, search, search_problem
@@ -71,7 +72,7 @@ def test_mixed_ball_case_reaches_the_ball_from_inside(kind):
     s = setup(scen, SEED, kind)
     s.controller.reset(theta0)
     r = scen.run
-    rec = Recorder(r.n_steps, r.record_every, scen.plant.n, r.step, r.steady_from, drift=s.plant.drift)
+    rec = Recorder(RecordingPlan(r.n_steps, r.record_every, scen.plant.n, r.step, r.steady_from), drift=s.plant.drift)
     simulate(s.plant, s.controller, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0)
     s.plant.close()
     assert rec.metrics()["theta_norm_max"] == pytest.approx(scen.controller.theta_bar, rel=1e-12)

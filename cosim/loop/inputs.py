@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.loop.observers import DecimatedSeries
+from cosim.loop.recording import DecimatedSeries
 
 
 class InputsObserver(DecimatedSeries):

@@ -26,6 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from cosim.loop.recording import RecordingPlan, record_sizes
 from lbkan_fmu.jit import inline_kernel, interpreted
 
 #: Slots of ``Recorder.acc``: sums of ‖e‖², ‖f−Φ̂‖², the same in the steady
@@ -131,12 +132,6 @@ def record_row(rec, r, x, xd, e, phi):
         rec.phi_hat[r, i] = phi[i]
 
 
-def record_sizes(n_steps: int, every: int, snapshot_every: int) -> tuple[int, int]:
-    """``(rows, snapshots)`` a whole run records: samples ``k = 0, every, …`` and θ̂ every
-    ``snapshot_every`` steps plus the last step's."""
-    return -(-n_steps // every), (n_steps - 1) // snapshot_every + 2
-
-
 class RecorderArrays(NamedTuple):
     """A :class:`Recorder`'s arrays and strides, as a compiled loop fills them (same meaning as there).
 
@@ -170,33 +165,18 @@ class Recorder:
 
     Parameters
     ----------
-    n_steps : int
-    every : int
-        Keep samples ``k = 0, every, 2·every, …``.
-    n : int
-        State dimension.
-    h : float
-    steady_from : float
-        Start of the steady-state window, relative to ``t_0`` (s).
+    plan : RecordingPlan
+        What to keep: sizes, strides, the steady window.
     drift : callable or None
         ``drift(x) -> f(x)`` of the plant, or None when the plant cannot tell
         (then ``rms_f`` is NaN and ``f`` is not recorded).
-    snapshot_every : int
-        Keep ``θ̂`` (after the update) and the node input ranges at steps
-        ``k = 0, snapshot_every, …`` and at the last step.
-    n_params, n_nodes : int
-        Sizes of the controller's parameter vector and node ranges.
     sink : object, optional
         Where the rows go as the run goes (:class:`cosim.storage.chunks.ChunkWriter`:
         ``append(series, snapshots)``): the arrays then hold one chunk of
-        ``chunk_steps`` steps (rounded to a multiple of ``every``), flushed at
+        ``plan.chunk_steps`` steps (rounded to a multiple of ``every``), flushed at
         each chunk boundary and at :meth:`finish`, so memory does not grow
         with the run.  Without one the whole run is kept in memory
         (:meth:`arrays`, :meth:`snapshots`).
-    chunk_steps : int
-    n_u : int, optional
-        Columns of ``u``: the number of plant inputs (default ``n``; an
-        observe-only run's may differ).
 
     Attributes
     ----------
@@ -205,32 +185,31 @@ class Recorder:
         ``timeseries.npz`` (:func:`cosim.run.runner.write_results`).
     """
 
-    def __init__(self, n_steps: int, every: int, n: int, h: float, steady_from: float, drift=None,
-                 snapshot_every: int | None = None, n_params: int = 0, n_nodes: int = 0, sink=None,
-                 chunk_steps: int = 1 << 16, n_u: int | None = None):
+    def __init__(self, plan: RecordingPlan, drift=None, sink=None):
+        n_steps, every, n, h = plan.n_steps, plan.every, plan.n, plan.h
         self.n_steps = int(n_steps)
-        self.snapshot_every = int(snapshot_every or n_steps)
+        self.snapshot_every = int(plan.snapshot_every or n_steps)
         rows, snaps = record_sizes(n_steps, every, self.snapshot_every)
         self.sink = sink
-        self.chunk_steps = max(1, chunk_steps // every) * every if sink is not None else self.n_steps
+        self.chunk_steps = max(1, plan.chunk_steps // every) * every if sink is not None else self.n_steps
         if sink is not None:     # one chunk's rows and snapshots (+1: a chunk need not start on one)
             rows = min(rows, self.chunk_steps // every)
             snaps = min(snaps, self.chunk_steps // self.snapshot_every + 3)
         #: First step, row and snapshot index the arrays hold (0 for a run kept in memory).
         self.k_base = self.row_base = self.snap_base = 0
         self.snap_t = np.full(snaps, np.nan)
-        self.snap_theta = np.zeros((snaps, n_params))
-        self.snap_ranges = np.zeros((snaps, 2, n_nodes))
+        self.snap_theta = np.zeros((snaps, plan.n_params))
+        self.snap_ranges = np.zeros((snaps, 2, plan.n_nodes))
         self.every = int(every)
         self.h = float(h)
         # A window starting after the last step holds no sample (its metrics are n/a); capped at
         # n_steps so that the step index stays a machine integer for the compiled loop.
-        self.k_steady = min(max(0, math.ceil(steady_from / h - 1e-9)), self.n_steps)
+        self.k_steady = min(max(0, math.ceil(plan.steady_from / h - 1e-9)), self.n_steps)
         self.drift = drift
         self.has_drift = drift is not None
         self.t = np.zeros(rows)
         self.x, self.xd, self.e, self.f, self.phi_hat = (np.zeros((rows, n)) for _ in range(5))
-        self.u = np.zeros((rows, n if n_u is None else n_u))
+        self.u = np.zeros((rows, n if plan.n_u is None else plan.n_u))
         self.companions: list = []
         #: ``u -> what the plant got`` (``plants.protocol``: ``sent_inputs``), recorded as ``u``; None: ``u``.
         self.u_map = None
@@ -254,8 +233,9 @@ class Recorder:
         """A Recorder for a search candidate's ``J`` over ``n_steps``: one row and one snapshot kept, the
         sums ``acc`` that ``J = h · acc[F2]`` reads; ``plant``'s drift, ``controller``'s sample sizes."""
         sample = controller.sample
-        return cls(n_steps, n_steps, n, h, n_steps * h, drift=plant.drift, snapshot_every=n_steps,
-                   n_params=sample.theta.size, n_nodes=sample.node_ranges.shape[1], n_u=len(plant.input_names))
+        return cls(RecordingPlan(n_steps, n_steps, n, h, n_steps * h, snapshot_every=n_steps,
+                                 n_params=sample.theta.size, n_nodes=sample.node_ranges.shape[1],
+                                 n_u=len(plant.input_names)), drift=plant.drift)
 
     def kernel_arrays(self) -> RecorderArrays:
         return RecorderArrays(self.every, self.k_steady, self.t, self.x, self.xd, self.u, self.e, self.f,
@@ -412,26 +392,6 @@ class Recorder:
     def snapshots(self) -> dict:
         """θ̂ snapshots taken so far (and the KAN node input ranges), for ``snapshots.npz``."""
         return self._snaps(np.isfinite(self.snap_t))
-
-
-class DecimatedSeries:
-    """Base of the companion observers that keep the samples ``k = 0, every, 2·every, …``.
-
-    Holds ``every``, ``capacity`` (the rows to allocate for ``n_steps``) and, after
-    ``finish``, ``steps``; :meth:`reached` is the number of rows filled.
-    """
-
-    def __init__(self, n_steps: int, every: int):
-        self.every = int(every)
-        self.capacity = (int(n_steps) + self.every - 1) // self.every
-        self.steps = 0
-
-    def finish(self, steps: int, status: str) -> None:
-        self.steps = int(steps)
-
-    def reached(self) -> int:
-        """Rows of the samples reached: ``ceil(steps / every)``."""
-        return (self.steps + self.every - 1) // self.every
 
 
 def _trim(arrays: dict, rows) -> dict:

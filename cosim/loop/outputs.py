@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from cosim.loop.observers import DecimatedSeries
+from cosim.loop.recording import DecimatedSeries
 from lbkan_fmu.errors import RunError
 
 

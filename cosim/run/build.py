@@ -23,6 +23,7 @@ from cosim.config import scenario as sc
 from cosim.config.plant import one_or
 from cosim.errors import ConfigError
 from cosim.loop.observers import Recorder
+from cosim.loop.recording import RecordingPlan
 from cosim.loop.reference import Sinusoid
 from cosim.run.companions import companions
 from cosim.run.plant_setup import build_plant, initial_state
@@ -214,8 +215,9 @@ def build_recorder(scenario: sc.Scenario, s: RunSetup, out=None) -> Recorder:
         s.plant.close()
         close_controller(s.controller)
         raise
-    rec = Recorder(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from, drift=drift,
-                   snapshot_every=snap_every, sink=sink, n_u=len(s.plant.input_names), **sizes)
+    plan = RecordingPlan(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from,
+                         snapshot_every=snap_every, n_u=len(s.plant.input_names), **sizes)
+    rec = Recorder(plan, drift=drift, sink=sink)
     rec.u_map = getattr(s.plant, "sent_inputs", None)      # an FMU's integer inputs: what it got
     rec.clip_counts = s.controller.counts if hasattr(s.controller, "clipped_summary") else None
     rec.step_response = tracker_for(scenario.reference, scenario.plant.n)

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 from numpy.lib import format as npy
 
-from cosim.loop.observers import record_sizes
+from cosim.loop.recording import record_sizes
 from cosim.storage.names import SNAPSHOTS, TIMESERIES, make_dir
 from lbkan_fmu.errors import ConfigError, RunError
 
