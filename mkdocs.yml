@@ -44,6 +44,7 @@ nav:
   - User guide:
       - guide/index.md
       - Runs and results: guide/running.md
+      - Metrics: guide/metrics.md
       - Scenario files: guide/scenarios.md
       - Every scenario key: guide/scenario-keys.md
       - FMU plants: guide/fmu-plants.md
