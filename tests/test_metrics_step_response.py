@@ -16,7 +16,7 @@ import control
 import numpy as np
 import pytest
 
-from cosim.analysis.step_response import StepResponse, step_response_metrics, step_summary, tracker_for
+from cosim.loop.step_response import StepResponse, step_response_metrics, step_summary, tracker_for
 from cosim.config import scenario as sc
 from cosim.config.reference import ReferenceConfig
 from cosim.storage.names import jsonable

@@ -223,7 +223,7 @@ class Recorder:
         #: read for the time in saturation; None without limits (no input is ever clipped).
         self.clip_counts = None
         #: Fed the recorded ``t`` and ``x`` as they are flushed (``feed(t, x)``; a step reference's
-        #: :class:`cosim.analysis.step_response.StepResponse`), or None.
+        #: :class:`cosim.loop.step_response.StepResponse`), or None.
         self.step_response = None
         self.steps = 0
         self.status = "running"

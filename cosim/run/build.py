@@ -18,12 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.analysis.step_response import tracker_for
 from cosim.config import scenario as sc
 from cosim.config.plant import one_or
 from cosim.errors import ConfigError
 from cosim.loop.observers import Recorder
 from cosim.loop.recording import RecordingPlan
+from cosim.loop.step_response import tracker_for
 from cosim.loop.reference import Sinusoid
 from cosim.run.companions import companions
 from cosim.run.plant_setup import build_plant, initial_state

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.analysis.step_response import step_summary
 from cosim.config import scenario as sc
 from lbkan_fmu.errors import RunError
 from cosim.loop.master import FAILED, Outcome, simulate
@@ -22,6 +21,7 @@ from cosim.run.build import (RunSetup, architecture, build_controller, build_net
                              load_init_for, streams)
 from cosim.run.companions import companion_arrays, metrics_checked, write_strings
 from cosim.loop.observers import Recorder
+from cosim.loop.step_response import step_summary
 from cosim.loop.step_size import check_step
 from cosim.storage.run_folder import write_run
 
