@@ -21,7 +21,7 @@ from lbkan_fmu.jit import kernel, step_kernel
 from cosim.loop import stop
 from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
 from cosim.loop.divergence import state_diverged
-from cosim.loop.observers import Recorder, first_marks, record_common, record_row
+from cosim.loop.observers import Recorder, accumulate_step, first_marks, record_common, record_row
 from cosim.loop.reference import reference_into
 from lbkan_fmu.control_step import control_step
 from lbkan_fmu.lyapunov import unpack
@@ -124,6 +124,7 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
             f2 += d * d
             usum += u[i]
         r = record_common(rec, marks, k, t, n_steps, row_base, snap_base, e2, f2, tn, theta, ranges)
+        accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er, u)
         if r >= 0:
             record_row(rec, r, x, xd, er, phi)
             for i in range(n):

@@ -18,6 +18,7 @@ from cosim.loop.master import FAILED, Outcome, simulate
 from cosim.run.build import build_recorder, close_controller, setup
 from cosim.run.companions import companion_arrays, metrics_checked, write_strings
 from cosim.loop.observers import Recorder
+from cosim.loop.step_response import step_summary
 from cosim.loop.step_size import check_step
 from cosim.storage.run_folder import write_run
 
@@ -114,7 +115,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         "t_last_good": t_last,
         "loop": GENERIC if reason else FMU_COMPILED if fmu else FUSED,
         "loop_reason": reason,
-        **rec.metrics(),
+        **rec.metrics(), **step_summary(rec.step_response),
         "theta_norm_final": _final_norm(final, outcome.steps < r.n_steps),
         "wall_s": wall,
         "compile_s": outcome.compile_s, "compiled": outcome.compiled,
