@@ -19,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim.config import scenario as sc
-from cosim.config.adaptive import HinfConfig
 from cosim.config.plant import one_or
 from cosim.errors import ConfigError
 from cosim.loop.observers import Recorder
@@ -143,8 +142,6 @@ def _build_lqr(scenario: sc.Scenario, kind: str, plant):
     from lbkan_fmu import linear
 
     q = getattr(scenario.controller, kind)
-    if isinstance(q, HinfConfig):       # the linear kinds' tables tell their designs apart, not their names
-        return _build_hinf(scenario, kind, q, plant)
     n = scenario.plant.n
     Q, R = np.array(q.q), np.array(q.r)
     x_op = np.array(q.x_op) if q.x_op else None
@@ -161,26 +158,6 @@ def _build_lqr(scenario: sc.Scenario, kind: str, plant):
 
         plant = InputMappedPlant(plant, act)
     return linear.lqr_for_plant(plant, h, Q, R, **common)
-
-
-def _build_hinf(scenario: sc.Scenario, kind: str, q: HinfConfig, plant):
-    """:func:`lbkan_fmu.linear.hinf.hinf_for_plant` on the plant as seen in ``v``, stepped by the loop's
-    :class:`~lbkan_fmu.linear.shell.LawController` (issue 26's LinearLaw controller)."""
-    from lbkan_fmu.linear.hinf import hinf_for_plant
-
-    act = scenario.plant.actuation()
-    if not act.identity:
-        from lbkan_fmu.actuation_kernels import InputMappedPlant
-
-        plant = InputMappedPlant(plant, act)
-    try:
-        law = hinf_for_plant(plant, scenario.run.step, q.x_op or None, bandwidth=q.bandwidth, margin=q.margin,
-                             effort=q.effort, shift=q.shift, feedforward=q.feedforward, name=kind)
-    except ConfigError as exc:
-        raise ConfigError(f"{scenario.source}: controller.{kind}: {str(exc).removeprefix('hinf: ')}") from None
-    from lbkan_fmu.linear.shell import LawController
-
-    return LawController(law)
 
 
 def _build_mrac(scenario: sc.Scenario, kind: str, rng, theta0, plant):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from cosim.config import rivals as cfgs
+from cosim.config.adaptive import HinfConfig
 from cosim.errors import ConfigError
 
 
@@ -105,9 +106,21 @@ def _gain_scheduled(scenario, kind, q, plant):
     return law, models[0][0], models[0][1]
 
 
+def _hinf(scenario, kind, q, plant):
+    from lbkan_fmu.linear.hinf import hinf_law
+
+    A, B, f_op, x_op = linear_model(scenario, plant, q.x_op)
+    try:
+        law = hinf_law(A, B, scenario.run.step, q.bandwidth, q.margin, q.effort, q.shift, q.feedforward, f_op, x_op,
+                       name=kind)
+    except ConfigError as exc:
+        raise ConfigError(f"{scenario.source}: controller.{kind}: {str(exc).removeprefix('hinf: ')}") from None
+    return law, A, B
+
+
 #: The design of each rival's config table.
 DESIGNS = {cfgs.LQIConfig: _lqi, cfgs.PIDConfig: _pid, cfgs.PlaceConfig: _place,
-           cfgs.GainScheduledConfig: _gain_scheduled}
+           cfgs.GainScheduledConfig: _gain_scheduled, HinfConfig: _hinf}
 
 
 def build_rival(scenario, kind: str, plant):
