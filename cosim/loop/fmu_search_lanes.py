@@ -25,10 +25,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from cosim.loop.search_lanes import add_costs, block_control, block_result, block_start, loop_kernel, park_diverged
+from cosim.loop.search_lanes import add_costs, block_head, block_result, block_start, loop_kernel, park_diverged
 from cosim.loop.reference import SinusoidParams
 from lbkan_fmu.jit import inline_kernel, step_kernel
-from lbkan_fmu.networks.kan_batch import kan_batch_arrays
+from lbkan_fmu.networks.kan_batch import kan_batch_arrays, kan_batch_lb_step
 from plants.fmu.compiled import FMUKernelPlan
 from plants.fmu.step_kernels import cs_step, measured_state, read_drift_at
 
@@ -149,5 +149,9 @@ def _kan_fmu_block_steps(thT, loop, lanes, kb, block_lanes, xd, xd_dot, state):
     :func:`cosim.loop.search_lanes.block_costs`' steps."""
     x, e, u, phi, f, acc, alive = block_lanes
     for k in range(loop.n_steps):
-        t = block_control(k, loop, thT, kb, state, x, xd, xd_dot, e, u, phi)
+        t = block_head(k, loop, xd, xd_dot, thT, kb.vec)
+        # The KAN's batched step by name, not through search_lanes.batch_lb_step: inlined here, with this
+        # loop's record (FMUSearchLoop), that overload gave costs far from the built-in plant's
+        # (tests/test_fmu_search.py; the cause not yet found), and this block is KAN only.
+        kan_batch_lb_step(x, xd, xd_dot, thT, loop.ip, loop.fp, loop.gains, loop.h, kb, e, u, phi)
         _fmu_tail(t, loop.h, x, u, f, phi, thT, state, kb.vec, acc, alive, lanes)

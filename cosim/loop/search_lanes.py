@@ -117,7 +117,7 @@ def block_result(lanes, h):
 
 
 @inline_kernel
-def _block_head(k, loop, xd, xd_dot, thT, vec):
+def block_head(k, loop, xd, xd_dot, thT, vec):
     """The part of step ``k`` before the controller: its time ``t0 + k h`` (returned), the reference shared
     by all lanes, and every :data:`SYNC_EVERY` steps the re-sum of the ``‖θ̂‖²`` estimates."""
     t = loop.t0 + k * loop.h
@@ -216,8 +216,8 @@ def block_start(loop, C, state_rows):
 
 @inline_kernel
 def block_control(k, loop, thT, nb, state, x, xd, xd_dot, e, u, phi):
-    """Step ``k`` of a block up to the plant: :func:`_block_head` and the network's batched step; its time."""
-    t = _block_head(k, loop, xd, xd_dot, thT, nb.vec)
+    """Step ``k`` of a block up to the plant: :func:`block_head` and the network's batched step; its time."""
+    t = block_head(k, loop, xd, xd_dot, thT, nb.vec)
     batch_lb_step(nb, x, xd, xd_dot, thT, state, loop, e, u, phi)
     return t
 
