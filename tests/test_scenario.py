@@ -97,7 +97,7 @@ def test_missing_and_unreadable_files(tmp_path):
     ({"run__duration": 0.0001}, "run.duration: must be at least one step"),
     ({"run__duration": float("inf")}, "run.duration: expected a finite number"),
     ({"run__record_every": 0}, "run.record_every: expected an integer >= 1"),
-    ({"controller__kind": "pid"}, "controller.kind: expected one of"),
+    ({"controller__kind": "nope"}, "controller.kind: expected one of"),
 ])
 def test_overrides_go_through_the_same_checks_as_files(override, fragment):
     with pytest.raises(ConfigError) as info:

@@ -32,6 +32,8 @@ class LawController:
     law : LinearLaw
     margins : dict or None
         Per-channel gain and phase margins of the design (set by the design modules), for the summary.
+    u : ndarray, shape (n,)
+        The law's last ``v`` (the buffer ``step`` returns and a compiled loop fills).
     """
 
     def __init__(self, law: LinearLaw):
@@ -41,7 +43,8 @@ class LawController:
         self.margins = None
         n, nz = law.n, law.nz
         self._z = law.z0.copy()
-        self._e, self._v, self._phi = np.empty(n), np.empty(n), np.zeros(n)
+        self._e, self._v, self._phi = np.empty(n), np.zeros(n), np.zeros(n)
+        self.u = self._v        # the law's output buffer, as LyapunovController's: where a compiled loop writes v
         self._ip, self._fp = pack(law)
         self._work = np.zeros(_work_size(n, nz))
         self._ready = self._stepped = False
