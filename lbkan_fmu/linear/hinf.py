@@ -29,6 +29,7 @@ map to ``e^{λh} ≈ 0`` instead of Tustin's ``≈ −1``).  With ``K_d = (A_k, 
 from __future__ import annotations
 
 import importlib
+import warnings
 
 import numpy as np
 
@@ -136,7 +137,11 @@ def design_hinf(A, B, bandwidth: float, margin: float, effort: float, shift: flo
     W1, W2 = weights(n, bandwidth, margin, effort)
     G_shift = control.ss(A - shift * np.eye(n), B, np.eye(n), np.zeros((n, n)))
     try:
-        K, _, (gamma, _) = control.mixsyn(G_shift, W1, W2, None)
+        with warnings.catch_warnings():
+            # python-control's augw builds the generalised plant with its own deprecated connect(): its
+            # FutureWarning is about python-control's code, not the user's scenario.
+            warnings.filterwarnings("ignore", message="connect\\(\\) is deprecated", category=FutureWarning)
+            K, _, (gamma, _) = control.mixsyn(G_shift, W1, W2, None)
     except Exception as exc:            # slycot's SlycotArithmeticError / ValueError: no admissible solution
         # slycot's messages span lines (a matrix drawn in ASCII): one line of its words.
         words = " ".join(w for w in str(exc).replace("::", " ").split() if w not in ("|",)) or type(exc).__name__
