@@ -25,11 +25,10 @@ import numpy as np
 from lbkan_fmu.jit import inline_kernel, interpreted, kernel, step_kernel
 
 from lbkan_fmu.errors import ConfigError
+from plants.builtin import EULER, INTEGRATORS, RK4, BuiltinPlant, integrator_code  # noqa: F401
 from plants.disturbance import PAPER, DisturbanceParams, disturbance_into, paper
 from plants.rk4 import euler_update, rk4_stepper
 
-EULER, RK4 = 0, 1
-INTEGRATORS = {"euler": EULER, "rk4": RK4}
 
 
 @inline_kernel
@@ -204,7 +203,7 @@ def advance_with(t, h, x, u, pp, work, pt):
     advance_known(t, h, x, u, f, pp, work, pt)
 
 
-class FourStatePlant:
+class FourStatePlant(BuiltinPlant):
     """The paper plant behind the :class:`plants.Plant` contract.
 
     Parameters
@@ -219,61 +218,30 @@ class FourStatePlant:
         Any other disturbance (4 channels); ``d_amp``, ``d_freq`` are then unused.
     """
 
+    n = 4
+    label = "four-state plant"
     input_names = ("u1", "u2", "u3", "u4")
     output_names = ("x1", "x2", "x3", "x4")
 
     def __init__(self, x0=(0.0, 0.0, 0.0, 0.0), integrator: str = "rk4", n_substeps: int = 1,
                  d_amp: float = 0.1, d_freq: float = 0.5, disturbance: DisturbanceParams | None = None):
-        if integrator not in INTEGRATORS:
-            raise ConfigError(f"plant integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
-        if int(n_substeps) < 1:
-            raise ConfigError(f"plant n_substeps must be >= 1, got {n_substeps}")
-        self.x0 = self._state(x0)
+        code, self.n_substeps = integrator_code(integrator, n_substeps)
         self.integrator = integrator
-        self.n_substeps = int(n_substeps)
         self.d_amp = float(d_amp)
         self.d_freq = float(d_freq)
         self.disturbance = paper(4, self.d_amp, self.d_freq) if disturbance is None else disturbance
-        self.params = PlantParams(self.d_amp, self.d_freq, INTEGRATORS[integrator], self.n_substeps,
-                                  self.disturbance)
-        self._x = np.zeros(4)
+        self.params = PlantParams(self.d_amp, self.d_freq, code, self.n_substeps, self.disturbance)
         self._work, self._pt = interpreted(scratch)(1)      # interpreted: no machine code to load (jit.interpreted)
-        self._live = False
-        self._closed = False
+        self._start(x0)
 
-    @staticmethod
-    def _state(x0) -> np.ndarray:
-        x0 = np.array(x0, dtype=float, copy=True)
-        if x0.shape != (4,) or not np.all(np.isfinite(x0)):
-            raise ConfigError(f"four-state plant x0 must be 4 finite numbers, got {x0.tolist()}")
-        return x0
-
-    def reset(self, x0=None) -> np.ndarray:
-        if self._closed:
-            raise RuntimeError("FourStatePlant: reset() after close()")
-        self._x[:] = self.x0 if x0 is None else self._state(x0)
-        self._live = True
-        return self._x.copy()
-
-    def step(self, t: float, h: float, u) -> np.ndarray:
-        if not self._live:
-            raise RuntimeError("FourStatePlant: step() before reset() or after close()")
+    def advance(self, t: float, h: float, u) -> None:
         p = self.params
         if p.dist.kind == PAPER:        # scalars: numba types a named tuple of arrays slowly, every step
             advance(t, h, self._x, u, p.d_amp, p.d_freq, p.integrator, p.n_sub, self._work, self._pt)
         else:
             advance_with(t, h, self._x, u, p, self._work, self._pt)
-        return self._x
-
-    def set_x(self, x) -> None:
-        """Overwrite the current state (after a compiled loop advanced a copy of it)."""
-        self._x[:] = x
 
     def drift(self, y) -> np.ndarray:
         out = np.empty(4)
         drift(np.asarray(y, dtype=float), out)
         return out
-
-    def close(self) -> None:
-        self._live = False
-        self._closed = True

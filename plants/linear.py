@@ -23,11 +23,10 @@ import numpy as np
 
 from lbkan_fmu.errors import ConfigError
 from lbkan_fmu.jit import inline_kernel, kernel
+from plants.builtin import EULER, INTEGRATORS, RK4, BuiltinPlant, integrator_code  # noqa: F401
 from plants.disturbance import DisturbanceParams, disturbance_into, paper
 from plants.rk4 import euler_update, rk4_stepper
 
-EULER, RK4 = 0, 1
-INTEGRATORS = {"euler": EULER, "rk4": RK4}
 
 
 class LinearParams(NamedTuple):
@@ -104,7 +103,7 @@ def _matrix(m, name: str, n: int | None = None) -> np.ndarray:
     return m
 
 
-class LinearPlant:
+class LinearPlant(BuiltinPlant):
     """``ẋ = A x + B u + d(t)``, ``d(t) = d_amp cos(d_freq t)`` on every component unless ``disturbance``.
 
     Parameters
@@ -121,57 +120,27 @@ class LinearPlant:
         Any other disturbance (n channels); ``d_amp``, ``d_freq`` are then unused.
     """
 
+    label = "linear plant"
+
     def __init__(self, a, b, x0=None, integrator: str = "rk4", n_substeps: int = 1, d_amp: float = 0.1,
                  d_freq: float = 0.5, disturbance: DisturbanceParams | None = None):
-        if integrator not in INTEGRATORS:
-            raise ConfigError(f"plant integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
-        if int(n_substeps) < 1:
-            raise ConfigError(f"plant n_substeps must be >= 1, got {n_substeps}")
+        code, self.n_substeps = integrator_code(integrator, n_substeps)
         self.a = _matrix(a, "a")
-        n = self.a.shape[0]
+        n = self.n = self.a.shape[0]
         self.b = _matrix(b, "b", n)
         if np.linalg.cond(self.b) > 1e12:
             raise ConfigError("linear plant b: expected an invertible matrix (u = B⁻¹ v), got a singular one")
         self.input_names = tuple(f"u{i + 1}" for i in range(n))
         self.output_names = tuple(f"x{i + 1}" for i in range(n))
-        self.x0 = self._state(np.zeros(n) if x0 is None else x0)
         self.integrator = integrator
-        self.n_substeps = int(n_substeps)
         self.d_amp, self.d_freq = float(d_amp), float(d_freq)
         self.disturbance = paper(n, self.d_amp, self.d_freq) if disturbance is None else disturbance
-        self.params = LinearParams(self.a, self.b, self.disturbance, INTEGRATORS[integrator], self.n_substeps)
-        self._x = np.zeros(n)
+        self.params = LinearParams(self.a, self.b, self.disturbance, code, self.n_substeps)
         self._work = np.zeros((7, n))
-        self._live = False
-        self._closed = False
+        self._start(np.zeros(n) if x0 is None else x0)
 
-    def _state(self, x0) -> np.ndarray:
-        x0 = np.array(x0, dtype=float, copy=True)
-        n = self.a.shape[0]
-        if x0.shape != (n,) or not np.all(np.isfinite(x0)):
-            raise ConfigError(f"linear plant x0 must be {n} finite numbers, got {np.ravel(x0).tolist()}")
-        return x0
-
-    def reset(self, x0=None) -> np.ndarray:
-        if self._closed:
-            raise RuntimeError("LinearPlant: reset() after close()")
-        self._x[:] = self.x0 if x0 is None else self._state(x0)
-        self._live = True
-        return self._x.copy()
-
-    def step(self, t: float, h: float, u) -> np.ndarray:
-        if not self._live:
-            raise RuntimeError("LinearPlant: step() before reset() or after close()")
+    def advance(self, t: float, h: float, u) -> None:
         linear_advance(float(t), float(h), self._x, np.asarray(u, dtype=float), self.params, self._work)
-        return self._x
-
-    def set_x(self, x) -> None:
-        """Overwrite the current state (after a compiled loop advanced a copy of it)."""
-        self._x[:] = x
 
     def drift(self, y) -> np.ndarray:
         return self.a @ np.asarray(y, dtype=float)
-
-    def close(self) -> None:
-        self._live = False
-        self._closed = True

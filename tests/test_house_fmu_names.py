@@ -28,6 +28,8 @@ SHARED = {
                     "each package's contract: the Controller's in lbkan_fmu, the Plant's in plants"),
     "errors.py": ({"lbkan_fmu/errors.py", "cosim/errors.py"},
                   "cosim.errors is lbkan_fmu.errors as cosim sees it (the same classes, + UsageError)"),
+    "disturbance.py": ({"cosim/config/disturbance.py", "plants/disturbance.py"},
+                       "the [disturbance] table, and the d(t) the plants evaluate at their stage times"),
     "controller.py": ({"lbkan_fmu/controller.py", "lbkan_fmu/linear/controller.py"},
                       "the controller of each family in its own package: the Lyapunov-based one, the linear rivals"),
 }

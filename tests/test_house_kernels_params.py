@@ -23,9 +23,8 @@ SECTION = "## Kernels with more than 12 parameters"
 NUMBA = {"kernel", "inline_kernel", "step_kernel", "disjoint_step_kernel", "vector_kernel", "loop_kernel", "njit",
          "jit", "numba.njit", "numba.jit"}
 
-#: Functions over the limit that are not kernels, in modules other sessions own (issue 30, left open there):
-#: named here so that a new one fails, and so that this entry fails once they are fixed (then delete it).
-NOT_YET = {"plants/fmu/plant.py:FMUPlant.__init__": 17, "cosim/loop/observers.py:Recorder.__init__": 13}
+#: Functions over the limit that are not kernels: none (FMUPlant and the Recorder take records now).
+NOT_YET: dict = {}
 
 
 def _count(node: ast.FunctionDef) -> int:

@@ -7,7 +7,7 @@ from cosim.config import scenario as sc
 from cosim.run.runner import execute
 from lbkan_fmu.actuation import Actuation
 from lbkan_fmu.control_step import control_step, control_step_actuated
-from lbkan_fmu.linear import rivals
+from lbkan_fmu.linear import rival_designs as rivals
 from lbkan_fmu.linear.form import LinearLaw
 from lbkan_fmu.linear.margins import channel_margins
 from lbkan_fmu.linear.shell import LawController

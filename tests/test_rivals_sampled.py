@@ -96,7 +96,7 @@ def test_poles_that_cannot_be_placed(tmp_path, capsys):
 def test_an_uncontrollable_mode_cannot_be_placed():
     """B of rank 1 in v: the mode it does not reach keeps its eigenvalue, so the poles are refused."""
     from lbkan_fmu.errors import ConfigError
-    from lbkan_fmu.linear import rivals
+    from lbkan_fmu.linear import rival_designs as rivals
 
     A, B = np.diag([-1.0, 2.0]), np.array([[1.0, 0.0], [0.0, 0.0]])
     with pytest.raises(ConfigError, match=r"^place\.poles: the poles \[-2\.0, -3\.0\] cannot be placed"):

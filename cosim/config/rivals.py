@@ -1,6 +1,6 @@
 """``[controller.lqi]``, ``[controller.pid]``, ``[controller.place]``, ``[controller.gain_scheduled]``: the linear rivals.
 
-Each is designed once from the plant's linearisation (:mod:`lbkan_fmu.linear.rivals`; the rules
+Each is designed once from the plant's linearisation (:mod:`lbkan_fmu.linear.rival_designs`; the rules
 in docs/guide/rivals.md).  Values that depend on the plant's size (one value or one per state) are
 checked when the controller is built.
 """

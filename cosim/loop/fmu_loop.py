@@ -24,7 +24,7 @@ from lbkan_fmu.control_step import control_step, control_step_actuated
 from lbkan_fmu.lyapunov import unpack
 
 from cosim.loop.divergence import state_diverged
-from cosim.loop.observers import accumulate_step, first_marks, record_common, record_row
+from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_row
 from cosim.loop.reference import reference_into
 from plants.disturbance import DisturbanceParams, disturbance_into, inject_into, measured_into
 from plants.fmu.step_kernels import R_NWARN, measured_state, plant_step, read_drift

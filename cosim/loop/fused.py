@@ -21,7 +21,8 @@ from lbkan_fmu.jit import kernel, step_kernel
 from cosim.loop import stop
 from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
 from cosim.loop.divergence import state_diverged
-from cosim.loop.observers import Recorder, accumulate_step, first_marks, record_common, record_row
+from cosim.loop.observers import Recorder
+from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_row
 from cosim.loop.reference import reference_into
 from lbkan_fmu.control_step import control_step
 from lbkan_fmu.lyapunov import unpack

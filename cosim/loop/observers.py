@@ -22,145 +22,18 @@ control effort ``∫‖u‖² dt ≈ h Σ_k ‖u_k‖²`` (``u_k`` held over ste
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 
+from cosim.loop.record_kernels import (E2, E2_SS, F2, F2_SS, N_SS, THETA_MAX, TV, U2, U_LAST,  # noqa: F401
+                                      RecorderArrays, accumulate, accumulate_step, first_marks, record_common,
+                                      record_row)
 from cosim.loop.recording import RecordingPlan, record_sizes
-from lbkan_fmu.jit import inline_kernel, interpreted
+from lbkan_fmu.jit import interpreted
 from plants.disturbance import disturbance_at
 
-#: Slots of ``Recorder.acc``: sums of ‖e‖², ‖f−Φ̂‖², the same in the steady
-#: window, the number of steady samples, max ‖θ̂‖ over all steps, and the sum of ‖u‖².
-E2, F2, E2_SS, F2_SS, N_SS, THETA_MAX, U2 = range(7)
-#: Rows of ``Recorder.u_var`` (2, n_u): the total variation of each input so far, and its last value.
-TV, U_LAST = 0, 1
-
-
-@inline_kernel
-def accumulate(acc, k, k_steady, e2, f2, tn):
-    """Add one sample's ``‖e‖²``, ``‖f − Φ̂‖²`` (NaN without a drift) and ``‖θ̂‖`` to the metric sums ``acc``.
-
-    The one definition of the sums, for the compiled loops and (interpreted) the :class:`Recorder`.
-    """
-    acc[E2] += e2
-    acc[F2] += f2
-    if k >= k_steady:
-        acc[E2_SS] += e2
-        acc[F2_SS] += f2
-        acc[N_SS] += 1
-    if tn > acc[THETA_MAX]:
-        acc[THETA_MAX] = tn
-
-
-_accumulate = interpreted(accumulate)
-
-
-@inline_kernel
-def accumulate_step(acc, e_peak, u_var, k, k_steady, e, u):
-    """Add sample ``k``'s per-channel figures: ``e_peak[i] = max |e_i|`` over the steady window
-    (``k ≥ k_steady``), ``acc[U2] += ‖u‖²`` (a plain sum over the inputs in order), and per input
-    ``u_var[TV, i] += |u_i − u_var[U_LAST, i]|`` (from ``k = 1`` on), ``u_var[U_LAST, i] = u_i``.
-
-    The one definition, for the compiled loops and (interpreted) the :class:`Recorder`: per
-    channel the same IEEE operations in the same order, so every loop gives the same numbers bit
-    for bit from the same samples.  ``e`` (n,) is ``x − xd``, ``u`` (n_u,) the applied input the
-    Recorder records.  A NaN ``e_i`` leaves ``e_peak[i]`` as it was.
-    """
-    if k >= k_steady:
-        for i in range(e.shape[0]):
-            a = abs(e[i])
-            if a > e_peak[i]:
-                e_peak[i] = a
-    s = 0.0
-    for i in range(u.shape[0]):
-        s += u[i] * u[i]
-        if k > 0:
-            u_var[TV, i] += abs(u[i] - u_var[U_LAST, i])
-        u_var[U_LAST, i] = u[i]
-    acc[U2] += s
-
-
-_accumulate_step = interpreted(accumulate_step)
-
-
-@inline_kernel
-def first_marks(rec, k_begin, marks):
-    """``marks = [next row's step, next snapshot's step]`` from ``k_begin`` on, for :func:`record_common`."""
-    marks[0] = -(-k_begin // rec.every) * rec.every
-    marks[1] = -(-k_begin // rec.snapshot_every) * rec.snapshot_every
-
-
-@inline_kernel
-def record_common(rec, marks, k, t, n_steps, row_base, snap_base, e2, f2, tn, theta, ranges):
-    """A compiled loop's sample ``k`` into ``rec`` (:class:`RecorderArrays`): the metric sums, the θ̂
-    snapshot when one is due, and ``t``, ``‖θ̂‖`` of a row when one is due; return the row (-1: none).
-
-    The steps of the next row and snapshot are counted up in ``marks``
-    (:func:`first_marks`) instead of two integer divisions a step; the caller
-    writes the row's state columns, which differ between loops.
-    """
-    accumulate(rec.acc, k, rec.k_steady, e2, f2, tn)
-    if k == marks[1] or k == n_steps - 1:
-        if k == marks[1]:
-            s = k // rec.snapshot_every - snap_base
-            marks[1] += rec.snapshot_every
-        else:
-            s = rec.snap_t.shape[0] - 1
-        rec.snap_t[s] = t
-        # Element loops, not slice copies: no shape checks with their error paths in the loop's code.
-        for i in range(theta.shape[0]):
-            rec.snap_theta[s, i] = theta[i]
-        for i in range(ranges.shape[0]):
-            for q in range(ranges.shape[1]):
-                rec.snap_ranges[s, i, q] = ranges[i, q]
-    if k != marks[0]:
-        return -1
-    marks[0] += rec.every
-    r = k // rec.every - row_base
-    rec.t[r] = t
-    rec.theta_norm[r] = tn
-    return r
-
-
-@inline_kernel
-def record_row(rec, r, x, xd, e, phi):
-    """Row ``r`` of a compiled loop's state columns every loop has: ``x``, ``xd``, ``e``, ``Φ̂`` (n,)."""
-    for i in range(x.shape[0]):
-        rec.x[r, i] = x[i]
-        rec.xd[r, i] = xd[i]
-        rec.e[r, i] = e[i]
-        rec.phi_hat[r, i] = phi[i]
-
-
-class RecorderArrays(NamedTuple):
-    """A :class:`Recorder`'s arrays and strides, as a compiled loop fills them (same meaning as there).
-
-    ``every`` and ``k_steady`` (int); rows ``t``, ``theta_norm`` (R,) and
-    ``x, xd, u, e, f, phi_hat`` (R, n); ``acc`` (7,); ``e_peak`` (n,) and ``u_var`` (2, n_u)
-    (:func:`accumulate_step`); ``snapshot_every``;
-    ``snap_t`` (S,), ``snap_theta`` (S, p), ``snap_ranges`` (S, 2, n_nodes);
-    ``d`` (R, n) the disturbance ``d(t_k)`` (0 rows when the Recorder has none).
-    """
-
-    every: int
-    k_steady: int
-    t: np.ndarray
-    x: np.ndarray
-    xd: np.ndarray
-    u: np.ndarray
-    e: np.ndarray
-    f: np.ndarray
-    phi_hat: np.ndarray
-    theta_norm: np.ndarray
-    acc: np.ndarray
-    e_peak: np.ndarray
-    u_var: np.ndarray
-    snapshot_every: int
-    snap_t: np.ndarray
-    snap_theta: np.ndarray
-    snap_ranges: np.ndarray
-    d: np.ndarray
+# The Recorder runs the loops' kernels interpreted: the generic loop loads no machine code for them.
+_accumulate, _accumulate_step = interpreted(accumulate), interpreted(accumulate_step)
 
 
 class Recorder:

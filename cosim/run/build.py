@@ -128,8 +128,8 @@ def _build_constant(scenario: sc.Scenario, kind: str, rng, theta0, plant):
 
 
 def _build_linear(scenario: sc.Scenario, kind: str, rng, theta0, plant):
-    """A linear rival (:func:`cosim.run.rivals.build_rival`) or the LQR, with its margins."""
-    from cosim.run.rivals import build_rival, lqr_margins
+    """A linear rival (:func:`cosim.run.build_rivals.build_rival`) or the LQR, with its margins."""
+    from cosim.run.build_rivals import build_rival, lqr_margins
 
     ctrl = build_rival(scenario, kind, plant)
     if ctrl is None:

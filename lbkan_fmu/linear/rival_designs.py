@@ -1,7 +1,7 @@
 """The linear rivals' designs (issue 26): each returns a :class:`~lbkan_fmu.linear.form.LinearLaw`.
 
 Every design takes the plant's continuous linearisation as seen in ``v`` (``ė ≈ A e + B v``,
-:func:`lbkan_fmu.linear.models.model_for_plant`) and the LQR's feedforward choices
+:func:`lbkan_fmu.linear.design_model.model_for_plant`) and the LQR's feedforward choices
 (``"xd_dot"``, or ``"model"`` with ``f_lin(x) = b0 + A x``).  Controller states are discretised by
 zero-order hold at the control step ``h`` (``e`` held over the step, what the loop does): an
 integrator ``ż = e`` becomes ``z ← z + h e``, a derivative filter ``ẋ_f = N (e − x_f)`` becomes

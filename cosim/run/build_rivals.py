@@ -2,7 +2,7 @@
 
 :func:`linear_model` is the one linearisation every one of them starts from (the plant as seen
 in ``v``, through its input map, like the LQR's); the design rules are in
-:mod:`lbkan_fmu.linear.rivals`.  The builder of each config table is found by the table's type,
+:mod:`lbkan_fmu.linear.rival_designs`.  The builder of each config table is found by the table's type,
 so no kind is named here.  Each controller carries its per-channel margins
 (:mod:`lbkan_fmu.linear.margins`) for the summary.
 """
@@ -17,8 +17,8 @@ from cosim.errors import ConfigError
 
 
 def linear_model(scenario, plant, x_op=()):
-    """``(A, B, f_op, x_op)`` of ``plant`` at ``x_op`` seen in ``v`` (:func:`lbkan_fmu.linear.models.model_for_plant`)."""
-    from lbkan_fmu.linear.models import model_for_plant
+    """``(A, B, f_op, x_op)`` of ``plant`` at ``x_op`` seen in ``v`` (:func:`lbkan_fmu.linear.design_model.model_for_plant`)."""
+    from lbkan_fmu.linear.design_model import model_for_plant
 
     act = scenario.plant.actuation()
     if not act.identity:        # designed on the plant as seen in v, like every controller's output
@@ -38,7 +38,7 @@ def _key(scenario, kind: str, key: str) -> str:
 
 
 def _lqi(scenario, kind, q, plant):
-    from lbkan_fmu.linear import rivals
+    from lbkan_fmu.linear import rival_designs as rivals
 
     A, B, f_op, x_op = linear_model(scenario, plant, q.x_op)
     n = A.shape[0]
@@ -47,7 +47,7 @@ def _lqi(scenario, kind, q, plant):
 
 
 def _pid(scenario, kind, q, plant):
-    from lbkan_fmu.linear import rivals
+    from lbkan_fmu.linear import rival_designs as rivals
 
     A, B, f_op, x_op = linear_model(scenario, plant, q.x_op)
     n = A.shape[0]
@@ -62,7 +62,7 @@ def _pid(scenario, kind, q, plant):
 
 
 def _place(scenario, kind, q, plant):
-    from lbkan_fmu.linear import rivals
+    from lbkan_fmu.linear import rival_designs as rivals
 
     A, B, f_op, x_op = linear_model(scenario, plant, q.x_op)
     poles = q.poles if q.poles else rivals.bandwidth_poles(A.shape[0], q.bandwidth)
@@ -84,7 +84,7 @@ def schedule_range(scenario, index: int) -> tuple[float, float]:
 
 
 def _gain_scheduled(scenario, kind, q, plant):
-    from lbkan_fmu.linear import rivals
+    from lbkan_fmu.linear import rival_designs as rivals
 
     n = scenario.plant.n
     if q.index >= n:
