@@ -22,6 +22,16 @@ class ConfigError(LbkanError, ValueError):
     """
 
 
+def require(checks, prefix: str) -> None:
+    """Raise ``ConfigError(f"{prefix}: {message}")`` for the first ``(ok, message)`` of ``checks`` not ok.
+
+    A design's or a table's checks as one table of conditions and their one-line messages.
+    """
+    for ok, message in checks:
+        if not ok:
+            raise ConfigError(f"{prefix}: {message}")
+
+
 class RunError(LbkanError, RuntimeError):
     """A run could not complete: a plant error, a crash, divergence."""
 

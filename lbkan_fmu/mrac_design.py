@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lbkan_fmu.errors import ConfigError
+from lbkan_fmu.errors import ConfigError, require
 
 #: ``‖Θ‖² ≥ ON_BALL·θ̄²`` counts as on the ball (:mod:`lbkan_fmu.mrac_kernels`, which takes it from here).
 ON_BALL = 1.0 - 1e-12
@@ -73,14 +73,14 @@ class MRACDesign:
         for key in ("bm", "b"):
             if np.linalg.matrix_rank(getattr(self, key)) < n:
                 raise ConfigError(f"mrac: {key}: must be invertible, got a singular matrix")
-        if not (np.allclose(self.q, self.q.T) and np.min(np.linalg.eigvalsh(self.q)) > 0):
-            raise ConfigError("mrac: q: must be symmetric positive definite")
-        if len(self.gammas) != 3 or not all(g > 0 for g in self.gammas):
-            raise ConfigError(f"mrac: gammas: must be 3 numbers > 0 (γx, γr, γθ), got {list(self.gammas)}")
-        if not self.theta_bar > 0:
-            raise ConfigError(f"mrac: theta_bar: must be > 0, got {self.theta_bar}")
-        if self.regressor not in REGRESSORS:
-            raise ConfigError(f"mrac: regressor: must be one of {list(REGRESSORS)}, got {self.regressor!r}")
+        require((
+            (np.allclose(self.q, self.q.T) and np.min(np.linalg.eigvalsh(self.q)) > 0,
+             "q: must be symmetric positive definite"),
+            (len(self.gammas) == 3 and all(g > 0 for g in self.gammas),
+             f"gammas: must be 3 numbers > 0 (γx, γr, γθ), got {list(self.gammas)}"),
+            (self.theta_bar > 0, f"theta_bar: must be > 0, got {self.theta_bar}"),
+            (self.regressor in REGRESSORS, f"regressor: must be one of {list(REGRESSORS)}, got {self.regressor!r}"),
+        ), "mrac")
 
     @property
     def n(self) -> int:

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lbkan_fmu.errors import ConfigError
+from lbkan_fmu.errors import ConfigError, require
 
 FEEDFORWARDS = ("xd_dot", "model")
 ANTI_WINDUPS = ("freeze", "back-calculation", "none")
@@ -111,16 +111,16 @@ class LinearLaw:
         object.__setattr__(self, "integrator_channel", ic)
         z0 = np.zeros(nz) if self.z0 is None else np.asarray(self.z0, dtype=float).reshape(nz)
         object.__setattr__(self, "z0", z0)
-        if np.any(np.diff(self.s_grid) <= 0):
-            raise ConfigError(f"{self.name}: the schedule points must increase strictly")
-        if not 0 <= self.schedule_index < n:
-            raise ConfigError(f"{self.name}: schedule_index must be in [0, {n}), got {self.schedule_index}")
-        if self.anti_windup not in ANTI_WINDUPS:
-            raise ConfigError(f"{self.name}: anti_windup must be one of {list(ANTI_WINDUPS)}, got {self.anti_windup!r}")
-        if self.feedforward not in FEEDFORWARDS:
-            raise ConfigError(f"{self.name}: feedforward must be one of {list(FEEDFORWARDS)}, got {self.feedforward!r}")
-        if not self.h > 0:
-            raise ConfigError(f"{self.name}: the control step h must be > 0, got {self.h}")
+        checks = (
+            (not np.any(np.diff(self.s_grid) <= 0), "the schedule points must increase strictly"),
+            (0 <= self.schedule_index < n, f"schedule_index must be in [0, {n}), got {self.schedule_index}"),
+            (self.anti_windup in ANTI_WINDUPS,
+             f"anti_windup must be one of {list(ANTI_WINDUPS)}, got {self.anti_windup!r}"),
+            (self.feedforward in FEEDFORWARDS,
+             f"feedforward must be one of {list(FEEDFORWARDS)}, got {self.feedforward!r}"),
+            (self.h > 0, f"the control step h must be > 0, got {self.h}"),
+        )
+        require(checks, self.name)
 
     @property
     def n(self) -> int:
