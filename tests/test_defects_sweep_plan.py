@@ -2,6 +2,7 @@
 its progress; the groups of axes it checks together are those the scenario's checks couple."""
 
 import dataclasses
+import inspect
 import subprocess
 import sys
 
@@ -98,6 +99,8 @@ class _Spy:
         path = f"{self._path}.{name}" if self._path else name
         if dataclasses.is_dataclass(value):
             return _Spy(value, path, self._seen)
+        if inspect.ismethod(value) and value.__self__ is self._obj:     # a table's own check: record its reads
+            return value.__func__.__get__(self)
         self._seen.add(path)
         return value
 

@@ -66,16 +66,24 @@ class DisturbanceConfig:
             need(len(v) in (1, n), key, f"expected 1 or {n} values (one per channel), got {len(v)}")
 
 
+def check_aliases(dist: DisturbanceConfig, plant) -> bool:
+    """The old ``[plant] d_amp``, ``d_freq`` are in use (on a built-in plant); a FieldError naming the key
+    when a ``[disturbance]`` table is given too.  Reads ``plant.d_amp``, ``d_freq``, ``kind`` and ``dist``."""
+    aliased = (plant.d_amp, plant.d_freq) != (0.1, 0.5)
+    if aliased and plant.kind != "fmu":
+        key = "plant.d_amp" if plant.d_amp != 0.1 else "plant.d_freq"
+        need(dist == DisturbanceConfig(), key, "the old disturbance keys d_amp, d_freq and a [disturbance] table "
+                                               "are given together: keep [disturbance] (kind = \"paper\", "
+                                               "amplitude, frequency)")
+        return True
+    return False
+
+
 def resolve(dist: DisturbanceConfig, plant, source: str = "", warn: bool = False) -> DisturbanceConfig:
     """The disturbance a run applies: ``kind`` filled in for the plant, the old ``[plant] d_amp``,
     ``d_freq`` taken as ``"paper"`` (a FieldError when a ``[disturbance]`` is given too; with ``warn``
     a warning, once per ``source``, that they are old names)."""
-    default = DisturbanceConfig()
-    aliased = (plant.d_amp, plant.d_freq) != (0.1, 0.5)
-    if aliased and plant.kind != "fmu":
-        key = "plant.d_amp" if plant.d_amp != 0.1 else "plant.d_freq"
-        need(dist == default, key, "the old disturbance keys d_amp, d_freq and a [disturbance] table are given "
-                                   "together: keep [disturbance] (kind = \"paper\", amplitude, frequency)")
+    if check_aliases(dist, plant):
         if warn and source not in _said:
             _said.add(source)
             _log.warning("%s: [plant] d_amp, d_freq are old names: write [disturbance] kind = \"paper\", "

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from cosim.config.controllers import (MAX_GRID, MAX_LAYERS, MAX_PARAMS, MAX_WIDTH, ControllerConfig,  # noqa: F401
                                       DNNConfig, KANConfig, LQRConfig, LSTMConfig, kinds_with_widths, need_widths)
-from cosim.config.disturbance import DisturbanceConfig, resolve as resolve_disturbance
+from cosim.config.disturbance import DisturbanceConfig, check_aliases as check_disturbance_aliases, resolve as resolve_disturbance
 from cosim.config.plant import MAX_SUBSTEPS, PlantConfig  # noqa: F401  (re-exported)
 from cosim.config.reference import ReferenceConfig  # noqa: F401  (re-exported)
 from cosim.config.schema import FieldError, build, need
@@ -110,7 +110,7 @@ class Scenario:
             self.disturbance.check(n)
         except FieldError as exc:
             raise FieldError(f"disturbance.{exc.key}", str(exc)) from None
-        self.applied_disturbance()
+        check_disturbance_aliases(self.disturbance, self.plant)
         try:
             self.run.noise_sigma(n)
         except FieldError as exc:

@@ -41,8 +41,10 @@ _log = logging.getLogger("cosim.config.sweep")
 
 #: What the checks across tables read (keep in step with ``Scenario.__post_init__``, ``_follow_plant`` and
 #: ``unused_settings``; tests/test_defects_sweep_plan.py records the reads of the first).
-SCENARIO_READS = ("plant", "controller.kind", "controller.fmu", "controller.lbkan.widths",
-                  "controller.lbdnn.widths", "controller.lqr")
+SCENARIO_READS = ("plant", "reference.kind", "reference.times", "reference.levels", "reference.slopes",
+                  "reference.square_amplitude", "reference.file", "disturbance", "run.measurement_noise",
+                  "controller.kind", "controller.fmu", "controller.lbkan.widths", "controller.lbdnn.widths",
+                  "controller.lqr")
 #: The axis that gives each run's seed (it wins over ``--seed``; more seeds per point with it are refused).
 SEED_AXIS = "run.seed"
 #: Above this many points the planner reports its progress.

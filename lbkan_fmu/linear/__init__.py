@@ -13,12 +13,23 @@ The package takes a model, never a plant module: it imports nothing of ``plants`
 
 from __future__ import annotations
 
-from lbkan_fmu.linear.controller import FEEDFORWARDS, LinearController
-from lbkan_fmu.linear.design import (DESIGNS, design_dlqr, design_dlqr_sampled, design_lqr, lqr_for_drift,
-                                     lqr_for_model, lqr_for_plant, lqr_for_plant_fd, weight_matrix)
-from lbkan_fmu.linear.linearize import (euler_equivalent, linearize_discrete_fd, linearize_nonlinear,
-                                        steps_its_state)
+import importlib
 
-__all__ = ["DESIGNS", "FEEDFORWARDS", "LinearController", "design_dlqr", "design_dlqr_sampled", "design_lqr",
-           "euler_equivalent", "linearize_discrete_fd", "linearize_nonlinear", "lqr_for_drift", "lqr_for_model",
-           "lqr_for_plant", "lqr_for_plant_fd", "steps_its_state", "weight_matrix"]
+# Where each public name lives.  Imported on first use (PEP 562): the compiled loops import
+# lbkan_fmu.linear.kernels, and a run of a network controller must not load python-control with it.
+_HOME = {name: "controller" for name in ("FEEDFORWARDS", "LinearController")}
+_HOME.update({name: "design" for name in ("DESIGNS", "design_dlqr", "design_dlqr_sampled", "design_lqr",
+                                          "lqr_for_drift", "lqr_for_model", "lqr_for_plant", "lqr_for_plant_fd",
+                                          "weight_matrix")})
+_HOME.update({name: "linearize" for name in ("euler_equivalent", "linearize_discrete_fd", "linearize_nonlinear",
+                                             "steps_its_state")})
+
+__all__ = sorted(_HOME)
+
+
+def __getattr__(name: str):
+    if name not in _HOME:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_HOME[name]}"), name)
+    globals()[name] = value
+    return value
