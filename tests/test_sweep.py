@@ -97,8 +97,8 @@ def test_compare_is_the_sweep_without_axes(tmp_path):
 
 
 def test_a_diverged_or_timed_out_run_is_failed_and_the_sweep_goes_on(tmp_path):
-    # 2000 s takes far longer than the timeout.
-    res = sweep(BASE, {"controller.k_e": [1.0, 50_000.0], "run.duration": [0.3, 2000.0]}, "zip", ["lqr"], [0, 1],
+    # 200 000 s takes far longer than the timeout, even in the compiled loop the LQR now runs in (~0.3 µs a step).
+    res = sweep(BASE, {"controller.k_e": [1.0, 50_000.0], "run.duration": [0.3, 200_000.0]}, "zip", ["lqr"], [0, 1],
                 tmp_path, Options(workers=2, timeout=3.0))
     by = {(r["controller.k_e"], r["seed"]): r for r in res.rows}
     assert len(by) == 4
