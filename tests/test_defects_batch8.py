@@ -42,8 +42,9 @@ def test_a_loop_without_per_step_reports_tells_its_time_per_chunk_written(tmp_pa
 
 def test_compare_with_a_tiny_timeout_never_says_nan(tmp_path, capsys):
     out = tmp_path / "c"
+    # 200 000 s: the compiled LQR loop (~0.3 µs a step) finishes 100 s before the pool's first 0.2-s look.
     code = main(["compare", "--runs", "1", "--controllers", "lqr", "--workers", "1", "--timeout-per-run", "0.001",
-                 "--out", str(out)])
+                 "--duration", "200000", "--out", str(out)])
     printed = capsys.readouterr().out
     assert code == 1
     (run,) = json.loads((out / "summary.json").read_text())["runs"]
