@@ -134,7 +134,7 @@ def _build_linear(scenario: sc.Scenario, kind: str, rng, theta0, plant):
     ctrl = build_rival(scenario, kind, plant)
     if ctrl is None:
         ctrl = _build_lqr(scenario, kind, plant)
-        lqr_margins(scenario, kind, ctrl, plant)
+        lqr_margins(ctrl)
     return ctrl
 
 

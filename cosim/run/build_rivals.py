@@ -139,13 +139,8 @@ def build_rival(scenario, kind: str, plant):
     return ctrl
 
 
-def lqr_margins(scenario, kind: str, ctrl, plant) -> None:
-    """Set the LQR's ``margins`` on the model it was designed on (given ``a``, ``b`` or the linearisation)."""
+def lqr_margins(ctrl) -> None:
+    """Set the LQR's ``margins`` on the model its gain was designed on (``ctrl.design_model``)."""
     from lbkan_fmu.linear.margins import channel_margins
 
-    q = getattr(scenario.controller, kind)
-    if getattr(q, "a", ()):
-        A, B = np.array(q.a, dtype=float), np.array(q.b, dtype=float)
-    else:
-        A, B, _, _ = linear_model(scenario, plant, q.x_op)
-    ctrl.margins = channel_margins(A, B, ctrl.law)
+    ctrl.margins = channel_margins(*ctrl.design_model, ctrl.law)

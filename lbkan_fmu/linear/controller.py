@@ -40,6 +40,12 @@ class LinearController(LawController):
     dt : float
         The control step the law is for (a static law does not depend on it).
 
+    Attributes
+    ----------
+    design_model : tuple of ndarray (A, B), each shape (n, n), or None
+        The continuous model the gain was designed on (the margins are computed on it); ``None``
+        when only ``K`` was given.
+
     Notes
     -----
     No adapted parameters: ``get_params()`` is empty and ``set_params`` accepts
@@ -64,6 +70,9 @@ class LinearController(LawController):
             B = np.eye(n) if B is None else _matrix(B, (n, n), "B")
             G = np.eye(n) if np.array_equal(B, np.eye(n)) else np.linalg.pinv(B)
         super().__init__(LinearLaw.static(K, name, dt, feedforward, A_f=A_f, b0=b0, G=G))
+        # The model the gain was designed on, kept so the margins need no second linearisation.
+        self.design_model = None if A is None else (np.asarray(A, float),
+                                                     np.eye(n) if B is None else np.asarray(B, float))
 
     @property
     def K(self) -> np.ndarray:
