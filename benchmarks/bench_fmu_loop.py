@@ -129,7 +129,8 @@ def _timers(scen):
     def alone(drift):
         def run():
             x = np.array(plant.reset(s.x0))
-            plan = plant.kernel_plan().plan
+            cf = plant.kernel_plan()        # held: its ``keep`` owns the buffers the plan's addresses point into
+            plan = cf.plan
             start = time.perf_counter()
             assert fmu_alone(plan, x, r.t0, r.step, n, drift, np.empty(4), *scratch) == 0
             return (time.perf_counter() - start) / n * 1e6
@@ -137,7 +138,8 @@ def _timers(scen):
 
     def derivatives():
         plant.reset(s.x0)
-        plan = plant.kernel_plan().plan
+        cf = plant.kernel_plan()
+        plan = cf.plan
         start = time.perf_counter()
         assert derivatives_alone(plan, r.t0, r.step, n, *scratch) == 0
         return (time.perf_counter() - start) / n * 1e6
