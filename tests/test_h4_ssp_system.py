@@ -4,7 +4,6 @@ exchange in a sub-system, the plant contract."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from cosim.config import scenario as sc
 from cosim.run.runner import execute
