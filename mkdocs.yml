@@ -50,6 +50,7 @@ nav:
       - Test signals: guide/signals.md
       - FMU plants: guide/fmu-plants.md
       - Bringing your own FMU: guide/own-fmu.md
+      - SSP systems of FMUs: guide/ssp.md
       - The exported controller: guide/export.md
       - Sweeps: guide/sweeps.md
       - Monte Carlo and Table I: guide/monte-carlo.md

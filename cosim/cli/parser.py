@@ -207,5 +207,5 @@ def build_parser(commands) -> argparse.ArgumentParser:
     exp.add_argument("--out", metavar="FILE.fmu", default="Controller.fmu", help="(default: ./Controller.fmu)")
     exp.add_argument("--cc", help="C compiler command (default: $CC, else cc/gcc/clang)")
     info = _command(fsub, "info", commands.cmd_fmu_info)
-    info.add_argument("file", help="the .fmu file")
+    info.add_argument("file", help="the .fmu file (or an SSP system: .ssp, .ssd)")
     return ap

@@ -44,7 +44,9 @@ def cmd_fmu_build(args) -> int:
     except RuntimeError as exc:            # the compiler failed: its output follows the first line
         print(f"lbkan-fmu: FMU build failed: {exc}", file=sys.stderr)
         return EXIT_RUN_FAILED
-    for name, path in built.items():
+    from fmus.systems import write_systems
+
+    for name, path in {**built, **write_systems(out, built)}.items():
         print(f"{name:18s} {path}")
     return EXIT_OK
 
@@ -71,5 +73,10 @@ def cmd_explain(args) -> int:
 def cmd_fmu_info(args) -> int:
     from plants.fmu.description import fmu_info, format_fmu_info
 
+    if Path(args.file).suffix.lower() in (".ssp", ".ssd"):    # an SSP system of FMUs
+        from plants.ssp.info import format_system_info, system_info
+
+        print(format_system_info(system_info(args.file)))
+        return EXIT_OK
     print(format_fmu_info(fmu_info(args.file)))
     return EXIT_OK
