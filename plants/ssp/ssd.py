@@ -27,13 +27,10 @@ from pathlib import Path
 
 from lbkan_fmu.errors import ConfigError
 from plants.fmu.archive import ArchiveLimits, check_archive, extract_fmu
+from plants.ssp.elements import TYPES, bindings, child, children, local, number, parse_xml, resource
 
-#: SSP connector type elements -> the type family a connection must match.
-_TYPES = {"Real": "Real", "Float64": "Real", "Float32": "Real", "Integer": "Integer", "Boolean": "Boolean",
-          "String": "String", "Enumeration": "Enumeration", "Binary": "Binary",
-          **{f"{s}Int{b}": "Integer" for s in ("", "U") for b in (8, 16, 32, 64)}}
 _BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-_FMU_TYPES = ("application/x-fmu-sharedlibrary", None)
+_FMUTYPES = ("application/x-fmu-sharedlibrary", None)
 
 
 @dataclass(frozen=True)
@@ -113,36 +110,12 @@ class SystemStructure:
             shutil.rmtree(self.folder, ignore_errors=True)
 
 
-def _local(tag) -> str:
-    return tag.rsplit("}", 1)[-1] if isinstance(tag, str) else ""
-
-
-def _children(el, name: str):
-    return [c for c in el if _local(c.tag) == name]
-
-
-def _child(el, name: str):
-    found = _children(el, name)
-    return found[0] if found else None
-
-
-def _parse_xml(path: Path, what: str):
-    from lxml import etree
-
-    try:
-        return etree.parse(str(path), etree.XMLParser(resolve_entities=False, no_network=True)).getroot()
-    except OSError:
-        raise ConfigError(f"SSP {what} {path} does not exist or cannot be read") from None
-    except etree.XMLSyntaxError as exc:
-        raise ConfigError(f"SSP {what} {path} is not well-formed XML ({str(exc).splitlines()[0]})") from None
-
-
 def _units(file: Path, root) -> dict[str, tuple[tuple[int, ...], float, float]]:
     """``{unit name: (base exponents, factor, offset)}`` of ``ssc:Units`` (SI value = factor·x + offset)."""
     out = {}
     for units in root.iter("{*}Units"):
-        for u in _children(units, "Unit"):
-            base = _child(u, "BaseUnit")
+        for u in children(units, "Unit"):
+            base = child(u, "BaseUnit")
             b = base.attrib if base is not None else {}
             try:
                 out[u.get("name")] = (tuple(int(b.get(k, 0)) for k in _BASE), float(b.get("factor", 1.0)),
@@ -154,77 +127,16 @@ def _units(file: Path, root) -> dict[str, tuple[tuple[int, ...], float, float]]:
 
 def _connectors(file: Path, el, where: str) -> tuple[Connector, ...]:
     out = []
-    box = _child(el, "Connectors")
-    for c in _children(box, "Connector") if box is not None else ():
+    box = child(el, "Connectors")
+    for c in children(box, "Connector") if box is not None else ():
         name, kind = c.get("name"), c.get("kind")
         if not name or kind not in ("input", "output", "parameter", "calculatedParameter", "inout"):
             raise ConfigError(f"SSD {file}: {where}: connector {name!r} has kind {kind!r}; expected input, output, "
                               "parameter, calculatedParameter or inout")
-        typed = next((t for t in c if _local(t.tag) in _TYPES), None)
-        out.append(Connector(name, kind, None if typed is None else _TYPES[_local(typed.tag)],
+        typed = next((t for t in c if local(t.tag) in TYPES), None)
+        out.append(Connector(name, kind, None if typed is None else TYPES[local(typed.tag)],
                              None if typed is None else typed.get("unit")))
     return tuple(out)
-
-
-def _number(file: Path, el, key: str, default: float) -> float:
-    try:
-        return float(el.get(key, default))
-    except ValueError:
-        raise ConfigError(f"SSD {file}: {key} must be a number, got {el.get(key)!r}") from None
-
-
-def _ssv_values(file: Path, ps) -> dict:
-    """``{name: value}`` of an ``ssv:ParameterSet`` element."""
-    out = {}
-    box = _child(ps, "Parameters")
-    for p in _children(box, "Parameter") if box is not None else ():
-        typed = next((t for t in p if _local(t.tag) in _TYPES), None)
-        if typed is None or typed.get("value") is None:
-            raise ConfigError(f"SSV {file}: parameter {p.get('name')!r} has no typed value")
-        kind, text = _TYPES[_local(typed.tag)], typed.get("value")
-        try:
-            out[p.get("name")] = (float(text) if kind == "Real" else int(text) if kind == "Integer"
-                                  else text in ("true", "1") if kind == "Boolean" else text)
-        except ValueError:
-            raise ConfigError(f"SSV {file}: parameter {p.get('name')!r}: {text!r} is not a {kind}") from None
-    return out
-
-
-def _bindings(file: Path, folder: Path, el, where: str) -> list[tuple[str, object, str]]:
-    """``[(name, value, origin)]`` of the ``ssd:ParameterBindings`` of ``el`` (prefix stripped)."""
-    out = []
-    box = _child(el, "ParameterBindings")
-    for b in _children(box, "ParameterBinding") if box is not None else ():
-        if _child(b, "ParameterMapping") is not None:
-            raise ConfigError(f"SSD {file}: {where}: ssm parameter mappings are not supported")
-        source, prefix = b.get("source"), b.get("prefix", "")
-        if source:
-            if source.startswith("#"):
-                raise ConfigError(f"SSD {file}: {where}: a parameter binding source {source!r} within the SSD is "
-                                  "not supported; give an .ssv file or inline ParameterValues")
-            path = _resource(file, folder, source, f"{where}: parameter binding")
-            root = _parse_xml(path, "parameter values")
-            origin = f"SSV {path.name}"
-        else:
-            values = _child(b, "ParameterValues")
-            root = None if values is None else _child(values, "ParameterSet")
-            if root is None:
-                continue
-            origin = f"{where} inline parameter values"
-        for name, value in _ssv_values(file, root).items():
-            out.append((name[len(prefix):] if prefix and name.startswith(prefix) else name, value, origin))
-    return out
-
-
-def _resource(file: Path, folder: Path, source: str, what: str) -> Path:
-    """A file the SSD names (relative to its folder), refused outside it (as a ZIP-slip member would be)."""
-    path = (folder / source).resolve()
-    root = folder.resolve()
-    if root not in path.parents:
-        raise ConfigError(f"SSD {file}: {what} {source!r} lies outside the SSP's folder")
-    if not path.is_file():
-        raise ConfigError(f"SSD {file}: {what} {source!r} not found (looked for {path})")
-    return path
 
 
 class _Flat:
@@ -242,11 +154,11 @@ class _Flat:
         where = f"system {path or el.get('name')!r}"
         for c in _connectors(self.file, el, where):
             self.nodes[(path, c.name)] = c
-        params = inherited + [(p, v, o) for p, v, o in _bindings(self.file, self.folder, el, where)]
-        elements = _child(el, "Elements")
+        params = inherited + [(p, v, o) for p, v, o in bindings(self.file, self.folder, el, where)]
+        elements = child(el, "Elements")
         names = set()
         for e in list(elements) if elements is not None else ():
-            tag, name = _local(e.tag), e.get("name")
+            tag, name = local(e.tag), e.get("name")
             if tag not in ("Component", "System", "SignalDictionaryReference"):
                 continue
             if not name or "." in name:
@@ -263,13 +175,13 @@ class _Flat:
                                          if n.startswith(name + ".")])
             else:
                 raise ConfigError(f"SSD {self.file}: {where}: signal dictionaries are not supported")
-        box = _child(el, "Connections")
-        for c in _children(box, "Connection") if box is not None else ():
+        box = child(el, "Connections")
+        for c in children(box, "Connection") if box is not None else ():
             self.connection(c, path, where)
 
     def component(self, e, path: str, inherited: list) -> None:
         where = f"component {path!r}"
-        if e.get("type") not in _FMU_TYPES:
+        if e.get("type") not in _FMUTYPES:
             raise ConfigError(f"SSD {self.file}: {where} has type {e.get('type')!r}; only FMU components "
                               "(application/x-fmu-sharedlibrary) are supported")
         source = e.get("source")
@@ -278,12 +190,12 @@ class _Flat:
         impl = e.get("implementation", "any")
         if impl not in ("any", "ModelExchange", "CoSimulation"):
             raise ConfigError(f"SSD {self.file}: {where}: implementation {impl!r} is not supported")
-        fmu = _resource(self.file, self.folder, source, f"{where}: FMU")
+        fmu = resource(self.file, self.folder, source, f"{where}: FMU")
         connectors = _connectors(self.file, e, where)
         for c in connectors:
             self.nodes[(path, c.name)] = c
         params = {}
-        for name, value, origin in inherited + _bindings(self.file, self.folder, e, where):
+        for name, value, origin in inherited + bindings(self.file, self.folder, e, where):
             params[name] = (value, origin)
         self.components.append(Component(path, source, fmu, impl, connectors, params))
 
@@ -299,9 +211,9 @@ class _Flat:
             ends.append(node)
         factor, offset = 1.0, 0.0
         for t in c:
-            tag = _local(t.tag)
+            tag = local(t.tag)
             if tag == "LinearTransformation":
-                factor, offset = _number(self.file, t, "factor", 1.0), _number(self.file, t, "offset", 0.0)
+                factor, offset = number(self.file, t, "factor", 1.0), number(self.file, t, "offset", 0.0)
             elif tag.endswith("MappingTransformation"):
                 raise ConfigError(f"SSD {self.file}: {where}: connection to {ends[1][0]}.{ends[1][1]}: {tag} is "
                                   "not supported (linear transformations only)")
@@ -396,13 +308,13 @@ def read_ssp(path, limits: ArchiveLimits = ArchiveLimits()) -> SystemStructure:
 
 
 def _read(path: Path, ssd: Path, folder: Path, extracted: bool) -> SystemStructure:
-    root = _parse_xml(ssd, "system structure")
-    if _local(root.tag) != "SystemStructureDescription":
-        raise ConfigError(f"SSD {path}: root element is {_local(root.tag)!r}, expected SystemStructureDescription")
+    root = parse_xml(ssd, "system structure")
+    if local(root.tag) != "SystemStructureDescription":
+        raise ConfigError(f"SSD {path}: root element is {local(root.tag)!r}, expected SystemStructureDescription")
     version = root.get("version", "")
     if not (version.startswith("1.") or version.startswith("2.")):
         raise ConfigError(f"SSD {path}: SSP version {version!r}; only 1.x and 2.x are supported")
-    system = _child(root, "System")
+    system = child(root, "System")
     if system is None:
         raise ConfigError(f"SSD {path} has no System")
     flat = _Flat(path, folder, _units(path, root))

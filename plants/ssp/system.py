@@ -257,10 +257,3 @@ class SSPPlant:
 
     def __exit__(self, *exc):
         self.close()
-
-    def __del__(self):
-        try:
-            if not getattr(self, "_closed", True):
-                self.close()
-        except Exception:
-            pass
