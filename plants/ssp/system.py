@@ -129,7 +129,7 @@ class SSPPlant:
         self.path = Path(path)
         self._parts: list[FMUPlant] = []
         self._closed = False
-        self._ready = False
+        self._stepper = self._not_ready
         if options.coupling not in COUPLINGS:
             raise ConfigError(f"SSP plant {self.path}: coupling must be \"gauss-seidel\" or \"jacobi\", got "
                               f"{options.coupling!r}")
@@ -188,7 +188,7 @@ class SSPPlant:
         """Initialise every component (``x0``, shape (n,), to the states' start values); return the outputs."""
         if self._closed:
             raise RuntimeError(f"SSPPlant {self.path.name}: reset() after close()")
-        self._ready = False
+        self._stepper = self._not_ready
         x0 = None if x0 is None else np.array(x0, dtype=float).reshape(-1)
         if x0 is not None and x0.shape != (len(self.output_names),):
             raise ConfigError(f"SSP plant {self.path}: x0 must be {len(self.output_names)} numbers for "
@@ -198,27 +198,40 @@ class SSPPlant:
             self._take(i, part.reset(sub), self.t0)
         if self._block is not None:
             self._block.start(self.t0)
-        self._ready = True
+        self._stepper = self._make_step()
         return np.array(self._store[self._x_idx], copy=True)
 
     def step(self, t: float, h: float, u: np.ndarray) -> np.ndarray:
         """Advance every component from ``t`` to ``t + h`` with ``u`` held; the outputs (a reused array)."""
-        if not self._ready:
-            what = "after close()" if self._closed else "before reset()"
-            raise RuntimeError(f"SSPPlant {self.path.name}: step() {what}")
-        store, parts, gather = self._store, self._parts, self._gather
+        return self._stepper(t, h, u)
+
+    def _not_ready(self, t, h, u):
+        what = "after close()" if self._closed else "before reset()"
+        raise RuntimeError(f"SSPPlant {self.path.name}: step() {what}")
+
+    def _make_step(self):
+        """The step for this coupling, its per-component calls bound once (the closed loop's hot path)."""
+        store, old, x_idx, y, block = self._store, self._old, self._x_idx, self._y, self._block
         jacobi = self.coupling == "jacobi"
-        if jacobi:
-            self._old[:] = store
-            if self._block is not None:     # sees every value of t: before any co-simulation step
-                self._block.step(t, h, u)
-        src = self._old if jacobi else store
-        for i in self._cs:
-            self._take(i, parts[i].step(t, h, gather[i](u, src)), t + h)
-        if not jacobi and self._block is not None:
-            self._block.step(t, h, u)
-        np.take(store, self._x_idx, out=self._y)
-        return self._y
+        src = old if jacobi else store
+        calls = [(self._parts[i].step, self._gather[i], *self._slots[i],
+                  self._parts[i].observed if len(self._slots[i][1]) else None) for i in self._cs]
+
+        def step(t, h, u):
+            if jacobi:
+                old[:] = store
+                if block is not None:       # sees every value of t: before any co-simulation step
+                    block.step(t, h, u)
+            th = t + h
+            for part_step, gather, st, ex, observed in calls:
+                store[st] = part_step(t, h, gather(u, src))
+                if observed is not None:
+                    store[ex] = observed(th)[0]
+            if not jacobi and block is not None:
+                block.step(t, h, u)
+            store.take(x_idx, out=y)
+            return y
+        return step
 
     def drift(self, y=None) -> np.ndarray | None:
         """The drift outputs now (shape (n,), a new array), or None when none were named."""
@@ -243,7 +256,7 @@ class SSPPlant:
         if self._closed:
             return
         self._closed = True
-        self._ready = False
+        self._stepper = self._not_ready
         try:
             for part in self._parts:
                 part.close()

@@ -94,6 +94,14 @@ def wire(s: SystemStructure, inputs, states, drift, options) -> Wiring:
     """Resolve the plant's names and the system's connections; one-line ConfigErrors (see the module docstring)."""
     comps = list(s.components)
     mds = {c.name: read_description(c.fmu, options.limits)[0] for c in comps}
+    for c in comps:     # the components run in one process: an FMU that allows one instance per process, once
+        md = mds[c.name]
+        once = any(getattr(i, "canBeInstantiatedOnlyOncePerProcess", False) for i in (md.coSimulation,
+                                                                                       md.modelExchange) if i)
+        twin = next((d.name for d in comps if d is not c and d.fmu.resolve() == c.fmu.resolve()), None)
+        if once and twin:
+            raise ConfigError(f"SSP {s.file}: components {twin!r} and {c.name!r} share {c.fmu.name}, which can be "
+                              "instantiated only once per process; one process per instance is not supported")
     for c in comps:
         for p, (_, origin) in c.parameters.items():
             if not any(v.name == p for v in mds[c.name].modelVariables):
