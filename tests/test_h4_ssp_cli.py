@@ -45,3 +45,11 @@ def test_info_on_a_bad_system_is_one_line(tmp_path):
     res = cli("fmu", "info", "s.ssd", cwd=tmp_path)
     assert res.returncode == 2 and "root element is 'nope', expected SystemStructureDescription" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_the_scenario_before_fmu_build_says_the_command(tmp_path):
+    shutil.copytree(ROOT / "scenarios", tmp_path / "scenarios", ignore=shutil.ignore_patterns("reference-fmus"))
+    res = cli("run", "scenarios/ssp_actuator.toml", "--out", "r", cwd=tmp_path)
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert "plant.ssd: SSP file" in res.stderr and "lbkan-fmu fmu build --out" in res.stderr
+    assert not (tmp_path / "r").exists()

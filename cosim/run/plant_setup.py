@@ -96,6 +96,18 @@ def check_fmu_files(scen: sc.Scenario, fmu_dir=None) -> None:
             continue    # said with the command that builds it as the plant is built (after the --out checks)
         where = f"{scen.source}: {key}: "
         raise ConfigError(where + f"FMU file {name} does not exist" + _where_looked(scen, key, name, fmu_dir))
+    if scen.plant.kind == "ssp" and not Path(scen.plant.system_file).exists():
+        _missing_system(scen, scen.plant.system_file, fmu_dir)
+
+
+def _missing_system(scen: sc.Scenario, name: str, fmu_dir) -> None:
+    """A missing ``.ssp`` / ``.ssd``: one line; the project's own (``fmu build`` writes it) names the command."""
+    from fmus.systems import ACTUATOR_SSD
+
+    key = "plant.ssp" if scen.plant.ssp else "plant.ssd"
+    how = (f"; it is written by `lbkan-fmu fmu build --out {Path(name).parent} actuator_fmi2 four_state_fmi2`"
+           if Path(name).name == ACTUATOR_SSD else _where_looked(scen, "plant.fmu", name, fmu_dir))
+    raise ConfigError(f"{scen.source}: {key}: SSP file {name} does not exist{how}")
 
 
 def _where_looked(scen: sc.Scenario, key: str, name: str, fmu_dir) -> str:
