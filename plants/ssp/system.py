@@ -252,16 +252,14 @@ class SSPPlant:
         return sorted(e for p in self._parts for e in p.event_times)
 
     def close(self) -> None:
-        """Close every component and remove the ``.ssp`` extraction; idempotent."""
-        if self._closed:
-            return
-        self._closed = True
+        """Close every component and remove the ``.ssp`` extraction; idempotent (the event times are kept)."""
+        already, self._closed = self._closed, True
         self._stepper = self._not_ready
+        structure = None if already else getattr(self, "structure", None)
         try:
             for part in self._parts:
-                part.close()
+                part.close()        # idempotent itself
         finally:
-            structure = getattr(self, "structure", None)
             if structure is not None:
                 structure.close()
 
