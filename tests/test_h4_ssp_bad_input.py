@@ -55,6 +55,14 @@ def test_an_algebraic_loop_is_refused_with_the_cycle_named(fmu_dir, tmp_path):
     assert "gain.tau1 -> gain.u1 -> gain.tau1" in err or "gain.u1 -> gain.tau1 -> gain.u1" in err
 
 
+def test_a_loop_through_two_components_is_named_in_order(fmu_dir, tmp_path):
+    gains = (component("g1", "actuator_fmi2.fmu", ["u1"], ["tau1"])
+             + component("g2", "actuator_fmi2.fmu", ["u1"], ["tau1"]))
+    text = two_fmu_text(gains, connection("g1", "tau1", "g2", "u1") + connection("g2", "tau1", "g1", "u1"))
+    err = run_bad(tmp_path, fmu_dir, text, "algebraic loop")
+    assert "g1.tau1 -> g2.u1 -> g2.tau1 -> g1.u1 -> g1.tau1" in err
+
+
 def test_a_false_loop_runs_with_no_feedthrough(fmu_dir, tmp_path):
     loop = component("gain", "actuator_fmi2.fmu", ["u1"], ["tau1"])
     ssd = system_folder(tmp_path, fmu_dir, two_fmu_text(loop, connection("gain", "tau1", "gain", "u1")))
