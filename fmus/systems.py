@@ -19,7 +19,7 @@ SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 
-#: The system files ``fmu build`` writes: {file name: (FMUs it needs, writer)}.
+#: The file name of the split plant's SSD (written when actuator_fmi2 and four_state_fmi2 are built).
 ACTUATOR_SSD = "actuator_four_state.ssd"
 
 
