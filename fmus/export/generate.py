@@ -37,20 +37,29 @@ def c_files(spec: ExportSpec) -> list[str]:
     return [f for f in sources(spec) if f.endswith(".c")]
 
 
+def argv_for(files, cc: list[str], include: str, output: str) -> list[str]:
+    """The compiler command line of the C ``files``, run from ``sources/`` (any generated FMU)."""
+    return [*cc, *CFLAGS, "-I", include, *files, "-o", output, *LIBS]
+
+
 def compile_argv(spec: ExportSpec, cc: list[str], include: str, output: str) -> list[str]:
     """The compiler command line, run from ``sources/`` (the export and ``build.sh`` share it)."""
-    return [*cc, *CFLAGS, "-I", include, *c_files(spec), "-o", output, *LIBS]
+    return argv_for(c_files(spec), cc, include, output)
+
+
+def script_for(name: str, argv: list[str]) -> str:
+    """``sources/build.sh`` of the FMU ``name`` built by ``argv`` (:func:`argv_for`)."""
+    line = " ".join(a if a.startswith(("${", '"')) else shlex.quote(a) for a in argv)
+    return (f"#!/bin/sh\n# Rebuild {name} from these sources (no other dependency than a C99 compiler\n"
+            f"# and libm): sh build.sh [OUTPUT]   (default OUTPUT: ./{name}.<so|dylib>; CC picks the compiler)\n"
+            "set -e\ncd \"$(dirname \"$0\")\"\n"
+            f"case \"$(uname -s)\" in Darwin) ext=dylib ;; *) ext=so ;; esac\nout=${{1:-{name}.$ext}}\n"
+            f"{line}\necho \"built $out\"\n")
 
 
 def build_script(spec: ExportSpec) -> str:
     """``sources/build.sh``: rebuild the binary on another machine, needing only a C99 compiler."""
-    argv = compile_argv(spec, ["${CC:-cc}"], "include", '"$out"')
-    line = " ".join(a if a.startswith(("${", '"')) else shlex.quote(a) for a in argv)
-    return (f"#!/bin/sh\n# Rebuild {spec.name} from these sources (no other dependency than a C99 compiler\n"
-            f"# and libm): sh build.sh [OUTPUT]   (default OUTPUT: ./{spec.name}.<so|dylib>; CC picks the compiler)\n"
-            "set -e\ncd \"$(dirname \"$0\")\"\n"
-            f"case \"$(uname -s)\" in Darwin) ext=dylib ;; *) ext=so ;; esac\nout=${{1:-{spec.name}.$ext}}\n"
-            f"{line}\necho \"built $out\"\n")
+    return script_for(spec.name, compile_argv(spec, ["${CC:-cc}"], "include", '"$out"'))
 
 
 def _c(v) -> str:
@@ -59,7 +68,8 @@ def _c(v) -> str:
     return "INFINITY" if v == np.inf else "(-INFINITY)" if v == -np.inf else v.hex()
 
 
-def _hex(values) -> str:
+def hex_list(values) -> str:
+    """``values`` (any shape, flattened) as comma-separated C99 literals, bit for bit."""
     return ", ".join(_c(v) for v in np.ravel(values))
 
 
@@ -67,11 +77,11 @@ def _actuation_defines(spec: ExportSpec) -> list[tuple[str, object]]:
     """The map's kind and ``B⁻¹`` (compiled in), the start values of the limits, scales and offsets."""
     p = spec.actuation.params
     out = [("MAP_MODE", int(p.mode)), ("FREEZE_START", int(p.freeze)),
-           ("U_MIN_VALUES", _hex(p.lo)), ("U_MAX_VALUES", _hex(p.hi)),
-           ("INPUT_SCALE_VALUES", _hex(p.scale)), ("INPUT_OFFSET_VALUES", _hex(p.offset)),
-           ("STATE_SCALE_VALUES", _hex(spec.state_scale)), ("STATE_OFFSET_VALUES", _hex(spec.state_offset))]
+           ("U_MIN_VALUES", hex_list(p.lo)), ("U_MAX_VALUES", hex_list(p.hi)),
+           ("INPUT_SCALE_VALUES", hex_list(p.scale)), ("INPUT_OFFSET_VALUES", hex_list(p.offset)),
+           ("STATE_SCALE_VALUES", hex_list(spec.state_scale)), ("STATE_OFFSET_VALUES", hex_list(spec.state_offset))]
     if spec.full_map:
-        out.append(("BINV_VALUES", _hex(p.binv)))
+        out.append(("BINV_VALUES", hex_list(p.binv)))
     return out
 
 
@@ -89,7 +99,7 @@ def _network_defines(spec: ExportSpec) -> list[tuple[str, object]]:
         cache = sum(net.widths[:-1]) * slot
         return [("N_WORK", kan_work_size(ip)), ("N_G", 1), ("NET_SPARSE", 1),
                 ("KAN_L", net.n_layers), ("KAN_G", net.grid_size), ("KAN_K", net.spline_order),
-                ("KAN_WIDTHS", _ints(net.widths)), ("KAN_GRID_LO", _hex(fp[0::2])), ("KAN_GRID_H", _hex(fp[1::2])),
+                ("KAN_WIDTHS", _ints(net.widths)), ("KAN_GRID_LO", hex_list(fp[0::2])), ("KAN_GRID_H", hex_list(fp[1::2])),
                 ("KAN_CACHE", cache), ("KAN_DELTA", cache + sum(net.widths)),
                 ("KAN_WIDEST", max(net.widths[1:]))]
     if net.kind == KIND_DNN:

@@ -38,22 +38,28 @@ C_DIR = Path(__file__).parent / "c"
 MAX_PARAMS = {"2.0": 150_000, "3.0": 1_000_000}
 
 
-def stage(spec: ExportSpec, root: Path) -> Path:
-    """Lay out the unzipped FMU except the binary; returns the ``sources`` folder."""
+def stage(spec: ExportSpec, root: Path, kit=generate) -> Path:
+    """Lay out the unzipped FMU except the binary; returns the ``sources`` folder.
+
+    ``kit``: the module generating the FMU's parts from ``spec`` (``sources``,
+    ``model_config_header``, ``build_script``, ``model_description``,
+    ``compile_argv``): :mod:`fmus.export.generate` for a controller,
+    :mod:`fmus.export.reference_fmu` for a loop's reference.
+    """
     src = root / "sources"
-    for rel in generate.sources(spec):
+    for rel in kit.sources(spec):
         dst = src / rel
         dst.parent.mkdir(parents=True, exist_ok=True)
         if rel == "common/model_config.h":
-            dst.write_text(generate.model_config_header(spec), encoding="utf-8")
+            dst.write_text(kit.model_config_header(spec), encoding="utf-8")
         else:
             shutil.copyfile(SRC_DIR / rel if rel.startswith("common/") else C_DIR / Path(rel).name, dst)
     include = src / "include"
     include.mkdir()
     for header in generate.FMI_HEADERS[spec.fmi_major]:
         shutil.copyfile(fmi_headers() / header, include / header)
-    (src / "build.sh").write_text(generate.build_script(spec), encoding="utf-8")
-    (root / "modelDescription.xml").write_text(generate.model_description(spec), encoding="utf-8")
+    (src / "build.sh").write_text(kit.build_script(spec), encoding="utf-8")
+    (root / "modelDescription.xml").write_text(kit.model_description(spec), encoding="utf-8")
     if spec.fmi_major == 3:
         (src / "buildDescription.xml").write_text(generate.build_description(spec), encoding="utf-8")
     return src
@@ -67,7 +73,7 @@ def compiler_argv(cc: str | None = None) -> list[str]:
         raise ConfigError(f"cannot build the controller FMU: {exc}") from None
 
 
-def compile_sources(spec: ExportSpec, src: Path, library: Path, compiler: list[str]) -> None:
+def compile_sources(spec: ExportSpec, src: Path, library: Path, compiler: list[str], kit=generate) -> None:
     """Compile ``src`` (a staged ``sources/``) into ``library`` with ``compiler`` (:func:`compiler_argv`).
 
     The compiler runs in a new session (its own process group) with ``TMPDIR``
@@ -76,7 +82,7 @@ def compile_sources(spec: ExportSpec, src: Path, library: Path, compiler: list[s
     ``cc1``/``as``/``ld`` outlives the export and no ``cc*`` temporary stays.
     """
     library.parent.mkdir(parents=True, exist_ok=True)
-    argv = generate.compile_argv(spec, compiler, "include", str(library.resolve()))
+    argv = kit.compile_argv(spec, compiler, "include", str(library.resolve()))
     scratch = src.parent.parent / "cc-tmp"       # inside the export's temporary folder
     scratch.mkdir(exist_ok=True)
     env = {**os.environ, "TMPDIR": str(scratch.resolve())}
@@ -182,18 +188,22 @@ def validate(fmu: Path, out: Path) -> None:
                        f"fmpy.validation.validate_fmu, the first: {first}); {out} was not written")
 
 
-def export_fmu(spec: ExportSpec, out: Path, cc: str | None = None) -> Path:
-    """Build the controller FMU ``out`` (a ``.fmu`` file, replaced atomically once valid) and return its path."""
+def export_fmu(spec: ExportSpec, out: Path, cc: str | None = None, kit=generate) -> Path:
+    """Build the controller FMU ``out`` (a ``.fmu`` file, replaced atomically once valid) and return its path.
+
+    ``kit``: as for :func:`stage` (another generated FMU, e.g. a loop's reference).
+    """
     import fmpy
 
     out = check_output(out)
-    check_size(spec)
+    if kit is generate:
+        check_size(spec)
     compiler = compiler_argv(cc)
     with tempfile.TemporaryDirectory(prefix=f"export-{spec.name}-") as tmp:
         root = Path(tmp) / spec.name
-        src = stage(spec, root)
+        src = stage(spec, root, kit)
         library = root / "binaries" / platform_dir(spec.fmi_version) / f"{spec.name}{fmpy.sharedLibraryExtension}"
-        compile_sources(spec, src, library, compiler)
+        compile_sources(spec, src, library, compiler, kit)
         built = Path(tmp) / f"{spec.name}.fmu"
         zip_into(root, built)
         validate(built, out)
