@@ -110,15 +110,16 @@ def _kill_group(proc: subprocess.Popen) -> None:
             stream.close()
 
 
-def check_output(out: Path) -> Path:
-    """``out`` as an export can write it, checked before any work: a ``.fmu`` name, not a folder, in an
-    existing folder where a file can be created (a probe file is made and removed: ``/proc``, ``/sys``,
-    read-only mounts and folders without write permission are refused here, not after compiling)."""
+def check_output(out: Path, suffix: str = ".fmu") -> Path:
+    """``out`` as an export can write it, checked before any work: a ``suffix`` (``.fmu``, or ``.ssp`` for a
+    loop) name, not a folder, in an existing folder where a file can be created (a probe file is made and
+    removed: ``/proc``, ``/sys``, read-only mounts and folders without write permission are refused here,
+    not after compiling)."""
     out = Path(out)
-    if out.suffix != ".fmu":
-        raise ConfigError(f"{out}: the output file must end in .fmu")
+    if out.suffix != suffix:
+        raise ConfigError(f"{out}: the output file must end in {suffix}")
     if out.is_dir():
-        raise ConfigError(f"{out}: is a folder, expected the .fmu file to write")
+        raise ConfigError(f"{out}: is a folder, expected the {suffix} file to write")
     if not out.parent.is_dir():
         raise ConfigError(f"{out}: folder {out.parent} does not exist")
     try:

@@ -1,12 +1,22 @@
 """An SSP (System Structure and Parameterization 1.0) that closes the loop of a controller FMU and a plant FMU.
 
-:func:`write_ssp` packs both FMUs into ``resources/``, wires the plant's
+:func:`write_ssp` packs the FMUs into ``resources/``, wires the plant's
 states to the controller's ``x[i]`` and its ``u[i]`` back to the plant's
-inputs, and exposes ``xd[i]`` and ``xd_dot[i]`` as inputs of the system (a
-tool feeds them from its reference signal); ``resources/x0.ssv`` holds the
-plant's initial state, bound to the plant component.  Any SSP tool can then
-run the loop, e.g. ``fmpy.ssp.simulate_ssp`` (README, "The exported
-controller").
+inputs, and feeds ``xd[i]`` and ``xd_dot[i]`` either from a reference
+component (``reference_fmu``: the generated FMU of
+:mod:`fmus.export.reference_fmu`, so a master runs the loop with no code of
+its own) or, without one, from inputs of the system (a tool feeds them from
+its reference signal).  The plant's parameter values (the initial state,
+and any start values) are written twice: ``resources/plant.ssv``
+(:data:`PARAMETERS_RESOURCE`), bound to the plant component, names as the
+plant sees them (``x1``; what libcosim and SSP 1.0 apply), and
+``resources/x0.ssv`` (:data:`X0_RESOURCE`), not bound, names by their full
+path (``plant.x1``): fmpy's ``simulate_ssp`` applies no binding of the SSD
+itself, only the ``parameter_set`` it is handed, by full path
+(``parameter_set=read_ssv(path, X0_RESOURCE)``).  Any SSP tool can then run
+the loop: libcosim
+(``CosimExecution.from_ssp_file``) and ``fmpy.ssp.simulation.simulate_ssp``
+(docs/guide/export.md, "The loop as an SSP").
 """
 
 from __future__ import annotations
@@ -19,6 +29,8 @@ SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 X0_RESOURCE = "resources/x0.ssv"
+PARAMETERS_RESOURCE = "resources/plant.ssv"
+FMU_TYPE = "application/x-fmu-sharedlibrary"
 
 
 def _connectors(parent, specs) -> None:
@@ -27,32 +39,48 @@ def _connectors(parent, specs) -> None:
         ET.SubElement(ET.SubElement(box, f"{{{SSD}}}Connector", name=name, kind=kind), f"{{{SSC}}}Real")
 
 
-def system_description(n: int, plant_inputs, plant_states, stop_time: float, step: float) -> str:
-    """``SystemStructure.ssd``: components ``controller`` and ``plant``, the system inputs ``xd[i]``, ``xd_dot[i]``."""
+def _wire(wires, start, start_connector, end, end_connector) -> None:
+    """One connection; ``start`` / ``end`` ``None`` is the system itself (a system connector)."""
+    attrs = {"startConnector": start_connector, "endConnector": end_connector}
+    if start is not None:
+        attrs["startElement"] = start
+    if end is not None:
+        attrs["endElement"] = end
+    ET.SubElement(wires, f"{{{SSD}}}Connection", attrs)
+
+
+def system_description(n: int, plant_inputs, plant_states, stop_time: float, step: float,
+                       reference: bool = False, parameters: bool = True) -> str:
+    """``SystemStructure.ssd``: components ``controller`` and ``plant``, and ``reference`` (outputs
+    ``xd[i]``, ``xd_dot[i]``) if ``reference``, else the system inputs ``xd[i]``, ``xd_dot[i]``;
+    ``parameters``: bind :data:`PARAMETERS_RESOURCE` to the plant."""
     ET.register_namespace("ssd", SSD)
     ET.register_namespace("ssc", SSC)
     root = ET.Element(f"{{{SSD}}}SystemStructureDescription", version="1.0", name="lbkan_loop")
     system = ET.SubElement(root, f"{{{SSD}}}System", name="loop")
     refs = [f"{g}[{i + 1}]" for g in ("xd", "xd_dot") for i in range(n)]
-    _connectors(system, [(r, "input") for r in refs])
+    if not reference:
+        _connectors(system, [(r, "input") for r in refs])
     elements = ET.SubElement(system, f"{{{SSD}}}Elements")
     ctrl = ET.SubElement(elements, f"{{{SSD}}}Component", name="controller", source="resources/controller.fmu",
-                         type="application/x-fmu-sharedlibrary")
+                         type=FMU_TYPE)
     _connectors(ctrl, [(f"x[{i + 1}]", "input") for i in range(n)] + [(r, "input") for r in refs]
                 + [(f"u[{i + 1}]", "output") for i in range(n)])
-    plant = ET.SubElement(elements, f"{{{SSD}}}Component", name="plant", source="resources/plant.fmu",
-                          type="application/x-fmu-sharedlibrary")
+    if reference:
+        ref = ET.SubElement(elements, f"{{{SSD}}}Component", name="reference", source="resources/reference.fmu",
+                            type=FMU_TYPE)
+        _connectors(ref, [(r, "output") for r in refs])
+    plant = ET.SubElement(elements, f"{{{SSD}}}Component", name="plant", source="resources/plant.fmu", type=FMU_TYPE)
     _connectors(plant, [(s, "output") for s in plant_states] + [(u, "input") for u in plant_inputs])
-    bindings = ET.SubElement(plant, f"{{{SSD}}}ParameterBindings")
-    ET.SubElement(bindings, f"{{{SSD}}}ParameterBinding", source=X0_RESOURCE)
+    if parameters:
+        bindings = ET.SubElement(plant, f"{{{SSD}}}ParameterBindings")
+        ET.SubElement(bindings, f"{{{SSD}}}ParameterBinding", source=PARAMETERS_RESOURCE)
     wires = ET.SubElement(system, f"{{{SSD}}}Connections")
     for i in range(n):
-        ET.SubElement(wires, f"{{{SSD}}}Connection", startElement="plant", startConnector=plant_states[i],
-                      endElement="controller", endConnector=f"x[{i + 1}]")
-        ET.SubElement(wires, f"{{{SSD}}}Connection", startElement="controller", startConnector=f"u[{i + 1}]",
-                      endElement="plant", endConnector=plant_inputs[i])
+        _wire(wires, "plant", plant_states[i], "controller", f"x[{i + 1}]")
+        _wire(wires, "controller", f"u[{i + 1}]", "plant", plant_inputs[i])
     for r in refs:
-        ET.SubElement(wires, f"{{{SSD}}}Connection", startConnector=r, endElement="controller", endConnector=r)
+        _wire(wires, "reference" if reference else None, r, "controller", r)
     ET.SubElement(root, f"{{{SSD}}}DefaultExperiment", startTime="0.0", stopTime=repr(float(stop_time)))
     ET.indent(root)
     del step        # SSP 1.0 has no step size; the tool's master chooses it (it must be the design step)
@@ -60,32 +88,49 @@ def system_description(n: int, plant_inputs, plant_states, stop_time: float, ste
 
 
 def parameter_values(values: dict[str, float]) -> str:
-    """An ``.ssv`` parameter set (names as the bound component sees them)."""
+    """An ``.ssv`` parameter set (names as given: the bound component's variables, or full paths);
+    a ``bool`` value is a Boolean parameter, any other number a Real."""
     ET.register_namespace("ssv", SSV)
     root = ET.Element(f"{{{SSV}}}ParameterSet", version="1.0", name="x0")
     params = ET.SubElement(root, f"{{{SSV}}}Parameters")
     for name, value in values.items():
-        ET.SubElement(ET.SubElement(params, f"{{{SSV}}}Parameter", name=name), f"{{{SSV}}}Real", value=repr(float(value)))
+        param = ET.SubElement(params, f"{{{SSV}}}Parameter", name=name)
+        if isinstance(value, bool):
+            ET.SubElement(param, f"{{{SSV}}}Boolean", value="true" if value else "false")
+        else:
+            ET.SubElement(param, f"{{{SSV}}}Real", value=repr(float(value)))
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
 def write_ssp(out: Path, controller_fmu: Path, plant_fmu: Path, plant_inputs, plant_states, x0,
-              stop_time: float = 100.0, step: float = 1e-3, component_prefix: str = "plant.") -> Path:
+              stop_time: float = 100.0, step: float = 1e-3, component_prefix: str = "plant.",
+              reference_fmu: Path | None = None, x0_names=None, start_values=None) -> Path:
     """Write the ``.ssp`` ``out`` (returned).
 
-    ``x0`` goes to the plant's ``plant_states`` start values; its names in
-    ``x0.ssv`` carry ``component_prefix`` (fmpy's ``simulate_ssp`` applies a
-    parameter set by full path, ``plant.x1``).
+    ``x0`` (n values, or ``None``: the plant keeps its own initial state)
+    goes to ``x0_names`` (default the plant's ``plant_states``: their start
+    values), ``start_values`` (a dict by plant variable name) are further
+    parameter values; the names in :data:`X0_RESOURCE` carry ``component_prefix``
+    (those of :data:`PARAMETERS_RESOURCE` do not).
+    ``reference_fmu``: the reference component (module docstring).
     """
     n = len(plant_states)
-    if len(plant_inputs) != n or len(x0) != n:
+    x0_names = list(plant_states if x0_names is None else x0_names)
+    if len(plant_inputs) != n or (x0 is not None and len(x0) != len(x0_names)):
         raise ValueError(f"plant_inputs, plant_states and x0 must have one length, got {len(plant_inputs)}, {n}, "
-                         f"{len(x0)}")
+                         f"{None if x0 is None else len(x0)}")
+    values = dict(start_values or {})
+    if x0 is not None:
+        values.update(zip(x0_names, (float(v) for v in x0)))
     with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("SystemStructure.ssd", system_description(n, list(plant_inputs), list(plant_states), stop_time,
-                                                              step))
+                                                              step, reference_fmu is not None, bool(values)))
         zf.write(controller_fmu, "resources/controller.fmu")
+        if reference_fmu is not None:
+            zf.write(reference_fmu, "resources/reference.fmu")
         zf.write(plant_fmu, "resources/plant.fmu")
-        zf.writestr(X0_RESOURCE, parameter_values({component_prefix + s: v for s, v in zip(plant_states, x0)}))
+        if values:
+            zf.writestr(PARAMETERS_RESOURCE, parameter_values(values))
+            zf.writestr(X0_RESOURCE, parameter_values({component_prefix + k: v for k, v in values.items()}))
     return Path(out)
