@@ -66,6 +66,21 @@ def check_scenario(scenario: sc.Scenario, kind: str) -> None:
                           f"controllers {', '.join(registry.exportable())}")
 
 
+def _warn_outputs(plant_fmu: Path, targets) -> None:
+    """A warning when x(0) goes to start values of outputs: libcosim applies no SSV value to an output."""
+    import logging
+
+    from fmpy import read_model_description
+
+    causality = {v.name: v.causality for v in read_model_description(str(plant_fmu), validate=False).modelVariables}
+    outputs = [t for t in targets if causality.get(t) == "output"]
+    if outputs:
+        logging.getLogger(__name__).warning(
+            f"x(0) goes to the start values of the plant's outputs {', '.join(outputs)}: libcosim applies no "
+            f"parameter value to an output (the plant starts there from its own initial state), fmpy.ssp does "
+            f"(its parameter_set); for both, name parameters in [plant] x0_parameters or set x0 = \"fmu\"")
+
+
 def export_loop_ssp(scenario: sc.Scenario, plant_fmu: Path, out: Path, kind: str | None = None,
                     seed: int | None = None, init: str | None = None, cc: str | None = None):
     """Write the loop's ``.ssp`` ``out``; returns ``(path, spec)`` (``spec``: the controller's ExportSpec).
@@ -102,6 +117,8 @@ def export_loop_ssp(scenario: sc.Scenario, plant_fmu: Path, out: Path, kind: str
     finally:
         s.plant.close()
     p = scenario.plant
+    if x0 is not None:
+        _warn_outputs(plant_fmu, p.x0_parameters or p.states)
     with tempfile.TemporaryDirectory(prefix="export-ssp-") as tmp:
         ctrl, spec = export_controller(scenario, Path(tmp) / "controller.fmu", kind, seed, init, "2.0", cc)
         ref = export_fmu(reference, Path(tmp) / "reference.fmu", cc, kit=reference_fmu)

@@ -1,0 +1,213 @@
+"""``lbkan-fmu fmu export --ssp PLANT.fmu``: libcosim and fmpy's ``simulate_ssp`` run the written loop as it is.
+
+The SSP holds the controller, the scenario's reference as a generated
+component and the plant FMU (the project's four-state FMU, FMI 2.0 CS);
+nothing feeds it from outside.  Each master's rms_e is within 5 % of our
+run of the same scenario and seed (20 s, the same plant FMU in our loop),
+and its trajectory is our loop replayed in that master's order (both are
+Jacobi masters; see tests/test_export_masters.py for the one-controller
+case): our plant adapter, the exported controller through fmpy's FMU2Slave
+and our reference at the time the reference component is at.
+
+- libcosim: the inputs connected during initialisation (x(0), xd(0), and
+  the plant starts with the controller's u at those), then at step k every
+  component steps from t_k = k h with the outputs of step k−1.
+- fmpy.ssp: every connector starts at 0 (the controller's first step sees
+  x = xd = ẋd = 0, the plant's first u is 0), time accumulated t += h, and
+  the reference component's output after its step from T_k is xd(T_k + h).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+from cosim.cli import main
+from cosim.config import scenario as sc
+from cosim.run.build import setup
+from cosim.run.runner import execute
+from fmus.export.ssp import X0_RESOURCE
+
+DURATION, H = 20.0, 1e-3
+X, U = ["x1", "x2", "x3", "x4"], ["u1", "u2", "u3", "u4"]
+
+LIBCOSIM = """
+import json, sys
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+from libcosimpy.CosimObserver import CosimObserver
+
+log_output_level(CosimLogLevel.ERROR)
+ssp, steps, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+ex = CosimExecution.from_ssp_file(ssp_path=ssp, step_size=1_000_000)      # 1 ms in ns
+last = CosimObserver.create_last_value()
+ex.add_observer(last)
+plant = {s.name.decode(): s.index for s in ex.slave_infos()}["plant"]
+vr = {v.name.decode(): v.reference for v in ex.slave_variables(plant)}
+xs = []
+for k in range(steps):
+    ex.step(1)
+    xs.append(last.last_real_values(plant, [vr[f"x{i + 1}"] for i in range(4)]))
+open(out, "w").write(json.dumps(xs))
+"""
+
+
+def _scenario_file(path, fmu, x0: str) -> str:
+    path.write_text(f'[run]\nduration = {DURATION}\n\n[plant]\nkind = "fmu"\nfmu = "{fmu}"\n'
+                    f'inputs = {json.dumps(U)}\nstates = {json.dumps(X)}\n{x0}\n')
+    return str(path)
+
+
+def _cli(*argv) -> tuple[int, str, str]:
+    import contextlib
+    import io
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(argv))
+    return code, out.getvalue(), err.getvalue()
+
+
+def _loop(d, plant, x0: str) -> dict:
+    """The scenario (four-state FMU plant), our run of seed 0 and the SSP ``fmu export --ssp`` wrote."""
+    path = _scenario_file(d / "loop.toml", plant, x0)
+    code, out, err = _cli("fmu", "export", path, "--ssp", str(plant), "--out", str(d / "loop.ssp"))
+    assert code == 0, err
+    assert "-> " + str(d / "loop.ssp") in out
+    scen = sc.load(path)
+    ours = execute(scen, 0)[0]
+    with zipfile.ZipFile(d / "loop.ssp") as zf:
+        zf.extract("resources/controller.fmu", d)
+    return dict(scen=scen, ours=ours, ssp=d / "loop.ssp", controller=d / "resources" / "controller.fmu")
+
+
+@pytest.fixture(scope="module")
+def own_x0(fmu_dir, tmp_path_factory):
+    """x0 = "fmu": the plant starts from its own state (0), so no parameter reaches any master."""
+    return _loop(tmp_path_factory.mktemp("ssp_own"), fmu_dir["four_state_fmi2"], 'x0 = "fmu"')
+
+
+@pytest.fixture(scope="module")
+def drawn_x0(fmu_dir, tmp_path_factory):
+    """The default x(0), drawn from the seed (the paper's), bound to the plant's states in the SSP."""
+    return _loop(tmp_path_factory.mktemp("ssp_drawn"), fmu_dir["four_state_fmi2"], "")
+
+
+def _rms_e(x, ref) -> float:
+    """Our metric (left sum over k = 0 … N−1) of the states x_k at t_k = k h."""
+    xd = np.array([ref(k * H)[0].copy() for k in range(len(x))])
+    return float(np.sqrt(np.mean(np.sum((x - xd) ** 2, axis=1))))
+
+
+class _Controller:
+    def __init__(self, path):
+        md = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.f = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                           modelIdentifier=md.coSimulation.modelIdentifier, instanceName="controller")
+        self.f.instantiate()
+        self.f.setupExperiment(startTime=0.0)
+        self.f.enterInitializationMode()
+        self.inputs = [self.vr[f"{g}[{i + 1}]"] for g in ("x", "xd", "xd_dot") for i in range(4)]
+        self.u = [self.vr[f"u[{i + 1}]"] for i in range(4)]
+
+
+def _replay(loop, master: str) -> np.ndarray:
+    """x_0 … x_N of our plant and reference with the exported controller in ``master``'s order (docstring)."""
+    s = setup(loop["scen"], 0)
+    c = _Controller(loop["controller"])
+    ref = lambda t: np.concatenate([a.copy() for a in s.reference(t)])
+    x = s.plant.reset(s.x0).copy()
+    xs = [x]
+    try:
+        if master == "libcosim":
+            c.f.setReal(c.inputs, list(np.concatenate([x, ref(0.0)])))
+            c.f.exitInitializationMode()
+            u_prev = np.array(c.f.getReal(c.u))
+            for k in range(loop["scen"].run.n_steps):
+                t = k * H
+                c.f.setReal(c.inputs, list(np.concatenate([x, ref(t)])))
+                c.f.doStep(t, H)
+                u = np.array(c.f.getReal(c.u))
+                x = s.plant.step(t, H, u_prev).copy()
+                u_prev = u
+                xs.append(x)
+        else:
+            c.f.exitInitializationMode()
+            seen, u_prev, t = np.zeros(12), np.zeros(4), 0.0
+            for _ in range(loop["scen"].run.n_steps):
+                c.f.setReal(c.inputs, list(seen))
+                c.f.doStep(t, H)
+                u = np.array(c.f.getReal(c.u))
+                x = s.plant.step(t, H, u_prev).copy()
+                seen = np.concatenate([x, ref(t + H)])
+                u_prev = u
+                t += H
+                xs.append(x)
+    finally:
+        s.plant.close()
+    return np.array(xs)
+
+
+def _libcosim(loop, tmp_path) -> np.ndarray:
+    pytest.importorskip("libcosimpy")
+    n = loop["scen"].run.n_steps
+    (tmp_path / "run_libcosim.py").write_text(LIBCOSIM)
+    # A crash inside libcosim must not take pytest down: its own process.
+    res = subprocess.run([sys.executable, str(tmp_path / "run_libcosim.py"), str(loop["ssp"]), str(n),
+                          str(tmp_path / "x.json")], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    return np.array(json.loads((tmp_path / "x.json").read_text()))
+
+
+@pytest.mark.slow
+def test_libcosim_runs_the_written_ssp_as_it_is(own_x0, tmp_path):
+    s = setup(own_x0["scen"], 0)
+    x0, ref = s.plant.reset(None).copy(), s.reference
+    s.plant.close()
+    x = np.vstack([x0, _libcosim(own_x0, tmp_path)])
+    n = own_x0["scen"].run.n_steps
+    assert x.shape == (n + 1, 4)
+    assert _rms_e(x[:n], ref) == pytest.approx(own_x0["ours"]["rms_e"], rel=0.05)
+    assert np.abs(x - _replay(own_x0, "libcosim")).max() <= 1e-9
+
+
+def _fmpy(loop, parameter_set=None) -> np.ndarray:
+    from fmpy.ssp.simulation import simulate_ssp
+
+    res = simulate_ssp(str(loop["ssp"]), stop_time=DURATION, step_size=H, parameter_set=parameter_set)
+    assert len(res) == loop["scen"].run.n_steps
+    return np.column_stack([res[f"plant.{v}"] for v in X])
+
+
+@pytest.mark.slow
+def test_fmpy_simulate_ssp_runs_the_written_ssp_as_it_is(own_x0):
+    s = setup(own_x0["scen"], 0)
+    x0, ref = s.plant.reset(None).copy(), s.reference
+    s.plant.close()
+    x = np.vstack([x0, _fmpy(own_x0)])
+    n = own_x0["scen"].run.n_steps
+    assert _rms_e(x[:n], ref) == pytest.approx(own_x0["ours"]["rms_e"], rel=0.05)
+    assert np.abs(x - _replay(own_x0, "fmpy")).max() <= 1e-9
+
+
+@pytest.mark.slow
+def test_fmpy_simulate_ssp_with_the_drawn_x0_the_ssp_carries(drawn_x0):
+    """fmpy applies no binding of the SSD, only the parameter set it is handed: the SSP's own x0.ssv."""
+    from fmpy.ssp.ssd import read_ssv
+
+    s = setup(drawn_x0["scen"], 0)
+    x0, ref = np.array(s.x0), s.reference
+    s.plant.close()
+    assert np.abs(x0).max() > 1.0               # drawn from U(-8, 8): not the FMU's own 0
+    x = np.vstack([x0, _fmpy(drawn_x0, read_ssv(str(drawn_x0["ssp"]), X0_RESOURCE))])
+    n = drawn_x0["scen"].run.n_steps
+    assert _rms_e(x[:n], ref) == pytest.approx(drawn_x0["ours"]["rms_e"], rel=0.05)
+    assert np.abs(x - _replay(drawn_x0, "fmpy")).max() <= 1e-9
