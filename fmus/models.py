@@ -67,6 +67,7 @@ class ModelSpec:
     co_simulation: bool = True
     model_exchange: bool = True
     headers: tuple[str, ...] = ()       # extra files under src/ the model includes
+    gain: bool = False                  # an algebraic gain: outputs tau_i = K u_i, no states exposed
 
     @property
     def n(self) -> int:
@@ -95,16 +96,21 @@ class ModelSpec:
         if self.fmi_version.startswith("3"):
             v.append(Var("time", 0, "TIME", 0, "independent", "continuous", None, None,
                          "simulation time", "s"))
-        for i, s in enumerate(self.states):
+        for i, s in enumerate(() if self.gain else self.states):
             v.append(Var(s, 1 + i, "STATE", i, "output", "continuous", "exact", 0.0,
                          f"state {s}; its start value is the initial state", self.state_unit))
-        for i, s in enumerate(self.states):
+        for i, s in enumerate(() if self.gain else self.states):
             v.append(Var(f"der({s})", 11 + i, "DERIVATIVE", i, "local", "continuous", "calculated", None,
                          f"F_{i + 1}(t, x) = f_{i + 1} + u{i + 1} + d(t)", self.rate_unit, derivative_of=1 + i))
         for i in range(self.n):
             v.append(Var(f"u{i + 1}", 21 + i, "INPUT", i, "input", "continuous", None, 0.0,
+                         f"command u{i + 1} of the gain" if self.gain else
                          f"input on der({self.states[i]}), held over a communication step", self.rate_unit))
         for i in range(self.n):
+            if self.gain:
+                v.append(Var(f"tau{i + 1}", 31 + i, "OUTPUT", i, "output", "continuous", "calculated", None,
+                             f"tau{i + 1} = K*u{i + 1} (direct feed-through)", self.rate_unit))
+                continue
             v.append(Var(f"f{i + 1}", 31 + i, "OUTPUT", i, "output", "continuous", "calculated", None,
                          f"true drift f_{i + 1}(x) at the current state", self.rate_unit))
         for k, p in enumerate(self.real_params()):
@@ -161,6 +167,9 @@ MODELS: dict[str, ModelSpec] = {
                   state_unit="rad/s", rate_unit="rad/s2"),
         ModelSpec("rigid_body_fmi3", "3.0", "rigid_body", _RIGID, ("w1", "w2", "w3"), _ALL3, _RIGID_PARAMS,
                   state_unit="rad/s", rate_unit="rad/s2"),
+        ModelSpec("actuator_fmi2", "2.0", "actuator", "an actuator tau = K u ahead of the paper plant, n = 4",
+                  _X, ((),) * 4, (Param("K", 2.0, "actuator gain: tau_i = K*u_i"),), model_exchange=False,
+                  gain=True),
         ModelSpec("faulty_fmi2", "2.0", "faulty", "the paper plant with an injected doStep fault", _X,
                   _PAPER_DEPS, _FAULT_PARAMS, model_exchange=False, headers=("four_state/paper_drift.h",)),
     )

@@ -57,6 +57,8 @@ def _common_tail(spec: ModelSpec, root: ET.Element) -> None:
 
 def _deps(spec: ModelSpec, state_key, input_key) -> tuple[list[str], list[str]]:
     """Dependencies of the outputs f_i and of der(x_i), as FMI 2.0 indices or FMI 3.0 vrs."""
+    if spec.gain:   # tau_i = K u_i: each output feeds through from its input; no states
+        return [input_key(i) for i in range(spec.n)], []
     f_deps = [" ".join(state_key(j) for j in d) for d in spec.drift_deps]
     der_deps = [" ".join([*(state_key(j) for j in range(spec.n)), input_key(i)]) for i in range(spec.n)]
     return f_deps, der_deps
@@ -116,7 +118,7 @@ def model_description_fmi2(spec: ModelSpec) -> str:
         if v.causality == "output":
             deps = str(index[v.vr]) if v.kind == "STATE" else f_deps[v.index]
             ET.SubElement(outputs, "Unknown", index=str(index[v.vr]), dependencies=deps)
-    ders = ET.SubElement(ms, "Derivatives")
+    ders = ET.SubElement(ms, "Derivatives") if any(v.kind == "DERIVATIVE" for v in variables) else None
     for v in variables:
         if v.kind == "DERIVATIVE":
             ET.SubElement(ders, "Unknown", index=str(index[v.vr]), dependencies=der_deps[v.index])
