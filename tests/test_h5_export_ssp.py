@@ -211,3 +211,58 @@ def test_fmpy_simulate_ssp_with_the_drawn_x0_the_ssp_carries(drawn_x0):
     n = drawn_x0["scen"].run.n_steps
     assert _rms_e(x[:n], ref) == pytest.approx(drawn_x0["ours"]["rms_e"], rel=0.05)
     assert np.abs(x - _replay(drawn_x0, "fmpy")).max() <= 1e-9
+
+
+def _refused(tmp_path, scenario_text: str, plant, out="loop.ssp", *extra) -> str:
+    """``fmu export SCENARIO --ssp PLANT``: exit 2, one line on stderr, nothing written; the line."""
+    path = tmp_path / "s.toml"
+    path.write_text(scenario_text)
+    code, out_text, err = _cli("fmu", "export", str(path), "--ssp", str(plant), "--out", str(tmp_path / out), *extra)
+    assert (code, out_text) == (2, "")
+    assert len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / out).exists()
+    return err.strip()
+
+
+def _fmu_plant(fmu, rest: str = "") -> str:
+    return (f'[plant]\nkind = "fmu"\nfmu = "{fmu}"\ninputs = {json.dumps(U)}\nstates = {json.dumps(X)}\n{rest}')
+
+
+def test_a_plant_that_is_neither_fmu_nor_ssp_is_refused(fmu_dir, tmp_path):
+    plant = tmp_path / "plant.zip"
+    plant.write_bytes(b"PK")
+    err = _refused(tmp_path, _fmu_plant(fmu_dir["four_state_fmi2"]), plant)
+    assert err == f"lbkan-fmu: error: --ssp {plant}: expected the plant as a .fmu file (or .ssp), got .zip"
+
+
+def test_a_controller_kind_without_c_export_is_refused(fmu_dir, tmp_path):
+    err = _refused(tmp_path, '[controller]\nkind = "lqr"\n\n' + _fmu_plant(fmu_dir["four_state_fmi2"]),
+                   fmu_dir["four_state_fmi2"])
+    assert err == ("lbkan-fmu: error: cannot export controller 'lqr': the C generator covers the Lyapunov-based "
+                   "controllers lbkan, lbdnn, lblstm")
+
+
+@pytest.mark.parametrize("case", ["builtin", "fmi3", "not_zip", "out", "noise", "fmi_flag"])
+def test_what_the_loop_ssp_cannot_carry_is_refused(case, fmu_dir, tmp_path):
+    fmu = fmu_dir["four_state_fmi2"]
+    text, plant, out, extra = _fmu_plant(fmu), fmu, "loop.ssp", ()
+    if case == "builtin":
+        text = "[plant]\nkind = \"four_state\"\n"
+        want = "[plant] kind = 'four_state': fmu export --ssp wires the controller to the plant FMU as [plant] names it"
+    elif case == "fmi3":
+        plant = fmu_dir["four_state_fmi3"]
+        want = f"--ssp {plant}: the SSP masters (libcosim, fmpy.ssp) run FMI 2.0 co-simulation FMUs; this is FMI 3.0"
+    elif case == "not_zip":
+        plant = tmp_path / "broken.fmu"
+        plant.write_text("not a zip")
+        want = f"--ssp {plant}: not a readable FMU ("
+    elif case == "out":
+        out = "loop.fmu"
+        want = f"{tmp_path / out}: the output file must end in .ssp"
+    elif case == "noise":
+        text = "[run]\nmeasurement_noise = 0.01\n\n" + text
+        want = "[run] measurement_noise: the exported loop's SSP has no measurement noise"
+    else:
+        extra = ("--fmi", "3")
+        want = "--ssp writes FMI 2.0 components (what the SSP masters run): leave out --fmi 3"
+    assert _refused(tmp_path, text, plant, out, *extra).startswith("lbkan-fmu: error: " + want)
