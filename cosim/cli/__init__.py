@@ -144,7 +144,7 @@ def _run_isolated(scen, seed: int, out: Path) -> dict:
         if kept["samples_kept"]:
             message += (f"; {kept['samples_kept']} samples up to t = {kept['t_last_good']:g} s kept in "
                         f"{out / TIMESERIES}")
-        fmus = [f for is_fmu, f in ((scen.plant.kind == "fmu", scen.plant.fmu),
+        fmus = [f for is_fmu, f in ((scen.plant.kind == "fmu", scen.plant.fmu), (scen.plant.kind == "ssp", scen.plant.system_file),
                                     (registry.has_role(scen.controller.kind, registry.FMU), scen.controller.fmu))
                 if is_fmu]
         raise RunError(f"{' or '.join(fmus)}: {message}; the FMU's log is in {out / 'fmu.log'}")
@@ -172,13 +172,14 @@ def _run(args) -> int:
     from cosim.storage.folders import writing_run
 
     with writing_run(out, scen, seed, args.force, lambda note: print(f"lbkan-fmu: {note}", file=sys.stderr)):
-        isolated = scen.plant.kind == "fmu" or registry.has_role(scen.controller.kind, registry.FMU)
+        isolated = scen.plant.kind in ("fmu", "ssp") or registry.has_role(scen.controller.kind, registry.FMU)
         summary = _run_isolated(scen, seed, out) if isolated else run_folder(scen, seed, out)
     m = summary
     outcome = Outcome(m["steps"], m["t_end"], m["status"], m["message"])
     how = {"truncated": "reached the end time", "terminated": "ended by the plant", "failed": "FAILED",
            stop.INTERRUPTED: "INTERRUPTED"}
-    plant = Path(scen.plant.fmu).name if scen.plant.kind == "fmu" else scen.plant.kind
+    plant = Path(scen.plant.fmu).name if scen.plant.kind == "fmu" else \
+        Path(scen.plant.system_file).name if scen.plant.kind == "ssp" else scen.plant.kind
     print(f"{m['controller']} on {plant}, seed {seed}: {how[outcome.status]} after {m['steps']} steps "
           f"(t = {m['t_end']:g} s){': ' + outcome.message if outcome.message else ''}")
     # Significant digits (1e-05 is not 0.0000); n/a where the run has no error (no states) or no θ̂.

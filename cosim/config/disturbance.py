@@ -70,7 +70,7 @@ def check_aliases(dist: DisturbanceConfig, plant) -> bool:
     """The old ``[plant] d_amp``, ``d_freq`` are in use (on a built-in plant); a FieldError naming the key
     when a ``[disturbance]`` table is given too.  Reads ``plant.d_amp``, ``d_freq``, ``kind`` and ``dist``."""
     aliased = (plant.d_amp, plant.d_freq) != (0.1, 0.5)
-    if aliased and plant.kind != "fmu":
+    if aliased and plant.kind not in ("fmu", "ssp"):
         key = "plant.d_amp" if plant.d_amp != 0.1 else "plant.d_freq"
         need(dist == DisturbanceConfig(), key, "the old disturbance keys d_amp, d_freq and a [disturbance] table "
                                                "are given together: keep [disturbance] (kind = \"paper\", "
@@ -91,4 +91,4 @@ def resolve(dist: DisturbanceConfig, plant, source: str = "", warn: bool = False
         return dataclasses.replace(dist, kind="paper", amplitude=(plant.d_amp,), frequency=(plant.d_freq,))
     if dist.kind:
         return dist
-    return dataclasses.replace(dist, kind="none" if plant.kind == "fmu" else "paper")
+    return dataclasses.replace(dist, kind="none" if plant.kind in ("fmu", "ssp") else "paper")

@@ -11,8 +11,12 @@ def one_or(n: int) -> str:
     return "1 value" if n == 1 else f"1 or {n} values"
 
 
-#: The plant kinds: the two built in, and an FMU.
-KINDS = ("four_state", "linear", "fmu")
+#: The plant kinds: the two built in, an FMU, and an SSP system of FMUs.
+KINDS = ("four_state", "linear", "fmu", "ssp")
+#: The kinds made of FMUs (their variables are named: ``inputs``, ``states``, ``drift``, ``observe``).
+FMU_KINDS = ("fmu", "ssp")
+#: How an SSP system's components are coupled (:mod:`plants.ssp.system`).
+COUPLINGS = ("gauss-seidel", "jacobi")
 
 #: Substeps per communication step: far above any real use, a typo cannot ask for hours per step.
 MAX_SUBSTEPS = 10_000
@@ -63,6 +67,19 @@ class PlantConfig:
     ``"continue"`` adapts as if unclipped.  The measured state is ``x =
     state_scale · y + state_offset`` of the FMU's ``states`` ``y`` (``drift``
     outputs scaled the same way, x(0) mapped back).
+
+    For ``kind = "ssp"`` (an SSP system of FMUs, :mod:`plants.ssp`): ``ssp``
+    the ``.ssp`` zip or ``ssd`` the ``SystemStructure.ssd`` in its folder
+    (one of the two, relative to the scenario file); ``inputs``, ``states``,
+    ``drift``, ``observe`` name ``component.variable`` (split at the first
+    dot, through sub-systems) or a connector of the system;
+    ``start_values`` by ``component.variable``; ``coupling``:
+    ``"gauss-seidel"`` (the components one after the other in the order of
+    direct feed-through) or ``"jacobi"`` (all on the values of the step's
+    start); ``override``: driven inputs whose connection is cut (a driven
+    input also fed by a connection is refused otherwise); ``no_feedthrough``:
+    outputs declared free of direct feed-through (a false algebraic loop);
+    ``integrator``/``n_substeps``: the RK4 of its model-exchange components.
     """
 
     kind: str = "four_state"
@@ -95,9 +112,14 @@ class PlantConfig:
     adapt_saturated: str = "freeze"
     state_scale: tuple[float, ...] = ()
     state_offset: tuple[float, ...] = ()
+    ssp: str = ""
+    ssd: str = ""
+    coupling: str = "gauss-seidel"
+    override: tuple[str, ...] = ()
+    no_feedthrough: tuple[str, ...] = ()
 
     def __post_init__(self):
-        need(self.kind in KINDS, "kind", f"expected \"four_state\", \"linear\" or \"fmu\", got {self.kind!r}")
+        need(self.kind in KINDS, "kind", f"expected \"four_state\", \"linear\", \"fmu\" or \"ssp\", got {self.kind!r}")
         self._check_linear()
         need(self.integrator in ("euler", "rk4"), "integrator",
              f"expected \"euler\" or \"rk4\", got {self.integrator!r}")
@@ -118,12 +140,26 @@ class PlantConfig:
             values = getattr(self, key)
             need(len(values) in (0, 1, self.n), key, f"expected {one_or(self.n)} (one per state), got {len(values)}")
         need(0.0 not in self.state_scale, "state_scale", f"expected non-zero values, got {list(self.state_scale)}")
-        if self.kind == "fmu":
-            need(bool(self.fmu), "fmu", "expected the path of the FMU file for kind = \"fmu\"")
+        self._check_ssp()
+        if self.kind in FMU_KINDS:
+            need(self.kind == "ssp" or bool(self.fmu), "fmu", "expected the path of the FMU file for kind = \"fmu\"")
             need(len(self.drift) in (0, len(self.states)), "drift",
                  f"expected none or one per state ({len(self.states)}), got {len(self.drift)}")
         else:
             need(self.x0 != "fmu", "x0", "\"fmu\" keeps an FMU's own initial state; this plant is not an FMU")
+
+    def _check_ssp(self) -> None:
+        """``ssp`` xor ``ssd`` for ``kind = "ssp"``, and the SSP keys only there."""
+        if self.kind != "ssp":
+            for key in ("ssp", "ssd", "override", "no_feedthrough"):
+                need(not getattr(self, key), key, f"applies to kind = \"ssp\" only, got kind = {self.kind!r}")
+            need(self.coupling == "gauss-seidel", "coupling", f"applies to kind = \"ssp\" only, got kind = "
+                                                             f"{self.kind!r}")
+            return
+        need(bool(self.ssp) != bool(self.ssd), "ssp", "expected one of ssp (the .ssp file) or ssd (the "
+                                                     "SystemStructure.ssd in its folder) for kind = \"ssp\"")
+        need(self.coupling in COUPLINGS, "coupling", f"expected \"gauss-seidel\" or \"jacobi\", got {self.coupling!r}")
+        need(not self.fmu, "fmu", "applies to kind = \"fmu\"; an SSP system names its FMUs itself")
 
     def _check_linear(self) -> None:
         """``a``, ``b`` square, of one size n, finite (the schema) and ``b`` invertible, for ``kind = "linear"``."""
@@ -143,7 +179,7 @@ class PlantConfig:
 
     def check_actuated(self) -> None:
         """The Lyapunov-based and LQR controllers are fully actuated: one input per state, n >= 1."""
-        if self.kind == "fmu":
+        if self.kind in FMU_KINDS:
             need(len(self.states) >= 1, "states", "expected the names of the FMU variables the controller measures")
             need(len(self.inputs) == len(self.states), "inputs",
                  f"expected one input per state ({len(self.states)}): the controller is fully actuated, "
@@ -176,6 +212,11 @@ class PlantConfig:
     def n_u(self) -> int:
         """The number of plant inputs."""
         return 4 if self.kind == "four_state" else len(self.a) if self.kind == "linear" else len(self.inputs)
+
+    @property
+    def system_file(self) -> str:
+        """``kind = "ssp"``: the ``.ssp`` or ``.ssd`` file given."""
+        return self.ssp or self.ssd
 
     @property
     def n(self) -> int:

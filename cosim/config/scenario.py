@@ -102,7 +102,7 @@ class Scenario:
         x0 = self.plant.x0
         need(isinstance(x0, str) or len(x0) in (0, n), "plant.x0", f"expected {n} values or none, got {len(x0)}")
         try:
-            self.reference.check(n, self.plant.states if self.plant.kind == "fmu" else
+            self.reference.check(n, self.plant.states if self.plant.kind in ("fmu", "ssp") else
                                  tuple(f"x{i + 1}" for i in range(n)))
         except FieldError as exc:
             raise FieldError(f"reference.{exc.key}", str(exc)) from None
@@ -180,11 +180,17 @@ def _follow_plant(data: dict, base: Path | None, fmu_base: Path | None = None) -
         if not Path(ref["file"]).is_absolute():     # a reference CSV, relative to the scenario file
             data = {**data, "reference": {**ref, "file": str((base / ref["file"]).resolve())}}
     plant = data.get("plant")
-    if not isinstance(plant, dict) or plant.get("kind") not in ("fmu", "linear"):
+    if not isinstance(plant, dict) or plant.get("kind") not in ("fmu", "linear", "ssp"):
         return data
     data = {**data, "plant": dict(plant)}
+    for key in ("ssp", "ssd"):      # an SSP system, relative to the scenario file (or the FMU folder)
+        given = plant.get(key)
+        if isinstance(given, str) and given and (fmu_base or base) is not None and not Path(given).is_absolute():
+            data["plant"][key] = str((Path(fmu_base or base) / given).resolve())
     if plant.get("kind") == "linear":     # n is the size of the matrix a
         states = plant.get("a")
+    elif plant.get("kind") == "ssp":
+        states = plant.get("states")
     else:
         fmu = data["plant"].get("fmu")
         fmu_base = fmu_base or base     # an FMU folder given on the command line, else the scenario's folder

@@ -34,6 +34,8 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None, source: str
     from plants.fmu.archive import ArchiveLimits
     from plants.fmu.plant import FMUPlant, FMUPlantOptions
 
+    if cfg.kind == "ssp":
+        return _ssp_plant(cfg, t0, log_file, source)
     try:
         _check_fmu_built(cfg.fmu)
     except ConfigError as exc:
@@ -48,6 +50,24 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None, source: str
                               event_tolerance=cfg.event_tolerance, state_scale=cfg.state_scale,
                               state_offset=cfg.state_offset)
     return FMUPlant(cfg.fmu, cfg.inputs, cfg.states, cfg.drift or None, options)
+
+
+def _ssp_plant(cfg: sc.PlantConfig, t0: float, log_file, source: str):
+    """``kind = "ssp"``: the system's plant (:class:`plants.ssp.system.SSPPlant`), its errors naming the scenario."""
+    from plants.fmu.archive import ArchiveLimits
+    from plants.ssp.system import SSPOptions, SSPPlant
+
+    limits = ArchiveLimits(max_total_bytes=int(cfg.max_archive_mib * 2**20), max_members=cfg.max_archive_members)
+    if log_file is not None:
+        _fmu_output_to(log_file)
+    options = SSPOptions(coupling=cfg.coupling, override=cfg.override, no_feedthrough=cfg.no_feedthrough,
+                         observe=cfg.observe, start_values=cfg.start_values, integrator=cfg.integrator,
+                         n_substeps=cfg.n_substeps, t0=t0, limits=limits)
+    try:
+        return SSPPlant(cfg.system_file, cfg.inputs, cfg.states, cfg.drift or None, options)
+    except ConfigError as exc:
+        key = "plant.ssp" if cfg.ssp else "plant.ssd"
+        raise ConfigError(f"{source}: {key}: {exc}" if source else str(exc)) from None
 
 
 def _paper_numbers(cfg, dist):

@@ -169,7 +169,7 @@ def run_folder(scenario: sc.Scenario, seed: int, out: Path, kind: str | None = N
     ``progress``: the shared double an FMU plant's run reports its time to (:mod:`cosim.run.isolate`)."""
     from cosim.storage.names import FMU_LOG, make_dir
 
-    fmu = scenario.plant.kind == "fmu"
+    fmu = scenario.plant.kind in ("fmu", "ssp")
     observers = []
     if progress is not None and fmu:
         from cosim.run.isolate import ProgressObserver      # (multiprocessing: only for an FMU run's child)

@@ -34,7 +34,7 @@ def _full(v, n: int) -> np.ndarray:
 
 def injection_for(scenario, plant, dist: DisturbanceParams) -> Injection | None:
     """An FMU's ``u ↦ u + B⁻¹ d(t_k)`` (None for kind ``none`` or a built-in plant, which integrates d)."""
-    if scenario.plant.kind != "fmu" or dist.kind == 0:
+    if scenario.plant.kind not in ("fmu", "ssp") or dist.kind == 0:
         return None
     n, n_u = dist.level.shape[0], len(plant.input_names)
     if n != n_u:

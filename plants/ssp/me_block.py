@@ -37,12 +37,14 @@ class MEBlock:
     store : ndarray
         The system's value store (shared, written in place).
     n_substeps : int
+    n_u : int
+        The number of the controller's inputs.
     """
 
-    def __init__(self, parts, gathers, slots, store, n_substeps: int):
+    def __init__(self, parts, gathers, slots, store, n_substeps: int, n_u: int):
         self.parts, self.gathers, self.slots, self.store = parts, gathers, slots, store
         self.n_sub = int(n_substeps)
-        self.u = None
+        self.n_u = n_u
         self.rk4_step = rk4.rk4_python(self._stage)
 
     def start(self, t0: float) -> None:
@@ -62,7 +64,7 @@ class MEBlock:
                       for pair, m in zip(self.c, sizes)]
         for j, me in enumerate(self.solvers):
             self.v["x"][self.cuts[j]:self.cuts[j + 1]] = me.v["x"]
-        self.u = np.zeros(0)
+        self.u = np.zeros(self.n_u)      # the controller's inputs are 0 until its first step
         self._evaluate(t0, self.v["x"], None)
 
     def _evaluate(self, t: float, xs: np.ndarray, k: np.ndarray | None) -> None:

@@ -172,7 +172,7 @@ class SSPPlant:
                        for p in w.ports]
         self.x0_default = "fmu" if any(part.x0_default == "fmu" for part in self._parts) else "draw"
         self._block = MEBlock([self._parts[i] for i in self._me], [self._gather[i] for i in self._me],
-                              [self._slots[i] for i in self._me], self._store, o.n_substeps) if self._me else None
+                              [self._slots[i] for i in self._me], self._store, o.n_substeps, len(inputs)) if self._me else None
         self._y = np.empty(len(states))
 
     # ------------------------------------------------------------ the plant contract
