@@ -27,24 +27,30 @@ from lbkan_fmu import registry
 from lbkan_fmu.errors import ConfigError
 
 
-def check_plant_file(path: Path) -> Path:
-    """``path`` as the plant of an exported loop: an existing FMI 2.0 co-simulation ``.fmu`` (one line if not)."""
+SYSTEM_SUFFIXES = (".ssp", ".ssd")
+
+
+def check_plant_file(path: Path, what: str = "") -> Path:
+    """``path`` as the plant of an exported loop: an existing FMI 2.0 co-simulation ``.fmu``, or an ``.ssp`` /
+    ``.ssd`` system (its components checked by :func:`plant_system`); one line if not."""
     path = Path(path)
-    if path.suffix == ".ssp":
-        raise ConfigError(f"--ssp {path}: a plant .ssp (a system of several FMUs) is not supported by fmu export "
-                          f"yet; give the plant as one .fmu")
+    what = what or f"--ssp {path}"
+    if path.suffix in SYSTEM_SUFFIXES and not what.startswith("component"):
+        if not path.is_file():
+            raise ConfigError(f"{what}: no such file")
+        return path
     if path.suffix != ".fmu":
-        raise ConfigError(f"--ssp {path}: expected the plant as a .fmu file (or .ssp), got {path.suffix or 'no suffix'}")
+        raise ConfigError(f"{what}: expected the plant as a .fmu file (or .ssp), got {path.suffix or 'no suffix'}")
     if not path.is_file():
-        raise ConfigError(f"--ssp {path}: no such file")
+        raise ConfigError(f"{what}: no such file")
     from fmpy import read_model_description
 
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as exc:        # not a zip, no modelDescription.xml, malformed XML: fmpy's reasons vary
-        raise ConfigError(f"--ssp {path}: not a readable FMU ({' '.join(str(exc).split())})") from None
+        raise ConfigError(f"{what}: not a readable FMU ({' '.join(str(exc).split())})") from None
     if md.fmiVersion != "2.0" or md.coSimulation is None:
-        raise ConfigError(f"--ssp {path}: the SSP masters (libcosim, fmpy.ssp) run FMI 2.0 co-simulation FMUs; this "
+        raise ConfigError(f"{what}: the SSP masters (libcosim, fmpy.ssp) run FMI 2.0 co-simulation FMUs; this "
                           f"is FMI {md.fmiVersion}{'' if md.coSimulation else ' without co-simulation'}")
     return path
 
@@ -52,9 +58,9 @@ def check_plant_file(path: Path) -> Path:
 def check_scenario(scenario: sc.Scenario, kind: str) -> None:
     """What the loop's SSP can carry of ``scenario`` (one line naming the key if not)."""
     p = scenario.plant
-    if p.kind != "fmu":
+    if p.kind not in ("fmu", "ssp"):
         raise ConfigError(f"[plant] kind = {p.kind!r}: fmu export --ssp wires the controller to the plant FMU as "
-                          f"[plant] names it: expected kind = \"fmu\" with inputs and states")
+                          f"[plant] names it: expected kind = \"fmu\" (or \"ssp\") with inputs and states")
     p.check_actuated()
     if scenario.run.t0 != 0.0:
         raise ConfigError(f"[run] t0 = {scenario.run.t0}: the exported loop's SSP starts at 0 (its "
@@ -66,13 +72,72 @@ def check_scenario(scenario: sc.Scenario, kind: str) -> None:
                           f"controllers {', '.join(registry.exportable())}")
 
 
-def _warn_outputs(plant_fmu: Path, targets) -> None:
-    """A warning when x(0) goes to start values of outputs: libcosim applies no SSV value to an output."""
+def plant_system(path: Path, p: sc.PlantConfig):
+    """The :class:`fmus.export.ssp.PlantSystem` of the plant system ``path`` (h4's :func:`plants.ssp.ssd.read_ssp`).
+
+    Taken: one level of FMI 2.0 co-simulation components, connections
+    between them without transformation (``[plant] override`` cuts), the
+    controller wired to ``component.variable`` names.  Refused (one line):
+    nested sub-systems, a connection from the system's own connectors or
+    with a linear transformation / unit conversion, a name that is not
+    ``component.variable`` of a component.
+    """
+    from fmus.export.ssp import PlantSystem
+    from plants.ssp.ssd import read_ssp
+
+    st = read_ssp(path)
+    try:
+        names = {c.name for c in st.components}
+        for c in st.components:
+            if "." in c.name:
+                raise ConfigError(f"--ssp {path}: component {c.name} is in a sub-system; the loop's SSP takes the "
+                                  f"plant's components at one level")
+            check_plant_file(c.fmu, f"component {c.name} of {path}")
+        for name in (*p.inputs, *p.states):
+            comp, _, var = name.partition(".")
+            if comp not in names or not var:
+                raise ConfigError(f"[plant] {name!r}: the loop's SSP wires the controller to component.variable "
+                                  f"of {path} (components {', '.join(sorted(names))})")
+        wires = []
+        for w in st.connections:
+            if w.target[0] + "." + w.target[1] in p.override:
+                continue
+            if not w.source[0]:
+                raise ConfigError(f"--ssp {path}: {w.target[0]}.{w.target[1]} is fed by the system connector "
+                                  f"{w.source[1]}; the loop's SSP wires components only")
+            if (w.factor, w.offset) != (1.0, 0.0):
+                raise ConfigError(f"--ssp {path}: the connection {w.source[0]}.{w.source[1]} -> {w.target[0]}."
+                                  f"{w.target[1]} has a linear transformation or unit conversion, which the loop's "
+                                  f"SSP does not write")
+            wires.append((*w.source, *w.target))
+        wired = {}
+        for name, kind in [(u, "input") for u in p.inputs] + [(x, "output") for x in p.states]:
+            comp, _, var = name.partition(".")
+            wired.setdefault(comp, []).append((var, kind))
+        components = []
+        for c in st.components:
+            own = [(k.name, k.kind) for k in c.connectors if k.kind in ("input", "output")]
+            extra = [w for w in wired.get(c.name, []) if w[0] not in {k for k, _ in own}]
+            components.append((c.name, c.fmu, tuple(own + extra)))
+        params = {c.name: {k: v for k, (v, _) in c.parameters.items()} for c in st.components}
+        return PlantSystem(tuple(components), tuple(wires), params), [(c.name, c.fmu) for c in st.components]
+    finally:
+        st.close()
+
+
+def _warn_outputs(fmus, targets) -> None:
+    """A warning when x(0) goes to start values of outputs: libcosim applies no SSV value to an output.
+
+    ``fmus``: ``[(component, fmu file)]`` (a single FMU: ``[("", file)]``, names unprefixed).
+    """
     import logging
 
     from fmpy import read_model_description
 
-    causality = {v.name: v.causality for v in read_model_description(str(plant_fmu), validate=False).modelVariables}
+    causality = {}
+    for comp, fmu in fmus:
+        for v in read_model_description(str(fmu), validate=False).modelVariables:
+            causality[f"{comp}.{v.name}" if comp else v.name] = v.causality
     outputs = [t for t in targets if causality.get(t) == "output"]
     if outputs:
         logging.getLogger(__name__).warning(
@@ -90,7 +155,8 @@ def export_loop_ssp(scenario: sc.Scenario, plant_fmu: Path, out: Path, kind: str
     scenario : Scenario
         Its ``[plant]`` (kind ``"fmu"``) names the wiring; its ``fmu`` is replaced by ``plant_fmu``.
     plant_fmu : Path
-        The plant, an FMI 2.0 co-simulation FMU.
+        The plant, an FMI 2.0 co-simulation FMU, or an ``.ssp`` / ``.ssd`` system of them
+        (:func:`plant_system`; the scenario's ``[plant] kind = "ssp"``).
     out : Path
         The ``.ssp`` file to write.
     kind, seed, init, cc
@@ -106,7 +172,16 @@ def export_loop_ssp(scenario: sc.Scenario, plant_fmu: Path, out: Path, kind: str
     plant_fmu = check_plant_file(plant_fmu).resolve()
     kind = kind or scenario.controller.kind
     check_scenario(scenario, kind)
-    scenario = scenario.replace(plant__fmu=str(plant_fmu))
+    system = plant_fmu.suffix in SYSTEM_SUFFIXES
+    if system != (scenario.plant.kind == "ssp"):
+        raise ConfigError(f"--ssp {plant_fmu}: [plant] kind = {scenario.plant.kind!r} names the variables of "
+                          f"{'an SSP system' if scenario.plant.kind == 'ssp' else 'one FMU'}; give a "
+                          f"{'.ssp or .ssd' if scenario.plant.kind == 'ssp' else '.fmu'} plant")
+    if system:
+        key = plant_fmu.suffix[1:]
+        scenario = scenario.replace(**{"plant__ssp": "", "plant__ssd": "", f"plant__{key}": str(plant_fmu)})
+    else:
+        scenario = scenario.replace(plant__fmu=str(plant_fmu))
     seed = scenario.run.seed if seed is None else seed
     s = setup(scenario, seed, kind)     # the names checked against the FMU; the seed's x(0) and reference
     try:
@@ -117,15 +192,17 @@ def export_loop_ssp(scenario: sc.Scenario, plant_fmu: Path, out: Path, kind: str
     finally:
         s.plant.close()
     p = scenario.plant
+    plant, fmus = plant_system(plant_fmu, p) if system else (None, [("", plant_fmu)])
     if x0 is not None:
-        _warn_outputs(plant_fmu, p.x0_parameters or p.states)
+        _warn_outputs(fmus, p.x0_parameters or p.states)
     with tempfile.TemporaryDirectory(prefix="export-ssp-") as tmp:
         ctrl, spec = export_controller(scenario, Path(tmp) / "controller.fmu", kind, seed, init, "2.0", cc)
         ref = export_fmu(reference, Path(tmp) / "reference.fmu", cc, kit=reference_fmu)
         partial = out.with_name(f".{out.name}.part")
         try:
             write_ssp(partial, ctrl, plant_fmu, p.inputs, p.states, x0, scenario.run.duration, scenario.run.step,
-                      reference_fmu=ref, x0_names=p.x0_parameters or None, start_values=p.start_values)
+                      reference_fmu=ref, x0_names=p.x0_parameters or None, start_values=p.start_values,
+                      system=plant)
             partial.replace(out)
         finally:
             partial.unlink(missing_ok=True)

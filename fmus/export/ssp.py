@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import zipfile
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
 from pathlib import Path
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -31,6 +32,28 @@ SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 X0_RESOURCE = "resources/x0.ssv"
 PARAMETERS_RESOURCE = "resources/plant.ssv"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
+
+
+@dataclass(frozen=True)
+class PlantSystem:
+    """A plant of several FMUs, written as the sub-system ``plant`` of the loop.
+
+    ``components``: ``(name, fmu file, connectors)`` with connectors
+    ``(name, kind)``; ``connections``: ``(start component, start connector,
+    end component, end connector)`` inside the plant; ``parameters``:
+    ``{component: {variable: value}}``.  The controller's ``plant_inputs`` /
+    ``plant_states`` then name ``component.variable``: connectors of the
+    sub-system, wired inside to the component's variable.
+    """
+
+    components: tuple
+    connections: tuple = ()
+    parameters: dict = field(default_factory=dict)
+
+
+def _split(name: str) -> tuple[str, str]:
+    comp, _, var = name.partition(".")
+    return comp, var
 
 
 def _connectors(parent, specs) -> None:
@@ -49,11 +72,34 @@ def _wire(wires, start, start_connector, end, end_connector) -> None:
     ET.SubElement(wires, f"{{{SSD}}}Connection", attrs)
 
 
+def _plant_system(elements, system: PlantSystem, plant_inputs, plant_states, bound) -> None:
+    """The sub-system ``plant``: its connectors (the wired names), components and connections inside."""
+    sub = ET.SubElement(elements, f"{{{SSD}}}System", name="plant")
+    _connectors(sub, [(s, "output") for s in plant_states] + [(u, "input") for u in plant_inputs])
+    inner = ET.SubElement(sub, f"{{{SSD}}}Elements")
+    for name, _, connectors in system.components:
+        comp = ET.SubElement(inner, f"{{{SSD}}}Component", name=name, source=f"resources/plant/{name}.fmu",
+                             type=FMU_TYPE)
+        _connectors(comp, connectors)
+        if name in bound:
+            bindings = ET.SubElement(comp, f"{{{SSD}}}ParameterBindings")
+            ET.SubElement(bindings, f"{{{SSD}}}ParameterBinding", source=f"resources/plant/{name}.ssv")
+    wires = ET.SubElement(sub, f"{{{SSD}}}Connections")
+    for a, ac, b, bc in system.connections:
+        _wire(wires, a, ac, b, bc)
+    for s in plant_states:
+        _wire(wires, *_split(s), None, s)
+    for u in plant_inputs:
+        _wire(wires, None, u, *_split(u))
+
+
 def system_description(n: int, plant_inputs, plant_states, stop_time: float, step: float,
-                       reference: bool = False, parameters: bool = True) -> str:
+                       reference: bool = False, parameters: bool = True, subsystem: PlantSystem | None = None,
+                       bound=()) -> str:
     """``SystemStructure.ssd``: components ``controller`` and ``plant``, and ``reference`` (outputs
     ``xd[i]``, ``xd_dot[i]``) if ``reference``, else the system inputs ``xd[i]``, ``xd_dot[i]``;
-    ``parameters``: bind :data:`PARAMETERS_RESOURCE` to the plant."""
+    ``parameters``: bind :data:`PARAMETERS_RESOURCE` to the plant.  With ``subsystem``, ``plant`` is that
+    sub-system, its components in ``bound`` bound to ``resources/plant/<name>.ssv``."""
     ET.register_namespace("ssd", SSD)
     ET.register_namespace("ssc", SSC)
     root = ET.Element(f"{{{SSD}}}SystemStructureDescription", version="1.0", name="lbkan_loop")
@@ -70,11 +116,15 @@ def system_description(n: int, plant_inputs, plant_states, stop_time: float, ste
         ref = ET.SubElement(elements, f"{{{SSD}}}Component", name="reference", source="resources/reference.fmu",
                             type=FMU_TYPE)
         _connectors(ref, [(r, "output") for r in refs])
-    plant = ET.SubElement(elements, f"{{{SSD}}}Component", name="plant", source="resources/plant.fmu", type=FMU_TYPE)
-    _connectors(plant, [(s, "output") for s in plant_states] + [(u, "input") for u in plant_inputs])
-    if parameters:
-        bindings = ET.SubElement(plant, f"{{{SSD}}}ParameterBindings")
-        ET.SubElement(bindings, f"{{{SSD}}}ParameterBinding", source=PARAMETERS_RESOURCE)
+    if subsystem is not None:
+        _plant_system(elements, subsystem, plant_inputs, plant_states, bound)
+    else:
+        plant = ET.SubElement(elements, f"{{{SSD}}}Component", name="plant", source="resources/plant.fmu",
+                              type=FMU_TYPE)
+        _connectors(plant, [(s, "output") for s in plant_states] + [(u, "input") for u in plant_inputs])
+        if parameters:
+            bindings = ET.SubElement(plant, f"{{{SSD}}}ParameterBindings")
+            ET.SubElement(bindings, f"{{{SSD}}}ParameterBinding", source=PARAMETERS_RESOURCE)
     wires = ET.SubElement(system, f"{{{SSD}}}Connections")
     for i in range(n):
         _wire(wires, "plant", plant_states[i], "controller", f"x[{i + 1}]")
@@ -105,7 +155,8 @@ def parameter_values(values: dict[str, float]) -> str:
 
 def write_ssp(out: Path, controller_fmu: Path, plant_fmu: Path, plant_inputs, plant_states, x0,
               stop_time: float = 100.0, step: float = 1e-3, component_prefix: str = "plant.",
-              reference_fmu: Path | None = None, x0_names=None, start_values=None) -> Path:
+              reference_fmu: Path | None = None, x0_names=None, start_values=None,
+              system: PlantSystem | None = None) -> Path:
     """Write the ``.ssp`` ``out`` (returned).
 
     ``x0`` (n values, or ``None``: the plant keeps its own initial state)
@@ -113,7 +164,10 @@ def write_ssp(out: Path, controller_fmu: Path, plant_fmu: Path, plant_inputs, pl
     values), ``start_values`` (a dict by plant variable name) are further
     parameter values; the names in :data:`X0_RESOURCE` carry ``component_prefix``
     (those of :data:`PARAMETERS_RESOURCE` do not).
-    ``reference_fmu``: the reference component (module docstring).
+    ``reference_fmu``: the reference component (module docstring).  ``system``: the
+    plant is that :class:`PlantSystem` (``plant_fmu`` unused; every name is then
+    ``component.variable``, and the values go to each component's own
+    ``resources/plant/<component>.ssv``).
     """
     n = len(plant_states)
     x0_names = list(plant_states if x0_names is None else x0_names)
@@ -123,14 +177,28 @@ def write_ssp(out: Path, controller_fmu: Path, plant_fmu: Path, plant_inputs, pl
     values = dict(start_values or {})
     if x0 is not None:
         values.update(zip(x0_names, (float(v) for v in x0)))
+    per = {}                    # a system's values by component
+    if system is not None:
+        per = {c: dict(v) for c, v in system.parameters.items() if v}
+        for name, value in values.items():
+            comp, var = _split(name)
+            per.setdefault(comp, {})[var] = value
+        values = {f"{c}.{k}": v for c, vs in per.items() for k, v in vs.items()}
     with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("SystemStructure.ssd", system_description(n, list(plant_inputs), list(plant_states), stop_time,
-                                                              step, reference_fmu is not None, bool(values)))
+                                                              step, reference_fmu is not None, bool(values), system,
+                                                              tuple(per)))
         zf.write(controller_fmu, "resources/controller.fmu")
         if reference_fmu is not None:
             zf.write(reference_fmu, "resources/reference.fmu")
-        zf.write(plant_fmu, "resources/plant.fmu")
-        if values:
+        if system is None:
+            zf.write(plant_fmu, "resources/plant.fmu")
+        else:
+            for name, fmu, _ in system.components:
+                zf.write(fmu, f"resources/plant/{name}.fmu")
+            for comp, vs in per.items():
+                zf.writestr(f"resources/plant/{comp}.ssv", parameter_values(vs))
+        if values and system is None:
             zf.writestr(PARAMETERS_RESOURCE, parameter_values(values))
             zf.writestr(X0_RESOURCE, parameter_values({component_prefix + k: v for k, v in values.items()}))
     return Path(out)
