@@ -65,6 +65,15 @@ def _scenario_file(path, fmu, x0: str) -> str:
     return str(path)
 
 
+def _system_file(path, ssd) -> str:
+    """The actuator ahead of the four-state FMU (h4's ``actuator_four_state.ssd``), coupled by Jacobi."""
+    path.write_text(f'[run]\nduration = {DURATION}\n\n[plant]\nkind = "ssp"\nssd = "{ssd}"\ncoupling = "jacobi"\n'
+                    f'inputs = {json.dumps(["actuator." + u for u in U])}\n'
+                    f'states = {json.dumps(["plant." + x for x in X])}\n'
+                    f'drift = {json.dumps([f"plant.f{i}" for i in range(1, 5)])}\nx0 = "fmu"\n')
+    return str(path)
+
+
 def _cli(*argv) -> tuple[int, str, str]:
     import contextlib
     import io
@@ -75,9 +84,10 @@ def _cli(*argv) -> tuple[int, str, str]:
     return code, out.getvalue(), err.getvalue()
 
 
-def _loop(d, plant, x0: str) -> dict:
-    """The scenario (four-state FMU plant), our run of seed 0 and the SSP ``fmu export --ssp`` wrote."""
-    path = _scenario_file(d / "loop.toml", plant, x0)
+def _loop(d, plant, x0: str, system: bool = False) -> dict:
+    """The scenario (four-state FMU plant, or the ``system`` ``plant``), our run of seed 0 and the SSP
+    ``fmu export --ssp`` wrote."""
+    path = _system_file(d / "loop.toml", plant) if system else _scenario_file(d / "loop.toml", plant, x0)
     code, out, err = _cli("fmu", "export", path, "--ssp", str(plant), "--out", str(d / "loop.ssp"))
     assert code == 0, err
     assert "-> " + str(d / "loop.ssp") in out
@@ -98,6 +108,16 @@ def own_x0(fmu_dir, tmp_path_factory):
 def drawn_x0(fmu_dir, tmp_path_factory):
     """The default x(0), drawn from the seed (the paper's), bound to the plant's states in the SSP."""
     return _loop(tmp_path_factory.mktemp("ssp_drawn"), fmu_dir["four_state_fmi2"], "")
+
+
+@pytest.fixture(scope="module")
+def system(fmu_dir, tmp_path_factory):
+    """The loop around h4's two-FMU plant (actuator τ = K u, then the four-state FMU), as a sub-system."""
+    from fmus.systems import write_systems
+
+    d = tmp_path_factory.mktemp("ssp_system")
+    plant = write_systems(fmu_dir["four_state_fmi2"].parent, fmu_dir)["actuator_four_state.ssd"]
+    return _loop(d, plant, "", system=True)
 
 
 def _rms_e(x, ref) -> float:
@@ -179,12 +199,12 @@ def test_libcosim_runs_the_written_ssp_as_it_is(own_x0, tmp_path):
     assert np.abs(x - _replay(own_x0, "libcosim")).max() <= 1e-9
 
 
-def _fmpy(loop, parameter_set=None) -> np.ndarray:
+def _fmpy(loop, parameter_set=None, path="plant.") -> np.ndarray:
     from fmpy.ssp.simulation import simulate_ssp
 
     res = simulate_ssp(str(loop["ssp"]), stop_time=DURATION, step_size=H, parameter_set=parameter_set)
     assert len(res) == loop["scen"].run.n_steps
-    return np.column_stack([res[f"plant.{v}"] for v in X])
+    return np.column_stack([res[f"{path}{v}"] for v in X])
 
 
 @pytest.mark.slow
@@ -266,3 +286,22 @@ def test_what_the_loop_ssp_cannot_carry_is_refused(case, fmu_dir, tmp_path):
         extra = ("--fmi", "3")
         want = "--ssp writes FMI 2.0 components (what the SSP masters run): leave out --fmi 3"
     assert _refused(tmp_path, text, plant, out, *extra).startswith("lbkan-fmu: error: " + want)
+
+
+@pytest.mark.slow
+def test_fmpy_runs_the_loop_of_a_system_plant_and_our_jacobi_replays_it_bit_for_bit(system):
+    """``--ssp`` a two-FMU plant (FMI 2.0 CS, no connection transformation), its components in the sub-system
+    ``plant``: simulate_ssp runs it as it is, and our ``coupling = "jacobi"`` system plant, replayed in fmpy's
+    order, gives its states bit for bit."""
+    with zipfile.ZipFile(system["ssp"]) as zf:
+        names = zf.namelist()
+    assert {"resources/plant/actuator.fmu", "resources/plant/plant.fmu"} <= set(names)
+    s = setup(system["scen"], 0)
+    x0, ref = s.plant.reset(None).copy(), s.reference
+    s.plant.close()
+    x = np.vstack([x0, _fmpy(system, path="plant.plant.")])
+    n = system["scen"].run.n_steps
+    assert _rms_e(x[:n], ref) == pytest.approx(system["ours"]["rms_e"], rel=0.05)
+    replay = _replay(system, "fmpy")
+    assert np.array_equal(x, replay)
+    assert np.abs(replay - _replay(system, "libcosim")).max() > 1e-3     # the order matters: it is fmpy's

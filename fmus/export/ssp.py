@@ -42,8 +42,10 @@ class PlantSystem:
     ``(name, kind)``; ``connections``: ``(start component, start connector,
     end component, end connector)`` inside the plant; ``parameters``:
     ``{component: {variable: value}}``.  The controller's ``plant_inputs`` /
-    ``plant_states`` then name ``component.variable``: connectors of the
-    sub-system, wired inside to the component's variable.
+    ``plant_states`` then name ``component.variable``; the sub-system's
+    connectors are ``u[i]`` and ``x[i]`` (as the controller's: fmpy names a
+    result by connector path, so ``plant.actuator.u1`` would be both the
+    sub-system's connector and the component's), wired inside to them.
     """
 
     components: tuple
@@ -75,7 +77,8 @@ def _wire(wires, start, start_connector, end, end_connector) -> None:
 def _plant_system(elements, system: PlantSystem, plant_inputs, plant_states, bound) -> None:
     """The sub-system ``plant``: its connectors (the wired names), components and connections inside."""
     sub = ET.SubElement(elements, f"{{{SSD}}}System", name="plant")
-    _connectors(sub, [(s, "output") for s in plant_states] + [(u, "input") for u in plant_inputs])
+    _connectors(sub, [(f"x[{i + 1}]", "output") for i in range(len(plant_states))]
+                + [(f"u[{i + 1}]", "input") for i in range(len(plant_inputs))])
     inner = ET.SubElement(sub, f"{{{SSD}}}Elements")
     for name, _, connectors in system.components:
         comp = ET.SubElement(inner, f"{{{SSD}}}Component", name=name, source=f"resources/plant/{name}.fmu",
@@ -87,10 +90,10 @@ def _plant_system(elements, system: PlantSystem, plant_inputs, plant_states, bou
     wires = ET.SubElement(sub, f"{{{SSD}}}Connections")
     for a, ac, b, bc in system.connections:
         _wire(wires, a, ac, b, bc)
-    for s in plant_states:
-        _wire(wires, *_split(s), None, s)
-    for u in plant_inputs:
-        _wire(wires, None, u, *_split(u))
+    for i, x in enumerate(plant_states):
+        _wire(wires, *_split(x), None, f"x[{i + 1}]")
+    for i, u in enumerate(plant_inputs):
+        _wire(wires, None, f"u[{i + 1}]", *_split(u))
 
 
 def system_description(n: int, plant_inputs, plant_states, stop_time: float, step: float,
@@ -118,6 +121,7 @@ def system_description(n: int, plant_inputs, plant_states, stop_time: float, ste
         _connectors(ref, [(r, "output") for r in refs])
     if subsystem is not None:
         _plant_system(elements, subsystem, plant_inputs, plant_states, bound)
+        plant_inputs, plant_states = [f"u[{i + 1}]" for i in range(n)], [f"x[{i + 1}]" for i in range(n)]
     else:
         plant = ET.SubElement(elements, f"{{{SSD}}}Component", name="plant", source="resources/plant.fmu",
                               type=FMU_TYPE)
