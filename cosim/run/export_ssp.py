@@ -7,14 +7,17 @@ reference as a generated component (:mod:`fmus.export.reference_fmu`: the
 run's own drawn sinusoid or test signal) and the plant, wired as the
 scenario's ``[plant]`` names it (``states`` → ``x[i]``, ``u[i]`` →
 ``inputs``), with the seed's ``x(0)`` and the ``start_values`` bound to the
-plant in ``resources/x0.ssv``.  libcosim (``CosimExecution.from_ssp_file``)
-and ``fmpy.ssp.simulation.simulate_ssp`` run it without driver code.
+plant (:mod:`fmus.export.ssp`).  A plant ``.ssp`` / ``.ssd`` (``[plant] kind =
+"ssp"``, read by :func:`plants.ssp.ssd.read_ssp`) goes in as the sub-system
+``plant`` (:func:`plant_system`).  libcosim (``CosimExecution.from_ssp_file``;
+a single plant FMU: it reads no sub-system) and
+``fmpy.ssp.simulation.simulate_ssp`` run it without driver code.
 
 Everything is checked before the compiler runs: the output (a ``.ssp`` in
-a writable folder), the plant file (an FMI 2.0 co-simulation ``.fmu``; a
-plant ``.ssp`` of several FMUs is refused for now), the scenario (an FMU
-plant naming its ``inputs`` and ``states``; no measurement noise or
-injected disturbance, which the SSP cannot carry) and the controller kind.
+a writable folder), the plant file (an FMI 2.0 co-simulation ``.fmu``, or a
+system of them), the scenario (an FMU or SSP plant naming its ``inputs`` and
+``states``; no measurement noise or injected disturbance, which the SSP
+cannot carry; ``t0 = 0``) and the controller kind.
 """
 
 from __future__ import annotations
