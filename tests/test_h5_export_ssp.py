@@ -6,7 +6,7 @@ nothing feeds it from outside.  Each master's rms_e is within 5 % of our
 run of the same scenario and seed (20 s, the same plant FMU in our loop),
 and its trajectory is our loop replayed in that master's order (both are
 Jacobi masters; see tests/test_export_masters.py for the one-controller
-case): our plant adapter, the exported controller through fmpy's FMU2Slave
+case): our plant adapter, the exported controller through fmpy's FMU2Slave (tests/fmu_access.py)
 and our reference at the time the reference component is at.
 
 - libcosim: the inputs connected during initialisation (x(0), xd(0), and
@@ -26,14 +26,12 @@ import zipfile
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
-
 from cosim.cli import main
 from cosim.config import scenario as sc
 from cosim.run.build import setup
 from cosim.run.runner import execute
 from fmus.export.ssp import X0_RESOURCE
+from tests.fmu_access import instance
 
 DURATION, H = 20.0, 1e-3
 X, U = ["x1", "x2", "x3", "x4"], ["u1", "u2", "u3", "u4"]
@@ -95,7 +93,7 @@ def _loop(d, plant, x0: str, system: bool = False) -> dict:
     ours = execute(scen, 0)[0]
     with zipfile.ZipFile(d / "loop.ssp") as zf:
         zf.extract("resources/controller.fmu", d)
-    return dict(scen=scen, ours=ours, ssp=d / "loop.ssp", controller=d / "resources" / "controller.fmu")
+    return dict(scen=scen, ours=ours, ssp=d / "loop.ssp", controller=d / "resources" / "controller.fmu", dir=d)
 
 
 @pytest.fixture(scope="module")
@@ -126,51 +124,39 @@ def _rms_e(x, ref) -> float:
     return float(np.sqrt(np.mean(np.sum((x - xd) ** 2, axis=1))))
 
 
-class _Controller:
-    def __init__(self, path):
-        md = read_model_description(str(path))
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.f = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
-                           modelIdentifier=md.coSimulation.modelIdentifier, instanceName="controller")
-        self.f.instantiate()
-        self.f.setupExperiment(startTime=0.0)
-        self.f.enterInitializationMode()
-        self.inputs = [self.vr[f"{g}[{i + 1}]"] for g in ("x", "xd", "xd_dot") for i in range(4)]
-        self.u = [self.vr[f"u[{i + 1}]"] for i in range(4)]
-
-
 def _replay(loop, master: str) -> np.ndarray:
     """x_0 … x_N of our plant and reference with the exported controller in ``master``'s order (docstring)."""
     s = setup(loop["scen"], 0)
-    c = _Controller(loop["controller"])
     ref = lambda t: np.concatenate([a.copy() for a in s.reference(t)])
+    names = [f"{g}[{i + 1}]" for g in ("x", "xd", "xd_dot") for i in range(4)]
     x = s.plant.reset(s.x0).copy()
     xs = [x]
     try:
-        if master == "libcosim":
-            c.f.setReal(c.inputs, list(np.concatenate([x, ref(0.0)])))
-            c.f.exitInitializationMode()
-            u_prev = np.array(c.f.getReal(c.u))
-            for k in range(loop["scen"].run.n_steps):
-                t = k * H
-                c.f.setReal(c.inputs, list(np.concatenate([x, ref(t)])))
-                c.f.doStep(t, H)
-                u = np.array(c.f.getReal(c.u))
-                x = s.plant.step(t, H, u_prev).copy()
-                u_prev = u
-                xs.append(x)
-        else:
-            c.f.exitInitializationMode()
-            seen, u_prev, t = np.zeros(12), np.zeros(4), 0.0
-            for _ in range(loop["scen"].run.n_steps):
-                c.f.setReal(c.inputs, list(seen))
-                c.f.doStep(t, H)
-                u = np.array(c.f.getReal(c.u))
-                x = s.plant.step(t, H, u_prev).copy()
-                seen = np.concatenate([x, ref(t + H)])
-                u_prev = u
-                t += H
-                xs.append(x)
+        with instance(loop["controller"], loop["dir"]) as c:
+            inputs, outputs = [c.vr[v] for v in names], [c.vr[f"u[{i + 1}]"] for i in range(4)]
+            if master == "libcosim":
+                c.init(**dict(zip(names, np.concatenate([x, ref(0.0)]).tolist())))
+                u_prev = c.get(*[f"u[{i + 1}]" for i in range(4)])
+                for k in range(loop["scen"].run.n_steps):
+                    t = k * H
+                    c.fmu.setReal(inputs, list(np.concatenate([x, ref(t)])))
+                    c.step(t, H)
+                    u = np.array(c.fmu.getReal(outputs))
+                    x = s.plant.step(t, H, u_prev).copy()
+                    u_prev = u
+                    xs.append(x)
+            else:
+                c.init()
+                seen, u_prev, t = np.zeros(12), np.zeros(4), 0.0
+                for _ in range(loop["scen"].run.n_steps):
+                    c.fmu.setReal(inputs, list(seen))
+                    c.step(t, H)
+                    u = np.array(c.fmu.getReal(outputs))
+                    x = s.plant.step(t, H, u_prev).copy()
+                    seen = np.concatenate([x, ref(t + H)])
+                    u_prev = u
+                    t += H
+                    xs.append(x)
     finally:
         s.plant.close()
     return np.array(xs)

@@ -30,7 +30,8 @@ def sources(spec: ExportSpec) -> tuple[str, ...]:
     """Files under ``sources/`` (C and headers), relative; ``common/*`` come from ``fmus/src``."""
     wrapper = ("common/fmi2_wrapper.c",) if spec.fmi_major == 2 else ("common/fmi3_wrapper.c", "common/fmi3_stubs.c")
     return (*COMMON_SOURCES, *wrapper, "common/model_config.h", "controller/controller.h", "controller/net.h",
-            "controller/controller.c", "controller/variables.c", f"controller/{NETWORK_SOURCES[spec.network.kind]}")
+            "controller/controller.c", "controller/variables.c", f"controller/{NETWORK_SOURCES[spec.network.kind]}",
+            "controller/cs_stubs.c")
 
 
 def c_files(spec: ExportSpec) -> list[str]:
@@ -160,10 +161,24 @@ def _head(spec: ExportSpec, **attrs) -> ET.Element:
                       generationTool=GENERATION_TOOL, **attrs)
 
 
-def _tail(spec: ExportSpec, root: ET.Element) -> None:
+def log_categories(root: ET.Element) -> None:
+    """The ``LogCategories`` of a generated FMU (Discard: e.g. a non-finite input's doStep, controller.c)."""
     cats = ET.SubElement(root, "LogCategories")
-    for name, text in LOG_CATEGORIES.items():       # Discard: a non-finite input's doStep (controller.c)
+    for name, text in LOG_CATEGORIES.items():
         ET.SubElement(cats, "Category", name=name, description=text)
+
+
+def co_simulation_fmi2(root: ET.Element, name: str, files) -> None:
+    """The FMI 2.0 ``CoSimulation`` element of a generated FMU ``name`` built from the C ``files``."""
+    cs = ET.SubElement(root, "CoSimulation", modelIdentifier=name, canHandleVariableCommunicationStepSize="true",
+                       canGetAndSetFMUstate="true", canSerializeFMUstate="true")
+    box = ET.SubElement(cs, "SourceFiles")
+    for f in files:
+        ET.SubElement(box, "File", name=f)
+
+
+def _tail(spec: ExportSpec, root: ET.Element) -> None:
+    log_categories(root)
     ET.SubElement(root, "DefaultExperiment", startTime="0.0", stepSize=repr(float(spec.step)))
 
 
@@ -178,11 +193,7 @@ def _depends(spec: ExportSpec, v) -> list[tuple[str, bool]]:
 def model_description_fmi2(spec: ExportSpec) -> str:
     root = _head(spec, fmiVersion="2.0", guid=spec.token(), variableNamingConvention="structured",
                  numberOfEventIndicators="0")
-    cs = ET.SubElement(root, "CoSimulation", modelIdentifier=spec.name, canHandleVariableCommunicationStepSize="true",
-                       canGetAndSetFMUstate="true", canSerializeFMUstate="true")
-    files = ET.SubElement(cs, "SourceFiles")
-    for f in c_files(spec):
-        ET.SubElement(files, "File", name=f)
+    co_simulation_fmi2(root, spec.name, c_files(spec))
     _tail(spec, root)
     rows = spec.scalars()
     index = {(v.name, i): k + 1 for k, (v, i, _, _) in enumerate(rows)}

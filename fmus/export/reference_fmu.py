@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fmus.models import COMMON_SOURCES
-from fmus.write_description import LOG_CATEGORIES, serialize
+from fmus.write_description import serialize
 
 from . import generate
 
@@ -59,7 +59,7 @@ class ReferenceSpec:
 def sources(spec: ReferenceSpec) -> tuple[str, ...]:
     """Files under ``sources/``, relative (``common/*`` from ``fmus/src``, the rest from ``fmus/export/c``)."""
     return (*COMMON_SOURCES, "common/fmi2_wrapper.c", "common/model_config.h", "reference/reference.h",
-            "reference/reference.c")
+            "reference/reference.c", "reference/cs_stubs.c")
 
 
 def c_files(spec: ReferenceSpec) -> list[str]:
@@ -103,14 +103,8 @@ def model_description(spec: ReferenceSpec) -> str:
                       description=f"the reference xd(t), xd_dot(t) of an lbkan-fmu scenario ({spec.n} channels)",
                       generationTool=generate.GENERATION_TOOL, variableNamingConvention="structured",
                       numberOfEventIndicators="0")
-    cs = ET.SubElement(root, "CoSimulation", modelIdentifier=spec.name, canHandleVariableCommunicationStepSize="true",
-                       canGetAndSetFMUstate="true", canSerializeFMUstate="true")
-    files = ET.SubElement(cs, "SourceFiles")
-    for f in c_files(spec):
-        ET.SubElement(files, "File", name=f)
-    cats = ET.SubElement(root, "LogCategories")
-    for name, text in LOG_CATEGORIES.items():
-        ET.SubElement(cats, "Category", name=name, description=text)
+    generate.co_simulation_fmi2(root, spec.name, c_files(spec))
+    generate.log_categories(root)
     ET.SubElement(root, "DefaultExperiment", startTime="0.0")
     mv = ET.SubElement(root, "ModelVariables")
     for group, base, text in (("xd", VR_XD, "desired state"), ("xd_dot", VR_XD_DOT, "derivative of the desired state")):

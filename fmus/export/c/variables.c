@@ -2,8 +2,8 @@
  * The exported controller's variables (fmu_core.h's get/set side): the
  * groups of controller.h, their value references (VR_STARTS of
  * model_config.h, allocated by fmus/export/spec.py vr_starts), the modes in
- * which each may be set, and the model-exchange stubs of a co-simulation-only
- * FMU.  The law is controller.c.
+ * which each may be set.  The law is controller.c; the model-exchange stubs of
+ * a co-simulation-only FMU are cs_stubs.c.
  */
 #include <math.h>
 #include <stddef.h>
@@ -183,37 +183,4 @@ Status core_set_bool(ModelInstance *m, unsigned vr, int value)
     return STATUS_OK;
 }
 
-/* ---- no continuous states: a co-simulation FMU only ---- */
-
-size_t core_n_states(void) { return 0; }
-
-int core_next_time_event(const ModelInstance *m, double *next)
-{
-    (void)m;
-    *next = 0.0;
-    return 0;
-}
-
-Status core_get_states(ModelInstance *m, double *x, size_t nx)
-{
-    (void)x;
-    return core_check_nx(m, nx, "getContinuousStates");
-}
-
-Status core_set_states(ModelInstance *m, const double *x, size_t nx)
-{
-    (void)x;
-    return core_check_nx(m, nx, "setContinuousStates");
-}
-
-Status core_get_nominals(ModelInstance *m, double *nominals, size_t nx)
-{
-    (void)nominals;
-    return core_check_nx(m, nx, "getNominalsOfContinuousStates");
-}
-
-Status core_get_derivatives(ModelInstance *m, double *dx, size_t nx)
-{
-    (void)dx;
-    return core_check_nx(m, nx, "getDerivatives");
-}
+/* no continuous states: cs_stubs.c */
