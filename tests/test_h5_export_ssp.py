@@ -291,3 +291,28 @@ def test_fmpy_runs_the_loop_of_a_system_plant_and_our_jacobi_replays_it_bit_for_
     replay = _replay(system, "fmpy")
     assert np.array_equal(x, replay)
     assert np.abs(replay - _replay(system, "libcosim")).max() > 1e-3     # the order matters: it is fmpy's
+
+
+def test_a_system_plant_the_loop_ssp_cannot_write_is_refused(fmu_dir, tmp_path):
+    """A connection with a linear transformation; a plant file that does not match ``[plant] kind``."""
+    from tests.h4_ssp_text import HEAD, component, connection, ssp_scenario, system_folder
+
+    n = range(1, 5)
+    text = (HEAD.format(version="1.0") + '<ssd:System name="s"><ssd:Elements>'
+            + component("actuator", "actuator_fmi2.fmu", [f"u{i}" for i in n], [f"tau{i}" for i in n])
+            + component("plant", "four_state_fmi2.fmu", [f"u{i}" for i in n], [f"x{i}" for i in n])
+            + "</ssd:Elements><ssd:Connections>"
+            + "".join(connection("actuator", f"tau{i}", "plant", f"u{i}",
+                                 '<ssd:LinearTransformation factor="2.0" offset="0.0"/>' if i == 2 else "")
+                      for i in n)
+            + "</ssd:Connections></ssd:System></ssd:SystemStructureDescription>\n")
+    ssd = system_folder(tmp_path, fmu_dir, text)
+    scen = ssp_scenario(tmp_path / "s.toml", ssd, DURATION)
+    code, out, err = _cli("fmu", "export", str(scen), "--ssp", str(ssd), "--out", str(tmp_path / "loop.ssp"))
+    assert (code, out) == (2, "") and len(err.strip().splitlines()) == 1
+    assert err.strip() == (f"lbkan-fmu: error: --ssp {ssd}: the connection actuator.tau2 -> plant.u2 has a linear "
+                           f"transformation or unit conversion, which the loop's SSP does not write")
+    assert not (tmp_path / "loop.ssp").exists()
+    err = _refused(tmp_path, scen.read_text(), fmu_dir["four_state_fmi2"])
+    assert err == (f"lbkan-fmu: error: --ssp {fmu_dir['four_state_fmi2']}: [plant] kind = 'ssp' names the "
+                   f"variables of an SSP system; give a .ssp or .ssd plant")

@@ -200,7 +200,7 @@ def export_loop_ssp(scenario: sc.Scenario, plant_fmu: Path, out: Path, kind: str
         _warn_outputs(fmus, p.x0_parameters or p.states)
     with tempfile.TemporaryDirectory(prefix="export-ssp-") as tmp:
         ctrl, spec = export_controller(scenario, Path(tmp) / "controller.fmu", kind, seed, init, "2.0", cc)
-        ref = export_fmu(reference, Path(tmp) / "reference.fmu", cc, kit=reference_fmu)
+        ref = export_fmu(reference, Path(tmp) / "reference.fmu", cc)
         partial = out.with_name(f".{out.name}.part")
         try:
             write_ssp(partial, ctrl, plant_fmu, p.inputs, p.states, x0, scenario.run.duration, scenario.run.step,

@@ -38,14 +38,18 @@ C_DIR = Path(__file__).parent / "c"
 MAX_PARAMS = {"2.0": 150_000, "3.0": 1_000_000}
 
 
-def stage(spec: ExportSpec, root: Path, kit=generate) -> Path:
-    """Lay out the unzipped FMU except the binary; returns the ``sources`` folder.
+def kit_of(spec):
+    """The module generating the FMU's parts from ``spec`` (``sources``, ``model_config_header``,
+    ``build_script``, ``model_description``, ``compile_argv``): :mod:`fmus.export.generate` for a
+    controller's :class:`ExportSpec`, :mod:`fmus.export.reference_fmu` for a loop's reference."""
+    from . import reference_fmu
 
-    ``kit``: the module generating the FMU's parts from ``spec`` (``sources``,
-    ``model_config_header``, ``build_script``, ``model_description``,
-    ``compile_argv``): :mod:`fmus.export.generate` for a controller,
-    :mod:`fmus.export.reference_fmu` for a loop's reference.
-    """
+    return reference_fmu if isinstance(spec, reference_fmu.ReferenceSpec) else generate
+
+
+def stage(spec: ExportSpec, root: Path) -> Path:
+    """Lay out the unzipped FMU except the binary; returns the ``sources`` folder."""
+    kit = kit_of(spec)
     src = root / "sources"
     for rel in kit.sources(spec):
         dst = src / rel
@@ -73,7 +77,7 @@ def compiler_argv(cc: str | None = None) -> list[str]:
         raise ConfigError(f"cannot build the controller FMU: {exc}") from None
 
 
-def compile_sources(spec: ExportSpec, src: Path, library: Path, compiler: list[str], kit=generate) -> None:
+def compile_sources(spec: ExportSpec, src: Path, library: Path, compiler: list[str]) -> None:
     """Compile ``src`` (a staged ``sources/``) into ``library`` with ``compiler`` (:func:`compiler_argv`).
 
     The compiler runs in a new session (its own process group) with ``TMPDIR``
@@ -82,7 +86,7 @@ def compile_sources(spec: ExportSpec, src: Path, library: Path, compiler: list[s
     ``cc1``/``as``/``ld`` outlives the export and no ``cc*`` temporary stays.
     """
     library.parent.mkdir(parents=True, exist_ok=True)
-    argv = kit.compile_argv(spec, compiler, "include", str(library.resolve()))
+    argv = kit_of(spec).compile_argv(spec, compiler, "include", str(library.resolve()))
     scratch = src.parent.parent / "cc-tmp"       # inside the export's temporary folder
     scratch.mkdir(exist_ok=True)
     env = {**os.environ, "TMPDIR": str(scratch.resolve())}
@@ -189,22 +193,20 @@ def validate(fmu: Path, out: Path) -> None:
                        f"fmpy.validation.validate_fmu, the first: {first}); {out} was not written")
 
 
-def export_fmu(spec: ExportSpec, out: Path, cc: str | None = None, kit=generate) -> Path:
-    """Build the controller FMU ``out`` (a ``.fmu`` file, replaced atomically once valid) and return its path.
-
-    ``kit``: as for :func:`stage` (another generated FMU, e.g. a loop's reference).
-    """
+def export_fmu(spec: ExportSpec, out: Path, cc: str | None = None) -> Path:
+    """Build the controller FMU ``out`` (a ``.fmu`` file, replaced atomically once valid) and return its path;
+    ``spec`` may also be a loop's reference (:func:`kit_of`)."""
     import fmpy
 
     out = check_output(out)
-    if kit is generate:
+    if kit_of(spec) is generate:
         check_size(spec)
     compiler = compiler_argv(cc)
     with tempfile.TemporaryDirectory(prefix=f"export-{spec.name}-") as tmp:
         root = Path(tmp) / spec.name
-        src = stage(spec, root, kit)
+        src = stage(spec, root)
         library = root / "binaries" / platform_dir(spec.fmi_version) / f"{spec.name}{fmpy.sharedLibraryExtension}"
-        compile_sources(spec, src, library, compiler, kit)
+        compile_sources(spec, src, library, compiler)
         built = Path(tmp) / f"{spec.name}.fmu"
         zip_into(root, built)
         validate(built, out)

@@ -6,8 +6,8 @@ number of channels n; this module's functions generate, from it, the
 ``model_config.h`` of ``fmus/export/c/reference.c`` (every number a C99
 hexadecimal literal, compiled bit for bit), the ``modelDescription.xml``
 and the build script, and :func:`fmus.export.package_fmu.export_fmu` stages,
-compiles, validates and zips it as it does the controller (``kit`` = this
-module).  The FMU outputs ``xd[i]`` and ``xd_dot[i]`` (``i = 1 … n``) at its
+compiles, validates and zips it as it does the controller (its
+:func:`~fmus.export.package_fmu.kit_of` is this module).  The FMU outputs ``xd[i]`` and ``xd_dot[i]`` (``i = 1 … n``) at its
 current time: the start time, then ``t + h`` after each ``doStep(t, h)``, so a
 Jacobi master hands the controller ``xd(t_k)`` at its step from ``t_k``.
 """
