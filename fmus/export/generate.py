@@ -100,7 +100,8 @@ def _network_defines(spec: ExportSpec) -> list[tuple[str, object]]:
         cache = sum(net.widths[:-1]) * slot
         return [("N_WORK", kan_work_size(ip)), ("N_G", 1), ("NET_SPARSE", 1),
                 ("KAN_L", net.n_layers), ("KAN_G", net.grid_size), ("KAN_K", net.spline_order),
-                ("KAN_WIDTHS", _ints(net.widths)), ("KAN_GRID_LO", hex_list(fp[0::2])), ("KAN_GRID_H", hex_list(fp[1::2])),
+                ("KAN_WIDTHS", _ints(net.widths)), ("KAN_GRID_LO", hex_list(fp[0::2])),
+                ("KAN_GRID_H", hex_list(fp[1::2])),
                 ("KAN_CACHE", cache), ("KAN_DELTA", cache + sum(net.widths)),
                 ("KAN_WIDEST", max(net.widths[1:]))]
     if net.kind == KIND_DNN:

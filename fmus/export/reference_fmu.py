@@ -1,15 +1,16 @@
 """The reference of an exported loop as a small generated FMI 2.0 co-simulation FMU.
 
 :class:`ReferenceSpec` holds one :class:`cosim.loop.signals.ReferenceParams`
-(any ``[reference]`` kind: the record the compiled loops take) and the
-number of channels n; this module's functions generate, from it, the
+(any ``[reference]`` kind: the record the compiled loops take) and the number
+of channels n; this module's functions generate, from it, the
 ``model_config.h`` of ``fmus/export/c/reference.c`` (every number a C99
-hexadecimal literal, compiled bit for bit), the ``modelDescription.xml``
-and the build script, and :func:`fmus.export.package_fmu.export_fmu` stages,
+hexadecimal literal, compiled bit for bit), the ``modelDescription.xml`` and
+the build script, and :func:`fmus.export.package_fmu.export_fmu` stages,
 compiles, validates and zips it as it does the controller (its
-:func:`~fmus.export.package_fmu.kit_of` is this module).  The FMU outputs ``xd[i]`` and ``xd_dot[i]`` (``i = 1 … n``) at its
-current time: the start time, then ``t + h`` after each ``doStep(t, h)``, so a
-Jacobi master hands the controller ``xd(t_k)`` at its step from ``t_k``.
+:func:`~fmus.export.package_fmu.kit_of` is this module). The FMU outputs
+``xd[i]`` and ``xd_dot[i]`` (``i = 1 … n``) at its current time: the start
+time, then ``t + h`` after each ``doStep(t, h)``, so a Jacobi master hands the
+controller ``xd(t_k)`` at its step from ``t_k``.
 """
 
 from __future__ import annotations
