@@ -316,3 +316,18 @@ def test_a_system_plant_the_loop_ssp_cannot_write_is_refused(fmu_dir, tmp_path):
     err = _refused(tmp_path, scen.read_text(), fmu_dir["four_state_fmi2"])
     assert err == (f"lbkan-fmu: error: --ssp {fmu_dir['four_state_fmi2']}: [plant] kind = 'ssp' names the "
                    f"variables of an SSP system; give a .ssp or .ssd plant")
+
+
+def test_x0_to_start_values_of_outputs_is_warned_of(drawn_x0, tmp_path, caplog):
+    """libcosim applies no SSV value to an output: the export says so, and names the way out."""
+    from cosim.run.export_ssp import export_loop_ssp
+
+    with caplog.at_level("WARNING", logger="cosim.run.export_ssp"):
+        export_loop_ssp(drawn_x0["scen"], drawn_x0["scen"].plant.fmu, tmp_path / "again.ssp")
+    assert [r.getMessage() for r in caplog.records] == [
+        "x(0) goes to the start values of the plant's outputs x1, x2, x3, x4: libcosim applies no parameter value "
+        "to an output (the plant starts there from its own initial state), fmpy.ssp does (its parameter_set); for "
+        "both, name parameters in [plant] x0_parameters or set x0 = \"fmu\""]
+    with zipfile.ZipFile(tmp_path / "again.ssp") as zf:
+        bound = zf.read("resources/plant.ssv").decode()
+    assert 'name="x1"' in bound and "plant.x1" not in bound      # names as the bound plant sees them
