@@ -38,22 +38,32 @@ C_DIR = Path(__file__).parent / "c"
 MAX_PARAMS = {"2.0": 150_000, "3.0": 1_000_000}
 
 
+def kit_of(spec):
+    """The module generating the FMU's parts from ``spec`` (``sources``, ``model_config_header``,
+    ``build_script``, ``model_description``, ``compile_argv``): :mod:`fmus.export.generate` for a
+    controller's :class:`ExportSpec`, :mod:`fmus.export.reference_fmu` for a loop's reference."""
+    from . import reference_fmu
+
+    return reference_fmu if isinstance(spec, reference_fmu.ReferenceSpec) else generate
+
+
 def stage(spec: ExportSpec, root: Path) -> Path:
     """Lay out the unzipped FMU except the binary; returns the ``sources`` folder."""
+    kit = kit_of(spec)
     src = root / "sources"
-    for rel in generate.sources(spec):
+    for rel in kit.sources(spec):
         dst = src / rel
         dst.parent.mkdir(parents=True, exist_ok=True)
         if rel == "common/model_config.h":
-            dst.write_text(generate.model_config_header(spec), encoding="utf-8")
+            dst.write_text(kit.model_config_header(spec), encoding="utf-8")
         else:
             shutil.copyfile(SRC_DIR / rel if rel.startswith("common/") else C_DIR / Path(rel).name, dst)
     include = src / "include"
     include.mkdir()
     for header in generate.FMI_HEADERS[spec.fmi_major]:
         shutil.copyfile(fmi_headers() / header, include / header)
-    (src / "build.sh").write_text(generate.build_script(spec), encoding="utf-8")
-    (root / "modelDescription.xml").write_text(generate.model_description(spec), encoding="utf-8")
+    (src / "build.sh").write_text(kit.build_script(spec), encoding="utf-8")
+    (root / "modelDescription.xml").write_text(kit.model_description(spec), encoding="utf-8")
     if spec.fmi_major == 3:
         (src / "buildDescription.xml").write_text(generate.build_description(spec), encoding="utf-8")
     return src
@@ -76,7 +86,7 @@ def compile_sources(spec: ExportSpec, src: Path, library: Path, compiler: list[s
     ``cc1``/``as``/``ld`` outlives the export and no ``cc*`` temporary stays.
     """
     library.parent.mkdir(parents=True, exist_ok=True)
-    argv = generate.compile_argv(spec, compiler, "include", str(library.resolve()))
+    argv = kit_of(spec).compile_argv(spec, compiler, "include", str(library.resolve()))
     scratch = src.parent.parent / "cc-tmp"       # inside the export's temporary folder
     scratch.mkdir(exist_ok=True)
     env = {**os.environ, "TMPDIR": str(scratch.resolve())}
@@ -104,15 +114,16 @@ def _kill_group(proc: subprocess.Popen) -> None:
             stream.close()
 
 
-def check_output(out: Path) -> Path:
-    """``out`` as an export can write it, checked before any work: a ``.fmu`` name, not a folder, in an
-    existing folder where a file can be created (a probe file is made and removed: ``/proc``, ``/sys``,
-    read-only mounts and folders without write permission are refused here, not after compiling)."""
+def check_output(out: Path, suffix: str = ".fmu") -> Path:
+    """``out`` as an export can write it, checked before any work: a ``suffix`` (``.fmu``, or ``.ssp`` for a
+    loop) name, not a folder, in an existing folder where a file can be created (a probe file is made and
+    removed: ``/proc``, ``/sys``, read-only mounts and folders without write permission are refused here,
+    not after compiling)."""
     out = Path(out)
-    if out.suffix != ".fmu":
-        raise ConfigError(f"{out}: the output file must end in .fmu")
+    if out.suffix != suffix:
+        raise ConfigError(f"{out}: the output file must end in {suffix}")
     if out.is_dir():
-        raise ConfigError(f"{out}: is a folder, expected the .fmu file to write")
+        raise ConfigError(f"{out}: is a folder, expected the {suffix} file to write")
     if not out.parent.is_dir():
         raise ConfigError(f"{out}: folder {out.parent} does not exist")
     try:
@@ -183,11 +194,13 @@ def validate(fmu: Path, out: Path) -> None:
 
 
 def export_fmu(spec: ExportSpec, out: Path, cc: str | None = None) -> Path:
-    """Build the controller FMU ``out`` (a ``.fmu`` file, replaced atomically once valid) and return its path."""
+    """Build the controller FMU ``out`` (a ``.fmu`` file, replaced atomically once valid) and return its path;
+    ``spec`` may also be a loop's reference (:func:`kit_of`)."""
     import fmpy
 
     out = check_output(out)
-    check_size(spec)
+    if kit_of(spec) is generate:
+        check_size(spec)
     compiler = compiler_argv(cc)
     with tempfile.TemporaryDirectory(prefix=f"export-{spec.name}-") as tmp:
         root = Path(tmp) / spec.name
