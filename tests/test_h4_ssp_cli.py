@@ -37,7 +37,13 @@ def test_build_writes_the_ssd_info_lists_it_and_the_scenario_runs(tmp_path):
     run = cli("run", "scenarios/ssp_actuator.toml", "--out", "r", cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
-    assert summary["status"] == "truncated" and np.isfinite(summary["rms_e"])
+    assert summary["status"] == "truncated" and np.isfinite(summary["rms_e"]) and np.isfinite(summary["rms_f"])
+    # Without [plant] drift the system tells no f: the run goes on, rms_f is not a number.
+    scen.write_text("\n".join(line for line in scen.read_text().splitlines() if not line.startswith("drift")))
+    run = cli("run", "scenarios/ssp_actuator.toml", "--out", "r2", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    summary = json.loads((tmp_path / "r2" / "summary.json").read_text())
+    assert np.isfinite(summary["rms_e"]) and summary["rms_f"] is None, summary["rms_f"]     # JSON's NaN: null
 
 
 def test_info_on_a_bad_system_is_one_line(tmp_path):

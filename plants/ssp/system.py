@@ -233,6 +233,11 @@ class SSPPlant:
             return y
         return step
 
+    @property
+    def has_drift(self) -> bool:
+        """``[plant] drift`` names outputs (else :meth:`drift` is None and the metrics have no rms_f)."""
+        return bool(self.drift_names)
+
     def drift(self, y=None) -> np.ndarray | None:
         """The drift outputs now (shape (n,), a new array), or None when none were named."""
         if not self.drift_names:
