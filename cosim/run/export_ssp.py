@@ -76,7 +76,7 @@ def check_scenario(scenario: sc.Scenario, kind: str) -> None:
 
 
 def plant_system(path: Path, p: sc.PlantConfig):
-    """The :class:`fmus.export.ssp.PlantSystem` of the plant system ``path`` (h4's :func:`plants.ssp.ssd.read_ssp`).
+    """The :class:`fmus.export.ssp.PlantSystem` of the plant system ``path`` (read by :func:`plants.ssp.ssd.read_ssp`).
 
     Taken: one level of FMI 2.0 co-simulation components, connections
     between them without transformation (``[plant] override`` cuts), the

@@ -3,7 +3,7 @@
  *
  * The output of this FMU is the plant's input: placed ahead of the
  * four-state FMU in an SSP system it splits the project's plant in two
- * (tests/test_h4_ssp_system.py). It reuses the shared plant core: the outputs
+ * (tests/test_ssp_system.py). It reuses the shared plant core: the outputs
  * are read through model_drift, which sees the held inputs s->u; the core's
  * internal states are not exposed in modelDescription.xml (the FMU has no
  * states), so doStep's integration of them changes nothing observable.

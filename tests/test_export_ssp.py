@@ -64,7 +64,7 @@ def _scenario_file(path, fmu, x0: str) -> str:
 
 
 def _system_file(path, ssd) -> str:
-    """The actuator ahead of the four-state FMU (h4's ``actuator_four_state.ssd``), coupled by Jacobi."""
+    """The actuator ahead of the four-state FMU (the ``actuator_four_state.ssd`` that ``fmu build`` writes), coupled by Jacobi."""
     path.write_text(f'[run]\nduration = {DURATION}\n\n[plant]\nkind = "ssp"\nssd = "{ssd}"\ncoupling = "jacobi"\n'
                     f'inputs = {json.dumps(["actuator." + u for u in U])}\n'
                     f'states = {json.dumps(["plant." + x for x in X])}\n'
@@ -110,7 +110,7 @@ def drawn_x0(fmu_dir, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def system(fmu_dir, tmp_path_factory):
-    """The loop around h4's two-FMU plant (actuator τ = K u, then the four-state FMU), as a sub-system."""
+    """The loop around the two-FMU plant (actuator τ = K u, then the four-state FMU), as a sub-system."""
     from fmus.systems import write_systems
 
     d = tmp_path_factory.mktemp("ssp_system")
@@ -295,7 +295,7 @@ def test_fmpy_runs_the_loop_of_a_system_plant_and_our_jacobi_replays_it_bit_for_
 
 def test_a_system_plant_the_loop_ssp_cannot_write_is_refused(fmu_dir, tmp_path):
     """A connection with a linear transformation; a plant file that does not match ``[plant] kind``."""
-    from tests.h4_ssp_text import HEAD, component, connection, ssp_scenario, system_folder
+    from tests.ssp_text import HEAD, component, connection, ssp_scenario, system_folder
 
     n = range(1, 5)
     text = (HEAD.format(version="1.0") + '<ssd:System name="s"><ssd:Elements>'

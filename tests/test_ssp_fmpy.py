@@ -9,7 +9,7 @@ import numpy as np
 from fmpy.ssp.simulation import simulate_ssp
 
 from plants.ssp.system import SSPOptions, SSPPlant
-from tests.h4_ssp_text import HEAD, component, connection, connectors
+from tests.ssp_text import HEAD, component, connection, connectors
 
 N = range(1, 5)
 H = 2.0 ** -6       # fmpy accumulates time += h: exact for a power of two, as our t0 + k h

@@ -1,4 +1,4 @@
-"""SSD texts and scenario files of SSP systems of the project's FMUs, for tests/test_h4_ssp_*.py."""
+"""SSD texts and scenario files of SSP systems of the project's FMUs, for tests/test_ssp_*.py."""
 
 from __future__ import annotations
 

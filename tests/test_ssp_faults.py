@@ -10,7 +10,7 @@ from cosim.loop.master import FAILED, TERMINATED, simulate
 from lbkan_fmu.errors import RunError
 from plants.ssp.system import SSPOptions, SSPPlant
 from tests.fmu_plant_helpers import NegX, const_reference
-from tests.h4_ssp_text import CTRL, system_folder
+from tests.ssp_text import CTRL, system_folder
 from fmus.systems import actuator_system
 
 H = 0.125

@@ -14,7 +14,7 @@ import pytest
 from fmus.systems import actuator_system
 from plants.fmu.plant import FMUPlant
 from plants.ssp.system import SSPPlant
-from tests.h4_ssp_text import CTRL, HEAD, component, connection, ssp_scenario, system_folder
+from tests.ssp_text import CTRL, HEAD, component, connection, ssp_scenario, system_folder
 
 N = range(1, 5)
 

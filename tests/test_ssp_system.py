@@ -10,7 +10,7 @@ from cosim.run.runner import execute
 from plants.fmu.plant import FMUPlant
 from plants.protocol import check_plant
 from plants.ssp.system import SSPOptions, SSPPlant
-from tests.h4_ssp_text import CTRL, nested_me, ssp_scenario, system_folder
+from tests.ssp_text import CTRL, nested_me, ssp_scenario, system_folder
 from tests.scenario_text import paper_fmu
 
 K = 2.0     # actuator_fmi2's gain (its start value)
@@ -76,7 +76,7 @@ def test_two_model_exchange_components_are_integrated_together(fmu_dir, tmp_path
     """A.x_i -> B.u_i, both ME: one RK4 over the 8 states with the connection evaluated at every stage,
     against the same RK4 written out here over f(x) + u + d."""
     from tests.fmu_access import rhs
-    from tests.h4_ssp_text import HEAD, component, connection
+    from tests.ssp_text import HEAD, component, connection
 
     n = range(1, 5)
     text = (HEAD.format(version="2.0") + '<ssd:System name="two"><ssd:Elements>'
