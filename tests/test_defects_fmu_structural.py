@@ -4,28 +4,26 @@ The StateSpace FMU of the shared Reference FMUs (a development build) has its ow
 ``setUInt64`` checks ``nValues`` after advancing its index, so it refuses every structural value
 ("Expected nValues >= 2 but was 1").  The run through it shows the call is now made in Configuration
 Mode; the run with n = 2 is checked on StateSpace rebuilt from the FMU's own sources with that check
-in its place (gcc, fmpy's FMI 3.0 headers).
+in its place (tests/statespace_build.py: gcc, fmpy's FMI 3.0 headers).
 """
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
-import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tests.fmu_access import reference_fmus
+from tests.statespace_build import fixed_statespace, needs_rebuild
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = reference_fmus("fmi3/StateSpace.fmu")
 FMU_DIR = REFERENCE.folder or Path("/nonexistent")
-STATESPACE = FMU_DIR / "fmi3" / "StateSpace.fmu"
 needs_fmus = REFERENCE.skipif()
 
 N2 = """[run]
@@ -140,46 +138,10 @@ def test_distributed_statespace_gets_its_structural_values_in_configuration_mode
     assert "fmi3SetUInt64 returned Error" in s["message"] and "Expected nValues >= 2 but was 1" in s["message"]
 
 
-def _fixed_statespace(folder: Path) -> Path:
-    """StateSpace.fmu with its binary rebuilt from its own sources, setUInt64's nValues check before the read."""
-    import fmpy
-
-    cc = shutil.which("gcc") or shutil.which("cc")
-    if cc is None:
-        pytest.skip("no C compiler")
-    src = folder / "src"
-    with zipfile.ZipFile(STATESPACE) as zf:
-        zf.extractall(src)
-        infos = zf.infolist()
-    model = src / "sources" / "model.c"
-    text = model.read_text()
-    start = text.index("Status setUInt64(")
-    end = text.index("\n}\n", start)
-    body = text[start:end]
-    fixed = body.replace("    const uint64_t v = values[(*index)++];",
-                         "    ASSERT_NVALUES(1);\n    const uint64_t v = values[(*index)++];")
-    fixed = fixed.replace("            ASSERT_NVALUES(1);\n", "")
-    assert fixed != body
-    model.write_text(text[:start] + fixed + text[end:])
-    so = folder / "StateSpace.so"
-    headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run([cc, "-shared", "-fPIC", "-O1", "-std=gnu99", "-DFMI_VERSION=3", "-DDISABLE_PREFIX",
-                    "-I", str(src / "sources"), "-I", str(headers),
-                    *(str(src / "sources" / f) for f in ("fmi3Functions.c", "model.c", "cosimulation.c")),
-                    "-o", str(so), "-lm"], check=True, capture_output=True)
-    dst = folder / "fmus" / "fmi3" / "StateSpace.fmu"
-    dst.parent.mkdir(parents=True)
-    with zipfile.ZipFile(STATESPACE) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
-        for info in infos:
-            data = so.read_bytes() if info.filename.endswith("x86_64-linux/StateSpace.so") else zin.read(info)
-            zout.writestr(info, data)
-    return dst.parent.parent
-
-
 @needs_fmus
-@pytest.mark.skipif(sys.platform != "linux" or os.uname().machine != "x86_64", reason="rebuilds the x86_64-linux binary")
+@needs_rebuild
 def test_statespace_with_n_2_runs_and_matches_numpy_euler(tmp_path):
-    fmu_dir = _fixed_statespace(tmp_path)
+    fmu_dir = fixed_statespace(tmp_path)
     res, out = cli_run(tmp_path, fmu_dir)
     assert res.returncode == 0, res.stdout + res.stderr
     s = json.loads((out / "summary.json").read_text())
@@ -202,11 +164,11 @@ def test_statespace_with_n_2_runs_and_matches_numpy_euler(tmp_path):
 
 
 @needs_fmus
-@pytest.mark.skipif(sys.platform != "linux" or os.uname().machine != "x86_64", reason="rebuilds the x86_64-linux binary")
+@needs_rebuild
 def test_statespace_n_2_reset_configures_again(tmp_path):
     from plants.fmu.plant import FMUPlant, FMUPlantOptions
 
-    fmu = _fixed_statespace(tmp_path) / "fmi3" / "StateSpace.fmu"
+    fmu = fixed_statespace(tmp_path) / "fmi3" / "StateSpace.fmu"
     sv = {"m": 2, "n": 2, "r": 2, "A": [[-1.0, 0.5], [0.0, -2.0]], "B": [[2.0, 0.0], [0.0, -1.0]],
           "C": [[1.0, 0.0], [0.0, 1.0]], "D": [[0.0, 0.0], [0.0, 0.0]]}
     with FMUPlant(fmu, ["u"], ["y"], options=FMUPlantOptions(kind="cs", start_values=sv)) as plant:
