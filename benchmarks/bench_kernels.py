@@ -25,17 +25,13 @@ Usage: ``python benchmarks/bench_kernels.py [--reps 7] [--calls 100000] [--callg
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
 import statistics
-import subprocess
-import sys
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 from numba import njit
+
+import callgrind
 
 from cosim.config import scenario as sc
 from cosim.loop.reference import sinusoid_into
@@ -158,43 +154,8 @@ def timed(reps: int, calls: int) -> None:
         print(f"  {name:40s} {statistics.median(v):9.1f}")
 
 
-def counted_child(out: str) -> None:
-    """Under callgrind: each kernel's 1000 and 3000 calls, instrumented alone, dumped one part each."""
-    runs = jobs()
-    pid = str(os.getpid())
-    ctl = lambda *a: subprocess.run(["callgrind_control", *a, pid], check=True, capture_output=True)
-    for i, run in enumerate(runs.values()):
-        run(10)
-        for n in (1000, 3000):
-            ctl("-z")
-            ctl("-i", "on")
-            run(n)
-            ctl("-i", "off")
-            ctl("-d", f"job{i}:{n}")
-
-
 def counted() -> None:
-    if not (shutil.which("valgrind") and shutil.which("callgrind_control")):
-        sys.exit("bench_kernels: --callgrind 1 needs valgrind and callgrind_control on PATH")
-    runs = jobs()
-    for run in runs.values():                       # compile (into the cache) outside valgrind
-        run(10)
-    names = list(runs)
-    with tempfile.TemporaryDirectory(prefix="bench_kernels_") as tmp:
-        out = Path(tmp) / "cg.out"
-        p = subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}",
-                            sys.executable, __file__, "--child", str(out)], stdout=subprocess.DEVNULL,
-                           stderr=subprocess.PIPE, text=True)
-        if p.returncode:
-            sys.exit(f"bench_kernels: the callgrind run failed (exit {p.returncode}): {p.stderr[-300:]}")
-        totals = {}
-        for part in Path(tmp).glob("cg.out.*"):
-            text = part.read_text()
-            trigger = next(line for line in text.splitlines() if line.startswith("desc: Trigger:")).split()[-1]
-            totals[trigger] = int(next(line for line in text.splitlines() if line.startswith("totals:")).split()[1])
-    print("instructions per call (callgrind, 3000 calls minus 1000, over 2000):")
-    for i, name in enumerate(names):
-        print(f"  {name:40s} {(totals[f'job{i}:3000'] - totals[f'job{i}:1000']) / 2000:9,.0f}")
+    callgrind.report(callgrind.count(__file__, jobs()), 40)
 
 
 def main() -> None:
@@ -202,10 +163,10 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=7)
     ap.add_argument("--calls", type=int, default=100_000)
     ap.add_argument("--callgrind", type=int, default=0)
-    ap.add_argument("--child", help=argparse.SUPPRESS)
+    ap.add_argument("--child", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        counted_child(args.child)
+        callgrind.count_child(jobs())
     elif args.callgrind:
         counted()
     else:
