@@ -187,7 +187,7 @@ def _run(args) -> int:
     print(f"  rms_e     {sig('rms_e', has_e)}   (t >= {scen.run.steady_from:g} s: {sig('rms_e_ss', has_e)})")
     print(f"  rms_f     {sig('rms_f')}   (t >= {scen.run.steady_from:g} s: {sig('rms_f_ss')})")
     print(f"  |theta|   {sig('theta_norm_final', has_theta)} final, {sig('theta_norm_max', has_theta)} max "
-          f"(bound {scen.controller.theta_bar:g})")
+          f"(bound {_theta_bound(scen.controller):g})")
     print(f"  speed     {number(m['steps_per_s'], ',.0f')} steps/s ({number(m['wall_s'], '.3f')} s)")
     if m.get("compiled"):
         print(f"  compile   compiled in {m['compile_s']:.0f} s, cached for next time (not in the speed)")
@@ -195,6 +195,11 @@ def _run(args) -> int:
     if outcome.status == stop.INTERRUPTED:
         return stop.EXIT_INTERRUPTED
     return EXIT_RUN_FAILED if outcome.status == "failed" else EXIT_OK
+
+
+def _theta_bound(controller) -> float:
+    """The radius of the run's ‖θ̂‖ ball: its kind's own table's ``theta_bar`` (MRAC's), else ``[controller]``'s."""
+    return getattr(getattr(controller, controller.kind, None), "theta_bar", controller.theta_bar)
 
 
 def cmd_compare(args) -> int:

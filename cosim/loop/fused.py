@@ -96,8 +96,10 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
     cannot make arrays, so the shell above makes them."""
     n = x.shape[0]
     e, u, f, xd, xd_dot = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
-    xm, er, dv = vecs[5], vecs[6], vecs[7]
+    xm, dv = vecs[5], vecs[7]
     noisy = meas.sigma.shape[0] > 0
+    # the recorded e: the true x − xd apart (under noise, as the Recorder's), else the controller's own e
+    er = vecs[6] if noisy else e
     phi = ctrl.phi
     # The record's arrays taken out once: read from the tuple inside the loop they cost ~7 % of a step.
     kind, theta, state, ip, fp, wk, g, gains, ranges = unpack(ctrl)
@@ -109,12 +111,9 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
             measured_into(meas.key, meas.sigma, k, x, xm)
             xc = xm
         tn = control_step(kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
-        if noisy:       # the recorded e is the true x − xd, as the Recorder's
+        if noisy:
             for i in range(n):
                 er[i] = x[i] - xd[i]
-        else:
-            for i in range(n):
-                er[i] = e[i]
         drift(x, f)
         e2 = 0.0
         f2 = 0.0

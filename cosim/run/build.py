@@ -243,7 +243,7 @@ def build_recorder(scenario: sc.Scenario, s: RunSetup, out=None) -> Recorder:
     drift = s.plant.drift if getattr(s.plant, "has_drift", True) else None
     try:
         sink = None if out is None else open_sink(out, r.n_steps, r.record_every, snap_every, scenario.plant.n,
-                                                  drift is not None, **sizes)
+                                                  drift is not None, **sizes, has_d=s.disturbance is not None)
     except BaseException:
         s.plant.close()
         close_controller(s.controller)

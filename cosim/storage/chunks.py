@@ -75,9 +75,11 @@ def _report(series: dict) -> None:
         slot.value = last
 
 
-def estimate_bytes(rows: int, n: int, snaps: int, n_params: int, n_nodes: int, has_drift: bool = True) -> int:
-    """Bytes of a run's ``timeseries.npz`` and ``snapshots.npz`` (uncompressed)."""
-    per_row = 2 + n * (6 if has_drift else 5)             # t, theta_norm; x, xd, u, e, phi_hat, (f)
+def estimate_bytes(rows: int, n: int, snaps: int, n_params: int, n_nodes: int, has_drift: bool = True,
+                   has_d: bool = False) -> int:
+    """Bytes of a run's ``timeseries.npz`` and ``snapshots.npz`` (uncompressed); ``has_d``: the
+    disturbance series ``d`` (n per row) is recorded."""
+    per_row = 2 + n * ((6 if has_drift else 5) + has_d)   # t, theta_norm; x, xd, u, e, phi_hat, (f), (d)
     per_snap = 1 + n_params + 2 * n_nodes
     return 8 * (rows * per_row + snaps * per_snap)
 
@@ -102,10 +104,10 @@ def _size(n: float) -> str:
 
 
 def open_sink(out: Path, n_steps: int, every: int, snap_every: int, n: int, has_drift: bool, n_params: int,
-              n_nodes: int) -> "ChunkWriter":
+              n_nodes: int, has_d: bool = False) -> "ChunkWriter":
     """The writer of a run streaming into ``out``, once the disk is known to hold what it will write."""
     rows, snaps = record_sizes(n_steps, every, snap_every)
-    check_space(out, estimate_bytes(rows, n, snaps, n_params, n_nodes, has_drift))
+    check_space(out, estimate_bytes(rows, n, snaps, n_params, n_nodes, has_drift, has_d))
     writer = ChunkWriter(out)
     _report_start()
     return writer
