@@ -61,6 +61,7 @@ nav:
       - results/index.md
       - The paper comparison: results/paper.md
       - The Γ study: results/gamma.md
+      - Rivals × scenarios: results/rivals.md
   - Design:
       - design/index.md
       - Architecture and layering: design/architecture.md
