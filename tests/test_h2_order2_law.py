@@ -203,3 +203,28 @@ def test_double_integrator_error_obeys_the_closed_form_within_o_h():
         errors.append(np.max(np.abs(e - closed)))
     assert errors[0] < 5.0 * 2e-3 * abs(e[0])
     assert 1.8 < errors[0] / errors[1] < 2.2
+
+
+def two_joint_identity_b(network_input: str, noise: float = 0.0) -> dict:
+    d = mechanical(1e-3, 1.5, "lbkan", network_input=network_input)
+    d["plant"]["b"] = [[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]       # no input map: the fused loop
+    d["controller"]["lbkan"] = {"widths": [10 if network_input != "state" else 4, 5, 2],
+                                "grid_ranges": [[-3.0, 3.0], [-2.0, 2.0]], "gamma": 20.0}
+    d["run"].update(record_every=3, measurement_noise=noise)
+    return d
+
+
+@pytest.mark.parametrize("network_input,noise,kind", [("state", 0.0, "lbkan"), ("state+reference", 0.01, "lbkan"),
+                                                      ("state", 0.0, "lblstm"), ("state", 0.0, "lbdnn")])
+def test_fused_loop_equals_the_generic_loop(network_input, noise, kind):
+    scen = sc.from_dict(two_joint_identity_b(network_input, noise))
+    fast, rec_f, _, _ = execute(scen, 5, kind=kind)
+    slow, rec_g, _, _ = execute(scen, 5, kind=kind, fast=False)
+    assert (fast["loop"], slow["loop"]) == ("fused", "generic")
+    for key in ("x", "xd", "u", "e", "r", "phi_hat", "theta_norm"):
+        assert np.array_equal(getattr(rec_f, key), getattr(rec_g, key)), key
+    assert np.allclose(rec_f.f, rec_g.f, rtol=1e-15, atol=1e-15)
+    for key in ("rms_e", "rms_e_ss", "theta_norm_max", "control_effort", "u_variation"):
+        assert fast[key] == slow[key], key
+    assert fast["rms_f"] == pytest.approx(slow["rms_f"], rel=1e-13)
+    assert rec_f.e.shape == (rec_f.x.shape[0], 2) and rec_f.r.shape == rec_f.e.shape

@@ -1,7 +1,8 @@
 """Compiled fast path: the master loop fused with the built-in plant and a Lyapunov controller.
 
 Same algorithm and order of operations as :func:`cosim.loop.master.simulate` with a
-:class:`plants.FourStatePlant`, a :class:`lbkan_fmu.controller.LyapunovController`,
+:class:`plants.FourStatePlant` (or, with a second-order controller, a :class:`plants.linear.LinearPlant`),
+a :class:`lbkan_fmu.controller.LyapunovController`,
 a reference with ``kernel_params()`` (:mod:`cosim.loop.reference`) and a :class:`cosim.loop.observers.Recorder` —
 the kernels are the very functions those objects call — but with no Python
 between steps.  ``tests/test_fastpath.py`` checks that both give the same
@@ -16,18 +17,21 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lbkan_fmu.jit import kernel, step_kernel
+from lbkan_fmu.jit import inline_kernel, kernel, step_kernel
 
 from cosim.loop import stop
 from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
 from cosim.loop.divergence import state_diverged
 from cosim.loop.observers import Recorder
 from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_row
-from cosim.loop.reference import reference_into
+from cosim.loop.fused_plants import plant_advance, plant_drift, plant_scratch
+from cosim.loop.reference import reference2_into, reference_into
 from lbkan_fmu.control_step import control_step
+from lbkan_fmu.filtered_error import ALPHA
 from lbkan_fmu.lyapunov import unpack
 from plants.disturbance import disturbance_into, measured_into
-from plants.four_state import FourStatePlant, advance_known, drift, scratch
+from plants.four_state import FourStatePlant
+from plants.linear import LinearPlant
 
 
 class MeasureParams(NamedTuple):
@@ -81,7 +85,7 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
         recorded ``x``, ``e`` are the true ones.
     """
     n = x.shape[0]
-    work, pt = scratch(1)
+    work, pt = plant_scratch(pp, n)
     marks = np.empty(2, np.int64)
     first_marks(rec, k_begin, marks)
     return _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas,
@@ -91,46 +95,67 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
 @step_kernel
 def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas, vecs, work,
            pt, marks):
-    """The steps of :func:`fused_loop` on its scratch (``vecs`` (5, n), the plant's ``work``, ``pt``, the
+    """The steps of :func:`fused_loop` on its scratch (``vecs`` (8, n), the plant's ``work``, ``pt``, the
     record's ``marks``): a function without reference counts (:data:`lbkan_fmu.jit.step_kernel`), which
-    cannot make arrays, so the shell above makes them."""
+    cannot make arrays, so the shell above makes them.
+
+    A second-order controller (``Φ̂`` of n_q = n/2 entries, ``x = [q; q̇]``) gets ``[qd; q̇d]``,
+    ``[q̇d; q̈d]`` and n_q inputs; its ``e`` holds ``[e; r]``; the record takes ``e = q − qd``, ``r``
+    and the lower half of the drift (:class:`cosim.loop.observers.Recorder`).
+    """
     n = x.shape[0]
     e, u, f, xd, xd_dot = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
     xm, er, dv = vecs[5], vecs[6], vecs[7]
     noisy = meas.sigma.shape[0] > 0
     phi = ctrl.phi
+    nq = phi.shape[0]
+    second = nq < n
+    fo = n - nq if second else 0        # where f's entries compared with Φ̂ start
+    uq = u[:nq]
     # The record's arrays taken out once: read from the tuple inside the loop they cost ~7 % of a step.
     kind, theta, state, ip, fp, wk, g, gains, ranges = unpack(ctrl)
     for k in range(k_begin, k_end):
         t = t0 + k * h
-        reference_into(t, ref, xd, xd_dot)
+        if second:
+            reference2_into(t, ref, xd, xd_dot)
+        else:
+            reference_into(t, ref, xd, xd_dot)
         xc = x
         if noisy:
             measured_into(meas.key, meas.sigma, k, x, xm)
             xc = xm
-        tn = control_step(kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
+        if second:
+            tn = control_step(kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, uq, phi, ranges)
+        else:
+            tn = control_step(kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
         if noisy:       # the recorded e is the true x − xd, as the Recorder's
-            for i in range(n):
+            for i in range(nq):
                 er[i] = x[i] - xd[i]
         else:
-            for i in range(n):
+            for i in range(nq):
                 er[i] = e[i]
-        drift(x, f)
+        plant_drift(pp, x, f)
         e2 = 0.0
         f2 = 0.0
         usum = 0.0
-        for i in range(n):
+        for i in range(nq):
             e2 += er[i] * er[i]
-            d = f[i] - phi[i]
+            d = f[fo + i] - phi[i]
             f2 += d * d
             usum += u[i]
         r = record_common(rec, marks, k, t, n_steps, row_base, snap_base, e2, f2, tn, theta, ranges)
-        accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er, u)
+        if second:
+            accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er[:nq], uq)
+        else:
+            accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er, u)
         if r >= 0:
-            record_row(rec, r, x, xd, er, phi)
-            for i in range(n):
+            if second:
+                _record_row2(rec, r, x, xd, er, phi, gains)
+            else:
+                record_row(rec, r, x, xd, er, phi)
+            for i in range(nq):
                 rec.u[r, i] = u[i]
-                rec.f[r, i] = f[i]
+                rec.f[r, i] = f[fo + i]
             if rec.d.shape[0]:
                 disturbance_into(pp.dist, t, dv)
                 for i in range(n):
@@ -138,22 +163,39 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
         if not np.isfinite(usum):
             return k, 1
         # f(x_k) is the first stage's drift: computed once, for the cost and the step.
-        advance_known(t, h, x, u, f, pp, work, pt)
+        if second:
+            plant_advance(t, h, x, uq, f, pp, work, pt)
+        else:
+            plant_advance(t, h, x, u, f, pp, work, pt)
         if state_diverged(x, limit):
             return k + 1, 2
     return k_end, 0
 
 
+@inline_kernel
+def _record_row2(rec, r, x, xd, er, phi, gains):
+    """Row ``r`` of a second-order run: ``x``, ``xd`` (2 n_q), ``e = q − qd``, ``Φ̂`` and the true
+    ``r = (q̇ − q̇d) + α e`` (n_q), in the Recorder's operations (``α``: ``gains[ALPHA:]``)."""
+    nq = phi.shape[0]
+    for i in range(x.shape[0]):
+        rec.x[r, i] = x[i]
+        rec.xd[r, i] = xd[i]
+    for i in range(nq):
+        rec.e[r, i] = er[i]
+        rec.phi_hat[r, i] = phi[i]
+        rec.r[r, i] = (x[nq + i] - xd[nq + i]) + gains[ALPHA + i] * er[i]
+
+
 def fused_unfit(plant, controller, reference, observers) -> str:
     """Why the objects cannot take :func:`fused_loop` (``""`` when they can)."""
-    if type(plant) is not FourStatePlant:
-        return f"plant {type(plant).__name__} is not the built-in four_state plant"
+    second = getattr(controller, "order", 1) == 2
+    if type(plant) is not FourStatePlant and not (second and type(plant) is LinearPlant):
+        return (f"plant {type(plant).__name__} is not the built-in four_state plant"
+                + (" or, for order 2, the built-in linear plant" if second else ""))
     if not callable(getattr(controller, "kernel_arrays", None)):
         return f"controller {type(controller).__name__} has no compiled step (kernel_arrays)"
     if not hasattr(reference, "kernel_params"):
         return f"reference {type(reference).__name__} has no compiled form (kernel_params)"
-    if getattr(controller, "order", 1) != 1:
-        return "a second-order controller (the fused loop runs order 1)"
     if not (len(observers) == 1 and type(observers[0]) is Recorder):
         return "observers other than the one Recorder"
     if not observers[0].has_drift:

@@ -127,7 +127,8 @@ class Recorder:
     def kernel_arrays(self) -> RecorderArrays:
         return RecorderArrays(self.every, self.k_steady, self.t, self.x, self.xd, self.u, self.e, self.f,
                               self.phi_hat, self.theta_norm, self.acc, self.e_peak, self.u_var,
-                              self.snapshot_every, self.snap_t, self.snap_theta, self.snap_ranges, self.d)
+                              self.snapshot_every, self.snap_t, self.snap_theta, self.snap_ranges, self.d,
+                              self.r)
 
     def observe(self, k, t, x, xd, u, sample) -> None:
         if k - self.k_base >= self.chunk_steps:

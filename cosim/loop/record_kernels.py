@@ -120,7 +120,9 @@ class RecorderArrays(NamedTuple):
     ``x, xd, u, e, f, phi_hat`` (R, n); ``acc`` (7,); ``e_peak`` (n,) and ``u_var`` (2, n_u)
     (:func:`accumulate_step`); ``snapshot_every``;
     ``snap_t`` (S,), ``snap_theta`` (S, p), ``snap_ranges`` (S, 2, n_nodes);
-    ``d`` (R, n) the disturbance ``d(t_k)`` (0 rows when the Recorder has none).
+    ``d`` (R, n) the disturbance ``d(t_k)`` (0 rows when the Recorder has none); ``r`` (R, n_q) a
+    second-order plant's filtered error (0 rows for order 1, whose ``e``, ``f``, ``phi_hat`` are
+    (R, n); order 2's are (R, n_q), n = 2 n_q).
     """
 
     every: int
@@ -141,3 +143,4 @@ class RecorderArrays(NamedTuple):
     snap_theta: np.ndarray
     snap_ranges: np.ndarray
     d: np.ndarray
+    r: np.ndarray

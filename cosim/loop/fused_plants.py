@@ -1,0 +1,64 @@
+"""The built-in plants of the fused loop (:mod:`cosim.loop.fused`), chosen by the type of their record.
+
+:func:`plant_drift`, :func:`plant_advance` and :func:`plant_scratch` are resolved at compile time from
+the plant's parameter record: :class:`plants.four_state.PlantParams` (the paper plant, its RK4 with the
+first stage's drift known) or :class:`plants.linear.LinearParams` (the built-in linear plant; the fused
+loop takes it for ``[plant] order = 2``).  So one loop is written once and each plant's specialisation
+is exactly its own code: the four-state loop compiles to what it was.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba.extending import overload
+
+from plants.four_state import PlantParams, advance_known, drift, scratch
+from plants.linear import LinearParams, linear_advance, linear_drift
+
+_OPTIONS = {"error_model": "numpy"}
+
+
+def plant_drift(pp, x, f):
+    """``f = f(x)``, the plant's drift (n,) (the linear plant's ``A x``, for order 2 ``[q̇; f]``)."""
+    raise TypeError("plant_drift is called from compiled code only")
+
+
+def plant_advance(t, h, x, u, f, pp, work, pt):
+    """Advance ``x`` over ``[t, t + h]`` with ``u`` held; ``f = f(x)`` already computed (:func:`plant_drift`)."""
+    raise TypeError("plant_advance is called from compiled code only")
+
+
+def plant_scratch(pp, n):
+    """``(work, pt)``, the scratch :func:`plant_advance` takes for an n-state plant."""
+    raise TypeError("plant_scratch is called from compiled code only")
+
+
+def _record(pp):
+    return getattr(pp, "instance_class", None)
+
+
+@overload(plant_drift, inline="always", jit_options=_OPTIONS)
+def _drift_of(pp, x, f):
+    if _record(pp) is PlantParams:
+        return lambda pp, x, f: drift(x, f)
+    if _record(pp) is LinearParams:
+        return lambda pp, x, f: linear_drift(pp.a, x, f)
+    return None
+
+
+@overload(plant_advance, inline="always", jit_options=_OPTIONS)
+def _advance_of(t, h, x, u, f, pp, work, pt):
+    if _record(pp) is PlantParams:
+        return lambda t, h, x, u, f, pp, work, pt: advance_known(t, h, x, u, f, pp, work, pt)
+    if _record(pp) is LinearParams:
+        return lambda t, h, x, u, f, pp, work, pt: linear_advance(t, h, x, u, pp, work)
+    return None
+
+
+@overload(plant_scratch, inline="always", jit_options=_OPTIONS)
+def _scratch_of(pp, n):
+    if _record(pp) is PlantParams:
+        return lambda pp, n: scratch(1)
+    if _record(pp) is LinearParams:
+        return lambda pp, n: (np.zeros((7, n)), np.zeros((4, 4)))
+    return None
