@@ -46,6 +46,10 @@ def main() -> None:
     print(f"lbkan + four_state, generic    : {generic:.3f} us/step (median of {args.reps})")
     print(f"generic / fused                : {generic / fused:.1f}")
     print(f"lbkan-fmu run, 100 s paper run : {cli_wall_s(args.reps):.3f} s wall (median of {args.reps}, warm cache)")
+    # Issue 27: the second-order law's step against the paper's (bench_step2.py; --callgrind 1 there counts).
+    from bench_step2 import timed as order2_timed
+
+    order2_timed(args.reps, min(args.steps, 20_000))
 
 
 if __name__ == "__main__":

@@ -48,6 +48,7 @@ import numpy as np
 
 from cosim.analysis.figures import (E_LABEL, F_LABEL, T_LABEL, colour, figure, fmt, moving_rms, positive, save,
                                      steady_line, symlog_axis, symlog_threshold, window)
+from cosim.analysis.order2_plots import filtered_error_figure
 from cosim.storage.batch import batch_runs, controller_order, is_batch
 from cosim.storage.names import SNAPSHOTS, SUMMARY, TIMESERIES
 from cosim.storage.run_folder import Run, check_dir, is_run, label, scenario_values
@@ -108,6 +109,8 @@ def plot_run(folder: Path, out: Path) -> list[Path]:
 
     written.append(_states_figure([run], out / "states.png", f"States and desired trajectory — {title_run}"))
     written.append(_control_figure([run], out / "control.png", f"Control input — {title_run}"))
+    r_figure = filtered_error_figure(run, out / "filtered_error.png", f"Filtered error — {title_run}")
+    written += [r_figure] if r_figure else []      # a second-order run's r and e
 
     if "theta_norm" in ts and np.any(ts["theta_norm"]):
         fig, (ax,) = figure("theta_norm")
