@@ -19,17 +19,14 @@ prints the paper step only).  Usage: ``python benchmarks/bench_step2.py [--reps 
 
 from __future__ import annotations
 
-import argparse
-import os
-import shutil
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
+
+from callgrind_runs import count_child, counted as counted_runs      # (this folder: run as `python benchmarks/...`)
+from options import options
 
 from cosim.config import scenario as sc
 from cosim.loop.fused import fused_loop, measure_params
@@ -92,54 +89,23 @@ def _table(values: dict, unit: str) -> None:
 
 
 def counted_child() -> None:
-    runs = list(job(scen) for scen in scenarios().values())
-    pid = str(os.getpid())
-    ctl = lambda *a: subprocess.run(["callgrind_control", *a, pid], check=True, capture_output=True)
-    for i, run in enumerate(runs):
-        run(10)
-        for n in (1000, 3000):
-            ctl("-z")
-            ctl("-i", "on")
-            run(n)
-            ctl("-i", "off")
-            ctl("-d", f"job{i}:{n}")
+    count_child([job(scen) for scen in scenarios().values()])
 
 
 def counted() -> None:
-    if not (shutil.which("valgrind") and shutil.which("callgrind_control")):
-        sys.exit("bench_step2: --callgrind 1 needs valgrind and callgrind_control on PATH")
     names = list(scenarios())
     for scen in scenarios().values():          # compile (into the cache) outside valgrind
         job(scen)(10)
-    with tempfile.TemporaryDirectory(prefix="bench_step2_") as tmp:
-        out = Path(tmp) / "cg.out"
-        p = subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}",
-                            sys.executable, __file__, "--child"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                           text=True)
-        if p.returncode:
-            sys.exit(f"bench_step2: the callgrind run failed (exit {p.returncode}): {p.stderr[-300:]}")
-        totals = {}
-        for part in Path(tmp).glob("cg.out.*"):
-            text = part.read_text()
-            trigger = next(line for line in text.splitlines() if line.startswith("desc: Trigger:")).split()[-1]
-            totals[trigger] = int(next(line for line in text.splitlines() if line.startswith("totals:")).split()[1])
     print("instructions per fused-loop step (callgrind, 3000 steps minus 1000, over 2000):")
-    _table({name: (totals[f"job{i}:3000"] - totals[f"job{i}:1000"]) / 2000 for i, name in enumerate(names)}, "instr")
+    _table(dict(zip(names, counted_runs(__file__, len(names)))), "instr")
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=7)
-    ap.add_argument("--steps", type=int, default=20_000)
-    ap.add_argument("--callgrind", type=int, default=0)
-    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
-    args = ap.parse_args()
-    if args.child:
+    if "--child" in sys.argv:       # the run under callgrind (counted)
         counted_child()
-    elif args.callgrind:
-        counted()
-    else:
-        timed(args.reps, args.steps)
+        return
+    args = options(__doc__, reps=7, steps=20_000, callgrind=0)
+    counted() if args.callgrind else timed(args.reps, args.steps)
 
 
 if __name__ == "__main__":
