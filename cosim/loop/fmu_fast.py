@@ -11,7 +11,6 @@ model-exchange step with an event is completed by the plant's Python solver,
 and the compiled loop goes on from the next step.
 """
 
-from lbkan_fmu.protocol import order_of
 from __future__ import annotations
 
 import logging
@@ -28,6 +27,7 @@ from cosim.loop.observers import Recorder
 from lbkan_fmu.actuation import Actuation
 from lbkan_fmu.actuation_kernels import ActuatedController
 from lbkan_fmu.errors import PlantTerminated, RunError
+from lbkan_fmu.protocol import order_of
 from plants.disturbance import disturbance_params
 from plants.fmu.compiled import C_COMPLETED
 from plants.fmu.plant import FMUPlant
