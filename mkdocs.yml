@@ -56,6 +56,7 @@ nav:
       - Plots and explain: guide/plots.md
       - The linear rivals: guide/rivals.md
       - H∞ and MRAC: guide/adaptive-rivals.md
+      - Mechanical plants (order 2): guide/second-order.md
   - Method: method.md
   - Results:
       - results/index.md
