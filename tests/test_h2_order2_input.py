@@ -125,3 +125,15 @@ def _write(tmp_path: Path, text: str) -> Path:
     path = tmp_path / "ok.toml"
     path.write_text(text)
     return path
+
+
+@pytest.mark.parametrize("text,fragment", [
+    (DOUBLE_INTEGRATOR, "plant.order: cannot export the second-order law (order = 2)"),
+    ("[controller]\nadapt = false\n", "controller.adapt: the exported controller always adapts"),
+])
+def test_export_refuses_what_the_c_generator_lacks(capsys, tmp_path, text, fragment):
+    path = _write(tmp_path, text)
+    code = cli.main(["fmu", "export", str(path), "--out", str(tmp_path / "c.fmu")])
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if not line.startswith("lbkan-fmu: warning:")]
+    assert code == 2 and len(lines) == 1 and fragment in lines[0], err

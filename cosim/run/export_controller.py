@@ -51,6 +51,12 @@ def export_controller(scenario: sc.Scenario, out: Path, kind: str | None = None,
     if kind not in registry.exportable():
         raise ConfigError(f"cannot export controller {kind!r}: the C generator covers the Lyapunov-based "
                           f"controllers {', '.join(registry.exportable())}")
+    if scenario.plant.order == 2:
+        raise ConfigError(f"{scenario.source}: plant.order: cannot export the second-order law (order = 2): "
+                          f"the C generator covers the first-order law only")
+    if not scenario.controller.adapt:
+        raise ConfigError(f"{scenario.source}: controller.adapt: the exported controller always adapts; "
+                          f"export with adapt = true and set its tunable parameter gamma to 0 to hold θ̂")
     theta0 = None if init is None else load_init_for(init, scenario, kind)
     _, _, ctrl_rng = streams(scenario.run.seed if seed is None else seed)
     ctrl = build_controller(scenario, ctrl_rng, kind, theta0=theta0)
