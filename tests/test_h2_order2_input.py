@@ -32,10 +32,11 @@ inputs = ["tau1", "tau2"]
 """
 
 
-def one_line_exit_2(capsys, tmp_path: Path, text: str) -> str:
+def one_line_exit_2(capsys, tmp_path: Path, text: str, command=("run",), out: str = "out") -> str:
+    """The one error line of ``lbkan-fmu <command> <scenario text> --out ...`` (exit 2, naming the file)."""
     path = tmp_path / "s.toml"
     path.write_text(text)
-    code = cli.main(["run", str(path), "--out", str(tmp_path / "out")])
+    code = cli.main([*command, str(path), "--out", str(tmp_path / out)])
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if not line.startswith("lbkan-fmu: warning:")]
     assert code == 2 and len(lines) == 1 and "Traceback" not in err, err
@@ -100,8 +101,8 @@ def test_network_widths_are_zeta_to_n(capsys, tmp_path, table, fragment):
     ('a = [[0.0]]\nb = [[1.0]]', "plant.a: expected a 2n x 2n matrix for order = 2"),
 ])
 def test_linear_plant_of_order_2_checked(capsys, tmp_path, plant, fragment):
-    text = DOUBLE_INTEGRATOR.replace('a = [[0.0, 1.0], [0.0, 0.0]]\nb = [[0.0], [1.0]]', plant)
-    assert fragment in one_line_exit_2(capsys, tmp_path, text)
+    assert fragment in one_line_exit_2(capsys, tmp_path, DOUBLE_INTEGRATOR.replace(
+        'a = [[0.0, 1.0], [0.0, 0.0]]\nb = [[0.0], [1.0]]', plant))
 
 
 def test_four_state_is_first_order(capsys, tmp_path):
@@ -132,8 +133,4 @@ def _write(tmp_path: Path, text: str) -> Path:
     ("[controller]\nadapt = false\n", "controller.adapt: the exported controller always adapts"),
 ])
 def test_export_refuses_what_the_c_generator_lacks(capsys, tmp_path, text, fragment):
-    path = _write(tmp_path, text)
-    code = cli.main(["fmu", "export", str(path), "--out", str(tmp_path / "c.fmu")])
-    err = capsys.readouterr().err
-    lines = [line for line in err.splitlines() if not line.startswith("lbkan-fmu: warning:")]
-    assert code == 2 and len(lines) == 1 and fragment in lines[0], err
+    assert fragment in one_line_exit_2(capsys, tmp_path, text, ("fmu", "export"), "c.fmu")
