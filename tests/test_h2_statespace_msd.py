@@ -52,3 +52,20 @@ def test_mass_spring_damper_position_loop_tracks(tmp_path, capsys):
     assert np.array_equal(e[:, 0], x[:, 0] - xd[:, 0])
     assert np.allclose(r[:, 0], (x[:, 1] - xd[:, 1]) + 5.0 * e[:, 0], rtol=0, atol=1e-15)
     assert np.max(np.abs(xd[:, 0])) == pytest.approx(0.5, abs=1e-3)
+
+
+@REFERENCE.skipif()
+@pytest.mark.skipif(sys.platform != "linux" or os.uname().machine != "x86_64", reason="rebuilds the x86_64-linux binary")
+def test_compiled_fmu_loop_equals_the_generic_loop(tmp_path):
+    from cosim.config import scenario as sc
+    from cosim.run.runner import execute
+
+    scen = sc.load(ROOT / "scenarios" / "statespace_msd.toml", fmu_dir=fixed_statespace(tmp_path))
+    scen = scen.replace(run__duration=2.0, run__record_every=7, run__steady_from=1.0)
+    fast, rec_c, _, _ = execute(scen, 0)
+    slow, rec_g, _, _ = execute(scen, 0, fast=False)
+    assert (fast["loop"], slow["loop"]) == ("fmu-compiled", "generic"), fast["loop_reason"]
+    for key in ("x", "xd", "u", "e", "r", "phi_hat", "theta_norm"):
+        assert np.array_equal(getattr(rec_c, key), getattr(rec_g, key)), key
+    for key in ("rms_e", "rms_e_ss", "theta_norm_max", "control_effort", "u_variation"):
+        assert fast[key] == slow[key], key

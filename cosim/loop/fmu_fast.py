@@ -27,7 +27,6 @@ from cosim.loop.observers import Recorder
 from lbkan_fmu.actuation import Actuation
 from lbkan_fmu.actuation_kernels import ActuatedController
 from lbkan_fmu.errors import PlantTerminated, RunError
-from lbkan_fmu.protocol import order_of
 from plants.disturbance import disturbance_params
 from plants.fmu.compiled import C_COMPLETED
 from plants.fmu.plant import FMUPlant
@@ -76,8 +75,6 @@ def fmu_unfit(plant, controller, reference, observers) -> tuple[str, bool]:
         return f"controller {type(inner).__name__} has no compiled step (kernel_arrays)", False
     if not hasattr(reference, "kernel_params"):
         return f"reference {type(reference).__name__} has no compiled form (kernel_params)", False
-    if order_of(inner) != 1:
-        return "a second-order controller (the compiled FMU loop runs order 1)", False
     why = plant.compiled_unfit()
     if why:
         return why, True

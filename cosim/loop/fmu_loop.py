@@ -24,8 +24,8 @@ from lbkan_fmu.control_step import control_step, control_step_actuated
 from lbkan_fmu.lyapunov import unpack
 
 from cosim.loop.divergence import state_diverged
-from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_row
-from cosim.loop.reference import reference_into
+from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_row, record_row2
+from cosim.loop.reference import reference2_into, reference_into
 from plants.disturbance import DisturbanceParams, disturbance_into, inject_into, measured_into
 from plants.fmu.step_kernels import R_NWARN, measured_state, plant_step, read_drift
 
@@ -116,7 +116,10 @@ def fmu_loop(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_ba
 @step_kernel
 def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base, snap_base, limit, vecs, marks):
     """The steps of :func:`fmu_loop` on its scratch (``vecs`` (4, n), the record's ``marks``), without
-    reference counts (:data:`lbkan_fmu.jit.step_kernel`, as :func:`cosim.loop.fused.fused_loop`'s)."""
+    reference counts (:data:`lbkan_fmu.jit.step_kernel`, as :func:`cosim.loop.fused.fused_loop`'s).
+
+    A second-order controller (``Φ̂`` of n_q = n/2 entries) runs as in the fused loop: ``[qd; q̇d]``,
+    ``[q̇d; q̈d]``, the record's ``e = q − qd``, ``r`` and the lower half of the drift outputs."""
     n = x.shape[0]
     e, er, xd, xd_dot = vecs[0], vecs[1], vecs[2], vecs[3]
     phi, every = ctrl.phi, rec.every
@@ -124,9 +127,15 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
     u, v, f, y = ex.u, ex.v, ex.f, ex.y
     warn, irep, frep = ex.warn, ex.irep, ex.frep
     n_u = u.shape[0]
+    nq = phi.shape[0]
+    second = nq < n
+    fo = n - nq if second else 0        # where the drift entries compared with Φ̂ start
     for k in range(k_begin, k_end):
         t = t0 + k * h
-        reference_into(t, ref, xd, xd_dot)
+        if second:
+            reference2_into(t, ref, xd, xd_dot)
+        else:
+            reference_into(t, ref, xd, xd_dot)
         xc = x
         if ex.sigma.shape[0]:       # the controller sees x + σ w_k; the record keeps the true x
             measured_into(ex.noise_key, ex.sigma, k, x, ex.xm)
@@ -138,7 +147,7 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
             tn = control_step(kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
         # The Recorder's sample: its own e = x − xd (the update's e may have clipped channels zeroed).
         e2 = 0.0
-        for i in range(n):
+        for i in range(nq):
             er[i] = x[i] - xd[i]
             e2 += er[i] * er[i]
         f2 = np.nan
@@ -146,16 +155,22 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
             if read_drift(plan, f, warn, irep, frep):
                 return k, FMU_STATUS, IN_DRIFT
             f2 = 0.0
-            for i in range(n):
-                d = f[i] - phi[i]
+            for i in range(nq):
+                d = f[fo + i] - phi[i]
                 f2 += d * d
         r = record_common(rec, marks, k, t, n_steps, row_base, snap_base, e2, f2, tn, theta, ranges)
-        accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er, u)
+        if second:
+            accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er[:nq], u)
+        else:
+            accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er, u)
         if r >= 0:
-            record_row(rec, r, x, xd, er, phi)
+            if second:
+                record_row2(rec, r, x, xd, er, phi, gains)
+            else:
+                record_row(rec, r, x, xd, er, phi)
             if plan.has_f:
-                for i in range(n):
-                    rec.f[r, i] = f[i]
+                for i in range(nq):
+                    rec.f[r, i] = f[fo + i]
             for i in range(n_u):
                 rec.u[r, i] = u[i]
             if rec.d.shape[0]:

@@ -17,17 +17,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lbkan_fmu.jit import inline_kernel, kernel, step_kernel
+from lbkan_fmu.jit import kernel, step_kernel
 
 from cosim.loop import stop
 from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
 from cosim.loop.divergence import state_diverged
 from cosim.loop.observers import Recorder
-from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_row
+from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_row, record_row2
 from cosim.loop.fused_plants import plant_advance, plant_drift, plant_scratch
 from cosim.loop.reference import reference2_into, reference_into
 from lbkan_fmu.control_step import control_step
-from lbkan_fmu.filtered_error import ALPHA
 from lbkan_fmu.lyapunov import unpack
 from plants.disturbance import disturbance_into, measured_into
 from plants.four_state import FourStatePlant
@@ -150,7 +149,7 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
             accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er, u)
         if r >= 0:
             if second:
-                _record_row2(rec, r, x, xd, er, phi, gains)
+                record_row2(rec, r, x, xd, er, phi, gains)
             else:
                 record_row(rec, r, x, xd, er, phi)
             for i in range(nq):
@@ -170,20 +169,6 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
         if state_diverged(x, limit):
             return k + 1, 2
     return k_end, 0
-
-
-@inline_kernel
-def _record_row2(rec, r, x, xd, er, phi, gains):
-    """Row ``r`` of a second-order run: ``x``, ``xd`` (2 n_q), ``e = q − qd``, ``Φ̂`` and the true
-    ``r = (q̇ − q̇d) + α e`` (n_q), in the Recorder's operations (``α``: ``gains[ALPHA:]``)."""
-    nq = phi.shape[0]
-    for i in range(x.shape[0]):
-        rec.x[r, i] = x[i]
-        rec.xd[r, i] = xd[i]
-    for i in range(nq):
-        rec.e[r, i] = er[i]
-        rec.phi_hat[r, i] = phi[i]
-        rec.r[r, i] = (x[nq + i] - xd[nq + i]) + gains[ALPHA + i] * er[i]
 
 
 def fused_unfit(plant, controller, reference, observers) -> str:

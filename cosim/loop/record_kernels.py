@@ -9,6 +9,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from lbkan_fmu.filtered_error import ALPHA
 from lbkan_fmu.jit import inline_kernel
 
 
@@ -111,6 +112,21 @@ def record_row(rec, r, x, xd, e, phi):
         rec.xd[r, i] = xd[i]
         rec.e[r, i] = e[i]
         rec.phi_hat[r, i] = phi[i]
+
+
+@inline_kernel
+def record_row2(rec, r, x, xd, er, phi, gains):
+    """Row ``r`` of a second-order run: ``x``, ``xd`` (2 n_q), ``e = q − qd`` (``er``), ``Φ̂`` and the true
+    ``r = (q̇ − q̇d) + α e`` (n_q), in the Recorder's operations (``α``: the law's ``gains[ALPHA:]``,
+    :mod:`lbkan_fmu.filtered_error`)."""
+    nq = phi.shape[0]
+    for i in range(x.shape[0]):
+        rec.x[r, i] = x[i]
+        rec.xd[r, i] = xd[i]
+    for i in range(nq):
+        rec.e[r, i] = er[i]
+        rec.phi_hat[r, i] = phi[i]
+        rec.r[r, i] = (x[nq + i] - xd[nq + i]) + gains[ALPHA + i] * er[i]
 
 
 class RecorderArrays(NamedTuple):
