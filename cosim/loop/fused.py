@@ -1,7 +1,8 @@
 """Compiled fast path: the master loop fused with the built-in plant and a Lyapunov controller.
 
 Same algorithm and order of operations as :func:`cosim.loop.master.simulate` with a
-:class:`plants.FourStatePlant`, a :class:`lbkan_fmu.controller.LyapunovController`,
+:class:`plants.FourStatePlant` (or, with a second-order controller, a :class:`plants.linear.LinearPlant`),
+a :class:`lbkan_fmu.controller.LyapunovController`,
 a reference with ``kernel_params()`` (:mod:`cosim.loop.reference`) and a :class:`cosim.loop.observers.Recorder` —
 the kernels are the very functions those objects call — but with no Python
 between steps.  ``tests/test_fastpath.py`` checks that both give the same
@@ -22,12 +23,14 @@ from cosim.loop import stop
 from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
 from cosim.loop.divergence import state_diverged
 from cosim.loop.observers import Recorder
-from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_row
-from cosim.loop.reference import reference_into
+from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_row, record_row2
+from cosim.loop.fused_plants import plant_advance, plant_drift, plant_scratch
+from cosim.loop.reference import reference2_into, reference_into
 from lbkan_fmu.control_step import control_step
 from lbkan_fmu.lyapunov import unpack
 from plants.disturbance import disturbance_into, measured_into
-from plants.four_state import FourStatePlant, advance_known, drift, scratch
+from plants.four_state import FourStatePlant
+from plants.linear import LinearPlant
 
 
 class MeasureParams(NamedTuple):
@@ -81,7 +84,7 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
         recorded ``x``, ``e`` are the true ones.
     """
     n = x.shape[0]
-    work, pt = scratch(1)
+    work, pt = plant_scratch(pp, n)
     marks = np.empty(2, np.int64)
     first_marks(rec, k_begin, marks)
     return _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas,
@@ -91,9 +94,14 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
 @step_kernel
 def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas, vecs, work,
            pt, marks):
-    """The steps of :func:`fused_loop` on its scratch (``vecs`` (5, n), the plant's ``work``, ``pt``, the
+    """The steps of :func:`fused_loop` on its scratch (``vecs`` (8, n), the plant's ``work``, ``pt``, the
     record's ``marks``): a function without reference counts (:data:`lbkan_fmu.jit.step_kernel`), which
-    cannot make arrays, so the shell above makes them."""
+    cannot make arrays, so the shell above makes them.
+
+    A second-order controller (``Φ̂`` of n_q = n/2 entries, ``x = [q; q̇]``) gets ``[qd; q̇d]``,
+    ``[q̇d; q̈d]`` and n_q inputs; its ``e`` holds ``[e; r]``; the record takes ``e = q − qd``, ``r``
+    and the lower half of the drift (:class:`cosim.loop.observers.Recorder`).
+    """
     n = x.shape[0]
     e, u, f, xd, xd_dot = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
     xm, dv = vecs[5], vecs[7]
@@ -101,35 +109,51 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
     # the recorded e: the true x − xd apart (under noise, as the Recorder's), else the controller's own e
     er = vecs[6] if noisy else e
     phi = ctrl.phi
+    nq = phi.shape[0]
+    second = nq < n
+    fo = n - nq if second else 0        # where f's entries compared with Φ̂ start
+    uq = u[:nq]
     # The record's arrays taken out once: read from the tuple inside the loop they cost ~7 % of a step.
     kind, theta, state, ip, fp, wk, g, gains, ranges = unpack(ctrl)
     for k in range(k_begin, k_end):
         t = t0 + k * h
-        reference_into(t, ref, xd, xd_dot)
+        if second:
+            reference2_into(t, ref, xd, xd_dot)
+        else:
+            reference_into(t, ref, xd, xd_dot)
         xc = x
         if noisy:
             measured_into(meas.key, meas.sigma, k, x, xm)
             xc = xm
-        tn = control_step(kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
-        if noisy:
-            for i in range(n):
+        if second:
+            tn = control_step(kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, uq, phi, ranges)
+        else:
+            tn = control_step(kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
+        if noisy:       # the recorded e is the true x − xd, as the Recorder's
+            for i in range(nq):
                 er[i] = x[i] - xd[i]
-        drift(x, f)
+        plant_drift(pp, x, f)
         e2 = 0.0
         f2 = 0.0
         usum = 0.0
-        for i in range(n):
+        for i in range(nq):
             e2 += er[i] * er[i]
-            d = f[i] - phi[i]
+            d = f[fo + i] - phi[i]
             f2 += d * d
             usum += u[i]
         r = record_common(rec, marks, k, t, n_steps, row_base, snap_base, e2, f2, tn, theta, ranges)
-        accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er, u)
+        if second:
+            accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er[:nq], uq)
+        else:
+            accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er, u)
         if r >= 0:
-            record_row(rec, r, x, xd, er, phi)
-            for i in range(n):
+            if second:
+                record_row2(rec, r, x, xd, er, phi, gains)
+            else:
+                record_row(rec, r, x, xd, er, phi)
+            for i in range(nq):
                 rec.u[r, i] = u[i]
-                rec.f[r, i] = f[i]
+                rec.f[r, i] = f[fo + i]
             if rec.d.shape[0]:
                 disturbance_into(pp.dist, t, dv)
                 for i in range(n):
@@ -137,7 +161,10 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
         if not np.isfinite(usum):
             return k, 1
         # f(x_k) is the first stage's drift: computed once, for the cost and the step.
-        advance_known(t, h, x, u, f, pp, work, pt)
+        if second:
+            plant_advance(t, h, x, uq, f, pp, work, pt)
+        else:
+            plant_advance(t, h, x, u, f, pp, work, pt)
         if state_diverged(x, limit):
             return k + 1, 2
     return k_end, 0
@@ -145,8 +172,10 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
 
 def fused_unfit(plant, controller, reference, observers) -> str:
     """Why the objects cannot take :func:`fused_loop` (``""`` when they can)."""
-    if type(plant) is not FourStatePlant:
-        return f"plant {type(plant).__name__} is not the built-in four_state plant"
+    second = getattr(controller, "order", 1) == 2
+    if type(plant) is not FourStatePlant and not (second and type(plant) is LinearPlant):
+        return (f"plant {type(plant).__name__} is not the built-in four_state plant"
+                + (" or, for order 2, the built-in linear plant" if second else ""))
     if not callable(getattr(controller, "kernel_arrays", None)):
         return f"controller {type(controller).__name__} has no compiled step (kernel_arrays)"
     if not hasattr(reference, "kernel_params"):

@@ -9,6 +9,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from lbkan_fmu.filtered_error import ALPHA
 from lbkan_fmu.jit import inline_kernel
 
 
@@ -113,6 +114,21 @@ def record_row(rec, r, x, xd, e, phi):
         rec.phi_hat[r, i] = phi[i]
 
 
+@inline_kernel
+def record_row2(rec, r, x, xd, er, phi, gains):
+    """Row ``r`` of a second-order run: ``x``, ``xd`` (2 n_q), ``e = q − qd`` (``er``), ``Φ̂`` and the true
+    ``r = (q̇ − q̇d) + α e`` (n_q), in the Recorder's operations (``α``: the law's ``gains[ALPHA:]``,
+    :mod:`lbkan_fmu.filtered_error`)."""
+    nq = phi.shape[0]
+    for i in range(x.shape[0]):
+        rec.x[r, i] = x[i]
+        rec.xd[r, i] = xd[i]
+    for i in range(nq):
+        rec.e[r, i] = er[i]
+        rec.phi_hat[r, i] = phi[i]
+        rec.r[r, i] = (x[nq + i] - xd[nq + i]) + gains[ALPHA + i] * er[i]
+
+
 class RecorderArrays(NamedTuple):
     """A :class:`Recorder`'s arrays and strides, as a compiled loop fills them (same meaning as there).
 
@@ -120,7 +136,9 @@ class RecorderArrays(NamedTuple):
     ``x, xd, u, e, f, phi_hat`` (R, n); ``acc`` (7,); ``e_peak`` (n,) and ``u_var`` (2, n_u)
     (:func:`accumulate_step`); ``snapshot_every``;
     ``snap_t`` (S,), ``snap_theta`` (S, p), ``snap_ranges`` (S, 2, n_nodes);
-    ``d`` (R, n) the disturbance ``d(t_k)`` (0 rows when the Recorder has none).
+    ``d`` (R, n) the disturbance ``d(t_k)`` (0 rows when the Recorder has none); ``r`` (R, n_q) a
+    second-order plant's filtered error (0 rows for order 1, whose ``e``, ``f``, ``phi_hat`` are
+    (R, n); order 2's are (R, n_q), n = 2 n_q).
     """
 
     every: int
@@ -141,3 +159,4 @@ class RecorderArrays(NamedTuple):
     snap_theta: np.ndarray
     snap_ranges: np.ndarray
     d: np.ndarray
+    r: np.ndarray
