@@ -12,7 +12,8 @@ Value references follow one scheme in every FMU (``i`` = 1..n, ``k`` = 1..)::
     20 + i   inputs u_i
     30 + i   outputs f_i (the true drift)
     40 + k   Real/Float64 parameters: d_amp, d_freq, then model-specific
-    50 + k   Integer/Int32 parameters: integrator, n_substeps, then model-specific
+    50 + k   Integer/Int32 parameters: integrator, n_substeps, then model-specific (60 + k, 70 + k, ...
+             for a model with more than 10, 20, ... Real parameters: the arm)
 """
 
 from __future__ import annotations
@@ -67,15 +68,33 @@ class ModelSpec:
     co_simulation: bool = True
     model_exchange: bool = True
     headers: tuple[str, ...] = ()       # extra files under src/ the model includes
+    # A second-order (mechanical) plant: states [q; qdot], its own right-hand side (model_rhs),
+    # one input per position named by ``inputs`` (in ``input_unit``), the drift outputs f = [qdot; f(q, qdot)].
+    second_order: bool = False
+    inputs: tuple[str, ...] = ()        # empty: u1..un on der(x_i)
+    input_unit: str | None = None
+    velocity_unit: str | None = None    # unit of qdot (state_unit is then the positions')
 
     @property
     def n(self) -> int:
         return len(self.states)
 
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return self.inputs or tuple(f"u{i + 1}" for i in range(self.n))
+
+    def der_deps(self) -> tuple[tuple[tuple[int, ...], tuple[int, ...]], ...]:
+        """Per der(x_i): the 0-based states and inputs it depends on."""
+        every = tuple(range(self.n)), tuple(range(len(self.input_names)))
+        if not self.second_order:
+            return tuple((every[0], (i,)) for i in range(self.n))
+        half = self.n // 2
+        return tuple(((half + i,), ()) for i in range(half)) + (every,) * half
+
     def real_params(self) -> tuple[Param, ...]:
         common = (
-            Param("d_amp", 0.1, "disturbance amplitude: d_i(t) = d_amp*cos(d_freq*t) on every state",
-                  self.rate_unit),
+            Param("d_amp", 0.1, "disturbance amplitude: d_i(t) = d_amp*cos(d_freq*t) on every "
+                  + ("acceleration" if self.second_order else "state"), self.rate_unit),
             Param("d_freq", 0.5, "disturbance angular frequency", "rad/s"),
         )
         return common + tuple(p for p in self.params if not p.integer)
@@ -97,23 +116,44 @@ class ModelSpec:
                          "simulation time", "s"))
         for i, s in enumerate(self.states):
             v.append(Var(s, 1 + i, "STATE", i, "output", "continuous", "exact", 0.0,
-                         f"state {s}; its start value is the initial state", self.state_unit))
+                         f"state {s}; its start value is the initial state", self.state_unit_of(i)))
         for i, s in enumerate(self.states):
             v.append(Var(f"der({s})", 11 + i, "DERIVATIVE", i, "local", "continuous", "calculated", None,
-                         f"F_{i + 1}(t, x) = f_{i + 1} + u{i + 1} + d(t)", self.rate_unit, derivative_of=1 + i))
-        for i in range(self.n):
-            v.append(Var(f"u{i + 1}", 21 + i, "INPUT", i, "input", "continuous", None, 0.0,
-                         f"input on der({self.states[i]}), held over a communication step", self.rate_unit))
+                         self._der_text(i), self._der_unit(i), derivative_of=1 + i))
+        for i, name in enumerate(self.input_names):
+            held = (f"torque on joint {i + 1}" if self.second_order else f"input on der({self.states[i]})")
+            v.append(Var(name, 21 + i, "INPUT", i, "input", "continuous", None, 0.0,
+                         f"{held}, held over a communication step", self.input_unit or self.rate_unit))
         for i in range(self.n):
             v.append(Var(f"f{i + 1}", 31 + i, "OUTPUT", i, "output", "continuous", "calculated", None,
-                         f"true drift f_{i + 1}(x) at the current state", self.rate_unit))
+                         f"true drift f_{i + 1}(x) at the current state" + (" (der with zero torque and d)"
+                                                                           if self.second_order else ""),
+                         self._der_unit(i)))
         for k, p in enumerate(self.real_params()):
             v.append(Var(p.name, 41 + k, "REAL_PARAM", k, "parameter", "fixed", "exact", float(p.start),
                          p.description, p.unit))
+        int_base = 50 + 10 * ((len(self.real_params()) - 1) // 10)     # past the Real parameters
         for k, p in enumerate(self.int_params()):
-            v.append(Var(p.name, 51 + k, "INT_PARAM", k, "parameter", "fixed", "exact", int(p.start),
+            v.append(Var(p.name, int_base + 1 + k, "INT_PARAM", k, "parameter", "fixed", "exact", int(p.start),
                          p.description, None, True, p.min, p.max))
         return v
+
+    def _der_text(self, i: int) -> str:
+        if not self.second_order:
+            return f"F_{i + 1}(t, x) = f_{i + 1} + u{i + 1} + d(t)"
+        half = self.n // 2
+        if i < half:
+            return f"velocity {self.states[half + i]}"
+        return f"acceleration of joint {i - half + 1}: (M(q)^-1 (tau - C qdot - G - F qdot))_{i - half + 1} + d(t)"
+
+    def _der_unit(self, i: int) -> str | None:
+        """The unit of der(x_i) (a second-order plant's positions: their rates are the velocities' unit)."""
+        return self.rate_unit if not self.second_order or i >= self.n // 2 else self.state_unit_of(i + self.n // 2)
+
+    def state_unit_of(self, i: int) -> str | None:
+        if self.second_order and i >= self.n // 2:
+            return self.velocity_unit
+        return self.state_unit
 
     def sources(self) -> tuple[str, ...]:
         """Files under fmus/src compiled into (and shipped with) this FMU."""
@@ -144,6 +184,27 @@ _RIGID_PARAMS = (
 _RIGID = "rigid-body angular rates: wdot = -J^-1 (w x J w) - c w|w| + u + d(t), n = 3"
 _ALL3 = ((0, 1, 2),) * 3
 
+#: The arm's parameters: the names, order and defaults of plants/arm_model.py (tests/test_h3_arm_fmu.py
+#: checks they agree; this module stays free of numba, the built-in plant's import).
+_ARM_PARAMS = (
+    Param("m1", 1.0, "mass of link 1", "kg"),
+    Param("m2", 0.8, "mass of link 2 (nominal: times payload)", "kg"),
+    Param("l1", 0.5, "length of link 1", "m"),
+    Param("lc1", 0.25, "distance of link 1's centre of mass from joint 1", "m"),
+    Param("lc2", 0.2, "distance of link 2's centre of mass from joint 2", "m"),
+    Param("I1", 0.02, "moment of inertia of link 1 about its centre of mass", "kg.m2"),
+    Param("I2", 0.01, "moment of inertia of link 2 about its centre of mass", "kg.m2"),
+    Param("g", 9.81, "gravitational acceleration (along -y; q1 from the horizontal)", "m/s2"),
+    Param("fv1", 0.1, "viscous friction of joint 1", "N.m.s/rad"),
+    Param("fv2", 0.1, "viscous friction of joint 2", "N.m.s/rad"),
+    Param("payload", 1.0, "payload factor: link 2's mass is payload*m2 (its inertia I2 unchanged)"),
+)
+_ARM = "two-link planar arm M(q) qddot + C(q, qdot) qdot + G(q) + F qdot = tau, x = [q; qdot], 2 torques"
+#: der(q_i) depends on dq_i; the accelerations and the drift's lower half on every state.
+_ARM_DEPS = ((2,), (3,), (0, 1, 2, 3), (0, 1, 2, 3))
+_ARM_SPEC = dict(params=_ARM_PARAMS, state_unit="rad", velocity_unit="rad/s", rate_unit="rad/s2",
+                 second_order=True, inputs=("tau1", "tau2"), input_unit="N.m")
+
 _FAULT_PARAMS = (
     Param("fault_time", 1.0, "the fault triggers at the first doStep starting at t >= fault_time", "s"),
     Param("fault_mode", 0, "0 none, 1 Discard, 2 Error, 3 Fatal, 4 state becomes NaN, 5 abort() the process",
@@ -161,6 +222,8 @@ MODELS: dict[str, ModelSpec] = {
                   state_unit="rad/s", rate_unit="rad/s2"),
         ModelSpec("rigid_body_fmi3", "3.0", "rigid_body", _RIGID, ("w1", "w2", "w3"), _ALL3, _RIGID_PARAMS,
                   state_unit="rad/s", rate_unit="rad/s2"),
+        ModelSpec("arm_fmi2", "2.0", "arm", _ARM, ("q1", "q2", "dq1", "dq2"), _ARM_DEPS, **_ARM_SPEC),
+        ModelSpec("arm_fmi3", "3.0", "arm", _ARM, ("q1", "q2", "dq1", "dq2"), _ARM_DEPS, **_ARM_SPEC),
         ModelSpec("faulty_fmi2", "2.0", "faulty", "the paper plant with an injected doStep fault", _X,
                   _PAPER_DEPS, _FAULT_PARAMS, model_exchange=False, headers=("four_state/paper_drift.h",)),
     )
@@ -173,4 +236,10 @@ UNITS: dict[str, dict[str, int]] = {
     "rad/s2": {"rad": 1, "s": -2},
     "kg.m2": {"kg": 1, "m": 2},
     "1/rad": {"rad": -1},
+    "rad": {"rad": 1},
+    "kg": {"kg": 1},
+    "m": {"m": 1},
+    "m/s2": {"m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
 }

@@ -58,7 +58,8 @@ def _common_tail(spec: ModelSpec, root: ET.Element) -> None:
 def _deps(spec: ModelSpec, state_key, input_key) -> tuple[list[str], list[str]]:
     """Dependencies of the outputs f_i and of der(x_i), as FMI 2.0 indices or FMI 3.0 vrs."""
     f_deps = [" ".join(state_key(j) for j in d) for d in spec.drift_deps]
-    der_deps = [" ".join([*(state_key(j) for j in range(spec.n)), input_key(i)]) for i in range(spec.n)]
+    der_deps = [" ".join([*(state_key(j) for j in states), *(input_key(i) for i in inputs)])
+                for states, inputs in spec.der_deps()]
     return f_deps, der_deps
 
 
@@ -217,6 +218,8 @@ def model_config_header(spec: ModelSpec) -> str:
         f"#define MODEL_HAS_CS {int(spec.co_simulation)}",
         f"#define MODEL_HAS_ME {int(spec.model_exchange)}",
         f"#define N_STATES {spec.n}",
+        f"#define N_INPUTS {len(spec.input_names)}",
+        f"#define MODEL_SECOND_ORDER {int(spec.second_order)}",
         f"#define N_REAL_PARAMS {len(spec.real_params())}",
         f"#define N_INT_PARAMS {len(spec.int_params())}",
     ]

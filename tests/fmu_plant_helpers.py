@@ -21,6 +21,28 @@ def four_state(fmu_dir, name="four_state_fmi2", kind="cs", **kw) -> FMUPlant:
     return FMUPlant(fmu_dir[name], U, X, F, options=FMUPlantOptions(kind=kind, **kw))
 
 
+def solver_options(kind: str, integrator: str, n_sub: int, start_values: dict | None = None) -> dict:
+    """FMUPlantOptions keywords for an FMU's integrator: its own parameters (CS) or the master's (ME)."""
+    start = dict(start_values or {})
+    if kind == "cs":
+        return {"start_values": {**start, "integrator": int(integrator == "rk4"), "n_substeps": n_sub}}
+    return {"integrator": integrator, "n_substeps": n_sub, **({"start_values": start} if start else {})}
+
+
+def open_loop_worst(plant, ref, us, x0, h: float, relative: bool = False) -> tuple[float, np.ndarray, np.ndarray]:
+    """``(worst difference, last output of plant, last of ref)`` of two plants driven by the inputs ``us``.
+
+    Both are reset to ``x0`` and stepped at ``t = k·h``; the difference is absolute, or relative to
+    ``max(1, |ref|)`` per element when ``relative``."""
+    scale = (lambda r: np.maximum(1.0, np.abs(r))) if relative else (lambda r: 1.0)
+    y, r = plant.reset(x0), ref.reset(x0)
+    worst = np.max(np.abs(y - r) / scale(r))
+    for k in range(len(us)):
+        y, r = plant.step(k * h, h, us[k]), ref.step(k * h, h, us[k])
+        worst = max(worst, np.max(np.abs(y - r) / scale(r)))
+    return worst, np.array(y), np.array(r)
+
+
 def rewrite(src: Path, dst: Path, edit=None, drop=lambda name: False, add: dict | None = None) -> Path:
     """Copy an FMU, editing its modelDescription.xml, dropping or adding members."""
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:

@@ -21,7 +21,7 @@ from lbkan_fmu.networks.kan import KAN
 from plants import FourStatePlant, Plant, check_plant
 from plants.fmu.plant import FMUPlant, FMUPlantOptions, fmu_info, format_fmu_info
 
-from tests.fmu_plant_helpers import X, U, F, W, U3, X0, four_state, rewrite, Recorder
+from tests.fmu_plant_helpers import X, U, F, W, U3, X0, four_state, open_loop_worst, rewrite, solver_options, Recorder
 
 
 # ---------------------------------------------------------------- contract and agreement
@@ -48,15 +48,10 @@ def test_meets_the_plant_contract(fmu_dir, tmp_root, name, kind, inputs, states,
 ])
 def test_open_loop_matches_builtin_plant(fmu_dir, name, kind, integrator, n_sub):
     h, n_steps = 1e-3, 10_000
-    opts = ({"start_values": {"integrator": int(integrator == "rk4"), "n_substeps": n_sub}} if kind == "cs"
-            else {"integrator": integrator, "n_substeps": n_sub})
     ref = FourStatePlant(integrator=integrator, n_substeps=n_sub)
     us = np.random.default_rng(7).uniform(-3, 3, size=(n_steps, 4))
-    with four_state(fmu_dir, name, kind, **opts) as plant:
-        worst = np.max(np.abs(plant.reset(X0) - ref.reset(X0)))
-        for k in range(n_steps):
-            y, r = plant.step(k * h, h, us[k]), ref.step(k * h, h, us[k])
-            worst = max(worst, np.max(np.abs(y - r)))
+    with four_state(fmu_dir, name, kind, **solver_options(kind, integrator, n_sub)) as plant:
+        worst, y, r = open_loop_worst(plant, ref, us, X0, h)
         assert worst <= 1e-12
         np.testing.assert_allclose(plant.drift(y), ref.drift(r), rtol=0, atol=1e-12)
         assert np.max(np.abs(y - X0)) > 0.1     # it really moved

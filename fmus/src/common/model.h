@@ -2,11 +2,14 @@
  * The plant half of the component interface (fmu_core.h): what one plant
  * model (<model>/model.c) supplies and what model_core.c shares between them.
  *
- * All plants here are control-affine and fully actuated,
+ * The first-order plants here are control-affine and fully actuated,
  *     xdot = F(t, x) = f(x) + u + d(t),   d_i(t) = d_amp * cos(d_freq * t),
  * so a model only supplies the drift f(x); the integrators, variable access
  * and continuous states are written once in model_core.c, the FMI state
- * machine and snapshots once in fmu_core.c.
+ * machine and snapshots once in fmu_core.c.  A second-order (mechanical)
+ * plant (MODEL_SECOND_ORDER: x = [q; qdot], N_INPUTS = N_STATES / 2 torques)
+ * supplies its whole right-hand side, model_rhs, and its drift
+ * f = [qdot; qddot(tau = 0)].
  *
  * model_config.h is generated per FMU by fmus/build_fmus.py from the Python table
  * in fmus/models.py (the same table that produces modelDescription.xml), so
@@ -38,7 +41,7 @@ typedef struct {
     int terminated;                 /* fmi2Terminated: a step was discarded for good */
     double last_successful_time;    /* fmi2LastSuccessfulTime */
     double x[N_STATES];
-    double u[N_STATES];
+    double u[N_INPUTS];
     double rp[N_REAL_PARAMS];
     int ip[N_INT_PARAMS];
 } ModelState;
@@ -49,6 +52,12 @@ typedef struct {
 
 /* The true drift f(x), without input and disturbance. */
 void model_drift(const ModelState *s, const double *x, double *f);
+
+#if MODEL_SECOND_ORDER
+/* The state derivative dx = [qdot; qddot(u) + d] with the inputs s->u held and the disturbance d
+ * (the same on every acceleration). */
+void model_rhs(const ModelState *s, const double *x, double d, double *dx);
+#endif
 
 /* Parameter sanity checks at the end of initialisation; log and return
  * STATUS_ERROR to refuse. */

@@ -37,14 +37,19 @@ static const VarInfo *find_variable(unsigned vr)
 }
 
 /* F(t, x) = f(x) + u + d(t), summed left to right: (f + u) + d. The Python /
- * numba reference implementations must use the same order to agree bitwise. */
+ * numba reference implementations must use the same order to agree bitwise.
+ * A second-order plant: its own model_rhs with d on the accelerations. */
 void core_rhs(const ModelState *s, double t, const double *x, double *dx)
 {
-    double f[N_STATES];
     const double d = s->rp[RP_d_amp] * cos(s->rp[RP_d_freq] * t);
+#if MODEL_SECOND_ORDER
+    model_rhs(s, x, d, dx);
+#else
+    double f[N_STATES];
     int i;
     model_drift(s, x, f);
     for (i = 0; i < N_STATES; i++) dx[i] = f[i] + s->u[i] + d;
+#endif
 }
 
 int core_next_time_event(const ModelInstance *m, double *next)
