@@ -184,9 +184,9 @@ _RIGID_PARAMS = (
 _RIGID = "rigid-body angular rates: wdot = -J^-1 (w x J w) - c w|w| + u + d(t), n = 3"
 _ALL3 = ((0, 1, 2),) * 3
 
-#: The arm's parameters: the names, order and defaults of plants/arm_model.py (tests/test_h3_arm_fmu.py
-#: checks they agree; this module stays free of numba, the built-in plant's import).
-_ARM_PARAMS = (
+#: The arm's parameters, in the order of the arm FMUs' and of plants/arm_model.py's parameter array
+#: (which reads its names and defaults here: this module imports nothing but the standard library).
+ARM_PARAMS = (
     Param("m1", 1.0, "mass of link 1", "kg"),
     Param("m2", 0.8, "mass of link 2 (nominal: times payload)", "kg"),
     Param("l1", 0.5, "length of link 1", "m"),
@@ -202,7 +202,7 @@ _ARM_PARAMS = (
 _ARM = "two-link planar arm M(q) qddot + C(q, qdot) qdot + G(q) + F qdot = tau, x = [q; qdot], 2 torques"
 #: der(q_i) depends on dq_i; the accelerations and the drift's lower half on every state.
 _ARM_DEPS = ((2,), (3,), (0, 1, 2, 3), (0, 1, 2, 3))
-_ARM_SPEC = dict(params=_ARM_PARAMS, state_unit="rad", velocity_unit="rad/s", rate_unit="rad/s2",
+_ARM_SPEC = dict(params=ARM_PARAMS, state_unit="rad", velocity_unit="rad/s", rate_unit="rad/s2",
                  second_order=True, inputs=("tau1", "tau2"), input_unit="N.m")
 
 _FAULT_PARAMS = (

@@ -26,8 +26,11 @@ from lbkan_fmu.networks.kinds import KIND_DNN, KIND_KAN, KIND_LSTM  # noqa: E402
 #: Roles: how a kind is built (``cosim.run.build`` has one builder per role).  ``network``: a
 #: Lyapunov-based controller over a network description; ``linear``: the LQR, designed on a model;
 #: ``constant``: inputs held (observe-only); ``fmu``: an exported controller FMU run in our master;
-#: ``adaptive``: a classical adaptive law with its own design (MRAC), no network, no θ̂(0) search.
+#: ``adaptive``: a classical adaptive law with its own design (MRAC), no network, no θ̂(0) search;
+#: ``mechanical``: a classical law for second-order plants (``x = [q; q̇]``, order 2: computed torque
+#: with the nominal model, PD + feedforward, :mod:`lbkan_fmu.mechanical`), no θ̂.
 NETWORK, LINEAR, CONSTANT, FMU, ADAPTIVE = "network", "linear", "constant", "fmu", "adaptive"
+MECHANICAL = "mechanical"
 
 
 @dataclass(frozen=True)
@@ -42,7 +45,8 @@ class ControllerKind:
     label : str
         The label tables and figures print (``Lb-KAN``).
     role : str
-        One of :data:`NETWORK`, :data:`LINEAR`, :data:`CONSTANT`, :data:`FMU`, :data:`ADAPTIVE`.
+        One of :data:`NETWORK`, :data:`LINEAR`, :data:`CONSTANT`, :data:`FMU`, :data:`ADAPTIVE`,
+        :data:`MECHANICAL`.
     table : bool
         It has its own ``[controller.<name>]`` table (a sweep axis under it is read by it only).
     estimates : bool
@@ -128,6 +132,8 @@ KINDS: tuple[ControllerKind, ...] = (
     ControllerKind("gain_scheduled", "gain-sched.", LINEAR, table=True),
     ControllerKind("hinf", "Hinf", LINEAR, table=True),
     ControllerKind("mrac", "MRAC", ADAPTIVE, table=True, estimates=True),
+    ControllerKind("computed_torque", "computed torque", MECHANICAL, table=True),
+    ControllerKind("pd_ff", "PD+ff", MECHANICAL, table=True),
     ControllerKind("none", "none", CONSTANT),
     ControllerKind("fmu", "fmu", FMU, estimates=True),
 )

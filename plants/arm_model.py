@@ -30,15 +30,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from fmus.models import ARM_PARAMS
 from lbkan_fmu.jit import inline_kernel
 
-#: The parameters, in the order of ``p`` (and of the arm FMU's parameters), with their defaults:
-#: a 1 kg, 0.5 m first link and a 0.8 kg second link, centres of mass at mid-length, slender-rod
-#: inertias rounded, light viscous friction.
-PARAM_NAMES = ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "g", "fv1", "fv2", "payload")
-DEFAULTS = (1.0, 0.8, 0.5, 0.25, 0.2, 0.02, 0.01, 9.81, 0.1, 0.1, 1.0)
+#: The parameters, in the order of ``p`` (and of the arm FMU's parameters, whose table in
+#: :mod:`fmus.models` is the one source of names, defaults, units), with their defaults: a 1 kg,
+#: 0.5 m first link and a 0.8 kg second link, centres of mass near mid-length, slender-rod inertias
+#: rounded, light viscous friction.
+PARAM_NAMES = tuple(p.name for p in ARM_PARAMS)
+DEFAULTS = tuple(p.start for p in ARM_PARAMS)
 M1, M2, L1, LC1, LC2, I1, I2, G, FV1, FV2, PAYLOAD = range(11)
 N_PARAMS = len(PARAM_NAMES)
+assert PARAM_NAMES == ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "g", "fv1", "fv2", "payload")
 
 
 def arm_params(**values) -> np.ndarray:

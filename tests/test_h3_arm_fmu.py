@@ -24,15 +24,17 @@ def arm_fmu(fmu_dir, name, kind, **kw) -> FMUPlant:
     return FMUPlant(fmu_dir[name], TAU, Q, F, options=FMUPlantOptions(kind=kind, **kw))
 
 
-def test_parameter_table_is_the_built_in_arms():
-    """fmus/models.py keeps its own copy of the parameters (no numba import there): the same names,
-    order and defaults as plants/arm_model.py."""
+def test_parameters_follow_the_built_in_arms_array():
+    """The FMUs' parameters after d_amp, d_freq are plants/arm_model.py's array, in its order, and no
+    value reference is shared (13 Real parameters: the Integer ones move to 61, 62)."""
     for name in ("arm_fmi2", "arm_fmi3"):
         spec = MODELS[name]
-        assert tuple(p.name for p in spec.params) == PARAM_NAMES
-        assert tuple(p.start for p in spec.params) == DEFAULTS
-        vrs = [v.vr for v in spec.variables()]
-        assert len(vrs) == len(set(vrs)), "value references collide"
+        assert tuple(p.name for p in spec.real_params()[2:]) == PARAM_NAMES
+        assert tuple(p.start for p in spec.real_params()[2:]) == DEFAULTS
+        vrs = {v.name: v.vr for v in spec.variables()}
+        assert len(vrs) == len(set(vrs.values())), "value references collide"
+        assert (vrs["payload"], vrs["integrator"], vrs["n_substeps"]) == (53, 61, 62)
+    assert {v.name: v.vr for v in MODELS["four_state_fmi2"].variables()}["integrator"] == 51
 
 
 @pytest.mark.parametrize("name, kind", [("arm_fmi2", "cs"), ("arm_fmi3", "me"), ("arm_fmi3", "cs")])

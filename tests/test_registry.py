@@ -96,7 +96,7 @@ def test_a_new_kind_is_in_the_cli_choices_and_help(with_fake_kinds, capsys):
     from cosim.cli.parser import _controller_list
 
     assert _controller_list("lbkan,hold") == ["lbkan", "hold"]
-    with pytest.raises(argparse.ArgumentTypeError, match="valid: lbkan, lbdnn, lblstm, lqr, lqi, pid, place, gain_scheduled, hinf, mrac, none, fmu, hold, lbkan2"):
+    with pytest.raises(argparse.ArgumentTypeError, match="valid: lbkan, lbdnn, lblstm, lqr, lqi, pid, place, gain_scheduled, hinf, mrac, computed_torque, pd_ff, none, fmu, hold, lbkan2"):
         _controller_list("nope")
     parser = cli.build_parser()
     assert "lbkan2" in _option(_subparser(parser, "init-search"), "--controller").choices

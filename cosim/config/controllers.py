@@ -12,6 +12,7 @@ from pathlib import Path
 
 from cosim.config.rivals import GainScheduledConfig, LQIConfig, PIDConfig, PlaceConfig
 from cosim.config.adaptive import HinfConfig, MRACConfig
+from cosim.config.mechanical import ComputedTorqueConfig, PDFFConfig
 from cosim.config.schema import need, need_span
 from lbkan_fmu import registry
 
@@ -157,6 +158,8 @@ class ControllerConfig:
     gain_scheduled: GainScheduledConfig = field(default_factory=GainScheduledConfig)
     hinf: HinfConfig = field(default_factory=HinfConfig)
     mrac: MRACConfig = field(default_factory=MRACConfig)
+    computed_torque: ComputedTorqueConfig = field(default_factory=ComputedTorqueConfig)
+    pd_ff: PDFFConfig = field(default_factory=PDFFConfig)
     u_const: tuple[float, ...] = ()
     fmu: str = ""
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from cosim.config.mechanical import ArmConfig
 from cosim.config.schema import FieldError, need, need_span
 
 def one_or(n: int) -> str:
@@ -11,8 +12,8 @@ def one_or(n: int) -> str:
     return "1 value" if n == 1 else f"1 or {n} values"
 
 
-#: The plant kinds: the two built in, and an FMU.
-KINDS = ("four_state", "linear", "fmu")
+#: The plant kinds: the three built in, and an FMU.
+KINDS = ("four_state", "linear", "arm", "fmu")
 
 #: Substeps per communication step: far above any real use, a typo cannot ask for hours per step.
 MAX_SUBSTEPS = 10_000
@@ -27,7 +28,11 @@ class PlantConfig:
     with ``a`` the n×n matrix A and ``b`` the n×n invertible matrix B, as
     lists of rows; the input map then defaults to ``u = B⁻¹ v``, so the
     controller sees ``ẋ = A x + v + d``, unless ``input_matrix`` or
-    ``input_scale`` is given) or ``"fmu"``.
+    ``input_scale`` is given), ``"arm"`` (the built-in two-link arm,
+    :class:`plants.arm.ArmPlant`, second order: x = ``[q1, q2, q̇1, q̇2]``,
+    inputs the torques ``τ1, τ2``, its parameters the table ``arm``,
+    :class:`cosim.config.mechanical.ArmConfig`, which is also the nominal
+    model a model-based controller is given, with ``payload = 1``) or ``"fmu"``.
     ``integrator``: ``"euler"`` or ``"rk4"`` with ``n_substeps`` per
     communication step (the built-in plant, and model-exchange FMUs, which
     the master integrates).  ``d_amp``, ``d_freq``: the built-in plant's
@@ -95,10 +100,14 @@ class PlantConfig:
     adapt_saturated: str = "freeze"
     state_scale: tuple[float, ...] = ()
     state_offset: tuple[float, ...] = ()
+    arm: ArmConfig = field(default_factory=ArmConfig)
 
     def __post_init__(self):
-        need(self.kind in KINDS, "kind", f"expected \"four_state\", \"linear\" or \"fmu\", got {self.kind!r}")
+        need(self.kind in KINDS, "kind", f"expected \"four_state\", \"linear\", \"arm\" or \"fmu\", got {self.kind!r}")
         self._check_linear()
+        need(self.kind in ("arm", "fmu") or self.arm == ArmConfig(), "arm",
+             f"applies to kind = \"arm\" (the arm) or \"fmu\" (an arm FMU's nominal model) only, got kind = "
+             f"{self.kind!r}")
         need(self.integrator in ("euler", "rk4"), "integrator",
              f"expected \"euler\" or \"rk4\", got {self.integrator!r}")
         need(1 <= self.n_substeps <= MAX_SUBSTEPS, "n_substeps",
@@ -175,9 +184,11 @@ class PlantConfig:
     @property
     def n_u(self) -> int:
         """The number of plant inputs."""
+        if self.kind == "arm":
+            return 2
         return 4 if self.kind == "four_state" else len(self.a) if self.kind == "linear" else len(self.inputs)
 
     @property
     def n(self) -> int:
         """The state (and input) dimension."""
-        return 4 if self.kind == "four_state" else len(self.a) if self.kind == "linear" else len(self.states)
+        return 4 if self.kind in ("four_state", "arm") else len(self.a) if self.kind == "linear" else len(self.states)

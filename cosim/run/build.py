@@ -25,6 +25,7 @@ from cosim.loop.observers import Recorder
 from cosim.loop.recording import RecordingPlan
 from cosim.loop.reference import Signal, Sinusoid, reference_for
 from cosim.loop.step_response import tracker_for
+from cosim.run.build_mechanical import build_mechanical
 from cosim.run.companions import companions
 from cosim.run.plant_setup import build_plant, initial_state
 from cosim.run.signal_setup import disturbance_for, injection_for, measurement_for, signal_keys
@@ -173,7 +174,8 @@ def _build_mrac(scenario: sc.Scenario, kind: str, rng, theta0, plant):
 
 #: The builder of each role of :mod:`lbkan_fmu.registry`: ``(scenario, kind, rng, theta0, plant)``.
 BUILDERS = {registry.NETWORK: _build_lyapunov, registry.LINEAR: _build_linear,
-            registry.CONSTANT: _build_constant, registry.FMU: _build_fmu, registry.ADAPTIVE: _build_mrac}
+            registry.CONSTANT: _build_constant, registry.FMU: _build_fmu, registry.ADAPTIVE: _build_mrac,
+            registry.MECHANICAL: build_mechanical}
 
 _said: set = set()
 
