@@ -22,6 +22,12 @@ Contract:
 5. ``get_params()`` returns a copy of the current parameter vector (shape
    ``(p,)``, possibly empty); ``set_params(theta)`` replaces it (checkpoint
    restore, warm start) and raises ``ValueError`` on a wrong shape.
+6. ``order`` (int, optional; read it with :func:`order_of`, absent means 1): the order of the plant
+   the controller is designed for.  Order 1 is items 1-5 (``ẋ = f(x) + u``, one input per state).
+   Order 2 (a mechanical plant ``q̈ = f(q, q̇) + B τ + d``, docs/method.md "Second-order plants"):
+   ``n`` is still the number of inputs, ``step(t, x, xd, xd_dot)`` gets ``x = [q; q̇]``,
+   ``xd = [qd; q̇d]`` and ``xd_dot = [q̇d; q̈d]`` (each shape ``(2n,)``, positions first) and returns
+   ``τ``, shape ``(n,)``; ``sample.phi_hat`` estimates the lower half ``f`` of the drift, shape ``(n,)``.
 """
 
 from __future__ import annotations
@@ -54,6 +60,11 @@ class Sample(NamedTuple):
 _NO_PARAMS, _NO_RANGES = np.empty(0), np.empty((2, 0))
 
 
+def order_of(controller) -> int:
+    """The plant order ``controller`` is designed for (contract item 6): its ``order``, 1 when it has none."""
+    return int(getattr(controller, "order", 1))
+
+
 @runtime_checkable
 class Controller(Protocol):
     name: str
@@ -82,8 +93,10 @@ def check_controller(make, h: float = 1e-3, n_steps: int = 20) -> None:
     n = fresh.n
     assert isinstance(fresh.name, str) and fresh.name
     assert isinstance(n, int) and n > 0
+    assert order_of(fresh) in (1, 2), f"order must be 1 or 2, got {order_of(fresh)}"
+    m = order_of(fresh) * n         # the length of x, xd and xd_dot (item 6)
     try:
-        fresh.step(0.0, np.zeros(n), np.zeros(n), np.zeros(n))
+        fresh.step(0.0, np.zeros(m), np.zeros(m), np.zeros(m))
     except RuntimeError:
         pass
     else:
@@ -91,14 +104,14 @@ def check_controller(make, h: float = 1e-3, n_steps: int = 20) -> None:
 
     ctrl = make()
     rng = np.random.default_rng(0)
-    xs = rng.uniform(-2, 2, size=(n_steps, n))
+    xs = rng.uniform(-2, 2, size=(n_steps, m))
 
     def rollout():
         us = []
         for k in range(n_steps):
             t = k * h
-            xd = np.sin(t + np.arange(n))
-            xd_dot = np.cos(t + np.arange(n))
+            xd = np.sin(t + np.arange(m))
+            xd_dot = np.cos(t + np.arange(m))
             u = ctrl.step(t, xs[k], xd, xd_dot)
             assert isinstance(u, np.ndarray) and u.shape == (n,), f"step returned {np.shape(u)}, expected {(n,)}"
             assert np.all(np.isfinite(u)), "step returned a non-finite input"

@@ -140,6 +140,12 @@ class ControllerConfig:
     held at zero, or at ``u_const`` (one value per input, or one for all).  ``kind = "fmu"`` runs
     an exported controller FMU (``lbkan-fmu fmu export``), the file ``fmu`` (relative to the
     scenario file).
+
+    Second-order plants (``[plant] order = 2``, docs/method.md): the Lyapunov-based kinds run the
+    filtered-error law with ``r = ė + α e``, ``alpha`` α (> 0; one value, or one per position) and
+    ``k_e`` acting as ``k_r``; ``network_input`` is ``"state"`` (``ζ = [q; q̇]``, the network's first
+    width 2n) or ``"state+reference"`` (``ζ = [q; q̇; qd; q̇d; q̈d]``, first width 5n), the last width
+    n.  ``adapt = false`` holds ``θ̂`` at ``θ̂(0)`` (both orders: what the network adds).
     """
 
     kind: str = "lbkan"
@@ -162,6 +168,9 @@ class ControllerConfig:
     pd_ff: PDFFConfig = field(default_factory=PDFFConfig)
     u_const: tuple[float, ...] = ()
     fmu: str = ""
+    alpha: float | tuple[float, ...] = 2.0
+    network_input: str = "state"
+    adapt: bool = True
 
     def __post_init__(self):
         need(registry.get(self.kind) is not None, "kind",
@@ -174,6 +183,27 @@ class ControllerConfig:
         need(self.theta_bar > 0, "theta_bar", f"expected a number > 0, got {self.theta_bar}")
         need(self.init_low <= self.init_high, "init_low", f"must not exceed init_high ({self.init_high})")
         need_span(self.init_low, self.init_high, "init_low", strict=False)
+        alpha = self.alpha_values(None)
+        need(len(alpha) >= 1 and all(a > 0 for a in alpha), "alpha",
+             f"expected a number > 0 or one per position, all > 0, got {self.alpha}")
+        need(self.network_input in NETWORK_INPUTS, "network_input",
+             f"expected one of {', '.join(repr(k) for k in NETWORK_INPUTS)}, got {self.network_input!r}")
+
+    def alpha_values(self, n: int | None) -> tuple[float, ...]:
+        """``alpha`` as a tuple; as n values when ``n`` is given (a FieldError unless 1 or n were given)."""
+        alpha = (float(self.alpha),) if isinstance(self.alpha, (int, float)) else tuple(self.alpha)
+        if n is None:
+            return alpha
+        need(len(alpha) in (1, n), "alpha", f"expected 1 or {n} values (one per position), got {len(alpha)}")
+        return alpha * n if len(alpha) == 1 else alpha
+
+    def zeta_width(self, n: int, order: int) -> int:
+        """The network input's length: n (order 1), 2n (ζ = [q; q̇]) or 5n (ζ with the reference)."""
+        return n if order == 1 else NETWORK_INPUTS[self.network_input] * n
+
+
+#: ``[controller] network_input`` and the length of ζ in multiples of n (order 2).
+NETWORK_INPUTS = {"state": 2, "state+reference": 5}
 
 
 def kinds_with_widths(ctrl=None) -> list[str]:

@@ -68,6 +68,14 @@ class PlantConfig:
     ``"continue"`` adapts as if unclipped.  The measured state is ``x =
     state_scale · y + state_offset`` of the FMU's ``states`` ``y`` (``drift``
     outputs scaled the same way, x(0) mapped back).
+
+    ``order``: 1 (the paper's ``ẋ = f(x) + u``) or 2, a mechanical plant ``q̈ = f(q, q̇) + B τ + d``
+    whose measured state is ``x = [q; q̇]`` (positions first) and whose n inputs are the forces or
+    torques τ (docs/method.md, second-order plants).  For ``kind = "linear"`` and order 2, ``a`` is
+    2n×2n with first n rows ``[0 I]`` and ``b`` 2n×n with first n rows zero (``q̇`` is the
+    velocity); the controller's input map defaults to the lower block of ``b``.  For ``kind =
+    "fmu"`` and order 2, ``positions`` and ``velocities`` name the FMU variables of q and q̇ (as many
+    of each as ``inputs``) in place of ``states``; ``x0`` is then 2n values ``[q0; q̇0]``.
     """
 
     kind: str = "four_state"
@@ -100,10 +108,19 @@ class PlantConfig:
     adapt_saturated: str = "freeze"
     state_scale: tuple[float, ...] = ()
     state_offset: tuple[float, ...] = ()
+    order: int = 1
+    positions: tuple[str, ...] = ()
+    velocities: tuple[str, ...] = ()
     arm: ArmConfig = field(default_factory=ArmConfig)
 
     def __post_init__(self):
         need(self.kind in KINDS, "kind", f"expected \"four_state\", \"linear\", \"arm\" or \"fmu\", got {self.kind!r}")
+        need(self.order in (1, 2), "order", f"expected 1 or 2, got {self.order}")
+        need(self.order == 1 or self.kind != "four_state", "order",
+             "the four_state plant is first order (order = 1), got order = 2")
+        if self.kind == "arm":      # second order by nature (a TOML order = 1 is refused as it is read)
+            object.__setattr__(self, "order", 2)
+        self._check_mechanical()
         self._check_linear()
         need(self.kind in ("arm", "fmu") or self.arm == ArmConfig(), "arm",
              f"applies to kind = \"arm\" (the arm) or \"fmu\" (an arm FMU's nominal model) only, got kind = "
@@ -129,10 +146,25 @@ class PlantConfig:
         need(0.0 not in self.state_scale, "state_scale", f"expected non-zero values, got {list(self.state_scale)}")
         if self.kind == "fmu":
             need(bool(self.fmu), "fmu", "expected the path of the FMU file for kind = \"fmu\"")
-            need(len(self.drift) in (0, len(self.states)), "drift",
-                 f"expected none or one per state ({len(self.states)}), got {len(self.drift)}")
+            need(len(self.drift) in (0, self.n), "drift",
+                 f"expected none or one per state ({self.n}), got {len(self.drift)}")
         else:
             need(self.x0 != "fmu", "x0", "\"fmu\" keeps an FMU's own initial state; this plant is not an FMU")
+
+    def _check_mechanical(self) -> None:
+        """``positions``/``velocities``: order-2 FMUs only, in place of ``states``, one of each per input."""
+        if not (self.positions or self.velocities):
+            need(not (self.order == 2 and self.kind == "fmu" and self.states), "states",
+                 "an order-2 FMU plant names positions = [...] and velocities = [...] instead of states")
+            return
+        key = "positions" if self.positions else "velocities"
+        need(self.kind == "fmu" and self.order == 2, key,
+             f"applies to kind = \"fmu\" with order = 2 only, got kind = {self.kind!r}, order = {self.order}")
+        need(not self.states, "states", "give positions and velocities, or states, not both")
+        need(len(self.velocities) == len(self.positions), "velocities",
+             f"expected one velocity per position ({len(self.positions)}), got {len(self.velocities)}")
+        need(len(self.positions) == len(self.inputs), "positions",
+             f"expected one position per input ({len(self.inputs)}: q̈ = f + B τ), got {len(self.positions)}")
 
     def _check_linear(self) -> None:
         """``a``, ``b`` square, of one size n, finite (the schema) and ``b`` invertible, for ``kind = "linear"``."""
@@ -145,14 +177,34 @@ class PlantConfig:
         n = len(self.a)
         need(n >= 1 and all(len(row) == n for row in self.a), "a",
              f"expected a square matrix (n lists of n numbers), got rows of {[len(r) for r in self.a]}")
+        if self.order == 2:
+            self._check_linear2(np.array(self.a, dtype=float))
+            return
         need(len(self.b) == n and all(len(row) == n for row in self.b), "b",
              f"expected a {n}x{n} matrix (the size of a), got rows of {[len(r) for r in self.b]}")
         need(np.linalg.cond(np.array(self.b)) <= 1e12, "b", "expected an invertible matrix (u = B⁻¹ v), got a "
                                                              "singular one")
 
+    def _check_linear2(self, a) -> None:
+        """Order 2: ``a`` 2m×2m with first rows ``[0 I]``, ``b`` 2m×m with first rows 0 and an invertible lower block."""
+        import numpy as np
+
+        n = len(self.a)
+        need(n % 2 == 0, "a", f"expected a 2n x 2n matrix for order = 2 (x = [q; q̇]), got {n}x{n}")
+        m = n // 2
+        need(np.array_equal(a[:m], np.hstack([np.zeros((m, m)), np.eye(m)])), "a",
+             f"expected the first {m} rows [0 I] for order = 2 (the derivative of q is q̇)")
+        need(len(self.b) == n and all(len(row) == m for row in self.b), "b",
+             f"expected a {n}x{m} matrix for order = 2 (2n rows, n inputs), got rows of {[len(r) for r in self.b]}")
+        b = np.array(self.b, dtype=float)
+        need(not b[:m].any(), "b", f"expected the first {m} rows zero for order = 2 (τ acts on q̈ only)")
+        need(np.linalg.cond(b[m:]) <= 1e12, "b", "expected an invertible lower block (τ = B⁻¹ v), got a singular one")
+
     def check_actuated(self) -> None:
         """The Lyapunov-based and LQR controllers are fully actuated: one input per state, n >= 1."""
-        if self.kind == "fmu":
+        if self.kind == "fmu" and self.order == 2:
+            need(len(self.positions) >= 1, "positions", "expected the names of the FMU variables of q")
+        elif self.kind == "fmu":
             need(len(self.states) >= 1, "states", "expected the names of the FMU variables the controller measures")
             need(len(self.inputs) == len(self.states), "inputs",
                  f"expected one input per state ({len(self.states)}): the controller is fully actuated, "
@@ -164,9 +216,10 @@ class PlantConfig:
         from lbkan_fmu.errors import ConfigError
 
         matrix = self.input_matrix
-        eye = tuple(tuple(float(i == j) for j in range(self.n)) for i in range(self.n))
-        if self.kind == "linear" and not matrix and not self.input_scale and self.b != eye:
-            matrix = self.b         # the controller sees ẋ = A x + v + d: u = B⁻¹ v
+        eye = tuple(tuple(float(i == j) for j in range(self.n_u)) for i in range(self.n_u))
+        b = self.b[len(self.b) // 2:] if self.order == 2 else self.b     # order 2: q̈'s rows
+        if self.kind == "linear" and not matrix and not self.input_scale and b != eye:
+            matrix = b              # the controller sees ẋ = A x + v + d (order 2: q̈ = f + v + d): u = B⁻¹ v
         try:
             act = Actuation(self.n_u, matrix, self.input_scale, self.input_offset, self.u_min, self.u_max,
                             self.adapt_saturated)
@@ -184,11 +237,23 @@ class PlantConfig:
     @property
     def n_u(self) -> int:
         """The number of plant inputs."""
-        if self.kind == "arm":
-            return 2
-        return 4 if self.kind == "four_state" else len(self.a) if self.kind == "linear" else len(self.inputs)
+        if self.kind == "linear":
+            return len(self.a) // self.order
+        return 4 if self.kind == "four_state" else 2 if self.kind == "arm" else len(self.inputs)
 
     @property
     def n(self) -> int:
-        """The state (and input) dimension."""
-        return 4 if self.kind in ("four_state", "arm") else len(self.a) if self.kind == "linear" else len(self.states)
+        """The measured state's dimension (the input dimension too for order 1; ``2 n_u`` for order 2)."""
+        if self.kind in ("four_state", "arm"):
+            return 4
+        return len(self.a) if self.kind == "linear" else len(self.measured)
+
+    @property
+    def n_q(self) -> int:
+        """The number of channels the controller tracks: the positions for order 2, the states for order 1."""
+        return self.n // self.order
+
+    @property
+    def measured(self) -> tuple[str, ...]:
+        """An FMU's measured variables: ``states``, or ``positions + velocities`` (order 2)."""
+        return self.states or (self.positions + self.velocities)

@@ -67,6 +67,12 @@ class ReferenceConfig:
     at the first and last sample beyond the ends; ``ẋd`` is the slope of the
     current segment ``[t_j, t_{j+1})`` (its derivative columns, interpolated
     linearly, when given) and 0 beyond the ends.
+
+    A second-order plant (``[plant] order = 2``) tracks ``qd`` and needs ``q̈d`` too: the sinusoid,
+    ramp and multisine give their exact second derivative (the ramp's is 0: its ``q̇d`` jumps at
+    ``start``), a ``file`` with derivative columns the slope of its interpolated ``q̇d``; ``step``,
+    ``square`` and a file without derivative columns (``q̇d`` piecewise constant, ``q̈d`` impulses)
+    are refused.
     """
 
     kind: str = "sinusoid"
@@ -125,6 +131,22 @@ class ReferenceConfig:
     def per_channel(self, key: str, n: int) -> tuple[float, ...]:
         """The 1-or-n-values key ``key`` (``slopes``, ``square_amplitude``) as n values."""
         return _one_or_n(getattr(self, key), n, key)
+
+    def check_smooth(self, n: int, names: tuple[str, ...] = ()) -> None:
+        """The reference gives ``q̈d`` (``[plant] order = 2``, class docstring); a FieldError naming the key."""
+        need(self.kind not in ("step", "square"), "kind",
+             f"{self.kind!r} has no second derivative (q̈d) for a second-order plant (order = 2); "
+             f"use \"sinusoid\", \"ramp\", \"multisine\" or a \"file\" with derivative columns")
+        if self.kind == "file":
+            from cosim.config.reference_file import read_reference
+
+            try:
+                _, _, xd_dot = read_reference(self.file, n, names)
+            except ValueError as exc:
+                raise FieldError("file", str(exc)) from None
+            need(xd_dot is not None, "file",
+                 f"{self.file}: a linearly interpolated reference has no q̈d for a second-order plant (order = 2); "
+                 f"add the derivative columns (xd_dot1, ...)")
 
     def check(self, n: int, names: tuple[str, ...] = ()) -> None:
         """What needs the plant's n channels (and state ``names``, for a CSV's header); FieldError naming the key."""

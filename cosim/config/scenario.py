@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cosim.config.controllers import (MAX_GRID, MAX_LAYERS, MAX_PARAMS, MAX_WIDTH, ControllerConfig,  # noqa: F401
+from cosim.config.controllers import (MAX_GRID, MAX_LAYERS, MAX_PARAMS, MAX_WIDTH, NETWORK_INPUTS, ControllerConfig,  # noqa: F401
                                       DNNConfig, KANConfig, LQRConfig, LSTMConfig, kinds_with_widths, need_widths)
 from cosim.config.disturbance import DisturbanceConfig, check_aliases as check_disturbance_aliases, resolve as resolve_disturbance
 from cosim.config.plant import MAX_SUBSTEPS, PlantConfig  # noqa: F401  (re-exported)
@@ -101,9 +101,13 @@ class Scenario:
         n = self.plant.n
         x0 = self.plant.x0
         need(isinstance(x0, str) or len(x0) in (0, n), "plant.x0", f"expected {n} values or none, got {len(x0)}")
-        try:
-            self.reference.check(n, self.plant.states if self.plant.kind == "fmu" else
-                                 tuple(f"x{i + 1}" for i in range(n)))
+        order, n_q = self.plant.order, self.plant.n_q
+        try:        # the reference tracks the positions of an order-2 plant
+            self.reference.check(n_q, self.plant.measured[:n_q] if self.plant.kind == "fmu" else
+                                 tuple(f"x{i + 1}" for i in range(n_q)))
+            if order == 2:
+                self.reference.check_smooth(n_q, self.plant.measured[:n_q] if self.plant.kind == "fmu" else
+                                            tuple(f"x{i + 1}" for i in range(n_q)))
         except FieldError as exc:
             raise FieldError(f"reference.{exc.key}", str(exc)) from None
         try:
@@ -121,9 +125,18 @@ class Scenario:
             self.plant.check_actuated()
         except FieldError as exc:
             raise FieldError(f"plant.{exc.key}", str(exc)) from None
+        try:
+            self.controller.alpha_values(n_q)
+        except FieldError as exc:
+            raise FieldError(f"controller.{exc.key}", str(exc)) from None
+        width = self.controller.zeta_width(n_q, order)
         for name in kinds_with_widths(self.controller):
             w = getattr(self.controller, name).widths
-            need(w[0] == n and w[-1] == n, f"controller.{name}.widths",
+            if order == 2:
+                need(w[0] == width and w[-1] == n_q, f"controller.{name}.widths",
+                     f"expected the first width len(ζ) = {width} (network_input = "
+                     f"{self.controller.network_input!r}) and the last n = {n_q} for order = 2, got {list(w)}")
+            need(w[0] == n and w[-1] == n or order == 2, f"controller.{name}.widths",
                   f"first and last width must equal the plant's state dimension {n}, got {list(w)}")
         lqr = self.controller.lqr
         for key in ("q", "r", "x_op"):
@@ -183,6 +196,7 @@ def _follow_plant(data: dict, base: Path | None, fmu_base: Path | None = None) -
     if not isinstance(plant, dict) or plant.get("kind") not in ("fmu", "linear"):
         return data
     data = {**data, "plant": dict(plant)}
+    order = plant.get("order", 1)
     if plant.get("kind") == "linear":     # n is the size of the matrix a
         states = plant.get("a")
     else:
@@ -191,16 +205,22 @@ def _follow_plant(data: dict, base: Path | None, fmu_base: Path | None = None) -
         if isinstance(fmu, str) and fmu and fmu_base is not None and not Path(fmu).is_absolute():
             data["plant"]["fmu"] = str((Path(fmu_base) / fmu).resolve())
         _expand_arrays(data["plant"])
-        states = data["plant"].get("states")
+        states = data["plant"].get("states") or data["plant"].get("positions")
+        if order == 2 and isinstance(states, list):
+            states = states * 2     # n counts q and q̇
     n = len(states) if isinstance(states, list) and states else None
     ctrl = data.get("controller", {})
     if n is None or not isinstance(ctrl, dict):
         return data
     ctrl = data["controller"] = dict(ctrl)
+    n_in = n_out = n
+    if order == 2 and n % 2 == 0:   # ζ in, the n_q positions' estimate out (a bad order: the plant's error)
+        n_out = n // 2
+        n_in = NETWORK_INPUTS.get(ctrl.get("network_input", "state"), 2) * n_out
     for name in kinds_with_widths():
         table, cfg = ctrl.get(name, {}), getattr(ControllerConfig(), name)
         if isinstance(table, dict) and "widths" not in table:
-            ctrl[name] = {**table, "widths": [n, *cfg.widths[1:-1], n]}
+            ctrl[name] = {**table, "widths": [n_in, *cfg.widths[1:-1], n_out]}
     return data
 
 
@@ -212,7 +232,7 @@ def _expand_arrays(plant: dict) -> None:
     from plants.fmu.variables import element_names
 
     starts = plant.get("start_values") if isinstance(plant.get("start_values"), dict) else {}
-    for key in ("inputs", "states", "drift"):
+    for key in ("inputs", "states", "drift", "positions", "velocities"):
         names = plant.get(key)
         if isinstance(names, list) and names and all(isinstance(n, str) for n in names):
             plant[key] = element_names(fmu, names, starts) or names

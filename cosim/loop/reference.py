@@ -11,7 +11,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from cosim.loop.signals import SINUSOID, ReferenceParams, reference_params, signal_into, signal_params
+from cosim.loop.signals import (SINUSOID, ReferenceParams, reference_params, signal_accel_into, signal_into,
+                                signal_params)
 from lbkan_fmu.jit import inline_kernel, kernel
 
 
@@ -48,6 +49,34 @@ def reference_into(t, ref, xd, xd_dot):
         sinusoid_into(t, ref, xd, xd_dot)
     else:
         signal_into(t, ref, xd, xd_dot)
+
+
+@inline_kernel
+def accel_into(t, ref, xdd):
+    """``ẍd`` (n,) of any reference at ``t``: the sinusoid's ``−a b² sin(b t + c)``, the test signals'
+    :func:`cosim.loop.signals.signal_accel_into`."""
+    if ref.kind == SINUSOID:
+        for i in range(xdd.shape[0]):
+            xdd[i] = -ref.a[i] * ref.b[i] * ref.b[i] * np.sin(ref.b[i] * t + ref.c[i])
+    else:
+        signal_accel_into(t, ref, xdd)
+
+
+@inline_kernel
+def reference2_into(t, ref, xd, xd_dot):
+    """A second-order plant's reference (n channels in ``ref``) into ``xd = [qd; q̇d]`` and
+    ``xd_dot = [q̇d; q̈d]`` (each (2n,)): :func:`reference_into` and :func:`accel_into`."""
+    n = xd.shape[0] // 2
+    reference_into(t, ref, xd[:n], xd[n:])
+    for i in range(n):
+        xd_dot[i] = xd[n + i]
+    accel_into(t, ref, xd_dot[n:])
+
+
+@kernel
+def reference2_at(t, ref, xd, xd_dot):
+    """:func:`reference2_into` for a Python caller (:class:`SecondOrder`, every step of the generic loop)."""
+    reference2_into(t, ref, xd, xd_dot)
 
 
 @kernel
@@ -138,11 +167,39 @@ class Signal:
         return {"kind": self.kind}
 
 
-def reference_for(cfg, n: int, rng: np.random.Generator, names: tuple[str, ...] = ()):
-    """The run's reference from its ``[reference]`` (``cfg``): a drawn :class:`Sinusoid` or a :class:`Signal`.
+class SecondOrder:
+    """The reference of a second-order plant: ``(xd, xd_dot) = ([qd; q̇d], [q̇d; q̈d])``, each (2n,).
+
+    ``base`` is the n-channel reference of the positions (a :class:`Sinusoid` or :class:`Signal`);
+    :func:`reference2_at` evaluates its record, the kernel the compiled loops inline.
+    """
+
+    order = 2
+
+    def __init__(self, base):
+        self.base, self._p = base, base.kernel_params()
+        n = self._p.a.shape[0]
+        self._xd, self._xd_dot = np.empty(2 * n), np.empty(2 * n)
+
+    def __call__(self, t: float):
+        reference2_at(float(t), self._p, self._xd, self._xd_dot)
+        return self._xd, self._xd_dot
+
+    def kernel_params(self) -> ReferenceParams:
+        return self._p
+
+    def params(self):
+        return self.base.params()
+
+    def summary(self) -> dict:
+        return self.base.summary()
+
+
+def reference_for(cfg, n: int, rng: np.random.Generator, names: tuple[str, ...] = (), order: int = 1):
+    """The run's reference from its ``[reference]`` (``cfg``): a drawn :class:`Sinusoid` or a :class:`Signal`
+    of n channels, wrapped in :class:`SecondOrder` for ``order = 2`` (n the positions).
 
     Only the sinusoid draws from ``rng`` (the reference's own stream), as before the other kinds.
     """
-    if cfg.kind == "sinusoid":
-        return Sinusoid.draw(cfg, n, rng)
-    return Signal(cfg.kind, signal_params(cfg, n, names), n)
+    base = Sinusoid.draw(cfg, n, rng) if cfg.kind == "sinusoid" else Signal(cfg.kind, signal_params(cfg, n, names), n)
+    return SecondOrder(base) if order == 2 else base

@@ -149,6 +149,33 @@ def signal_into(t, ref, xd, xd_dot):
         file_into(t, ref, xd, xd_dot)
 
 
+@inline_kernel
+def signal_accel_into(t, ref, xdd):
+    """``ẍd`` (n,) of the test signals into ``xdd`` (the second-order plants' ``q̈d``).
+
+    Ramp 0; multisine ``−Σ_j A_j ω_j² sin(ω_j t + φ_j)``; a file with derivative columns the slope of
+    its interpolated ``ẋd`` (0 beyond the ends); step and square 0 (refused with ``order = 2``).
+    """
+    n = xdd.shape[0]
+    for i in range(n):
+        xdd[i] = 0.0
+    if ref.kind == MULTISINE:
+        s = 0.0
+        for j in range(ref.tt.shape[1]):
+            w = ref.tt[0, j]
+            s -= ref.vv[0, j] * w * w * np.sin(w * t + ref.ww[0, j])
+        for i in range(n):
+            xdd[i] = s
+    elif ref.kind == FILE and ref.ww.shape[1] > 0:
+        ts = ref.tt[0]
+        m = ts.shape[0]
+        if m >= 2 and ts[0] <= t < ts[m - 1]:
+            j = np.searchsorted(ts, t, side="right") - 1
+            dt = ts[j + 1] - ts[j]
+            for i in range(n):
+                xdd[i] = (ref.ww[i, j + 1] - ref.ww[i, j]) / dt
+
+
 def signal_params(cfg, n: int, names: tuple[str, ...] = ()) -> ReferenceParams:
     """The :class:`ReferenceParams` of a test-signal ``[reference]`` (``cfg``, checked) for n channels."""
     kind = KIND_CODES[cfg.kind]

@@ -52,7 +52,7 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None, source: str
                               observe=cfg.observe, x0_parameters=cfg.x0_parameters,
                               event_tolerance=cfg.event_tolerance, state_scale=cfg.state_scale,
                               state_offset=cfg.state_offset)
-    return FMUPlant(cfg.fmu, cfg.inputs, cfg.states, cfg.drift or None, options)
+    return FMUPlant(cfg.fmu, cfg.inputs, cfg.measured, cfg.drift or None, options)
 
 
 def _paper_numbers(cfg, dist):
