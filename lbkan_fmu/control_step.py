@@ -8,7 +8,10 @@ controller's :class:`lbkan_fmu.lyapunov.KernelState`; the integer ``kind`` picks
   (:func:`lbkan_fmu.lyapunov.lb_step`);
 - ``KIND_LINEAR``: the state-space law every linear rival takes (:mod:`lbkan_fmu.linear.form`,
   kernel in :mod:`lbkan_fmu.linear.kernels`);
-- ``KIND_MRAC``: model-reference adaptive control (:mod:`lbkan_fmu.mrac_kernels`).
+- ``KIND_MRAC``: model-reference adaptive control (:mod:`lbkan_fmu.mrac_kernels`);
+- ``KIND_ORDER2 + k`` for a network kind ``k``: the second-order filtered-error law
+  (:func:`lbkan_fmu.filtered_error.lb2_step`), last so that the first-order steps meet one more
+  comparison only.
 
 The arguments are :func:`~lbkan_fmu.lyapunov.lb_step`'s for every kind, so a loop is written once;
 each kernel documents what it keeps in ``theta``, ``state``, ``ip``, ``fp`` and ``work``.
@@ -18,9 +21,10 @@ from __future__ import annotations
 
 from lbkan_fmu.jit import step_kernel
 from lbkan_fmu.linear.kernels import linear_step, linear_step_actuated
+from lbkan_fmu.filtered_error import lb2_step, lb2_step_actuated
 from lbkan_fmu.lyapunov import lb_step, lb_step_actuated
 from lbkan_fmu.mrac_kernels import mrac_step, mrac_step_actuated
-from lbkan_fmu.networks.kinds import KIND_LINEAR, KIND_MRAC
+from lbkan_fmu.networks.kinds import KIND_LINEAR, KIND_MRAC, KIND_ORDER2
 
 
 @step_kernel
@@ -33,6 +37,9 @@ def control_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h
         return linear_step(x, xd, xd_dot, state, ip, fp, work, e, u, phi)
     if kind == KIND_MRAC:
         return mrac_step(x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi)
+    if kind >= KIND_ORDER2:
+        return lb2_step(kind - KIND_ORDER2, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi,
+                        ranges)
     return lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges)
 
 
@@ -49,5 +56,8 @@ def control_step_actuated(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e,
     if kind == KIND_MRAC:
         return mrac_step_actuated(x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, v, phi, act, u,
                                   clipped, counts)
+    if kind >= KIND_ORDER2:
+        return lb2_step_actuated(kind - KIND_ORDER2, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, v,
+                                 phi, ranges, act, u, clipped, counts)
     return lb_step_actuated(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, v, phi, ranges, act, u,
                             clipped, counts)

@@ -14,8 +14,20 @@ import numpy as np
 
 from lbkan_fmu import jit
 from lbkan_fmu.errors import ConfigError
+from lbkan_fmu.filtered_error import lb2_step, lb2_step_actuated
 from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step, lb_step_actuated
+from lbkan_fmu.networks.kinds import KIND_ORDER2
 from lbkan_fmu.protocol import Sample
+
+
+def _order2_step(kind, *args):
+    """:func:`lbkan_fmu.filtered_error.lb2_step` of the controller's kind (``KIND_ORDER2 +`` the network's)."""
+    return lb2_step(kind - KIND_ORDER2, *args)
+
+
+def _order2_step_actuated(kind, *args):
+    """:func:`lbkan_fmu.filtered_error.lb2_step_actuated` of the controller's kind."""
+    return lb2_step_actuated(kind - KIND_ORDER2, *args)
 
 _new_sample = tuple.__new__     # a Sample without namedtuple's Python-level __new__
 
@@ -24,14 +36,16 @@ _new_sample = tuple.__new__     # a Sample without namedtuple's Python-level __n
 class LawGains:
     """Gains of the control and update laws (paper values by default).
 
-    ``k_e`` feedback gain, ``k_s`` sliding gain, ``gamma`` adaptation gain
-    (``Γ = γ I``), ``theta_bar`` radius of the projection ball.
+    ``k_e`` feedback gain (``k_r`` of the second-order law), ``k_s`` sliding gain, ``gamma``
+    adaptation gain (``Γ = γ I``), ``theta_bar`` radius of the projection ball; ``adapt = False``
+    holds ``θ̂`` at ``θ̂(0)`` (the kernels get ``γ = 0``: the update adds exact zeros).
     """
 
     k_e: float = 11.0
     k_s: float = 0.01
     gamma: float = 4.2
     theta_bar: float = 5.0
+    adapt: bool = True
 
     def __post_init__(self):
         for name in ("k_e", "gamma", "theta_bar"):
@@ -41,7 +55,22 @@ class LawGains:
             raise ConfigError(f"gain k_s must be >= 0, got {self.k_s}")
 
     def array(self) -> np.ndarray:
-        return np.array([self.k_e, self.k_s, self.gamma, self.theta_bar])
+        return np.array([self.k_e, self.k_s, self.gamma if self.adapt else 0.0, self.theta_bar])
+
+
+@dataclass(frozen=True)
+class SecondOrderLaw:
+    """The second-order law's own numbers (:mod:`lbkan_fmu.filtered_error`): ``alpha`` (n values > 0,
+    ``r = ė + α e``) and ``zeta_width`` = len(ζ)/n (2: ``ζ = [q; q̇]``, 5: ``[q; q̇; qd; q̇d; q̈d]``)."""
+
+    alpha: tuple[float, ...]
+    zeta_width: int = 2
+
+    def __post_init__(self):
+        if not (len(self.alpha) >= 1 and all(a > 0 for a in self.alpha)):
+            raise ConfigError(f"alpha must be > 0, got {list(self.alpha)}")
+        if self.zeta_width not in (2, 5):
+            raise ConfigError(f"zeta_width must be 2 or 5 (len(ζ)/n), got {self.zeta_width}")
 
 
 def checked_params(theta, p: int, name: str) -> np.ndarray:
@@ -68,33 +97,45 @@ class LyapunovController:
         Initial parameters ``θ̂(0)``.
     gains : LawGains
     name : str
+    second_order : SecondOrderLaw, optional
+        Run the second-order filtered-error law (:mod:`lbkan_fmu.filtered_error`, ``order = 2``):
+        the network's first width is len(ζ), its last the number of inputs n.
     """
 
-    def __init__(self, network, dt: float, theta0, gains: LawGains, name: str):
-        if network.widths[0] != network.widths[-1]:
+    def __init__(self, network, dt: float, theta0, gains: LawGains, name: str,
+                 second_order: SecondOrderLaw | None = None):
+        n_in, n = int(network.widths[0]), int(network.widths[-1])
+        w = 1 if second_order is None else second_order.zeta_width
+        if n_in != w * n:
             raise ConfigError(
-                f"network input width {network.widths[0]} and output width {network.widths[-1]} must be equal (n)"
+                f"network input width {n_in} and output width {n} must be equal (n)" if second_order is None else
+                f"network input width {n_in} must be len(ζ) = {w} x the output width {n} (second-order law)"
             )
         if not dt > 0:
             raise ConfigError(f"control step dt must be > 0, got {dt}")
         self.network = network
         self.name = name
-        self.n = int(network.widths[0])
+        self.n = n
+        self.order = 1 if second_order is None else 2
         self.dt = float(dt)
         self.gains = gains
-        self.kind = int(network.kind)
+        self.kind = int(network.kind) + (0 if second_order is None else KIND_ORDER2)
         self._ip, self._fp = network.packed()
         self._gains = gains.array()
+        if second_order is not None:
+            alpha = np.broadcast_to(np.asarray(second_order.alpha, dtype=float), (n,))
+            self._gains = np.concatenate([self._gains, [float(w)], alpha])
         self._theta0 = self._checked(theta0)
         # θ̂, the gradient scratch and the work array in one block with a fixed
         # layout (lbkan_fmu.lyapunov.arena_views says why); interpreted, not loaded (jit.interpreted).
+        # The second-order law keeps ζ at the end of the work array.
         p = network.num_params
-        self._arena = np.zeros(jit.interpreted(arena_size)(p, network.work().size))
+        self._arena = np.zeros(jit.interpreted(arena_size)(p, network.work().size + (0 if w == 1 else n_in)))
         self._theta, self._g, self._work = jit.interpreted(arena_views)(self._arena, p)
         self._theta[:] = self._theta0
         self._state = np.zeros(network.state_size)
         self._ranges = np.empty((2, getattr(network, "n_nodes", 0)))
-        self._e = np.empty(self.n)
+        self._e = np.empty(self.order * self.n)     # order 2: [e; r]
         self._u = np.empty(self.n)
         self._phi = np.empty(self.n)
         self._ready = self._stepped = False
@@ -117,9 +158,10 @@ class LyapunovController:
     def step(self, t, x, xd, xd_dot) -> np.ndarray:
         if not self._ready:
             raise RuntimeError(f"{self.name}: step() called before reset()")
-        self.theta_norm = lb_step(self.kind, x, xd, xd_dot, self._theta, self._state, self._ip, self._fp,
-                                  self._work, self._g, self._e, self._gains, self.dt, self._u, self._phi,
-                                  self._ranges)
+        step = lb_step if self.order == 1 else _order2_step
+        self.theta_norm = step(self.kind, x, xd, xd_dot, self._theta, self._state, self._ip, self._fp,
+                               self._work, self._g, self._e, self._gains, self.dt, self._u, self._phi,
+                               self._ranges)
         self._stepped = True
         return self._u
 
@@ -131,11 +173,17 @@ class LyapunovController:
         """
         if not self._ready:
             raise RuntimeError(f"{self.name}: step() called before reset()")
-        self.theta_norm = lb_step_actuated(self.kind, x, xd, xd_dot, self._theta, self._state, self._ip, self._fp,
-                                           self._work, self._g, self._e, self._gains, self.dt, self._u, self._phi,
-                                           self._ranges, act, u, clipped, counts)
+        step = lb_step_actuated if self.order == 1 else _order2_step_actuated
+        self.theta_norm = step(self.kind, x, xd, xd_dot, self._theta, self._state, self._ip, self._fp,
+                               self._work, self._g, self._e, self._gains, self.dt, self._u, self._phi,
+                               self._ranges, act, u, clipped, counts)
         self._stepped = True
         return self._u
+
+    @property
+    def filtered_error(self) -> np.ndarray:
+        """``r = ė + α e`` (n,) of the last step (second-order law; order 1: ``e``), live."""
+        return self._e[self.n:] if self.order == 2 else self._e
 
     @property
     def phi_hat(self):

@@ -223,6 +223,13 @@ def lb_step_actuated(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gain
         ``‖θ̂_{k+1}‖``.
     """
     lb_law(kind, x, xd, xd_dot, theta, state, ip, fp, work, e, gains, v, phi, ranges)
+    return actuated_update(kind, e, theta, state, ip, fp, work, g, gains, h, v, act, u, clipped, counts)
+
+
+@inline_kernel
+def actuated_update(kind, e, theta, state, ip, fp, work, g, gains, h, v, act, u, clipped, counts):
+    """The second half of :func:`lb_step_actuated` for the error ``e`` the update runs on (``r`` for the
+    second-order law): map and clip ``v`` into ``u``, then :func:`lb_update` under the freeze rule."""
     if actuate(act, v, u, clipped, counts) and act.freeze:
         if act.mode == MAP_FULL:
             net_commit(kind, state, work)

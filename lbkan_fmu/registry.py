@@ -86,35 +86,36 @@ class ControllerKind:
         return bool(self.c_source)
 
 
-def _kan(table, n: int):
+def _kan(table, n: int, n_out: int = 0):
     from lbkan_fmu.networks.kan import KAN
 
     return KAN(table.widths, table.grid_size, table.spline_order, table.grid_ranges)
 
 
-def _dnn(table, n: int):
+def _dnn(table, n: int, n_out: int = 0):
     from lbkan_fmu.networks.dnn import DNN
 
     return DNN(table.widths)
 
 
-def _lstm(table, n: int):
+def _lstm(table, n: int, n_out: int = 0):
+    """The LSTM on n inputs (len(ζ) for the second-order law) with ``n_out`` outputs (0: n)."""
     from lbkan_fmu.networks.lstm import LSTM
 
-    return LSTM(n, table.units)
+    return LSTM(n, table.units, n_out)
 
 
-def _kan_arch(table, n: int) -> dict:
+def _kan_arch(table, n: int, n_out: int = 0) -> dict:
     return {"widths": list(table.widths), "grid_size": table.grid_size, "spline_order": table.spline_order,
             "grid_ranges": [list(r) for r in table.grid_ranges]}
 
 
-def _dnn_arch(table, n: int) -> dict:
+def _dnn_arch(table, n: int, n_out: int = 0) -> dict:
     return {"widths": list(table.widths)}
 
 
-def _lstm_arch(table, n: int) -> dict:
-    return {"n": n, "units": table.units}
+def _lstm_arch(table, n: int, n_out: int = 0) -> dict:
+    return {"n": n, "units": table.units} if n_out in (0, n) else {"n": n, "units": table.units, "n_out": n_out}
 
 
 #: Every kind, in the order ``compare`` lists them.

@@ -41,9 +41,9 @@ class LinearParams(NamedTuple):
 
 @inline_kernel
 def linear_drift(a, x, out):
-    """``out = A x`` (shape (n,)), each row summed left to right."""
+    """``out = A x`` (``a`` (m, n), ``x`` (n,), ``out`` (m,)), each row summed left to right."""
     n = x.shape[0]
-    for i in range(n):
+    for i in range(out.shape[0]):
         acc = 0.0
         for j in range(n):
             acc += a[i, j] * x[j]
@@ -109,8 +109,9 @@ class LinearPlant(BuiltinPlant):
     Parameters
     ----------
     a : array_like, shape (n, n)
-    b : array_like, shape (n, n)
-        Invertible (the controllers are fully actuated).
+    b : array_like, shape (n, n) or (n, n/2)
+        Invertible (the controllers are fully actuated); or, for a second-order plant
+        ``x = [q; q̇]`` (``[plant] order = 2``), n/2 columns whose lower block is invertible.
     x0 : array_like, shape (n,), optional
         Default initial state for ``reset()`` (zeros).
     integrator : {"euler", "rk4"}
@@ -127,14 +128,22 @@ class LinearPlant(BuiltinPlant):
         code, self.n_substeps = integrator_code(integrator, n_substeps)
         self.a = _matrix(a, "a")
         n = self.n = self.a.shape[0]
-        self.b = _matrix(b, "b", n)
-        if np.linalg.cond(self.b) > 1e12:
+        b = np.array(b, dtype=float)
+        self.b = _matrix(b, "b", n) if b.ndim != 2 or b.shape[1] != n // 2 or n % 2 else b
+        m = self.b.shape[1]
+        if not np.all(np.isfinite(self.b)):
+            raise ConfigError("linear plant b: expected finite numbers")
+        if np.linalg.cond(self.b[n - m:]) > 1e12:
             raise ConfigError("linear plant b: expected an invertible matrix (u = B⁻¹ v), got a singular one")
-        self.input_names = tuple(f"u{i + 1}" for i in range(n))
+        self.input_names = tuple(f"u{i + 1}" for i in range(m))
         self.output_names = tuple(f"x{i + 1}" for i in range(n))
         self.integrator = integrator
         self.d_amp, self.d_freq = float(d_amp), float(d_freq)
         self.disturbance = paper(n, self.d_amp, self.d_freq) if disturbance is None else disturbance
+        if m < n:       # second order: d acts on q̈ only (the first rows are q̇ = the velocities)
+            d = self.disturbance
+            top = lambda v: np.concatenate([np.zeros(n - m), np.asarray(v, dtype=float)[n - m:]])
+            self.disturbance = d._replace(level=top(d.level), amp=top(d.amp), std=top(d.std))
         self.params = LinearParams(self.a, self.b, self.disturbance, code, self.n_substeps)
         self._work = np.zeros((7, n))
         self._start(np.zeros(n) if x0 is None else x0)

@@ -11,6 +11,7 @@ model-exchange step with an event is completed by the plant's Python solver,
 and the compiled loop goes on from the next step.
 """
 
+from lbkan_fmu.protocol import order_of
 from __future__ import annotations
 
 import logging
@@ -75,6 +76,8 @@ def fmu_unfit(plant, controller, reference, observers) -> tuple[str, bool]:
         return f"controller {type(inner).__name__} has no compiled step (kernel_arrays)", False
     if not hasattr(reference, "kernel_params"):
         return f"reference {type(reference).__name__} has no compiled form (kernel_params)", False
+    if order_of(inner) != 1:
+        return "a second-order controller (the compiled FMU loop runs order 1)", False
     why = plant.compiled_unfit()
     if why:
         return why, True

@@ -8,6 +8,8 @@ the arrays may be reused afterwards, so an observer copies what it keeps; and
 
 :class:`Recorder` keeps decimated time series in arrays allocated up front
 and accumulates the metrics over *every* sample (docs/method.md §6), left Riemann sums
+(a second-order plant's, ``x = [q; q̇]``: ``e = q − qd``, ``f`` the lower half of the drift, and the
+series ``r = ė + α e``)
 over ``k = 0 … N−1``:
 
     rms_e = sqrt((1/T) Σ_k h ‖e_k‖²),   rms_f = sqrt((1/T) Σ_k h ‖f(x_k) − Φ̂_k‖²)
@@ -86,7 +88,12 @@ class Recorder:
         self.drift = drift
         self.has_drift = drift is not None
         self.t = np.zeros(rows)
-        self.x, self.xd, self.e, self.f, self.phi_hat = (np.zeros((rows, n)) for _ in range(5))
+        #: A second-order plant's α (n_q,): e is then q − qd and r = ė + α e is kept too; empty for order 1.
+        self.alpha = np.asarray(plan.alpha, dtype=float)
+        nq = self.alpha.size or n
+        self.x, self.xd = np.zeros((rows, n)), np.zeros((rows, n))
+        self.e, self.f, self.phi_hat = (np.zeros((rows, nq)) for _ in range(3))
+        self.r = np.zeros((rows if self.alpha.size else 0, nq))
         self.u = np.zeros((rows, n if plan.n_u is None else plan.n_u))
         self.disturbance = disturbance
         self.d = np.zeros((rows if disturbance is not None else 0, n))
@@ -97,7 +104,7 @@ class Recorder:
         self.theta_norm = np.zeros(rows)
         self.acc = np.zeros(7)
         #: :func:`accumulate_step`'s per-channel figures: max |e_i| over the steady window, (TV, last u).
-        self.e_peak = np.zeros(n)
+        self.e_peak = np.zeros(nq)
         self.u_var = np.zeros((2, self.u.shape[1]))
         #: The controller's clipped-sample counts (n_u + 1,) (:func:`lbkan_fmu.actuation_kernels.actuate`),
         #: read for the time in saturation; None without limits (no input is ever clipped).
@@ -125,11 +132,16 @@ class Recorder:
     def observe(self, k, t, x, xd, u, sample) -> None:
         if k - self.k_base >= self.chunk_steps:
             self.flush(k)
-        e = x - xd
+        nq = self.alpha.size
+        if nq:      # second order: the position error, the filtered error, the lower half of the drift
+            e = x[:nq] - xd[:nq]
+            rf = (x[nq:] - xd[nq:]) + self.alpha * e
+        else:
+            e = x - xd
         e2 = float(np.dot(e, e))       # np.dot, not @: the same ddot, without matmul's overhead
         phi = sample.phi_hat
         if self.has_drift and phi is not None:
-            f = self.drift(x)
+            f = self.drift(x)[nq:] if nq else self.drift(x)
             r = f - phi
             f2 = float(np.dot(r, r))
         else:
@@ -153,6 +165,8 @@ class Recorder:
             self.xd[r] = xd
             self.u[r] = u
             self.e[r] = e
+            if nq:
+                self.r[r] = rf
             self.theta_norm[r] = tn
             if phi is not None:
                 self.phi_hat[r] = phi
@@ -257,6 +271,8 @@ class Recorder:
                "theta_norm": self.theta_norm}
         if self.has_drift:
             out["f"] = self.f
+        if self.alpha.size:
+            out["r"] = self.r
         if self.disturbance is not None:
             out["d"] = self.d
         return out

@@ -30,6 +30,9 @@ class RecordingPlan:
     n_u : int, optional
         Columns of ``u``: the number of plant inputs (default ``n``; an
         observe-only run's may differ).
+    alpha : tuple of float, optional
+        A second-order plant's ``α`` (n/2 values, ``x = [q; q̇]``): ``e`` is then the position error,
+        ``r = ė + α e`` is recorded too and ``f`` is the lower half of the drift.  Empty: order 1.
     """
 
     n_steps: int
@@ -42,6 +45,7 @@ class RecordingPlan:
     n_nodes: int = 0
     chunk_steps: int = 1 << 16
     n_u: int | None = None
+    alpha: tuple[float, ...] = ()
 
 
 def record_sizes(n_steps: int, every: int, snapshot_every: int) -> tuple[int, int]:

@@ -65,14 +65,20 @@ def build_network(scenario: sc.Scenario, kind: str):
     """The network description of the Lyapunov-based controller ``kind`` and its config table."""
     k = _network_kind(kind, f"unknown controller {kind!r}; valid: {', '.join(registry.names())}")
     cfg = getattr(scenario.controller, kind)
-    return k.network(cfg, scenario.plant.n), cfg
+    return k.network(cfg, *_network_ends(scenario)), cfg
+
+
+def _network_ends(scenario: sc.Scenario) -> tuple[int, int]:
+    """``(input width, output width)`` of the scenario's networks: (n, n), or (len(ζ), n) for order 2."""
+    p = scenario.plant
+    return scenario.controller.zeta_width(p.n_q, p.order), p.n_q
 
 
 def architecture(scenario: sc.Scenario, kind: str) -> dict:
     """The scenario's network ``kind`` as a JSON-ready dict (what an initialisation file must match)."""
     k = _network_kind(kind, f"controller {kind!r} has no parameters to initialise; "
                             f"valid: {', '.join(registry.networks())}")
-    return k.architecture(getattr(scenario.controller, kind), scenario.plant.n)
+    return k.architecture(getattr(scenario.controller, kind), *_network_ends(scenario))
 
 
 def load_init_for(path, scenario: sc.Scenario, kind: str) -> np.ndarray:
@@ -106,8 +112,13 @@ def _build_lyapunov(scenario: sc.Scenario, kind: str, rng, theta0, plant):
     if theta0 is None:
         theta0 = net.init_params(rng, c.init_low, c.init_high)
     theta0 = _into_ball(theta0, c.theta_bar, cfg.init or f"U({c.init_low:g}, {c.init_high:g})^{net.num_params}")
-    gains = LawGains(k_e=c.k_e, k_s=c.k_s, gamma=cfg.gamma, theta_bar=c.theta_bar)
-    return LyapunovController(net, scenario.run.step, theta0, gains, name=kind)
+    gains = LawGains(k_e=c.k_e, k_s=c.k_s, gamma=cfg.gamma, theta_bar=c.theta_bar, adapt=c.adapt)
+    second = None
+    if scenario.plant.order == 2:
+        from lbkan_fmu.controller import SecondOrderLaw
+
+        second = SecondOrderLaw(c.alpha_values(scenario.plant.n_q), scenario.controller.zeta_width(1, 2))
+    return LyapunovController(net, scenario.run.step, theta0, gains, name=kind, second_order=second)
 
 
 def _build_fmu(scenario: sc.Scenario, kind: str, rng, theta0, plant):
@@ -201,7 +212,8 @@ def setup(scenario: sc.Scenario, seed: int, kind: str | None = None, log_file=No
     dist = disturbance_for(scenario, n, dist_key)
     plant = build_plant(p, scenario.run.t0, log_file, scenario.source, disturbance=dist)
     try:
-        reference = reference_for(scenario.reference, n, ref_rng, tuple(plant.output_names))
+        n_q = p.n_q         # the channels tracked: the positions of an order-2 plant
+        reference = reference_for(scenario.reference, n_q, ref_rng, tuple(plant.output_names)[:n_q], p.order)
         inject, measure = injection_for(scenario, plant, dist), measurement_for(scenario, noise_key, n)
     except BaseException:
         plant.close()
@@ -250,8 +262,10 @@ def build_recorder(scenario: sc.Scenario, s: RunSetup, out=None) -> Recorder:
         s.plant.close()
         close_controller(s.controller)
         raise
-    plan = RecordingPlan(r.n_steps, r.record_every, scenario.plant.n, r.step, r.steady_from,
-                         snapshot_every=snap_every, n_u=len(s.plant.input_names), **sizes)
+    p = scenario.plant
+    alpha = scenario.controller.alpha_values(p.n_q) if p.order == 2 else ()
+    plan = RecordingPlan(r.n_steps, r.record_every, p.n, r.step, r.steady_from,
+                         snapshot_every=snap_every, n_u=len(s.plant.input_names), alpha=alpha, **sizes)
     rec = Recorder(plan, drift=drift, sink=sink, disturbance=s.disturbance)
     rec.u_map = getattr(s.plant, "sent_inputs", None)      # an FMU's integer inputs: what it got
     rec.clip_counts = s.controller.counts if hasattr(s.controller, "clipped_summary") else None

@@ -17,3 +17,6 @@ KIND_LSTM = 2
 #: (:mod:`lbkan_fmu.mrac_kernels`).  Far from the network kinds so that a new network keeps its slot.
 KIND_LINEAR = 8
 KIND_MRAC = 9
+#: The second-order (filtered-error) law of a network kind ``k`` runs as the kind ``KIND_ORDER2 + k``
+#: (:mod:`lbkan_fmu.filtered_error`): the same network kernels, another law around them.
+KIND_ORDER2 = 16

@@ -46,13 +46,16 @@ class LSTM:
     Parameters
     ----------
     n : int
-        Input and output width (the plant's state dimension).
+        Input width (the plant's state dimension, or len(ζ) of the second-order law).
     units : int
         ``U``, the size of the hidden and cell states (paper: 5).
+    n_out : int
+        Output width (0: ``n``, the first-order law's).
     """
 
     n: int = 4
     units: int = 5
+    n_out: int = 0
 
     kind: ClassVar[int] = KIND_LSTM
 
@@ -61,11 +64,14 @@ class LSTM:
             raise ConfigError(f"LSTM n and units must be positive integers, got n={self.n}, units={self.units}")
         object.__setattr__(self, "n", int(self.n))
         object.__setattr__(self, "units", int(self.units))
+        object.__setattr__(self, "n_out", int(self.n_out) or self.n)
+        if self.n_out < 1:
+            raise ConfigError(f"LSTM n_out must be a positive integer, got {self.n_out}")
 
     # -- sizes and packing -------------------------------------------------
     @property
     def widths(self) -> tuple[int, int]:
-        return (self.n, self.n)
+        return (self.n, self.n_out)
 
     @property
     def state_size(self) -> int:
@@ -78,21 +84,22 @@ class LSTM:
 
     @property
     def num_params(self) -> int:
-        return 4 * self.m * self.units + (self.units + 1) * self.n
+        return 4 * self.m * self.units + (self.units + 1) * self.n_out
 
     def packed(self) -> tuple[np.ndarray, np.ndarray]:
         """``(ip, fp)`` arrays for the compiled kernels (see :mod:`lstm_kernels`)."""
-        return np.array([self.n, self.units], dtype=np.int64), np.zeros(0)
+        sizes = [self.n, self.units] if self.n_out == self.n else [self.n, self.units, self.n_out]
+        return np.array(sizes, dtype=np.int64), np.zeros(0)
 
     def work(self) -> np.ndarray:
         return np.zeros(jit.interpreted(lstm_work_size)(self.packed()[0]))   # no machine code to load for a size
 
     def matrices(self, theta) -> dict[str, np.ndarray]:
-        """``{"f", "i", "o", "c"}`` of shape ``(m, U)`` and ``"h"`` of shape ``(U + 1, n)``."""
+        """``{"f", "i", "o", "c"}`` of shape ``(m, U)`` and ``"h"`` of shape ``(U + 1, n_out)``."""
         theta = np.asarray(theta)
         gs = self.m * self.units
         out = {q: theta[k * gs:(k + 1) * gs].reshape(self.m, self.units, order="F") for k, q in enumerate(GATES)}
-        out["h"] = theta[4 * gs:].reshape(self.units + 1, self.n, order="F")
+        out["h"] = theta[4 * gs:].reshape(self.units + 1, self.n_out, order="F")
         return out
 
     # -- evaluation ----------------------------------------------------------
@@ -116,7 +123,7 @@ class LSTM:
         x, theta, state = self._check(x, theta, state)
         ip, fp = self.packed()
         work = self.work()
-        out = np.empty(self.n)
+        out = np.empty(self.n_out)
         lstm_forward(x, theta, state, ip, fp, work, out)
         return out, work, theta, state
 
@@ -161,5 +168,5 @@ class LSTM:
                  "o": tc * o * (1 - o), "c": dh_dc * i * (1 - cs**2)}
         lam = np.kron(np.eye(U), zeta[None, :])         # ∂z_q/∂vec(W_q), (U, m U)
         blocks = [W["h"][:U].T @ np.diag(dh_dz[q]) @ lam for q in GATES]
-        blocks.append(np.kron(np.eye(self.n), np.append(h, 1.0)[None, :]))
+        blocks.append(np.kron(np.eye(self.n_out), np.append(h, 1.0)[None, :]))
         return np.hstack(blocks)

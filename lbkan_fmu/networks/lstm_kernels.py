@@ -3,7 +3,8 @@
 Pure functions of packed arrays, like :mod:`lbkan_fmu.networks.kan_kernels`.  The
 packing is done once, in :mod:`lbkan_fmu.networks.lstm`:
 
-``ip`` (int64) = ``[n, U]`` (state dimension and number of units);
+``ip`` (int64) = ``[n, U]`` (state dimension and number of units), or ``[n, U, n_out]`` when the
+output width differs from the input's (the second-order law's ``ζ`` in, ``n_out`` positions out);
 ``fp`` (float64) is empty.
 
 Cell (Griffis et al. 2023), with ``ζ = [x; ĥ; 1]`` of length ``m = n + U + 1``
@@ -69,6 +70,7 @@ def lstm_forward(x, theta, state, ip, fp, work, out):
     out : ndarray, shape (n,)
     """
     n, U = ip[0], ip[1]
+    no = ip[2] if ip.shape[0] > 2 else n        # output width
     m = n + U + 1
     gs = m * U                  # size of one gate matrix
     # [h; 1] and c first, at offsets that do not depend on n, so that
@@ -111,7 +113,7 @@ def lstm_forward(x, theta, state, ip, fp, work, out):
         work[kk + 3 * U + u] = dc * i * (1.0 - cs * cs)
     work[ha + U] = 1.0
     ho = 4 * gs
-    for j in range(n):
+    for j in range(no):
         base = ho + j * (U + 1)
         acc = 0.0
         for r in range(U + 1):
@@ -136,20 +138,21 @@ def lstm_vjp(e, theta, state, ip, fp, work, g):
         Output.
     """
     n, U = ip[0], ip[1]
+    no = ip[2] if ip.shape[0] > 2 else n
     m = n + U + 1
     gs = m * U
     ha = 0
     zt = 2 * U + 1
     kk = zt + m
     ho = 4 * gs
-    for j in range(n):
+    for j in range(no):
         base = ho + j * (U + 1)
         ej = e[j]
         for r in range(U + 1):
             g[base + r] = work[ha + r] * ej
     for u in range(U):
         dh = 0.0                            # (W_h[:U] e)_u
-        for j in range(n):
+        for j in range(no):
             dh += theta[ho + j * (U + 1) + u] * e[j]
         for q in range(4):
             d = dh * work[kk + q * U + u]
