@@ -11,8 +11,9 @@ model-exchange step with an event is completed by the plant's Python solver,
 and the compiled loop goes on from the next step.
 """
 
-from lbkan_fmu.protocol import order_of
 from __future__ import annotations
+
+from lbkan_fmu.protocol import order_of
 
 import logging
 import math
