@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import astuple, dataclass, fields, replace
 
-from cosim.config.schema import need
+from cosim.config.schema import FieldError, need
 
 
 @dataclass(frozen=True)
@@ -120,3 +120,20 @@ class PDFFConfig(JointGains):
     Gains: ``bandwidth`` ω and ``damping`` ζ per joint (``K_p = ω²``, ``K_d = 2ζω``), or ``kp``
     and ``kd`` given.
     """
+
+
+def check_mechanical(scenario) -> None:
+    """Cross-table checks of a scenario: each order-2 rival's gains have 1 or n_q values (its table's
+    keys named), and a mechanical rival as ``[controller] kind`` needs an order-2 plant."""
+    from lbkan_fmu import registry
+
+    p, ctrl = scenario.plant, scenario.controller
+    for name in registry.tables():
+        table = getattr(ctrl, name, None)
+        if isinstance(table, JointGains):
+            try:
+                table.check(p.n_q if p.order == 2 else p.n_u)
+            except FieldError as exc:
+                raise FieldError(f"controller.{name}.{exc.key}", str(exc)) from None
+    need(not registry.has_role(ctrl.kind, registry.MECHANICAL) or p.order == 2, "controller.kind",
+         f"{ctrl.kind} controls a second-order plant ([plant] order = 2 or kind = \"arm\"), got order = {p.order}")

@@ -21,6 +21,7 @@ from cosim.config.controllers import (MAX_GRID, MAX_LAYERS, MAX_PARAMS, MAX_WIDT
 from cosim.config.disturbance import DisturbanceConfig, check_aliases as check_disturbance_aliases, resolve as resolve_disturbance
 from cosim.config.plant import MAX_SUBSTEPS, PlantConfig  # noqa: F401  (re-exported)
 from cosim.config.reference import ReferenceConfig  # noqa: F401  (re-exported)
+from cosim.config.mechanical import check_mechanical
 from cosim.config.schema import FieldError, build, need
 from cosim.config.toml_file import TOO_DEEP, read_toml
 from lbkan_fmu import registry
@@ -138,6 +139,7 @@ class Scenario:
                      f"{self.controller.network_input!r}) and the last n = {n_q} for order = 2, got {list(w)}")
             need(w[0] == n and w[-1] == n or order == 2, f"controller.{name}.widths",
                   f"first and last width must equal the plant's state dimension {n}, got {list(w)}")
+        check_mechanical(self)
         lqr = self.controller.lqr
         for key in ("q", "r", "x_op"):
             v = getattr(lqr, key)
@@ -193,11 +195,15 @@ def _follow_plant(data: dict, base: Path | None, fmu_base: Path | None = None) -
         if not Path(ref["file"]).is_absolute():     # a reference CSV, relative to the scenario file
             data = {**data, "reference": {**ref, "file": str((base / ref["file"]).resolve())}}
     plant = data.get("plant")
-    if not isinstance(plant, dict) or plant.get("kind") not in ("fmu", "linear"):
+    if not isinstance(plant, dict) or plant.get("kind") not in ("fmu", "linear", "arm"):
         return data
     data = {**data, "plant": dict(plant)}
     order = plant.get("order", 1)
-    if plant.get("kind") == "linear":     # n is the size of the matrix a
+    if plant.get("kind") == "arm":      # second order by nature: [q1, q2, q̇1, q̇2]
+        need("order" not in plant or order == 2, "plant.order",
+             f"the arm is second order (order = 2, or leave it out), got order = {order}")
+        order, states = 2, [None] * 4
+    elif plant.get("kind") == "linear":     # n is the size of the matrix a
         states = plant.get("a")
     else:
         fmu = data["plant"].get("fmu")

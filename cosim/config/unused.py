@@ -17,7 +17,7 @@ from cosim.config.scenario import PlantConfig, Scenario
 #: ``[plant]`` keys the built-in plant reads; every other key is for FMU plants.
 BUILTIN_PLANT_KEYS = frozenset({"kind", "a", "b", "integrator", "n_substeps", "d_amp", "d_freq", "x0", "x0_low", "x0_high",
                                 "input_matrix", "input_scale", "input_offset", "u_min", "u_max", "adapt_saturated",
-                                "order"})
+                                "order", "arm"})
 #: ``[plant]`` keys only the built-in plant reads (an FMU has its own dynamics).
 BUILTIN_ONLY_KEYS = frozenset({"d_amp", "d_freq"})
 #: ``[plant]`` keys that only a plant the master integrates reads (model exchange, built-in).
