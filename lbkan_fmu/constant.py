@@ -16,7 +16,26 @@ import numpy as np
 from lbkan_fmu.protocol import Sample
 
 
-class ConstantInput:
+class WithoutParams:
+    """The parameter half of the controller contract for a controller without ``θ̂`` (items 4-5).
+
+    ``who`` names the controller in the error of a non-empty ``set_params``."""
+
+    who = "the controller"
+
+    @property
+    def theta_norm(self) -> float:
+        return 0.0
+
+    def get_params(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def set_params(self, theta) -> None:
+        if np.shape(theta) != (0,):
+            raise ValueError(f"{self.who} has no parameters, got shape {np.shape(theta)}")
+
+
+class ConstantInput(WithoutParams):
     """``u = u_const`` at every step.
 
     Parameters
@@ -28,6 +47,7 @@ class ConstantInput:
     """
 
     name = "none"
+    who = "the observe-only controller"
 
     def __init__(self, n: int, u_const):
         self.n = int(n)
@@ -59,13 +79,3 @@ class ConstantInput:
     def phi_hat(self):
         return None
 
-    @property
-    def theta_norm(self) -> float:
-        return 0.0
-
-    def get_params(self) -> np.ndarray:
-        return np.zeros(0)
-
-    def set_params(self, theta) -> None:
-        if np.shape(theta) != (0,):
-            raise ValueError(f"the observe-only controller has no parameters, got shape {np.shape(theta)}")

@@ -24,6 +24,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from lbkan_fmu.constant import WithoutParams
 from lbkan_fmu.protocol import Sample
 
 
@@ -36,7 +37,7 @@ def gains_from_bandwidth(bandwidth, damping, n: int) -> tuple[np.ndarray, np.nda
     return w * w, 2.0 * z * w
 
 
-class _SecondOrderShell:
+class _SecondOrderShell(WithoutParams):
     """The life cycle shared by the two laws: gains, ``reset`` before ``step``, no parameters."""
 
     order = 2
@@ -75,15 +76,8 @@ class _SecondOrderShell:
         return self._sample.phi_hat
 
     @property
-    def theta_norm(self) -> float:
-        return 0.0
-
-    def get_params(self) -> np.ndarray:
-        return np.zeros(0)
-
-    def set_params(self, theta) -> None:
-        if np.shape(theta) != (0,):
-            raise ValueError(f"{self.name} has no parameters, got shape {np.shape(theta)}")
+    def who(self) -> str:
+        return self.name
 
 
 class ComputedTorque(_SecondOrderShell):
