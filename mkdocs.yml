@@ -56,11 +56,13 @@ nav:
       - Plots and explain: guide/plots.md
       - The linear rivals: guide/rivals.md
       - H∞ and MRAC: guide/adaptive-rivals.md
+      - The two-link arm: guide/arm.md
   - Method: method.md
   - Results:
       - results/index.md
       - The paper comparison: results/paper.md
       - The Γ study: results/gamma.md
+      - The two-link arm: results/arm.md
   - Design:
       - design/index.md
       - Architecture and layering: design/architecture.md

@@ -41,7 +41,7 @@ PARAM_NAMES = tuple(p.name for p in ARM_PARAMS)
 DEFAULTS = tuple(p.start for p in ARM_PARAMS)
 M1, M2, L1, LC1, LC2, I1, I2, G, FV1, FV2, PAYLOAD = range(11)
 N_PARAMS = len(PARAM_NAMES)
-assert PARAM_NAMES == ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "g", "fv1", "fv2", "payload")
+assert PARAM_NAMES == ("m1", "m2", "l1", "lc1", "lc2", "i1", "i2", "g", "fv1", "fv2", "payload")
 
 
 def arm_params(**values) -> np.ndarray:

@@ -23,7 +23,7 @@ def _m(p, q):
 
 def kinetic_energy(p, q, qd, eps=1e-6):
     """T from the links' centre-of-mass velocities (central differences of their positions) and ω."""
-    m1, m2, l1, lc1, lc2, i1, i2 = (p[PARAM_NAMES.index(k)] for k in ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2"))
+    m1, m2, l1, lc1, lc2, i1, i2 = (p[PARAM_NAMES.index(k)] for k in ("m1", "m2", "l1", "lc1", "lc2", "i1", "i2"))
     m2 = m2 * p[PARAM_NAMES.index("payload")]
 
     def centres(q):

@@ -20,10 +20,10 @@ class ArmConfig:
     """``[plant.arm]``: the two-link arm (docs/guide/arm.md; the defaults are the arm FMUs').
 
     ``m1``, ``m2`` the links' masses (kg); ``l1`` link 1's length (m); ``lc1``, ``lc2`` the
-    distances of the centres of mass from their joints (m); ``I1``, ``I2`` the moments of inertia
+    distances of the centres of mass from their joints (m); ``i1``, ``i2`` the moments of inertia (I1, I2)
     about the centres of mass (kg·m²); ``g`` gravity (m/s², along −y, ``q1`` from the horizontal);
     ``fv1``, ``fv2`` viscous joint friction (N·m·s/rad); ``payload`` the factor on link 2's mass of
-    the true arm (its inertia ``I2`` unchanged).  A model-based controller (computed torque) is given
+    the true arm (its inertia ``i2`` unchanged).  A model-based controller (computed torque) is given
     these numbers with ``payload = 1``: for an arm FMU, this table is the nominal model (the FMU's
     own parameters are its ``start_values``).
     """
@@ -33,15 +33,15 @@ class ArmConfig:
     l1: float = 0.5
     lc1: float = 0.25
     lc2: float = 0.2
-    I1: float = 0.02
-    I2: float = 0.01
+    i1: float = 0.02
+    i2: float = 0.01
     g: float = 9.81
     fv1: float = 0.1
     fv2: float = 0.1
     payload: float = 1.0
 
     def __post_init__(self):
-        for key in ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "payload"):
+        for key in ("m1", "m2", "l1", "lc1", "lc2", "i1", "i2", "payload"):
             need(getattr(self, key) > 0, key, f"expected a number > 0, got {getattr(self, key)}")
         for key in ("g", "fv1", "fv2"):
             need(getattr(self, key) >= 0, key, f"expected a number >= 0, got {getattr(self, key)}")

@@ -33,10 +33,10 @@ static void accel(const ModelState *s, const double *x, double tau1, double tau2
     const double l1 = p[RP_l1], lc2 = p[RP_lc2], w1 = x[2], w2 = x[3];
     const double c2 = cos(x[1]);
     const double s2 = sin(x[1]);
-    const double a11 = p[RP_I1] + p[RP_m1] * p[RP_lc1] * p[RP_lc1] + p[RP_I2]
+    const double a11 = p[RP_i1] + p[RP_m1] * p[RP_lc1] * p[RP_lc1] + p[RP_i2]
                        + m2 * (l1 * l1 + lc2 * lc2 + 2.0 * l1 * lc2 * c2);
-    const double a12 = p[RP_I2] + m2 * (lc2 * lc2 + l1 * lc2 * c2);
-    const double a22 = p[RP_I2] + m2 * lc2 * lc2;
+    const double a12 = p[RP_i2] + m2 * (lc2 * lc2 + l1 * lc2 * c2);
+    const double a22 = p[RP_i2] + m2 * lc2 * lc2;
     const double h = m2 * l1 * lc2 * s2;
     const double g12 = m2 * lc2 * p[RP_g] * cos(x[0] + x[1]);
     const double g1 = (p[RP_m1] * p[RP_lc1] + m2 * l1) * p[RP_g] * cos(x[0]) + g12;
@@ -66,7 +66,7 @@ Status model_validate(ModelInstance *m)
 {
     static const struct { int index; const char *name; int strict; } CHECKS[] = {
         { RP_m1, "m1", 1 }, { RP_m2, "m2", 1 }, { RP_l1, "l1", 1 }, { RP_lc1, "lc1", 1 },
-        { RP_lc2, "lc2", 1 }, { RP_I1, "I1", 1 }, { RP_I2, "I2", 1 }, { RP_payload, "payload", 1 },
+        { RP_lc2, "lc2", 1 }, { RP_i1, "i1", 1 }, { RP_i2, "i2", 1 }, { RP_payload, "payload", 1 },
         { RP_g, "g", 0 }, { RP_fv1, "fv1", 0 }, { RP_fv2, "fv2", 0 },
     };
     size_t k;
