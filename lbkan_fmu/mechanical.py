@@ -10,7 +10,8 @@ returning n values.  With ``e = q − qd``, ``ė = q̇ − q̇d`` and diagonal g
   is the nominal one, ``Φ̂ = −M̂⁻¹ ĥ`` (so ``rms_f`` measures the model error);
 * **PD + feedforward** on ``[q; q̇]``: ``v = q̈d − K_d ė − K_p e``, the law for the double integrator
   ``q̈ = v`` — the plant's input map (``[plant] input_matrix``, e.g. ``B = M̂(q_home)⁻¹`` for an arm:
-  ``τ = B⁻¹ v``) turns it into forces or torques; no drift estimate (``phi_hat`` None).
+  ``τ = B⁻¹ v``) turns it into forces or torques; no drift model, ``phi_hat = 0`` (as the linear
+  rivals without a model: ``rms_f`` is then the rms of the drift itself).
 
 Gains: given (``kp``, ``kd``), or from a bandwidth ``ω`` (rad/s) and damping ratio ``ζ`` per joint,
 ``K_p = ω²``, ``K_d = 2 ζ ω`` (:func:`gains_from_bandwidth`): the error's characteristic
@@ -117,6 +118,9 @@ class PDFeedforward(_SecondOrderShell):
 
     def __init__(self, kp, kd, name: str = "pd_ff"):
         super().__init__(name, kp, kd)
+        self._zero = Sample.estimate_only(np.zeros(self.n))
 
     def step(self, t, x, xd, xd_dot) -> np.ndarray:
-        return self._acceleration(x, xd, xd_dot)
+        v = self._acceleration(x, xd, xd_dot)
+        self._sample = self._zero
+        return v

@@ -75,22 +75,24 @@ def test_computed_torque_through_the_input_map_applies_the_law():
 
 
 def fmu_arm_data(path: Path, kind: str) -> dict:
-    data = arm_data()
+    """scenarios/arm_fmi2_cs.toml, 1 s, on the FMU ``path`` through ``kind``."""
+    data = tomllib.loads(ARM.with_name("arm_fmi2_cs.toml").read_text())
     data["run"].update(duration=1.0)
-    data["plant"] = {"kind": "fmu", "fmu": str(path), "interface": kind, "order": 2, "inputs": ["tau1", "tau2"],
-                     "positions": ["q1", "q2"], "velocities": ["dq1", "dq2"], "drift": ["f1", "f2", "f3", "f4"],
-                     "x0_low": -0.5, "x0_high": 0.5, "input_matrix": data["plant"]["input_matrix"],
-                     "start_values": {"payload": 1.3, "d_amp": 0.0}, "arm": {}}
+    data["plant"].update(fmu=str(path), interface=kind)
     return data
 
 
 @pytest.mark.parametrize("name, kind, controller", [("arm_fmi2", "cs", "computed_torque"),
                                                     ("arm_fmi3", "me", "pd_ff")])
 def test_position_loop_on_the_arm_fmu_equals_the_built_in_arm(fmu_dir, name, kind, controller):
-    """The arm FMU with payload 1.3 in its start values and the nominal [plant.arm]: the same run as the
-    built-in arm, to 1e-12 (CS: the FMU's RK4 in C; ME: the master's)."""
+    """scenarios/arm_fmi2_cs.toml (the FMU with payload 1.3 in its start values, the nominal [plant.arm]):
+    the same run as scenarios/arm.toml on the built-in arm, to 1e-12 (CS: the FMU's RK4 in C; ME: the
+    master's), and the two files differ only in the plant."""
     builtin = sc.from_dict({**arm_data(), "run": {**arm_data()["run"], "duration": 1.0}}, source="arm")
-    fmu = sc.from_dict(fmu_arm_data(fmu_dir[name], kind), source="fmu arm")
+    data = fmu_arm_data(fmu_dir[name], kind)
+    assert {k: v for k, v in data.items() if k not in ("plant", "disturbance")} == {
+        k: v for k, v in arm_data().items() if k not in ("plant", "disturbance") and k != "run"} | {"run": data["run"]}
+    fmu = sc.from_dict(data, source="fmu arm")
     _, rec_b, out_b, _ = execute(builtin, 5, kind=controller)
     _, rec_f, out_f, _ = execute(fmu, 5, kind=controller)
     assert out_b.steps == out_f.steps == 1000

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from lbkan_fmu.mechanical import ComputedTorque, PDFeedforward, gains_from_bandwidth
+from lbkan_fmu.protocol import Controller, check_controller
 from plants.arm import ArmPlant
 from plants.arm_model import acceleration, arm_params, nominal_terms
 
@@ -108,3 +109,11 @@ def test_misuse():
         PDFeedforward([1.0, -1.0], [2.0, 2.0])
     with pytest.raises(ValueError, match="pd_ff has no parameters"):
         ctrl.reset(np.ones(3))
+
+
+def test_both_meet_the_order_2_controller_contract():
+    p = arm_params()
+    for make in (lambda: ComputedTorque(partial(nominal_terms, p), [25.0, 36.0], [10.0, 12.0]),
+                 lambda: PDFeedforward([25.0, 36.0], [10.0, 12.0])):
+        assert isinstance(make(), Controller)
+        check_controller(make)
