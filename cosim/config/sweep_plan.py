@@ -44,7 +44,8 @@ _log = logging.getLogger("cosim.config.sweep")
 SCENARIO_READS = ("plant", "reference.kind", "reference.times", "reference.levels", "reference.slopes",
                   "reference.square_amplitude", "reference.file", "disturbance", "run.measurement_noise",
                   "controller.kind", "controller.fmu", "controller.lbkan.widths", "controller.lbdnn.widths",
-                  "controller.lqr")
+                  "controller.lqr", "controller.alpha", "controller.network_input", "controller.computed_torque",
+                  "controller.pd_ff")
 #: The axis that gives each run's seed (it wins over ``--seed``; more seeds per point with it are refused).
 SEED_AXIS = "run.seed"
 #: Above this many points the planner reports its progress.
