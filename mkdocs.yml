@@ -58,12 +58,14 @@ nav:
       - The linear rivals: guide/rivals.md
       - H∞ and MRAC: guide/adaptive-rivals.md
       - Mechanical plants (order 2): guide/second-order.md
+      - The two-link arm: guide/arm.md
   - Method: method.md
   - Results:
       - results/index.md
       - The paper comparison: results/paper.md
       - The Γ study: results/gamma.md
       - Rivals × scenarios: results/rivals.md
+      - The two-link arm: results/arm.md
   - Design:
       - design/index.md
       - Architecture and layering: design/architecture.md

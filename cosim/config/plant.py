@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from cosim.config.mechanical import ArmConfig
 from cosim.config.schema import FieldError, need, need_span
 
 def one_or(n: int) -> str:
@@ -11,8 +12,8 @@ def one_or(n: int) -> str:
     return "1 value" if n == 1 else f"1 or {n} values"
 
 
-#: The plant kinds: the two built in, an FMU, and an SSP system of FMUs.
-KINDS = ("four_state", "linear", "fmu", "ssp")
+#: The plant kinds: the three built in, an FMU, and an SSP system of FMUs.
+KINDS = ("four_state", "linear", "arm", "fmu", "ssp")
 #: The kinds made of FMUs (their variables are named: ``inputs``, ``states``, ``drift``, ``observe``).
 FMU_KINDS = ("fmu", "ssp")
 #: How an SSP system's components are coupled (:mod:`plants.ssp.system`).
@@ -31,7 +32,11 @@ class PlantConfig:
     with ``a`` the n×n matrix A and ``b`` the n×n invertible matrix B, as
     lists of rows; the input map then defaults to ``u = B⁻¹ v``, so the
     controller sees ``ẋ = A x + v + d``, unless ``input_matrix`` or
-    ``input_scale`` is given) or ``"fmu"``.
+    ``input_scale`` is given), ``"arm"`` (the built-in two-link arm,
+    :class:`plants.arm.ArmPlant`, second order: x = ``[q1, q2, q̇1, q̇2]``,
+    inputs the torques ``τ1, τ2``, its parameters the table ``arm``,
+    :class:`cosim.config.mechanical.ArmConfig`, which is also the nominal
+    model a model-based controller is given, with ``payload = 1``) or ``"fmu"``.
     ``integrator``: ``"euler"`` or ``"rk4"`` with ``n_substeps`` per
     communication step (the built-in plant, and model-exchange FMUs, which
     the master integrates).  ``d_amp``, ``d_freq``: the built-in plant's
@@ -127,14 +132,21 @@ class PlantConfig:
     order: int = 1
     positions: tuple[str, ...] = ()
     velocities: tuple[str, ...] = ()
+    arm: ArmConfig = field(default_factory=ArmConfig)
 
     def __post_init__(self):
-        need(self.kind in KINDS, "kind", f"expected \"four_state\", \"linear\", \"fmu\" or \"ssp\", got {self.kind!r}")
+        need(self.kind in KINDS, "kind", f"expected \"four_state\", \"linear\", \"arm\", \"fmu\" or \"ssp\", "
+                                         f"got {self.kind!r}")
         need(self.order in (1, 2), "order", f"expected 1 or 2, got {self.order}")
         need(self.order == 1 or self.kind != "four_state", "order",
              "the four_state plant is first order (order = 1), got order = 2")
+        if self.kind == "arm":      # second order by nature (a TOML order = 1 is refused as it is read)
+            object.__setattr__(self, "order", 2)
         self._check_mechanical()
         self._check_linear()
+        need(self.kind in ("arm", "fmu") or self.arm == ArmConfig(), "arm",
+             f"applies to kind = \"arm\" (the arm) or \"fmu\" (an arm FMU's nominal model) only, got kind = "
+             f"{self.kind!r}")
         need(self.integrator in ("euler", "rk4"), "integrator",
              f"expected \"euler\" or \"rk4\", got {self.integrator!r}")
         need(1 <= self.n_substeps <= MAX_SUBSTEPS, "n_substeps",
@@ -263,7 +275,7 @@ class PlantConfig:
         """The number of plant inputs."""
         if self.kind == "linear":
             return len(self.a) // self.order
-        return 4 if self.kind == "four_state" else len(self.inputs)
+        return 4 if self.kind == "four_state" else 2 if self.kind == "arm" else len(self.inputs)
 
     @property
     def system_file(self) -> str:
@@ -273,7 +285,9 @@ class PlantConfig:
     @property
     def n(self) -> int:
         """The measured state's dimension (the input dimension too for order 1; ``2 n_u`` for order 2)."""
-        return 4 if self.kind == "four_state" else len(self.a) if self.kind == "linear" else len(self.measured)
+        if self.kind in ("four_state", "arm"):
+            return 4
+        return len(self.a) if self.kind == "linear" else len(self.measured)
 
     @property
     def n_q(self) -> int:
