@@ -217,7 +217,7 @@ def validate(path, md, names, inputs, states, drift, kind, start_values, integra
                 raise ConfigError(f"FMU {path}: states: {v.name!r} has causality {v.causality!r}; states must "
                                   "be outputs or locals (x(0) of another variable: [plant] x0_parameters)")
         elements[role] = els
-    n_in, n_st = len(elements["inputs"]), len(elements["states"])
+    n_st = len(elements["states"])
     if elements["drift"] and len(elements["drift"]) != n_st:
         raise ConfigError(f"FMU plant {path}: {len(elements['drift'])} drift values for {n_st} states")
 
