@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from callgrind_runs import count_child, counted as counted_runs      # (this folder: run as `python benchmarks/...`)
+import callgrind      # (this folder: run as `python benchmarks/...`)
 from options import options
 
 from cosim.config import scenario as sc
@@ -88,21 +88,19 @@ def _table(values: dict, unit: str) -> None:
         print(f"  {name:48s} {v:12,.3f} {unit}   x{v / first:.2f} of the paper step")
 
 
-def counted_child() -> None:
-    count_child([job(scen) for scen in scenarios().values()])
+def _jobs() -> dict:
+    return {name: job(scen) for name, scen in scenarios().items()}
 
 
 def counted() -> None:
-    names = list(scenarios())
-    for scen in scenarios().values():          # compile (into the cache) outside valgrind
-        job(scen)(10)
-    print("instructions per fused-loop step (callgrind, 3000 steps minus 1000, over 2000):")
-    _table(dict(zip(names, counted_runs(__file__, len(names)))), "instr")
+    counts = callgrind.count(__file__, _jobs())        # compiles outside valgrind, then counts in a child
+    print(f"instructions per fused-loop step (callgrind, {callgrind.LARGE} steps minus {callgrind.SMALL}):")
+    _table(counts, "instr")
 
 
 def main() -> None:
     if "--child" in sys.argv:       # the run under callgrind (counted)
-        counted_child()
+        callgrind.count_child(_jobs())
         return
     args = options(__doc__, reps=7, steps=20_000, callgrind=0)
     counted() if args.callgrind else timed(args.reps, args.steps)

@@ -10,7 +10,7 @@ call of ``run`` costs once (its set-up), so the figure is per call and the machi
 change it.  ``PYTHONHASHSEED=0`` in the child keeps the set-up's Python the same from run to run.
 
 The scripts run as ``python benchmarks/bench_*.py``, so this folder is on ``sys.path`` and they
-import it as ``import callgrind``.  Used by bench_kernels.py, bench_records.py and bench_rivals.py.
+import it as ``import callgrind``.  Used by bench_kernels.py, bench_records.py, bench_rivals.py and bench_step2.py.
 """
 
 from __future__ import annotations
