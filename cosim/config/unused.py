@@ -49,9 +49,9 @@ def unused_settings(scenario: Scenario, interface: str | None = None) -> list[tu
     changed = _changed(p, PlantConfig())
     out = []
     for key in changed:
-        if p.kind != "fmu" and key not in BUILTIN_PLANT_KEYS:
+        if p.kind not in ("fmu", "ssp") and key not in BUILTIN_PLANT_KEYS:
             out.append((key, f"plant.{key} is set but plant.kind is \"{p.kind}\": it applies to FMU plants only"))
-        elif p.kind == "fmu" and key in BUILTIN_ONLY_KEYS:
+        elif p.kind in ("fmu", "ssp") and key in BUILTIN_ONLY_KEYS:
             out.append((key, f"plant.{key} is set but applies to the built-in plant only (an FMU has its own dynamics)"))
         elif p.kind == "fmu" and key in SOLVER_KEYS and (interface or p.interface) == "cs":
             out.append((key, f"plant.{key} is set but the FMU runs as co-simulation, which integrates itself "

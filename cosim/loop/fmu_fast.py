@@ -13,8 +13,6 @@ and the compiled loop goes on from the next step.
 
 from __future__ import annotations
 
-from lbkan_fmu.protocol import order_of
-
 import logging
 import math
 import time
@@ -77,8 +75,6 @@ def fmu_unfit(plant, controller, reference, observers) -> tuple[str, bool]:
         return f"controller {type(inner).__name__} has no compiled step (kernel_arrays)", False
     if not hasattr(reference, "kernel_params"):
         return f"reference {type(reference).__name__} has no compiled form (kernel_params)", False
-    if order_of(inner) != 1:
-        return "a second-order controller (the compiled FMU loop runs order 1)", False
     why = plant.compiled_unfit()
     if why:
         return why, True

@@ -180,8 +180,6 @@ def fused_unfit(plant, controller, reference, observers) -> str:
         return f"controller {type(controller).__name__} has no compiled step (kernel_arrays)"
     if not hasattr(reference, "kernel_params"):
         return f"reference {type(reference).__name__} has no compiled form (kernel_params)"
-    if getattr(controller, "order", 1) != 1:
-        return "a second-order controller (the fused loop runs order 1)"
     if not (len(observers) == 1 and type(observers[0]) is Recorder):
         return "observers other than the one Recorder"
     if not observers[0].has_drift:
