@@ -31,6 +31,11 @@ def build_plant(cfg: sc.PlantConfig, t0: float = 0.0, log_file=None, source: str
 
         return LinearPlant(cfg.a, cfg.b, integrator=cfg.integrator, n_substeps=cfg.n_substeps, d_amp=d_amp,
                            d_freq=d_freq, disturbance=disturbance)
+    if cfg.kind == "arm":
+        from plants.arm import ArmPlant
+
+        return ArmPlant(cfg.arm.params(), integrator=cfg.integrator, n_substeps=cfg.n_substeps, d_amp=d_amp,
+                        d_freq=d_freq, disturbance=disturbance)
     from plants.fmu.archive import ArchiveLimits
     from plants.fmu.plant import FMUPlant, FMUPlantOptions
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from lbkan_fmu.actuation import MAP_DIAG, MAP_FULL
+from lbkan_fmu.constant import WithoutParams
 from lbkan_fmu.linear.form import LinearLaw, pack
 from lbkan_fmu.protocol import Sample
 
@@ -20,7 +21,7 @@ def _work_size(n: int, nz: int) -> int:
     return 3 * n + nz + n * (n + 1)        # lbkan_fmu.linear.kernels.work_size, without importing numba
 
 
-class LawController:
+class LawController(WithoutParams):
     """Steps a :class:`LinearLaw` (its docstring is the step); no adapted parameters.
 
     Parameters
@@ -39,7 +40,6 @@ class LawController:
     def __init__(self, law: LinearLaw):
         self.law = law
         self.name, self.n = law.name, int(law.n)
-        self.theta_norm = 0.0
         self.margins = None
         n, nz = law.n, law.nz
         self._z = law.z0.copy()
@@ -144,14 +144,10 @@ class LawController:
     def sample(self) -> Sample:
         return Sample.estimate_only(self.phi_hat)
 
-    def get_params(self) -> np.ndarray:
-        return np.empty(0)
-
-    def set_params(self, theta) -> None:
-        if np.shape(theta) != (0,):
-            from lbkan_fmu.errors import ConfigError
-
-            raise ConfigError(f"{self.name}: has no parameters; expected an empty array, got shape {np.shape(theta)}")
+    @property
+    def who(self) -> str:
+        """The name :class:`~lbkan_fmu.constant.WithoutParams` gives a non-empty ``set_params``."""
+        return self.name
 
     def kernel_arrays(self):
         """The arrays a compiled loop drives (:class:`lbkan_fmu.lyapunov.KernelState`, kind ``KIND_LINEAR``):
