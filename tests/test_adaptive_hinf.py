@@ -4,7 +4,6 @@ sampled-data loop."""
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 import warnings
 
@@ -133,11 +132,6 @@ def test_bad_hinf_input_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
                                                      "'lbkan-fmu[robust]'")
 
 
-HAS_LAW_CONTROLLER = importlib.util.find_spec("lbkan_fmu.linear.shell") is not None
-
-
-@pytest.mark.skipif(not HAS_LAW_CONTROLLER, reason="the LinearLaw controller (lbkan_fmu.linear.shell.LawController, "
-                                                   "h4's kernel) is not in this tree yet")
 def test_our_loop_equals_python_controls_sampled_data_loop():
     # The built-in linear plant (RK4, 10 substeps) through the run; python-control: the plant by
     # c2d(·, h, "zoh") in v (the input map u = B⁻¹ v makes its input matrix I), the controller in the

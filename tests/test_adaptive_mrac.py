@@ -195,10 +195,7 @@ def test_the_fused_loop_equals_the_generic_one():
 
     s = paper().replace(run__duration=3.0, run__steady_from=1.0)
     fused, rec_f, _, st = execute(s, 0)
-    if fused["loop"] != "fused":
-        pytest.skip(f"the fused loop does not take MRAC yet ({fused['loop_reason']}): h4 switches it to "
-                    f"control_step and the kernel_arrays() capability; fused_unfit says "
-                    f"{fused_unfit(st.plant, st.controller, st.reference, [rec_f])!r}")
+    assert fused["loop"] == "fused", fused_unfit(st.plant, st.controller, st.reference, [rec_f])
     generic, rec_g, _, _ = execute(s, 0, fast=False)
     for key in ("rms_e", "rms_f", "rms_em", "rms_em_ss", "theta_norm_final"):
         assert fused[key] == generic[key], key

@@ -16,9 +16,7 @@ def test_mrac_in_the_compiled_fmu_loop_is_the_generic_loop(fmu_dir, tmp_path, pl
     scen = _scenario(tmp_path, fmu_dir["four_state_fmi2"], "cs", plant=plant)
     scen = scen.replace(controller__kind=MRAC)
     compiled, generic = _both(scen)
-    if compiled[0]["loop"] != "fmu-compiled":
-        pytest.skip(f"the compiled FMU loop does not take MRAC in this tree ({compiled[0]['loop_reason']}): h4 "
-                    "switches it to control_step and the kernel_arrays() capability")
+    assert compiled[0]["loop"] == "fmu-compiled", compiled[0]["loop_reason"]
     assert generic[0]["loop"] == "generic" and compiled[3].status == "truncated"
     assert_same(compiled, generic)
     for key in ("rms_em", "rms_em_ss"):
