@@ -27,7 +27,7 @@ from cosim.config import scenario as sc
 from cosim.run.export_controller import export_controller
 from cosim.run.build import setup
 from cosim.run.runner import execute
-from fmus.export.ssp import X0_RESOURCE, write_ssp
+from fmus.export.ssp import X0_RESOURCE, LoopPlant, write_ssp
 
 DURATION, H = 20.0, 1e-3
 X, U = ["x1", "x2", "x3", "x4"], ["u1", "u2", "u3", "u4"]
@@ -155,7 +155,7 @@ def test_fmpy_ssp_runs_the_controller(loop):
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import read_ssv
 
-    ssp = write_ssp(loop["dir"] / "loop.ssp", loop["fmu"], loop["plant"], U, X, loop["x0"], DURATION)
+    ssp = write_ssp(loop["dir"] / "loop.ssp", loop["fmu"], LoopPlant(loop["plant"], U, X, loop["x0"]), DURATION)
     r = loop["ref"]
     inputs = {}
     for i in range(4):

@@ -169,7 +169,7 @@ def export_loop_ssp(scenario: sc.Scenario, plant_fmu: Path, out: Path, kind: str
     from cosim.run.export_controller import export_controller
     from fmus.export import reference_fmu
     from fmus.export.package_fmu import check_output, export_fmu
-    from fmus.export.ssp import write_ssp
+    from fmus.export.ssp import LoopPlant, write_ssp
 
     out = check_output(Path(out), ".ssp")
     plant_fmu = check_plant_file(plant_fmu).resolve()
@@ -203,9 +203,9 @@ def export_loop_ssp(scenario: sc.Scenario, plant_fmu: Path, out: Path, kind: str
         ref = export_fmu(reference, Path(tmp) / "reference.fmu", cc)
         partial = out.with_name(f".{out.name}.part")
         try:
-            write_ssp(partial, ctrl, plant_fmu, p.inputs, p.states, x0, scenario.run.duration, scenario.run.step,
-                      reference_fmu=ref, x0_names=p.x0_parameters or None, start_values=p.start_values,
-                      system=plant)
+            side = LoopPlant(plant_fmu, tuple(p.inputs), tuple(p.states), x0, tuple(p.x0_parameters) or None,
+                             p.start_values, plant)
+            write_ssp(partial, ctrl, side, scenario.run.duration, scenario.run.step, reference_fmu=ref)
             partial.replace(out)
         finally:
             partial.unlink(missing_ok=True)

@@ -157,22 +157,36 @@ def parameter_values(values: dict[str, float]) -> str:
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
-def write_ssp(out: Path, controller_fmu: Path, plant_fmu: Path, plant_inputs, plant_states, x0,
-              stop_time: float = 100.0, step: float = 1e-3, component_prefix: str = "plant.",
-              reference_fmu: Path | None = None, x0_names=None, start_values=None,
-              system: PlantSystem | None = None) -> Path:
-    """Write the ``.ssp`` ``out`` (returned).
+@dataclass(frozen=True)
+class LoopPlant:
+    """The plant side of the loop :func:`write_ssp` closes.
 
-    ``x0`` (n values, or ``None``: the plant keeps its own initial state)
-    goes to ``x0_names`` (default the plant's ``plant_states``: their start
-    values), ``start_values`` (a dict by plant variable name) are further
-    parameter values; the names in :data:`X0_RESOURCE` carry ``component_prefix``
-    (those of :data:`PARAMETERS_RESOURCE` do not).
-    ``reference_fmu``: the reference component (module docstring).  ``system``: the
-    plant is that :class:`PlantSystem` (``plant_fmu`` unused; every name is then
-    ``component.variable``, and the values go to each component's own
-    ``resources/plant/<component>.ssv``).
+    ``fmu`` the plant FMU (unused with ``system``); ``inputs``, ``states`` (n names each) the
+    variables the controller drives and measures; ``x0`` (n values, or ``None``: the plant keeps its
+    own initial state) goes to ``x0_names`` (default ``states``: their start values);
+    ``start_values`` (by plant variable name) are further parameter values; ``system``: the plant is
+    that :class:`PlantSystem` (every name is then ``component.variable``, and the values go to each
+    component's own ``resources/plant/<component>.ssv``).
     """
+
+    fmu: Path | None
+    inputs: tuple
+    states: tuple
+    x0: tuple | None
+    x0_names: tuple | None = None
+    start_values: dict | None = None
+    system: PlantSystem | None = None
+
+
+def write_ssp(out: Path, controller_fmu: Path, plant: LoopPlant, stop_time: float = 100.0, step: float = 1e-3,
+              component_prefix: str = "plant.", reference_fmu: Path | None = None) -> Path:
+    """Write the ``.ssp`` ``out`` (returned): ``controller_fmu`` closing the loop of ``plant``.
+
+    The names in :data:`X0_RESOURCE` carry ``component_prefix`` (those of
+    :data:`PARAMETERS_RESOURCE` do not).  ``reference_fmu``: the reference component (module docstring).
+    """
+    plant_fmu, plant_inputs, plant_states, x0 = plant.fmu, plant.inputs, plant.states, plant.x0
+    x0_names, start_values, system = plant.x0_names, plant.start_values, plant.system
     n = len(plant_states)
     x0_names = list(plant_states if x0_names is None else x0_names)
     if len(plant_inputs) != n or (x0 is not None and len(x0) != len(x0_names)):
