@@ -117,9 +117,9 @@ def test_a_run_the_disk_cannot_hold_is_refused_with_the_estimate(tmp_path, capsy
     usage = namedtuple("usage", "total used free")
     monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(2**40, 0, 50 * 2**30))
     code, _, err = run_cli(capsys, "run", "--duration", "5e6", "--out", tmp_path / "o")
-    # 5·10^9 steps, every 10th kept: 5·10^8 rows of 26 doubles (96.9 GiB), and a θ̂ snapshot
-    # (576 parameters, the node ranges) every 10 s: 5·10^5 of them, 2.2 GiB.
-    assert code == 2 and "would write about 99.1 GiB" in one_error(err) and "50.0 GiB free" in err
+    # 5·10^9 steps, every 10th kept: 5·10^8 rows of 30 doubles (the disturbance d among them, 111.8 GiB),
+    # and a θ̂ snapshot (576 parameters, the node ranges) every 10 s: 5·10^5 of them, 2.2 GiB.
+    assert code == 2 and "would write about 114.0 GiB" in one_error(err) and "50.0 GiB free" in err
     assert not (tmp_path / "o" / "summary.json").exists()
 
 

@@ -206,7 +206,7 @@ def build_parser(commands) -> argparse.ArgumentParser:
     exp.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default 2)")
     exp.add_argument("--ssp", metavar="PLANT", help="write the closed loop as an SSP instead: the controller, "
                      "the reference as a component and this plant (a .fmu, or a .ssp/.ssd system as a "
-                     "sub-system), wired as [plant] names it (FMI 2.0)")
+                     "sub-system), wired as [plant] names it (FMI 2.0; default: none, the controller FMU alone)")
     exp.add_argument("--out", metavar="FILE.fmu", help="(default: ./Controller.fmu, with --ssp ./loop.ssp)")
     exp.add_argument("--cc", help="C compiler command (default: $CC, else cc/gcc/clang)")
     info = _command(fsub, "info", commands.cmd_fmu_info)
