@@ -30,6 +30,9 @@ SHARED = {
                   "cosim.errors is lbkan_fmu.errors as cosim sees it (the same classes, + UsageError)"),
     "disturbance.py": ({"cosim/config/disturbance.py", "plants/disturbance.py"},
                        "the [disturbance] table, and the d(t) the plants evaluate at their stage times"),
+    "mechanical.py": ({"cosim/config/mechanical.py", "lbkan_fmu/mechanical.py"},
+                      "the mechanical (order-2) tables ([plant.arm], [controller.computed_torque], "
+                      "[controller.pd_ff]), and the controllers they configure"),
     "controller.py": ({"lbkan_fmu/controller.py", "lbkan_fmu/linear/controller.py"},
                       "the controller of each family in its own package: the Lyapunov-based one, the linear rivals"),
 }

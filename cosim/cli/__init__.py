@@ -294,13 +294,13 @@ def cmd_fmu_export(args) -> int:
 
         if args.fmi != 2:
             raise usage_error("--ssp writes FMI 2.0 components (what the SSP masters run): leave out --fmi 3")
-        path, spec = export_loop_ssp(scen, Path(args.ssp), Path(args.out or "loop.ssp"), args.controller,
-                                     args.seed, args.init, args.cc)
+        out = Path("loop.ssp" if args.out is None else args.out)      # "" stays "" (refused as a folder)
+        path, spec = export_loop_ssp(scen, Path(args.ssp), out, args.controller, args.seed, args.init, args.cc)
         print(f"{spec.controller} (θ̂(0) of {origin}, step {spec.step:g} s), the reference and plant "
               f"{Path(args.ssp).name} -> {path}  [SSP 1.0, FMI 2.0 co-simulation]")
         return EXIT_OK
-    path, spec = export_controller(scen, Path(args.out or "Controller.fmu"), args.controller, args.seed, args.init,
-                                   f"{args.fmi}.0", args.cc)
+    out = Path("Controller.fmu" if args.out is None else args.out)
+    path, spec = export_controller(scen, out, args.controller, args.seed, args.init, f"{args.fmi}.0", args.cc)
     print(f"{spec.controller} ({spec.network.num_params} parameters, θ̂(0) of {origin}, step {spec.step:g} s) "
           f"-> {path}  [FMI {spec.fmi_version} co-simulation, modelIdentifier {spec.name}]")
     return EXIT_OK
