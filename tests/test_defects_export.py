@@ -16,6 +16,7 @@ import pytest
 from fmus.export import ExportSpec, generate
 from lbkan_fmu.controller import LawGains
 from lbkan_fmu.networks.kan import KAN
+from tests.child_signals import sigint_default
 
 #: 16 edges of 6403 coefficients: 102 448 parameters, past the old blocks of 100 000 references.
 BIG = KAN((4, 4), grid_size=6400)
@@ -382,7 +383,7 @@ def test_a_signal_during_the_compile_kills_it_and_removes_the_temporaries(tmp_pa
     env = {**os.environ, "TMPDIR": str(private), "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "fmu", "export", str(scenario), "--out",
                              str(tmp_path / "K.fmu")], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=tmp_path)
+                            text=True, cwd=tmp_path, preexec_fn=sigint_default)
     try:
         deadline = time.monotonic() + 300
         while not _processes_mentioning(str(private), proc.pid):     # the compiler's argv names the folder

@@ -12,13 +12,14 @@ import numpy as np
 import pytest
 
 from cosim.storage.names import SUMMARY, TIMESERIES
+from tests.child_signals import sigint_default
 
 PARTS = ".parts"
 
 
 def start_run(out: Path, *args) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "--out", str(out), *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=sigint_default)
 
 
 def wait_until_running(proc, out: Path, timeout: float = 240.0) -> None:
@@ -92,7 +93,7 @@ def test_sigint_stops_init_search_at_its_next_block(tmp_path):
     out = tmp_path / "init.npz"
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "init-search", "--controller", "lbkan",
                              "--candidates", "100000", "--horizon", "2", "--workers", "1", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=sigint_default)
     time.sleep(8.0)                 # imports, the JIT cache, some blocks
     assert proc.poll() is None
     proc.send_signal(signal.SIGINT)

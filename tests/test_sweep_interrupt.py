@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from tests.child_signals import sigint_default
 
 #: 40 runs of 2 s each on one worker: a few seconds, long enough to be killed half-way.
 SWEEP = ["--set", "controller.lbkan.gamma=2,10", "--controllers", "lbkan,lbdnn", "--runs", "10",
@@ -19,7 +20,7 @@ TIMING = ("wall_s",)
 
 def start(out, *extra):
     return subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", *SWEEP, *extra, "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=sigint_default)
 
 
 def run(out, *extra):
