@@ -9,7 +9,7 @@ one Markdown table of the per-controller means over the runs, with the commands 
   ``fmus-build/`` beside the scenarios first when it is not there, ``python -m fmus``);
 * ``statespace``: the Reference FMU StateSpace (``scenarios/statespace.toml``), rebuilt with its two
   defects fixed into ``OUT/statespace-fmu`` (:mod:`fmus.statespace_fixed`) from ``--reference-fmus``
-  (default ``$LBKAN_FMU_DIR``, else ``../shared/fmus/reference-fmus`` beside the clone).
+  (default ``$LBKAN_FMU_DIR``; the folder holding ``fmi3/StateSpace.fmu`` of the Modelica Reference FMUs).
 
 Columns: rms_e; steady error (max |e_i| over t ≥ steady_from); overshoot (%, step references only);
 control effort ∫‖u‖² dt; rms_f (where the plant gives its drift).  A scenario whose folder in
@@ -54,6 +54,9 @@ def prepare(name: str, out: Path, reference_fmus: Path) -> list[str]:
 
         fixed = out / "statespace-fmu"
         if not (fixed / "fmi3" / "StateSpace.fmu").exists():
+            if reference_fmus is None:
+                raise SystemExit("rivals_table: the statespace scenario needs the Reference FMUs: give "
+                                 "--reference-fmus DIR or set LBKAN_FMU_DIR (DIR/fmi3/StateSpace.fmu)")
             build_fixed_statespace(reference_fmus / "fmi3" / "StateSpace.fmu", fixed)
         return ["--fmu-dir", str(fixed)]
     return []
@@ -79,7 +82,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "rivals")
     ap.add_argument("--reference-fmus", type=Path,
-                    default=Path(os.environ.get("LBKAN_FMU_DIR") or ROOT.parent / "shared" / "fmus" / "reference-fmus"))
+                    default=Path(os.environ["LBKAN_FMU_DIR"]) if os.environ.get("LBKAN_FMU_DIR") else None)
     ap.add_argument("--scenarios", default=",".join(SCENARIOS))
     ap.add_argument("--controllers", default=CONTROLLERS)
     args = ap.parse_args()
