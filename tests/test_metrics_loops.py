@@ -1,7 +1,8 @@
 """The per-step metrics (steady error, control effort, total variation of u, time in saturation) in every loop.
 
 Every loop accumulates them at every step with the one kernel
-``cosim.loop.observers.accumulate_step`` (interpreted by the Recorder of the generic loop): the
+``cosim.loop.record_kernels.accumulate_step``
+(the Recorder of the generic loop calls it compiled, in ``accumulate_sample``): the
 compiled FMU loop gives them bit for bit (its rows are the generic loop's bit for bit), the fused
 loop of the built-in plant to 1e-12 relative (its state agrees to that, as tests/test_fastpath.py
 says).  A run recorded at every step (``[run] record_every = 1``) gives the independent check:

@@ -28,14 +28,9 @@ import math
 import numpy as np
 
 from cosim.loop.record_kernels import (E2, E2_SS, F2, F2_SS, N_SS, THETA_MAX, TV, U2, U_LAST,  # noqa: F401
-                                      RecorderArrays, accumulate, accumulate_step, first_marks, record_common,
-                                      record_row)
+                                      RecorderArrays, accumulate_sample, first_marks, record_common, record_row)
 from cosim.loop.recording import RecordingPlan, record_sizes
-from lbkan_fmu.jit import interpreted
 from plants.disturbance import disturbance_at
-
-# The Recorder runs the loops' kernels interpreted: the generic loop loads no machine code for them.
-_accumulate, _accumulate_step = interpreted(accumulate), interpreted(accumulate_step)
 
 
 class Recorder:
@@ -148,10 +143,9 @@ class Recorder:
         else:
             f, f2 = None, math.nan
         tn = sample.theta_norm
-        _accumulate(self.acc, k, self.k_steady, e2, f2, tn)
         if self.u_map is not None:
             u = self.u_map(u)
-        _accumulate_step(self.acc, self.e_peak, self.u_var, k, self.k_steady, e, u)
+        accumulate_sample(self.acc, self.e_peak, self.u_var, k, self.k_steady, e2, f2, tn, e, u)
         if k % self.snapshot_every == 0 or k == self.n_steps - 1:
             s = k // self.snapshot_every - self.snap_base if k % self.snapshot_every == 0 else self.snap_t.size - 1
             self.snap_t[s] = t

@@ -10,7 +10,7 @@ from typing import NamedTuple
 import numpy as np
 
 from lbkan_fmu.filtered_error import ALPHA
-from lbkan_fmu.jit import inline_kernel
+from lbkan_fmu.jit import inline_kernel, kernel
 
 
 #: Slots of ``Recorder.acc``: sums of ‖e‖², ‖f−Φ̂‖², the same in the steady
@@ -63,6 +63,18 @@ def accumulate_step(acc, e_peak, u_var, k, k_steady, e, u):
     acc[U2] += s
 
 
+
+
+@kernel
+def accumulate_sample(acc, e_peak, u_var, k, k_steady, e2, f2, tn, e, u):
+    """:func:`accumulate` then :func:`accumulate_step`: the :class:`Recorder`'s sums of one sample.
+
+    Why compiled: the generic master's Recorder calls it every step, and one dispatch to machine
+    code costs a third of what interpreting the two kernels' per-channel loops does.  The same
+    kernels as the compiled loops inline, so the sums are the same doubles.
+    """
+    accumulate(acc, k, k_steady, e2, f2, tn)
+    accumulate_step(acc, e_peak, u_var, k, k_steady, e, u)
 
 
 @inline_kernel
