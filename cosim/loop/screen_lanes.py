@@ -1,0 +1,134 @@
+"""The search's *screening* block loop: the exact block loop with the plant's drift in vectorised math.
+
+:func:`cosim.loop.search_lanes.block_costs` evaluates the four-state plant's
+drift (:func:`plants.four_state.drift`) one lane at a time, seven glibc calls
+per evaluation, five evaluations per candidate-step (the cost's and RK4's
+three later stages) — kept so for each lane to give the reference loop's
+number.  :func:`screen_block_costs` is the same loop (the same network
+kernels, reference, cost, divergence test and integrator, in the same
+order) with the drift computed for all lanes at once by
+:mod:`lbkan_fmu.screen_math`'s polynomials, a loop LLVM vectorises.  Its
+``J`` is a *screening* cost: within a relative ``δ`` of the exact one
+(:data:`cosim.studies.screening.DELTA`), not equal to it; the search
+re-scores its best candidates with the exact loop.
+
+Why the integrator is written here again: :mod:`plants.four_state` binds its
+drift into its RK4 stage (a free variable numba inlines); this module gives
+:func:`plants.rk4.rk4_stepper` the screening drift instead, with the
+plant's slope ``k = (f + u) + d(t)`` in the plant's order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.loop.search_lanes import (BLOCK_ARRAYS, add_costs, block_control, block_result, block_start,
+                                     loop_kernel, park_diverged)
+from lbkan_fmu import screen_math as sm
+from lbkan_fmu.jit import inline_kernel, step_kernel
+from plants.builtin import EULER
+from plants.disturbance import PAPER, disturbance_into
+from plants.four_state import scratch
+from plants.rk4 import euler_update, rk4_stepper
+
+
+@inline_kernel
+def screen_drift_flat(x, f, C):
+    """``f = f(x)`` of the paper plant for every lane, ``x``, ``f`` flat views of (4, C) arrays
+    (element ``i·C + c``): :func:`plants.four_state.drift`'s formulas with :mod:`lbkan_fmu.screen_math`'s
+    functions, one loop over the lanes (SIMD)."""
+    pi = np.pi
+    for c in range(C):
+        x0, x1, x2, x3 = x[c], x[C + c], x[2 * C + c], x[3 * C + c]
+        f[c] = 4.0 * sm.tanh(x0 + sm.sin(pi * x1))
+        f[C + c] = 5.0 * sm.exp(-(x1 * x1 + x2 * x2)) - 2.0
+        f[2 * C + c] = 3.0 * sm.sin(pi * (x0 + x3)) + 2.0 * sm.cos(pi * (x2 + x1))
+        f[3 * C + c] = 4.0 / (1.0 + sm.exp(-(x0 - x1))) + sm.sin(2.0 * x3) - 2.0
+
+
+@inline_kernel
+def screen_drift_lanes(x, f):
+    """``f[:, c] ≈ f(x[:, c])`` for every lane (``x``, ``f`` C-contiguous (4, C)), :func:`screen_drift_flat`."""
+    screen_drift_flat(x.reshape(-1), f.reshape(-1), x.shape[1])
+
+
+@inline_kernel
+def _stage_slope(ctx, j, t, xs, k):
+    """RK4's slope ``k = (f(xs) + u) + d(t)`` per lane, the drift screened; ``ctx = (u, C, pp, pt)``.
+    ``d`` at ``t + h/2`` is computed for ``k2`` and kept in ``pt[2]`` for ``k3``, as the plant does."""
+    u, C, pp, pt = ctx
+    screen_drift_flat(xs, k, C)
+    if pp.dist.kind == PAPER:
+        if j != 2:
+            pt[2, 0] = pp.d_amp * np.cos(pp.d_freq * t)
+        d = pt[2, 0]
+        for i in range(k.shape[0]):
+            k[i] = k[i] + u[i] + d
+    else:
+        if j != 2:
+            disturbance_into(pp.dist, t, pt[2])
+        for i in range(k.shape[0]):
+            k[i] = k[i] + u[i] + pt[2, i // C]
+    return 0
+
+
+_rk4_step = rk4_stepper(_stage_slope)
+
+
+@inline_kernel
+def _advance_flat(t, h, x, u, f, C, pp, work, pt):
+    """:func:`plants.four_state.advance_lanes` on flat views with the screening drift (``f`` = its ``f(x)``)."""
+    hs = h / pp.n_sub
+    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
+    for s in range(pp.n_sub):
+        ts = t + s * hs
+        if s > 0:
+            screen_drift_flat(x, f, C)
+        if pp.dist.kind == PAPER:
+            d = pp.d_amp * np.cos(pp.d_freq * ts)
+            for i in range(k1.shape[0]):
+                k1[i] = f[i] + u[i] + d
+        else:
+            disturbance_into(pp.dist, ts, pt[2])
+            for i in range(k1.shape[0]):
+                k1[i] = f[i] + u[i] + pt[2, i // C]
+        if pp.integrator == EULER:
+            euler_update(x, hs, k1)
+        else:
+            _rk4_step((u, C, pp, pt), ts, hs, x, xs, k1, k2, k3, k4)
+
+
+@inline_kernel
+def _screen_tail(t, loop, lanes, thT, state, vec, work, pt):
+    """:func:`cosim.loop.search_lanes` block tail (cost, plant, divergence) with the screening drift."""
+    x, _, u, phi, f, acc, alive = lanes
+    C = x.shape[1]
+    screen_drift_lanes(x, f)
+    add_costs(f, phi, u, acc, alive)
+    _advance_flat(t, loop.h, x.reshape(-1), u.reshape(-1), f.reshape(-1), C, loop.plant, work, pt)
+    park_diverged(x, thT, state, vec, alive)
+
+
+@step_kernel
+def _screen_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt):
+    """The steps of :func:`screen_block_costs` (no reference counts, as the exact block's)."""
+    x, e, u, phi, f, acc, alive = lanes
+    for k in range(loop.n_steps):
+        t = block_control(k, loop, thT, nb, state, x, xd, xd_dot, e, u, phi)
+        _screen_tail(t, loop, lanes, thT, state, nb.vec, work, pt)
+
+
+@loop_kernel
+def screen_block_costs(thT, loop, nb):
+    """Screening ``J`` (C,) of a block: :func:`cosim.loop.search_lanes.block_costs` with the drift in
+    vectorised math (module docstring); ``thT`` (p, C) advanced in place; ``inf`` where it diverged."""
+    lanes, (xd, xd_dot), state = block_start(loop, thT.shape[1], loop.state_size)
+    work, pt = scratch(thT.shape[1])
+    _screen_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt)
+    return block_result(lanes, loop.h)
+
+
+def screen_costs_of_block(thT, loop):
+    """Screening ``J`` (C,) of the candidates ``thT`` (p, C) on ``loop`` (:class:`~cosim.loop.search_lanes.SearchLoop`),
+    the network's block arrays made here (the GIL released while the block runs)."""
+    return screen_block_costs(thT, loop, BLOCK_ARRAYS[loop.kind](loop.ip, thT.shape[1]))
