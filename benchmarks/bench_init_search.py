@@ -17,11 +17,18 @@ Prints, after a warm-up that compiles the kernels or loads them from the JIT cac
   searches plus ``compare`` of 20 runs × 3 networks × 100 s estimated from
   the searches just measured and the fused step).
 
+With ``--screen R`` instead: screened against ``--exact`` searches (:mod:`cosim.studies.screening`) of
+each network and each of ``--seeds``, alternated ``R`` times (exact first, then screened, in each
+round): the median walls and their ratio (the issue's targets: 0.65 for Lb-KAN, 0.75 for Lb-DNN and
+Lb-LSTM), the observed ``δ = max |J_screen / J_exact − 1|`` over the candidates (both finite; and
+whether the two diverge together), whether the winner and its ``J`` are the exact search's bit for
+bit, and the calibration (``sum(range(10**7))``, ms) before and after.
+
 Per-candidate-step figures compare across sittings; wall times of one
 sitting do not on a shared machine (say how busy it was: ``uptime``).
 
 Usage: ``python benchmarks/bench_init_search.py [--reps 5] [--workers 2] [--candidates 1000] [--horizon 60]
-[--block 64] [--short 2] [--kinds lbkan,lbdnn,lblstm] [--no-reproduce]``
+[--block 64] [--short 2] [--kinds lbkan,lbdnn,lblstm] [--no-reproduce] [--screen 0] [--seeds 1000000]``
 """
 
 from __future__ import annotations
@@ -75,6 +82,49 @@ def reproduce_wall(workers: int) -> float:
         return time.perf_counter() - start
 
 
+def calibration() -> float:
+    """ms of ``sum(range(10**7))``, best of 3 (about 120 on a quiet machine)."""
+    times = []
+    for _ in range(3):
+        start = time.perf_counter()
+        sum(range(10**7))
+        times.append(time.perf_counter() - start)
+    return min(times) * 1e3
+
+
+def screen_against_exact(scen, kinds, seeds, rounds: int, candidates: int, horizon: float, workers: int) -> None:
+    """Print screened and exact searches side by side (module docstring, ``--screen``)."""
+    from cosim.studies.screening import DELTA
+
+    print(f"screened vs --exact, {candidates} x {horizon:g} s, {workers} workers, {rounds} alternated rounds; "
+          f"calibration {calibration():.0f} ms, load average {os.getloadavg()[0]:.2f}")
+    for kind in kinds:
+        walls = {True: [], False: []}
+        deltas = []
+        for seed in seeds:
+            for _ in range(rounds if seed == seeds[0] else 1):      # the timed rounds: the first seed's
+                res = {}
+                for exact in (True, False):
+                    start = time.perf_counter()
+                    res[exact] = search(scen, kind, candidates, horizon, seed, workers=workers, exact=exact)
+                    if seed == seeds[0]:
+                        walls[exact].append(time.perf_counter() - start)
+            e, s = res[True], res[False]
+            both = np.isfinite(e.costs) & np.isfinite(s.costs)
+            delta = float(np.max(np.abs(s.costs[both] / e.costs[both] - 1.0))) if both.any() else 0.0
+            deltas.append(delta)
+            same = e.index == s.index and e.cost == s.cost and np.array_equal(e.costs[s.verified], s.verified_costs)
+            print(f"  {kind:7s} seed {seed}: δ observed {delta:.3g} (stated {DELTA:g}); diverged together "
+                  f"{bool(np.array_equal(np.isinf(e.costs), np.isinf(s.costs)))}; winner {s.index} J {s.cost!r} "
+                  f"{'= the exact search' if same else f'!= exact {e.index} J {e.cost!r}'}; "
+                  f"{s.verified.size} re-scored")
+        me, ms = statistics.median(walls[True]), statistics.median(walls[False])
+        print(f"  {kind:7s} seed {seeds[0]}: exact {me:.1f} s, screened {ms:.1f} s (medians of "
+              f"{', '.join(f'{v:.1f}' for v in walls[True])} / {', '.join(f'{v:.1f}' for v in walls[False])}): "
+              f"ratio {ms / me:.3f}; δ max over the seeds {max(deltas):.3g}; load average {os.getloadavg()[0]:.2f}")
+    print(f"calibration after: {calibration():.0f} ms")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=5, help="timings of the one-thread figures")
@@ -85,11 +135,19 @@ def main() -> None:
     ap.add_argument("--short", type=float, default=2.0, help="horizon (s) of the one-thread figures")
     ap.add_argument("--kinds", default=",".join(KINDS))
     ap.add_argument("--no-reproduce", action="store_true", help="estimate reproduce instead of running it")
+    ap.add_argument("--screen", type=int, default=0, metavar="R",
+                    help="screened vs --exact searches, R alternated rounds (module docstring)")
+    ap.add_argument("--seeds", default=str(SEED), help="search seeds of --screen (comma-separated)")
     args = ap.parse_args()
     kinds = [k for k in args.kinds.split(",") if k]
     scen = sc.Scenario()
     for kind in kinds:                                      # compile or load the JIT cache
         search(scen, kind, 2, 0.01)
+        search(scen, kind, 2, 0.01, exact=True)
+    if args.screen:
+        seeds = [int(v) for v in args.seeds.split(",")]
+        screen_against_exact(scen, kinds, seeds, args.screen, args.candidates, args.horizon, args.workers)
+        return
     print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the start; "
           f"workers {args.workers}")
     print(f"one thread, {args.block} candidates x {args.short:g} s, {args.reps} alternating timings "

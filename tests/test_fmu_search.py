@@ -34,7 +34,7 @@ def test_the_paper_fmu_gives_the_builtin_plants_costs(fmu_dir, tmp_path):
     # costs agree (to 1e-9 relative: the C and the numba arithmetic are not asked to be the same).
     scen = _fmu_scenario(tmp_path, fmu_dir["four_state_fmi2"])
     fmu = search(scen, "lbkan", 8, 1.0, workers=2)
-    builtin = search(sc.Scenario(), "lbkan", 8, 1.0, workers=1)
+    builtin = search(sc.Scenario(), "lbkan", 8, 1.0, workers=1, exact=True)
     assert np.all(np.isfinite(fmu.costs))
     np.testing.assert_allclose(fmu.costs, builtin.costs, rtol=1e-9, atol=0)
     assert fmu.index == builtin.index and np.array_equal(fmu.theta0, builtin.theta0)
@@ -60,7 +60,7 @@ def test_blocks_give_each_candidate_its_one_at_a_time_cost(fmu_dir, tmp_path, fm
     one = _one_at_a_time(scen, draw_candidates(scen, "lbkan", 12, SEED), 0.5)
     blocks = search(scen, "lbkan", 12, 0.5, workers=1, block=5)
     assert np.all(np.isfinite(one)) and np.array_equal(blocks.costs, one)
-    assert np.array_equal(blocks.costs, search(sc.Scenario(), "lbkan", 12, 0.5, workers=1, block=5).costs)
+    assert np.array_equal(blocks.costs, search(sc.Scenario(), "lbkan", 12, 0.5, workers=1, block=5, exact=True).costs)
     if fmu == "four_state_fmi2":       # workers and block size change nothing
         assert np.array_equal(search(scen, "lbkan", 12, 0.5, workers=2, block=4).costs, one)
 

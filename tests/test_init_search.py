@@ -90,7 +90,7 @@ def test_diverged_candidates_cost_inf():
 def test_best_candidate_has_lowest_cost():
     scen = sc.Scenario()
     seen = []
-    r = search(scen, "lbkan", 12, 0.5, progress=lambda done, total: seen.append((done, total)), block=8)
+    r = search(scen, "lbkan", 12, 0.5, progress=lambda done, total: seen.append((done, total)), block=8, exact=True)
     assert r.cost == r.costs.min() and r.index == int(np.argmin(r.costs))
     assert np.array_equal(r.theta0, draw_candidates(scen, "lbkan", 12, SEED)[r.index])
     assert seen[-1] == (12, 12)

@@ -250,7 +250,8 @@ def cmd_init_search(args) -> int:
     try:
         with stop.handling():       # SIGINT/SIGTERM: no new block starts, nothing is written, exit 130
             result = search(scen, args.controller, args.candidates, args.horizon, seed,
-                            args.workers or os.cpu_count() or 1, _progress_bar(f"{args.controller} candidates"))
+                            args.workers or os.cpu_count() or 1, _progress_bar(f"{args.controller} candidates"),
+                            exact=args.exact, verify=args.verify)
     except SearchInterrupted as exc:
         print(f"lbkan-fmu: interrupted: {exc}", file=sys.stderr)
         return stop.EXIT_INTERRUPTED

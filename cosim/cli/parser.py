@@ -169,6 +169,11 @@ def build_parser(commands) -> argparse.ArgumentParser:
     ins.add_argument("--controller", required=True, choices=registry.networks())
     _search_arguments(ins)
     ins.add_argument("--seed", type=_nonneg_int, help="search seed (default 1000000, never an evaluation seed)")
+    ins.add_argument("--exact", action="store_true",
+                     help="score every candidate with the exact loop (default: the built-in plant's search screens "
+                          "with vectorised math and re-scores the best exactly)")
+    ins.add_argument("--verify", type=_positive_int, default=16, metavar="K",
+                     help="after screening, re-score at least the K best exactly (default 16)")
     _outputs(ins, "FILE.npz", "output file (default: results/init-<controller>.npz)")
 
     rep = _command(sub, "reproduce", commands.cmd_reproduce, scenario=True)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import os
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +34,10 @@ class SearchResult:
     ``scenario_hash`` and ``scenario_toml`` of the normalised scenario
     (:func:`cosim.studies.init_search.normalised`); ``search_seed``,
     ``candidates``, ``horizon`` (s); ``wall_s`` the search's wall time;
-    ``init_range`` ``(init_low, init_high)``; ``step`` the control step (s).
+    ``init_range`` ``(init_low, init_high)``; ``step`` the control step (s);
+    ``screened``: ``costs`` are screening ``J`` (:mod:`cosim.studies.screening`), the candidates
+    ``verified`` (K,) re-scored by the exact loop with exact ``J`` ``verified_costs`` (K,), ``cost``
+    the winner's exact ``J``; not ``screened``: every ``J`` exact, ``verified`` empty.
     """
 
     theta0: np.ndarray
@@ -51,6 +54,9 @@ class SearchResult:
     init_range: tuple[float, float] = (-0.1, 0.1)
     step: float = 0.001
     scenario_toml: str = ""
+    screened: bool = False
+    verified: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    verified_costs: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def num_params(self) -> int:
@@ -65,7 +71,10 @@ def save_init(path, result: SearchResult) -> None:
     ``kind``, ``architecture`` (JSON), ``theta0`` (p,),
     ``costs`` (C,), ``best_index``, ``best_cost``, ``scenario_hash``,
     ``scenario_toml``, ``search_seed``, ``candidates``, ``horizon``, ``step``,
-    ``init_range`` (2,), ``wall_s``.  The name is used as given (no ``.npz`` added).
+    ``init_range`` (2,), ``wall_s``; ``costs_kind`` (``"screening"`` or ``"exact"``: what ``costs`` are),
+    ``verified_index`` (K,), ``verified_costs`` (K,) (the candidates re-scored exactly after screening;
+    empty for an exact search; a file without these three is an exact search's).  The name is used as
+    given (no ``.npz`` added).
     """
     path = Path(path)
     entries = {
@@ -76,7 +85,9 @@ def save_init(path, result: SearchResult) -> None:
         "scenario_toml": np.str_(result.scenario_toml), "search_seed": np.int64(result.search_seed),
         "candidates": np.int64(result.candidates), "horizon": np.float64(result.horizon),
         "step": np.float64(result.step), "init_range": np.asarray(result.init_range, float),
-        "wall_s": np.float64(result.wall_s)}
+        "wall_s": np.float64(result.wall_s), "costs_kind": np.str_("screening" if result.screened else "exact"),
+        "verified_index": np.asarray(result.verified, np.int64),
+        "verified_costs": np.asarray(result.verified_costs, float)}
     part = path.with_name(path.name + ".part")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -119,9 +130,14 @@ def read_init(path) -> SearchResult:
             search_seed=int(data["search_seed"]), candidates=int(data["candidates"]),
             horizon=float(data["horizon"]), wall_s=float(data["wall_s"]),
             init_range=tuple(float(v) for v in data["init_range"]), step=float(data["step"]),
-            scenario_toml=str(data["scenario_toml"]))
+            scenario_toml=str(data["scenario_toml"]), screened=_text(data.get("costs_kind")) == "screening",
+            verified=np.asarray(data.get("verified_index", np.zeros(0)), dtype=np.int64),
+            verified_costs=np.asarray(data.get("verified_costs", np.zeros(0)), dtype=float))
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(f"{path}: damaged initialisation file ({exc.__class__.__name__}: {exc})") from None
+    if "costs_kind" in data and _text(data["costs_kind"]) not in ("screening", "exact"):
+        raise ConfigError(f"{path}: damaged initialisation file (costs_kind {data['costs_kind']!r}, expected "
+                          f"'screening' or 'exact')")
     if not isinstance(result.architecture, dict):
         raise ConfigError(f"{path}: damaged initialisation file (architecture is JSON "
                           f"{type(result.architecture).__name__}, expected an object)")

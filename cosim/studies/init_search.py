@@ -46,6 +46,7 @@ from cosim.loop.search_lanes import BLOCK_COSTS, SearchLoop
 from cosim.storage.init_files import SearchResult
 from cosim.run.build import architecture, build_network
 from cosim.studies.actuated_search import actuated, actuated_costs
+from cosim.studies.screening import DEFAULT_VERIFY, DELTA, screened_costs
 from lbkan_fmu import registry
 
 _log = logging.getLogger(__name__)
@@ -140,17 +141,19 @@ class SearchInterrupted(RunError):
     """A search stopped by SIGINT/SIGTERM before all candidates were scored."""
 
 
-def evaluate(problem: dict, thetas: np.ndarray, workers: int = 1, progress=None, block: int | None = None):
+def evaluate(problem: dict, thetas: np.ndarray, workers: int = 1, progress=None, block: int | None = None,
+             costs=None):
     """``J`` (C,) of every row of ``thetas`` (C, p) on ``problem`` (:func:`search_problem`).
 
     Blocks of ``block`` candidates (default :func:`block_size`; the last
     block is padded with copies of its first row) through the network's block
-    loop (:data:`cosim.loop.search_lanes.BLOCK_COSTS`: every network has one).
+    loop (:data:`cosim.loop.search_lanes.BLOCK_COSTS`: every network has one),
+    or ``costs(thT, problem)`` when given (the screening loop, :mod:`cosim.studies.screening`).
     ``progress(done, total)`` is called in this thread after each task.
     """
     C = thetas.shape[0]
     size = block or block_size(C, max(1, workers))
-    block_costs = BLOCK_COSTS[problem.kind]
+    block_costs = costs or BLOCK_COSTS[problem.kind]
 
     def task(lo):
         rows = thetas[lo:lo + size]
@@ -181,7 +184,7 @@ def evaluate(problem: dict, thetas: np.ndarray, workers: int = 1, progress=None,
 
 def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: float = 60.0,
            search_seed: int = DEFAULT_SEARCH_SEED, workers: int | None = 1, progress=None, *, eval_seeds=None,
-           block: int | None = None) -> SearchResult:
+           block: int | None = None, exact: bool = False, verify: int = DEFAULT_VERIFY) -> SearchResult:
     """Score ``candidates`` random ``θ̂(0)`` of controller ``kind`` on the search scenario; keep the best.
 
     Parameters
@@ -206,11 +209,18 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
         The seeds the initialisation will be evaluated on; ``search_seed`` must not be one.
     block : int, optional
         Candidates per compiled block (the result does not depend on it).
+    exact : bool
+        Score every candidate with the exact loop (the search before screening, bit for bit).  Otherwise
+        the built-in plant's blocks screen and the exact loop decides (:mod:`cosim.studies.screening`);
+        an FMU plant's or an actuated plant's search is always exact.
+    verify : int
+        Candidates re-scored exactly at least, after screening (``init-search --verify``).
 
     Returns
     -------
     SearchResult
-        The first candidate of least ``J`` (ties: lowest index).
+        The first candidate of least exact ``J`` (ties: lowest index); after screening ``costs`` holds
+        the screening ``J`` (``screened``) and ``verified``, ``verified_costs`` the exact ones.
     """
     start = time.perf_counter()
     if kind not in KINDS:
@@ -226,6 +236,8 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
                           f"got {horizon!r}")
     if block is not None and int(block) < 1:
         raise ConfigError(f"init-search: block must be >= 1, got {block!r}")
+    if isinstance(verify, bool) or int(verify) != verify or verify < 1:
+        raise ConfigError(f"init-search: verify must be an integer >= 1, got {verify!r}")
     search_seed = check_search_seed(search_seed, eval_seeds)
     fmu = scenario.plant.kind == "fmu"     # one FMU per worker process: cosim.studies.fmu_search
     # The built-in plant with an input map or limits: the generic loop per candidate, the limits honoured.
@@ -245,23 +257,35 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
                      "the generic loop (tens of µs a step, far slower than the blocks, which apply none)",
                      scenario.source)
         costs = actuated_costs(without_init(scenario), kind, thetas, float(horizon), search_seed, workers, progress)
-    else:
+    elif exact:
         costs = evaluate(problem, thetas, workers, progress, block and int(block))
+    else:
+        costs, verified, verified_costs = screened_costs(evaluate, problem, thetas, workers, progress,
+                                                         block and int(block), int(verify))
+    screened = not (fmu or limited or exact)
     if stop.requested():
         done = int(np.count_nonzero(~np.isnan(costs)))
         raise SearchInterrupted(f"init-search: stopped by {stop.signal_name()} after {done} of {candidates} "
                                 f"candidates; no initialisation file written (the best of a part of the draw "
                                 f"is not the search's result)")
-    if not np.isfinite(costs).any():
-        raise RunError(f"init-search: all {candidates} {kind} candidates diverged on search seed {search_seed}")
-    best = int(np.argmin(costs))
+    decided = verified_costs if screened else costs
+    if not np.isfinite(decided).any():
+        raise RunError(f"init-search: all {candidates if not screened else len(decided)} {kind} candidates "
+                       f"{'re-scored exactly ' if screened else ''}diverged on search seed {search_seed}")
+    best = int(np.argmin(decided))
+    cost = float(decided[best])
+    if screened:
+        best = int(verified[best])
+    else:
+        verified, verified_costs = np.zeros(0, dtype=np.int64), np.zeros(0)
     c = scenario.controller
     return SearchResult(
-        theta0=thetas[best].copy(), cost=float(costs[best]), index=best, costs=costs, kind=kind,
+        theta0=thetas[best].copy(), cost=cost, index=best, costs=costs, kind=kind,
         architecture=architecture(scenario, kind), scenario_hash=scenario_hash(scenario),
         search_seed=search_seed, candidates=int(candidates), horizon=float(horizon),
         wall_s=time.perf_counter() - start, init_range=(c.init_low, c.init_high), step=float(scenario.run.step),
-        scenario_toml=sc.dumps(normalised(scenario)))
+        scenario_toml=sc.dumps(normalised(scenario)), screened=screened, verified=verified,
+        verified_costs=verified_costs)
 
 
 def format_summary(result: SearchResult) -> str:
@@ -271,10 +295,15 @@ def format_summary(result: SearchResult) -> str:
     lo, hi = result.init_range
     steps = result.candidates * max(1, round(result.horizon / result.step))
     diverged = f"; {costs.size - ok.size} diverged" if ok.size < costs.size else ""
-    return "\n".join([
+    label = "J screen" if result.screened else "J       "
+    lines = [
         f"{result.kind} init-search: {result.candidates} candidates θ̂(0) ~ U({lo:g}, {hi:g})^{result.num_params}, "
         f"J = ∫_0^{result.horizon:g} ‖f(x) − Φ̂‖² dt, search seed {result.search_seed}",
         f"  best      candidate {result.index}: J = {result.cost:.6g} "
         f"(rms_f {np.sqrt(result.cost / result.horizon):.4f})",
-        f"  J         min {ok.min():.6g}, median {np.median(ok):.6g}, max {ok.max():.6g}{diverged}",
-        f"  speed     {result.wall_s:.1f} s ({result.wall_s / steps * 1e6:.3f} µs per candidate-step)"])
+        f"  {label}  min {ok.min():.6g}, median {np.median(ok):.6g}, max {ok.max():.6g}{diverged}"]
+    if result.screened:
+        lines.append(f"  exact     {result.verified.size} candidates re-scored by the exact loop (screening J within "
+                     f"a relative {DELTA:g} of it); the best exact J wins")
+    lines.append(f"  speed     {result.wall_s:.1f} s ({result.wall_s / steps * 1e6:.3f} µs per candidate-step)")
+    return "\n".join(lines)
