@@ -70,6 +70,7 @@ nav:
       - design/index.md
       - Architecture and layering: design/architecture.md
       - The loops: design/loops.md
+      - "The search: screen, then decide exactly": design/search-screening.md
       - Adding a controller or a plant: design/extending.md
       - Choices where the spec is silent: design/choices.md
   - Speed:
