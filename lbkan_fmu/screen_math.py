@@ -108,25 +108,6 @@ def _round_shift(y):
 
 
 @inline_kernel
-def _exp_poly(r):
-    """``e^r`` for |r| ≤ ln 2 / 2: Taylor to degree 13, Horner."""
-    p = 1.0 / 6227020800.0
-    p = p * r + 1.0 / 479001600.0
-    p = p * r + 1.0 / 39916800.0
-    p = p * r + 1.0 / 3628800.0
-    p = p * r + 1.0 / 362880.0
-    p = p * r + 1.0 / 40320.0
-    p = p * r + 1.0 / 5040.0
-    p = p * r + 1.0 / 720.0
-    p = p * r + 1.0 / 120.0
-    p = p * r + 1.0 / 24.0
-    p = p * r + 1.0 / 6.0
-    p = p * r + 0.5
-    p = p * r + 1.0
-    return p * r + 1.0
-
-
-@inline_kernel
 def _expm1_poly(r):
     """``e^r − 1`` for |r| ≤ ln 2 / 2: Taylor to degree 13, Horner (no cancellation)."""
     p = 1.0 / 6227020800.0
@@ -143,6 +124,12 @@ def _expm1_poly(r):
     p = p * r + 0.5
     p = p * r + 1.0
     return p * r
+
+
+@inline_kernel
+def _exp_poly(r):
+    """``e^r`` for |r| ≤ ln 2 / 2: :func:`_expm1_poly` ``+ 1`` (Taylor to degree 13, Horner's last step)."""
+    return _expm1_poly(r) + 1.0
 
 
 @inline_kernel
