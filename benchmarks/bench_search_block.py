@@ -22,6 +22,10 @@ prints the sum of its J, so that trees can be held to the same doubles:
   after another through ``cosim.studies.init_search.evaluate``: the process's CPU time per
   candidate-step over all of them, median of ``--reps``.  One block is not a sample of the
   search (the draw's blocks differ by several per cent), this is;
+* with ``--screen KIND`` (``lbkan``, ``lbdnn``, ``lblstm``) the thread's CPU time of that network's
+  block and of the same block through the screening loop (:mod:`cosim.loop.screen_lanes`),
+  alternated ``--reps`` times in one process: both medians, their ratio, and the largest relative
+  difference of the two J of a lane (a figure the machine's load hardly moves: one thread each);
 * with ``--perf 1`` where the block's time goes: ``perf record -e cpu-clock``
   around a run compiled afresh (into a temporary cache, so that numba's
   library can list its functions), each sample in compiled code given to
@@ -34,7 +38,7 @@ search had other module names): run this file from there,
 ``cd /tmp/old && PYTHONPATH=/tmp/old python /path/to/benchmarks/bench_search_block.py --callgrind 1``.
 
 Usage: ``python benchmarks/bench_search_block.py [--candidates 32] [--horizon 30] [--reps 3] [--callgrind 0] [--perf 0]``
-``[--same 0] [--all 0]``
+``[--same 0] [--all 0] [--screen KIND]``
 """
 
 from __future__ import annotations
@@ -109,6 +113,8 @@ def child(candidates: int, horizon: float, mode: str) -> None:
         J = run(thT)
         return (time.thread_time() - start) / (candidates * n_steps) * 1e6, J
 
+    if mode.startswith("screen:"):
+        return screen_block(candidates, horizon, *mode.split(":")[1:])
     if mode.startswith("all:"):
         return whole_search(candidates, horizon, *map(int, mode[4:].split(":")))
     reps, same = (int(mode[5:]), True) if mode.startswith("same:") else (int(mode), False)
@@ -141,16 +147,52 @@ def whole_search(block: int, horizon: float, n: int, reps: int) -> None:
     print(f"J_sum {float(J.sum())!r} us {statistics.median(us)!r} min {min(us)!r}")
 
 
+def screen_block(candidates: int, horizon: float, reps: str, kind: str) -> None:
+    """``--screen KIND``: one block exact and screened, alternated; prints ``us``, ``screen``, ``delta``."""
+    import numpy as np
+
+    from cosim.config import scenario as sc
+    from cosim.loop.screen_lanes import screen_costs_of_block
+    from cosim.loop.search_lanes import costs_of_block
+    from cosim.studies.init_search import draw_candidates, search_problem
+
+    scen = sc.Scenario()
+    loop = search_problem(scen, kind, horizon, SEED)
+    thetas = draw_candidates(scen, kind, candidates, SEED)
+    times = {costs_of_block: [], screen_costs_of_block: []}
+    J = {}
+    for fn in times:                                    # load the compiled code
+        fn(np.ascontiguousarray(thetas.T), loop._replace(n_steps=10))
+    for _ in range(int(reps)):
+        for fn in times:
+            thT = np.ascontiguousarray(thetas.T)
+            start = time.thread_time()
+            J[fn] = fn(thT, loop)
+            times[fn].append((time.thread_time() - start) / (candidates * loop.n_steps) * 1e6)
+    e, sj = J[costs_of_block], J[screen_costs_of_block]
+    ok = np.isfinite(e) & np.isfinite(sj)
+    print(f"us {statistics.median(times[costs_of_block])!r} screen {statistics.median(times[screen_costs_of_block])!r} "
+          f"delta {float(np.max(np.abs(sj[ok] / e[ok] - 1))) if ok.any() else 0.0!r}")
+
+
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "--child":
         return child(int(sys.argv[2]), float(sys.argv[3]), sys.argv[4])
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from options import options
 
-    args = options(__doc__, candidates=32, horizon=30.0, reps=3, callgrind=0, perf=0, same=0, all=0)
+    args = options(__doc__, candidates=32, horizon=30.0, reps=3, callgrind=0, perf=0, same=0, all=0, screen="")
     me = [sys.executable, os.path.abspath(__file__), "--child", str(args.candidates), str(args.horizon)]
     if args.perf:
         return profile(me, args)
+    if args.screen:
+        out = subprocess.run([*me, f"screen:{args.reps}:{args.screen}"], check=True, capture_output=True,
+                             text=True).stdout.split()
+        exact, screened = float(out[1]), float(out[3])
+        print(f"{args.screen} block, {args.candidates} lanes x {args.horizon:g} s, one thread: exact {exact:.3f}, "
+              f"screened {screened:.3f} us per candidate-step (medians of {args.reps}, alternated): ratio "
+              f"{screened / exact:.3f}; largest relative difference of a lane's J {float(out[5]):.3g}")
+        return
     if not args.callgrind:
         mode = f"all:{args.all}:{args.reps}" if args.all else f"same:{args.reps}" if args.same else str(args.reps)
         out = subprocess.run([*me, mode], check=True, capture_output=True, text=True).stdout.split()
