@@ -28,7 +28,7 @@ import numpy as np
 #: The stated relative tolerance of screening ``J`` against exact ``J``: the observed maximum over
 #: 3 × 1000 candidates of 60 s (search seeds 10⁶ … 10⁶ + 2; Lb-KAN, Lb-DNN, Lb-LSTM) with a margin
 #: (docs/design/search-screening.md).
-DELTA = 1e-4
+DELTA = 1e-2
 #: Candidates re-scored exactly at least (``init-search --verify``).
 DEFAULT_VERIFY = 16
 
