@@ -2,7 +2,7 @@
 
 :func:`cosim.loop.search_lanes.block_costs` evaluates the four-state plant's
 drift (:func:`plants.four_state.drift`) one lane at a time, seven glibc calls
-per evaluation, five evaluations per candidate-step (the cost's and RK4's
+per evaluation, four evaluations per candidate-step (the cost's and RK4's
 three later stages) — kept so for each lane to give the reference loop's
 number.  :func:`screen_block_costs` is the same loop (the same network
 kernels, reference, cost, divergence test and integrator, in the same
