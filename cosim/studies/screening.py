@@ -26,7 +26,8 @@ from __future__ import annotations
 import numpy as np
 
 #: The stated relative tolerance of screening ``J`` against exact ``J``: the observed maximum over
-#: 3 × 1000 candidates of 60 s (search seeds 10⁶ … 10⁶ + 2; Lb-KAN, Lb-DNN, Lb-LSTM) with a margin
+#: 3 × 1000 candidates of 60 s (search seeds 10⁶ … 10⁶ + 2; Lb-KAN 3.14e-3, Lb-DNN 3.32e-3; Lb-LSTM
+#: 2.08e-3 on 10⁶ alone) times 3
 #: (docs/design/search-screening.md).
 DELTA = 1e-2
 #: Candidates re-scored exactly at least (``init-search --verify``).
