@@ -46,7 +46,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from options import options     # (this folder: the scripts run as `python benchmarks/...`)
+import callgrind                # (this folder: the scripts run as `python benchmarks/...`)
+from options import options
 
 HERE = Path(__file__).resolve().parents[1]
 
@@ -111,7 +112,8 @@ def counted(trees: dict) -> None:
             procs = {name: subprocess.Popen(
                 ["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}/{name}.out",
                  sys.executable, "-c", _COUNTED, mode, str(steps)], cwd=tree,
-                env={**os.environ, "PYTHONPATH": str(tree)}, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                env={**os.environ, "PYTHONPATH": str(tree), **callgrind.ONE_BLAS_THREAD}, stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
                 text=True) for name, tree in trees.items()}
             for name, p in procs.items():
                 _, err = p.communicate()

@@ -7,7 +7,12 @@ runs the script again as a child under ``valgrind --tool=callgrind --instr-atsta
 instruments each job alone around ``small`` and ``large`` calls (``callgrind_control -i on/off``) and
 dumps one part per run.  The difference of the two parts over ``large − small`` calls cancels what a
 call of ``run`` costs once (its set-up), so the figure is per call and the machine's load does not
-change it.  ``PYTHONHASHSEED=0`` in the child keeps the set-up's Python the same from run to run.
+change it.  ``PYTHONHASHSEED=0`` in the child keeps the set-up's Python the same from run to run, and
+one BLAS thread (``OPENBLAS_NUM_THREADS=1``, ``OMP_NUM_THREADS=1``) keeps idle BLAS threads out of
+the count: after a call into BLAS (a design's ``scipy.linalg``, ``np.dot`` in the Recorder) OpenBLAS's
+threads spin for a while, callgrind counts their instructions in whichever part they fall, and the
+difference of two parts need not cancel them (``blas_thread_server`` took 1.5 million instructions of
+each part of a run of MRAC's 2000 and 12 000 steps).
 
 The scripts run as ``python benchmarks/bench_*.py``, so this folder is on ``sys.path`` and they
 import it as ``import callgrind``.  Used by bench_kernels.py, bench_records.py, bench_rivals.py and bench_step2.py.
@@ -24,6 +29,9 @@ from pathlib import Path
 from typing import Callable
 
 Jobs = dict[str, Callable[[int], object]]
+
+#: The environment of a counted child: one BLAS thread (the module docstring says why).
+ONE_BLAS_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
 #: Calls of each job in the two instrumented runs (their difference is what is divided).
 SMALL, LARGE = 1000, 3000
@@ -55,7 +63,7 @@ def count(script: str, runs: Jobs, child_args=(), small: int = SMALL, large: int
         sys.exit(f"{name}: --callgrind 1 needs valgrind and callgrind_control on PATH")
     for run in runs.values():                       # compile (into the cache) outside valgrind
         run(10)
-    child_env = {**(os.environ if env is None else env), "PYTHONHASHSEED": "0"}
+    child_env = {**(os.environ if env is None else env), "PYTHONHASHSEED": "0", **ONE_BLAS_THREAD}
     with tempfile.TemporaryDirectory(prefix=f"{name}_") as tmp:
         out = Path(tmp) / "cg.out"
         p = subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}",
