@@ -30,6 +30,7 @@ from lbkan_fmu.errors import PlantTerminated, RunError
 from plants.disturbance import disturbance_params
 from plants.fmu.compiled import C_COMPLETED
 from plants.fmu.plant import FMUPlant
+from plants.ssp.system import SSPPlant
 from plants.fmu.step_kernels import R_AFTER, R_CALL, R_FROM_STEP, R_NWARN, R_STATUS, R_SUB, R_T
 
 #: Warnings noted per kernel call before it returns to have them logged (at least four steps' worth).
@@ -68,8 +69,8 @@ def fmu_unfit(plant, controller, reference, observers) -> tuple[str, bool]:
     is not said; one due to the FMU's features or the observers is (the
     controller and the reference would have fitted).
     """
-    if not isinstance(plant, FMUPlant):
-        return f"plant {type(plant).__name__} is not an FMU", False
+    if not isinstance(plant, (FMUPlant, SSPPlant)):
+        return f"plant {type(plant).__name__} is not an FMU or an SSP system of FMUs", False
     inner = _inner(controller)
     if not callable(getattr(inner, "kernel_arrays", None)) or (inner is not controller and not controller.limits_inside):
         return f"controller {type(inner).__name__} has no compiled step (kernel_arrays)", False
@@ -100,8 +101,7 @@ def _extras(plant, controller, observers, n: int, inject=None, measure=None) -> 
     io_c = io.clipped if io is not None else np.zeros((0, len(u)), np.bool_)
     cell = next((_progress(o) for o in observers if _progress(o) is not None), None)
     progress = np.zeros(0) if cell is None else cell
-    me_calls = 3 * (4 if plant.integrator == "rk4" else 1) + 3
-    max_warn = 4 + (me_calls * plant.n_substeps if plant.kind == "me" else 1)
+    max_warn = plant.kernel_calls()
     warn = np.zeros((max(WARN_CAPACITY, 2 * max_warn), 2))
     dist = inject.dist if inject is not None else observers[0].disturbance
     dist = dist if dist is not None else disturbance_params("none", n)

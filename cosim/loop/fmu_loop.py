@@ -27,7 +27,8 @@ from cosim.loop.divergence import state_diverged
 from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_row, record_row2
 from cosim.loop.reference import reference2_into, reference_into
 from plants.disturbance import DisturbanceParams, disturbance_into, inject_into, measured_into
-from plants.fmu.step_kernels import R_NWARN, measured_state, plant_step, read_drift
+from plants.fmu.step_kernels import R_NWARN
+from plants.ssp.kernels import any_measured_state, any_plant_step, any_read_drift
 
 #: What :func:`fmu_loop` returns beside the steps: all done, a non-finite input, a state beyond the
 #: limit (as :func:`cosim.loop.fused.fused_loop`), then an FMU status, a model-exchange event
@@ -93,7 +94,8 @@ def fmu_loop(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_ba
 
     Parameters
     ----------
-    plan : plants.fmu.compiled.FMUKernelPlan
+    plan : plants.fmu.compiled.FMUKernelPlan or plants.ssp.kernels.SystemKernelPlan
+        One FMU, or an SSP system of co-simulation FMUs.
     ctrl : lbkan_fmu.lyapunov.KernelState
     ex : LoopExtras
     x : ndarray, shape (n,)
@@ -152,7 +154,7 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
             e2 += er[i] * er[i]
         f2 = np.nan
         if plan.has_f:
-            if read_drift(plan, f, warn, irep, frep):
+            if any_read_drift(plan, f, warn, irep, frep):
                 return k, FMU_STATUS, IN_DRIFT
             f2 = 0.0
             for i in range(nq):
@@ -193,10 +195,10 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
         if ex.binv.shape[0]:        # u_fmu = clip(B⁻¹ v + offset) + B⁻¹ d(t_k); the record keeps u
             inject_into(ex.dist, ex.binv, t, u, ex.dv, ex.ud)
             up = ex.ud
-        s = plant_step(plan, t, h, up, y, warn, irep, frep)
+        s = any_plant_step(plan, t, h, up, y, warn, irep, frep)
         if s:
             return k, s, IN_STEP
-        measured_state(plan, y, x)
+        any_measured_state(plan, y, x)
         if state_diverged(x, limit):
             return k + 1, BAD_STATE, IN_STEP
         if irep[R_NWARN] + ex.max_warn > warn.shape[0]:

@@ -55,7 +55,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     r = scenario.run
     ctrl = s.controller
     rec = build_recorder(scenario, s, out)
-    fmu = fast and scenario.plant.kind == "fmu"
+    fmu = fast and scenario.plant.kind in ("fmu", "ssp")     # one FMU, or an SSP system of FMUs
     if not fast:
         reason = "fast path off (fast=False)"
     elif fmu:   # an FMU plant's compiled loop, or why not (logged where the controller would have fitted)

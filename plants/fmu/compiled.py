@@ -185,6 +185,40 @@ class KernelPlans:
         """Why this plant's features need the generic loop (``""`` when a compiled loop can drive it)."""
         return unfit_reason(self._spec, self._binding_cls.REAL_TYPES)
 
+    def component_unfit(self) -> str:
+        """Why this plant, a co-simulation component of an SSP system (:mod:`plants.ssp.kernels`), needs the
+        generic master (``""``: a compiled loop steps it, its states and one Float64 selection of ``observe``
+        read through :meth:`kernel_plan` and :meth:`observe_plan`)."""
+        spec, real = self._spec, self._binding_cls.REAL_TYPES
+        ins, obs = spec.sel_inputs, spec.sel_observe
+        what = f"SSP component {self.path.name}"
+        if spec.kind != "cs":
+            return f"{what}: model exchange (integrated by the generic master's RK4)"
+        if not (len(ins) == 1 and ins[0].direct and ins[0].type in real):
+            return f"{what}: inputs other than one set of Float64 variables in order"
+        if spec.sel_states is not None and spec.sel_states.type not in real:
+            return f"{what}: states that are not Float64 variables"
+        if len(obs) > 1 or (obs and obs[0].type not in real):
+            return f"{what}: outputs read that are not Float64 variables"
+        return ""
+
+    def kernel_calls(self) -> int:
+        """The most FMI calls (so Warnings) one compiled step of this plant makes, its drift read included."""
+        me_calls = 3 * (4 if self.integrator == "rk4" else 1) + 3
+        return 4 + (me_calls * self.n_substeps if self.kind == "me" else 1)
+
+    def observe_plan(self, cf: CompiledFMU) -> CompiledFMU:
+        """``cf`` (this plant's :meth:`kernel_plan`) with its ``y`` role reading the ``observe`` outputs instead
+        of the states: one Float64 selection, or none (``y_nvr = 0``); what an SSP system reads of a component
+        beside its states (:mod:`plants.ssp.kernels`)."""
+        sels = self._spec.sel_observe
+        if len(sels) > 1 or (sels and sels[0].type not in self._binding_cls.REAL_TYPES):
+            raise ValueError(f"FMUPlant {self.path.name}: observe_plan() reads one Float64 selection only")
+        keep = list(cf.keep)
+        y = _role(self._b, sels[0] if sels else None, keep)
+        plan = cf.plan._replace(y_vr=y[0], y_nvr=y[1], y_buf=y[2], y_addr=y[3], y_nval=y[4], y_idx=y[5])
+        return CompiledFMU(plan, cf.names, tuple(keep))
+
     def kernel_plan(self) -> CompiledFMU:
         """The :class:`CompiledFMU` of this plant, just reset (:meth:`compiled_unfit` must be ``""``)."""
         if self._b is None or not self._initialized:

@@ -35,6 +35,7 @@ from lbkan_fmu.errors import ConfigError
 from plants.fmu.archive import ArchiveLimits
 from plants.fmu.options import FMUPlantOptions
 from plants.fmu.plant import FMUPlant
+from plants.ssp.kernels import SystemKernelPlans
 from plants.ssp.me_block import MEBlock
 from plants.ssp.ssd import read_ssp
 from plants.ssp.wiring import wire
@@ -99,7 +100,7 @@ class _Gather:
         return out
 
 
-class SSPPlant:
+class SSPPlant(SystemKernelPlans):
     """An SSP system (``.ssp`` zip or ``.ssd`` in its folder) as a plant.
 
     Parameters
