@@ -1,23 +1,28 @@
 """Cost of an SSP system plant: the two-FMU split plant (actuator_fmi2 ahead of four_state_fmi2, CS, FMI 2.0)
 in the Lb-KAN closed loop, next to the sum of its parts' steps, measured side by side in one run.
 
-Prints (medians of ``--reps`` repetitions, after a warm-up), µs per step:
+scenarios/ssp_actuator.toml (Lb-KAN [4, 6, 4, 4], the paper's sinusoid, the Recorder), ``--steps`` steps.
+Prints medians of ``--reps`` repetitions (interleaved, after a warm-up), µs per step:
 
-* ``actuator``, ``plant``: each component's ``FMUPlant.step`` alone in a plain loop;
-* ``controller``: ``LbKANController.step`` alone (KAN (4,6,4,4), the sinusoidal reference);
-* ``system closed loop``: ``cosim.loop.master.simulate`` of the controller on the
-  :class:`plants.ssp.system.SSPPlant` (Gauss–Seidel), and its ratio to the sum of the
-  three above (issue 28's target: <= 1.3; the system runs in the generic master, the
-  compiled FMU loop over a list of components is not built);
-* ``system step alone``: ``SSPPlant.step`` in a plain loop (the system's own share);
-* ``one FMU closed loop``: the same controller on ``four_state_fmi2`` alone in the same
-  generic master, for scale (the master's own cost).
+Compiled (issue 28's target: (a) <= 1.3 × (b + c + d)):
+
+* (a) ``closed loop``: :func:`cosim.loop.fmu_fast.try_fmu_compiled` on the
+  :class:`plants.ssp.system.SSPPlant` (Gauss–Seidel), the loop the runner takes;
+* (b) ``actuator alone``: a compiled loop of the actuator's step as the system makes it
+  (``set`` u, ``doStep``, ``get`` tau), through its C function pointers;
+* (c) ``plant alone``: the same for the four-state FMU (``set`` u, ``doStep``, ``get`` x, ``get`` f);
+* (d) ``controller alone``: the reference and the Lyapunov step, compiled, no plant
+  (``benchmarks/bench_fmu_loop.py``'s kernels);
+
+and, for scale, the generic master on the same objects (:func:`cosim.loop.master.simulate`), against
+the Python steps of its parts (``FMUPlant.step`` of each component, ``LbKANController.step``).
 
 Usage: ``PYTHONPATH=. python benchmarks/bench_ssp.py [--reps 5] [--steps 20000]``
 """
 
 from __future__ import annotations
 
+import os
 import statistics
 import sys
 import tempfile
@@ -26,57 +31,110 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.config import scenario as sc
+from cosim.loop.fmu_fast import try_fmu_compiled
 from cosim.loop.master import simulate
-from cosim.loop.reference import Sinusoid
+from cosim.loop.observers import Recorder
+from cosim.loop.recording import RecordingPlan
+from cosim.run.build import setup
 from fmus import build_fmu
 from fmus.systems import write_systems
-from lbkan_fmu.controller import LbKANController
-from lbkan_fmu.networks.kan import KAN
 from plants.fmu.options import FMUPlantOptions
 from plants.fmu.plant import FMUPlant
-from plants.ssp.system import SSPPlant
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from options import options  # noqa: E402  (this folder: the scripts run as `python benchmarks/...`)
+from bench_fmu_loop import controller_alone, fmu_alone  # noqa: E402
 
-H = 1e-3
+ROOT = Path(__file__).resolve().parents[1]
 N = range(1, 5)
 
 
-def us_per_step(run, steps: int) -> float:
-    t = time.perf_counter()
-    run(steps)
-    return (time.perf_counter() - t) / steps * 1e6
+def scenario(ssd: Path, steps: int, tmp: Path) -> sc.Scenario:
+    text = (ROOT / "scenarios" / "ssp_actuator.toml").read_text()
+    text = text.replace('ssd = "../fmus-build/actuator_four_state.ssd"', f'ssd = "{ssd}"')
+    text = text.replace("duration = 20.0", f"duration = {steps * 1e-3!r}")
+    path = tmp / "ssp.toml"
+    path.write_text(text)
+    return sc.load(path)
 
 
-def step_loop(plant):
-    """The component's step and the read of its outputs (the actuator's tau are observed outputs)."""
-    def run(steps):
-        u = np.full(4, 0.1)
-        plant.reset()
-        read = plant.observed if plant.observe_names else None
-        for k in range(steps):
-            plant.step(k * H, H, u)
-            if read is not None:
-                read((k + 1) * H)
-    return run
+def recorder(scen, ctrl, drift) -> Recorder:
+    r, sample = scen.run, ctrl.sample
+    plan = RecordingPlan(r.n_steps, r.record_every, scen.plant.n, r.step, r.steady_from,
+                         snapshot_every=max(1, round(r.snapshot_every / r.step)), n_params=sample.theta.size,
+                         n_nodes=sample.node_ranges.shape[1])
+    return Recorder(plan, drift=drift)
 
 
-def controller_loop(ctrl, ref):
-    def run(steps):
+def per_step(start: float, n: int, less: float = 0.0) -> float:
+    return (time.perf_counter() - start - less) / n * 1e6
+
+
+def timers(scen, act, four):
+    """``{name: run() -> µs per step}``."""
+    s = setup(scen, 0)
+    system, ctrl, ref, r = s.plant, s.controller, s.reference, scen.run
+    n, h = r.n_steps, r.step
+    scratch = (np.zeros((64, 2)), np.zeros(8, np.int64), np.zeros(4))
+
+    def closed():
+        start = time.perf_counter()
+        out = try_fmu_compiled(system, ctrl, ref, r.t0, h, n, [recorder(scen, ctrl, system.drift)], s.x0)
+        assert out.steps == n, out
+        return per_step(start, n, out.compile_s)
+
+    def generic():
+        start = time.perf_counter()
+        out = simulate(system, ctrl, ref, r.t0, h, n, [recorder(scen, ctrl, system.drift)], s.x0)
+        assert out.steps == n, out
+        return per_step(start, n)
+
+    def alone(plant, drift):
+        def run():
+            x0 = plant.reset()
+            x = np.array(x0, dtype=float) if plant.output_names else np.ones(4)
+            cf = plant.kernel_plan()        # held: its ``keep`` owns the buffers the plan's addresses point into
+            cf = plant.observe_plan(cf) if plant.observe_names else cf
+            start = time.perf_counter()
+            assert fmu_alone(cf.plan, x, r.t0, h, n, drift, np.empty(4), *scratch) == 0
+            return per_step(start, n)
+        return run
+
+    def controller():
         ctrl.reset()
-        x = np.ones(4)
-        for k in range(steps):
-            t = k * H
+        x = np.array(s.x0, dtype=float)
+        start = time.perf_counter()
+        controller_alone(ctrl.kernel_arrays(), x, r.t0, h, n, ref.params())
+        return per_step(start, n)
+
+    def python_step(plant):
+        def run():
+            u = np.full(4, 0.1)
+            plant.reset()
+            read = plant.observed if plant.observe_names else None
+            start = time.perf_counter()
+            for k in range(n):
+                plant.step(k * h, h, u)
+                if read is not None:
+                    read((k + 1) * h)
+                if plant.drift_names:
+                    plant.drift()
+            return per_step(start, n)
+        return run
+
+    def python_controller():
+        ctrl.reset()
+        x = np.array(s.x0, dtype=float)
+        start = time.perf_counter()
+        for k in range(n):
+            t = k * h
             ctrl.step(t, x, *ref(t))
-    return run
+        return per_step(start, n)
 
-
-def closed_loop(plant, ctrl, ref):
-    def run(steps):
-        out = simulate(plant, ctrl, ref, 0.0, H, steps, x0=np.ones(4))
-        assert out.steps == steps, out
-    return run
+    return system, {"closed": closed, "actuator": alone(act, False), "plant": alone(four, True),
+                    "controller": controller, "generic": generic, "py actuator": python_step(act),
+                    "py plant": python_step(four), "py controller": python_controller}
 
 
 def main() -> None:
@@ -84,31 +142,39 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench-ssp-") as tmp:
         built = {n: build_fmu(n, Path(tmp)) for n in ("actuator_fmi2", "four_state_fmi2")}
         ssd = write_systems(Path(tmp), built)["actuator_four_state.ssd"]
-        kan = KAN((4, 6, 4, 4))
-        ref = Sinusoid(np.full(4, 1.0), np.full(4, 0.3), np.full(4, 0.5))
-        ctrl = LbKANController(kan, H, kan.init_params(np.random.default_rng(0)))
+        # The actuator alone with K = 1: u = -tau stays bounded (K = 2 doubles it every step, to inf).
         act = FMUPlant(built["actuator_fmi2"], [f"u{i}" for i in N], [],
-                       options=FMUPlantOptions(observe=[f"tau{i}" for i in N]))
+                       options=FMUPlantOptions(observe=[f"tau{i}" for i in N], start_values={"K": 1.0}))
         four = FMUPlant(built["four_state_fmi2"], [f"u{i}" for i in N], [f"x{i}" for i in N], [f"f{i}" for i in N])
-        system = SSPPlant(ssd, [f"actuator.u{i}" for i in N], [f"plant.x{i}" for i in N],
-                          [f"plant.f{i}" for i in N])
-        runs = {"actuator": step_loop(act), "plant": step_loop(four), "controller": controller_loop(ctrl, ref),
-                "system closed loop": closed_loop(system, ctrl, ref), "system step alone": step_loop(system),
-                "one FMU closed loop": closed_loop(four, ctrl, ref)}
+        system, runs = timers(scenario(ssd, args.steps, Path(tmp)), act, four)
         try:
             for run in runs.values():
-                run(1000)       # warm-up: JIT cache load
-            times = {name: statistics.median(us_per_step(run, args.steps) for _ in range(args.reps))
-                     for name, run in runs.items()}
+                run()       # warm-up: compile or load
+            times = {name: [] for name in runs}
+            for _ in range(args.reps):      # interleaved: a drift of the machine's load hits all alike
+                for name, run in runs.items():
+                    times[name].append(run())
         finally:
             for p in (act, four, system):
                 p.close()
-    parts = times["actuator"] + times["plant"] + times["controller"]
-    print(f"SSP two-FMU plant, {args.steps} steps, median of {args.reps} (us/step):")
-    for name, t in times.items():
-        print(f"    {name:22s}: {t:8.2f}")
-    print(f"    sum of the parts      : {parts:8.2f}")
-    print(f"    ratio system / parts  : {times['system closed loop'] / parts:8.2f}   (target <= 1.3)")
+    med = {k: statistics.median(v) for k, v in times.items()}
+    spread = {k: (max(v) - min(v)) / med[k] for k, v in times.items()}
+    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(f"SSP two-FMU plant (actuator -> four_state, CS, FMI 2.0), Lb-KAN, {args.steps} steps, median of "
+          f"{args.reps} (us/step); load average {load} on {os.cpu_count()} CPUs")
+    rows = [("(a) closed loop, compiled", "closed"), ("(b) actuator alone (set/doStep/get)", "actuator"),
+            ("(c) plant alone (set/doStep/get x, f)", "plant"), ("(d) controller alone (compiled)", "controller")]
+    for label, key in rows:
+        print(f"    {label:40s}: {med[key]:8.2f}   (spread {spread[key]:.0%})")
+    parts = med["actuator"] + med["plant"] + med["controller"]
+    print(f"    {'sum b + c + d':40s}: {parts:8.2f}")
+    print(f"    {'ratio a / (b + c + d)':40s}: {med['closed'] / parts:8.2f}   (target <= 1.3)")
+    py = med["py actuator"] + med["py plant"] + med["py controller"]
+    print("  for scale, the generic master and the Python steps of the parts:")
+    print(f"    {'closed loop, generic master':40s}: {med['generic']:8.2f}")
+    print(f"    {'sum of the Python steps':40s}: {py:8.2f}   (actuator {med['py actuator']:.2f}, plant "
+          f"{med['py plant']:.2f}, controller {med['py controller']:.2f})")
+    print(f"    {'ratio generic / Python parts':40s}: {med['generic'] / py:8.2f}")
 
 
 if __name__ == "__main__":

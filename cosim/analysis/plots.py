@@ -49,6 +49,7 @@ import numpy as np
 from cosim.analysis.figures import (E_LABEL, F_LABEL, T_LABEL, colour, figure, fmt, moving_rms, positive, save,
                                      steady_line, symlog_axis, symlog_threshold, window)
 from cosim.analysis.order2_plots import filtered_error_figure
+from cosim.analysis.ssp_plots import plot_components
 from cosim.storage.batch import batch_runs, controller_order, is_batch
 from cosim.storage.names import SNAPSHOTS, SUMMARY, TIMESERIES
 from cosim.storage.run_folder import Run, check_dir, is_run, label, scenario_values
@@ -111,6 +112,7 @@ def plot_run(folder: Path, out: Path) -> list[Path]:
     written.append(_control_figure([run], out / "control.png", f"Control input — {title_run}"))
     r_figure = filtered_error_figure(run, out / "filtered_error.png", f"Filtered error — {title_run}")
     written += [r_figure] if r_figure else []      # a second-order run's r and e
+    written += plot_components(folder, ts, out, title_run)      # an SSP system's signals, per component
 
     if "theta_norm" in ts and np.any(ts["theta_norm"]):
         fig, (ax,) = figure("theta_norm")
