@@ -17,7 +17,10 @@ Compiled (issue 28's target: (a) <= 1.3 × (b + c + d)):
 and, for scale, the generic master on the same objects (:func:`cosim.loop.master.simulate`), against
 the Python steps of its parts (``FMUPlant.step`` of each component, ``LbKANController.step``).
 
-Usage: ``PYTHONPATH=. python benchmarks/bench_ssp.py [--reps 5] [--steps 20000]``
+``--callgrind 1``: instructions per step of (a)–(d) instead, which the machine's load does not
+change (``benchmarks/callgrind.py``: 3000 steps minus 1000 of each, under valgrind).
+
+Usage: ``PYTHONPATH=. python benchmarks/bench_ssp.py [--reps 5] [--steps 20000] [--callgrind 0]``
 """
 
 from __future__ import annotations
@@ -34,9 +37,7 @@ import numpy as np
 from cosim.config import scenario as sc
 from cosim.loop.fmu_fast import try_fmu_compiled
 from cosim.loop.master import simulate
-from cosim.loop.observers import Recorder
-from cosim.loop.recording import RecordingPlan
-from cosim.run.build import setup
+from cosim.run.build import build_recorder, setup
 from fmus import build_fmu
 from fmus.systems import write_systems
 from plants.fmu.options import FMUPlantOptions
@@ -59,103 +60,118 @@ def scenario(ssd: Path, steps: int, tmp: Path) -> sc.Scenario:
     return sc.load(path)
 
 
-def recorder(scen, ctrl, drift) -> Recorder:
-    r, sample = scen.run, ctrl.sample
-    plan = RecordingPlan(r.n_steps, r.record_every, scen.plant.n, r.step, r.steady_from,
-                         snapshot_every=max(1, round(r.snapshot_every / r.step)), n_params=sample.theta.size,
-                         n_nodes=sample.node_ranges.shape[1])
-    return Recorder(plan, drift=drift)
+def timed(run):
+    """``run(n)`` timed: µs per step (less the loop's compile or cache load, which it returns, if any)."""
+    def go(n: int) -> float:
+        start = time.perf_counter()
+        less = run(n) or 0.0
+        return (time.perf_counter() - start - less) / n * 1e6
+    return go
 
 
-def per_step(start: float, n: int, less: float = 0.0) -> float:
-    return (time.perf_counter() - start - less) / n * 1e6
-
-
-def timers(scen, act, four):
-    """``{name: run() -> µs per step}``."""
+def jobs(scen, act, four):
+    """``(system, {name: run(n)})``: each makes ``n`` steps of what it measures (``n`` <= the scenario's)."""
     s = setup(scen, 0)
     system, ctrl, ref, r = s.plant, s.controller, s.reference, scen.run
-    n, h = r.n_steps, r.step
+    h = r.step
     scratch = (np.zeros((64, 2)), np.zeros(8, np.int64), np.zeros(4))
 
-    def closed():
-        start = time.perf_counter()
-        out = try_fmu_compiled(system, ctrl, ref, r.t0, h, n, [recorder(scen, ctrl, system.drift)], s.x0)
+    def closed(n):
+        out = try_fmu_compiled(system, ctrl, ref, r.t0, h, n, [build_recorder(scen, s)], s.x0)
         assert out.steps == n, out
-        return per_step(start, n, out.compile_s)
+        return out.compile_s
 
-    def generic():
-        start = time.perf_counter()
-        out = simulate(system, ctrl, ref, r.t0, h, n, [recorder(scen, ctrl, system.drift)], s.x0)
+    def generic(n):
+        out = simulate(system, ctrl, ref, r.t0, h, n, [build_recorder(scen, s)], s.x0)
         assert out.steps == n, out
-        return per_step(start, n)
 
     def alone(plant, drift):
-        def run():
+        def run(n):
             x0 = plant.reset()
             x = np.array(x0, dtype=float) if plant.output_names else np.ones(4)
             cf = plant.kernel_plan()        # held: its ``keep`` owns the buffers the plan's addresses point into
             cf = plant.observe_plan(cf) if plant.observe_names else cf
-            start = time.perf_counter()
             assert fmu_alone(cf.plan, x, r.t0, h, n, drift, np.empty(4), *scratch) == 0
-            return per_step(start, n)
         return run
 
-    def controller():
+    def controller(n):
         ctrl.reset()
-        x = np.array(s.x0, dtype=float)
-        start = time.perf_counter()
-        controller_alone(ctrl.kernel_arrays(), x, r.t0, h, n, ref.params())
-        return per_step(start, n)
+        controller_alone(ctrl.kernel_arrays(), np.array(s.x0, dtype=float), r.t0, h, n, ref.params())
 
     def python_step(plant):
-        def run():
+        def run(n):
             u = np.full(4, 0.1)
             plant.reset()
             read = plant.observed if plant.observe_names else None
-            start = time.perf_counter()
             for k in range(n):
                 plant.step(k * h, h, u)
                 if read is not None:
                     read((k + 1) * h)
                 if plant.drift_names:
                     plant.drift()
-            return per_step(start, n)
         return run
 
-    def python_controller():
+    def python_controller(n):
         ctrl.reset()
         x = np.array(s.x0, dtype=float)
-        start = time.perf_counter()
         for k in range(n):
-            t = k * h
-            ctrl.step(t, x, *ref(t))
-        return per_step(start, n)
+            ctrl.step(k * h, x, *ref(k * h))
 
     return system, {"closed": closed, "actuator": alone(act, False), "plant": alone(four, True),
                     "controller": controller, "generic": generic, "py actuator": python_step(act),
                     "py plant": python_step(four), "py controller": python_controller}
 
 
-def main() -> None:
-    args = options(__doc__, reps=5, steps=20000)
+COMPILED = ("closed", "actuator", "plant", "controller")
+
+
+def objects(tmp: Path, steps: int):
+    """The two components alone and :func:`jobs` of the system scenario of ``steps`` steps."""
+    built = {n: build_fmu(n, tmp) for n in ("actuator_fmi2", "four_state_fmi2")}
+    ssd = write_systems(tmp, built)["actuator_four_state.ssd"]
+    # The actuator alone with K = 1: u = -tau stays bounded (K = 2 doubles it every step, to inf).
+    act = FMUPlant(built["actuator_fmi2"], [f"u{i}" for i in N], [],
+                   options=FMUPlantOptions(observe=[f"tau{i}" for i in N], start_values={"K": 1.0}))
+    four = FMUPlant(built["four_state_fmi2"], [f"u{i}" for i in N], [f"x{i}" for i in N], [f"f{i}" for i in N])
+    system, runs = jobs(scenario(ssd, steps, tmp), act, four)
+    return (act, four, system), runs
+
+
+def counted() -> None:
+    """Instructions per step of the compiled jobs (callgrind: the machine's load does not change them)."""
+    import callgrind
+
     with tempfile.TemporaryDirectory(prefix="bench-ssp-") as tmp:
-        built = {n: build_fmu(n, Path(tmp)) for n in ("actuator_fmi2", "four_state_fmi2")}
-        ssd = write_systems(Path(tmp), built)["actuator_four_state.ssd"]
-        # The actuator alone with K = 1: u = -tau stays bounded (K = 2 doubles it every step, to inf).
-        act = FMUPlant(built["actuator_fmi2"], [f"u{i}" for i in N], [],
-                       options=FMUPlantOptions(observe=[f"tau{i}" for i in N], start_values={"K": 1.0}))
-        four = FMUPlant(built["four_state_fmi2"], [f"u{i}" for i in N], [f"x{i}" for i in N], [f"f{i}" for i in N])
-        system, runs = timers(scenario(ssd, args.steps, Path(tmp)), act, four)
+        plants, runs = objects(Path(tmp), callgrind.LARGE)
+        try:
+            if "--child" in sys.argv:
+                callgrind.count_child({k: runs[k] for k in COMPILED})
+                return
+            counts = callgrind.count(__file__, {k: runs[k] for k in COMPILED}, child_args=("--callgrind", "1"))
+        finally:
+            for p in plants:
+                p.close()
+    callgrind.report(counts, 12)
+    parts = counts["actuator"] + counts["plant"] + counts["controller"]
+    print(f"  ratio closed / (actuator + plant + controller): {counts['closed'] / parts:.2f}   (target <= 1.3)")
+
+
+def main() -> None:
+    args = options(__doc__, reps=5, steps=20000, callgrind=0, child=0)
+    if args.callgrind:
+        counted()
+        return
+    with tempfile.TemporaryDirectory(prefix="bench-ssp-") as tmp:
+        plants, runs = objects(Path(tmp), args.steps)
         try:
             for run in runs.values():
-                run()       # warm-up: compile or load
+                run(1000)       # warm-up: compile or load
             times = {name: [] for name in runs}
             for _ in range(args.reps):      # interleaved: a drift of the machine's load hits all alike
                 for name, run in runs.items():
-                    times[name].append(run())
+                    times[name].append(timed(run)(args.steps))
         finally:
-            for p in (act, four, system):
+            for p in plants:
                 p.close()
     med = {k: statistics.median(v) for k, v in times.items()}
     spread = {k: (max(v) - min(v)) / med[k] for k, v in times.items()}
