@@ -179,7 +179,7 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
                 disturbance_into(ex.dist, t, ex.dv)
                 for i in range(n):
                     rec.d[r, i] = ex.dv[i]
-            if ex.actuated:
+            if ex.actuated and ex.io_v.shape[0]:       # the InputsObserver's rows (none without it: a search)
                 ri = k // every
                 for i in range(n_u):
                     ex.io_v[ri, i] = v[i]

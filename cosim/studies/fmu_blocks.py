@@ -21,6 +21,7 @@ from lbkan_fmu.actuation_kernels import ActuatedController
 from lbkan_fmu.controller import LyapunovController
 from lbkan_fmu.errors import PlantTerminated, RunError
 from lbkan_fmu.networks.base import KIND_KAN
+from plants.fmu.plant import FMUPlant
 from plants.fmu.step_kernels import R_CALL, R_FROM_STEP, R_NWARN, R_STATUS, R_T
 
 #: Warnings kept per lane and block (all are counted; the rest are summed up in one line).
@@ -29,6 +30,8 @@ LANE_WARNINGS = 16
 
 def batch_unfit(plant, controller) -> str:
     """Why the search scenario's candidates go one at a time (``""``: they can go in blocks)."""
+    if not isinstance(plant, FMUPlant):
+        return "an SSP system (the blocks' lanes are instances of one FMU)"
     if plant.kind != "cs":
         return "model exchange (the solver's events are handled per instance in Python)"
     if why := plant.compiled_unfit():

@@ -92,7 +92,7 @@ def candidate_cost(scenario: sc.Scenario, kind: str, horizon: float, search_seed
     rec = Recorder.for_cost(n_steps, scenario.plant.n, r.step, s.plant, s.controller)
     why = fmu_reason(s.plant, s.controller, s.reference, [rec])
     if why:
-        raise ConfigError(f"init-search on FMU {scenario.plant.fmu}: the compiled FMU loop cannot run it ({why})")
+        raise ConfigError(f"init-search on {_plant(scenario)}: the compiled FMU loop cannot run it ({why})")
     s.controller.reset(theta0)      # θ̂(0) of this candidate, kept by the controller for the loop's reset
     outcome = try_fmu_compiled(s.plant, s.controller, s.reference, r.t0, r.step, n_steps, [rec], s.x0)
     if outcome.status != TRUNCATED:
@@ -108,8 +108,14 @@ def _task(shared, lo, hi, progress=None) -> np.ndarray:
 def check_fmu_search(scenario: sc.Scenario) -> None:
     """A one-line error unless the FMU plant outputs its drift (J needs the true f)."""
     if not scenario.plant.drift:
-        raise ConfigError(f"init-search on FMU {scenario.plant.fmu}: needs [plant] drift, the FMU outputs giving "
+        raise ConfigError(f"init-search on {_plant(scenario)}: needs [plant] drift, the FMU outputs giving "
                           "the true f(x) (J = ∫‖f(x) − Φ̂‖² dt)")
+
+
+def _plant(scenario: sc.Scenario) -> str:
+    """``FMU <path>`` or ``SSP system <path>``: the plant named in the search's messages."""
+    p = scenario.plant
+    return f"SSP system {p.system_file}" if p.kind == "ssp" else f"FMU {p.fmu}"
 
 
 def fmu_costs(scenario: sc.Scenario, kind: str, thetas: np.ndarray, horizon: float, search_seed: int,

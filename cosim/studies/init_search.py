@@ -216,9 +216,9 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
     if kind not in KINDS:
         raise ConfigError(f"init-search: controller {kind!r} has no parameters to initialise; "
                           f"valid: {', '.join(KINDS)}")
-    if scenario.plant.kind not in ("four_state", "fmu"):
-        raise ConfigError(f"init-search: needs the built-in four_state plant or an FMU that outputs its drift "
-                          f"(J uses the true drift f(x)), got plant kind {scenario.plant.kind!r}")
+    if scenario.plant.kind not in ("four_state", "fmu", "ssp"):
+        raise ConfigError(f"init-search: needs the built-in four_state plant, an FMU or an SSP system that outputs "
+                          f"its drift (J uses the true drift f(x)), got plant kind {scenario.plant.kind!r}")
     if isinstance(candidates, bool) or int(candidates) != candidates or candidates < 1:
         raise ConfigError(f"init-search: candidates must be an integer >= 1, got {candidates!r}")
     if not (np.isfinite(horizon) and horizon >= scenario.run.step):
@@ -227,7 +227,7 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
     if block is not None and int(block) < 1:
         raise ConfigError(f"init-search: block must be >= 1, got {block!r}")
     search_seed = check_search_seed(search_seed, eval_seeds)
-    fmu = scenario.plant.kind == "fmu"     # one FMU per worker process: cosim.studies.fmu_search
+    fmu = scenario.plant.kind in ("fmu", "ssp")     # its FMUs per worker process: cosim.studies.fmu_search
     # The built-in plant with an input map or limits: the generic loop per candidate, the limits honoured.
     limited = not fmu and actuated(scenario)
     if fmu:

@@ -138,20 +138,22 @@ def _part_step(sp, j, p, r, src, t, h, u, warn, irep, frep):
     if checked(do_step(p.fmi3, p.fn[DO_STEP], p.c, t, h, p.flags, p.flags_addr, p.last_addr), C_DO_STEP, t, 1,
                warn, irep, frep):
         return STOP_STATUS
-    a, b = sp.st_off[j], sp.st_off[j + 1]
-    if p.y_nvr:
-        if read_reals_at(p, p.c, p.fn, p.y_vr, p.y_nvr, p.y_addr, p.y_nval, p.y_buf, p.y_idx, sp.yc[a:b], C_GET_Y,
-                         t + h, warn, irep, frep):
-            return STOP_STATUS
-        for i in range(a, b):
-            sp.store[sp.st_slot[i]] = sp.yc[i]
-    a, b = sp.ex_off[j], sp.ex_off[j + 1]
-    if r.y_nvr:
-        if read_reals_at(r, r.c, r.fn, r.y_vr, r.y_nvr, r.y_addr, r.y_nval, r.y_buf, r.y_idx, sp.ec[a:b], C_GET_Y,
-                         t + h, warn, irep, frep):
-            return STOP_STATUS
-        for i in range(a, b):
-            sp.store[sp.ex_slot[i]] = sp.ec[i]
+    if _read_out(sp.store, p, sp.st_off[j], sp.st_off[j + 1], sp.st_slot, sp.yc, t + h, warn, irep, frep):
+        return STOP_STATUS
+    return _read_out(sp.store, r, sp.ex_off[j], sp.ex_off[j + 1], sp.ex_slot, sp.ec, t + h, warn, irep, frep)
+
+
+@inline_kernel
+def _read_out(store, p, a, b, slot, buf, t, warn, irep, frep):
+    """The ``y`` role of plan ``p`` (none: no call) into ``buf[a:b]``, scattered to ``store[slot[a:b]]``; 0 or
+    :data:`STOP_STATUS`."""
+    if not p.y_nvr:
+        return 0
+    if read_reals_at(p, p.c, p.fn, p.y_vr, p.y_nvr, p.y_addr, p.y_nval, p.y_buf, p.y_idx, buf[a:b], C_GET_Y, t,
+                     warn, irep, frep):
+        return STOP_STATUS
+    for i in range(a, b):
+        store[slot[i]] = buf[i]
     return 0
 
 
