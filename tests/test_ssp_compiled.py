@@ -1,4 +1,4 @@
-"""SSP systems of co-simulation FMUs in the compiled FMU loop (plants/ssp/kernels.py) against the generic master.
+"""SSP systems of co-simulation FMUs in the compiled FMU loop (plants/ssp/system_kernels.py) against the generic master.
 
 The generic master (:meth:`SSPPlant.step` on its FMUPlant components) is the reference: the recorded rows,
 θ̂ snapshots, final θ̂ and the outcome are the same bit for bit on scenarios/ssp_actuator.toml under Lb-KAN,

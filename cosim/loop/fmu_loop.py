@@ -28,7 +28,7 @@ from cosim.loop.record_kernels import accumulate_step, first_marks, record_commo
 from cosim.loop.reference import reference2_into, reference_into
 from plants.disturbance import DisturbanceParams, disturbance_into, inject_into, measured_into
 from plants.fmu.step_kernels import R_NWARN
-from plants.ssp.kernels import any_measured_state, any_plant_step, any_read_drift
+from plants.ssp.system_kernels import any_measured_state, any_plant_step, any_read_drift
 
 #: What :func:`fmu_loop` returns beside the steps: all done, a non-finite input, a state beyond the
 #: limit (as :func:`cosim.loop.fused.fused_loop`), then an FMU status, a model-exchange event
@@ -94,7 +94,7 @@ def fmu_loop(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_ba
 
     Parameters
     ----------
-    plan : plants.fmu.compiled.FMUKernelPlan or plants.ssp.kernels.SystemKernelPlan
+    plan : plants.fmu.compiled.FMUKernelPlan or plants.ssp.system_kernels.SystemKernelPlan
         One FMU, or an SSP system of co-simulation FMUs.
     ctrl : lbkan_fmu.lyapunov.KernelState
     ex : LoopExtras

@@ -186,7 +186,7 @@ class KernelPlans:
         return unfit_reason(self._spec, self._binding_cls.REAL_TYPES)
 
     def component_unfit(self) -> str:
-        """Why this plant, a co-simulation component of an SSP system (:mod:`plants.ssp.kernels`), needs the
+        """Why this plant, a co-simulation component of an SSP system (:mod:`plants.ssp.system_kernels`), needs the
         generic master (``""``: a compiled loop steps it, its states and one Float64 selection of ``observe``
         read through :meth:`kernel_plan` and :meth:`observe_plan`)."""
         spec, real = self._spec, self._binding_cls.REAL_TYPES
@@ -210,7 +210,7 @@ class KernelPlans:
     def observe_plan(self, cf: CompiledFMU) -> CompiledFMU:
         """``cf`` (this plant's :meth:`kernel_plan`) with its ``y`` role reading the ``observe`` outputs instead
         of the states: one Float64 selection, or none (``y_nvr = 0``); what an SSP system reads of a component
-        beside its states (:mod:`plants.ssp.kernels`)."""
+        beside its states (:mod:`plants.ssp.system_kernels`)."""
         sels = self._spec.sel_observe
         if len(sels) > 1 or (sels and sels[0].type not in self._binding_cls.REAL_TYPES):
             raise ValueError(f"FMUPlant {self.path.name}: observe_plan() reads one Float64 selection only")

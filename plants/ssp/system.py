@@ -35,7 +35,7 @@ from lbkan_fmu.errors import ConfigError
 from plants.fmu.archive import ArchiveLimits
 from plants.fmu.options import FMUPlantOptions
 from plants.fmu.plant import FMUPlant
-from plants.ssp.kernels import SystemKernelPlans
+from plants.ssp.system_kernels import SystemKernelPlans
 from plants.ssp.me_block import MEBlock
 from plants.ssp.ssd import read_ssp
 from plants.ssp.wiring import wire
