@@ -48,6 +48,19 @@ def _stage_slope(ctx, j, t, xs, k):
 
 _rk4_step = rk4_stepper(_stage_slope)
 
+#: ``d = 0`` of the drift (a constant of the compiled code: the fused loop's step makes no array).
+_NO_D = np.zeros(2)
+
+
+@inline_kernel
+def arm_drift(ap, x, out):
+    """``out = [q̇; f(q, q̇)]`` (4,), the drift at ``x = [q; q̇]`` (4,) with ``τ = 0``, ``d = 0``.
+
+    What the Recorder compares with ``Φ̂`` (``rms_f``): the fused loop's; :meth:`ArmPlant.drift` is the
+    same call interpreted (the generic loop compiles nothing for it).
+    """
+    acceleration(ap.p, x, 0.0, 0.0, _NO_D, out)
+
 
 @kernel
 def arm_advance(t, h, x, tau, ap, work):
@@ -113,6 +126,6 @@ class ArmPlant(BuiltinPlant):
         arm_advance(float(t), float(h), self._x, np.asarray(u, dtype=float), self.params, self._work)
 
     def drift(self, y) -> np.ndarray:
-        out = np.empty(4)
-        acceleration.py_func(self.p, np.asarray(y, dtype=float), 0.0, 0.0, np.zeros(2), out)
+        out = np.empty(4)       # arm_drift, interpreted (no compile for the generic loop)
+        acceleration.py_func(self.p, np.asarray(y, dtype=float), 0.0, 0.0, _NO_D, out)
         return out

@@ -1,8 +1,9 @@
 """Compiled fast path: the master loop fused with the built-in plant and a Lyapunov controller.
 
 Same algorithm and order of operations as :func:`cosim.loop.master.simulate` with a
-:class:`plants.FourStatePlant` (or, with a second-order controller, a :class:`plants.linear.LinearPlant`),
-a :class:`lbkan_fmu.controller.LyapunovController`,
+:class:`plants.FourStatePlant` (or, with a second-order controller, a :class:`plants.linear.LinearPlant`
+or :class:`plants.arm.ArmPlant`), a :class:`lbkan_fmu.controller.LyapunovController` (for the
+second-order law also behind an input map, :mod:`cosim.loop.fused_inputs`),
 a reference with ``kernel_params()`` (:mod:`cosim.loop.reference`) and a :class:`cosim.loop.observers.Recorder` —
 the kernels are the very functions those objects call — but with no Python
 between steps.  ``tests/test_fastpath.py`` checks that both give the same
@@ -24,13 +25,19 @@ from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
 from cosim.loop.divergence import state_diverged
 from cosim.loop.observers import Recorder
 from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_row, record_row2
+from cosim.loop.fused_inputs import actuated_inputs, applied, direct_inputs, inputs_record, inputs_step
 from cosim.loop.fused_plants import plant_advance, plant_drift, plant_scratch
 from cosim.loop.reference import reference2_into, reference_into
-from lbkan_fmu.control_step import control_step
 from lbkan_fmu.lyapunov import unpack
 from plants.disturbance import disturbance_into, measured_into
+from cosim.loop.inputs import InputsObserver
+from lbkan_fmu.actuation_kernels import ActuatedController
+from plants.arm import ArmPlant
 from plants.four_state import FourStatePlant
 from plants.linear import LinearPlant
+
+#: The plants of the fused loop (:mod:`cosim.loop.fused_plants`): any law, and the second-order law's too.
+FOUR_STATE, SECOND_ORDER = (FourStatePlant,), (LinearPlant, ArmPlant)
 
 
 class MeasureParams(NamedTuple):
@@ -48,7 +55,7 @@ def measure_params(measure) -> MeasureParams:
 
 
 @kernel
-def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas):
+def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas, ai):
     """Run steps ``k_begin … k_end − 1`` of ``n_steps``; return ``(steps completed, code)``.
 
     Why a loop of its own: the built-in plant's step is a compiled function of the state, so
@@ -82,28 +89,33 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
     meas : MeasureParams
         The controller sees ``x + σ w_k`` (:func:`plants.disturbance.measured_into`); the
         recorded ``x``, ``e`` are the true ones.
+    ai : cosim.loop.fused_inputs.DirectInputs or cosim.loop.fused_inputs.ActuatedInputs
+        No input map, or the map and limits inside the controller's step (:mod:`cosim.loop.fused_inputs`:
+        chosen at compile time, so the loop without a map is what it was).
     """
     n = x.shape[0]
     work, pt = plant_scratch(pp, n)
     marks = np.empty(2, np.int64)
     first_marks(rec, k_begin, marks)
-    return _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas,
-                  np.empty((8, n)), work, pt, marks)
+    vecs = np.empty((8, n))
+    return _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas, ai,
+                  vecs, applied(ai, vecs[1]), work, pt, marks)
 
 
 @step_kernel
-def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas, vecs, work,
-           pt, marks):
-    """The steps of :func:`fused_loop` on its scratch (``vecs`` (8, n), the plant's ``work``, ``pt``, the
-    record's ``marks``): a function without reference counts (:data:`lbkan_fmu.jit.step_kernel`), which
+def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas, ai, vecs,
+           u, work, pt, marks):
+    """The steps of :func:`fused_loop` on its scratch (``vecs`` (8, n), the input ``u`` (:func:`applied`:
+    ``vecs[1]`` or the input map's), the plant's ``work``, ``pt``, the record's ``marks``): a function without reference counts (:data:`lbkan_fmu.jit.step_kernel`), which
     cannot make arrays, so the shell above makes them.
 
     A second-order controller (``Φ̂`` of n_q = n/2 entries, ``x = [q; q̇]``) gets ``[qd; q̇d]``,
     ``[q̇d; q̈d]`` and n_q inputs; its ``e`` holds ``[e; r]``; the record takes ``e = q − qd``, ``r``
-    and the lower half of the drift (:class:`cosim.loop.observers.Recorder`).
+    and the lower half of the drift (:class:`cosim.loop.observers.Recorder`).  ``u`` is the input the
+    plant gets: behind an input map (``ai``) the mapped, clipped one, the law's ``v`` in ``ai``.
     """
     n = x.shape[0]
-    e, u, f, xd, xd_dot = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
+    e, f, xd, xd_dot = vecs[0], vecs[2], vecs[3], vecs[4]
     xm, dv = vecs[5], vecs[7]
     noisy = meas.sigma.shape[0] > 0
     # the recorded e: the true x − xd apart (under noise, as the Recorder's), else the controller's own e
@@ -126,9 +138,9 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
             measured_into(meas.key, meas.sigma, k, x, xm)
             xc = xm
         if second:
-            tn = control_step(kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, uq, phi, ranges)
+            tn = inputs_step(ai, kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, uq, phi, ranges)
         else:
-            tn = control_step(kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
+            tn = inputs_step(ai, kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
         if noisy:       # the recorded e is the true x − xd, as the Recorder's
             for i in range(nq):
                 er[i] = x[i] - xd[i]
@@ -154,6 +166,7 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
             for i in range(nq):
                 rec.u[r, i] = u[i]
                 rec.f[r, i] = f[fo + i]
+            inputs_record(ai, k // rec.every)
             if rec.d.shape[0]:
                 disturbance_into(pp.dist, t, dv)
                 for i in range(n):
@@ -171,16 +184,26 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
 
 
 def fused_unfit(plant, controller, reference, observers) -> str:
-    """Why the objects cannot take :func:`fused_loop` (``""`` when they can)."""
-    second = getattr(controller, "order", 1) == 2
-    if type(plant) is not FourStatePlant and not (second and type(plant) is LinearPlant):
+    """Why the objects cannot take :func:`fused_loop` (``""`` when they can).
+
+    ``observers``: the Recorder, and the :class:`~cosim.loop.inputs.InputsObserver` of a controller
+    behind an input map.  A map (:class:`~lbkan_fmu.actuation_kernels.ActuatedController`) is taken
+    for the second-order law, which maps and clips inside its step; a first-order one keeps the
+    generic loop.
+    """
+    inner = controller.inner if isinstance(controller, ActuatedController) else controller
+    second = getattr(inner, "order", 1) == 2
+    if inner is not controller and not (second and controller.limits_inside):
+        return "input map or actuator limits ([plant] u_min, u_max, input_*): applied by the generic loop"
+    if type(plant) not in (FOUR_STATE + SECOND_ORDER if second else FOUR_STATE):
         return (f"plant {type(plant).__name__} is not the built-in four_state plant"
-                + (" or, for order 2, the built-in linear plant" if second else ""))
-    if not callable(getattr(controller, "kernel_arrays", None)):
-        return f"controller {type(controller).__name__} has no compiled step (kernel_arrays)"
+                + (" or, for order 2, the built-in linear plant or arm" if second else ""))
+    if not callable(getattr(inner, "kernel_arrays", None)):
+        return f"controller {type(inner).__name__} has no compiled step (kernel_arrays)"
     if not hasattr(reference, "kernel_params"):
         return f"reference {type(reference).__name__} has no compiled form (kernel_params)"
-    if not (len(observers) == 1 and type(observers[0]) is Recorder):
+    if not (observers and type(observers[0]) is Recorder
+            and all(type(o) is InputsObserver and o.controller is controller for o in observers[1:])):
         return "observers other than the one Recorder"
     if not observers[0].has_drift:
         return "the Recorder has no drift"
@@ -192,13 +215,17 @@ def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, o
     """Run the fused loop if the objects are the built-in kinds (:func:`fused_unfit`); else return ``None``.
 
     Resets the plant and the controller like :func:`cosim.loop.master.simulate`
-    and leaves them in the state the generic loop would (``θ̂``, ``x``).
+    and leaves them in the state the generic loop would (``θ̂``, ``x``; behind an input map its
+    ``v``, ``u``, clipped counts); every observer is finished.
     """
     if fused_unfit(plant, controller, reference, observers):
         return None
     rec = observers[0]
     x = plant.reset(x0)
     controller.reset()
+    outer, mapped = controller, isinstance(controller, ActuatedController)
+    ai = actuated_inputs(controller, observers) if mapped else direct_inputs()
+    controller = controller.inner if mapped else controller
     ctrl, ref, arrays = controller.kernel_arrays(), reference.kernel_params(), rec.kernel_arrays()
     meas = measure_params(measure)
     steps, diverged, n_steps = 0, 0, int(n_steps)
@@ -206,7 +233,7 @@ def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, o
     # here, so that the caller can keep that time out of the run's.
     misses, start = _cache_misses(), time.perf_counter()
     fused_loop(ctrl, x, float(t0), float(h), 0, 0, n_steps, ref, plant.params, arrays, 0, 0, float(state_limit),
-               meas)
+               meas, ai)
     compile_s, compiled = time.perf_counter() - start, _cache_misses() > misses
     # Chunks of the recorder's size (streamed to disk) or of CHUNK_STEPS: between
     # two, the rows are flushed and the stop flag is read.
@@ -214,7 +241,7 @@ def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, o
     while steps < n_steps and not diverged and not stop.requested():
         steps, diverged = fused_loop(ctrl, x, float(t0), float(h), steps, min(n_steps, steps + chunk), n_steps,
                                      ref, plant.params, arrays, rec.row_base, rec.snap_base, float(state_limit),
-                                     meas)
+                                     meas, ai)
         if steps < n_steps and not diverged:
             rec.flush(steps)
     plant.set_x(x)
@@ -228,7 +255,10 @@ def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, o
     else:
         status, message = TRUNCATED, ""
     outcome = Outcome(steps, t_end, status, message, compile_s, compiled)
-    rec.finish(outcome.steps, outcome.status)
+    if mapped:
+        outer.v = ai.v
+    for obs in observers:
+        obs.finish(outcome.steps, outcome.status)
     return outcome
 
 

@@ -2,9 +2,11 @@
 
 :func:`plant_drift`, :func:`plant_advance` and :func:`plant_scratch` are resolved at compile time from
 the plant's parameter record: :class:`plants.four_state.PlantParams` (the paper plant, its RK4 with the
-first stage's drift known) or :class:`plants.linear.LinearParams` (the built-in linear plant; the fused
-loop takes it for ``[plant] order = 2``).  So one loop is written once and each plant's specialisation
-is exactly its own code: the four-state loop compiles to what it was.
+first stage's drift known), :class:`plants.linear.LinearParams` (the built-in linear plant; the fused
+loop takes it for ``[plant] order = 2``) or :class:`plants.arm.ArmParams` (the two-link arm: its
+:func:`plants.arm.arm_drift` and :func:`plants.arm.arm_advance`, the one RK4 of :mod:`plants.rk4`).
+So one loop is written once and each plant's specialisation is exactly its own code: the four-state
+loop compiles to what it was.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba.extending import overload
 
+from plants.arm import ArmParams, arm_advance, arm_drift
 from plants.four_state import PlantParams, advance_known, drift, scratch
 from plants.linear import LinearParams, linear_advance, linear_drift
 
@@ -19,7 +22,8 @@ _OPTIONS = {"error_model": "numpy"}
 
 
 def plant_drift(pp, x, f):
-    """``f = f(x)``, the plant's drift (n,) (the linear plant's ``A x``, for order 2 ``[q̇; f]``)."""
+    """``f = f(x)``, the plant's drift (n,) (the linear plant's ``A x``, for order 2 ``[q̇; f]``; the arm's
+    ``[q̇; f(q, q̇)]``)."""
     raise TypeError("plant_drift is called from compiled code only")
 
 
@@ -43,6 +47,8 @@ def _drift_of(pp, x, f):
         return lambda pp, x, f: drift(x, f)
     if _record(pp) is LinearParams:
         return lambda pp, x, f: linear_drift(pp.a, x, f)
+    if _record(pp) is ArmParams:
+        return lambda pp, x, f: arm_drift(pp, x, f)
     return None
 
 
@@ -52,6 +58,8 @@ def _advance_of(t, h, x, u, f, pp, work, pt):
         return lambda t, h, x, u, f, pp, work, pt: advance_known(t, h, x, u, f, pp, work, pt)
     if _record(pp) is LinearParams:
         return lambda t, h, x, u, f, pp, work, pt: linear_advance(t, h, x, u, pp, work)
+    if _record(pp) is ArmParams:        # f is the drift without τ: not the first stage's slope
+        return lambda t, h, x, u, f, pp, work, pt: arm_advance(t, h, x, u, pp, work)
     return None
 
 
@@ -61,4 +69,6 @@ def _scratch_of(pp, n):
         return lambda pp, n: scratch(1)
     if _record(pp) is LinearParams:
         return lambda pp, n: (np.zeros((7, n)), np.zeros((4, 4)))
+    if _record(pp) is ArmParams:
+        return lambda pp, n: (np.zeros((6, 4)), np.zeros((4, 4)))
     return None

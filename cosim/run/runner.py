@@ -17,6 +17,7 @@ from lbkan_fmu.errors import RunError
 from cosim.loop.master import FAILED, Outcome, simulate
 from cosim.run.build import build_recorder, close_controller, setup
 from cosim.run.companions import companion_arrays, metrics_checked, write_strings
+from cosim.loop.inputs import InputsObserver
 from cosim.loop.observers import Recorder
 from cosim.loop.step_response import step_summary
 from cosim.loop.step_size import check_step
@@ -61,9 +62,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     elif fmu:   # an FMU plant's compiled loop, or why not (logged where the controller would have fitted)
         from cosim.loop.fmu_fast import fmu_reason, try_fmu_compiled
         reason = fmu_reason(s.plant, ctrl, s.reference, [rec, *rec.companions, *observers])
-    elif hasattr(ctrl, "clipped_summary"):      # expected, not warned about
-        reason = "input map or actuator limits ([plant] u_min, u_max, input_*): applied by the generic loop"
-    else:
+    else:       # an input map of the first-order law is expected there, not warned about
         reason = fused_unfit(s.plant, ctrl, s.reference, [rec])
     observers = [*rec.companions, *observers]
     start = time.perf_counter()
@@ -75,10 +74,11 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
                                        s.x0, state_limit=r.state_limit, inject=s.inject, measure=s.measure)
             reason = "" if outcome is not None else "try_fmu_compiled declined"
         elif not reason:
-            if observers:
-                reason = f"extra observers ({', '.join(type(o).__name__ for o in observers)})"
-            else:
-                outcome = try_fused(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec], s.x0,
+            extra = [o for o in observers if not (type(o) is InputsObserver and o.controller is ctrl)]
+            if extra:
+                reason = f"extra observers ({', '.join(type(o).__name__ for o in extra)})"
+            else:       # with the v and clipped series of an input map (the order-2 law's)
+                outcome = try_fused(s.plant, ctrl, s.reference, r.t0, r.step, r.n_steps, [rec, *observers], s.x0,
                                     state_limit=r.state_limit, measure=s.measure)
                 reason = "" if outcome is not None else "try_fused declined"
             if reason:
