@@ -2,9 +2,11 @@
 
 Issue 27's figure: the filtered-error law (:mod:`lbkan_fmu.filtered_error`) on a two-joint
 second-order plant (the built-in linear plant with ``order = 2``, x = [q; q̇], the KAN
-``[4, 6, 4, 2]`` on ζ = [q; q̇], or ``[10, 6, 4, 2]`` on ζ with the reference) against the paper's
-Lb-KAN ``[4, 6, 4, 4]`` on the four-state plant — one step each of :func:`cosim.loop.fused.fused_loop`
-(reference, controller, recorder, plant), and their ratio.
+``[4, 6, 4, 2]`` on ζ = [q; q̇], or ``[10, 6, 4, 2]`` on ζ with the reference) and on the two-link
+arm of ``scenarios/arm.toml`` (its Lb-KAN ``[4, 6, 4, 2]``, the input map ``τ = B⁻¹ v`` of
+``B = M̂(q_home)⁻¹`` inside the step: the must-show figure, target ≤ 1.7 × the paper step) against
+the paper's Lb-KAN ``[4, 6, 4, 4]`` on the four-state plant — one step each of
+:func:`cosim.loop.fused.fused_loop` (reference, controller, recorder, plant), and their ratio.
 
 * default: µs per step, the median of ``--reps`` interleaved timings of ``--steps`` steps (wall time:
   on a loaded machine compare within one run);
@@ -13,7 +15,7 @@ Lb-KAN ``[4, 6, 4, 4]`` on the four-state plant — one step each of :func:`cosi
   loop; the difference over 2000 steps cancels the set-up.
 
 Another tree of the project runs with ``PYTHONPATH`` set to it (a tree without the second-order law
-prints the paper step only).  Usage: ``python benchmarks/bench_step2.py [--reps 7] [--steps 20000]
+prints the paper step only, one without the arm in the fused loop no arm line).  Usage: ``python benchmarks/bench_step2.py [--reps 7] [--steps 20000]
 [--callgrind 0]``
 """
 
@@ -28,9 +30,18 @@ import numpy as np
 import callgrind      # (this folder: run as `python benchmarks/...`)
 from options import options
 
+from pathlib import Path
+
 from cosim.config import scenario as sc
-from cosim.loop.fused import fused_loop, measure_params
+from cosim.loop.fused import fused_loop, fused_unfit, measure_params
 from cosim.run.build import build_recorder, setup
+
+try:        # a tree before the arm entered the fused loop: the loop without the input-map record
+    from cosim.loop.fused_inputs import actuated_inputs, direct_inputs
+except ImportError:
+    actuated_inputs = direct_inputs = None
+
+ARM = Path(__file__).resolve().parents[1] / "scenarios" / "arm.toml"
 
 #: A two-joint mechanical plant q̈ = A21 q + A22 q̇ + τ (B = I: no input map, the fused loop).
 TWO_JOINT = {"plant": {"kind": "linear", "order": 2,
@@ -47,6 +58,8 @@ def scenarios() -> dict:
             {**TWO_JOINT, "controller": {"network_input": "state+reference"}})
     except Exception as exc:        # a tree without the second-order law
         print(f"(no second-order law in this tree: {exc})")
+    if direct_inputs is not None and ARM.is_file():
+        out["order 2: lbkan on the arm (fused)"] = sc.load(ARM)
     return out
 
 
@@ -55,14 +68,19 @@ def job(scen, total: int = 200_000):
     scen = scen.replace(run__duration=total * scen.run.step, run__record_every=10)
     s = setup(scen, 0)
     rec = build_recorder(scen, s)
+    why = fused_unfit(s.plant, s.controller, s.reference, [rec, *rec.companions])
+    assert not why, why
     x = s.plant.reset(s.x0)
     s.controller.reset()
-    ctrl, ref, arrays = s.controller.kernel_arrays(), s.reference.kernel_params(), rec.kernel_arrays()
+    inner = getattr(s.controller, "inner", s.controller)     # behind the arm's input map
+    ctrl, ref, arrays = inner.kernel_arrays(), s.reference.kernel_params(), rec.kernel_arrays()
     meas, h, done = measure_params(None), float(scen.run.step), [0]
+    extra = () if direct_inputs is None else (
+        actuated_inputs(s.controller, rec.companions) if inner is not s.controller else direct_inputs(),)
 
     def run(n: int) -> None:
         k = done[0] if done[0] + n <= total else 0
-        fused_loop(ctrl, x, 0.0, h, k, k + n, total, ref, s.plant.params, arrays, 0, 0, np.inf, meas)
+        fused_loop(ctrl, x, 0.0, h, k, k + n, total, ref, s.plant.params, arrays, 0, 0, np.inf, meas, *extra)
         done[0] = k + n
     return run
 

@@ -130,7 +130,7 @@ def residuals(step: float, kind: str = "lbkan"):
     """max |ṙ_fd − (f − Φ̂ − k_r r − e − k_s sgn r)| and max |Ẇ_fd − (−α‖e‖² − k_r‖r‖² + rᵀ(f − Φ̂) − k_s‖r‖₁)|
     along a 2-s run at ``step`` (forward differences over one step)."""
     summary, rec, _, _ = execute(sc.from_dict(mechanical(step, 2.0, kind)), 0, kind=kind)
-    assert summary["status"] == "truncated" and summary["loop"] == "generic"
+    assert summary["status"] == "truncated" and summary["loop"] == "fused"     # the input map inside the fused loop
     e, r, f, phi = rec.e, rec.r, rec.f, rec.phi_hat
     alpha, k_r, k_s = np.array([1.5, 2.5]), 4.0, 0.05
     rhs = f - phi - k_r * r - e - k_s * np.sign(r)

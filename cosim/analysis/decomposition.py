@@ -32,6 +32,7 @@ import numpy as np
 
 from cosim.analysis.decomposition_figure import figure_size
 from cosim.analysis.figures import save
+from cosim.analysis.zeta_names import input_names
 from cosim.storage.batch import is_batch
 from cosim.storage.names import SCENARIO, SNAPSHOTS, SUMMARY
 from cosim.storage.run_folder import read_json, read_npz, scenario_controller
@@ -228,11 +229,13 @@ def edge_curves(kan: KAN, theta, eta_min, eta_max, points: int = 100) -> list[di
 
 
 # --------------------------------------------------------------------------- the figure
-def draw_decomposition(kan: KAN, theta, eta_min, eta_max, title: str, path: Path, points: int = 100) -> Path:
-    """Draw one snapshot's decomposition into ``path`` (PNG; :func:`decomposition_figure.draw`)."""
+def draw_decomposition(kan: KAN, theta, eta_min, eta_max, title: str, path: Path, points: int = 100,
+                       inputs=None) -> Path:
+    """Draw one snapshot's decomposition into ``path`` (PNG; :func:`decomposition_figure.draw`, the input
+    nodes named ``inputs``)."""
     from cosim.analysis.decomposition_figure import draw
 
-    return save(draw(kan, edge_curves(kan, theta, eta_min, eta_max, points), title), path)
+    return save(draw(kan, edge_curves(kan, theta, eta_min, eta_max, points), title, inputs), path)
 
 
 def plot_decomposition(folder: Path, out: Path | None = None, times=None, prefix: str = "decomposition",
@@ -252,6 +255,8 @@ def plot_decomposition(folder: Path, out: Path | None = None, times=None, prefix
     summary_path = folder / SUMMARY
     seed = read_json(summary_path).get("seed") if summary_path.is_file() else None
     written, done = [], set()
+    names = input_names(folder, kan.widths[0])
+    inputs = names if names != [f"x{i + 1}" for i in range(kan.widths[0])] else None     # the paper's x_i
     for time in times:
         k = snapshot_index(t, time)
         if k in done:
@@ -262,7 +267,7 @@ def plot_decomposition(folder: Path, out: Path | None = None, times=None, prefix
                  f"(‖θ̂‖ = {np.linalg.norm(snaps['theta'][k]):.3g}; widths {list(kan.widths)})")
         name = f"{prefix}_t{_time_tag(t[k])}.png"
         written.append(draw_decomposition(kan, snaps["theta"][k], snaps["eta_min"][k], snaps["eta_max"][k], title,
-                                          out / name, points))
+                                          out / name, points, inputs))
     return written
 
 

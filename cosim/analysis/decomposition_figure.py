@@ -23,10 +23,11 @@ GAP = 1.0                           # width of the column between two layer bloc
 LAYER_COLOURS = ("#1f77b4", "#9467bd", "#d62728", "#2ca02c", "#ff7f0e", "#8c564b")
 
 
-def node_name(kan: KAN, l: int, i: int) -> str:
-    """Paper notation: layer-1 inputs are the states x_i, the last layer's outputs Φ̂_j."""
+def node_name(kan: KAN, l: int, i: int, inputs=None) -> str:
+    """Paper notation: layer-1 inputs are the states x_i (or ``inputs[i]``: ζ's names), the last layer's
+    outputs Φ̂_j."""
     if l == 0:
-        return f"$x_{{{i + 1}}}$"
+        return inputs[i] if inputs is not None else f"$x_{{{i + 1}}}$"
     if l == kan.n_layers:
         return rf"$\hat{{\Phi}}_{{{i + 1}}}$"
     return rf"$\eta_{{{l + 1},{i + 1}}}$"
@@ -46,8 +47,9 @@ def tick(v: float) -> str:
     return "0" if text in ("-0", "0") else text
 
 
-def draw(kan: KAN, edges: list[dict], title: str):
-    """The figure (a :class:`matplotlib.figure.Figure`) of one snapshot's ``edges`` (``edge_curves``)."""
+def draw(kan: KAN, edges: list[dict], title: str, inputs=None):
+    """The figure (a :class:`matplotlib.figure.Figure`) of one snapshot's ``edges`` (``edge_curves``); the
+    first layer's nodes named ``inputs`` (:func:`cosim.analysis.zeta_names.input_names`) when given."""
     fig = new_figure(figure_size(kan), layout=None)
     L = kan.n_layers
     max_rows = max(kan.widths[1:])
@@ -72,7 +74,7 @@ def draw(kan: KAN, edges: list[dict], title: str):
         head.text(0.5, 1.0, f"layer {l + 1}: {n_in} → {n_out}   (grid [{a:g}, {b:g}])", ha="center", va="bottom",
                   fontsize=9, weight="bold", color=colour, transform=head.transAxes)
         for i in range(n_in):
-            head.text((i + 0.5) / n_in, 0.05, node_name(kan, l, i), ha="center", va="bottom", fontsize=8,
+            head.text((i + 0.5) / n_in, 0.05, node_name(kan, l, i, inputs), ha="center", va="bottom", fontsize=8,
                       transform=head.transAxes)
         for j in range(n_out):
             for i in range(n_in):

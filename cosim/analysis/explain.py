@@ -53,6 +53,7 @@ from cosim.analysis.decomposition import kan_run, node_offsets, node_values
 from cosim.storage.names import EXPLAIN_JSON, EXPLAIN_MD, SNAPSHOTS, SUMMARY, TIMESERIES, make_dir, write_json
 from cosim.storage.run_folder import read_json, read_npz, scenario_values
 from cosim.analysis.symbolic import LIBRARY, choose, compose, evaluate_formula, fit_edge, fit_text
+from cosim.analysis.zeta_names import input_names
 from lbkan_fmu.errors import ConfigError
 
 FIT_POINTS = 200
@@ -213,6 +214,7 @@ def explain_folder(folder, r2_threshold: float = 0.99, prune: float = 0.02, snap
         "has_f": bool(has_f), "counts": counts, "edges": edges,
         "ranking": [[edges[n]["l"], edges[n]["j"], edges[n]["i"]] for n in ranking],
         "layers": layers, "outputs": outputs, "errors": errors,
+        "inputs": input_names(folder, kan.widths[0]),
     }
 
 
@@ -244,7 +246,15 @@ def _header(result: dict) -> list[str]:
             f"{result['samples']} recorded states",
             f"{c['edges']} edges: {c['fit']} fitted (R² ≥ {result['r2_threshold']:g}), {c['constant']} constant "
             f"({c['pruned']} pruned below {result['prune']:g} × the layer's largest magnitude), "
-            f"{c['spline']} kept as splines"]
+            f"{c['spline']} kept as splines"] + _inputs_line(result)
+
+
+def _inputs_line(result: dict) -> list[str]:
+    """``inputs: x1 = q1, x2 = q2, x3 = q̇1 …`` when the network's inputs have names (the second-order law's ζ)."""
+    names = result.get("inputs") or []
+    if all(name == f"x{i + 1}" for i, name in enumerate(names)):
+        return []
+    return ["inputs (ζ): " + ", ".join(f"x{i + 1} = {name}" for i, name in enumerate(names))]
 
 
 def _error_table(result: dict) -> tuple[list[str], list[list[str]]]:

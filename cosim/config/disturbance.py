@@ -37,8 +37,10 @@ class DisturbanceConfig:
     ``u_fmu = clip(B⁻¹ v + offset) + B⁻¹ d`` (``B`` the ``[plant]
     input_matrix``, or ``input_scale`` as its diagonal), with ``d = d(t_k)`` held
     over the step; the recorded ``u`` is without it, the series ``d`` holds
-    ``d(t_k)``.  The old ``[plant] d_amp``, ``d_freq`` are aliases of ``kind =
-    "paper"`` (with a warning); given with a ``[disturbance]`` they are an error.
+    ``d(t_k)``.  On a second-order FMU (``[plant] order = 2``, ``q̈ = f + B τ + d``) ``d`` acts on
+    ``q̈`` with ``τ``: one channel per input (n, not the 2n states).  The old
+    ``[plant] d_amp``, ``d_freq`` are aliases of ``kind = "paper"`` (with a warning); given with a
+    ``[disturbance]`` they are an error.
     """
 
     kind: str = ""
@@ -59,11 +61,19 @@ class DisturbanceConfig:
         need(self.bandwidth > 0 and math.isfinite(1 / (2 * self.bandwidth)), "bandwidth",
              f"expected a number > 0 (Hz), got {self.bandwidth}")
 
-    def check(self, n: int) -> None:
-        """The per-channel keys fit n channels; a FieldError naming the key."""
+    def check(self, n: int, per: str = "channel") -> None:
+        """The per-channel keys fit n channels (``per`` says what a channel is); a FieldError naming the key."""
         for key in ("level", "amplitude", "frequency", "phase", "std"):
             v = getattr(self, key)
-            need(len(v) in (1, n), key, f"expected 1 or {n} values (one per channel), got {len(v)}")
+            need(len(v) in (1, n), key, f"expected 1 or {n} values (one per {per}), got {len(v)}")
+
+
+def channels(plant) -> tuple[int, str]:
+    """``(channels of d, what one is)`` for a ``[plant]``: its n states, or on a second-order FMU its n_q
+    inputs (d enters with τ, ``u_fmu = … + B⁻¹ d``; the states are ``[q; q̇]``, 2 n_q)."""
+    if plant.order == 2 and plant.kind in ("fmu", "ssp"):
+        return plant.n_q, "input: d acts on q̈ with τ for order = 2"
+    return plant.n, "channel"
 
 
 def check_aliases(dist: DisturbanceConfig, plant) -> bool:

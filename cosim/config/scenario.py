@@ -19,6 +19,7 @@ from pathlib import Path
 from cosim.config.controllers import (MAX_GRID, MAX_LAYERS, MAX_PARAMS, MAX_WIDTH, NETWORK_INPUTS, ControllerConfig,  # noqa: F401
                                       DNNConfig, KANConfig, LQRConfig, LSTMConfig, kinds_with_widths, need_widths)
 from cosim.config.disturbance import DisturbanceConfig, check_aliases as check_disturbance_aliases, resolve as resolve_disturbance
+from cosim.config.disturbance import channels as disturbance_channels
 from cosim.config.plant import MAX_SUBSTEPS, PlantConfig  # noqa: F401  (re-exported)
 from cosim.config.reference import ReferenceConfig  # noqa: F401  (re-exported)
 from cosim.config.mechanical import check_mechanical
@@ -112,7 +113,7 @@ class Scenario:
         except FieldError as exc:
             raise FieldError(f"reference.{exc.key}", str(exc)) from None
         try:
-            self.disturbance.check(n)
+            self.disturbance.check(*disturbance_channels(self.plant))
         except FieldError as exc:
             raise FieldError(f"disturbance.{exc.key}", str(exc)) from None
         check_disturbance_aliases(self.disturbance, self.plant)

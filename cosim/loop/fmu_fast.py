@@ -108,8 +108,8 @@ def _extras(plant, controller, observers, n: int, inject=None, measure=None) -> 
     binv = inject.binv if inject is not None else np.zeros((0, 0))
     key, sigma = (measure.key, measure.sigma) if measure is not None else (np.uint64(0), np.zeros(0))
     return LoopExtras(int(actuated), act, v, u, clipped, counts, io_v, io_c, progress, np.empty(n), np.empty(n),
-                      warn, np.zeros(8, np.int64), np.zeros(4), max_warn, dist, binv, np.zeros(len(u)), np.zeros(n),
-                      key, sigma, np.zeros(n))
+                      warn, np.zeros(8, np.int64), np.zeros(4), max_warn, dist, binv, np.zeros(len(u)),
+                      np.zeros(dist.level.shape[0]), key, sigma, np.zeros(n))
 
 
 def try_fmu_compiled(plant, controller, reference, t0: float, h: float, n_steps: int, observers, x0=None,

@@ -49,7 +49,7 @@ class LoopExtras(NamedTuple):
     ``warn`` (W, 2) the Warnings (call, t), ``irep`` (8,) int64, ``frep`` (4,)
     float64 (:mod:`plants.fmu.step_kernels`); ``max_warn`` the most Warnings a
     step can give (calls per step); ``dist`` the disturbance, ``binv`` (n_u, n) ``B⁻¹`` of its
-    injection ``u + B⁻¹ d(t_k)`` ((0, 0): none), ``ud`` (n_u,) the inputs with it, ``dv`` (n,)
+    injection ``u + B⁻¹ d(t_k)`` ((0, 0): none), ``ud`` (n_u,) the inputs with it, ``dv`` (channels of d,)
     ``d(t_k)``; ``noise_key``, ``sigma`` (n,) ((0,): none) the measurement noise, ``xm`` (n,) what the
     controller sees.
     """
@@ -175,7 +175,7 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
                 rec.u[r, i] = u[i]
             if rec.d.shape[0]:
                 disturbance_into(ex.dist, t, ex.dv)
-                for i in range(n):
+                for i in range(ex.dv.shape[0]):     # d's channels (an order-2 FMU's: its inputs)
                     rec.d[r, i] = ex.dv[i]
             if ex.actuated:
                 ri = k // every

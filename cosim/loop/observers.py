@@ -96,7 +96,8 @@ class Recorder:
         self.r = np.zeros((rows if self.alpha.size else 0, nq))
         self.u = np.zeros((rows, n if plan.n_u is None else plan.n_u))
         self.disturbance = disturbance
-        self.d = np.zeros((rows if disturbance is not None else 0, n))
+        # d's channels: n, or an order-2 FMU's n_q inputs (cosim.config.disturbance.channels)
+        self.d = np.zeros((rows, disturbance.level.shape[0]) if disturbance is not None else (0, n))
         self.companions: list = []
         #: ``u -> what the plant got`` (``plants.protocol``: ``sent_inputs``), recorded as ``u``; None: ``u``.
         self.u_map = None

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim.config import scenario as sc
+from cosim.config.disturbance import channels as disturbance_channels
 from cosim.config.plant import one_or
 from cosim.errors import ConfigError
 from cosim.loop.observers import Recorder
@@ -209,7 +210,7 @@ def setup(scenario: sc.Scenario, seed: int, kind: str | None = None, log_file=No
     n = scenario.plant.n
     p = scenario.plant
     dist_key, noise_key = signal_keys(seed)     # streams spawned after the three above: nothing else moves
-    dist = disturbance_for(scenario, n, dist_key)
+    dist = disturbance_for(scenario, disturbance_channels(p)[0], dist_key)      # order-2 FMU: one per input
     plant = build_plant(p, scenario.run.t0, log_file, scenario.source, disturbance=dist)
     try:
         n_q = p.n_q         # the channels tracked: the positions of an order-2 plant
