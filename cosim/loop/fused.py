@@ -127,6 +127,7 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
     uq = u[:nq]
     # The record's arrays taken out once: read from the tuple inside the loop they cost ~7 % of a step.
     kind, theta, state, ip, fp, wk, g, gains, ranges = unpack(ctrl)
+    cs = (kind, theta, state, ip, fp, wk, g, gains, ranges)
     for k in range(k_begin, k_end):
         t = t0 + k * h
         if second:
@@ -138,9 +139,9 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
             measured_into(meas.key, meas.sigma, k, x, xm)
             xc = xm
         if second:
-            tn = inputs_step(ai, kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, uq, phi, ranges)
+            tn = inputs_step(ai, cs, xc, xd, xd_dot, e, h, uq, phi)
         else:
-            tn = inputs_step(ai, kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
+            tn = inputs_step(ai, cs, xc, xd, xd_dot, e, h, u, phi)
         if noisy:       # the recorded e is the true x − xd, as the Recorder's
             for i in range(nq):
                 er[i] = x[i] - xd[i]

@@ -72,9 +72,14 @@ def applied(ai, u):
     raise TypeError("applied is called from compiled code only")
 
 
-def inputs_step(ai, kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges):
-    """One controller sample (arguments as :func:`lbkan_fmu.control_step.control_step`, ``u`` the
-    :func:`applied` array); returns ``‖θ̂_{k+1}‖``."""
+def inputs_step(ai, cs, x, xd, xd_dot, e, h, u, phi):
+    """One controller sample; returns ``‖θ̂_{k+1}‖``.
+
+    ``cs`` is ``(kind, theta, state, ip, fp, work, g, gains, ranges)``, the controller's arrays
+    (:func:`lbkan_fmu.lyapunov.unpack`, taken out once by the loop); the others as for
+    :func:`lbkan_fmu.control_step.control_step`, ``u`` the :func:`applied` array.  Inlined: the tuple
+    costs nothing.
+    """
     raise TypeError("inputs_step is called from compiled code only")
 
 
@@ -97,13 +102,15 @@ def _applied_of(ai, u):
 
 
 @overload(inputs_step, inline="always", jit_options=_OPTIONS)
-def _step_of(ai, kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges):
+def _step_of(ai, cs, x, xd, xd_dot, e, h, u, phi):
     if _record(ai) is DirectInputs:
-        def direct(ai, kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges):
+        def direct(ai, cs, x, xd, xd_dot, e, h, u, phi):
+            kind, theta, state, ip, fp, work, g, gains, ranges = cs
             return control_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges)
         return direct
     if _record(ai) is ActuatedInputs:
-        def mapped(ai, kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges):
+        def mapped(ai, cs, x, xd, xd_dot, e, h, u, phi):
+            kind, theta, state, ip, fp, work, g, gains, ranges = cs
             return control_step_actuated(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, ai.v,
                                          phi, ranges, ai.act, u, ai.clipped, ai.counts)
         return mapped
