@@ -45,7 +45,7 @@ def test_the_disturbance_has_one_channel_per_input_and_a_wrong_length_is_one_lin
 
 def test_held_inputs_make_the_fmu_the_built_in_arm_driven_by_binv_d(fmu_dir):
     d = data(fmu_dir["arm_fmi2"])
-    d["controller"].update(kind="constant", u_const=[0.0, 0.0])
+    d["controller"].update(kind="none", u_const=[0.0, 0.0])
     scen = sc.from_dict(d, source="arm.toml")
     summary, rec, out, _ = execute(scen, 0)
     assert out.status == "truncated" and out.steps == 500
