@@ -9,8 +9,8 @@ and the record):
   the median ratio over ``--reps`` rounds is printed.  Wall time: on a busy machine only the ratios
   within one run mean anything.
 * ``--callgrind 1``: instructions per closed-loop step, which the machine's load does not change
-  (:mod:`callgrind`: a run of 2000 steps and one of 12 000, the difference over 10 000 steps cancels
-  the run's set-up, the design included), and each kind's ratio to Lb-KAN's against its target
+  (:mod:`callgrind`: 2000 steps and 12 000 more of each kind's fused loop, set up once outside the
+  count, the difference over 10 000 steps per step), and each kind's ratio to Lb-KAN's against its target
   (≤ 0.6 for the linear rivals, ≤ 0.8 for MRAC; issue 26).  With ``--old DIR`` (another tree of the
   project, e.g. a ``git worktree`` of an older commit) Lb-KAN's count is also taken with
   ``PYTHONPATH=DIR`` and ``LBKAN_FMU_CACHE_DIR`` set to ``--old-cache``, and the two compared.
@@ -31,6 +31,7 @@ import tempfile
 from pathlib import Path
 
 import callgrind
+from bench_step2 import job
 
 from cosim.config import scenario as sc
 from cosim.run.runner import execute
@@ -58,8 +59,11 @@ def per_step_us(kind: str, n: int) -> float:
 
 
 def jobs(kinds) -> dict:
-    """``{kind: run(n)}``: ``n`` closed-loop steps of each kind."""
-    return {kind: (lambda n, kind=kind: run_steps(kind, n)) for kind in kinds}
+    """``{kind: run(n)}``: ``n`` more steps of each kind's fused loop (:func:`bench_step2.job`), set up once.
+
+    The design (H∞'s takes seconds) and the run's set-up stay out of the counted calls: counted in
+    each, their variation from run to run would not cancel in the difference of two runs."""
+    return {kind: job(sc.Scenario().replace(controller__kind=kind)) for kind in kinds}
 
 
 def timed(kinds, reps: int, steps: int) -> None:
