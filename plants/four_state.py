@@ -104,47 +104,59 @@ def _slope_vec(f, u, d, C, k):
         k[j] = f[j] + u[j] + d[j // C]
 
 
-@inline_kernel
-def _stage_slope(ctx, j, t, xs, k):
-    """The derivative of the RK4 step (:func:`plants.rk4.rk4_stepper`): ``k = (f(xs) + u) + d(t)`` per lane.
+def lanes_stepper(drift_flat):
+    """The RK4 (or Euler) advance of every lane over the lane drift ``drift_flat(x, f, C, pt)``.
 
-    ``ctx = (u, C, pp, pt)``.  The slopes ``k2`` and ``k3`` (``j`` = 1, 2) share their time ``t + h/2``:
-    ``d`` is computed for ``k2`` and kept in ``pt[2, 0]`` for ``k3`` (a ``cos`` less per step; the
-    lanes use ``pt[0]``, ``pt[1]`` only, :func:`advance` ``pt[3]``)."""
-    u, C, pp, pt = ctx
-    _drift_flat(xs, k, C, pt)
-    if pp.dist.kind == PAPER:
-        if j != 2:
-            pt[2, 0] = pp.d_amp * np.cos(pp.d_freq * t)
-        _slope(k, u, pt[2, 0], k)
-    else:
-        if j != 2:
-            disturbance_into(pp.dist, t, pt[2])
-        _slope_vec(k, u, pt[2], C, k)
-    return 0
+    Returns ``advance_flat(t, h, x, u, f, C, pp, work, pt)``: :func:`advance_lanes` on flat views
+    (element ``i·C + c``), ``work`` (5, 4C) from :func:`scratch`.  The plant's own drift
+    (:func:`_drift_flat`) makes the plant's; the Monte Carlo search's screening drift
+    (:mod:`cosim.loop.screen_lanes`) the same integrator over vectorised math.  ``drift_flat`` is a
+    free variable of the step, inlined where it is called, as :func:`plants.rk4.rk4_stepper` does.
+    """
 
+    @inline_kernel
+    def stage_slope(ctx, j, t, xs, k):
+        """RK4's slope ``k = (f(xs) + u) + d(t)`` per lane; ``ctx = (u, C, pp, pt)``.
 
-_rk4_step = rk4_stepper(_stage_slope)
-
-
-@inline_kernel
-def _rk4_flat(t, h, x, u, f, C, pp, work, pt):
-    """:func:`advance_lanes` on flat views (element ``i·C + c``); ``work`` (5, 4C) from :func:`scratch`."""
-    hs = h / pp.n_sub
-    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
-    for s in range(pp.n_sub):
-        ts = t + s * hs
-        if s > 0:
-            _drift_flat(x, f, C, pt)
+        The slopes ``k2`` and ``k3`` (``j`` = 1, 2) share their time ``t + h/2``: ``d`` is computed
+        for ``k2`` and kept in ``pt[2, 0]`` for ``k3`` (a ``cos`` less per step; the lanes use
+        ``pt[0]``, ``pt[1]`` only, :func:`advance` ``pt[3]``)."""
+        u, C, pp, pt = ctx
+        drift_flat(xs, k, C, pt)
         if pp.dist.kind == PAPER:
-            _slope(f, u, pp.d_amp * np.cos(pp.d_freq * ts), k1)
+            if j != 2:
+                pt[2, 0] = pp.d_amp * np.cos(pp.d_freq * t)
+            _slope(k, u, pt[2, 0], k)
         else:
-            disturbance_into(pp.dist, ts, pt[2])
-            _slope_vec(f, u, pt[2], C, k1)
-        if pp.integrator == EULER:
-            euler_update(x, hs, k1)
-        else:
-            _rk4_step((u, C, pp, pt), ts, hs, x, xs, k1, k2, k3, k4)
+            if j != 2:
+                disturbance_into(pp.dist, t, pt[2])
+            _slope_vec(k, u, pt[2], C, k)
+        return 0
+
+    rk4_step = rk4_stepper(stage_slope)
+
+    @inline_kernel
+    def advance_flat(t, h, x, u, f, C, pp, work, pt):
+        hs = h / pp.n_sub
+        k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
+        for s in range(pp.n_sub):
+            ts = t + s * hs
+            if s > 0:
+                drift_flat(x, f, C, pt)
+            if pp.dist.kind == PAPER:
+                _slope(f, u, pp.d_amp * np.cos(pp.d_freq * ts), k1)
+            else:
+                disturbance_into(pp.dist, ts, pt[2])
+                _slope_vec(f, u, pt[2], C, k1)
+            if pp.integrator == EULER:
+                euler_update(x, hs, k1)
+            else:
+                rk4_step((u, C, pp, pt), ts, hs, x, xs, k1, k2, k3, k4)
+
+    return advance_flat
+
+
+_rk4_flat = lanes_stepper(_drift_flat)
 
 
 @inline_kernel

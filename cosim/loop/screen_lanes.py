@@ -12,10 +12,9 @@ order) with the drift computed for all lanes at once by
 (:data:`cosim.studies.screening.DELTA`), not equal to it; the search
 re-scores its best candidates with the exact loop.
 
-Why the integrator is written here again: :mod:`plants.four_state` binds its
-drift into its RK4 stage (a free variable numba inlines); this module gives
-:func:`plants.rk4.rk4_stepper` the screening drift instead, with the
-plant's slope ``k = (f + u) + d(t)`` in the plant's order.
+The integrator is the plant's own, :func:`plants.four_state.lanes_stepper` over the screening
+drift (a free variable numba inlines), so the slope ``k = (f + u) + d(t)`` and the RK4 stages are
+the plant's operations in the plant's order.
 """
 
 from __future__ import annotations
@@ -26,10 +25,7 @@ from cosim.loop.search_lanes import (BLOCK_ARRAYS, add_costs, block_control, blo
                                      loop_kernel, park_diverged)
 from lbkan_fmu import screen_math as sm
 from lbkan_fmu.jit import inline_kernel, step_kernel
-from plants.builtin import EULER
-from plants.disturbance import PAPER, disturbance_into
-from plants.four_state import scratch
-from plants.rk4 import euler_update, rk4_stepper
+from plants.four_state import lanes_stepper, scratch
 
 
 @inline_kernel
@@ -53,49 +49,13 @@ def screen_drift_lanes(x, f):
 
 
 @inline_kernel
-def _stage_slope(ctx, j, t, xs, k):
-    """RK4's slope ``k = (f(xs) + u) + d(t)`` per lane, the drift screened; ``ctx = (u, C, pp, pt)``.
-    ``d`` at ``t + h/2`` is computed for ``k2`` and kept in ``pt[2]`` for ``k3``, as the plant does."""
-    u, C, pp, pt = ctx
-    screen_drift_flat(xs, k, C)
-    if pp.dist.kind == PAPER:
-        if j != 2:
-            pt[2, 0] = pp.d_amp * np.cos(pp.d_freq * t)
-        d = pt[2, 0]
-        for i in range(k.shape[0]):
-            k[i] = k[i] + u[i] + d
-    else:
-        if j != 2:
-            disturbance_into(pp.dist, t, pt[2])
-        for i in range(k.shape[0]):
-            k[i] = k[i] + u[i] + pt[2, i // C]
-    return 0
+def _screen_drift_pt(x, f, C, pt):
+    """:func:`screen_drift_flat` in the lane drift's signature of :func:`plants.four_state.lanes_stepper`."""
+    screen_drift_flat(x, f, C)
 
 
-_rk4_step = rk4_stepper(_stage_slope)
-
-
-@inline_kernel
-def _advance_flat(t, h, x, u, f, C, pp, work, pt):
-    """:func:`plants.four_state.advance_lanes` on flat views with the screening drift (``f`` = its ``f(x)``)."""
-    hs = h / pp.n_sub
-    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
-    for s in range(pp.n_sub):
-        ts = t + s * hs
-        if s > 0:
-            screen_drift_flat(x, f, C)
-        if pp.dist.kind == PAPER:
-            d = pp.d_amp * np.cos(pp.d_freq * ts)
-            for i in range(k1.shape[0]):
-                k1[i] = f[i] + u[i] + d
-        else:
-            disturbance_into(pp.dist, ts, pt[2])
-            for i in range(k1.shape[0]):
-                k1[i] = f[i] + u[i] + pt[2, i // C]
-        if pp.integrator == EULER:
-            euler_update(x, hs, k1)
-        else:
-            _rk4_step((u, C, pp, pt), ts, hs, x, xs, k1, k2, k3, k4)
+#: :func:`plants.four_state.advance_lanes`' integrator on flat views, over the screening drift.
+_advance_flat = lanes_stepper(_screen_drift_pt)
 
 
 @inline_kernel
