@@ -99,7 +99,7 @@ def test_the_title_and_explain_give_the_snapshot_time_the_file_name_gives(snapsh
     from cosim.analysis.explain import _header
 
     titles = []
-    monkeypatch.setattr(dec, "draw_decomposition", lambda kan, th, lo, hi, title, path, points: titles.append(title)
+    monkeypatch.setattr(dec, "draw_decomposition", lambda kan, th, lo, hi, title, path, points, inputs=None: titles.append(title)
                         or path)
     folder = snapshot[0]
     paths = dec.plot_decomposition(folder, tmp_path, times=[12.345])
