@@ -212,6 +212,26 @@ def run_chunked(fn, shared, arg_list, workers: int, timeout: float | None = None
             w.kill()
 
 
+def costs_in_process(fn, shared, tasks, costs, progress, close) -> None:
+    """The one-worker form of :func:`costs_in_workers`: ``fn(shared, lo, hi)`` here, task by task.
+
+    Stops before the next task when :func:`cosim.loop.stop.requested`;
+    ``close()`` (what the tasks built in this process) at the end, also on
+    an exception.
+    """
+    from cosim.loop import stop
+
+    try:
+        for lo, hi in tasks:
+            if stop.requested():
+                break
+            costs[lo:hi] = fn(shared, lo, hi)
+            if progress is not None:
+                progress(hi, costs.shape[0])
+    finally:
+        close()
+
+
 def costs_in_workers(fn, shared, tasks, costs, workers: int, progress, failed) -> list:
     """Run ``fn(shared, lo, hi)`` for each ``(lo, hi)`` of ``tasks`` in worker processes into ``costs[lo:hi]``.
 

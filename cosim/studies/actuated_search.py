@@ -22,7 +22,6 @@ import numpy as np
 
 from cosim.config import scenario as sc
 from cosim.errors import ConfigError, RunError
-from cosim.loop import stop
 from cosim.loop.master import TRUNCATED, simulate
 from cosim.loop.observers import F2, Recorder
 from cosim.studies.search_objects import built_once
@@ -66,7 +65,7 @@ def actuated_costs(scenario: sc.Scenario, kind: str, thetas: np.ndarray, horizon
     ``progress(done, total)`` as candidates finish.  The result does not
     depend on ``workers``.
     """
-    from cosim.run.pool import costs_in_workers
+    from cosim.run.pool import costs_in_process, costs_in_workers
 
     C = thetas.shape[0]
     costs = np.full(C, np.nan)
@@ -74,15 +73,7 @@ def actuated_costs(scenario: sc.Scenario, kind: str, thetas: np.ndarray, horizon
     size = max(1, min(16, -(-C // max(1, workers))))
     tasks = [(lo, min(C, lo + size)) for lo in range(0, C, size)]
     if workers <= 1:
-        try:
-            for lo, hi in tasks:
-                costs[lo:hi] = _task(shared, lo, hi)
-                if progress is not None:
-                    progress(hi, C)
-                if stop.requested():
-                    break
-        finally:
-            _BUILT.clear()
+        costs_in_process(_task, shared, tasks, costs, progress, _BUILT.clear)
         return costs
     costs_in_workers(_task, shared, tasks, costs, workers, progress, _failed)
     return costs

@@ -135,15 +135,9 @@ def fmu_costs(scenario: sc.Scenario, kind: str, thetas: np.ndarray, horizon: flo
     costs = np.full(C, np.nan)
     shared = (scenario, kind, horizon, search_seed, thetas)
     if workers <= 1:
-        try:
-            for lo, hi in tasks:
-                if stop.requested():
-                    break
-                costs[lo:hi] = _task(shared, lo, hi)
-                if progress is not None:
-                    progress(hi, C)
-        finally:
-            close()
+        from cosim.run.pool import costs_in_process
+
+        costs_in_process(_task, shared, tasks, costs, progress, close)
         return costs
     crashed = _in_workers(shared, tasks, costs, workers, progress)
     if crashed and not stop.requested():      # one at a time: a crash then costs only its candidate
