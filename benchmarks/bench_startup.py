@@ -42,7 +42,9 @@ other case (every project module compiled from source in every process;
 ``/usr/bin/time lbkan-fmu run`` gave 1.93–2.05 s that way against 1.80–1.88 s
 with the cache, on the loaded VM of 2026-12-16).
 
-Usage: ``python benchmarks/bench_startup.py [--reps 7] [--duration SECONDS] [--no-bytecode]``
+Usage: ``python benchmarks/bench_startup.py [--reps 7] [--duration SECONDS] [--no-bytecode] [--modules | --floor]``
+(``--modules``: what the run imports, by top-level package, with each package's own import time;
+``--floor``: the wall of a process that only imports numpy and numba and sets up numba's target.)
 (``bench_step.py`` imports :func:`cli_wall_s` from here.)
 """
 
@@ -171,6 +173,13 @@ size = sum(p.stat().st_size for p in Path(cache._cache_path).glob(cache._index_n
 print(json.dumps({"s": took, "sigs": len(index), "bytes": size, "misses": sum(d.stats.cache_misses.values())}))
 """
 
+#: ``python -c FLOOR``: what every run whose loop is numba's pays before its first kernel loads.
+FLOOR = r"""
+import numpy, lbkan_fmu.jit
+from numba.core.registry import cpu_target
+cpu_target.target_context.refresh()
+"""
+
 #: The fused loop and kernels linked into its machine code (each also has its own cache entry, loaded when it is
 #: called from Python): lb_step holds the networks' kernels, fused_loop lb_step and the plant's.
 LOOP_PIECES = [("cosim.loop.fused", "fused_loop"), ("lbkan_fmu.lyapunov", "lb_step")] + [
@@ -259,6 +268,35 @@ def probe(out: str, extra: tuple[str, ...]) -> dict:
     return split
 
 
+def module_groups(reps: int, extra: tuple[str, ...]) -> list[tuple[str, int, float]]:
+    """``(top-level package, modules, median ms)``: what ``run`` imports, from ``python -X importtime``.
+
+    The time is each module's own (``self``) import time summed over the
+    package, median over ``reps`` runs; numba's lazy imports during its
+    target set-up count here too, so the groups add up to more than the
+    split's ``imports``.
+    """
+    runs = []
+    for _ in range(reps):
+        with tempfile.TemporaryDirectory() as out:
+            proc = subprocess.run([sys.executable, "-X", "importtime", "-m", "cosim.cli", "run", "--out", out,
+                                   *extra], capture_output=True, text=True, env=CHILD_ENV)
+        if proc.returncode != 0:
+            raise SystemExit(f"the run failed (exit {proc.returncode}):\n{proc.stderr}")
+        groups: dict[str, list] = {}
+        for line in proc.stderr.splitlines():
+            m = re.match(r"import time:\s+(\d+) \|\s+\d+ \|\s+(\S+)", line)
+            if m:
+                g = groups.setdefault(m.group(2).split(".")[0], [0, 0.0])
+                g[0] += 1
+                g[1] += int(m.group(1)) / 1e3
+        runs.append(groups)
+    names = set().union(*runs)
+    rows = [(n, max(r.get(n, [0])[0] for r in runs), statistics.median(r.get(n, [0, 0.0])[1] for r in runs))
+            for n in names]
+    return sorted(rows, key=lambda r: -r[2])
+
+
 def split_medians(reps: int, extra: tuple[str, ...]) -> tuple[dict, list, list]:
     """The median of each item over ``reps`` probes, the kernels loaded and any cache misses."""
     runs = []
@@ -288,8 +326,33 @@ def main() -> None:
                     help="instead: the time to load the fused loop's machine code against each piece's alone")
     ap.add_argument("--no-bytecode", action="store_true",
                     help="children without Python's bytecode cache (PYTHONDONTWRITEBYTECODE=1)")
+    ap.add_argument("--floor", action="store_true",
+                    help="instead: the wall time of a process that only imports numpy and numba and sets up "
+                         "numba's target (what any run whose loop is numba's pays)")
+    ap.add_argument("--modules", action="store_true",
+                    help="instead: the modules the run imports, by top-level package, with their import time")
     args = ap.parse_args()
     set_bytecode(not args.no_bytecode)
+    if args.floor:
+        print(f"calibration  python -m timeit 'sum(range(10**7))': {calibration_ms():.0f} ms")
+        floor = statistics.median(_wall([sys.executable, "-c", FLOOR]) for _ in range(args.reps))
+        print(f"numba's floor (a process that imports numpy and numba as the project does and sets up numba's "
+              f"target, nothing else; median of {args.reps}): {floor:.3f} s")
+        return
+    if args.modules:
+        extra = () if args.duration is None else ("--duration", f"{args.duration:g}")
+        subprocess.run([sys.executable, "-m", "cosim.cli", "run", "--out", tempfile.mkdtemp(), *extra],
+                       capture_output=True, env=CHILD_ENV)          # warms the caches
+        print(f"calibration  python -m timeit 'sum(range(10**7))': {calibration_ms():.0f} ms")
+        rows = module_groups(args.reps, extra)
+        print(f"modules lbkan-fmu run imports, by top-level package (own import time, medians of {args.reps}):")
+        for name, count, ms in rows[:20]:
+            print(f"  {name:32s} {count:4d} modules {ms:7.1f} ms")
+        rest = rows[20:]
+        print(f"  {'(the other ' + str(len(rest)) + ')':32s} {sum(r[1] for r in rest):4d} modules "
+              f"{sum(r[2] for r in rest):7.1f} ms")
+        print(f"  {'all':32s} {sum(r[1] for r in rows):4d} modules {sum(r[2] for r in rows):7.1f} ms")
+        return
     if args.loads:
         print(f"calibration  python -m timeit 'sum(range(10**7))': {calibration_ms():.0f} ms")
         print(f"loading cached machine code in a fresh process, numba's target set up first "
