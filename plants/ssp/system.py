@@ -21,11 +21,16 @@ Model-exchange components are integrated together by one RK4
 (:mod:`plants.ssp.me_block`), the connections between them evaluated at
 every stage; what they get from co-simulation components (and give them) is
 held over the step.
+
+A second or later component sharing an FMU that can be instantiated only once
+per process runs in a process of its own (:mod:`plants.ssp.instance_process`,
+co-simulation only); the master calls it as any other.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -35,6 +40,7 @@ from lbkan_fmu.errors import ConfigError
 from plants.fmu.archive import ArchiveLimits
 from plants.fmu.options import FMUPlantOptions
 from plants.fmu.plant import FMUPlant
+from plants.ssp.instance_process import InstanceProcess
 from plants.ssp.system_kernels import SystemKernelPlans
 from plants.ssp.me_block import MEBlock
 from plants.ssp.ssd import read_ssp
@@ -155,7 +161,8 @@ class SSPPlant(SystemKernelPlans):
         for p in w.ports:
             opts = FMUPlantOptions(kind=p.kind, start_values=p.parameters, limits=o.limits, t0=o.t0,
                                    observe=tuple(p.extras), integrator="rk4", n_substeps=o.n_substeps)
-            self._parts.append(FMUPlant(s.component(p.name).fmu, p.inputs, p.states, None, opts))
+            make = partial(InstanceProcess, p.name) if p.own_process else FMUPlant      # a process of its own
+            self._parts.append(make(s.component(p.name).fmu, p.inputs, p.states, None, opts))
         self._wiring = w
         self._store = np.zeros(w.n_slots)
         self._old = np.zeros(w.n_slots)

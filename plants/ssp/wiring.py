@@ -12,6 +12,7 @@ controller's states, drift and observe, and the coupling order.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 from lbkan_fmu.errors import ConfigError
@@ -35,6 +36,7 @@ class Port:
     extras: list                    # further outputs read (observe of the FMUPlant)
     slots: list                     # store slot of each of states + extras
     parameters: dict
+    own_process: bool = False       # a later instance of an FMU allowing one per process (instance_process)
 
 
 @dataclass
@@ -90,18 +92,30 @@ def _unit(v):
     return v.unit or (v.declaredType.unit if getattr(v, "declaredType", None) is not None else None)
 
 
+def once_per_process_twins(comps, mds) -> dict[str, str]:
+    """``{component: the first component sharing its FMU}`` for the second and later instances of an FMU whose
+    model description sets ``canBeInstantiatedOnlyOncePerProcess`` (the same file or the same content): the
+    components :mod:`plants.ssp.instance_process` runs in a process of their own."""
+    first: dict[str, str] = {}
+    out = {}
+    for c in comps:
+        md = mds[c.name]
+        if not any(getattr(i, "canBeInstantiatedOnlyOncePerProcess", False) for i in (md.coSimulation,
+                                                                                       md.modelExchange) if i):
+            continue
+        key = hashlib.sha256(c.fmu.read_bytes()).hexdigest()
+        if key in first:
+            out[c.name] = first[key]
+        else:
+            first[key] = c.name
+    return out
+
+
 def wire(s: SystemStructure, inputs, states, drift, options) -> Wiring:
     """Resolve the plant's names and the system's connections; one-line ConfigErrors (see the module docstring)."""
     comps = list(s.components)
     mds = {c.name: read_description(c.fmu, options.limits)[0] for c in comps}
-    for c in comps:     # the components run in one process: an FMU that allows one instance per process, once
-        md = mds[c.name]
-        once = any(getattr(i, "canBeInstantiatedOnlyOncePerProcess", False) for i in (md.coSimulation,
-                                                                                       md.modelExchange) if i)
-        twin = next((d.name for d in comps if d is not c and d.fmu.resolve() == c.fmu.resolve()), None)
-        if once and twin:
-            raise ConfigError(f"SSP {s.file}: components {twin!r} and {c.name!r} share {c.fmu.name}, which can be "
-                              "instantiated only once per process; one process per instance is not supported")
+    isolated = once_per_process_twins(comps, mds)
     for c in comps:
         for p, (_, origin) in c.parameters.items():
             if not any(v.name == p for v in mds[c.name].modelVariables):
@@ -171,8 +185,12 @@ def wire(s: SystemStructure, inputs, states, drift, options) -> Wiring:
             kind = "cs" if md.coSimulation is not None else "me"
         params = {p: v for p, (v, _) in c.parameters.items()}
         params.update({var: val for (comp, var), val in start.items() if comp == c.name})
+        if c.name in isolated and kind != "cs":
+            raise ConfigError(f"SSP {s.file}: component {c.name!r} shares {c.fmu.name} with {isolated[c.name]!r} "
+                              "and the FMU can be instantiated only once per process; a component in a process "
+                              "of its own runs co-simulation only, not model exchange")
         index[c.name] = len(ports)
-        ports.append(Port(c.name, kind, md, [], [], [], [], [], params))
+        ports.append(Port(c.name, kind, md, [], [], [], [], [], params, c.name in isolated))
     slot_of: dict[tuple[str, str], int] = {}
 
     def read(end, as_state=False) -> int:
