@@ -15,6 +15,7 @@ import json
 import logging
 import os
 import re
+import signal
 import subprocess
 import sys
 import zipfile
@@ -209,3 +210,38 @@ def test_model_exchange_with_the_flag_is_refused_in_one_line(fmu_dir, tmp_path):
     assert str(err.value) == (f"SSP {ssd}: component 'p2' shares p.fmu with 'p1' and the FMU can be instantiated "
                               "only once per process; a component in a process of its own runs co-simulation "
                               "only, not model exchange")
+
+
+def test_a_killed_child_is_a_run_error_naming_the_component_and_close_still_works(fmu_dir, tmp_path, caplog):
+    ssd = gains(tmp_path, fmu_dir, True)
+    with caplog.at_level(logging.INFO, logger="plants.ssp.instance_process"):
+        plant = SSPPlant(ssd, [f"act1.u{i}" for i in N], [f"plant.x{i}" for i in N])
+    pid = started(caplog)["act2"]
+    try:
+        plant.reset(np.zeros(4))
+        u = np.array([0.5, -1.0, 0.25, 2.0])
+        y = plant.step(0.0, 0.01, u).copy()
+        assert np.all(y != 0.0)          # the proxied gain passed its values on: the plant moved
+        os.kill(pid, signal.SIGKILL)
+        want = (f"SSP component 'act2' (act.fmu): its process (pid {pid}) was killed by SIGKILL while stepping "
+                "at t=0.01")
+        with pytest.raises(RunError) as err:
+            plant.step(0.01, 0.01, u)
+        assert str(err.value) == want
+        assert gone(pid)                 # waited for: no zombie left
+        with pytest.raises(RunError) as again:
+            plant.step(0.02, 0.01, u)
+        assert str(again.value) == want
+    finally:
+        plant.close()
+    plant.close()       # idempotent
+
+
+def test_close_reaps_the_child(fmu_dir, tmp_path, caplog, tmp_root):
+    with caplog.at_level(logging.INFO, logger="plants.ssp.instance_process"):
+        with SSPPlant(gains(tmp_path, fmu_dir, True), [f"act1.u{i}" for i in N], [f"plant.x{i}" for i in N]) as p:
+            p.reset()
+            p.step(0.0, 0.01, np.ones(4))
+            pid = started(caplog)["act2"]
+            assert not gone(pid) and list(tmp_root.iterdir())      # alive; its FMU extracted in our temp folder
+    assert gone(pid) and list(tmp_root.iterdir()) == []

@@ -7,7 +7,9 @@ gives a :class:`Wiring`: per component, its inputs (each fed by the
 controller's ``u[k]`` or by a slot of the value store through ``factor·v +
 offset``) and its reads (the controller's states first, then the extra
 outputs: connection sources, drift, observe), the store slots of the
-controller's states, drift and observe, and the coupling order.
+controller's states, drift and observe, and the coupling order.  The second
+and later components sharing an FMU that can be instantiated only once per
+process are marked ``own_process`` (:func:`once_per_process_twins`).
 """
 
 from __future__ import annotations
