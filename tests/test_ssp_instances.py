@@ -245,3 +245,13 @@ def test_close_reaps_the_child(fmu_dir, tmp_path, caplog, tmp_root):
             pid = started(caplog)["act2"]
             assert not gone(pid) and list(tmp_root.iterdir())      # alive; its FMU extracted in our temp folder
     assert gone(pid) and list(tmp_root.iterdir()) == []
+
+
+def test_fmu_info_marks_the_component_in_its_own_process(fmu_dir, tmp_path):
+    from plants.ssp.info import format_system_info, system_info
+
+    info = system_info(gains(tmp_path, fmu_dir, True))
+    assert [(c["name"], c["own_process"]) for c in info["components"]] == [("act1", False), ("act2", True),
+                                                                           ("plant", False)]
+    marked = [line.split()[0] for line in format_system_info(info).splitlines() if "[own process" in line]
+    assert marked == ["act2"]
