@@ -18,6 +18,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 import zipfile
 from pathlib import Path
 
@@ -255,3 +256,31 @@ def test_fmu_info_marks_the_component_in_its_own_process(fmu_dir, tmp_path):
                                                                            ("plant", False)]
     marked = [line.split()[0] for line in format_system_info(info).splitlines() if "[own process" in line]
     assert marked == ["act2"]
+
+
+def _exited(pid: int) -> bool:
+    """Gone, or a zombie left to whoever adopted it (the child ended; reaping it is not ours to do)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except (FileNotFoundError, ProcessLookupError):
+        return True
+
+
+def test_the_child_ends_by_itself_when_the_parent_dies_without_closing(fmu_dir, tmp_path):
+    ssd = gains(tmp_path, fmu_dir, True)
+    code = ("import os, logging, numpy as np\n"
+            "logging.basicConfig(level=logging.INFO, format='%(message)s')\n"
+            "from plants.ssp.system import SSPPlant\n"
+            f"p = SSPPlant({str(ssd)!r}, ['act1.u1', 'act1.u2', 'act1.u3', 'act1.u4'], "
+            "['plant.x1', 'plant.x2', 'plant.x3', 'plant.x4'])\n"
+            "p.reset(); p.step(0.0, 0.01, np.ones(4))\n"
+            "os._exit(0)\n")        # no close(), no atexit: only the socket's end-of-file tells the child
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=600,
+                         env={**os.environ, "PYTHONPATH": str(ROOT), "TMPDIR": str(tmp_path)})
+    assert res.returncode == 0, res.stderr
+    pid = int(re.search(r"SSP component 'act2' \(act.fmu\) runs in process (\d+)", res.stderr).group(1))
+    for _ in range(300):
+        if _exited(pid):
+            break
+        time.sleep(0.1)
+    assert _exited(pid)
