@@ -159,6 +159,7 @@ def cli(*args, cwd):
 @pytest.mark.parametrize("mode,status,fragment", [
     (1, TERMINATED, "fmi2DoStep returned Discard at t=0.5"),
     (2, FAILED, "fmi2DoStep returned Error at t=0.5"),
+    (3, FAILED, "fmi2DoStep returned Fatal at t=0.5"),
     (5, FAILED, "SSP component 'b' (faulty.fmu): its process (pid {pid}) was killed by SIGABRT while stepping "
                 "at t=0.5")])
 def test_a_failing_child_ends_the_run_as_an_in_process_component_naming_it(fmu_dir, tmp_path, caplog, mode, status,
