@@ -1,13 +1,30 @@
-"""Shared fixtures: the project's FMUs, built once per test session into a temporary folder."""
+"""Shared fixtures: the project's FMUs, built once per test session into a temporary folder.
+
+Subprocesses import this tree: with no ``PYTHONPATH`` set, it is set to the
+repository's root at the start of the session.  A child started from another
+folder (``cwd=tmp_path``, or a console script such as ``dask worker``) would
+otherwise import an installed copy of the package (CI installs one into its
+virtual environment), whose kernels numba caches under that copy's path:
+every loop such a test runs was compiled again, cold, beside this tree's
+(``/tmp/ci9-cache``: a third of the ``loop`` entries were the
+site-packages copy's).  A ``PYTHONPATH`` set by whoever runs the tests (a
+worktree of another commit) is left alone.
+"""
 
 from __future__ import annotations
 
+import os
 import tempfile
 from pathlib import Path
 
 import pytest
 
 from fmus import build_all
+
+ROOT = Path(__file__).resolve().parents[1]
+
+if not os.environ.get("PYTHONPATH"):
+    os.environ["PYTHONPATH"] = str(ROOT)
 
 
 @pytest.fixture(scope="session")

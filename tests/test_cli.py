@@ -1,6 +1,7 @@
 """The ``lbkan-fmu`` command line: outputs, exit codes, one-line errors."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -74,9 +75,11 @@ def test_unreadable_scenario(tmp_path):
     path = tmp_path / "locked.toml"
     path.write_text("[run]\n")
     path.chmod(0)
-    res = cli("run", str(path), "--out", str(tmp_path / "o"))
-    if res.returncode == 0:       # root ignores file modes
+    # Asked before the run: root ignores file modes, and the readable file was a whole paper run
+    # (100 s simulated, the loop compiled cold in CI: 180 s of the suite) before the skip.
+    if os.access(path, os.R_OK):
         pytest.skip("running as root: the file is readable anyway")
+    res = cli("run", str(path), "--out", str(tmp_path / "o"))
     assert res.returncode == 2 and "cannot read" in res.stderr
 
 
