@@ -59,8 +59,15 @@ class DisturbanceParams(NamedTuple):
 
 def disturbance_params(kind: str, n: int, level=0.0, t_step: float = 0.0, amp=0.0, freq=0.0, phase=0.0,
                        std=0.0, spacing: float = 1.0, key: int = 0) -> DisturbanceParams:
-    """A :class:`DisturbanceParams` of ``kind`` with every vector broadcast to n channels (float64, C order)."""
-    vec = lambda v: np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=float), (n,)))
+    """A :class:`DisturbanceParams` of ``kind`` with every vector broadcast to n channels (float64, C order).
+
+    Every vector is a fresh writable array: ``ascontiguousarray`` of the
+    read-only view ``broadcast_to`` gives an (n,) input returned that view, so
+    a scenario's per-channel vectors came out read-only and a scalar's
+    writable, and numba compiles a loop of its own for each mix of the two
+    (five whole-loop compiles of the test suite differed in nothing else).
+    """
+    vec = lambda v: np.array(np.broadcast_to(np.asarray(v, dtype=float), (n,)), order="C")
     return DisturbanceParams(KINDS[kind], vec(level), float(t_step), vec(amp), vec(freq), vec(phase), vec(std),
                              float(spacing), np.uint64(key))
 
