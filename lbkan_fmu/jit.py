@@ -168,15 +168,75 @@ def _cache_dir() -> Path:
 
 config.CACHE_DIR = str(_cache_dir())
 
-kernel = njit(cache=True, error_model="numpy")
-inline_kernel = njit(cache=True, error_model="numpy", inline="always")
+
+_held: set = set()          # the compile locks this process holds (a kernel compiled inside its own compile)
+
+
+def _one_compile(decorator):
+    """``decorator`` whose kernels compile once when several processes need the same one at once.
+
+    numba writes a kernel's machine code to the cache only when its compile
+    ends, so two processes that need the same new signature (a run's pool
+    workers, a test suite's xdist workers, started on a cold cache) each
+    compiled it, tens of seconds of CPU apiece for a loop.  Here a compile
+    holds an exclusive lock on a file named after the kernel and its
+    signature (``locks/`` in the cache folder) and the other process waits
+    for it, then loads what was written.  A compile runs inside the kernels
+    it calls' compiles only along the call graph, which has no cycle, so two
+    processes cannot wait for each other.  Only the compile step is wrapped:
+    a call with types already compiled in the process does not come here.
+    Without ``fcntl`` (Windows) kernels compile as before.
+    """
+    try:
+        import fcntl
+    except ImportError:
+        return decorator
+    from numba.core import sigutils
+    from numba.core.compiler_lock import global_compiler_lock
+
+    def apply(fn):
+        disp = decorator(fn)
+        inner = disp.compile
+
+        def compile(sig):
+            args, _ = sigutils.normalize_signature(sig)
+            if tuple(args) in disp.overloads:
+                return inner(sig)
+            key = hashlib.sha1(f"{fn.__module__}.{fn.__qualname__}{tuple(args)}".encode()).hexdigest()
+            # numba's lock first: the threads of this process then never hold a file lock while waiting for it
+            with global_compiler_lock:
+                if key in _held:
+                    return inner(sig)
+                folder = Path(config.CACHE_DIR) / "locks"
+                try:
+                    folder.mkdir(parents=True, exist_ok=True)
+                    handle = open(folder / f"{key}.lock", "a")
+                except OSError:                 # a read-only cache: numba does not write it either
+                    return inner(sig)
+                with handle:
+                    fcntl.flock(handle, fcntl.LOCK_EX)
+                    _held.add(key)
+                    try:
+                        return inner(sig)       # loads from the cache what another process just wrote
+                    finally:
+                        _held.discard(key)
+                        fcntl.flock(handle, fcntl.LOCK_UN)
+
+        disp.compile = compile
+        return disp
+
+    return apply
+
+
+kernel = _one_compile(njit(cache=True, error_model="numpy"))
+inline_kernel = _one_compile(njit(cache=True, error_model="numpy", inline="always"))
 # A kernel of the control step, which makes no arrays (it only reads and
 # writes the ones it is handed), compiled without numba's reference counts:
 # a compiled function counts a reference to every array it is handed and to
 # every array an inlined helper binds, an atomic increment and decrement
 # each, ~58 pairs in a Lb-KAN step, a quarter of the forward pass's time.
 # numba refuses to compile an allocation in such a function.
-step_kernel = njit(cache=True, error_model="numpy", _nrt=False)
+step_kernel = _one_compile(njit(cache=True, error_model="numpy", _nrt=False))
 
 
 class _DisjointArgs(Compiler):
@@ -205,13 +265,13 @@ class _DisjointArgs(Compiler):
 # other as usual; read-only arguments may alias).  Handing it overlapping
 # arrays is undefined behaviour in LLVM's terms (accesses may be reordered),
 # so it is for internal kernels whose callers allocate every array apart.
-disjoint_step_kernel = njit(cache=True, error_model="numpy", _nrt=False, pipeline_class=_DisjointArgs)
+disjoint_step_kernel = _one_compile(njit(cache=True, error_model="numpy", _nrt=False, pipeline_class=_DisjointArgs))
 
 # Relaxed FP (reassociation, FMA, reciprocals) lets LLVM vectorise the
 # reductions over θ̂, the only long loops of a step; NaN and infinity
 # semantics are kept so that divergence is still seen.  No reference counts either.
-vector_kernel = njit(cache=True, error_model="numpy", fastmath={"reassoc", "nsz", "arcp", "contract", "afn"},
-                     _nrt=False)
+vector_kernel = _one_compile(njit(cache=True, error_model="numpy", fastmath={"reassoc", "nsz", "arcp", "contract", "afn"},
+                                  _nrt=False))
 
 
 _interpreted: dict = {}
