@@ -16,7 +16,8 @@ cached function only against its *own* file, so a change to a kernel it
 calls in another module (or an upgrade of the package) would otherwise load
 stale machine code; with the hash in the path any source change starts a
 fresh cache.  It also keeps the cache out of site-packages, which may be
-read-only.
+read-only.  Processes that share the cache compile each kernel signature
+once: a compile holds a lock the others wait for (:func:`_one_compile`).
 """
 
 from __future__ import annotations
