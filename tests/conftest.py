@@ -5,10 +5,10 @@ repository's root at the start of the session.  A child started from another
 folder (``cwd=tmp_path``, or a console script such as ``dask worker``) would
 otherwise import an installed copy of the package (CI installs one into its
 virtual environment), whose kernels numba caches under that copy's path:
-every loop such a test runs was compiled again, cold, beside this tree's
-(a CI run's cache: 14 of its 55 ``cosim/loop`` entries were
-another copy's, site-packages' or a stray ``PYTHONPATH``'s).  A ``PYTHONPATH`` set by whoever runs the tests (a
-worktree of another commit) is left alone.
+every loop such a test runs was compiled again, cold, beside this tree's (a
+CI run's cache: 14 of its 55 ``cosim/loop`` entries were another copy's,
+site-packages' or a stray ``PYTHONPATH``'s).  A ``PYTHONPATH`` set by
+whoever runs the tests (a worktree of another commit) is left alone.
 """
 
 from __future__ import annotations
