@@ -255,3 +255,25 @@ def vectorised() -> bool:
     """Whether :func:`apply`'s loops compiled to packed (SIMD) double arithmetic (``mulpd``/``vmulpd``)."""
     asm = "\n".join(apply.inspect_asm().values())
     return "mulpd" in asm
+
+
+@inline_kernel
+def sigmoid(z):
+    """``1 / (1 + e^{−z})`` with :func:`exp`: the LSTM's gates in the screening loop (bound: ``exp``'s
+    2 ulp, one addition and one division, ≤ 3 ulp)."""
+    return 1.0 / (1.0 + exp(-z))
+
+
+# The exact kernels' instances of the factories that take their elementary functions
+# (:func:`lbkan_fmu.networks.kan_batch_features.features_with`, ...): the C library's, as before.
+
+@inline_kernel
+def libm_exp(x):
+    """The C library's ``exp`` (:data:`lbkan_fmu.jit.LIBM_DIRECT`), for the exact kernels' factories."""
+    return np.exp(x)
+
+
+@inline_kernel
+def libm_tanh(x):
+    """The C library's ``tanh``, for the exact kernels' factories."""
+    return np.tanh(x)

@@ -269,6 +269,7 @@ def cmd_reproduce(args) -> int:
 
     workers = args.workers or os.cpu_count() or 1
     settings = Settings.quick(workers) if args.quick else Settings(args.runs, args.candidates, args.horizon, workers)
+    settings = settings.searching(args.exact, args.verify)
     out = checked_out(Path(args.out) if args.out else _default_out("reproduce"))
     start = time.perf_counter()
     phase = None if sys.stderr.isatty() else lambda line: print(f"lbkan-fmu: reproduce: {line}", file=sys.stderr)

@@ -133,11 +133,16 @@ def _outputs(parser, metavar: str, out_help: str, force_help: str | None = None,
 
 
 def _search_arguments(parser) -> None:
-    """The Monte Carlo search's size and parallelism, shared by init-search and reproduce."""
+    """The Monte Carlo search's size, parallelism and screening, shared by init-search and reproduce."""
     parser.add_argument("--candidates", type=_positive_int, default=1000, metavar="N", help="(default 1000)")
     parser.add_argument("--horizon", type=_positive_float, default=60.0, metavar="S",
                         help="seconds each candidate is scored over (default 60)")
     parser.add_argument("--workers", type=_positive_int, metavar="W", help="(default: the number of CPUs)")
+    parser.add_argument("--exact", action="store_true",
+                        help="score every candidate with the exact loop (default: the built-in plant's search screens "
+                             "with vectorised math and re-scores the best exactly)")
+    parser.add_argument("--verify", type=_positive_int, default=16, metavar="K",
+                        help="after screening, re-score at least the K best exactly (default 16)")
 
 
 def build_parser(commands) -> argparse.ArgumentParser:
@@ -169,11 +174,6 @@ def build_parser(commands) -> argparse.ArgumentParser:
     ins.add_argument("--controller", required=True, choices=registry.networks())
     _search_arguments(ins)
     ins.add_argument("--seed", type=_nonneg_int, help="search seed (default 1000000, never an evaluation seed)")
-    ins.add_argument("--exact", action="store_true",
-                     help="score every candidate with the exact loop (default: the built-in plant's search screens "
-                          "with vectorised math and re-scores the best exactly)")
-    ins.add_argument("--verify", type=_positive_int, default=16, metavar="K",
-                     help="after screening, re-score at least the K best exactly (default 16)")
     _outputs(ins, "FILE.npz", "output file (default: results/init-<controller>.npz)")
 
     rep = _command(sub, "reproduce", commands.cmd_reproduce, scenario=True)

@@ -111,7 +111,7 @@ def _lane_steps(t, h, x, u, alive, lanes):
 
 @inline_kernel
 def _fmu_tail(t, h, x, u, f, phi, thT, state, vec, acc, alive, lanes):
-    """:func:`cosim.loop.search_lanes._block_tail` with the FMU lanes as the plant."""
+    """:func:`cosim.loop.search_lanes.block_stepper`'s step after the controller with the FMU lanes as the plant."""
     _lane_drift(f, alive, lanes)
     add_costs(f, phi, u, acc, alive)
     _lane_steps(t, h, x, u, alive, lanes)

@@ -4,10 +4,14 @@
 drift (:func:`plants.four_state.drift`) one lane at a time, seven glibc calls
 per evaluation, four evaluations per candidate-step (the cost's and RK4's
 three later stages) — kept so for each lane to give the reference loop's
-number.  :func:`screen_block_costs` is the same loop (the same network
-kernels, reference, cost, divergence test and integrator, in the same
-order) with the drift computed for all lanes at once by
-:mod:`lbkan_fmu.screen_math`'s polynomials, a loop LLVM vectorises.  Its
+number, and so do the networks' activations (SiLU's ``exp``, 14 a candidate-step in
+the paper's KAN; the Lb-DNN's ``tanh``; the Lb-LSTM's ``tanh`` and sigmoid ``exp``).
+:func:`screen_block_costs` is the same loop (the same reference, cost,
+divergence test, integrator and network kernels, in the same order) with the
+drift computed for all lanes at once by :mod:`lbkan_fmu.screen_math`'s
+polynomials, a loop LLVM vectorises, and the network's kernels the instances
+over those polynomials (its screening record,
+:func:`cosim.loop.search_lanes.screen_block_arrays`: ``*_batch_lb_step_screen``).  Its
 ``J`` is a *screening* cost: within a relative ``δ`` of the exact one
 (:data:`cosim.studies.screening.DELTA`), not equal to it; the search
 re-scores its best candidates with the exact loop.
@@ -21,8 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.loop.search_lanes import (BLOCK_ARRAYS, add_costs, block_control, block_result, block_start,
-                                     loop_kernel, park_diverged)
+from cosim.loop.search_lanes import block_result, block_start, block_stepper, loop_kernel, screen_block_arrays
 from lbkan_fmu import screen_math as sm
 from lbkan_fmu.jit import inline_kernel, step_kernel
 from plants.four_state import lanes_stepper, scratch
@@ -43,8 +46,9 @@ def screen_drift_flat(x, f, C):
 
 
 @inline_kernel
-def screen_drift_lanes(x, f):
-    """``f[:, c] ≈ f(x[:, c])`` for every lane (``x``, ``f`` C-contiguous (4, C)), :func:`screen_drift_flat`."""
+def screen_drift_lanes(x, f, pt):
+    """``f[:, c] ≈ f(x[:, c])`` for every lane (``x``, ``f`` C-contiguous (4, C)), :func:`screen_drift_flat`
+    (``pt`` unused: the signature of :func:`plants.four_state.drift_lanes`)."""
     screen_drift_flat(x.reshape(-1), f.reshape(-1), x.shape[1])
 
 
@@ -59,29 +63,26 @@ _advance_flat = lanes_stepper(_screen_drift_pt)
 
 
 @inline_kernel
-def _screen_tail(t, loop, lanes, thT, state, vec, work, pt):
-    """:func:`cosim.loop.search_lanes` block tail (cost, plant, divergence) with the screening drift."""
-    x, _, u, phi, f, acc, alive = lanes
-    C = x.shape[1]
-    screen_drift_lanes(x, f)
-    add_costs(f, phi, u, acc, alive)
-    _advance_flat(t, loop.h, x.reshape(-1), u.reshape(-1), f.reshape(-1), C, loop.plant, work, pt)
-    park_diverged(x, thT, state, vec, alive)
+def screen_advance_lanes(t, h, x, u, f, pp, work, pt):
+    """:func:`plants.four_state.advance_lanes` (``x``, ``u``, ``f`` C-contiguous (4, C)) over the screening drift."""
+    _advance_flat(t, h, x.reshape(-1), u.reshape(-1), f.reshape(-1), x.shape[1], pp, work, pt)
+
+
+_screen_steps_of = block_stepper(screen_drift_lanes, screen_advance_lanes)
 
 
 @step_kernel
 def _screen_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt):
-    """The steps of :func:`screen_block_costs` (no reference counts, as the exact block's)."""
-    x, e, u, phi, f, acc, alive = lanes
-    for k in range(loop.n_steps):
-        t = block_control(k, loop, thT, nb, state, x, xd, xd_dot, e, u, phi)
-        _screen_tail(t, loop, lanes, thT, state, nb.vec, work, pt)
+    """The steps of :func:`screen_block_costs`: :func:`cosim.loop.search_lanes.block_stepper` over the
+    screening drift (no reference counts, as the exact block's)."""
+    _screen_steps_of(thT, loop, nb, lanes, xd, xd_dot, state, work, pt)
 
 
 @loop_kernel
 def screen_block_costs(thT, loop, nb):
     """Screening ``J`` (C,) of a block: :func:`cosim.loop.search_lanes.block_costs` with the drift in
-    vectorised math (module docstring); ``thT`` (p, C) advanced in place; ``inf`` where it diverged."""
+    vectorised math (module docstring); ``nb`` a screening record (its network's activations in
+    vectorised math too); ``thT`` (p, C) advanced in place; ``inf`` where it diverged."""
     lanes, (xd, xd_dot), state = block_start(loop, thT.shape[1], loop.state_size)
     work, pt = scratch(thT.shape[1])
     _screen_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt)
@@ -90,5 +91,5 @@ def screen_block_costs(thT, loop, nb):
 
 def screen_costs_of_block(thT, loop):
     """Screening ``J`` (C,) of the candidates ``thT`` (p, C) on ``loop`` (:class:`~cosim.loop.search_lanes.SearchLoop`),
-    the network's block arrays made here (the GIL released while the block runs)."""
-    return screen_block_costs(thT, loop, BLOCK_ARRAYS[loop.kind](loop.ip, thT.shape[1]))
+    the network's screening record made here (the GIL released while the block runs)."""
+    return screen_block_costs(thT, loop, screen_block_arrays(loop.kind, loop.ip, thT.shape[1]))

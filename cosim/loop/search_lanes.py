@@ -22,10 +22,13 @@ from cosim.loop.reference import SinusoidParams, sinusoid_into
 from lbkan_fmu.jit import inline_kernel, step_kernel
 from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step, unpack
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
-from lbkan_fmu.networks.dnn_batch import DnnBlock, dnn_batch_arrays, dnn_batch_lb_step
-from lbkan_fmu.networks.kan_batch import KanBlock, kan_batch_arrays, kan_batch_lb_step
+from lbkan_fmu.networks.dnn_batch import (DnnBlock, DnnBlockScreen, dnn_batch_arrays, dnn_batch_lb_step,
+                                          dnn_batch_lb_step_screen)
+from lbkan_fmu.networks.kan_batch import (KanBlock, KanBlockScreen, kan_batch_arrays, kan_batch_lb_step,
+                                          kan_batch_lb_step_screen)
 from lbkan_fmu.networks.kan_batch_norm import V_ERR, V_N2, kan_batch_norm_sync
-from lbkan_fmu.networks.lstm_batch import LstmBlock, lstm_batch_arrays, lstm_batch_lb_step
+from lbkan_fmu.networks.lstm_batch import (LstmBlock, LstmBlockScreen, lstm_batch_arrays, lstm_batch_lb_step,
+                                           lstm_batch_lb_step_screen)
 from plants.four_state import PlantParams, advance_known, advance_lanes, drift, drift_lanes, scratch
 
 #: Steps between re-sums of the batched ``‖θ̂‖²`` estimates (keeps their error bounds tight).
@@ -127,17 +130,6 @@ def block_head(k, loop, xd, xd_dot, thT, vec):
     return t
 
 
-@inline_kernel
-def _block_tail(t, loop, lanes, thT, state, vec, work, pt):
-    """The part of a step after the controller, for every lane (``lanes``, :func:`_lanes`): cost, plant,
-    divergence."""
-    x, _, u, phi, f, acc, alive = lanes
-    drift_lanes(x, f, pt)
-    add_costs(f, phi, u, acc, alive)
-    advance_lanes(t, loop.h, x, u, f, loop.plant, work, pt)
-    park_diverged(x, thT, state, vec, alive)
-
-
 def batch_lb_step(nb, x, xd, xd_dot, thT, state, loop, e, u, phi):
     """The batched Lyapunov-based step of the network whose block arrays ``nb`` are, every lane.
 
@@ -154,18 +146,26 @@ def batch_lb_step(nb, x, xd, xd_dot, thT, state, loop, e, u, phi):
 
 @overload(batch_lb_step, inline="always", jit_options={"error_model": "numpy"})
 def _batch_lb_step_of(nb, x, xd, xd_dot, thT, state, loop, e, u, phi):
+    # The screening records (``*BlockScreen``, :data:`SCREEN_BLOCK_ARRAYS`) pick the networks'
+    # kernels over vectorised math (:mod:`cosim.loop.screen_lanes`), the others the exact ones.
     record = getattr(nb, "instance_class", None)
-    if record is KanBlock:
+    if record in (KanBlock, KanBlockScreen):
+        kan_step = kan_batch_lb_step if record is KanBlock else kan_batch_lb_step_screen
+
         def kan(nb, x, xd, xd_dot, thT, state, loop, e, u, phi):
-            kan_batch_lb_step(x, xd, xd_dot, thT, loop.ip, loop.fp, loop.gains, loop.h, nb, e, u, phi)
+            kan_step(x, xd, xd_dot, thT, loop.ip, loop.fp, loop.gains, loop.h, nb, e, u, phi)
         return kan
-    if record is DnnBlock:
+    if record in (DnnBlock, DnnBlockScreen):
+        dnn_step = dnn_batch_lb_step if record is DnnBlock else dnn_batch_lb_step_screen
+
         def dnn(nb, x, xd, xd_dot, thT, state, loop, e, u, phi):
-            dnn_batch_lb_step(x, xd, xd_dot, thT, loop.ip, loop.gains, loop.h, nb, e, u, phi)
+            dnn_step(x, xd, xd_dot, thT, loop.ip, loop.gains, loop.h, nb, e, u, phi)
         return dnn
-    if record is LstmBlock:
+    if record in (LstmBlock, LstmBlockScreen):
+        lstm_step = lstm_batch_lb_step if record is LstmBlock else lstm_batch_lb_step_screen
+
         def lstm(nb, x, xd, xd_dot, thT, state, loop, e, u, phi):
-            lstm_batch_lb_step(x, xd, xd_dot, thT, state, loop.ip, loop.gains, loop.h, nb, e, u, phi)
+            lstm_step(x, xd, xd_dot, thT, state, loop.ip, loop.gains, loop.h, nb, e, u, phi)
         return lstm
     return None
 
@@ -192,17 +192,43 @@ def block_costs(thT, loop, nb):
     return block_result(lanes, loop.h)
 
 
+def block_stepper(drift_of, advance_of):
+    """``steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt)``: the steps of a block loop over the
+    lanes' drift ``drift_of(x, f, pt)`` and integrator ``advance_of(t, h, x, u, f, pp, work, pt)``
+    (the signatures of :func:`plants.four_state.drift_lanes`, :func:`~plants.four_state.advance_lanes`).
+
+    Each step: :func:`block_control` (reference, norm re-sum, the network's batched step), then
+    for every lane the cost, the plant and the divergence test.  The exact loop's are the plant's
+    own functions; the screening loop's (:mod:`cosim.loop.screen_lanes`) the drift in vectorised
+    math.  Both are free variables, inlined where they are called.
+    """
+
+    @inline_kernel
+    def steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt):
+        x, e, u, phi, f, acc, alive = lanes
+        for k in range(loop.n_steps):
+            t = block_control(k, loop, thT, nb, state, x, xd, xd_dot, e, u, phi)
+            drift_of(x, f, pt)
+            add_costs(f, phi, u, acc, alive)
+            advance_of(t, loop.h, x, u, f, loop.plant, work, pt)
+            park_diverged(x, thT, state, nb.vec, alive)
+
+    return steps
+
+
+_exact_steps = block_stepper(drift_lanes, advance_lanes)
+
+
 @step_kernel
 def _block_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt):
     """The steps of :func:`block_costs` on the arrays its shell makes (:func:`_lanes` as ``lanes``).
 
     Without numba's reference counts (:data:`lbkan_fmu.jit.step_kernel`): each array a step's inlined
     helpers bind would otherwise count a reference, an atomic pair (1.2 % of a 60-s block's time by perf).
+    A module-level function over :func:`block_stepper`'s: numba's disk cache keys a closure by its
+    free variables' pickles, which differ from process to process.
     """
-    x, e, u, phi, f, acc, alive = lanes
-    for k in range(loop.n_steps):
-        t = block_control(k, loop, thT, nb, state, x, xd, xd_dot, e, u, phi)
-        _block_tail(t, loop, lanes, thT, state, nb.vec, work, pt)
+    _exact_steps(thT, loop, nb, lanes, xd, xd_dot, state, work, pt)
 
 
 @inline_kernel
@@ -224,6 +250,13 @@ def block_control(k, loop, thT, nb, state, x, xd, xd_dot, e, u, phi):
 
 #: The block arrays of each network kind, ``arrays(ip, C)``, the record :func:`block_costs` takes.
 BLOCK_ARRAYS = {KIND_KAN: kan_batch_arrays, KIND_DNN: dnn_batch_arrays, KIND_LSTM: lstm_batch_arrays}
+#: The screening records of each kind (:func:`batch_lb_step` steps them over vectorised math).
+SCREEN_RECORDS = {KIND_KAN: KanBlockScreen, KIND_DNN: DnnBlockScreen, KIND_LSTM: LstmBlockScreen}
+
+
+def screen_block_arrays(kind, ip, C):
+    """:data:`BLOCK_ARRAYS` of network ``kind`` as its screening record (:data:`SCREEN_RECORDS`)."""
+    return SCREEN_RECORDS[kind](*BLOCK_ARRAYS[kind](ip, C))
 
 
 def costs_of_block(thT, loop):

@@ -21,6 +21,7 @@ from cosim.storage.batch import write_table
 from cosim.storage.init_files import save_init
 from cosim.storage.folders import Lock, claim_folder
 from cosim.storage.names import init_file, make_dir, number, plus_minus
+from cosim.studies.screening import DEFAULT_VERIFY
 from lbkan_fmu import registry
 
 #: Paper Table I (20 runs, mean ± std): ``(‖e‖, ‖f − Φ̂‖)`` per network (docs/method.md §6).
@@ -35,16 +36,27 @@ LABEL = {k: registry.get(k).short for k in NETWORKS}
 
 @dataclasses.dataclass(frozen=True)
 class Settings:
-    """What ``reproduce`` runs; ``quick()`` is the under-a-minute version."""
+    """What ``reproduce`` runs; ``quick()`` is the under-a-minute version.
+
+    ``runs`` evaluation seeds; the searches' ``candidates``, ``horizon`` and ``workers``, ``exact``
+    (every candidate scored by the exact loop, ``init-search --exact``) and ``verify`` (the least
+    candidates re-scored exactly after screening, ``--verify``).
+    """
 
     runs: int = 20
     candidates: int = 1000
     horizon: float = 60.0
     workers: int = 2
+    exact: bool = False
+    verify: int = DEFAULT_VERIFY
 
     @classmethod
     def quick(cls, workers: int) -> "Settings":
         return cls(runs=3, candidates=50, horizon=10.0, workers=workers)
+
+    def searching(self, exact: bool, verify: int) -> "Settings":
+        """These settings with the searches' ``exact`` and ``verify``."""
+        return dataclasses.replace(self, exact=exact, verify=verify)
 
 
 def with_inits(scenario: sc.Scenario, files: dict) -> sc.Scenario:
@@ -88,7 +100,8 @@ def _reproduce(scenario, settings, out, progress, log, batch_progress, phase):
         with stop.handling():           # SIGINT/SIGTERM: no new block of candidates starts
             try:
                 res = search(scenario, kind, settings.candidates, settings.horizon, DEFAULT_SEARCH_SEED,
-                             settings.workers, progress(kind) if progress else None, eval_seeds=range(settings.runs))
+                             settings.workers, progress(kind) if progress else None, eval_seeds=range(settings.runs),
+                             exact=settings.exact, verify=settings.verify)
             except SearchInterrupted:
                 kept = f"{', '.join(f.name for f in files.values())} kept in {out}/" if files else "nothing kept"
                 raise ReproduceInterrupted(f"the {kind} search was stopped by {stop.signal_name()}; {kept}; "

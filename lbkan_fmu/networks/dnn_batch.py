@@ -35,7 +35,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lbkan_fmu.jit import kernel
+from lbkan_fmu import screen_math as sm
+from lbkan_fmu.jit import inline_kernel, kernel
 from lbkan_fmu.law import GAMMA, THETA_BAR
 from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_NEAR, V_T1, V_TG, batch_law, batch_norm_finish,
                                                dense_batch_redo, kan_batch_gather_near)
@@ -50,6 +51,13 @@ class DnnBlock(NamedTuple):
     gl: np.ndarray
     cols: np.ndarray
     vec: np.ndarray
+
+
+class DnnBlockScreen(DnnBlock):
+    """A :class:`DnnBlock` stepped by :func:`dnn_batch_lb_step_screen`: the record's type picks the
+    screening kernels in the search's block loops (:func:`cosim.loop.search_lanes.batch_lb_step`)."""
+
+    __slots__ = ()
 
 
 @kernel
@@ -67,6 +75,53 @@ def dnn_batch_arrays(ip, n_cand):
                     np.zeros((n_cand, p)), np.zeros((8, n_cand)))
 
 
+def forward_with(tanh):
+    """The body of :func:`dnn_batch_forward` with the hidden layers' activation ``tanh`` (an inlined scalar
+    kernel: the C library's, or :func:`lbkan_fmu.screen_math.tanh` for the screening loop)."""
+
+    @inline_kernel
+    def body(x, thT, ip, act, pre, phi):
+        L, n0 = ip[0], ip[1]
+        C = thT.shape[1]
+        for r in range(n0):
+            for c in range(C):
+                act[r, c] = x[r, c]
+        for c in range(C):
+            act[n0, c] = 1.0
+        po = 0
+        toff = 0
+        oo = 0
+        for j in range(L):
+            m, n_out = ip[1 + j] + 1, ip[2 + j]
+            pn = po + m
+            for o in range(n_out):
+                base = toff + o * m
+                q = oo + o
+                for c in range(C):
+                    pre[q, c] = 0.0
+                for r in range(m):
+                    for c in range(C):
+                        pre[q, c] += thT[base + r, c] * act[po + r, c]
+                if j < L - 1:
+                    for c in range(C):                    # the C library's: one call per lane
+                        act[pn + o, c] = tanh(pre[q, c])
+                else:
+                    for c in range(C):
+                        phi[o, c] = pre[q, c]
+            if j < L - 1:
+                for c in range(C):
+                    act[pn + n_out, c] = 1.0
+            po = pn
+            toff += m * n_out
+            oo += n_out
+
+    return body
+
+
+_dnn_batch_forward = forward_with(sm.libm_tanh)
+_dnn_batch_forward_screen = forward_with(sm.tanh)
+
+
 @kernel
 def dnn_batch_forward(x, thT, ip, act, pre, phi):
     """``phi[:, c] = Φ̂(x[:, c], thT[:, c])`` for every lane; fills ``act`` and ``pre``.
@@ -81,39 +136,14 @@ def dnn_batch_forward(x, thT, ip, act, pre, phi):
         Block arrays (module docstring).
     phi : ndarray, shape (n_L, C)
     """
-    L, n0 = ip[0], ip[1]
-    C = thT.shape[1]
-    for r in range(n0):
-        for c in range(C):
-            act[r, c] = x[r, c]
-    for c in range(C):
-        act[n0, c] = 1.0
-    po = 0
-    toff = 0
-    oo = 0
-    for j in range(L):
-        m, n_out = ip[1 + j] + 1, ip[2 + j]
-        pn = po + m
-        for o in range(n_out):
-            base = toff + o * m
-            q = oo + o
-            for c in range(C):
-                pre[q, c] = 0.0
-            for r in range(m):
-                for c in range(C):
-                    pre[q, c] += thT[base + r, c] * act[po + r, c]
-            if j < L - 1:
-                for c in range(C):                    # libm, one call per lane
-                    act[pn + o, c] = np.tanh(pre[q, c])
-            else:
-                for c in range(C):
-                    phi[o, c] = pre[q, c]
-        if j < L - 1:
-            for c in range(C):
-                act[pn + n_out, c] = 1.0
-        po = pn
-        toff += m * n_out
-        oo += n_out
+    _dnn_batch_forward(x, thT, ip, act, pre, phi)
+
+
+@kernel
+def dnn_batch_forward_screen(x, thT, ip, act, pre, phi):
+    """:func:`dnn_batch_forward` with :func:`lbkan_fmu.screen_math.tanh` (the search's screening loop,
+    :mod:`cosim.loop.screen_lanes`): within its ulp bound, not bit for bit."""
+    _dnn_batch_forward_screen(x, thT, ip, act, pre, phi)
 
 
 @kernel
@@ -207,6 +237,33 @@ def dnn_lane_vjp(ip, act, dlt, c, g):
         oo += n_out
 
 
+def lb_step_with(forward):
+    """The body of :func:`dnn_batch_lb_step` with the forward pass ``forward`` (a kernel of
+    :func:`dnn_batch_forward`'s signature), inlined where it is called."""
+
+    @inline_kernel
+    def body(x, xd, xd_dot, thT, ip, gains, h, nb, e, u, phi):
+        act, pre, dlt, gl, cols, vec = nb
+        forward(x, thT, ip, act, pre, phi)
+        batch_law(x, xd, xd_dot, phi, gains, e, u)
+        theta_bar = gains[THETA_BAR]
+        hg = h * gains[GAMMA]
+        kan_batch_gather_near(thT, theta_bar, vec, cols)
+        dnn_batch_backward_add(hg, e, thT, ip, act, pre, dlt, vec)
+        flag = vec[V_NEAR]
+        for c in range(thT.shape[1]):
+            if flag[c] != 0.0:
+                dnn_lane_vjp(ip, act, dlt, c, gl[c])
+        dense_batch_redo(gl, theta_bar, hg, vec, cols)
+        batch_norm_finish(thT, theta_bar, hg, vec, cols)
+
+    return body
+
+
+_dnn_batch_lb_step = lb_step_with(dnn_batch_forward)
+_dnn_batch_lb_step_screen = lb_step_with(dnn_batch_forward_screen)
+
+
 @kernel
 def dnn_batch_lb_step(x, xd, xd_dot, thT, ip, gains, h, nb, e, u, phi):
     """:func:`lbkan_fmu.lyapunov.lb_step` (DNN) for every candidate of a block; updates ``thT``.
@@ -224,16 +281,10 @@ def dnn_batch_lb_step(x, xd, xd_dot, thT, ip, gains, h, nb, e, u, phi):
     nb : DnnBlock
         Block arrays (:func:`dnn_batch_arrays`).
     """
-    act, pre, dlt, gl, cols, vec = nb
-    dnn_batch_forward(x, thT, ip, act, pre, phi)
-    batch_law(x, xd, xd_dot, phi, gains, e, u)
-    theta_bar = gains[THETA_BAR]
-    hg = h * gains[GAMMA]
-    kan_batch_gather_near(thT, theta_bar, vec, cols)
-    dnn_batch_backward_add(hg, e, thT, ip, act, pre, dlt, vec)
-    flag = vec[V_NEAR]
-    for c in range(thT.shape[1]):
-        if flag[c] != 0.0:
-            dnn_lane_vjp(ip, act, dlt, c, gl[c])
-    dense_batch_redo(gl, theta_bar, hg, vec, cols)
-    batch_norm_finish(thT, theta_bar, hg, vec, cols)
+    _dnn_batch_lb_step(x, xd, xd_dot, thT, ip, gains, h, nb, e, u, phi)
+
+
+@kernel
+def dnn_batch_lb_step_screen(x, xd, xd_dot, thT, ip, gains, h, nb, e, u, phi):
+    """:func:`dnn_batch_lb_step` with :func:`dnn_batch_forward_screen` (the search's screening loop)."""
+    _dnn_batch_lb_step_screen(x, xd, xd_dot, thT, ip, gains, h, nb, e, u, phi)

@@ -65,9 +65,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from lbkan_fmu import screen_math as sm
 from lbkan_fmu.jit import disjoint_step_kernel, inline_kernel, kernel, step_kernel
 from lbkan_fmu.law import GAMMA, THETA_BAR
-from lbkan_fmu.networks.kan_batch_features import node_features
+from lbkan_fmu.networks.kan_batch_features import features_with
 from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_T1, V_T2, V_TG, batch_law, batch_norm_finish, kan_batch_finish,
                                                 kan_batch_gather_near)
 
@@ -88,6 +89,13 @@ class KanBlock(NamedTuple):
     vec: np.ndarray
     rows: np.ndarray
     buf: np.ndarray
+
+
+class KanBlockScreen(KanBlock):
+    """A :class:`KanBlock` stepped by :func:`kan_batch_lb_step_screen`: the record's type picks the
+    screening kernels in the search's block loops (:func:`cosim.loop.search_lanes.batch_lb_step`)."""
+
+    __slots__ = ()
 
 
 @kernel
@@ -146,6 +154,47 @@ def _add_rows(acc, thT, Xa, base, stride, rows, n_rows):
             acc[c] += t0[c] * x0[c]
 
 
+def forward_with(exp):
+    """The body of :func:`kan_batch_forward` with SiLU's exponential ``exp``
+    (:func:`lbkan_fmu.networks.kan_batch_features.features_with`), inlined where it is called."""
+    node_features = features_with(exp)
+
+    @inline_kernel
+    def forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi):
+        L, G, k = ip[0], ip[1], ip[2]
+        M1 = G + k + 1
+        C = thT.shape[1]
+        for i in range(ip[3]):
+            for c in range(C):
+                act[i, c] = x[i, c]
+        a_off = 0
+        toff = 0
+        for l in range(L):
+            n_in, n_out = ip[3 + l], ip[4 + l]
+            for i in range(n_in):
+                node_features(act, a_off + i, fp[2 * l], fp[2 * l + 1], G, k, X, dX, span, tmp, buf)
+            for j in range(n_out):
+                o = a_off + n_in + j
+                for c in range(C):
+                    act[o, c] = 0.0
+                for i in range(n_in):
+                    a = a_off + i
+                    n_rows = _live_rows(span, a, rows)
+                    _add_rows(act[o], thT, X[a], toff + i * M1 * n_out + j, n_out, rows, n_rows)
+            a_off += n_in
+            toff += n_in * M1 * n_out
+        for j in range(ip[3 + L]):
+            for c in range(C):
+                phi[j, c] = act[a_off + j, c]
+
+
+    return forward
+
+
+_forward = forward_with(sm.libm_exp)
+_forward_screen = forward_with(sm.exp)
+
+
 @disjoint_step_kernel
 def kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi):
     """``phi[:, c] = Φ̂(x[:, c], thT[:, c])`` for every candidate ``c``; fills ``act``, ``X``, ``dX``.
@@ -160,32 +209,14 @@ def kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi):
         Block arrays (module docstring).
     phi : ndarray, shape (n_{L+1}, C)
     """
-    L, G, k = ip[0], ip[1], ip[2]
-    M1 = G + k + 1
-    C = thT.shape[1]
-    for i in range(ip[3]):
-        for c in range(C):
-            act[i, c] = x[i, c]
-    a_off = 0
-    toff = 0
-    for l in range(L):
-        n_in, n_out = ip[3 + l], ip[4 + l]
-        for i in range(n_in):
-            node_features(act, a_off + i, fp[2 * l], fp[2 * l + 1], G, k, X, dX, span, tmp, buf)
-        for j in range(n_out):
-            o = a_off + n_in + j
-            for c in range(C):
-                act[o, c] = 0.0
-            for i in range(n_in):
-                a = a_off + i
-                n_rows = _live_rows(span, a, rows)
-                _add_rows(act[o], thT, X[a], toff + i * M1 * n_out + j, n_out, rows, n_rows)
-        a_off += n_in
-        toff += n_in * M1 * n_out
-    for j in range(ip[3 + L]):
-        for c in range(C):
-            phi[j, c] = act[a_off + j, c]
+    _forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi)
 
+
+@disjoint_step_kernel
+def kan_batch_forward_screen(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi):
+    """:func:`kan_batch_forward` with SiLU's ``exp`` the polynomial :func:`lbkan_fmu.screen_math.exp`
+    (the search's screening loop, :mod:`cosim.loop.screen_lanes`): within its ulp bound, not bit for bit."""
+    _forward_screen(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi)
 
 @inline_kernel
 def _step_rows(thT, dlt, r, d, n, s, v):
@@ -292,6 +323,29 @@ def kan_batch_backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec):
             a_off -= ip[2 + l]
 
 
+def lb_step_with(forward):
+    """The body of :func:`kan_batch_lb_step` with the forward pass ``forward`` (a kernel of
+    :func:`kan_batch_forward`'s signature), inlined where it is called."""
+
+    @inline_kernel
+    def lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
+        act, dlt, X, dX, span, tmp, cols, vec, rows, buf = kb
+        forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi)
+        batch_law(x, xd, xd_dot, phi, gains, e, u)
+        theta_bar = gains[THETA_BAR]
+        hg = h * gains[GAMMA]
+        kan_batch_gather_near(thT, theta_bar, vec, cols)
+        kan_batch_backward_add(hg, e, thT, ip, X, dX, span, dlt, vec)
+        kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols)
+        batch_norm_finish(thT, theta_bar, hg, vec, cols)
+
+    return lb_step
+
+
+_lb_step = lb_step_with(kan_batch_forward)
+_lb_step_screen = lb_step_with(kan_batch_forward_screen)
+
+
 @step_kernel
 def kan_batch_lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
     """:func:`lbkan_fmu.lyapunov.lb_step` (KAN) for every candidate of a block; updates ``thT``.
@@ -314,12 +368,10 @@ def kan_batch_lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
     e, u, phi : ndarray, shape (n, C)
         Outputs: tracking error, control input and ``Φ̂(x_k, θ̂_k)``.
     """
-    act, dlt, X, dX, span, tmp, cols, vec, rows, buf = kb
-    kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi)
-    batch_law(x, xd, xd_dot, phi, gains, e, u)
-    theta_bar = gains[THETA_BAR]
-    hg = h * gains[GAMMA]
-    kan_batch_gather_near(thT, theta_bar, vec, cols)
-    kan_batch_backward_add(hg, e, thT, ip, X, dX, span, dlt, vec)
-    kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols)
-    batch_norm_finish(thT, theta_bar, hg, vec, cols)
+    _lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi)
+
+
+@step_kernel
+def kan_batch_lb_step_screen(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
+    """:func:`kan_batch_lb_step` with :func:`kan_batch_forward_screen` (the search's screening loop)."""
+    _lb_step_screen(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi)

@@ -13,39 +13,44 @@ import numpy as np
 
 from lbkan_fmu.jit import inline_kernel
 from lbkan_fmu.networks.bspline import cubic_interior, cubic_recursion, local_basis
+from lbkan_fmu.screen_math import libm_exp
 
 
-@inline_kernel
-def node_features(act, node, lo, hh, G, k, X, dX, span, tmp, buf):
-    """``X[node], dX[node]`` (M+1, C) from the node's inputs ``act[node]`` (C,), every candidate.
+def features_with(exp):
+    """:func:`node_features` with SiLU's exponential ``exp`` (an inlined scalar kernel).
 
-    The values of :func:`lbkan_fmu.networks.kan_kernels.silu` and of
-    :func:`lbkan_fmu.networks.bspline.local_basis`.  Only rows
-    ``span[node, 0] … span[node, 1]`` of the splines (and row 0, SiLU) can be
-    non-zero; the rows outside are left as they are and must not be read.
+    The exact kernels take the C library's (:func:`lbkan_fmu.screen_math.libm_exp`,
+    :func:`node_features` itself), the search's screening loop the polynomial
+    :func:`lbkan_fmu.screen_math.exp`, with which the loop over the lanes is SIMD code too.
+    ``exp`` is a free variable numba inlines: one source, compiled once per function.
     """
-    C = act.shape[1]
-    for c in range(C):
-        tmp[0, c] = np.exp(-act[node, c])       # libm, one call per lane: outside the SIMD loop
-    for c in range(C):                          # no branches: a SIMD loop
-        x = act[node, c]
-        sig = 1.0 / (1.0 + tmp[0, c])
-        X[node, 0, c] = x * sig
-        dX[node, 0, c] = sig * (1.0 + x * (1.0 - sig))
-    if k == 3:
-        cubic_features(act, node, lo, hh, G, X, dX, span, tmp)
-        return
-    M = G + k
-    span[node, 0] = 1
-    span[node, 1] = M
-    for c in range(C):
-        m0 = local_basis(act[node, c], lo, hh, G, k, buf, 0)
-        for m in range(1, M + 1):
-            X[node, m, c] = 0.0
-            dX[node, m, c] = 0.0
-        for r in range(k + 1):
-            X[node, 1 + m0 + r, c] = buf[r]
-            dX[node, 1 + m0 + r, c] = buf[k + 1 + r]
+
+    @inline_kernel
+    def features(act, node, lo, hh, G, k, X, dX, span, tmp, buf):
+        C = act.shape[1]
+        for c in range(C):
+            tmp[0, c] = exp(-act[node, c])      # libm's: one call per lane, outside the SIMD loop
+        for c in range(C):                          # no branches: a SIMD loop
+            x = act[node, c]
+            sig = 1.0 / (1.0 + tmp[0, c])
+            X[node, 0, c] = x * sig
+            dX[node, 0, c] = sig * (1.0 + x * (1.0 - sig))
+        if k == 3:
+            cubic_features(act, node, lo, hh, G, X, dX, span, tmp)
+            return
+        M = G + k
+        span[node, 0] = 1
+        span[node, 1] = M
+        for c in range(C):
+            m0 = local_basis(act[node, c], lo, hh, G, k, buf, 0)
+            for m in range(1, M + 1):
+                X[node, m, c] = 0.0
+                dX[node, m, c] = 0.0
+            for r in range(k + 1):
+                X[node, 1 + m0 + r, c] = buf[r]
+                dX[node, 1 + m0 + r, c] = buf[k + 1 + r]
+
+    return features
 
 
 @inline_kernel
@@ -140,3 +145,11 @@ def cubic_features(act, node, lo, hh, G, X, dX, span, tmp):
             for r in range(max(0, -f), min(4, M - f)):
                 X[node, 1 + f + r, c] = tmp[2 + r, c]
                 dX[node, 1 + f + r, c] = tmp[6 + r, c]
+
+
+#: ``X[node], dX[node]`` (M+1, C) from the node's inputs ``act[node]`` (C,), every candidate:
+#: ``node_features(act, node, lo, hh, G, k, X, dX, span, tmp, buf)``, the values of
+#: :func:`lbkan_fmu.networks.kan_kernels.silu` and of :func:`lbkan_fmu.networks.bspline.local_basis`.
+#: Only rows ``span[node, 0] … span[node, 1]`` of the splines (and row 0, SiLU) can be non-zero; the
+#: rows outside are left as they are and must not be read.
+node_features = features_with(libm_exp)

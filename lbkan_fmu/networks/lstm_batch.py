@@ -30,7 +30,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lbkan_fmu.jit import kernel
+from lbkan_fmu import screen_math as sm
+from lbkan_fmu.jit import inline_kernel, kernel
 from lbkan_fmu.law import GAMMA, THETA_BAR
 from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_NEAR, V_T1, V_TG, batch_law, batch_norm_finish,
                                                dense_batch_redo, kan_batch_gather_near)
@@ -51,6 +52,13 @@ class LstmBlock(NamedTuple):
     vec: np.ndarray
 
 
+class LstmBlockScreen(LstmBlock):
+    """A :class:`LstmBlock` stepped by :func:`lstm_batch_lb_step_screen`: the record's type picks the
+    screening kernels in the search's block loops (:func:`cosim.loop.search_lanes.batch_lb_step`)."""
+
+    __slots__ = ()
+
+
 @kernel
 def lstm_batch_arrays(ip, n_cand):
     """Zeroed scratch of one block of ``n_cand`` candidates: a :class:`LstmBlock`."""
@@ -60,6 +68,69 @@ def lstm_batch_arrays(ip, n_cand):
     C = n_cand
     return LstmBlock(np.zeros((m, C)), np.zeros((U + 1, C)), np.zeros((U, C)), np.zeros((4 * U, C)),
                      np.zeros((4 * U, C)), np.zeros((U, C)), np.zeros((C, p)), np.zeros((C, p)), np.zeros((8, C)))
+
+
+def forward_with(sigmoid, tanh):
+    """The body of :func:`lstm_batch_forward` with the gates' ``sigmoid`` and ``tanh`` (inlined scalar kernels:
+    the C library's, or :func:`lbkan_fmu.screen_math.sigmoid`, :func:`~lbkan_fmu.screen_math.tanh` for the
+    screening loop)."""
+
+    @inline_kernel
+    def body(x, thT, state, ip, zt, ha, cn, z, kq, phi):
+        n, U = ip[0], ip[1]
+        m = n + U + 1
+        gs = m * U
+        C = thT.shape[1]
+        for r in range(n):
+            for c in range(C):
+                zt[r, c] = x[r, c]
+        for u in range(U):
+            for c in range(C):
+                zt[n + u, c] = state[u, c]
+        for c in range(C):
+            zt[n + U, c] = 1.0
+        for u in range(U):
+            bf = u * m
+            zf, zi, zo, zc = z[u], z[U + u], z[2 * U + u], z[3 * U + u]
+            z[u::U] = 0.0                           # the four gates' rows of unit u
+            for r in range(m):
+                for c in range(C):
+                    zz = zt[r, c]
+                    zf[c] += thT[bf + r, c] * zz
+                    zi[c] += thT[gs + bf + r, c] * zz
+                    zo[c] += thT[2 * gs + bf + r, c] * zz
+                    zc[c] += thT[3 * gs + bf + r, c] * zz
+            for c in range(C):                        # the C library's: one lane at a time; lstm_forward's expressions
+                f = sigmoid(zf[c])
+                i = sigmoid(zi[c])
+                o = sigmoid(zo[c])
+                cs = tanh(zc[c])
+                c_prev = state[U + u, c]
+                cc = f * c_prev + i * cs
+                tc = tanh(cc)
+                ha[u, c] = o * tc
+                cn[u, c] = cc
+                dc = o * (1.0 - tc * tc)
+                kq[u, c] = dc * c_prev * f * (1.0 - f)
+                kq[U + u, c] = dc * cs * i * (1.0 - i)
+                kq[2 * U + u, c] = tc * o * (1.0 - o)
+                kq[3 * U + u, c] = dc * i * (1.0 - cs * cs)
+        for c in range(C):
+            ha[U, c] = 1.0
+        ho = 4 * gs
+        for j in range(n):
+            base = ho + j * (U + 1)
+            for c in range(C):
+                phi[j, c] = 0.0
+            for r in range(U + 1):
+                for c in range(C):
+                    phi[j, c] += thT[base + r, c] * ha[r, c]
+
+    return body
+
+
+_lstm_batch_forward = forward_with(sigmoid, sm.libm_tanh)
+_lstm_batch_forward_screen = forward_with(sm.sigmoid, sm.tanh)
 
 
 @kernel
@@ -78,54 +149,14 @@ def lstm_batch_forward(x, thT, state, ip, zt, ha, cn, z, kq, phi):
         Block arrays (module docstring).
     phi : ndarray, shape (n, C)
     """
-    n, U = ip[0], ip[1]
-    m = n + U + 1
-    gs = m * U
-    C = thT.shape[1]
-    for r in range(n):
-        for c in range(C):
-            zt[r, c] = x[r, c]
-    for u in range(U):
-        for c in range(C):
-            zt[n + u, c] = state[u, c]
-    for c in range(C):
-        zt[n + U, c] = 1.0
-    for u in range(U):
-        bf = u * m
-        zf, zi, zo, zc = z[u], z[U + u], z[2 * U + u], z[3 * U + u]
-        z[u::U] = 0.0                           # the four gates' rows of unit u
-        for r in range(m):
-            for c in range(C):
-                zz = zt[r, c]
-                zf[c] += thT[bf + r, c] * zz
-                zi[c] += thT[gs + bf + r, c] * zz
-                zo[c] += thT[2 * gs + bf + r, c] * zz
-                zc[c] += thT[3 * gs + bf + r, c] * zz
-        for c in range(C):                        # libm, one lane at a time; lstm_forward's expressions
-            f = sigmoid(zf[c])
-            i = sigmoid(zi[c])
-            o = sigmoid(zo[c])
-            cs = np.tanh(zc[c])
-            c_prev = state[U + u, c]
-            cc = f * c_prev + i * cs
-            tc = np.tanh(cc)
-            ha[u, c] = o * tc
-            cn[u, c] = cc
-            dc = o * (1.0 - tc * tc)
-            kq[u, c] = dc * c_prev * f * (1.0 - f)
-            kq[U + u, c] = dc * cs * i * (1.0 - i)
-            kq[2 * U + u, c] = tc * o * (1.0 - o)
-            kq[3 * U + u, c] = dc * i * (1.0 - cs * cs)
-    for c in range(C):
-        ha[U, c] = 1.0
-    ho = 4 * gs
-    for j in range(n):
-        base = ho + j * (U + 1)
-        for c in range(C):
-            phi[j, c] = 0.0
-        for r in range(U + 1):
-            for c in range(C):
-                phi[j, c] += thT[base + r, c] * ha[r, c]
+    _lstm_batch_forward(x, thT, state, ip, zt, ha, cn, z, kq, phi)
+
+
+@kernel
+def lstm_batch_forward_screen(x, thT, state, ip, zt, ha, cn, z, kq, phi):
+    """:func:`lstm_batch_forward` with :func:`lbkan_fmu.screen_math.sigmoid` and :func:`~lbkan_fmu.screen_math.tanh`
+    (the search's screening loop, :mod:`cosim.loop.screen_lanes`): within their ulp bounds, not bit for bit."""
+    _lstm_batch_forward_screen(x, thT, state, ip, zt, ha, cn, z, kq, phi)
 
 
 @kernel
@@ -205,6 +236,38 @@ def lstm_lane_vjp(ip, zt, ha, kq, dh, e, c, g):
                 g[base + r] = zt[r, c] * d
 
 
+def lb_step_with(forward):
+    """The body of :func:`lstm_batch_lb_step` with the forward pass ``forward`` (a kernel of
+    :func:`lstm_batch_forward`'s signature), inlined where it is called."""
+
+    @inline_kernel
+    def body(x, xd, xd_dot, thT, state, ip, gains, h, nb, e, u, phi):
+        zt, ha, cn, z, kq, dh, gl, cols, vec = nb
+        forward(x, thT, state, ip, zt, ha, cn, z, kq, phi)
+        batch_law(x, xd, xd_dot, phi, gains, e, u)
+        theta_bar = gains[THETA_BAR]
+        hg = h * gains[GAMMA]
+        kan_batch_gather_near(thT, theta_bar, vec, cols)
+        lstm_batch_backward_add(hg, e, thT, ip, zt, ha, z, kq, dh, phi, vec)
+        flag = vec[V_NEAR]
+        for c in range(thT.shape[1]):
+            if flag[c] != 0.0:
+                lstm_lane_vjp(ip, zt, ha, kq, dh, e, c, gl[c])
+        dense_batch_redo(gl, theta_bar, hg, vec, cols)
+        batch_norm_finish(thT, theta_bar, hg, vec, cols)
+        U = ip[1]
+        for r in range(U):                            # lstm_commit: [ĥ; ĉ] ← [h; c]
+            for c in range(thT.shape[1]):
+                state[r, c] = ha[r, c]
+                state[U + r, c] = cn[r, c]
+
+    return body
+
+
+_lstm_batch_lb_step = lb_step_with(lstm_batch_forward)
+_lstm_batch_lb_step_screen = lb_step_with(lstm_batch_forward_screen)
+
+
 @kernel
 def lstm_batch_lb_step(x, xd, xd_dot, thT, state, ip, gains, h, nb, e, u, phi):
     """:func:`lbkan_fmu.lyapunov.lb_step` (LSTM) for every candidate of a block; updates ``thT`` and ``state``.
@@ -223,21 +286,10 @@ def lstm_batch_lb_step(x, xd, xd_dot, thT, state, ip, gains, h, nb, e, u, phi):
     nb : LstmBlock
         Block arrays (:func:`lstm_batch_arrays`).
     """
-    zt, ha, cn, z, kq, dh, gl, cols, vec = nb
-    lstm_batch_forward(x, thT, state, ip, zt, ha, cn, z, kq, phi)
-    batch_law(x, xd, xd_dot, phi, gains, e, u)
-    theta_bar = gains[THETA_BAR]
-    hg = h * gains[GAMMA]
-    kan_batch_gather_near(thT, theta_bar, vec, cols)
-    lstm_batch_backward_add(hg, e, thT, ip, zt, ha, z, kq, dh, phi, vec)
-    flag = vec[V_NEAR]
-    for c in range(thT.shape[1]):
-        if flag[c] != 0.0:
-            lstm_lane_vjp(ip, zt, ha, kq, dh, e, c, gl[c])
-    dense_batch_redo(gl, theta_bar, hg, vec, cols)
-    batch_norm_finish(thT, theta_bar, hg, vec, cols)
-    U = ip[1]
-    for r in range(U):                            # lstm_commit: [ĥ; ĉ] ← [h; c]
-        for c in range(thT.shape[1]):
-            state[r, c] = ha[r, c]
-            state[U + r, c] = cn[r, c]
+    _lstm_batch_lb_step(x, xd, xd_dot, thT, state, ip, gains, h, nb, e, u, phi)
+
+
+@kernel
+def lstm_batch_lb_step_screen(x, xd, xd_dot, thT, state, ip, gains, h, nb, e, u, phi):
+    """:func:`lstm_batch_lb_step` with :func:`lstm_batch_forward_screen` (the search's screening loop)."""
+    _lstm_batch_lb_step_screen(x, xd, xd_dot, thT, state, ip, gains, h, nb, e, u, phi)
