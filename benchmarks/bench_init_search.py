@@ -20,7 +20,8 @@ Prints, after a warm-up that compiles the kernels or loads them from the JIT cac
 With ``--screen R`` instead: screened against ``--exact`` searches (:mod:`cosim.studies.screening`) of
 each network and each of ``--seeds``, alternated ``R`` times (exact first, then screened, in each
 round): the median walls and their ratio (the issue's targets: 0.65 for Lb-KAN, 0.75 for Lb-DNN and
-Lb-LSTM), the observed ``δ = max |J_screen / J_exact − 1|`` over the candidates (both finite; and
+Lb-LSTM), the median CPU times of the process (every worker thread's) and their ratio (the figure a
+loaded machine hardly moves), the observed ``δ = max |J_screen / J_exact − 1|`` over the candidates (both finite; and
 whether the two diverge together), whether the winner and its ``J`` are the exact search's bit for
 bit, and the calibration (``sum(range(10**7))``, ms) before and after.
 
@@ -100,15 +101,17 @@ def screen_against_exact(scen, kinds, seeds, rounds: int, candidates: int, horiz
           f"calibration {calibration():.0f} ms, load average {os.getloadavg()[0]:.2f}")
     for kind in kinds:
         walls = {True: [], False: []}
+        cpus = {True: [], False: []}                # the process's CPU time, every thread's (the workers')
         deltas = []
         for seed in seeds:
             for _ in range(rounds if seed == seeds[0] else 1):      # the timed rounds: the first seed's
                 res = {}
                 for exact in (True, False):
-                    start = time.perf_counter()
+                    start, cpu = time.perf_counter(), time.process_time()
                     res[exact] = search(scen, kind, candidates, horizon, seed, workers=workers, exact=exact)
                     if seed == seeds[0]:
                         walls[exact].append(time.perf_counter() - start)
+                        cpus[exact].append(time.process_time() - cpu)
             e, s = res[True], res[False]
             both = np.isfinite(e.costs) & np.isfinite(s.costs)
             delta = float(np.max(np.abs(s.costs[both] / e.costs[both] - 1.0))) if both.any() else 0.0
@@ -119,9 +122,11 @@ def screen_against_exact(scen, kinds, seeds, rounds: int, candidates: int, horiz
                   f"{'= the exact search' if same else f'!= exact {e.index} J {e.cost!r}'}; "
                   f"{s.verified.size} re-scored")
         me, ms = statistics.median(walls[True]), statistics.median(walls[False])
-        print(f"  {kind:7s} seed {seeds[0]}: exact {me:.1f} s, screened {ms:.1f} s (medians of "
+        ce, cs = statistics.median(cpus[True]), statistics.median(cpus[False])
+        print(f"  {kind:7s} seed {seeds[0]}: exact {me:.1f} s, screened {ms:.1f} s wall (medians of "
               f"{', '.join(f'{v:.1f}' for v in walls[True])} / {', '.join(f'{v:.1f}' for v in walls[False])}): "
-              f"ratio {ms / me:.3f}; δ max over the seeds {max(deltas):.3g}; load average {os.getloadavg()[0]:.2f}")
+              f"ratio {ms / me:.3f}; CPU time (process, all threads) exact {ce:.1f} s, screened {cs:.1f} s: "
+              f"ratio {cs / ce:.3f}; δ max over the seeds {max(deltas):.3g}; load average {os.getloadavg()[0]:.2f}")
     print(f"calibration after: {calibration():.0f} ms")
 
 

@@ -22,6 +22,9 @@ prints the sum of its J, so that trees can be held to the same doubles:
   after another through ``cosim.studies.init_search.evaluate``: the process's CPU time per
   candidate-step over all of them, median of ``--reps``.  One block is not a sample of the
   search (the draw's blocks differ by several per cent), this is;
+* with ``--callgrind 1 --screen KIND`` the instructions of that network's exact block and of its
+  screening block (:mod:`cosim.loop.screen_lanes`) and their ratio: the figure the machine's load does
+  not move;
 * with ``--screen KIND`` (``lbkan``, ``lbdnn``, ``lblstm``) the thread's CPU time of that network's
   block and of the same block through the screening loop (:mod:`cosim.loop.screen_lanes`),
   alternated ``--reps`` times in one process: both medians, their ratio, and the largest relative
@@ -77,9 +80,13 @@ def block_call(candidates: int, horizon: float):
         return ((lambda thT: kan_block_costs(thT, *args)), (lambda thT: kan_block_costs(thT, *short)),
                 draw_candidates(scen, "lbkan", candidates, SEED), kan_block_costs, p["n_steps"])
     scen = sc.Scenario()
-    loop = search_problem(scen, "lbkan", horizon, SEED)
-    return ((lambda thT: kan_block_costs(thT, loop)), (lambda thT: kan_block_costs(thT, loop._replace(n_steps=10))),
-            draw_candidates(scen, "lbkan", candidates, SEED), kan_block_costs, loop.n_steps)
+    kind, screened = os.environ.get("BENCH_SCREEN", "lbkan:0").split(":")     # --callgrind 1 --screen KIND
+    costs = kan_block_costs
+    if screened == "1":
+        from cosim.loop.screen_lanes import screen_costs_of_block as costs
+    loop = search_problem(scen, kind, horizon, SEED)
+    return ((lambda thT: costs(thT, loop)), (lambda thT: costs(thT, loop._replace(n_steps=10))),
+            draw_candidates(scen, kind, candidates, SEED), kan_block_costs, loop.n_steps)
 
 
 def child(candidates: int, horizon: float, mode: str) -> None:
@@ -185,6 +192,8 @@ def main() -> None:
     me = [sys.executable, os.path.abspath(__file__), "--child", str(args.candidates), str(args.horizon)]
     if args.perf:
         return profile(me, args)
+    if args.screen and args.callgrind:
+        return count_screen(me, args)
     if args.screen:
         out = subprocess.run([*me, f"screen:{args.reps}:{args.screen}"], check=True, capture_output=True,
                              text=True).stdout.split()
@@ -204,18 +213,34 @@ def main() -> None:
             print(f"every lane the first candidate: {float(out[7]):.3f} us per candidate-step "
                   f"(median of {args.reps}), {float(out[7]) / float(out[3]):.3f} of the block's")
         return
-    subprocess.run([*me, "warm"], check=True)
+    n, j_sum, steps = count(me)
+    print(f"Lb-KAN block, {args.candidates} lanes x {args.horizon:g} s: {n:,} instructions "
+          f"({n / (args.candidates * steps):,.0f} per candidate-step); sum of J {j_sum}")
+
+
+def count(me: list[str], env: dict | None = None) -> tuple[int, str, int]:
+    """``(instructions, sum of J, steps)`` of the block call alone under callgrind (after a native warm run)."""
+    subprocess.run([*me, "warm"], check=True, env=env)
     with tempfile.TemporaryDirectory() as tmp:
         proc = subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no",
-                               f"--callgrind-out-file={tmp}/cg.out", *me, "count"], capture_output=True, text=True)
+                               f"--callgrind-out-file={tmp}/cg.out", *me, "count"], capture_output=True, text=True,
+                              env=env)
     got = re.search(r"Collected : (\d+)", proc.stderr)
     if proc.returncode != 0 or not got:
         sys.exit(f"bench_search_block: the run under callgrind failed (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
-    n = int(got.group(1))
     words = proc.stdout.split()                 # J_sum <value> steps <n>
-    j_sum, steps = words[-3], int(words[-1])
-    print(f"Lb-KAN block, {args.candidates} lanes x {args.horizon:g} s: {n:,} instructions "
-          f"({n / (args.candidates * steps):,.0f} per candidate-step); sum of J {j_sum}")
+    return int(got.group(1)), words[-3], int(words[-1])
+
+
+def count_screen(me: list[str], args) -> None:
+    """``--callgrind 1 --screen KIND``: the instructions of KIND's exact block and of its screening block."""
+    n = {}
+    for screened in (0, 1):
+        env = {**os.environ, "BENCH_SCREEN": f"{args.screen}:{screened}", "OPENBLAS_NUM_THREADS": "1"}
+        n[screened], _, steps = count(me, env)
+    per = {k: v / (args.candidates * steps) for k, v in n.items()}
+    print(f"{args.screen} block, {args.candidates} lanes x {args.horizon:g} s, instructions per candidate-step: "
+          f"exact {per[0]:,.0f}, screened {per[1]:,.0f}: ratio {per[1] / per[0]:.3f} (callgrind)")
 
 
 def _function_name(mangled: str) -> str:

@@ -259,8 +259,10 @@ def vectorised() -> bool:
 
 @inline_kernel
 def sigmoid(z):
-    """``1 / (1 + e^{−z})`` with :func:`exp`: the LSTM's gates in the screening loop (bound: ``exp``'s
-    2 ulp, one addition and one division, ≤ 3 ulp)."""
+    """``1 / (1 + e^{−z})`` with :func:`exp`: the LSTM's gates in the screening loop; within 4 ulp of
+    the same expression with glibc's ``exp`` for |z| ≤ 708 (``exp``'s 2 ulp pass through the sum with
+    a factor ``e^{−z}/(1 + e^{−z}) ≤ 1`` and the quotient unchanged; the sum and the quotient round
+    on either side, ½ ulp each: 4; measured 4, at z ≈ −37 where ``1 + e^{−z}`` rounds)."""
     return 1.0 / (1.0 + exp(-z))
 
 

@@ -19,6 +19,7 @@ from cosim.config import scenario as sc
 from cosim.loop.reference import sinusoid_into
 from cosim.loop.search_lanes import BLOCK_ARRAYS, SCREEN_RECORDS, screen_block_arrays
 from cosim.studies.init_search import draw_candidates, search_problem
+from lbkan_fmu import screen_math as sm
 from lbkan_fmu.networks import dnn_batch, kan_batch, lstm_batch
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM
 from lbkan_fmu.networks.kan_batch_norm import kan_batch_norm_sync
@@ -95,3 +96,22 @@ def test_each_kind_has_a_screening_record_of_its_block_arrays():
         assert type(nb) is record and isinstance(nb, type(plain)) and nb._fields == plain._fields
         assert all(a.shape == b.shape and a.dtype == b.dtype for a, b in zip(nb, plain))
 
+
+
+@njit(error_model="numpy")
+def _sigmoids(z, out):
+    for i in range(z.shape[0]):
+        out[i] = sm.sigmoid(z[i])
+
+
+def test_the_screening_sigmoid_is_within_4_ulp_of_the_c_librarys():
+    # The LSTM's gates: lstm_kernels.sigmoid's 1 / (1 + e^{-z}) with screen_math.exp (2 ulp) in it;
+    # the sum and the quotient round on either side: 4 ulp (screen_math.sigmoid's docstring).
+    rng = np.random.default_rng(5)
+    z = np.concatenate([np.linspace(-40.0, 40.0, 400_001), rng.uniform(-708.0, 708.0, 100_000),
+                        np.array([0.0, -0.0, 1e-300, -1e-300, 708.0, -708.0])])
+    got = np.empty_like(z)
+    _sigmoids(z, got)
+    ref = 1.0 / (1.0 + np.exp(-z))
+    err = np.abs(got - ref) / np.spacing(np.abs(ref))
+    assert err.max() <= 4.0, (z[np.argmax(err)], err.max())
