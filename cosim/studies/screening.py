@@ -26,8 +26,8 @@ from __future__ import annotations
 import numpy as np
 
 #: The stated relative tolerance of screening ``J`` against exact ``J``: the observed maximum over
-#: 3 × 1000 candidates of 60 s (search seeds 10⁶ … 10⁶ + 2; Lb-KAN 3.14e-3, Lb-DNN 3.32e-3; Lb-LSTM
-#: 2.08e-3 on 10⁶ alone) times 3
+#: 3 × 1000 candidates of 60 s (search seeds 10⁶ … 10⁶ + 2) times 3.  With the networks' activations
+#: screened too (2026-12-24): Lb-KAN 2.09e-3, Lb-LSTM 3.30e-3; Lb-DNN (its tanh exact, before) 3.32e-3
 #: (docs/design/search-screening.md).
 DELTA = 1e-2
 #: Candidates re-scored exactly at least (``init-search --verify``).
