@@ -19,13 +19,22 @@ its ``setTime`` and ``setContinuousStates``, in compiled code) + (c), and
 the FMU's whole model-exchange step alone for scale.  The FMU generic loop
 (:func:`cosim.loop.master.simulate`) is printed for scale.
 
+``--callgrind 1`` counts instructions per step of (a) instead, which the machine's load does not
+change: :mod:`fmu_loop_job` (this folder) runs each case's compiled loop under ``valgrind
+--tool=callgrind``, instrumented around 1000 and 3000 steps (:mod:`callgrind`; the difference over 2000
+steps cancels the set-up).  ``--other TREE`` counts that tree too (an older commit's ``git worktree``,
+``PYTHONPATH`` set to it, its own numba cache), on the same FMU binaries, and prints new / old.
+
 Usage: ``PYTHONPATH=. python benchmarks/bench_fmu_loop.py [--reps 5] [--steps 20000]``
+``[--callgrind 0] [--other TREE]``
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -45,7 +54,8 @@ from lbkan_fmu.jit import kernel
 from lbkan_fmu.lyapunov import lb_step, unpack
 from plants.fmu.step_kernels import plant_step, read_drift, rhs
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+HERE = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(HERE))
 from tests.scenario_text import paper_fmu  # noqa: E402
 
 
@@ -196,14 +206,45 @@ def measure(paths, steps: int, reps: int, tmp: Path) -> None:
             print(f"    ratio a / (b with drift + c)         : {med['closed'] / (med['fmu+drift'] + med['ctrl']):7.2f}")
 
 
+def counted(fmu_dir: Path, other: str) -> None:
+    """Instructions per step of each case's compiled loop in this tree (and ``other``), one table."""
+    sys.path.insert(0, str(HERE / "benchmarks"))
+    import callgrind
+    from fmu_loop_job import CASES
+
+    trees = {"new": HERE, **({"old": Path(other).resolve()} if other else {})}
+    job = str(HERE / "benchmarks" / "fmu_loop_job.py")
+    per_step = {}
+    for name, tree in trees.items():
+        env = {**os.environ, "PYTHONPATH": str(tree)}
+        if tree != HERE:        # its own numba cache: the other tree's kernels are other code
+            env["LBKAN_FMU_CACHE_DIR"] = str(Path(tempfile.gettempdir()) / f"bench-fmu-loop-{tree.name}")
+        warm = subprocess.run([sys.executable, job, str(fmu_dir)], env=env, cwd=tree)
+        if warm.returncode:
+            sys.exit(f"bench_fmu_loop: the job in {tree} failed (exit {warm.returncode})")
+        per_step[name] = callgrind.count(job, dict.fromkeys(CASES), child_args=(str(fmu_dir),), env=env,
+                                         warm=False)
+    print("instructions per step of the compiled FMU loop (callgrind, "
+          f"{callgrind.LARGE} steps minus {callgrind.SMALL}):")
+    for case in CASES:
+        line = "   ".join(f"{name} {per_step[name][case]:9,.0f}" for name in trees)
+        ratio = f"   new / old {per_step['new'][case] / per_step['old'][case]:.3f}" if other else ""
+        print(f"  {case:18s} {line}{ratio}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--steps", type=int, default=20_000)
+    ap.add_argument("--callgrind", type=int, default=0)
+    ap.add_argument("--other", default="")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench-fmu-loop-") as tmp:
         paths = build_all(Path(tmp) / "fmus")
-        measure(paths, args.steps, args.reps, Path(tmp))
+        if args.callgrind:
+            counted(Path(tmp) / "fmus", args.other)
+        else:
+            measure(paths, args.steps, args.reps, Path(tmp))
 
 
 if __name__ == "__main__":

@@ -52,8 +52,11 @@ def count_child(runs: Jobs, small: int = SMALL, large: int = LARGE) -> None:
 
 
 def count(script: str, runs: Jobs, child_args=(), small: int = SMALL, large: int = LARGE,
-          env: dict | None = None) -> dict[str, float]:
+          env: dict | None = None, warm: bool = True) -> dict[str, float]:
     """``{name: instructions per call}`` of ``runs``, counted in a callgrind child of ``script``.
+
+    ``warm=False``: the caller has compiled the jobs already (in another tree's process, with its
+    ``PYTHONPATH`` in ``env``); only the names of ``runs`` are used.
 
     Exits with a one-line message naming ``script`` when valgrind or callgrind_control is not on PATH
     or the child fails.
@@ -61,7 +64,7 @@ def count(script: str, runs: Jobs, child_args=(), small: int = SMALL, large: int
     name = Path(script).stem
     if not (shutil.which("valgrind") and shutil.which("callgrind_control")):
         sys.exit(f"{name}: --callgrind 1 needs valgrind and callgrind_control on PATH")
-    for run in runs.values():                       # compile (into the cache) outside valgrind
+    for run in runs.values() if warm else ():        # compile (into the cache) outside valgrind
         run(10)
     child_env = {**(os.environ if env is None else env), "PYTHONHASHSEED": "0", **ONE_BLAS_THREAD}
     with tempfile.TemporaryDirectory(prefix=f"{name}_") as tmp:

@@ -15,11 +15,16 @@ controller's :class:`lbkan_fmu.lyapunov.KernelState`; the integer ``kind`` picks
 
 The arguments are :func:`~lbkan_fmu.lyapunov.lb_step`'s for every kind, so a loop is written once;
 each kernel documents what it keeps in ``theta``, ``state``, ``ip``, ``fp`` and ``work``.
+
+Both are inlined into the loop (numba IR): the loop then calls the kind's kernel itself, as it called
+:func:`~lbkan_fmu.lyapunov.lb_step` before the rivals.  A call of its own forwards the ~100 machine
+words of the sixteen arguments (numba passes an array as its fields) a second time: ~250 of the
+fused Lb-KAN step's ~15,100 instructions (``bench_trees.py --callgrind 1``).
 """
 
 from __future__ import annotations
 
-from lbkan_fmu.jit import step_kernel
+from lbkan_fmu.jit import inline_kernel
 from lbkan_fmu.linear.kernels import linear_step, linear_step_actuated
 from lbkan_fmu.filtered_error import lb2_step, lb2_step_actuated
 from lbkan_fmu.lyapunov import lb_step, lb_step_actuated
@@ -27,7 +32,7 @@ from lbkan_fmu.mrac_kernels import mrac_step, mrac_step_actuated
 from lbkan_fmu.networks.kinds import KIND_LINEAR, KIND_MRAC, KIND_ORDER2
 
 
-@step_kernel
+@inline_kernel
 def control_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges):
     """One sample of the controller ``kind``; ``u``, ``e``, ``phi`` out, ``theta``/``state`` updated.
 
@@ -43,7 +48,7 @@ def control_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h
     return lb_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges)
 
 
-@step_kernel
+@inline_kernel
 def control_step_actuated(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, v, phi, ranges, act, u,
                           clipped, counts):
     """:func:`control_step` with the input map and limits inside the step.

@@ -20,11 +20,11 @@ import time
 import numpy as np
 
 from cosim.loop import stop
+from cosim.loop.fused_inputs import actuated_inputs, identity_inputs
 from cosim.loop.fmu_loop import (BAD_INPUT, BAD_STATE, FMU_STATUS, HANDOVER, IN_DRIFT, LoopExtras, fmu_loop)
 from cosim.loop.inputs import InputsObserver
 from cosim.loop.master import FAILED, TERMINATED, TRUNCATED, Outcome, bad_value, ended_by_plant
 from cosim.loop.observers import Recorder
-from lbkan_fmu.actuation import Actuation
 from lbkan_fmu.actuation_kernels import ActuatedController
 from lbkan_fmu.errors import PlantTerminated, RunError
 from plants.disturbance import disturbance_params
@@ -89,16 +89,8 @@ def fmu_unfit(plant, controller, reference, observers) -> tuple[str, bool]:
 
 def _extras(plant, controller, observers, n: int, inject=None, measure=None) -> LoopExtras:
     actuated = isinstance(controller, ActuatedController)
-    io = next((o for o in observers if type(o) is InputsObserver), None)
-    if actuated:
-        act, u, clipped, counts, v = (controller.params, controller.u, controller.clipped, controller.counts,
-                                      controller.inner.u)
-    else:
-        n_u = len(plant.input_names)
-        act, u = Actuation(n_u).params, controller.u
-        clipped, counts, v = np.zeros(n_u, np.bool_), np.zeros(n_u + 1, np.int64), np.zeros(n_u)
-    io_v = io.v if io is not None else np.zeros((0, len(u)))
-    io_c = io.clipped if io is not None else np.zeros((0, len(u)), np.bool_)
+    ai = actuated_inputs(controller, observers) if actuated else identity_inputs(controller.u)
+    u = ai.u
     cell = next((_progress(o) for o in observers if _progress(o) is not None), None)
     progress = np.zeros(0) if cell is None else cell
     max_warn = plant.kernel_calls()
@@ -107,7 +99,7 @@ def _extras(plant, controller, observers, n: int, inject=None, measure=None) -> 
     dist = dist if dist is not None else disturbance_params("none", n)
     binv = inject.binv if inject is not None else np.zeros((0, 0))
     key, sigma = (measure.key, measure.sigma) if measure is not None else (np.uint64(0), np.zeros(0))
-    return LoopExtras(int(actuated), act, v, u, clipped, counts, io_v, io_c, progress, np.empty(n), np.empty(n),
+    return LoopExtras(int(actuated), ai, progress, np.empty(n), np.empty(n),
                       warn, np.zeros(8, np.int64), np.zeros(4), max_warn, dist, binv, np.zeros(len(u)),
                       np.zeros(dist.level.shape[0]), key, sigma, np.zeros(n))
 
@@ -149,7 +141,7 @@ def try_fmu_compiled(plant, controller, reference, t0: float, h: float, n_steps:
             steps = k
             if code == BAD_INPUT:
                 t = t0 + k * h
-                outcome = Outcome(k, t, FAILED, f"{bad_value('input', plant.input_names, ex.u) or 'non-finite input sum'}"
+                outcome = Outcome(k, t, FAILED, f"{bad_value('input', plant.input_names, ex.ai.u) or 'non-finite input sum'}"
                                                 f" at t={t:g}")
             elif code == BAD_STATE:
                 outcome = _bad_state(plant, x, k, t0, h, limit)
@@ -177,11 +169,11 @@ def try_fmu_compiled(plant, controller, reference, t0: float, h: float, n_steps:
     finally:
         inner.sync_after_kernel()
         if inner is not controller:
-            controller.v = ex.v
+            controller.v = ex.ai.v
         if outcome is None:     # an exception: tell the observers how far we got
             outcome = Outcome(steps, t0 + steps * h, FAILED, "plant error")
         elif ended is not None:     # as the generic loop: the step's sample and the state reached kept
-            outcome, kept = ended_by_plant(*ended, n_steps, ex.u, reference, controller.sample, observers)
+            outcome, kept = ended_by_plant(*ended, n_steps, ex.ai.u, reference, controller.sample, observers)
         outcome = Outcome(outcome.steps, outcome.t_end, outcome.status, outcome.message, compile_s, compiled)
         for obs in observers:
             obs.finish(outcome.steps if kept is None else kept, outcome.status)

@@ -20,10 +20,11 @@ from typing import NamedTuple
 import numpy as np
 
 from lbkan_fmu.jit import kernel, step_kernel
-from lbkan_fmu.control_step import control_step, control_step_actuated
+from lbkan_fmu.control_step import control_step
 from lbkan_fmu.lyapunov import unpack
 
 from cosim.loop.divergence import state_diverged
+from cosim.loop.fused_inputs import ActuatedInputs, actuated_record, actuated_step
 from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_row, record_row2
 from cosim.loop.reference import reference2_into, reference_into
 from plants.disturbance import DisturbanceParams, disturbance_into, inject_into, measured_into
@@ -41,11 +42,10 @@ IN_STEP, IN_DRIFT = 0, 1
 class LoopExtras(NamedTuple):
     """The companions' arrays and the scratch of :func:`fmu_loop`.
 
-    ``actuated`` (0/1) and ``act`` (:class:`lbkan_fmu.actuation.ActuationParams`;
-    an identity one when 0); ``v`` (n,) the law's output, ``u`` (n_u,) the input
-    applied, ``clipped`` (n_u,) bool, ``counts`` (n_u + 1,) int64; ``io_v``,
-    ``io_clipped`` (rows, n_u) the InputsObserver's series (0 rows when not
-    actuated); ``progress`` (1,) the shared time of a child run (or (0,));
+    ``actuated`` (0/1) and ``ai`` (:class:`cosim.loop.fused_inputs.ActuatedInputs`: the map, the law's
+    ``v``, the input applied ``u`` (n_u,), ``clipped``, ``counts`` and the InputsObserver's series; the
+    identity map of :func:`~cosim.loop.fused_inputs.identity_inputs` when 0, its ``u`` the controller's:
+    one compiled loop for both, the flag read at run time); ``progress`` (1,) the shared time of a child run (or (0,));
     ``y`` (n,) the FMU's states before the map, ``f`` (n,) the drift;
     ``warn`` (W, 2) the Warnings (call, t), ``irep`` (8,) int64, ``frep`` (4,)
     float64 (:mod:`plants.fmu.step_kernels`); ``max_warn`` the most Warnings a
@@ -56,13 +56,7 @@ class LoopExtras(NamedTuple):
     """
 
     actuated: int
-    act: tuple
-    v: np.ndarray
-    u: np.ndarray
-    clipped: np.ndarray
-    counts: np.ndarray
-    io_v: np.ndarray
-    io_clipped: np.ndarray
+    ai: ActuatedInputs
     progress: np.ndarray
     y: np.ndarray
     f: np.ndarray
@@ -126,7 +120,9 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
     e, er, xd, xd_dot = vecs[0], vecs[1], vecs[2], vecs[3]
     phi, every = ctrl.phi, rec.every
     kind, theta, state, ip, fp, wk, g, gains, ranges = unpack(ctrl)
-    u, v, f, y = ex.u, ex.v, ex.f, ex.y
+    cs = (kind, theta, state, ip, fp, wk, g, gains, ranges)
+    ai = ex.ai
+    u, f, y = ai.u, ex.f, ex.y
     warn, irep, frep = ex.warn, ex.irep, ex.frep
     n_u = u.shape[0]
     nq = phi.shape[0]
@@ -143,8 +139,7 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
             measured_into(ex.noise_key, ex.sigma, k, x, ex.xm)
             xc = ex.xm
         if ex.actuated:
-            tn = control_step_actuated(kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, v, phi, ranges,
-                                       ex.act, u, ex.clipped, ex.counts)
+            tn = actuated_step(ai, cs, xc, xd, xd_dot, e, h, u, phi)
         else:
             tn = control_step(kind, xc, xd, xd_dot, theta, state, ip, fp, wk, g, e, gains, h, u, phi, ranges)
         # The Recorder's sample: its own e = x − xd (the update's e may have clipped channels zeroed).
@@ -179,11 +174,8 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
                 disturbance_into(ex.dist, t, ex.dv)
                 for i in range(ex.dv.shape[0]):     # d's channels (an order-2 FMU's: its inputs)
                     rec.d[r, i] = ex.dv[i]
-            if ex.actuated and ex.io_v.shape[0]:       # the InputsObserver's rows (none without it: a search)
-                ri = k // every
-                for i in range(n_u):
-                    ex.io_v[ri, i] = v[i]
-                    ex.io_clipped[ri, i] = ex.clipped[i]
+            if ex.actuated:       # the InputsObserver's rows (none without it: a search)
+                actuated_record(ai, k // every)
         if ex.progress.shape[0]:
             ex.progress[0] = t
         usum = 0.0

@@ -19,8 +19,9 @@ from typing import NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from lbkan_fmu.actuation import ActuationParams
+from lbkan_fmu.actuation import Actuation, ActuationParams
 from lbkan_fmu.control_step import control_step, control_step_actuated
+from lbkan_fmu.jit import inline_kernel
 
 _OPTIONS = {"error_model": "numpy"}
 
@@ -67,6 +68,34 @@ def actuated_inputs(controller, observers) -> ActuatedInputs:
                           controller.counts, io_v, io_c)
 
 
+def identity_inputs(u) -> ActuatedInputs:
+    """The record of a controller without a map in a loop that takes an :class:`ActuatedInputs` either way
+    (the compiled FMU loop, :class:`cosim.loop.fmu_loop.LoopExtras`): the identity map, ``u`` (n_u,) the
+    controller's own, no InputsObserver."""
+    n_u = u.shape[0]
+    return ActuatedInputs(Actuation(n_u).params, np.zeros(n_u), u, np.zeros(n_u, np.bool_),
+                          np.zeros(n_u + 1, np.int64), np.zeros((0, n_u)), np.zeros((0, n_u), np.bool_))
+
+
+@inline_kernel
+def actuated_step(ai, cs, x, xd, xd_dot, e, h, u, phi):
+    """:func:`inputs_step` behind the map of ``ai`` (:class:`ActuatedInputs`): ``τ = clip(B⁻¹ v + o)`` into
+    ``u`` (``ai.u``) inside :func:`lbkan_fmu.control_step.control_step_actuated`, the law's ``v`` in
+    ``ai.v``; the one definition the fused and the compiled FMU loop inline."""
+    kind, theta, state, ip, fp, work, g, gains, ranges = cs
+    return control_step_actuated(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, ai.v, phi,
+                                 ranges, ai.act, u, ai.clipped, ai.counts)
+
+
+@inline_kernel
+def actuated_record(ai, row):
+    """Row ``row`` of the InputsObserver's ``v`` and ``clipped`` from ``ai`` (nothing when it has 0 rows)."""
+    if ai.io_v.shape[0]:
+        for i in range(ai.u.shape[0]):
+            ai.io_v[row, i] = ai.v[i]
+            ai.io_clipped[row, i] = ai.clipped[i]
+
+
 def applied(ai, u):
     """The array of the input the plant gets: the loop's scratch ``u``, or the record's mapped ``u``."""
     raise TypeError("applied is called from compiled code only")
@@ -109,11 +138,7 @@ def _step_of(ai, cs, x, xd, xd_dot, e, h, u, phi):
             return control_step(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, u, phi, ranges)
         return direct
     if _record(ai) is ActuatedInputs:
-        def mapped(ai, cs, x, xd, xd_dot, e, h, u, phi):
-            kind, theta, state, ip, fp, work, g, gains, ranges = cs
-            return control_step_actuated(kind, x, xd, xd_dot, theta, state, ip, fp, work, g, e, gains, h, ai.v,
-                                         phi, ranges, ai.act, u, ai.clipped, ai.counts)
-        return mapped
+        return lambda ai, cs, x, xd, xd_dot, e, h, u, phi: actuated_step(ai, cs, x, xd, xd_dot, e, h, u, phi)
     return None
 
 
@@ -122,10 +147,5 @@ def _record_of(ai, row):
     if _record(ai) is DirectInputs:
         return lambda ai, row: None
     if _record(ai) is ActuatedInputs:
-        def mapped(ai, row):
-            if ai.io_v.shape[0]:
-                for i in range(ai.u.shape[0]):
-                    ai.io_v[row, i] = ai.v[i]
-                    ai.io_clipped[row, i] = ai.clipped[i]
-        return mapped
+        return lambda ai, row: actuated_record(ai, row)
     return None
