@@ -128,6 +128,7 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
     nq = phi.shape[0]
     second = nq < n
     fo = n - nq if second else 0        # where the drift entries compared with Φ̂ start
+    erq = er[:nq]                       # the recorded e (order 1: all of it)
     for k in range(k_begin, k_end):
         t = t0 + k * h
         if second:
@@ -156,10 +157,7 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
                 d = f[fo + i] - phi[i]
                 f2 += d * d
         r = record_common(rec, marks, k, t, n_steps, row_base, snap_base, e2, f2, tn, theta, ranges)
-        if second:
-            accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er[:nq], u)
-        else:
-            accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er, u)
+        accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, erq, u)
         if r >= 0:
             if second:
                 record_row2(rec, r, x, xd, er, phi, gains)

@@ -124,7 +124,10 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
     nq = phi.shape[0]
     second = nq < n
     fo = n - nq if second else 0        # where f's entries compared with Φ̂ start
-    uq = u[:nq]
+    # The law's n_q inputs and the recorded e's n_q channels (order 1: all of u, er): one call site each
+    # below, so each kernel is inlined once (numba's inliner, inlining a branching function twice,
+    # warns of its own IR: numba issue 9489).
+    uq, erq = u[:nq], er[:nq]
     # The record's arrays taken out once: read from the tuple inside the loop they cost ~7 % of a step.
     kind, theta, state, ip, fp, wk, g, gains, ranges = unpack(ctrl)
     cs = (kind, theta, state, ip, fp, wk, g, gains, ranges)
@@ -138,10 +141,7 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
         if noisy:
             measured_into(meas.key, meas.sigma, k, x, xm)
             xc = xm
-        if second:
-            tn = inputs_step(ai, cs, xc, xd, xd_dot, e, h, uq, phi)
-        else:
-            tn = inputs_step(ai, cs, xc, xd, xd_dot, e, h, u, phi)
+        tn = inputs_step(ai, cs, xc, xd, xd_dot, e, h, uq, phi)
         if noisy:       # the recorded e is the true x − xd, as the Recorder's
             for i in range(nq):
                 er[i] = x[i] - xd[i]
@@ -155,10 +155,7 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
             f2 += d * d
             usum += u[i]
         r = record_common(rec, marks, k, t, n_steps, row_base, snap_base, e2, f2, tn, theta, ranges)
-        if second:
-            accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er[:nq], uq)
-        else:
-            accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, er, u)
+        accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, erq, uq)
         if r >= 0:
             if second:
                 record_row2(rec, r, x, xd, er, phi, gains)
@@ -175,10 +172,7 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
         if not np.isfinite(usum):
             return k, 1
         # f(x_k) is the first stage's drift: computed once, for the cost and the step.
-        if second:
-            plant_advance(t, h, x, uq, f, pp, work, pt)
-        else:
-            plant_advance(t, h, x, u, f, pp, work, pt)
+        plant_advance(t, h, x, uq, f, pp, work, pt)
         if state_diverged(x, limit):
             return k + 1, 2
     return k_end, 0

@@ -10,7 +10,7 @@ from typing import NamedTuple
 import numpy as np
 
 from lbkan_fmu.filtered_error import ALPHA
-from lbkan_fmu.jit import inline_kernel, kernel
+from lbkan_fmu.jit import inline_kernel, step_kernel
 
 
 #: Slots of ``Recorder.acc``: sums of ‖e‖², ‖f−Φ̂‖², the same in the steady
@@ -65,13 +65,16 @@ def accumulate_step(acc, e_peak, u_var, k, k_steady, e, u):
 
 
 
-@kernel
+@step_kernel
 def accumulate_sample(acc, e_peak, u_var, k, k_steady, e2, f2, tn, e, u):
     """:func:`accumulate` then :func:`accumulate_step`: the :class:`Recorder`'s sums of one sample.
 
     Why compiled: the generic master's Recorder calls it every step, and one dispatch to machine
     code costs a third of what interpreting the two kernels' per-channel loops does.  The same
-    kernels as the compiled loops inline, so the sums are the same doubles.
+    kernels as the compiled loops inline, so the sums are the same doubles.  Without reference
+    counts (:data:`lbkan_fmu.jit.step_kernel`: it makes no arrays), the call takes its five arrays
+    as they are, where a counted one wraps each in a new meminfo (a malloc and a free): ~2,000 of
+    the generic master step's instructions (``bench_trees.py --callgrind 1``).
     """
     accumulate(acc, k, k_steady, e2, f2, tn)
     accumulate_step(acc, e_peak, u_var, k, k_steady, e, u)
