@@ -22,7 +22,8 @@ the FMU's whole model-exchange step alone for scale.  The FMU generic loop
 ``--callgrind 1`` counts instructions per step of (a) instead, which the machine's load does not
 change: :mod:`fmu_loop_job` (this folder) runs each case's compiled loop under ``valgrind
 --tool=callgrind``, instrumented around 1000 and 3000 steps (:mod:`callgrind`; the difference over 2000
-steps cancels the set-up).  ``--other TREE`` counts that tree too (an older commit's ``git worktree``,
+steps cancels the set-up; the native warm-up compiles for valgrind's CPU, :func:`callgrind.valgrind_cpu`,
+so the child loads its kernels).  ``--other TREE`` counts that tree too (an older commit's ``git worktree``,
 ``PYTHONPATH`` set to it, its own numba cache), on the same FMU binaries, and prints new / old.
 
 Usage: ``PYTHONPATH=. python benchmarks/bench_fmu_loop.py [--reps 5] [--steps 20000]``
@@ -214,9 +215,10 @@ def counted(fmu_dir: Path, other: str) -> None:
 
     trees = {"new": HERE, **({"old": Path(other).resolve()} if other else {})}
     job = str(HERE / "benchmarks" / "fmu_loop_job.py")
-    per_step = {}
+    per_step, cpu = {}, callgrind.valgrind_cpu()
     for name, tree in trees.items():
-        env = {**os.environ, "PYTHONPATH": str(tree)}
+        # valgrind's CPU for the native warm-up too: the child loads what it compiled (callgrind.valgrind_cpu)
+        env = {**os.environ, "PYTHONPATH": str(tree), **cpu}
         if tree != HERE:        # its own numba cache: the other tree's kernels are other code
             env["LBKAN_FMU_CACHE_DIR"] = str(Path(tempfile.gettempdir()) / f"bench-fmu-loop-{tree.name}")
         warm = subprocess.run([sys.executable, job, str(fmu_dir)], env=env, cwd=tree)
@@ -224,6 +226,7 @@ def counted(fmu_dir: Path, other: str) -> None:
             sys.exit(f"bench_fmu_loop: the job in {tree} failed (exit {warm.returncode})")
         per_step[name] = callgrind.count(job, dict.fromkeys(CASES), child_args=(str(fmu_dir),), env=env,
                                          warm=False)
+        print(f"{name} ({tree}): " + ", ".join(f"{c} {v:,.0f}" for c, v in per_step[name].items()), flush=True)
     print("instructions per step of the compiled FMU loop (callgrind, "
           f"{callgrind.LARGE} steps minus {callgrind.SMALL}):")
     for case in CASES:

@@ -37,6 +37,29 @@ ONE_BLAS_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 SMALL, LARGE = 1000, 3000
 
 
+#: What numba's cache key holds of the CPU, as numba sees it under valgrind (:func:`valgrind_cpu`).
+_CPU_KEY = ("from numba.core import codegen; t = codegen.JITCPUCodegen('cpu').magic_tuple(); "
+            "print(t[1]); print(t[2])")
+
+
+def valgrind_cpu() -> dict[str, str]:
+    """``{"NUMBA_CPU_NAME": …, "NUMBA_CPU_FEATURES": …}``: the CPU valgrind shows a program (a Haswell
+    without some of the host's features, e.g. ``znver3`` → ``haswell``).
+
+    numba keys its disk cache on the CPU name and features, so a kernel compiled natively is not
+    found under valgrind and compiles there again, at valgrind's pace (tens of minutes for the
+    compiled loops).  A native run with this environment compiles the very code valgrind's CPU gets
+    and caches it under valgrind's key: the counted child then loads it.  One ``valgrind --tool=none``
+    run (~1 min).
+    """
+    p = subprocess.run(["valgrind", "--tool=none", "-q", sys.executable, "-c", _CPU_KEY], capture_output=True,
+                       text=True)
+    lines = p.stdout.split()
+    if p.returncode or len(lines) != 2:
+        sys.exit(f"callgrind: reading numba's CPU under valgrind failed (exit {p.returncode}): {p.stderr[-300:]}")
+    return {"NUMBA_CPU_NAME": lines[0], "NUMBA_CPU_FEATURES": lines[1]}
+
+
 def count_child(runs: Jobs, small: int = SMALL, large: int = LARGE) -> None:
     """Under callgrind: each job's ``small`` and ``large`` calls, instrumented alone, one dump each."""
     pid = str(os.getpid())
