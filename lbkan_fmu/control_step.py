@@ -17,9 +17,10 @@ The arguments are :func:`~lbkan_fmu.lyapunov.lb_step`'s for every kind, so a loo
 each kernel documents what it keeps in ``theta``, ``state``, ``ip``, ``fp`` and ``work``.
 
 Both are inlined into the loop (numba IR): the loop then calls the kind's kernel itself, as it called
-:func:`~lbkan_fmu.lyapunov.lb_step` before the rivals.  A call of its own forwards the ~100 machine
-words of the sixteen arguments (numba passes an array as its fields) a second time: ~250 of the
-fused Lb-KAN step's ~15,100 instructions (``bench_trees.py --callgrind 1``).
+:func:`~lbkan_fmu.lyapunov.lb_step` before the rivals, instead of forwarding the sixteen arguments
+(numba passes an array as its fields) through a call of its own.  With the fused loop's one call
+site each, a fused Lb-KAN step went from 14,974 to 14,895 instructions (callgrind, 3000 steps
+minus 1000 of ``execute``; the tree before the rivals: 14,661).
 """
 
 from __future__ import annotations

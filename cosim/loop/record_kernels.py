@@ -73,8 +73,8 @@ def accumulate_sample(acc, e_peak, u_var, k, k_steady, e2, f2, tn, e, u):
     code costs a third of what interpreting the two kernels' per-channel loops does.  The same
     kernels as the compiled loops inline, so the sums are the same doubles.  Without reference
     counts (:data:`lbkan_fmu.jit.step_kernel`: it makes no arrays), the call takes its five arrays
-    as they are, where a counted one wraps each in a new meminfo (a malloc and a free): ~2,000 of
-    the generic master step's instructions (``bench_trees.py --callgrind 1``).
+    as they are, where a counted one wraps each in a new meminfo (a malloc and a free): the generic
+    master step went from 113,891 to 112,128 instructions (callgrind, 3000 steps minus 1000).
     """
     accumulate(acc, k, k_steady, e2, f2, tn)
     accumulate_step(acc, e_peak, u_var, k, k_steady, e, u)
