@@ -67,9 +67,16 @@ def test_one_screening_step_is_within_a_few_ulp_of_the_exact_step(kind):
     assert np.abs(thTs - thT).max() <= 1e-13 * np.abs(thT).max()
 
 
-def _calls(dispatcher) -> set[str]:
+def _calls(dispatcher, caller) -> set[str]:
     """The C-library elementary functions (of exp, tanh) the LLVM IR of ``dispatcher``'s source calls,
-    compiled afresh for its first signature (numba does not show the IR of code loaded from its cache)."""
+    compiled afresh for its first signature (numba does not show the IR of code loaded from its cache).
+
+    ``caller`` (the batched step that calls ``dispatcher``) was called from Python; when numba loaded
+    it from its cache, ``dispatcher`` was never typed in this process and has no signature yet:
+    typing a fresh copy of the caller asks ``dispatcher`` for its types (it loads or compiles them).
+    """
+    if not dispatcher.signatures:
+        njit(error_model="numpy")(caller.py_func).compile(caller.signatures[0])
     sig = dispatcher.signatures[0]
     fresh = njit(error_model="numpy")(dispatcher.py_func)
     fresh.compile(sig)
@@ -84,8 +91,9 @@ def _calls(dispatcher) -> set[str]:
 def test_the_screening_forward_passes_call_no_c_library_exp_or_tanh(kind, exact, screen, functions):
     one_step(kind, screen=False)                # compiled (or loaded) for the block's types
     one_step(kind, screen=True)
-    assert _calls(exact) == functions
-    assert _calls(screen) == set()
+    exact_step, screen_step, _ = STEPS[kind]
+    assert _calls(exact, exact_step) == functions
+    assert _calls(screen, screen_step) == set()
 
 
 def test_each_kind_has_a_screening_record_of_its_block_arrays():
