@@ -173,11 +173,13 @@ size = sum(p.stat().st_size for p in Path(cache._cache_path).glob(cache._index_n
 print(json.dumps({"s": took, "sigs": len(index), "bytes": size, "misses": sum(d.stats.cache_misses.values())}))
 """
 
-#: ``python -c FLOOR``: what every run whose loop is numba's pays before its first kernel loads.
+#: ``python -c FLOOR``: what every run whose loop is numba's pays before its first kernel loads (and the
+#: interpreter's start; ended as the CLI ends, without the teardown).
 FLOOR = r"""
-import numpy, lbkan_fmu.jit
+import os, numpy, lbkan_fmu.jit
 from numba.core.registry import cpu_target
 cpu_target.target_context.refresh()
+os._exit(0)         # as the console script ends (cosim.cli._exit_now): no teardown of numba's modules
 """
 
 #: The fused loop and kernels linked into its machine code (each also has its own cache entry, loaded when it is
