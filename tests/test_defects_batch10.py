@@ -9,7 +9,10 @@ import sys
 import threading
 import time
 
-SMALL = ["--candidates", "8", "--horizon", "2", "--workers", "1"]
+# --exact: these tests are about the phase lines and the signals, which the screened search prints and
+# honours alike; at 8 candidates the screened search re-scores all of them exactly anyway, so without it
+# the child compiled the screening block loops of three networks as well (1073 s of a cold CI run).
+SMALL = ["--candidates", "8", "--horizon", "2", "--workers", "1", "--exact"]
 
 
 def _start(tmp_path, *args):
