@@ -34,7 +34,7 @@ from numba import njit
 import callgrind
 
 from cosim.config import scenario as sc
-from cosim.loop.reference import sinusoid_into
+from cosim.loop.signals import sinusoid_into
 from cosim.loop.search_lanes import kan_block_costs
 from cosim.run.build import setup
 from cosim.studies.init_search import draw_candidates, search_problem

@@ -151,6 +151,16 @@ def measured_into(key, sigma, k, x, out):
 
 
 @inline_kernel
+def seen(key, sigma, k, x, xm):
+    """What the controller sees at step ``k``: ``x`` itself without noise (``sigma`` of length 0), else
+    :func:`measured_into` into ``xm`` (n,), which it returns; the record keeps the true ``x``."""
+    if sigma.shape[0]:
+        measured_into(key, sigma, k, x, xm)
+        return xm
+    return x
+
+
+@inline_kernel
 def inject_into(dp, binv, t, u, d, out):
     """``out = u + B⁻¹ d(t)`` (``binv`` (n_u, n)), ``d = d(t)``: an FMU's inputs with the disturbance."""
     disturbance_into(dp, t, d)

@@ -16,7 +16,7 @@ import pytest
 from numba import njit
 
 from cosim.config import scenario as sc
-from cosim.loop.reference import sinusoid_into
+from cosim.loop.signals import sinusoid_into
 from cosim.loop.search_lanes import BLOCK_ARRAYS, SCREEN_RECORDS, screen_block_arrays
 from cosim.studies.init_search import draw_candidates, search_problem
 from lbkan_fmu import screen_math as sm

@@ -25,9 +25,9 @@ from lbkan_fmu.lyapunov import unpack
 
 from cosim.loop.divergence import state_diverged
 from cosim.loop.fused_inputs import ActuatedInputs, actuated_record, actuated_step
-from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_row, record_row2
-from cosim.loop.reference import reference2_into, reference_into
-from plants.disturbance import DisturbanceParams, disturbance_into, inject_into, measured_into
+from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_rows
+from cosim.loop.reference import targets_into
+from plants.disturbance import DisturbanceParams, disturbance_into, inject_into, seen
 from plants.fmu.step_kernels import R_NWARN
 from plants.ssp.system_kernels import any_measured_state, any_plant_step, any_read_drift
 
@@ -131,14 +131,8 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
     erq = er[:nq]                       # the recorded e (order 1: all of it)
     for k in range(k_begin, k_end):
         t = t0 + k * h
-        if second:
-            reference2_into(t, ref, xd, xd_dot)
-        else:
-            reference_into(t, ref, xd, xd_dot)
-        xc = x
-        if ex.sigma.shape[0]:       # the controller sees x + σ w_k; the record keeps the true x
-            measured_into(ex.noise_key, ex.sigma, k, x, ex.xm)
-            xc = ex.xm
+        targets_into(t, second, ref, xd, xd_dot)
+        xc = seen(ex.noise_key, ex.sigma, k, x, ex.xm)
         if ex.actuated:
             tn = actuated_step(ai, cs, xc, xd, xd_dot, e, h, u, phi)
         else:
@@ -159,10 +153,7 @@ def _steps(plan, ctrl, ex, x, t0, h, k_begin, k_end, n_steps, ref, rec, row_base
         r = record_common(rec, marks, k, t, n_steps, row_base, snap_base, e2, f2, tn, theta, ranges)
         accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, erq, u)
         if r >= 0:
-            if second:
-                record_row2(rec, r, x, xd, er, phi, gains)
-            else:
-                record_row(rec, r, x, xd, er, phi)
+            record_rows(rec, r, second, x, xd, er, phi, gains)
             if plan.has_f:
                 for i in range(nq):
                     rec.f[r, i] = f[fo + i]

@@ -24,12 +24,12 @@ from cosim.loop import stop
 from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
 from cosim.loop.divergence import state_diverged
 from cosim.loop.observers import Recorder
-from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_row, record_row2
+from cosim.loop.record_kernels import accumulate_step, first_marks, record_common, record_rows
 from cosim.loop.fused_inputs import actuated_inputs, applied, direct_inputs, inputs_record, inputs_step
 from cosim.loop.fused_plants import plant_advance, plant_drift, plant_scratch
-from cosim.loop.reference import reference2_into, reference_into
+from cosim.loop.reference import targets_into
 from lbkan_fmu.lyapunov import unpack
-from plants.disturbance import disturbance_into, measured_into
+from plants.disturbance import disturbance_into, seen
 from cosim.loop.inputs import InputsObserver
 from lbkan_fmu.actuation_kernels import ActuatedController
 from plants.arm import ArmPlant
@@ -133,14 +133,8 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
     cs = (kind, theta, state, ip, fp, wk, g, gains, ranges)
     for k in range(k_begin, k_end):
         t = t0 + k * h
-        if second:
-            reference2_into(t, ref, xd, xd_dot)
-        else:
-            reference_into(t, ref, xd, xd_dot)
-        xc = x
-        if noisy:
-            measured_into(meas.key, meas.sigma, k, x, xm)
-            xc = xm
+        targets_into(t, second, ref, xd, xd_dot)
+        xc = seen(meas.key, meas.sigma, k, x, xm)
         tn = inputs_step(ai, cs, xc, xd, xd_dot, e, h, uq, phi)
         if noisy:       # the recorded e is the true x − xd, as the Recorder's
             for i in range(nq):
@@ -157,10 +151,7 @@ def _steps(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap
         r = record_common(rec, marks, k, t, n_steps, row_base, snap_base, e2, f2, tn, theta, ranges)
         accumulate_step(rec.acc, rec.e_peak, rec.u_var, k, rec.k_steady, erq, uq)
         if r >= 0:
-            if second:
-                record_row2(rec, r, x, xd, er, phi, gains)
-            else:
-                record_row(rec, r, x, xd, er, phi)
+            record_rows(rec, r, second, x, xd, er, phi, gains)
             for i in range(nq):
                 rec.u[r, i] = u[i]
                 rec.f[r, i] = f[fo + i]

@@ -144,6 +144,16 @@ def record_row2(rec, r, x, xd, er, phi, gains):
         rec.r[r, i] = (x[nq + i] - xd[nq + i]) + gains[ALPHA + i] * er[i]
 
 
+@inline_kernel
+def record_rows(rec, r, second, x, xd, er, phi, gains):
+    """Row ``r`` of a compiled loop: :func:`record_row2` for a second-order run (``second``), else
+    :func:`record_row`."""
+    if second:
+        record_row2(rec, r, x, xd, er, phi, gains)
+    else:
+        record_row(rec, r, x, xd, er, phi)
+
+
 class RecorderArrays(NamedTuple):
     """A :class:`Recorder`'s arrays and strides, as a compiled loop fills them (same meaning as there).
 

@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from cosim.loop.signals import (SINUSOID, ReferenceParams, reference_params, signal_accel_into, signal_into,
+from cosim.loop.signals import (SINUSOID, ReferenceParams, reference_into, reference_params, signal_accel_into,
                                 signal_params)
 from lbkan_fmu.jit import inline_kernel, kernel
 
@@ -23,32 +23,6 @@ class SinusoidParams(NamedTuple):
     b: np.ndarray
     c: np.ndarray
     offset: float
-
-
-@inline_kernel
-def sinusoid_into(t, ref, xd, xd_dot):
-    """``xd = offset + a sin(b t + c)`` and ``ẋd = a b cos(b t + c)`` of ``ref`` (:class:`SinusoidParams`)."""
-    sn = cs = arg = np.nan
-    for i in range(xd.shape[0]):
-        a = ref.b[i] * t + ref.c[i]
-        # The paper draws one (a, b, c) for every component: the sine and cosine once, not n times.
-        if not a == arg:
-            arg = a
-            sn, cs = np.sin(arg), np.cos(arg)
-        xd[i] = ref.a[i] * sn + ref.offset
-        xd_dot[i] = ref.a[i] * ref.b[i] * cs
-
-
-@inline_kernel
-def reference_into(t, ref, xd, xd_dot):
-    """Any reference (a :class:`cosim.loop.signals.ReferenceParams`) at ``t`` into ``xd``, ``xd_dot`` (n,).
-
-    The sinusoid is :func:`sinusoid_into` itself (the same arithmetic as before the other kinds).
-    """
-    if ref.kind == SINUSOID:
-        sinusoid_into(t, ref, xd, xd_dot)
-    else:
-        signal_into(t, ref, xd, xd_dot)
 
 
 @inline_kernel
@@ -71,6 +45,16 @@ def reference2_into(t, ref, xd, xd_dot):
     for i in range(n):
         xd_dot[i] = xd[n + i]
     accel_into(t, ref, xd_dot[n:])
+
+
+@inline_kernel
+def targets_into(t, second, ref, xd, xd_dot):
+    """The compiled loops' targets at ``t``: :func:`reference2_into` for a second-order controller
+    (``second``), else :func:`reference_into`."""
+    if second:
+        reference2_into(t, ref, xd, xd_dot)
+    else:
+        reference_into(t, ref, xd, xd_dot)
 
 
 @kernel
@@ -137,23 +121,29 @@ class Sinusoid:
         return cls(full(a), full(b), full(c), float(cfg.offset))
 
 
-class Signal:
-    """A test-signal reference (step, ramp, square, multisine, file) for the generic loop.
+class _Evaluated:
+    """A reference the generic loop evaluates with the kernel the compiled loops inline (``at``, on the
+    record ``kernel_params()``), so every loop gives the same numbers."""
 
-    Calls :func:`reference_at`, the kernel the compiled loops inline, so every
-    loop gives the same numbers.  ``kernel_params()`` is the record they take.
-    """
-
-    def __init__(self, kind: str, params: ReferenceParams, n: int):
-        self.kind, self._p = kind, params
+    def _hold(self, at, params, n: int):
+        self._at, self._p = at, params
         self._xd, self._xd_dot = np.empty(n), np.empty(n)
 
     def __call__(self, t: float):
-        reference_at(float(t), self._p, self._xd, self._xd_dot)
+        self._at(float(t), self._p, self._xd, self._xd_dot)
         return self._xd, self._xd_dot
 
     def kernel_params(self) -> ReferenceParams:
         return self._p
+
+
+class Signal(_Evaluated):
+    """A test-signal reference (step, ramp, square, multisine, file) for the generic loop: :func:`reference_at`
+    on its :class:`cosim.loop.signals.ReferenceParams`."""
+
+    def __init__(self, kind: str, params: ReferenceParams, n: int):
+        self.kind = kind
+        self._hold(reference_at, params, n)
 
     def params(self):
         """The search loops take the sinusoid's :class:`SinusoidParams` only: a one-line error for the others."""
@@ -167,7 +157,7 @@ class Signal:
         return {"kind": self.kind}
 
 
-class SecondOrder:
+class SecondOrder(_Evaluated):
     """The reference of a second-order plant: ``(xd, xd_dot) = ([qd; q̇d], [q̇d; q̈d])``, each (2n,).
 
     ``base`` is the n-channel reference of the positions (a :class:`Sinusoid` or :class:`Signal`);
@@ -177,16 +167,9 @@ class SecondOrder:
     order = 2
 
     def __init__(self, base):
-        self.base, self._p = base, base.kernel_params()
-        n = self._p.a.shape[0]
-        self._xd, self._xd_dot = np.empty(2 * n), np.empty(2 * n)
-
-    def __call__(self, t: float):
-        reference2_at(float(t), self._p, self._xd, self._xd_dot)
-        return self._xd, self._xd_dot
-
-    def kernel_params(self) -> ReferenceParams:
-        return self._p
+        self.base = base
+        params = base.kernel_params()
+        self._hold(reference2_at, params, 2 * params.a.shape[0])
 
     def params(self):
         return self.base.params()

@@ -18,7 +18,8 @@ import numpy as np
 from numba import njit
 from numba.extending import overload
 
-from cosim.loop.reference import SinusoidParams, sinusoid_into
+from cosim.loop.reference import SinusoidParams
+from cosim.loop.signals import sinusoid_into
 from lbkan_fmu.jit import inline_kernel, step_kernel
 from lbkan_fmu.lyapunov import KernelState, arena_size, arena_views, lb_step, unpack
 from lbkan_fmu.networks.base import KIND_DNN, KIND_KAN, KIND_LSTM

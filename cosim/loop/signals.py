@@ -1,7 +1,7 @@
 """The test-signal references (step, ramp, square, multisine, CSV file) as one compiled record and kernel.
 
 A compiled loop takes every reference kind as one :class:`ReferenceParams`
-(the kind an integer) and :func:`cosim.loop.reference.reference_into`; the
+(the kind an integer) and :func:`reference_into`; the
 generic loop calls :class:`Signal`, which runs the very same kernel
 (:func:`reference_at`), so the loops agree bit for bit.  The formulas are
 those of :class:`cosim.config.reference.ReferenceConfig`'s docstring.
@@ -16,7 +16,7 @@ import numpy as np
 
 from lbkan_fmu.jit import inline_kernel
 
-#: The kinds of :class:`ReferenceParams` (``SINUSOID``: :func:`cosim.loop.reference.sinusoid_into`).
+#: The kinds of :class:`ReferenceParams` (``SINUSOID``: :func:`sinusoid_into`).
 SINUSOID, STEP, RAMP, SQUARE, MULTISINE, FILE = 0, 1, 2, 3, 4, 5
 KIND_CODES = {"sinusoid": SINUSOID, "step": STEP, "ramp": RAMP, "square": SQUARE, "multisine": MULTISINE,
               "file": FILE}
@@ -135,9 +135,29 @@ def file_into(t, ref, xd, xd_dot):
 
 
 @inline_kernel
-def signal_into(t, ref, xd, xd_dot):
-    """The test signals (every kind but :data:`SINUSOID`) of ``ref`` at ``t`` into ``xd``, ``xd_dot`` (n,)."""
-    if ref.kind == STEP:
+def sinusoid_into(t, ref, xd, xd_dot):
+    """``xd = offset + a sin(b t + c)`` and ``ẋd = a b cos(b t + c)`` of ``ref`` (:class:`cosim.loop.reference.SinusoidParams` or a
+    :class:`ReferenceParams`)."""
+    sn = cs = arg = np.nan
+    for i in range(xd.shape[0]):
+        a = ref.b[i] * t + ref.c[i]
+        # The paper draws one (a, b, c) for every component: the sine and cosine once, not n times.
+        if not a == arg:
+            arg = a
+            sn, cs = np.sin(arg), np.cos(arg)
+        xd[i] = ref.a[i] * sn + ref.offset
+        xd_dot[i] = ref.a[i] * ref.b[i] * cs
+
+
+@inline_kernel
+def reference_into(t, ref, xd, xd_dot):
+    """Any reference (a :class:`ReferenceParams`) at ``t`` into ``xd``, ``xd_dot`` (n,).
+
+    The sinusoid first, :func:`sinusoid_into` itself (the paper's kind: one comparison before it).
+    """
+    if ref.kind == SINUSOID:
+        sinusoid_into(t, ref, xd, xd_dot)
+    elif ref.kind == STEP:
         step_into(t, ref, xd, xd_dot)
     elif ref.kind == RAMP:
         ramp_into(t, ref, xd, xd_dot)
