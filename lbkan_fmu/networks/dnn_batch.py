@@ -31,48 +31,18 @@ before ``tanh`` and their deltas (layer ``j``'s outputs at ``o_j = Σ_{i≤j} n_
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 
 from lbkan_fmu import screen_math as sm
 from lbkan_fmu.jit import inline_kernel, kernel
 from lbkan_fmu.law import GAMMA, THETA_BAR
 from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_NEAR, V_T1, V_TG, batch_law, batch_norm_finish,
-                                               dense_batch_redo, kan_batch_gather_near)
+                                               block_records, dense_batch_redo, kan_batch_gather_near)
 
 
-class DnnBlock(NamedTuple):
-    """The arrays of one DNN block (module docstring), the record :func:`dnn_batch_lb_step` takes."""
-
-    act: np.ndarray
-    pre: np.ndarray
-    dlt: np.ndarray
-    gl: np.ndarray
-    cols: np.ndarray
-    vec: np.ndarray
-
-
-class DnnBlockScreen(DnnBlock):
-    """A :class:`DnnBlock` stepped by :func:`dnn_batch_lb_step_screen`: the record's type picks the
-    screening kernels in the search's block loops (:func:`cosim.loop.search_lanes.batch_lb_step`)."""
-
-    __slots__ = ()
-
-
-@kernel
-def dnn_batch_arrays(ip, n_cand):
-    """Zeroed scratch of one block of ``n_cand`` candidates: a :class:`DnnBlock`."""
-    L = ip[0]
-    S = 0
-    N = 0
-    p = 0
-    for j in range(L):
-        S += ip[1 + j] + 1
-        N += ip[2 + j]
-        p += (ip[1 + j] + 1) * ip[2 + j]
-    return DnnBlock(np.zeros((S, n_cand)), np.zeros((N, n_cand)), np.zeros((N, n_cand)), np.zeros((n_cand, p)),
-                    np.zeros((n_cand, p)), np.zeros((8, n_cand)))
+DnnBlock, DnnBlockScreen = block_records(
+    "DnnBlock", "act pre dlt gl cols vec",
+    "The arrays of one DNN block (module docstring), the record :func:`dnn_batch_lb_step` takes.", __name__)
 
 
 def forward_with(tanh):
@@ -288,3 +258,18 @@ def dnn_batch_lb_step(x, xd, xd_dot, thT, ip, gains, h, nb, e, u, phi):
 def dnn_batch_lb_step_screen(x, xd, xd_dot, thT, ip, gains, h, nb, e, u, phi):
     """:func:`dnn_batch_lb_step` with :func:`dnn_batch_forward_screen` (the search's screening loop)."""
     _dnn_batch_lb_step_screen(x, xd, xd_dot, thT, ip, gains, h, nb, e, u, phi)
+
+
+@kernel
+def dnn_batch_arrays(ip, n_cand):
+    """Zeroed scratch of one block of ``n_cand`` candidates: a :class:`DnnBlock`."""
+    L = ip[0]
+    S = 0
+    N = 0
+    p = 0
+    for j in range(L):
+        S += ip[1 + j] + 1
+        N += ip[2 + j]
+        p += (ip[1 + j] + 1) * ip[2 + j]
+    return DnnBlock(np.zeros((S, n_cand)), np.zeros((N, n_cand)), np.zeros((N, n_cand)), np.zeros((n_cand, p)),
+                    np.zeros((n_cand, p)), np.zeros((8, n_cand)))

@@ -61,41 +61,22 @@ their short loops over the lanes (about 14 % of a block's instructions).
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 
 from lbkan_fmu import screen_math as sm
 from lbkan_fmu.jit import disjoint_step_kernel, inline_kernel, kernel, step_kernel
 from lbkan_fmu.law import GAMMA, THETA_BAR
 from lbkan_fmu.networks.kan_batch_features import features_with
-from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_T1, V_T2, V_TG, batch_law, batch_norm_finish, kan_batch_finish,
-                                                kan_batch_gather_near)
+from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_T1, V_T2, V_TG, batch_law, batch_norm_finish,
+                                               block_records, kan_batch_finish, kan_batch_gather_near)
 
 #: Index of ``vec`` in :class:`KanBlock` (the loops read it beside the step).
 KB_VEC = 7
 
 
-class KanBlock(NamedTuple):
-    """The arrays of one KAN block (module docstring), the record :func:`kan_batch_lb_step` takes."""
-
-    act: np.ndarray
-    dlt: np.ndarray
-    X: np.ndarray
-    dX: np.ndarray
-    span: np.ndarray
-    tmp: np.ndarray
-    cols: np.ndarray
-    vec: np.ndarray
-    rows: np.ndarray
-    buf: np.ndarray
-
-
-class KanBlockScreen(KanBlock):
-    """A :class:`KanBlock` stepped by :func:`kan_batch_lb_step_screen`: the record's type picks the
-    screening kernels in the search's block loops (:func:`cosim.loop.search_lanes.batch_lb_step`)."""
-
-    __slots__ = ()
+KanBlock, KanBlockScreen = block_records(
+    "KanBlock", "act dlt X dX span tmp cols vec rows buf",
+    "The arrays of one KAN block (module docstring), the record :func:`kan_batch_lb_step` takes.", __name__)
 
 
 @kernel

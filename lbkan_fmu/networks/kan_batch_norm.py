@@ -26,6 +26,8 @@ Arrays as in :mod:`lbkan_fmu.networks.kan_batch`: ``thT`` (p, C), ``X``
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 
 from lbkan_fmu.jit import inline_kernel, step_kernel
@@ -40,6 +42,22 @@ NEAR = 1e-9
 #: ``‖Φ̂'ᵀe‖²``; the near-the-ball flag; scratch (the networks' backward passes,
 #: then :func:`batch_norm_finish`'s list of lanes in ``V_T1``).
 V_TG, V_N2, V_ERR, V_G2, V_NEAR, V_T1, V_T2, V_DD = range(8)
+
+
+def block_records(name: str, fields: str, doc: str, module: str):
+    """A network's block record and its screening twin, ``(record, twin)``.
+
+    ``record`` is a namedtuple of the block's arrays (``fields``, names separated by spaces) in
+    ``module``; ``twin`` (``name + "Screen"``) a subclass with the same fields, whose type picks the
+    network's ``*_screen`` kernels in the search's block loops
+    (:func:`cosim.loop.search_lanes.batch_lb_step`) when numba compiles them.
+    """
+    record = namedtuple(name, fields, module=module)
+    record.__doc__ = doc
+    twin_doc = (f"A :class:`{name}` stepped by the network's screening kernels: the record's type picks them "
+                "in the search's block loops (:func:`cosim.loop.search_lanes.batch_lb_step`).")
+    twin = type(f"{name}Screen", (record,), {"__slots__": (), "__doc__": twin_doc, "__module__": module})
+    return record, twin
 
 
 @inline_kernel

@@ -26,48 +26,19 @@ is the caller's, zero at the start of a run.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 
 from lbkan_fmu import screen_math as sm
 from lbkan_fmu.jit import inline_kernel, kernel
 from lbkan_fmu.law import GAMMA, THETA_BAR
 from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_NEAR, V_T1, V_TG, batch_law, batch_norm_finish,
-                                               dense_batch_redo, kan_batch_gather_near)
+                                               block_records, dense_batch_redo, kan_batch_gather_near)
 from lbkan_fmu.networks.lstm_kernels import sigmoid
 
 
-class LstmBlock(NamedTuple):
-    """The arrays of one LSTM block (module docstring), the record :func:`lstm_batch_lb_step` takes."""
-
-    zt: np.ndarray
-    ha: np.ndarray
-    cn: np.ndarray
-    z: np.ndarray
-    kq: np.ndarray
-    dh: np.ndarray
-    gl: np.ndarray
-    cols: np.ndarray
-    vec: np.ndarray
-
-
-class LstmBlockScreen(LstmBlock):
-    """A :class:`LstmBlock` stepped by :func:`lstm_batch_lb_step_screen`: the record's type picks the
-    screening kernels in the search's block loops (:func:`cosim.loop.search_lanes.batch_lb_step`)."""
-
-    __slots__ = ()
-
-
-@kernel
-def lstm_batch_arrays(ip, n_cand):
-    """Zeroed scratch of one block of ``n_cand`` candidates: a :class:`LstmBlock`."""
-    n, U = ip[0], ip[1]
-    m = n + U + 1
-    p = 4 * m * U + (U + 1) * n
-    C = n_cand
-    return LstmBlock(np.zeros((m, C)), np.zeros((U + 1, C)), np.zeros((U, C)), np.zeros((4 * U, C)),
-                     np.zeros((4 * U, C)), np.zeros((U, C)), np.zeros((C, p)), np.zeros((C, p)), np.zeros((8, C)))
+LstmBlock, LstmBlockScreen = block_records(
+    "LstmBlock", "zt ha cn z kq dh gl cols vec",
+    "The arrays of one LSTM block (module docstring), the record :func:`lstm_batch_lb_step` takes.", __name__)
 
 
 def forward_with(sigmoid, tanh):
@@ -293,3 +264,14 @@ def lstm_batch_lb_step(x, xd, xd_dot, thT, state, ip, gains, h, nb, e, u, phi):
 def lstm_batch_lb_step_screen(x, xd, xd_dot, thT, state, ip, gains, h, nb, e, u, phi):
     """:func:`lstm_batch_lb_step` with :func:`lstm_batch_forward_screen` (the search's screening loop)."""
     _lstm_batch_lb_step_screen(x, xd, xd_dot, thT, state, ip, gains, h, nb, e, u, phi)
+
+
+@kernel
+def lstm_batch_arrays(ip, n_cand):
+    """Zeroed scratch of one block of ``n_cand`` candidates: a :class:`LstmBlock`."""
+    n, U = ip[0], ip[1]
+    m = n + U + 1
+    p = 4 * m * U + (U + 1) * n
+    C = n_cand
+    return LstmBlock(np.zeros((m, C)), np.zeros((U + 1, C)), np.zeros((U, C)), np.zeros((4 * U, C)),
+                     np.zeros((4 * U, C)), np.zeros((U, C)), np.zeros((C, p)), np.zeros((C, p)), np.zeros((8, C)))
