@@ -119,7 +119,7 @@ size_t core_real_count(ModelInstance *m, unsigned vr)
     return (vr > VR_XD && vr <= VR_XD + N_OUT) || (vr > VR_XD_DOT && vr <= VR_XD_DOT + N_OUT);
 }
 
-Status core_get_real(ModelInstance *m, unsigned vr, double *value)
+static Status get_real(ModelInstance *m, unsigned vr, double *value)
 {
     double xd[N_OUT], xd_dot[N_OUT];
     if (!core_real_count(m, vr)) return core_unknown_vr(m, vr, "get Real");
@@ -128,9 +128,9 @@ Status core_get_real(ModelInstance *m, unsigned vr, double *value)
     return STATUS_OK;
 }
 
-Status core_get_reals(ModelInstance *m, unsigned vr, double *values) { return core_get_real(m, vr, values); }
+Status core_get_reals(ModelInstance *m, unsigned vr, double *values) { return get_real(m, vr, values); }
 
-Status core_set_real(ModelInstance *m, unsigned vr, double value)
+static Status set_real(ModelInstance *m, unsigned vr, double value)
 {
     (void)value;
     if (!core_real_count(m, vr)) return core_unknown_vr(m, vr, "set Real");
@@ -139,6 +139,6 @@ Status core_set_real(ModelInstance *m, unsigned vr, double value)
     return STATUS_ERROR;
 }
 
-Status core_set_reals(ModelInstance *m, unsigned vr, const double *values) { return core_set_real(m, vr, *values); }
+Status core_set_reals(ModelInstance *m, unsigned vr, const double *values) { return set_real(m, vr, *values); }
 
 /* no continuous states: cs_stubs.c */

@@ -145,18 +145,6 @@ Status core_set_reals(ModelInstance *m, unsigned vr, const double *values)
     return STATUS_OK;
 }
 
-Status core_get_real(ModelInstance *m, unsigned vr, double *value)
-{
-    if (core_real_count(m, vr) != 1) return core_unknown_vr(m, vr, "get Real/Float64");
-    return core_get_reals(m, vr, value);
-}
-
-Status core_set_real(ModelInstance *m, unsigned vr, double value)
-{
-    if (core_real_count(m, vr) != 1) return core_unknown_vr(m, vr, "set Real/Float64");
-    return core_set_reals(m, vr, &value);
-}
-
 /* The Boolean parameters (adapt, freeze_saturated); NULL for any other vr. */
 static int *boolean(ModelInstance *m, unsigned vr)
 {

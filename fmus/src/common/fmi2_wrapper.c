@@ -14,8 +14,8 @@ typedef struct {
 } Fmi2Instance;
 
 #define M ((ModelInstance *)c)
-#define CHECK(c, modes, fn) \
-    do { if (!(c)) return fmi2Error; if (!core_check_mode(M, (modes), fn)) return fmi2Error; } while (0)
+#define CHECK(modes, fn) \
+    do { if (core_in_mode(M, (modes), fn) != STATUS_OK) return fmi2Error; } while (0)
 
 static void sink(ModelInstance *m, Status status, const char *category, const char *message)
 {
@@ -33,9 +33,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
                                const fmi2String categories[])
 {
     (void)nCategories; (void)categories;   /* categories are informative only */
-    if (!c) return fmi2Error;
-    M->logging_on = loggingOn;
-    return fmi2OK;
+    return (fmi2Status)core_set_logging(M, loggingOn);
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
@@ -43,15 +41,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean visible, fmi2Boolean loggingOn)
 {
     Fmi2Instance *inst;
-    const char *problem = NULL;
+    const char *problem;
     (void)fmuResourceLocation; (void)visible;
     if (!functions || !functions->allocateMemory || !functions->freeMemory) return NULL;
-    if (!fmuGUID || strcmp(fmuGUID, INSTANTIATION_TOKEN) != 0)
-        problem = "GUID does not match modelDescription.xml";
-    else if (fmuType == fmi2CoSimulation && !MODEL_HAS_CS)
-        problem = "this FMU does not support co-simulation";
-    else if (fmuType == fmi2ModelExchange && !MODEL_HAS_ME)
-        problem = "this FMU does not support model exchange";
+    problem = core_instantiation_problem(fmuGUID, fmuType == fmi2CoSimulation,
+                                         "GUID does not match modelDescription.xml");
     if (problem) {
         if (functions->logger)
             functions->logger(functions->componentEnvironment, instanceName ? instanceName : "", fmi2Error,
@@ -71,16 +65,12 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
     (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    CHECK(c, MODE_INSTANTIATED, "fmi2SetupExperiment");
-    M->s.time = startTime;
-    return fmi2OK;
+    return (fmi2Status)core_set_time(M, MODE_INSTANTIATED, startTime, "fmi2SetupExperiment");
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
-    CHECK(c, MODE_INSTANTIATED, "fmi2EnterInitializationMode");
-    M->s.mode = MODE_INITIALIZATION;
-    return fmi2OK;
+    return (fmi2Status)core_enter_mode(M, MODE_INSTANTIATED, MODE_INITIALIZATION, "fmi2EnterInitializationMode");
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
@@ -89,85 +79,30 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     return (fmi2Status)core_exit_initialization(M);
 }
 
-fmi2Status fmi2Terminate(fmi2Component c)
-{
-    /* Lenient: also from the error state, so a master's cleanup path cannot fail. */
-    CHECK(c, MODES_RUNNING | MODE_ERROR, "fmi2Terminate");
-    M->s.mode = MODE_TERMINATED;
-    return fmi2OK;
-}
+fmi2Status fmi2Terminate(fmi2Component c) { return (fmi2Status)core_terminate(M, "fmi2Terminate"); }
 
-fmi2Status fmi2Reset(fmi2Component c)
-{
-    if (!c) return fmi2Error;
-    core_reset(M);
-    return fmi2OK;
-}
+fmi2Status fmi2Reset(fmi2Component c) { return (fmi2Status)core_reset_instance(M); }
 
-/* ---- getting and setting variables ---- */
+/* ---- getting and setting variables (Integer and Boolean are both int in FMI 2.0) ---- */
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
-{
-    size_t k;
-    if (!c) return fmi2Error;
-    for (k = 0; k < nvr; k++)
-        if (core_get_real(M, vr[k], &value[k]) != STATUS_OK) return fmi2Error;
-    return fmi2OK;
-}
-
+{ return (fmi2Status)core_get_real_values(M, vr, nvr, value); }
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
-{
-    size_t k;
-    if (!c) return fmi2Error;
-    for (k = 0; k < nvr; k++)
-        if (core_set_real(M, vr[k], value[k]) != STATUS_OK) return fmi2Error;
-    return fmi2OK;
-}
-
-/* Integer and Boolean are both int in FMI 2.0: one loop each way (the
- * component normalises Booleans). */
-static fmi2Status get_ints(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, int value[],
-                           Status (*get)(ModelInstance *, unsigned, int *))
-{
-    size_t k;
-    if (!c) return fmi2Error;
-    for (k = 0; k < nvr; k++)
-        if (get(M, vr[k], &value[k]) != STATUS_OK) return fmi2Error;
-    return fmi2OK;
-}
-
-static fmi2Status set_ints(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const int value[],
-                           Status (*set)(ModelInstance *, unsigned, int))
-{
-    size_t k;
-    if (!c) return fmi2Error;
-    for (k = 0; k < nvr; k++)
-        if (set(M, vr[k], value[k]) != STATUS_OK) return fmi2Error;
-    return fmi2OK;
-}
-
+{ return (fmi2Status)core_set_real_values(M, vr, nvr, value); }
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
-{ return get_ints(c, vr, nvr, value, core_get_int); }
+{ return (fmi2Status)core_get_int_values(M, vr, nvr, value, core_get_int); }
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
-{ return set_ints(c, vr, nvr, value, core_set_int); }
+{ return (fmi2Status)core_set_int_values(M, vr, nvr, value, core_set_int); }
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
-{ return get_ints(c, vr, nvr, value, core_get_bool); }
+{ return (fmi2Status)core_get_int_values(M, vr, nvr, value, core_get_bool); }
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
-{ return set_ints(c, vr, nvr, value, core_set_bool); }
+{ return (fmi2Status)core_set_int_values(M, vr, nvr, value, core_set_bool); }
 
 /* No component has String variables. */
-static fmi2Status no_such_type(fmi2Component c, size_t nvr, const char *function)
-{
-    if (!c) return fmi2Error;
-    if (nvr == 0) return fmi2OK;
-    core_log(M, STATUS_ERROR, "logStatusError", "%s: this FMU has no variables of that type.", function);
-    return fmi2Error;
-}
-
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
-{ (void)vr; (void)value; return no_such_type(c, nvr, "fmi2GetString"); }
+{ (void)vr; (void)value; return (fmi2Status)core_no_such_type(M, nvr, "fmi2GetString"); }
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
-{ (void)vr; (void)value; return no_such_type(c, nvr, "fmi2SetString"); }
+{ (void)vr; (void)value; return (fmi2Status)core_no_such_type(M, nvr, "fmi2SetString"); }
 
 /* ---- FMU state ---- */
 
@@ -175,90 +110,30 @@ FMU_STATE_FUNCTIONS(fmi2Status, fmi2Component, fmi2FMUstate, fmi2Byte, fmi2OK, f
                     fmi2SetFMUstate, fmi2FreeFMUstate, fmi2SerializedFMUstateSize, fmi2SerializeFMUstate,
                     fmi2DeSerializeFMUstate)
 
-static fmi2Status unsupported(fmi2Component c, const char *function)
-{
-    if (!c) return fmi2Error;
-    core_log(M, STATUS_ERROR, "logStatusError", "%s is not supported by this FMU.", function);
-    return fmi2Error;
-}
-
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[],
                                         size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[])
 {
     (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    return unsupported(c, "fmi2GetDirectionalDerivative");
+    return (fmi2Status)core_unsupported(M, "fmi2GetDirectionalDerivative");
 }
 
 /* ---- model exchange ---- */
 
-fmi2Status fmi2EnterEventMode(fmi2Component c)
-{
-    CHECK(c, MODE_EVENT | MODE_CONTINUOUS_TIME, "fmi2EnterEventMode");
-    M->s.mode = MODE_EVENT;
-    return fmi2OK;
-}
-
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
 {
-    CHECK(c, MODE_EVENT, "fmi2NewDiscreteStates");
+    CHECK(MODE_EVENT, "fmi2NewDiscreteStates");
     memset(eventInfo, 0, sizeof(*eventInfo));   /* no discrete states; time events with event_period */
     eventInfo->nextEventTimeDefined = core_next_time_event(M, &eventInfo->nextEventTime) ? fmi2True : fmi2False;
     return fmi2OK;
 }
 
-fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
-{
-    CHECK(c, MODE_EVENT, "fmi2EnterContinuousTimeMode");
-    M->s.mode = MODE_CONTINUOUS_TIME;
-    return fmi2OK;
-}
-
-fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
-                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation)
-{
-    (void)noSetFMUStatePriorToCurrentPoint;
-    CHECK(c, MODE_CONTINUOUS_TIME, "fmi2CompletedIntegratorStep");
-    *enterEventMode = fmi2False;
-    *terminateSimulation = fmi2False;
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
-{
-    CHECK(c, MODE_EVENT | MODE_CONTINUOUS_TIME, "fmi2SetTime");
-    M->s.time = time;
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
-{
-    CHECK(c, MODE_EVENT | MODE_CONTINUOUS_TIME, "fmi2SetContinuousStates");
-    return (fmi2Status)core_set_states(M, x, nx);
-}
-
-fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
-{
-    if (!c) return fmi2Error;
-    return (fmi2Status)core_get_derivatives(M, derivatives, nx);
-}
+FMU_CONTINUOUS_FUNCTIONS(fmi2, fmi2Component, fmi2Real, fmi2GetDerivatives)
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
 {
     (void)eventIndicators;
-    return ni == 0 ? fmi2OK : unsupported(c, "fmi2GetEventIndicators with ni > 0");
-}
-
-fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
-{
-    if (!c) return fmi2Error;
-    return (fmi2Status)core_get_states(M, x, nx);
-}
-
-fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
-{
-    if (!c) return fmi2Error;
-    return (fmi2Status)core_get_nominals(M, x_nominal, nx);
+    return ni == 0 ? fmi2OK : (fmi2Status)core_unsupported(M, "fmi2GetEventIndicators with ni > 0");
 }
 
 /* ---- co-simulation ---- */
@@ -267,14 +142,14 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
                                        const fmi2Integer order[], const fmi2Real value[])
 {
     (void)vr; (void)nvr; (void)order; (void)value;
-    return unsupported(c, "fmi2SetRealInputDerivatives");
+    return (fmi2Status)core_unsupported(M, "fmi2SetRealInputDerivatives");
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[])
 {
     (void)vr; (void)nvr; (void)order; (void)value;
-    return unsupported(c, "fmi2GetRealOutputDerivatives");
+    return (fmi2Status)core_unsupported(M, "fmi2GetRealOutputDerivatives");
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
@@ -285,7 +160,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     return (fmi2Status)core_do_step(M, currentCommunicationPoint, communicationStepSize);
 }
 
-fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "fmi2CancelStep"); }
+fmi2Status fmi2CancelStep(fmi2Component c) { return (fmi2Status)core_unsupported(M, "fmi2CancelStep"); }
 
 /* FMI 2.0 (4.2.3): status kinds an FMU does not provide answer fmi2Discard. */
 static fmi2Status no_status(fmi2Component c, const char *function)

@@ -7,22 +7,7 @@
 #include "fmi3Functions.h"
 #include "fmu_core.h"
 
-fmi3Status fmi3_unsupported(fmi3Instance instance, const char *function)
-{
-    if (!instance) return fmi3Error;
-    core_log((ModelInstance *)instance, STATUS_ERROR, "logStatusError", "%s is not supported by this FMU.",
-             function);
-    return fmi3Error;
-}
-
-static fmi3Status no_such_type(fmi3Instance instance, size_t nvr, const char *function)
-{
-    if (!instance) return fmi3Error;
-    if (nvr == 0) return fmi3OK;
-    core_log((ModelInstance *)instance, STATUS_ERROR, "logStatusError",
-             "%s: this FMU has no variables of that type.", function);
-    return fmi3Error;
-}
+#define M ((ModelInstance *)instance)
 
 /* A function on value references of a type (or clock property) the components do not have:
  * `unused` casts its other parameters to void. */
@@ -31,7 +16,7 @@ static fmi3Status no_such_type(fmi3Instance instance, size_t nvr, const char *fu
                   size_t nValueReferences, __VA_ARGS__)                                                \
     {                                                                                                  \
         (void)valueReferences; unused;                                                                 \
-        return no_such_type(instance, nValueReferences, #Fn);                                          \
+        return (fmi3Status)core_no_such_type(M, nValueReferences, #Fn);                                \
     }
 
 #define NO_TYPE_ACCESS(Name, T)                                                                          \
@@ -39,13 +24,13 @@ static fmi3Status no_such_type(fmi3Instance instance, size_t nvr, const char *fu
                              size_t nValueReferences, T values[], size_t nValues)                        \
     {                                                                                                    \
         (void)valueReferences; (void)values; (void)nValues;                                              \
-        return no_such_type(instance, nValueReferences, "fmi3Get" #Name);                                \
+        return (fmi3Status)core_no_such_type(M, nValueReferences, "fmi3Get" #Name);                      \
     }                                                                                                    \
     fmi3Status fmi3Set##Name(fmi3Instance instance, const fmi3ValueReference valueReferences[],          \
                              size_t nValueReferences, const T values[], size_t nValues)                  \
     {                                                                                                    \
         (void)valueReferences; (void)values; (void)nValues;                                              \
-        return no_such_type(instance, nValueReferences, "fmi3Set" #Name);                                \
+        return (fmi3Status)core_no_such_type(M, nValueReferences, "fmi3Set" #Name);                      \
     }
 
 NO_TYPE_ACCESS(Float32, fmi3Float32)
@@ -62,7 +47,7 @@ fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueRe
                          size_t nValueReferences, size_t valueSizes[], fmi3Binary values[], size_t nValues)
 {
     (void)valueReferences; (void)valueSizes; (void)values; (void)nValues;
-    return no_such_type(instance, nValueReferences, "fmi3GetBinary");
+    return (fmi3Status)core_no_such_type(M, nValueReferences, "fmi3GetBinary");
 }
 
 fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],
@@ -70,7 +55,7 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueRe
                          size_t nValues)
 {
     (void)valueReferences; (void)valueSizes; (void)values; (void)nValues;
-    return no_such_type(instance, nValueReferences, "fmi3SetBinary");
+    return (fmi3Status)core_no_such_type(M, nValueReferences, "fmi3SetBinary");
 }
 
 NO_VALUES(fmi3GetClock, (void)values, fmi3Clock values[])
@@ -94,14 +79,14 @@ fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference 
                                       fmi3Float64 activationTime)
 {
     (void)clockReference; (void)activationTime;
-    return fmi3_unsupported(instance, "fmi3ActivateModelPartition");
+    return (fmi3Status)core_unsupported(M, "fmi3ActivateModelPartition");
 }
 
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference,
                                                size_t *nDependencies)
 {
     (void)valueReference; (void)nDependencies;
-    return fmi3_unsupported(instance, "fmi3GetNumberOfVariableDependencies");
+    return (fmi3Status)core_unsupported(M, "fmi3GetNumberOfVariableDependencies");
 }
 
 fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
@@ -111,7 +96,7 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
 {
     (void)dependent; (void)elementIndicesOfDependent; (void)independents; (void)elementIndicesOfIndependents;
     (void)dependencyKinds; (void)nDependencies;
-    return fmi3_unsupported(instance, "fmi3GetVariableDependencies");
+    return (fmi3Status)core_unsupported(M, "fmi3GetVariableDependencies");
 }
 
 /* Directional and adjoint derivatives take the same parameters. */
@@ -122,7 +107,7 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
     {                                                                                                  \
         (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;         \
         (void)sensitivity; (void)nSensitivity;                                                         \
-        return fmi3_unsupported(instance, #Fn);                                                        \
+        return (fmi3Status)core_unsupported(M, #Fn);                                                   \
     }
 
 NO_DERIVATIVE(fmi3GetDirectionalDerivative)
@@ -130,12 +115,12 @@ NO_DERIVATIVE(fmi3GetAdjointDerivative)
 
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)
 {
-    return fmi3_unsupported(instance, "fmi3EnterConfigurationMode (no structural parameters)");
+    return (fmi3Status)core_unsupported(M, "fmi3EnterConfigurationMode (no structural parameters)");
 }
 
 fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance)
 {
-    return fmi3_unsupported(instance, "fmi3ExitConfigurationMode (no structural parameters)");
+    return (fmi3Status)core_unsupported(M, "fmi3ExitConfigurationMode (no structural parameters)");
 }
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference valueReferences[],
@@ -143,7 +128,7 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueRefere
                                     size_t nValues)
 {
     (void)valueReferences; (void)nValueReferences; (void)orders; (void)values; (void)nValues;
-    return fmi3_unsupported(instance, "fmi3GetOutputDerivatives");
+    return (fmi3Status)core_unsupported(M, "fmi3GetOutputDerivatives");
 }
 
 /* ---- clocks: the models have none ---- */

@@ -6,7 +6,6 @@
  * complete fmi3Functions.h API, which importers such as fmpy bind at load.
  */
 #include <stdlib.h>
-#include <string.h>
 
 #include "fmi3Functions.h"
 #include "fmu_core.h"
@@ -19,9 +18,11 @@ typedef struct {
 
 #define M ((ModelInstance *)instance)
 #define CHECK(modes, fn) \
-    do { if (!instance) return fmi3Error; if (!core_check_mode(M, (modes), fn)) return fmi3Error; } while (0)
+    do { if (core_in_mode(M, (modes), fn) != STATUS_OK) return fmi3Error; } while (0)
 
-fmi3Status fmi3_unsupported(fmi3Instance instance, const char *function);   /* fmi3_stubs.c */
+/* The core's loops take value references as unsigned and Int32 values as int. */
+typedef char fmi3_types_are_ints[sizeof(fmi3ValueReference) == sizeof(unsigned) && sizeof(fmi3Int32) == sizeof(int)
+                                 ? 1 : -1];
 
 static void sink(ModelInstance *m, Status status, const char *category, const char *message)
 {
@@ -35,13 +36,8 @@ static fmi3Instance instantiate(fmi3String instanceName, fmi3String token, int i
                                 fmi3InstanceEnvironment env, fmi3LogMessageCallback log)
 {
     Fmi3Instance *inst;
-    const char *problem = NULL;
-    if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0)
-        problem = "instantiationToken does not match modelDescription.xml";
-    else if (is_cosim && !MODEL_HAS_CS)
-        problem = "this FMU does not support co-simulation";
-    else if (!is_cosim && !MODEL_HAS_ME)
-        problem = "this FMU does not support model exchange";
+    const char *problem = core_instantiation_problem(token, is_cosim,
+                                                     "instantiationToken does not match modelDescription.xml");
     if (problem) {
         if (log) log(env, fmi3Error, "logStatusError", problem);
         return NULL;
@@ -62,9 +58,7 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
                                const fmi3String categories[])
 {
     (void)nCategories; (void)categories;   /* categories are informative only */
-    if (!instance) return fmi3Error;
-    M->logging_on = loggingOn;
-    return fmi3OK;
+    return (fmi3Status)core_set_logging(M, loggingOn);
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
@@ -97,8 +91,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
 {
     (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    CHECK(MODE_INSTANTIATED, "fmi3EnterInitializationMode");
-    M->s.time = startTime;
+    if (core_set_time(M, MODE_INSTANTIATED, startTime, "fmi3EnterInitializationMode") != STATUS_OK) return fmi3Error;
     M->s.mode = MODE_INITIALIZATION;
     return fmi3OK;
 }
@@ -109,32 +102,16 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
     return (fmi3Status)core_exit_initialization(M);
 }
 
-fmi3Status fmi3EnterEventMode(fmi3Instance instance)
-{
-    CHECK(MODE_EVENT | MODE_CONTINUOUS_TIME, "fmi3EnterEventMode");
-    M->s.mode = MODE_EVENT;
-    return fmi3OK;
-}
+fmi3Status fmi3Terminate(fmi3Instance instance) { return (fmi3Status)core_terminate(M, "fmi3Terminate"); }
 
-fmi3Status fmi3Terminate(fmi3Instance instance)
-{
-    /* Lenient: also from the error state, so a master's cleanup path cannot fail. */
-    CHECK(MODES_RUNNING | MODE_ERROR, "fmi3Terminate");
-    M->s.mode = MODE_TERMINATED;
-    return fmi3OK;
-}
-
-fmi3Status fmi3Reset(fmi3Instance instance)
-{
-    if (!instance) return fmi3Error;
-    core_reset(M);
-    return fmi3OK;
-}
+fmi3Status fmi3Reset(fmi3Instance instance) { return (fmi3Status)core_reset_instance(M); }
 
 /* ---- Float64, Int32 and Boolean: the only variable types the components use ---- */
 
-static fmi3Status check_scalars(fmi3Instance instance, size_t nvr, size_t nValues, const char *function)
+static fmi3Status check_scalars(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, size_t nValues,
+                                const char *function)
 {
+    (void)vr;   /* float64_layout's parameters: ACCESS calls either */
     if (!instance) return fmi3Error;
     if (nvr == nValues) return fmi3OK;
     core_log(M, STATUS_ERROR, "logStatusError", "%s: all variables are scalars, nValues must equal %u.",
@@ -160,53 +137,48 @@ static fmi3Status float64_layout(fmi3Instance instance, const fmi3ValueReference
     return fmi3Error;
 }
 
-/* fmi3GetFloat64 and fmi3SetFloat64: one loop over the variables, each taking its size in values[]. */
-#define FLOAT64_ACCESS(Fn, Values, access)                                                             \
+/* Get and set of Float64 and Int32: this version's check of nValues, then the core's loop over
+ * VALUES (the instance, the references and values[]). */
+#define ACCESS(Fn, T, check, loop)                                                                     \
     fmi3Status Fn(fmi3Instance instance, const fmi3ValueReference valueReferences[],                   \
-                  size_t nValueReferences, Values values[], size_t nValues)                            \
+                  size_t nValueReferences, T values[], size_t nValues)                                 \
     {                                                                                                  \
-        size_t k, at = 0;                                                                              \
-        if (float64_layout(instance, valueReferences, nValueReferences, nValues, #Fn) != fmi3OK)      \
+        if (check(instance, valueReferences, nValueReferences, nValues, #Fn) != fmi3OK)                \
             return fmi3Error;                                                                          \
-        for (k = 0; k < nValueReferences; k++) {                                                       \
-            if (access(M, valueReferences[k], &values[at]) != STATUS_OK) return fmi3Error;             \
-            at += core_real_count(M, valueReferences[k]);                                              \
-        }                                                                                              \
-        return fmi3OK;                                                                                 \
+        return (fmi3Status)loop;                                                                       \
     }
+#define VALUES M, valueReferences, nValueReferences, values
 
-FLOAT64_ACCESS(fmi3GetFloat64, fmi3Float64, core_get_reals)
-FLOAT64_ACCESS(fmi3SetFloat64, const fmi3Float64, core_set_reals)
+ACCESS(fmi3GetFloat64, fmi3Float64, float64_layout, core_get_real_values(VALUES))
+ACCESS(fmi3SetFloat64, const fmi3Float64, float64_layout, core_set_real_values(VALUES))
+ACCESS(fmi3GetInt32, fmi3Int32, check_scalars, core_get_int_values(VALUES, core_get_int))
+ACCESS(fmi3SetInt32, const fmi3Int32, check_scalars, core_set_int_values(VALUES, core_set_int))
 
-/* Int32 and Boolean through the component's int access; one macro so the
- * two types share the loops (the component normalises Booleans). */
-#define INT_ACCESS(Name, T, get, set)                                                                   \
-    fmi3Status fmi3Get##Name(fmi3Instance instance, const fmi3ValueReference valueReferences[],          \
-                             size_t nValueReferences, T values[], size_t nValues)                        \
-    {                                                                                                    \
-        size_t k;                                                                                        \
-        int v;                                                                                           \
-        if (check_scalars(instance, nValueReferences, nValues, "fmi3Get" #Name) != fmi3OK)               \
-            return fmi3Error;                                                                            \
-        for (k = 0; k < nValueReferences; k++) {                                                         \
-            if (get(M, valueReferences[k], &v) != STATUS_OK) return fmi3Error;                           \
-            values[k] = (T)v;                                                                            \
-        }                                                                                                \
-        return fmi3OK;                                                                                   \
-    }                                                                                                    \
-    fmi3Status fmi3Set##Name(fmi3Instance instance, const fmi3ValueReference valueReferences[],          \
-                             size_t nValueReferences, const T values[], size_t nValues)                  \
-    {                                                                                                    \
-        size_t k;                                                                                        \
-        if (check_scalars(instance, nValueReferences, nValues, "fmi3Set" #Name) != fmi3OK)               \
-            return fmi3Error;                                                                            \
-        for (k = 0; k < nValueReferences; k++)                                                           \
-            if (set(M, valueReferences[k], (int)values[k]) != STATUS_OK) return fmi3Error;              \
-        return fmi3OK;                                                                                   \
+/* An fmi3Boolean is a bool, not an int: converted one by one (the component normalises). */
+fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, fmi3Boolean values[], size_t nValues)
+{
+    size_t k;
+    int v;
+    if (check_scalars(instance, valueReferences, nValueReferences, nValues, "fmi3GetBoolean") != fmi3OK)
+        return fmi3Error;
+    for (k = 0; k < nValueReferences; k++) {
+        if (core_get_bool(M, valueReferences[k], &v) != STATUS_OK) return fmi3Error;
+        values[k] = (fmi3Boolean)v;
     }
+    return fmi3OK;
+}
 
-INT_ACCESS(Int32, fmi3Int32, core_get_int, core_set_int)
-INT_ACCESS(Boolean, fmi3Boolean, core_get_bool, core_set_bool)
+fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, const fmi3Boolean values[], size_t nValues)
+{
+    size_t k;
+    if (check_scalars(instance, valueReferences, nValueReferences, nValues, "fmi3SetBoolean") != fmi3OK)
+        return fmi3Error;
+    for (k = 0; k < nValueReferences; k++)
+        if (core_set_bool(M, valueReferences[k], (int)values[k]) != STATUS_OK) return fmi3Error;
+    return fmi3OK;
+}
 
 /* ---- FMU state ---- */
 
@@ -239,62 +211,12 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
 
 /* ---- model exchange ---- */
 
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
-{
-    CHECK(MODE_EVENT, "fmi3EnterContinuousTimeMode");
-    M->s.mode = MODE_CONTINUOUS_TIME;
-    return fmi3OK;
-}
-
-fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
-                                       fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation)
-{
-    (void)noSetFMUStatePriorToCurrentPoint;
-    CHECK(MODE_CONTINUOUS_TIME, "fmi3CompletedIntegratorStep");
-    *enterEventMode = fmi3False;
-    *terminateSimulation = fmi3False;
-    return fmi3OK;
-}
-
-fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
-{
-    CHECK(MODE_EVENT | MODE_CONTINUOUS_TIME, "fmi3SetTime");
-    M->s.time = time;
-    return fmi3OK;
-}
-
-fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
-                                   size_t nContinuousStates)
-{
-    CHECK(MODE_EVENT | MODE_CONTINUOUS_TIME, "fmi3SetContinuousStates");
-    return (fmi3Status)core_set_states(M, continuousStates, nContinuousStates);
-}
-
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
-                                             size_t nContinuousStates)
-{
-    if (!instance) return fmi3Error;
-    return (fmi3Status)core_get_derivatives(M, derivatives, nContinuousStates);
-}
+FMU_CONTINUOUS_FUNCTIONS(fmi3, fmi3Instance, fmi3Float64, fmi3GetContinuousStateDerivatives)
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators)
 {
     (void)eventIndicators;
-    return nEventIndicators == 0 ? fmi3OK : fmi3_unsupported(instance, "fmi3GetEventIndicators (none)");
-}
-
-fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
-                                   size_t nContinuousStates)
-{
-    if (!instance) return fmi3Error;
-    return (fmi3Status)core_get_states(M, continuousStates, nContinuousStates);
-}
-
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
-                                             size_t nContinuousStates)
-{
-    if (!instance) return fmi3Error;
-    return (fmi3Status)core_get_nominals(M, nominals, nContinuousStates);
+    return nEventIndicators == 0 ? fmi3OK : (fmi3Status)core_unsupported(M, "fmi3GetEventIndicators (none)");
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
@@ -316,7 +238,7 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nConti
 fmi3Status fmi3EnterStepMode(fmi3Instance instance)
 {
     CHECK(MODE_EVENT | MODE_STEP, "fmi3EnterStepMode");
-    if (!M->is_cosim) return fmi3_unsupported(instance, "fmi3EnterStepMode in model exchange");
+    if (!M->is_cosim) return (fmi3Status)core_unsupported(M, "fmi3EnterStepMode in model exchange");
     M->s.mode = MODE_STEP;
     return fmi3OK;
 }

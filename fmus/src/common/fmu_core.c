@@ -111,6 +111,105 @@ Status core_check_nx(ModelInstance *m, size_t nx, const char *function)
     return STATUS_ERROR;
 }
 
+/* ---- the bodies of the FMI functions both versions share ---- */
+
+const char *core_instantiation_problem(const char *token, int is_cosim, const char *wrong_token)
+{
+    if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) return wrong_token;
+    if (is_cosim && !MODEL_HAS_CS) return "this FMU does not support co-simulation";
+    if (!is_cosim && !MODEL_HAS_ME) return "this FMU does not support model exchange";
+    return NULL;
+}
+
+Status core_set_logging(ModelInstance *m, int logging_on)
+{
+    if (!m) return STATUS_ERROR;
+    m->logging_on = logging_on;
+    return STATUS_OK;
+}
+
+Status core_in_mode(ModelInstance *m, int allowed, const char *function)
+{
+    return core_check_mode(m, allowed, function) ? STATUS_OK : STATUS_ERROR;   /* NULL: 0, nothing logged */
+}
+
+Status core_enter_mode(ModelInstance *m, int allowed, Mode next, const char *function)
+{
+    if (core_in_mode(m, allowed, function) != STATUS_OK) return STATUS_ERROR;
+    m->s.mode = next;
+    return STATUS_OK;
+}
+
+Status core_set_time(ModelInstance *m, int allowed, double time, const char *function)
+{
+    if (core_in_mode(m, allowed, function) != STATUS_OK) return STATUS_ERROR;
+    m->s.time = time;
+    return STATUS_OK;
+}
+
+Status core_terminate(ModelInstance *m, const char *function)
+{
+    return core_enter_mode(m, MODES_RUNNING | MODE_ERROR, MODE_TERMINATED, function);
+}
+
+Status core_reset_instance(ModelInstance *m)
+{
+    if (!m) return STATUS_ERROR;
+    core_reset(m);
+    return STATUS_OK;
+}
+
+Status core_get_real_values(ModelInstance *m, const unsigned vr[], size_t nvr, double values[])
+{
+    size_t k, at = 0;
+    if (!m) return STATUS_ERROR;
+    for (k = 0; k < nvr; at += core_real_count(m, vr[k]), k++)
+        if (core_get_reals(m, vr[k], &values[at]) != STATUS_OK) return STATUS_ERROR;
+    return STATUS_OK;
+}
+
+Status core_set_real_values(ModelInstance *m, const unsigned vr[], size_t nvr, const double values[])
+{
+    size_t k, at = 0;
+    if (!m) return STATUS_ERROR;
+    for (k = 0; k < nvr; at += core_real_count(m, vr[k]), k++)
+        if (core_set_reals(m, vr[k], &values[at]) != STATUS_OK) return STATUS_ERROR;
+    return STATUS_OK;
+}
+
+Status core_get_int_values(ModelInstance *m, const unsigned vr[], size_t nvr, int values[], IntGetter get)
+{
+    size_t k;
+    if (!m) return STATUS_ERROR;
+    for (k = 0; k < nvr; k++)
+        if (get(m, vr[k], &values[k]) != STATUS_OK) return STATUS_ERROR;
+    return STATUS_OK;
+}
+
+Status core_set_int_values(ModelInstance *m, const unsigned vr[], size_t nvr, const int values[], IntSetter set)
+{
+    size_t k;
+    if (!m) return STATUS_ERROR;
+    for (k = 0; k < nvr; k++)
+        if (set(m, vr[k], values[k]) != STATUS_OK) return STATUS_ERROR;
+    return STATUS_OK;
+}
+
+Status core_no_such_type(ModelInstance *m, size_t nvr, const char *function)
+{
+    if (!m) return STATUS_ERROR;
+    if (nvr == 0) return STATUS_OK;
+    core_log(m, STATUS_ERROR, "logStatusError", "%s: this FMU has no variables of that type.", function);
+    return STATUS_ERROR;
+}
+
+Status core_unsupported(ModelInstance *m, const char *function)
+{
+    if (!m) return STATUS_ERROR;
+    core_log(m, STATUS_ERROR, "logStatusError", "%s is not supported by this FMU.", function);
+    return STATUS_ERROR;
+}
+
 /* ---- variable types a component does not have (model_config.h says which it has) ---- */
 
 /* Every access to a missing type is an unknown value reference. */

@@ -43,6 +43,40 @@ Status core_unknown_vr(ModelInstance *m, unsigned vr, const char *what);
 /* Log and refuse unless nx equals core_n_states(). */
 Status core_check_nx(ModelInstance *m, size_t nx, const char *function);
 
+/* ---- the bodies of the FMI functions both versions share (fmu_core.c) ----
+ * Each takes the instance as the master passed it (NULL: STATUS_ERROR, nothing logged) and returns
+ * the project's Status, which a wrapper casts to its own (the same numbers); `function` is the FMI
+ * name its log lines give. A wrapper is left with its signatures and its version's own rules. */
+
+/* Why this FMU cannot be instantiated (NULL: it can): `wrong_token` (the version's wording) when
+ * token is not INSTANTIATION_TOKEN, else an interface (CS or ME) it does not have. */
+const char *core_instantiation_problem(const char *token, int is_cosim, const char *wrong_token);
+Status core_set_logging(ModelInstance *m, int logging_on);
+/* STATUS_OK if function may be called in the current mode, else log why and STATUS_ERROR. */
+Status core_in_mode(ModelInstance *m, int allowed, const char *function);
+/* core_in_mode, then switch to mode next. */
+Status core_enter_mode(ModelInstance *m, int allowed, Mode next, const char *function);
+/* core_in_mode, then set the time. */
+Status core_set_time(ModelInstance *m, int allowed, double time, const char *function);
+/* Into Terminated, leniently: also from the error state, so a master's cleanup path cannot fail. */
+Status core_terminate(ModelInstance *m, const char *function);
+/* core_reset of a checked instance. */
+Status core_reset_instance(ModelInstance *m);
+/* The Real / Float64 variables vr[0 .. nvr-1] back to back in values (each takes core_real_count
+ * of them); stops at the first refusal (STATUS_ERROR, whatever the component answered). */
+Status core_get_real_values(ModelInstance *m, const unsigned vr[], size_t nvr, double values[]);
+Status core_set_real_values(ModelInstance *m, const unsigned vr[], size_t nvr, const double values[]);
+/* The same for scalar Integer / Int32 or Boolean variables through get (core_get_int or
+ * core_get_bool) and set (core_set_int or core_set_bool); the component normalises Booleans. */
+typedef Status (*IntGetter)(ModelInstance *m, unsigned vr, int *value);
+typedef Status (*IntSetter)(ModelInstance *m, unsigned vr, int value);
+Status core_get_int_values(ModelInstance *m, const unsigned vr[], size_t nvr, int values[], IntGetter get);
+Status core_set_int_values(ModelInstance *m, const unsigned vr[], size_t nvr, const int values[], IntSetter set);
+/* Access to a variable type no component has: an empty request succeeds, any other is refused. */
+Status core_no_such_type(ModelInstance *m, size_t nvr, const char *function);
+/* A function this FMU does not support: logged and refused. */
+Status core_unsupported(ModelInstance *m, const char *function);
+
 Status core_get_snapshot(ModelInstance *m, void **snapshot);
 Status core_set_snapshot(ModelInstance *m, const void *snapshot);
 void core_free_snapshot(ModelInstance *m, void **snapshot);
@@ -91,6 +125,59 @@ Status core_deserialize(ModelInstance *m, const unsigned char *buffer, size_t si
                                         size, state);                                                    \
     }
 
+/* The functions of event and continuous-time mode (model exchange) that the versions spell alike
+ * but for the prefix `fmi` (fmi2 or fmi3), the instance and real types and the name of the
+ * derivatives' getter (fmi2GetDerivatives, fmi3GetContinuousStateDerivatives). */
+#define FMU_CONTINUOUS_FUNCTIONS(fmi, Instance, Real, GetDerivatives)                                          \
+    fmi##Status fmi##EnterEventMode(Instance instance)                                                         \
+    {                                                                                                          \
+        return (fmi##Status)core_enter_mode((ModelInstance *)instance, MODE_EVENT | MODE_CONTINUOUS_TIME,      \
+                                            MODE_EVENT, #fmi "EnterEventMode");                                \
+    }                                                                                                          \
+    fmi##Status fmi##EnterContinuousTimeMode(Instance instance)                                                \
+    {                                                                                                          \
+        return (fmi##Status)core_enter_mode((ModelInstance *)instance, MODE_EVENT, MODE_CONTINUOUS_TIME,       \
+                                            #fmi "EnterContinuousTimeMode");                                   \
+    }                                                                                                          \
+    fmi##Status fmi##CompletedIntegratorStep(Instance instance, fmi##Boolean noSetFMUStatePriorToCurrentPoint, \
+                                             fmi##Boolean *enterEventMode, fmi##Boolean *terminateSimulation)  \
+    {                                                                                                          \
+        (void)noSetFMUStatePriorToCurrentPoint;                                                                \
+        if (core_in_mode((ModelInstance *)instance, MODE_CONTINUOUS_TIME, #fmi "CompletedIntegratorStep")      \
+            != STATUS_OK)                                                                                      \
+            return fmi##Error;                                                                                 \
+        *enterEventMode = fmi##False;                                                                          \
+        *terminateSimulation = fmi##False;                                                                     \
+        return fmi##OK;                                                                                        \
+    }                                                                                                          \
+    fmi##Status fmi##SetTime(Instance instance, Real time)                                                     \
+    {                                                                                                          \
+        return (fmi##Status)core_set_time((ModelInstance *)instance, MODE_EVENT | MODE_CONTINUOUS_TIME, time,  \
+                                          #fmi "SetTime");                                                     \
+    }                                                                                                          \
+    fmi##Status fmi##SetContinuousStates(Instance instance, const Real x[], size_t nx)                         \
+    {                                                                                                          \
+        if (core_in_mode((ModelInstance *)instance, MODE_EVENT | MODE_CONTINUOUS_TIME,                         \
+                         #fmi "SetContinuousStates") != STATUS_OK)                                             \
+            return fmi##Error;                                                                                 \
+        return (fmi##Status)core_set_states((ModelInstance *)instance, x, nx);                                 \
+    }                                                                                                          \
+    fmi##Status GetDerivatives(Instance instance, Real derivatives[], size_t nx)                               \
+    {                                                                                                          \
+        if (!instance) return fmi##Error;                                                                      \
+        return (fmi##Status)core_get_derivatives((ModelInstance *)instance, derivatives, nx);                  \
+    }                                                                                                          \
+    fmi##Status fmi##GetContinuousStates(Instance instance, Real x[], size_t nx)                               \
+    {                                                                                                          \
+        if (!instance) return fmi##Error;                                                                      \
+        return (fmi##Status)core_get_states((ModelInstance *)instance, x, nx);                                 \
+    }                                                                                                          \
+    fmi##Status fmi##GetNominalsOfContinuousStates(Instance instance, Real nominals[], size_t nx)              \
+    {                                                                                                          \
+        if (!instance) return fmi##Error;                                                                      \
+        return (fmi##Status)core_get_nominals((ModelInstance *)instance, nominals, nx);                        \
+    }
+
 /* ---- implemented by the component ---- */
 
 /* Start values of every variable, mode Instantiated. */
@@ -99,12 +186,9 @@ void core_reset(ModelInstance *m);
 Status core_validate(ModelInstance *m);
 Status core_do_step(ModelInstance *m, double t, double h);
 
-/* Real / Float64 access. core_get_real / core_set_real take one scalar (FMI 2.0,
- * and FMI 3.0 scalars); core_real_count says how many values a value reference
- * stands for (FMI 3.0 arrays; 0 if it is no Real variable), and
- * core_get_reals / core_set_reals move them all. */
-Status core_get_real(ModelInstance *m, unsigned vr, double *value);
-Status core_set_real(ModelInstance *m, unsigned vr, double value);
+/* Real / Float64 access: core_real_count says how many values a value reference
+ * stands for (1 for a scalar, FMI 2.0 knows no other; n for an FMI 3.0 array;
+ * 0 if it is no Real variable), and core_get_reals / core_set_reals move them all. */
 size_t core_real_count(ModelInstance *m, unsigned vr);
 Status core_get_reals(ModelInstance *m, unsigned vr, double *values);
 Status core_set_reals(ModelInstance *m, unsigned vr, const double *values);

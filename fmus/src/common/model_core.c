@@ -124,7 +124,7 @@ Status core_do_step(ModelInstance *m, double t, double h)
     return status;
 }
 
-Status core_get_real(ModelInstance *m, unsigned vr, double *value)
+static Status get_real(ModelInstance *m, unsigned vr, double *value)
 {
     const VarInfo *v = find_variable(vr);
     double buf[N_STATES];
@@ -147,7 +147,7 @@ Status core_get_real(ModelInstance *m, unsigned vr, double *value)
     return STATUS_OK;
 }
 
-Status core_set_real(ModelInstance *m, unsigned vr, double value)
+static Status set_real(ModelInstance *m, unsigned vr, double value)
 {
     const VarInfo *v = find_variable(vr);
     if (!v || v->kind == VAR_INT_PARAM) return core_unknown_vr(m, vr, "set Real/Float64");
@@ -178,8 +178,8 @@ size_t core_real_count(ModelInstance *m, unsigned vr)
     return v && v->kind != VAR_INT_PARAM ? 1 : 0;
 }
 
-Status core_get_reals(ModelInstance *m, unsigned vr, double *values) { return core_get_real(m, vr, values); }
-Status core_set_reals(ModelInstance *m, unsigned vr, const double *values) { return core_set_real(m, vr, *values); }
+Status core_get_reals(ModelInstance *m, unsigned vr, double *values) { return get_real(m, vr, values); }
+Status core_set_reals(ModelInstance *m, unsigned vr, const double *values) { return set_real(m, vr, *values); }
 
 Status core_get_int(ModelInstance *m, unsigned vr, int *value)
 {
