@@ -18,37 +18,15 @@ typedef struct {
     int kind;
     int size;           /* 1, N_IN, N_PARAMS or N_BINV */
     size_t offset;      /* of the first double (an int for a Boolean) in ModelState */
-    int present;        /* a variable of this export (input_scale or input_matrix_inverse depend on the map) */
+    int present;        /* a variable of this export (time: FMI 3.0; input_scale, input_matrix_inverse: the map) */
     int boolean;
 } Group;
 
-#define AT(field) offsetof(ModelState, field)
-static const Group GROUPS[N_GROUPS] = {
-    { "time", K_TIME, 1, AT(time), FMI_MAJOR == 3, 0 },
-    { "x", K_INPUT, N_IN, AT(x), 1, 0 },
-    { "xd", K_INPUT, N_IN, AT(xd), 1, 0 },
-    { "xd_dot", K_INPUT, N_IN, AT(xd_dot), 1, 0 },
-    { "u", K_OUTPUT, N_IN, AT(u), 1, 0 },
-    { "phi_hat", K_OUTPUT, N_IN, AT(phi_hat), 1, 0 },
-    { "theta_norm", K_OUTPUT, 1, AT(theta_norm), 1, 0 },
-    { "k_e", K_PARAM, 1, AT(k_e), 1, 0 },
-    { "k_s", K_PARAM, 1, AT(k_s), 1, 0 },
-    { "gamma", K_PARAM, 1, AT(gamma), 1, 0 },
-    { "theta_bar", K_PARAM, 1, AT(theta_bar), 1, 0 },
-    { "adapt", K_PARAM, 1, AT(adapt), 1, 1 },
-    { "u_min", K_PARAM, N_IN, AT(u_min), 1, 0 },
-    { "u_max", K_PARAM, N_IN, AT(u_max), 1, 0 },
-    { "input_scale", K_PARAM, N_IN, AT(input_scale), MAP_MODE != MAP_FULL, 0 },
-    { "input_offset", K_PARAM, N_IN, AT(input_offset), 1, 0 },
-    { "theta0", K_FIXED, N_PARAMS, AT(theta0), 1, 0 },
-    { "theta", K_LOCAL, N_PARAMS, AT(theta), 1, 0 },
-    { "v", K_OUTPUT, N_IN, AT(v), 1, 0 },
-    { "clipped", K_OUTPUT, N_IN, AT(clipped), 1, 0 },
-    { "freeze_saturated", K_PARAM, 1, AT(freeze), 1, 1 },
-    { "input_matrix_inverse", K_FIXED, N_BINV, AT(binv), MAP_MODE == MAP_FULL, 0 },
-    { "state_scale", K_PARAM, N_IN, AT(state_scale), 1, 0 },
-    { "state_offset", K_PARAM, N_IN, AT(state_offset), 1, 0 },
-};
+/* One row per group G_*, generated (model_config.h VARIABLE_GROUPS, fmus/export/generate.py
+ * group_rows) from the variables that modelDescription.xml lists: the one definition of which
+ * variables an export has. An absent group's row is all zeros (present = 0). */
+static const Group GROUPS[] = { VARIABLE_GROUPS };
+typedef char one_row_per_group[sizeof(GROUPS) / sizeof(GROUPS[0]) == N_GROUPS ? 1 : -1];
 
 /* ---- variables: value reference = the group's start (+ element in FMI 2.0 arrays) ---- */
 
