@@ -1,7 +1,8 @@
 /*
  * The component-independent half of fmu_core.h: instance life cycle,
- * logging, FMI mode checks and FMU-state snapshots (the whole ModelState,
- * nothing else). Compiled into every FMU, plant or controller.
+ * logging, FMI mode checks, FMU-state snapshots (the whole ModelState,
+ * nothing else) and the bodies the FMI 2.0 and 3.0 wrappers share. Compiled
+ * into every FMU, plant or controller.
  */
 #include <stdarg.h>
 #include <stdio.h>

@@ -11,8 +11,10 @@
  * copy, so it can never forget a field that is added later.
  *
  * fmu_core.c implements the component-independent half (instance life
- * cycle, logging, mode checks, snapshots); each component implements the
- * rest (variables, doStep, reset, validation, continuous states).
+ * cycle, logging, mode checks, snapshots, and the bodies of the FMI functions
+ * both wrappers share, so a wrapper is its version's signatures and little
+ * else); each component implements the rest (variables, doStep, reset,
+ * validation, continuous states).
  */
 #ifndef LBKAN_FMU_CORE_H
 #define LBKAN_FMU_CORE_H
