@@ -58,6 +58,7 @@ Derivations.
 
 from __future__ import annotations
 
+import math
 import numpy as np
 from llvmlite import ir
 from numba.core import types
@@ -82,6 +83,11 @@ _P2 = 6.07710050630396597660e-11
 _P3 = 2.02226624871116645580e-21
 _P4 = 8.47842766036889956997e-32
 _HALF_LN2 = 0.34657359027997264       # below: tanh's expm1 by its polynomial
+# The Taylor coefficients, highest degree first (Horner's order): e^r − 1 from 1/13! down to 1 (times r
+# after); sin r = r + r z (1/17! z⁷ − … − 1/3!) and cos r = 1 + z (1/16! z⁷ − … − 1/2), z = r².
+_EXPM1_C = tuple(1.0 / math.factorial(j) for j in range(13, 0, -1))
+_SIN_C = tuple((-1.0) ** ((j - 1) // 2) * (1.0 / math.factorial(j)) for j in range(17, 2, -2))
+_COS_C = tuple((-1.0) ** (j // 2) * (1.0 / math.factorial(j)) for j in range(16, 1, -2))
 
 
 @intrinsic
@@ -108,22 +114,18 @@ def _round_shift(y):
 
 
 @inline_kernel
+def _horner(z, c):
+    """``c[0] z^(m−1) + c[1] z^(m−2) + … + c[m−1]`` in Horner form, ``c`` a tuple of m constants."""
+    p = c[0]
+    for i in range(1, len(c)):
+        p = p * z + c[i]
+    return p
+
+
+@inline_kernel
 def _expm1_poly(r):
     """``e^r − 1`` for |r| ≤ ln 2 / 2: Taylor to degree 13, Horner (no cancellation)."""
-    p = 1.0 / 6227020800.0
-    p = p * r + 1.0 / 479001600.0
-    p = p * r + 1.0 / 39916800.0
-    p = p * r + 1.0 / 3628800.0
-    p = p * r + 1.0 / 362880.0
-    p = p * r + 1.0 / 40320.0
-    p = p * r + 1.0 / 5040.0
-    p = p * r + 1.0 / 720.0
-    p = p * r + 1.0 / 120.0
-    p = p * r + 1.0 / 24.0
-    p = p * r + 1.0 / 6.0
-    p = p * r + 0.5
-    p = p * r + 1.0
-    return p * r
+    return _horner(r, _EXPM1_C) * r
 
 
 @inline_kernel
@@ -159,30 +161,14 @@ def _reduce_pio2(x):
 def _sin_poly(r):
     """``sin r`` for |r| ≤ π/4: Taylor to degree 17 in Horner form in ``r²``."""
     z = r * r
-    p = 1.0 / 355687428096000.0
-    p = p * z - 1.0 / 1307674368000.0
-    p = p * z + 1.0 / 6227020800.0
-    p = p * z - 1.0 / 39916800.0
-    p = p * z + 1.0 / 362880.0
-    p = p * z - 1.0 / 5040.0
-    p = p * z + 1.0 / 120.0
-    p = p * z - 1.0 / 6.0
-    return r + r * z * p
+    return r + r * z * _horner(z, _SIN_C)
 
 
 @inline_kernel
 def _cos_poly(r):
     """``cos r`` for |r| ≤ π/4: Taylor to degree 16 in Horner form in ``r²``."""
     z = r * r
-    p = 1.0 / 20922789888000.0
-    p = p * z - 1.0 / 87178291200.0
-    p = p * z + 1.0 / 479001600.0
-    p = p * z - 1.0 / 3628800.0
-    p = p * z + 1.0 / 40320.0
-    p = p * z - 1.0 / 720.0
-    p = p * z + 1.0 / 24.0
-    p = p * z - 0.5
-    return 1.0 + z * p
+    return 1.0 + z * _horner(z, _COS_C)
 
 
 @inline_kernel
