@@ -71,7 +71,9 @@ def test_batched_step_is_the_per_sample_step_on_every_span(case):
         kan_batch_lb_step(np.ascontiguousarray(xs[s]), xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi)
         got.append((phi.copy(), u.copy()))
     for c in range(C):
-        want, theta = _per_sample(kan, thetas[c], xs[:, :, c], xd, xd_dot, gains, h)
+        # a C-contiguous copy of lane c's states (the same values): lb_step gets the rows the loops hand it,
+        # not strided views, which numba would compile lb_step and every forward pass for once more
+        want, theta = _per_sample(kan, thetas[c], np.ascontiguousarray(xs[:, :, c]), xd, xd_dot, gains, h)
         for s in range(STEPS):
             assert np.array_equal(got[s][0][:, c], want[s][0]), (c, s, "phi")
             assert np.array_equal(got[s][1][:, c], want[s][1]), (c, s, "u")
