@@ -7,8 +7,17 @@ no vector math library (SVML), so a loop over lanes that calls them stays
 scalar.  These kernels are plain arithmetic — a Cody–Waite range reduction, a
 Taylor polynomial in Horner form, the scale ``2^n`` built from the bits of a
 double (:func:`_f64_from_bits`, an LLVM ``bitcast``), selects instead of
-branches — so that a loop over lanes calling them inlined compiles to SIMD
-code.  No ``fastmath``: every operation is IEEE, the order is the source's,
+branches — so that a loop over lanes calling them compiles to SIMD code once
+LLVM has inlined them.  The five public functions are ordinary compiled
+functions (:data:`lbkan_fmu.jit.kernel`), not numba-IR inlined ones: LLVM
+inlines each into its caller when it links the caller's module, while numba's
+own inlining copied the whole body into the caller's IR at every call site
+before typing it — the four drift evaluations of an RK4 step and every
+activation — which made a screening loop cost about twice the compile time for
+the same machine code (the LSTM's exact and screening blocks, cold: 693 s of
+CPU against 328 s, loaded machine, 2026-12-24; ``rm -rf $C; time env
+LBKAN_FMU_CACHE_DIR=$C python benchmarks/bench_search_block.py --screen lblstm
+--candidates 8 --horizon 1 --reps 1``).  No ``fastmath``: every operation is IEEE, the order is the source's,
 so the result does not depend on the vector width and the bounds below hold.
 
 They are *not* glibc's numbers: each is within the stated ulp bound of it,
@@ -134,7 +143,7 @@ def _exp_poly(r):
     return _expm1_poly(r) + 1.0
 
 
-@inline_kernel
+@kernel
 def exp(x):
     """``e^x`` within 2 ulp of glibc's on [−708, 708] (module docstring); clamped outside; NaN → NaN."""
     if x > _EXP_CLAMP:
@@ -180,21 +189,21 @@ def _quadrant(r, q):
     return -v if (q & 2) == 2 else v
 
 
-@inline_kernel
+@kernel
 def sin(x):
     """``sin x`` within 2 ulp of glibc's for |x| ≤ 1e6 (module docstring); NaN, ±inf → NaN."""
     r, q = _reduce_pio2(x)
     return _quadrant(r, q)
 
 
-@inline_kernel
+@kernel
 def cos(x):
     """``cos x`` within 2 ulp of glibc's for |x| ≤ 1e6 (module docstring); NaN, ±inf → NaN."""
     r, q = _reduce_pio2(x)
     return _quadrant(r, q + 1)
 
 
-@inline_kernel
+@kernel
 def tanh(x):
     """``tanh x`` within 4 ulp of glibc's for every finite ``x`` (module docstring); NaN → NaN."""
     y = 2.0 * abs(x)
@@ -243,7 +252,7 @@ def vectorised() -> bool:
     return "mulpd" in asm
 
 
-@inline_kernel
+@kernel
 def sigmoid(z):
     """``1 / (1 + e^{−z})`` with :func:`exp`: the LSTM's gates in the screening loop; within 4 ulp of
     the same expression with glibc's ``exp`` for |z| ≤ 708 (``exp``'s 2 ulp pass through the sum with
