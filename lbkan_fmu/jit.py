@@ -267,6 +267,12 @@ class _DisjointArgs(Compiler):
 # arrays is undefined behaviour in LLVM's terms (accesses may be reordered),
 # so it is for internal kernels whose callers allocate every array apart.
 disjoint_step_kernel = _one_compile(njit(cache=True, error_model="numpy", _nrt=False, pipeline_class=_DisjointArgs))
+# The same for the search's *screening* kernels only (docs/design/search-screening.md), whose
+# numbers need not be the exact loop's: ``a·b + c`` may be contracted into one fused
+# multiply-add (one rounding instead of two), nothing else relaxed (no reassociation, so the
+# order of every sum is the source's; NaN and infinity as in IEEE).
+screen_step_kernel = _one_compile(njit(cache=True, error_model="numpy", _nrt=False, pipeline_class=_DisjointArgs,
+                                       fastmath={"contract"}))
 
 # Relaxed FP (reassociation, FMA, reciprocals) lets LLVM vectorise the
 # reductions over θ̂, the only long loops of a step; NaN and infinity

@@ -65,10 +65,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lbkan_fmu import screen_math as sm
-from lbkan_fmu.jit import disjoint_step_kernel, inline_kernel, kernel, step_kernel
+from lbkan_fmu.jit import disjoint_step_kernel, inline_kernel, kernel, screen_step_kernel, step_kernel
 from lbkan_fmu.law import GAMMA, THETA_BAR
-from lbkan_fmu.networks.kan_batch_features import features_with
+from lbkan_fmu.networks.kan_batch_features import node_features as _node_features, node_features_screen
 from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_T1, V_T2, V_TG, batch_law, batch_norm_finish, kan_batch_finish,
                                                 kan_batch_gather_near)
 
@@ -154,10 +153,9 @@ def _add_rows(acc, thT, Xa, base, stride, rows, n_rows):
             acc[c] += t0[c] * x0[c]
 
 
-def forward_with(exp):
-    """The body of :func:`kan_batch_forward` with SiLU's exponential ``exp``
+def forward_with(node_features):
+    """The body of :func:`kan_batch_forward` over the features kernel ``node_features``
     (:func:`lbkan_fmu.networks.kan_batch_features.features_with`), inlined where it is called."""
-    node_features = features_with(exp)
 
     @inline_kernel
     def forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi):
@@ -191,8 +189,8 @@ def forward_with(exp):
     return forward
 
 
-_forward = forward_with(sm.libm_exp)
-_forward_screen = forward_with(sm.exp)
+_forward = forward_with(_node_features)
+_forward_screen = forward_with(node_features_screen)
 
 
 @disjoint_step_kernel
@@ -212,10 +210,12 @@ def kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi):
     _forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi)
 
 
-@disjoint_step_kernel
+@screen_step_kernel
 def kan_batch_forward_screen(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi):
-    """:func:`kan_batch_forward` with SiLU's ``exp`` the polynomial :func:`lbkan_fmu.screen_math.exp`
-    (the search's screening loop, :mod:`cosim.loop.screen_lanes`): within its ulp bound, not bit for bit."""
+    """:func:`kan_batch_forward` with SiLU's ``exp`` the polynomial :func:`lbkan_fmu.screen_math.exp`,
+    the spline rows without divisions (:data:`~lbkan_fmu.networks.kan_batch_features.cubic_features_screen`)
+    and ``a·b + c`` contracted into fused multiply-adds (:data:`lbkan_fmu.jit.screen_step_kernel`): the
+    search's screening loop, :mod:`cosim.loop.screen_lanes`; close to, not bit for bit, the exact one."""
     _forward_screen(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi)
 
 @inline_kernel
@@ -253,8 +253,8 @@ def _step_rows(thT, dlt, r, d, n, s, v):
             t0[c] = a0 + e0[c] * v[c]
 
 
-@disjoint_step_kernel
-def kan_batch_backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec):
+@inline_kernel
+def _backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec):
     """Back-propagate ``e`` (n_{L+1}, C) and take the step ``thT += α Φ̂'ᵀe``, in one pass over ``θ̂``.
 
     Fills ``dlt`` (but for the first layer's inputs, which nothing reads),
@@ -323,9 +323,22 @@ def kan_batch_backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec):
             a_off -= ip[2 + l]
 
 
-def lb_step_with(forward):
-    """The body of :func:`kan_batch_lb_step` with the forward pass ``forward`` (a kernel of
-    :func:`kan_batch_forward`'s signature), inlined where it is called."""
+@disjoint_step_kernel
+def kan_batch_backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec):
+    """:func:`_backward_add`: back-propagate ``e`` and take the step ``thT += α Φ̂'ᵀe`` in one pass over ``θ̂``."""
+    _backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec)
+
+
+@screen_step_kernel
+def kan_batch_backward_add_screen(alpha, e, thT, ip, X, dX, span, dlt, vec):
+    """:func:`kan_batch_backward_add` with ``a·b + c`` contracted into fused multiply-adds (the screening loop's)."""
+    _backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec)
+
+
+def lb_step_with(forward, backward):
+    """The body of :func:`kan_batch_lb_step` with the forward pass ``forward`` and the back-propagation
+    ``backward`` (kernels of :func:`kan_batch_forward`'s and :func:`kan_batch_backward_add`'s signatures),
+    inlined where it is called."""
 
     @inline_kernel
     def lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
@@ -335,15 +348,15 @@ def lb_step_with(forward):
         theta_bar = gains[THETA_BAR]
         hg = h * gains[GAMMA]
         kan_batch_gather_near(thT, theta_bar, vec, cols)
-        kan_batch_backward_add(hg, e, thT, ip, X, dX, span, dlt, vec)
+        backward(hg, e, thT, ip, X, dX, span, dlt, vec)
         kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols)
         batch_norm_finish(thT, theta_bar, hg, vec, cols)
 
     return lb_step
 
 
-_lb_step = lb_step_with(kan_batch_forward)
-_lb_step_screen = lb_step_with(kan_batch_forward_screen)
+_lb_step = lb_step_with(kan_batch_forward, kan_batch_backward_add)
+_lb_step_screen = lb_step_with(kan_batch_forward_screen, kan_batch_backward_add_screen)
 
 
 @step_kernel
