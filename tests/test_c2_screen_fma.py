@@ -127,11 +127,8 @@ def _contracted_exp(x, out):
 def test_the_contracted_screening_exp_keeps_its_2_ulp_bound():
     # SiLU's exp inside the contracted forward pass: Cody–Waite reduction and Horner steps as fused
     # multiply-adds round once where they rounded twice (screen_math's bound: 2 ulp of glibc's).
-    rng = np.random.default_rng(11)
-    x = np.concatenate([np.linspace(-40.0, 40.0, 400_001), rng.uniform(-708.0, 708.0, 100_000),
-                        np.array([0.0, -0.0, 1e-300, -1e-300, 708.0, -708.0])])
+    x = np.r_[np.linspace(-708.0, 708.0, 600_001), np.linspace(-1.0, 1.0, 100_001), 1e-300, -1e-300]
     got = np.empty_like(x)
     _contracted_exp(x, got)
-    ref = np.exp(x)
-    err = np.abs(got - ref) / np.spacing(ref)
+    err = np.abs(got - np.exp(x)) / np.spacing(np.exp(x))
     assert err.max() <= 2.0, (x[np.argmax(err)], err.max())
