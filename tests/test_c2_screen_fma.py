@@ -85,7 +85,7 @@ def _asm(dispatcher) -> str:
     caller = kan_batch.kan_batch_lb_step_screen if "screen" in dispatcher.__name__ else kan_batch.kan_batch_lb_step
     if not dispatcher.signatures:               # loaded from the cache: type the caller afresh
         njit(error_model="numpy")(caller.py_func).compile(caller.signatures[0])
-    options = {k: v for k, v in dispatcher.targetoptions.items() if k != "cache"}
+    options = {k: v for k, v in dispatcher.targetoptions.items() if k not in ("cache", "nopython")}
     fresh = njit(**options)(dispatcher.py_func)
     sig = dispatcher.signatures[0]
     fresh.compile(sig)
