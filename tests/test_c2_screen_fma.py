@@ -121,12 +121,13 @@ def test_the_screening_forward_pass_divides_only_in_silu():
 @njit(error_model="numpy", fastmath={"contract"})
 def _contracted_exp(x, out):
     for i in range(x.shape[0]):
-        out[i] = sm.exp(x[i])           # inlined: contracted as in kan_batch_forward_screen
+        out[i] = sm.exp(x[i])           # as kan_batch_forward_screen calls it
 
 
 def test_the_contracted_screening_exp_keeps_its_2_ulp_bound():
-    # SiLU's exp inside the contracted forward pass: Cody–Waite reduction and Horner steps as fused
-    # multiply-adds round once where they rounded twice (screen_math's bound: 2 ulp of glibc's).
+    # SiLU's exp called from a contracted kernel: screen_math.exp is compiled on its own (not contracted)
+    # and inlined by LLVM, so its bound (2 ulp of glibc's) holds there; were it contracted (numba-IR
+    # inlining), its Horner steps would round once where they round twice, within the same bound.
     x = np.r_[np.linspace(-708.0, 708.0, 600_001), np.linspace(-1.0, 1.0, 100_001), 1e-300, -1e-300]
     got = np.empty_like(x)
     _contracted_exp(x, got)
