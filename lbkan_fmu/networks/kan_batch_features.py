@@ -77,7 +77,7 @@ def cubic_span_screen(x, lo, hh, Mf, Ef):
 
 @inline_kernel
 def cubic_interior_screen(s, ih):
-    """:func:`~lbkan_fmu.networks.bspline.cubic_interior`'s polynomials in Horner form times ``1/6``
+    """:func:`~lbkan_fmu.networks.bspline.cubic_interior`'s polynomials in Horner form times one sixth
     (no division; each value within a few ulp of it, for the screening instance)."""
     r_ = 1.0 - s
     s2 = s * s
