@@ -17,8 +17,8 @@ activation — which made a screening loop cost about twice the compile time for
 the same machine code (the LSTM's exact and screening blocks, cold: 693 s of
 CPU against 328 s, loaded machine, 2026-12-24; ``rm -rf $C; time env
 LBKAN_FMU_CACHE_DIR=$C python benchmarks/bench_search_block.py --screen lblstm
---candidates 8 --horizon 1 --reps 1``).  No ``fastmath``: every operation is IEEE, the order is the source's,
-so the result does not depend on the vector width and the bounds below hold.
+--candidates 8 --horizon 1 --reps 1``).  No ``fastmath``: every operation is
+IEEE, the order is the source's, so the result does not depend on the vector width and the bounds below hold.
 
 They are *not* glibc's numbers: each is within the stated ulp bound of it,
 and a search scored with them (*screening*) is re-decided by the exact loop
@@ -68,6 +68,7 @@ Derivations.
 from __future__ import annotations
 
 import math
+
 import numpy as np
 from llvmlite import ir
 from numba.core import types

@@ -136,8 +136,8 @@ def file_into(t, ref, xd, xd_dot):
 
 @inline_kernel
 def sinusoid_into(t, ref, xd, xd_dot):
-    """``xd = offset + a sin(b t + c)`` and ``ẋd = a b cos(b t + c)`` of ``ref`` (:class:`cosim.loop.reference.SinusoidParams` or a
-    :class:`ReferenceParams`)."""
+    """``xd = offset + a sin(b t + c)`` and ``ẋd = a b cos(b t + c)`` of ``ref``
+    (:class:`cosim.loop.reference.SinusoidParams` or a :class:`ReferenceParams`)."""
     sn = cs = arg = np.nan
     for i in range(xd.shape[0]):
         a = ref.b[i] * t + ref.c[i]
