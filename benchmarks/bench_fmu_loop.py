@@ -48,7 +48,7 @@ from cosim.loop.fmu_fast import try_fmu_compiled
 from cosim.loop.master import simulate
 from cosim.loop.observers import Recorder
 from cosim.loop.recording import RecordingPlan
-from cosim.loop.reference import sinusoid_into
+from cosim.loop.signals import sinusoid_into
 from cosim.run.build import setup
 from fmus import build_all
 from lbkan_fmu.jit import kernel
