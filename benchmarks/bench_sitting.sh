@@ -5,7 +5,8 @@
 # so that the page can state each figure once with the calibration beside it.
 #   1. bench_alternate.sh OLD: bench_startup.py and bench_fmu_loop.py of both trees, three rounds,
 #      then bench_trees.py (pinned pairs of the fused and generic steps);
-#   2. bench_step.py: the fused Lb-KAN step and a warm `lbkan-fmu run`;
+#   2. bench_startup.py --floor and --modules: numba's floor, what a run imports;
+#      bench_step.py: the fused Lb-KAN step and a warm `lbkan-fmu run`;
 #   3. bench_init_search.py --screen 3: the three networks' searches, exact and screened, in pairs;
 #   4. bench_reproduce.py --old OLD --pairs 1 --exact 1: `reproduce` of both trees, Table I compared;
 #   5. bench_fmu_search.py: the search on the paper-plant FMU against the built-in plant.
@@ -22,6 +23,9 @@ step() { echo; echo "=== $*"; stamp; }
 cd "$here"
 step "bench_alternate.sh $old"
 PYTHONPATH= bash benchmarks/bench_alternate.sh "$old"
+step "bench_startup.py --floor --reps 5 (what any run whose loop is numba's pays) and --modules --reps 3"
+$py benchmarks/bench_startup.py --floor --reps 5
+$py benchmarks/bench_startup.py --modules --reps 3
 step "bench_step.py --reps 5"
 $py benchmarks/bench_step.py --reps 5
 step "bench_init_search.py --kinds lbkan,lbdnn,lblstm --screen 3 --seeds 1000000 --workers 2"
