@@ -37,7 +37,7 @@ class ModelExchange:
     ctypes arrays with numpy views; the stage arithmetic is :func:`plants.rk4.rk4_python`'s, in place.
     """
 
-    def __init__(self, plant: FMUPlant, b, t0: float):
+    def __init__(self, plant, b, t0: float):     # plant: the FMUPlant it advances (plant.py imports this module)
         spec = plant.spec
         self.plant, self.ops = plant, b.me_ops()
         self.names = {op: b.name(op) for op in fmi.MEOps._fields}
