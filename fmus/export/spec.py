@@ -48,16 +48,22 @@ NETWORK_SOURCES = {k.kernel: k.c_source for k in registry.KINDS if k.exportable}
 NETWORK_NAMES = {k.kernel: k.name for k in registry.KINDS if k.exportable}
 #: Group ``g`` starts at ``VR_BASE * g`` unless the group before reaches it (:meth:`ExportSpec.vr_starts`).
 VR_BASE = 100000
-#: The variable groups of ``controller.h`` (``G_TIME`` … ``G_STATE_OFFSET``).
-N_GROUPS = 24
+#: The variable groups, in the order of their value references: a variable's group is its name's
+#: index here, and the C side's ``G_<NAME>`` enum (``model_config.h``) is generated from this tuple.
+GROUPS = ("time", "x", "xd", "xd_dot", "u", "phi_hat", "theta_norm", "k_e", "k_s", "gamma", "theta_bar",
+          "adapt", "u_min", "u_max", "input_scale", "input_offset", "theta0", "theta", "v", "clipped",
+          "freeze_saturated", "input_matrix_inverse", "state_scale", "state_offset")
+N_GROUPS = len(GROUPS)
 
 
 @dataclass(frozen=True)
 class Variable:
-    """One controller variable: ``size`` is 1 (scalar) or n (array); ``start`` per element."""
+    """One controller variable: ``size`` is 1 (scalar) or n (array); ``start`` per element.
+
+    ``name`` is one of :data:`GROUPS`; its index there is the variable's ``group``.
+    """
 
     name: str
-    group: int
     causality: str
     variability: str
     description: str
@@ -65,6 +71,10 @@ class Variable:
     start: tuple = ()
     boolean: bool = False
     cols: int = 0           # a matrix (row-major): FMI 2.0 names its scalars name[r,c]
+
+    @property
+    def group(self) -> int:
+        return GROUPS.index(self.name)
 
 
 @dataclass(frozen=True)
@@ -157,53 +167,52 @@ class ExportSpec:
     def variables(self) -> list[Variable]:
         """All variables in modelDescription order."""
         n, g = self.n, self.gains
-        vec = lambda name, grp, caus, var, text, start=(0.0,): Variable(name, grp, caus, var, text, n, start * n)
-        tun = lambda name, grp, text, start, **kw: Variable(name, grp, "parameter", "tunable", text, 1, (start,),
-                                                            **kw)
+        vec = lambda name, caus, var, text, start=(0.0,): Variable(name, caus, var, text, n, start * n)
+        tun = lambda name, text, start, **kw: Variable(name, "parameter", "tunable", text, 1, (start,), **kw)
         out = [] if self.fmi_major == 2 else [
-            Variable("time", 0, "independent", "continuous", "simulation time")]
+            Variable("time", "independent", "continuous", "simulation time")]
         p = self.actuation.params
         tup = lambda a: tuple(float(v) for v in a)
         out += [
-            vec("x", 1, "input", "continuous", "measured state, in the plant's units (mapped by state_scale, "
+            vec("x", "input", "continuous", "measured state, in the plant's units (mapped by state_scale, "
                 "state_offset)"),
-            vec("xd", 2, "input", "continuous", "desired state at the current communication point"),
-            vec("xd_dot", 3, "input", "continuous", "derivative of the desired state"),
-            vec("u", 4, "output", "continuous", "the input to apply: the law's v through the input map, clipped "
+            vec("xd", "input", "continuous", "desired state at the current communication point"),
+            vec("xd_dot", "input", "continuous", "derivative of the desired state"),
+            vec("u", "output", "continuous", "the input to apply: the law's v through the input map, clipped "
                 "to [u_min, u_max]", ()),
-            vec("phi_hat", 5, "output", "continuous", "the network's estimate of the drift f(x)", ()),
-            Variable("theta_norm", 6, "output", "discrete", "norm of the parameter vector theta"),
-            tun("k_e", 7, "feedback gain", g.k_e),
-            tun("k_s", 8, "sliding gain", g.k_s),
-            tun("gamma", 9, "adaptation gain (Gamma = gamma I)", g.gamma),
-            tun("theta_bar", 10, "radius of the projection ball", g.theta_bar),
-            tun("adapt", 11, "true: theta adapts at every doStep; false: theta frozen", True, boolean=True),
-            Variable("u_min", 12, "parameter", "tunable", "lower actuator limit", n, tup(p.lo)),
-            Variable("u_max", 13, "parameter", "tunable", "upper actuator limit", n, tup(p.hi)),
+            vec("phi_hat", "output", "continuous", "the network's estimate of the drift f(x)", ()),
+            Variable("theta_norm", "output", "discrete", "norm of the parameter vector theta"),
+            tun("k_e", "feedback gain", g.k_e),
+            tun("k_s", "sliding gain", g.k_s),
+            tun("gamma", "adaptation gain (Gamma = gamma I)", g.gamma),
+            tun("theta_bar", "radius of the projection ball", g.theta_bar),
+            tun("adapt", "true: theta adapts at every doStep; false: theta frozen", True, boolean=True),
+            Variable("u_min", "parameter", "tunable", "lower actuator limit", n, tup(p.lo)),
+            Variable("u_max", "parameter", "tunable", "upper actuator limit", n, tup(p.hi)),
         ]
         if not self.full_map:
-            out.append(Variable("input_scale", 14, "parameter", "tunable", "input map u = input_scale*v + "
+            out.append(Variable("input_scale", "parameter", "tunable", "input map u = input_scale*v + "
                                 "input_offset (1/B_ii)", n, tup(p.scale)))
         out += [
-            Variable("input_offset", 15, "parameter", "tunable", "offset of the input map", n, tup(p.offset)),
-            Variable("theta0", 16, "parameter", "fixed", "initial parameter vector theta(0)",
+            Variable("input_offset", "parameter", "tunable", "offset of the input map", n, tup(p.offset)),
+            Variable("theta0", "parameter", "fixed", "initial parameter vector theta(0)",
                      self.network.num_params, tup(self.theta0)),
-            Variable("theta", 17, "local", "discrete", "current parameter vector theta (adapted by doStep)",
+            Variable("theta", "local", "discrete", "current parameter vector theta (adapted by doStep)",
                      self.network.num_params),
-            vec("v", 18, "output", "continuous", "the law's v = -phi_hat - k_e e - k_s sgn(e) + xd_dot", ()),
-            vec("clipped", 19, "output", "continuous", "1 where the limits cut u (it lay strictly outside), else 0",
+            vec("v", "output", "continuous", "the law's v = -phi_hat - k_e e - k_s sgn(e) + xd_dot", ()),
+            vec("clipped", "output", "continuous", "1 where the limits cut u (it lay strictly outside), else 0",
                 ()),
-            tun("freeze_saturated", 20, "true (adapt_saturated = freeze): clipped channels are left out of the "
+            tun("freeze_saturated", "true (adapt_saturated = freeze): clipped channels are left out of the "
                 "update (a full input matrix: no update while any is clipped); false: continue", p.freeze,
                 boolean=True),
         ]
         if self.full_map:
-            out.append(Variable("input_matrix_inverse", 21, "parameter", "fixed", "B^-1 of u = B^-1 v + "
+            out.append(Variable("input_matrix_inverse", "parameter", "fixed", "B^-1 of u = B^-1 v + "
                                 "input_offset (row-major)", n * n, tup(p.binv.ravel()), cols=n))
         out += [
-            Variable("state_scale", 22, "parameter", "tunable", "state map x = state_scale*x_in + state_offset",
+            Variable("state_scale", "parameter", "tunable", "state map x = state_scale*x_in + state_offset",
                      n, self.state_scale),
-            Variable("state_offset", 23, "parameter", "tunable", "see state_scale", n, self.state_offset),
+            Variable("state_offset", "parameter", "tunable", "see state_scale", n, self.state_offset),
         ]
         return out
 

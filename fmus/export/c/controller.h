@@ -12,16 +12,8 @@
 #include "../common/fmu_types.h"
 #include "../common/model_config.h"
 
-/* Variable groups: value reference = the group's start VR_STARTS[group] (+ i for
- * element i = 1 ... of an array in FMI 2.0, whose scalars are named x[1] ... x[n]);
- * fmus/export/spec.py vr_starts allocates them without overlap (VR_BASE * group
- * unless the previous group reaches further). */
-enum {
-    G_TIME = 0, G_X, G_XD, G_XD_DOT, G_U, G_PHI_HAT, G_THETA_NORM,
-    G_K_E, G_K_S, G_GAMMA, G_THETA_BAR, G_ADAPT, G_U_MIN, G_U_MAX, G_INPUT_SCALE, G_INPUT_OFFSET,
-    G_THETA0, G_THETA, G_V, G_CLIPPED, G_FREEZE, G_BINV, G_STATE_SCALE, G_STATE_OFFSET,
-    N_GROUPS
-};
+/* The variable groups G_TIME ... G_STATE_OFFSET and N_GROUPS: model_config.h (generated from
+ * fmus/export/spec.py GROUPS). */
 
 /* The input map's kind (model_config.h MAP_MODE; lbkan_fmu/actuation.py MAP_*). */
 #define MAP_NONE 0

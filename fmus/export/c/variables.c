@@ -1,6 +1,6 @@
 /*
  * The exported controller's variables (fmu_core.h's get/set side): the
- * groups of controller.h, their value references (VR_STARTS of
+ * groups of model_config.h, their value references (VR_STARTS of
  * model_config.h, allocated by fmus/export/spec.py vr_starts), the modes in
  * which each may be set.  The law is controller.c; the model-exchange stubs of
  * a co-simulation-only FMU are cs_stubs.c.
