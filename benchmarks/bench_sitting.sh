@@ -9,7 +9,8 @@
 #      bench_step.py: the fused Lb-KAN step and a warm `lbkan-fmu run`;
 #   3. bench_init_search.py --screen 3: the three networks' searches, exact and screened, in pairs;
 #   4. bench_reproduce.py --old OLD --pairs 1 --exact 1: `reproduce` of both trees, Table I compared;
-#   5. bench_fmu_search.py: the search on the paper-plant FMU against the built-in plant.
+#   5. bench_sweep.py --plan: planning a 10^6-point sweep;
+#   6. bench_fmu_search.py: the search on the paper-plant FMU against the built-in plant.
 # Instruction counts (callgrind: bench_rivals.py, bench_trees.py --callgrind 1) do not depend on the
 # machine's load and are not part of a sitting.  pykan's figure needs pykan and torch installed.
 # Usage: [PYTHON=python] benchmarks/bench_sitting.sh OLD_TREE > sitting.log 2>&1   (~30 min, 2 cores, nothing else running)
@@ -32,6 +33,8 @@ step "bench_init_search.py --kinds lbkan,lbdnn,lblstm --screen 3 --seeds 1000000
 $py benchmarks/bench_init_search.py --kinds lbkan,lbdnn,lblstm --screen 3 --seeds 1000000 --workers 2
 step "bench_reproduce.py --old $old --pairs 1 --exact 1"
 $py benchmarks/bench_reproduce.py --old "$old" --pairs 1 --exact 1
+step "bench_sweep.py --plan 1000000"
+$py benchmarks/bench_sweep.py --plan 1000000
 step "bench_fmu_search.py --workers 2 --candidates 1000"
 $py benchmarks/bench_fmu_search.py --workers 2 --candidates 1000
 stamp
