@@ -10,6 +10,7 @@ within a few ulp of the exact ones, the screening kernels' machine code has pack
 exact kernels' none, and the screening spline rows have no packed division left.
 """
 
+import functools
 import re
 
 import numpy as np
@@ -77,6 +78,7 @@ def test_the_screening_span_is_the_exact_one_but_within_an_ulp_of_a_knot():
     assert np.isnan(x[-1]) and out[-1, 2] == 0.0 and out[-1, 5] == 0.0      # NaN: not interior
 
 
+@functools.cache                # two tests read the forward passes' code: one compile each (~15 s)
 def _asm(dispatcher) -> str:
     """Machine code of ``dispatcher``'s first signature, compiled afresh with its own options (numba does
     not show the code of what it loaded from its cache)."""
