@@ -35,14 +35,19 @@ from plants.fmu.step_kernels import (R_CALL, R_NWARN, STOP_STATUS, checked, meas
 
 #: Call numbers per component in the reports (``plants.fmu.compiled.C_*`` are below it).
 CALLS = 8
+#: The fewest places of a plan's component tuples: numba types a tuple with its length, so a
+#: system's loop would compile once per component count (about 90 s each); the tuples are
+#: padded to a power of two, at least this, and one compile serves every system up to it.
+MIN_PLACES = 4
 
 
 class SystemKernelPlan(NamedTuple):
     """A system of m co-simulation components as :func:`system_step` drives it.
 
-    ``parts`` (m,) the components' :class:`~plants.fmu.compiled.FMUKernelPlan` in stepping order
-    (their ``y`` role: the states read), ``reads`` (m,) the same with ``y`` reading the extra
-    outputs (``y_nvr = 0``: none); ``jacobi`` (0/1); ``store``, ``old`` (n_slots,) the value store
+    ``m`` the number of components; ``parts`` (M,) the components' :class:`~plants.fmu.compiled.FMUKernelPlan`
+    in stepping order (their ``y`` role: the states read), ``reads`` (M,) the same with ``y`` reading the
+    extra outputs (``y_nvr = 0``: none), both padded past ``m`` with the last component's plan up to
+    M = :func:`places` (m) (never stepped); ``jacobi`` (0/1); ``store``, ``old`` (n_slots,) the value store
     (the plant's own array) and its copy at the start of a Jacobi step.  Per component ``j``, rows
     ``in_off[j] … in_off[j+1] − 1`` of its inputs: ``in_u`` the controller's input feeding it (−1:
     the store), ``in_slot``, ``in_fac``, ``in_ofs`` its connection, ``plain[j]`` (1: every factor 1
@@ -51,6 +56,7 @@ class SystemKernelPlan(NamedTuple):
     (n,) the slots of the controller's states, ``has_f`` and ``f_idx`` (n,) those of the drift.
     """
 
+    m: int
     parts: tuple
     reads: tuple
     jacobi: int
@@ -81,6 +87,15 @@ def _csr(rows, dtype):
     return off, np.array([v for r in rows for v in r], dtype=dtype)
 
 
+def places(m: int) -> int:
+    """The length of a system plan's component tuples for ``m`` components: a power of two ≥ ``MIN_PLACES``."""
+    return max(MIN_PLACES, 1 << (m - 1).bit_length())
+
+
+def _padded(plans: list) -> tuple:
+    return tuple(plans) + (plans[-1],) * (places(len(plans)) - len(plans))
+
+
 def system_plan(cfs, reads, gathers, slots, store, old, jacobi, x_idx, f_idx) -> CompiledFMU:
     """The :class:`SystemKernelPlan` of running components, in :class:`~plants.fmu.compiled.CompiledFMU`'s shape.
 
@@ -103,8 +118,8 @@ def system_plan(cfs, reads, gathers, slots, store, old, jacobi, x_idx, f_idx) ->
     col = lambda i, dt: np.array([r[i] for r in flat], dt)
     st_off, st_slot = _csr([list(st) for st, _ in slots], np.int64)
     ex_off, ex_slot = _csr([list(ex) for _, ex in slots], np.int64)
-    plan = SystemKernelPlan(tuple(cf.plan for cf in cfs), tuple(r.plan for r in reads), int(jacobi), store, old,
-                            np.array([int(g.plain) for g in gathers], np.int64), in_off, col(0, np.int64),
+    plan = SystemKernelPlan(len(cfs), _padded([cf.plan for cf in cfs]), _padded([r.plan for r in reads]), int(jacobi),
+                            store, old, np.array([int(g.plain) for g in gathers], np.int64), in_off, col(0, np.int64),
                             col(1, np.int64), col(2, np.float64), col(3, np.float64), np.zeros(len(flat)),
                             st_off, st_slot, np.zeros(len(st_slot)), ex_off, ex_slot, np.zeros(len(ex_slot)),
                             np.asarray(x_idx, np.int64), int(len(f_idx) > 0), np.asarray(f_idx, np.int64))
@@ -166,7 +181,7 @@ def system_step(sp, t, h, u, y, warn, irep, frep):
         for i in range(store.shape[0]):
             sp.old[i] = store[i]
         src = sp.old
-    for j in range(len(sp.parts)):
+    for j in range(sp.m):
         n0 = irep[R_NWARN]
         s = _part_step(sp, j, sp.parts[j], sp.reads[j], src, t, h, u, warn, irep, frep)
         _tag(irep, warn, n0, j)
