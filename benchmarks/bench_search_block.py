@@ -66,7 +66,7 @@ def block_call(candidates: int, horizon: float):
     the steps of the horizon."""
     try:
         from cosim.config import scenario as sc
-        from cosim.loop.search_lanes import kan_block_costs
+        from cosim.loop.search_lanes import block_costs, kan_block_costs
         from cosim.studies.init_search import draw_candidates, search_problem
     except ImportError:                         # the layout before the restructuring (d0b7940)
         from cosim import scenario as sc
@@ -81,12 +81,12 @@ def block_call(candidates: int, horizon: float):
                 draw_candidates(scen, "lbkan", candidates, SEED), kan_block_costs, p["n_steps"])
     scen = sc.Scenario()
     kind, screened = os.environ.get("BENCH_SCREEN", "lbkan:0").split(":")     # --callgrind 1 --screen KIND
-    costs = kan_block_costs
+    costs, block = kan_block_costs, block_costs
     if screened == "1":
-        from cosim.loop.screen_lanes import screen_costs_of_block as costs
+        from cosim.loop.screen_lanes import screen_block_costs as block, screen_costs_of_block as costs
     loop = search_problem(scen, kind, horizon, SEED)
     return ((lambda thT: costs(thT, loop)), (lambda thT: costs(thT, loop._replace(n_steps=10))),
-            draw_candidates(scen, kind, candidates, SEED), kan_block_costs, loop.n_steps)
+            draw_candidates(scen, kind, candidates, SEED), block, loop.n_steps)
 
 
 def child(candidates: int, horizon: float, mode: str) -> None:
