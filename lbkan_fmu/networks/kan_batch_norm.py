@@ -252,7 +252,6 @@ def kan_batch_finish_screen(thT, theta_bar, hg, vec, cols):
     """
     C, p = thT.shape[1], thT.shape[0]
     bar2 = theta_bar * theta_bar
-    near = bar2 * (1.0 - NEAR)
     tg, n2, err, g2, flag = vec[V_TG], vec[V_N2], vec[V_ERR], vec[V_G2], vec[V_NEAR]
     lanes, fac, sc = vec[V_T1], vec[V_T2], vec[V_DD]
     rel = _rel_rounding(p)
