@@ -67,8 +67,7 @@ from lbkan_fmu.jit import disjoint_step_kernel, inline_kernel, kernel, screen_st
 from lbkan_fmu.law import GAMMA, THETA_BAR
 from lbkan_fmu.networks.kan_batch_features import node_features as _node_features, node_features_screen
 from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_T1, V_T2, V_TG, batch_law, batch_norm_finish,
-                                               block_records, kan_batch_finish, kan_batch_finish_screen,
-                                               kan_batch_gather_near)
+                                               block_records, kan_batch_finish, kan_batch_gather_near)
 
 #: Index of ``vec`` in :class:`KanBlock` (the loops read it beside the step).
 KB_VEC = 7
@@ -317,25 +316,10 @@ def kan_batch_backward_add_screen(alpha, e, thT, ip, X, dX, span, dlt, vec):
     _backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec)
 
 
-@inline_kernel
-def _finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols):
-    """The exact loop's end of a step: the lanes near the ball redone by ``lb_step``'s kernels
-    (:func:`~lbkan_fmu.networks.kan_batch_norm.kan_batch_finish`), then the norm estimates."""
-    kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols)
-    batch_norm_finish(thT, theta_bar, hg, vec, cols)
-
-
-@inline_kernel
-def _finish_screen(thT, ip, X, span, dlt, theta_bar, hg, vec, cols):
-    """The screening loop's: :func:`~lbkan_fmu.networks.kan_batch_norm.kan_batch_finish_screen`, one pass."""
-    kan_batch_finish_screen(thT, theta_bar, hg, vec, cols)
-
-
-def lb_step_with(forward, backward, finish):
-    """The body of :func:`kan_batch_lb_step` with the forward pass ``forward``, the back-propagation
-    ``backward`` (kernels of :func:`kan_batch_forward`'s and :func:`kan_batch_backward_add`'s signatures)
-    and the end of the step near the ball ``finish`` (:func:`_finish`'s signature), inlined where it is
-    called."""
+def lb_step_with(forward, backward):
+    """The body of :func:`kan_batch_lb_step` with the forward pass ``forward`` and the back-propagation
+    ``backward`` (kernels of :func:`kan_batch_forward`'s and :func:`kan_batch_backward_add`'s signatures),
+    inlined where it is called."""
 
     @inline_kernel
     def lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
@@ -346,13 +330,14 @@ def lb_step_with(forward, backward, finish):
         hg = h * gains[GAMMA]
         kan_batch_gather_near(thT, theta_bar, vec, cols)
         backward(hg, e, thT, ip, X, dX, span, dlt, vec)
-        finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols)
+        kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols)
+        batch_norm_finish(thT, theta_bar, hg, vec, cols)
 
     return lb_step
 
 
-_lb_step = lb_step_with(kan_batch_forward, kan_batch_backward_add, _finish)
-_lb_step_screen = lb_step_with(kan_batch_forward_screen, kan_batch_backward_add_screen, _finish_screen)
+_lb_step = lb_step_with(kan_batch_forward, kan_batch_backward_add)
+_lb_step_screen = lb_step_with(kan_batch_forward_screen, kan_batch_backward_add_screen)
 
 
 @step_kernel
@@ -382,6 +367,5 @@ def kan_batch_lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
 
 @step_kernel
 def kan_batch_lb_step_screen(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
-    """:func:`kan_batch_lb_step` with :func:`kan_batch_forward_screen`, :func:`kan_batch_backward_add_screen`
-    and :func:`~lbkan_fmu.networks.kan_batch_norm.kan_batch_finish_screen` (the search's screening loop)."""
+    """:func:`kan_batch_lb_step` with :func:`kan_batch_forward_screen` (the search's screening loop)."""
     _lb_step_screen(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi)

@@ -30,8 +30,8 @@ from collections import namedtuple
 
 import numpy as np
 
-from lbkan_fmu.jit import inline_kernel, screen_step_kernel, step_kernel
-from lbkan_fmu.law import K_E, K_S, TINY, dot, projection_coefficient, rescale_to_ball, scale
+from lbkan_fmu.jit import inline_kernel, step_kernel
+from lbkan_fmu.law import K_E, K_S, dot, projection_coefficient, rescale_to_ball, scale
 
 #: Safety band: a candidate whose ``‖θ̂‖²`` may be above ``θ̄²(1 − NEAR)`` gets
 #: the exact reduction.  It covers the difference between the exact sum and
@@ -226,60 +226,3 @@ def batch_norm_finish(thT, theta_bar, hg, vec, cols):
         for q in range(n_copy):
             c = int(lanes[q])
             thT[r, c] = cols[c, r]
-
-
-@screen_step_kernel
-def kan_batch_finish_screen(thT, theta_bar, hg, vec, cols):
-    """The screening instance of :func:`kan_batch_finish` and :func:`batch_norm_finish` together (the KAN's).
-
-    The same update, ``θ̂ ← min(1, θ̄/‖θ̂'‖) θ̂'`` with ``θ̂' = (1 − hγc) θ̂ + hγ Φ̂'ᵀe`` and
-    ``c`` the projection coefficient, in one pass over the lanes that need it instead of the
-    exact kernels' seven over ``p`` (copy, ``dot``, ``scale``, the sparse add, ``rescale_to_ball``'s
-    two, ``dot``) and the copy-back: on entry ``thT`` holds ``θ̂ + hγ Φ̂'ᵀe`` (the fused pass) and
-    ``cols[c]`` the ``θ̂`` of a lane flagged by :func:`kan_batch_gather_near`, so ``θ̂' = thT − hγc·cols``;
-    ``c`` is taken from ``vec[V_N2]`` (the lane's re-summed ``‖θ̂‖²`` of the step before, or its
-    estimate) in place of ``dot(θ̂, θ̂)``, and ``‖θ̂'‖²`` in closed form,
-    ``(1 − hγc)²‖θ̂‖² + 2(1 − hγc) hγ θ̂ᵀg + (hγ)²‖g‖²``, in place of its sum.  A lane that changes
-    (``c ≠ 0`` or ``‖θ̂'‖ > θ̄``) gets ``(thT − hγc·cols)·s``, ``s = min(1, θ̄/‖θ̂'‖)``, entries below
-    :data:`~lbkan_fmu.law.TINY` flushed as :func:`~lbkan_fmu.law.scale` does, and its ``‖θ̂‖²``
-    re-summed in the same pass; the others advance their estimates as in :func:`batch_norm_finish`.
-
-    Not the exact loop's rounding: the projection's and the rescale's switches read an estimate
-    within its error bound (``vec[V_ERR]``, about ``p·2⁻⁵³`` relatively) of the exact sums, so on the
-    ball a lane may take the other side of a switch, which changes ``θ̂`` at ``O((hγ)²)`` — as a
-    different rounding of the sums would.  Lanes are listed in ``vec[V_T1]``, their factors in
-    ``vec[V_T2]``, ``vec[V_DD]`` (the back-propagation's scratch, free here).
-    """
-    C, p = thT.shape[1], thT.shape[0]
-    bar2 = theta_bar * theta_bar
-    tg, n2, err, g2, flag = vec[V_TG], vec[V_N2], vec[V_ERR], vec[V_G2], vec[V_NEAR]
-    lanes, fac, sc = vec[V_T1], vec[V_T2], vec[V_DD]
-    rel = _rel_rounding(p)
-    n = 0
-    for c in range(C):
-        f = hg * projection_coefficient(n2[c], tg[c], theta_bar) if flag[c] != 0.0 else 0.0
-        flag[c] = 0.0
-        a = 1.0 - f
-        m2 = a * a * n2[c] + 2.0 * a * hg * tg[c] + hg * hg * g2[c]
-        if f == 0.0 and not m2 > bar2:      # unchanged (a NaN lane too, left NaN as the exact kernels leave it)
-            scale_ = np.sqrt(n2[c]) + hg * np.sqrt(g2[c])       # bounds every term of the sum
-            n2[c] = m2
-            err[c] = err[c] + rel * scale_ * scale_
-            continue
-        fac[c] = f
-        sc[c] = theta_bar / np.sqrt(m2) if m2 > bar2 else 1.0
-        n2[c] = 0.0
-        lanes[n] = c
-        n += 1
-    if n == 0:
-        return
-    for r in range(p):                  # row by row for all of them: each row of thT is touched once
-        for q in range(n):
-            c = int(lanes[q])
-            v = (thT[r, c] - fac[c] * cols[c, r] if fac[c] != 0.0 else thT[r, c]) * sc[c]
-            v = v if abs(v) >= TINY else 0.0
-            thT[r, c] = v
-            n2[c] += v * v
-    for q in range(n):
-        c = int(lanes[q])
-        err[c] = rel * n2[c]
