@@ -34,7 +34,9 @@ prints the sum of its J, so that trees can be held to the same doubles:
   library can list its functions), each sample in compiled code given to
   the numba function whose entry address precedes it, those in the C math
   library to its symbol; shares of the samples in the two (the
-  interpreter's, the compiler's and the kernel's are left out).
+  interpreter's, the compiler's and the kernel's are left out).  With the environment's
+  ``BENCH_SCREEN=KIND:0`` (``KIND:1``) the same for that network's exact (screening) block, as
+  ``--callgrind 1`` counts it.
 
 Another tree (a ``git worktree`` of an older commit, down to d0b7940, whose
 search had other module names): run this file from there,
