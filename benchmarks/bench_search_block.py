@@ -139,8 +139,6 @@ def child(candidates: int, horizon: float, mode: str) -> None:
 
 def whole_search(block: int, horizon: float, n: int, reps: int) -> None:
     """``--all n``: the search's ``n`` candidates in blocks of ``block`` on one thread; prints ``J_sum``, ``us``, ``min``."""
-    import numpy as np
-
     from cosim.config import scenario as sc
     from cosim.studies.init_search import draw_candidates, evaluate, search_problem
 
