@@ -34,7 +34,9 @@ prints the sum of its J, so that trees can be held to the same doubles:
   library can list its functions), each sample in compiled code given to
   the numba function whose entry address precedes it, those in the C math
   library to its symbol; shares of the samples in the two (the
-  interpreter's, the compiler's and the kernel's are left out).
+  interpreter's, the compiler's and the kernel's are left out).  With the environment's
+  ``BENCH_SCREEN=KIND:0`` (``KIND:1``) the same for that network's exact (screening) block, as
+  ``--callgrind 1`` counts it.
 
 Another tree (a ``git worktree`` of an older commit, down to d0b7940, whose
 search had other module names): run this file from there,
@@ -66,7 +68,7 @@ def block_call(candidates: int, horizon: float):
     the steps of the horizon."""
     try:
         from cosim.config import scenario as sc
-        from cosim.loop.search_lanes import kan_block_costs
+        from cosim.loop.search_lanes import block_costs, kan_block_costs
         from cosim.studies.init_search import draw_candidates, search_problem
     except ImportError:                         # the layout before the restructuring (d0b7940)
         from cosim import scenario as sc
@@ -81,12 +83,12 @@ def block_call(candidates: int, horizon: float):
                 draw_candidates(scen, "lbkan", candidates, SEED), kan_block_costs, p["n_steps"])
     scen = sc.Scenario()
     kind, screened = os.environ.get("BENCH_SCREEN", "lbkan:0").split(":")     # --callgrind 1 --screen KIND
-    costs = kan_block_costs
+    costs, block = kan_block_costs, block_costs
     if screened == "1":
-        from cosim.loop.screen_lanes import screen_costs_of_block as costs
+        from cosim.loop.screen_lanes import screen_block_costs as block, screen_costs_of_block as costs
     loop = search_problem(scen, kind, horizon, SEED)
     return ((lambda thT: costs(thT, loop)), (lambda thT: costs(thT, loop._replace(n_steps=10))),
-            draw_candidates(scen, kind, candidates, SEED), kan_block_costs, loop.n_steps)
+            draw_candidates(scen, kind, candidates, SEED), block, loop.n_steps)
 
 
 def child(candidates: int, horizon: float, mode: str) -> None:
@@ -137,8 +139,6 @@ def child(candidates: int, horizon: float, mode: str) -> None:
 
 def whole_search(block: int, horizon: float, n: int, reps: int) -> None:
     """``--all n``: the search's ``n`` candidates in blocks of ``block`` on one thread; prints ``J_sum``, ``us``, ``min``."""
-    import numpy as np
-
     from cosim.config import scenario as sc
     from cosim.studies.init_search import draw_candidates, evaluate, search_problem
 
