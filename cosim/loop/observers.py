@@ -85,7 +85,9 @@ class Recorder:
         self.t = np.zeros(rows)
         #: A second-order plant's α (n_q,): e is then q − qd and r = ė + α e is kept too; empty for order 1.
         self.alpha = np.asarray(plan.alpha, dtype=float)
-        nq = self.alpha.size or n
+        #: n_q of a second-order plant, 0 for order 1 (read every step: an int, not ``alpha.size``).
+        self.n_q = int(self.alpha.size)
+        nq = self.n_q or n
         self.x, self.xd = np.zeros((rows, n)), np.zeros((rows, n))
         self.e, self.f, self.phi_hat = (np.zeros((rows, nq)) for _ in range(3))
         self.r = np.zeros((rows if self.alpha.size else 0, nq))
@@ -129,7 +131,7 @@ class Recorder:
     def observe(self, k, t, x, xd, u, sample) -> None:
         if k - self.k_base >= self.chunk_steps:
             self.flush(k)
-        nq = self.alpha.size
+        nq = self.n_q
         if nq:      # second order: the position error, the filtered error, the lower half of the drift
             e = x[:nq] - xd[:nq]
             rf = (x[nq:] - xd[nq:]) + self.alpha * e

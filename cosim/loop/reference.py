@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 
 from cosim.loop.signals import (SINUSOID, ReferenceParams, reference_into, reference_params, signal_accel_into,
-                                signal_params)
+                                signal_params, sinusoid_into)
 from lbkan_fmu.jit import inline_kernel, kernel
 
 
@@ -69,6 +69,18 @@ def reference_at(t, ref, xd, xd_dot):
     reference_into(t, ref, xd, xd_dot)
 
 
+@kernel
+def sinusoid_at(t, a, b, c, offset, xd, xd_dot):
+    """:func:`cosim.loop.signals.sinusoid_into` for a Python caller (:class:`Sinusoid`, every step of the
+    generic loop): the compiled loops' kernel, so every loop gives the same doubles.
+
+    The arrays and the offset come as they are and the record is built inside: numba types a named
+    tuple of arrays several times slower than its fields, and seven numpy calls with ``out=`` (what
+    this replaced) cost about 4 µs a step (measured in docs/speed/index.md, *The house*).
+    """
+    sinusoid_into(t, SinusoidParams(a, b, c, offset), xd, xd_dot)
+
+
 @dataclass(frozen=True)
 class Sinusoid:
     """``xd_i(t) = offset + a_i sin(b_i t + c_i)``; ``a, b, c`` of shape ``(n,)``."""
@@ -79,21 +91,15 @@ class Sinusoid:
     offset: float = 0.0
 
     def __post_init__(self):
-        # Called every step of the generic loop: no temporaries (a b is the same product each call).
-        for name in ("_xd", "_xd_dot", "_arg"):
+        for name in ("a", "b", "c"):        # the kernel's types: float64, C order
+            object.__setattr__(self, name, np.ascontiguousarray(getattr(self, name), dtype=float))
+        object.__setattr__(self, "offset", float(self.offset))
+        for name in ("_xd", "_xd_dot"):
             object.__setattr__(self, name, np.empty(len(self.a)))
-        object.__setattr__(self, "_ab", self.a * self.b)
 
     def __call__(self, t: float):
-        arg, xd, xd_dot = self._arg, self._xd, self._xd_dot
-        np.multiply(self.b, t, out=arg)
-        np.add(arg, self.c, out=arg)
-        np.sin(arg, out=xd)
-        np.multiply(xd, self.a, out=xd)
-        np.add(xd, self.offset, out=xd)
-        np.cos(arg, out=xd_dot)
-        np.multiply(xd_dot, self._ab, out=xd_dot)
-        return xd, xd_dot
+        sinusoid_at(float(t), self.a, self.b, self.c, self.offset, self._xd, self._xd_dot)
+        return self._xd, self._xd_dot
 
     def params(self) -> SinusoidParams:
         return SinusoidParams(self.a, self.b, self.c, float(self.offset))
