@@ -73,7 +73,7 @@ def test_the_scan_finds_the_imports():
     fallback = [g for g in project_imports(ROOT / "benchmarks" / "bench_kernels.py") if len(g) == 2]
     assert fallback == [[[("lbkan_fmu.networks.kan_backprop", "kan_backward_add")],
                          [("lbkan_fmu.networks.kan_kernels", "kan_backward_add")]]]
-    assert not resolves("cosim.loop.reference", "sinusoid_into")     # where it was: the check can fail
+    assert not resolves("cosim.loop.signals", "sinusoid_at")          # not there (reference has it): the check can fail
 
 
 @pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.name)
