@@ -36,13 +36,18 @@ prints the sum of its J, so that trees can be held to the same doubles:
   library to its symbol; shares of the samples in the two (the
   interpreter's, the compiler's and the kernel's are left out).  With the environment's
   ``BENCH_SCREEN=KIND:0`` (``KIND:1``) the same for that network's exact (screening) block, as
-  ``--callgrind 1`` counts it.
+  ``--callgrind 1`` counts it;
+* with ``--perf 2`` the same samples by loop as well: the child copies out its compiled code, which
+  ``objdump`` disassembles, and each sample goes to the innermost loop around it (the smallest
+  range from a backward jump's target to the jump); the hottest loops with their share of the
+  samples in compiled code and their instruction mix (packed ``ymm`` against scalar ``sd``
+  arithmetic, loads, stores): whether the time is in the SIMD loops or in scalar code.
 
 Another tree (a ``git worktree`` of an older commit, down to d0b7940, whose
 search had other module names): run this file from there,
 ``cd /tmp/old && PYTHONPATH=/tmp/old python /path/to/benchmarks/bench_search_block.py --callgrind 1``.
 
-Usage: ``python benchmarks/bench_search_block.py [--candidates 32] [--horizon 30] [--reps 3] [--callgrind 0] [--perf 0]``
+Usage: ``python benchmarks/bench_search_block.py [--candidates 32] [--horizon 30] [--reps 3] [--callgrind 0] [--perf 0|1|2]``
 ``[--same 0] [--all 0] [--screen KIND]``
 """
 
@@ -103,9 +108,12 @@ def child(candidates: int, horizon: float, mode: str) -> None:
     if mode == "perf":
         lib = next(iter(block.overloads.values())).library
         names = [f.name for f in lib._final_module.functions if not f.is_declaration]
+        entries = {n: lib.get_pointer_to_function(n) for n in names}
         with open(os.environ["BENCH_ADDRESSES"], "w") as f:
-            json.dump({n: lib.get_pointer_to_function(n) for n in names}, f)
+            json.dump(entries, f)
         print(f"J_sum {float(run(np.ascontiguousarray(thetas.T)).sum())!r}")
+        if os.environ.get("BENCH_CODE"):        # --perf 2: the machine code too
+            dump_code(entries, os.environ["BENCH_CODE"])
         return
     if mode == "count":
         toggle = lambda on: subprocess.run(["callgrind_control", "-i", on, str(os.getpid())], check=True,
@@ -257,15 +265,19 @@ def _function_name(mangled: str) -> str:
 
 
 def profile(me: list[str], args) -> None:
-    """``--perf 1``: the shares of the block's samples by compiled function and C math function."""
+    """``--perf 1``: the shares of the block's samples by compiled function and C math function;
+    ``--perf 2`` also by loop (:func:`hot_loops`)."""
     with tempfile.TemporaryDirectory() as tmp:
         env = {**os.environ, "LBKAN_FMU_CACHE_DIR": f"{tmp}/cache", "BENCH_ADDRESSES": f"{tmp}/addresses.json"}
+        if args.perf == 2:
+            env["BENCH_CODE"] = f"{tmp}/code"
         subprocess.run(["perf", "record", "-q", "-e", "cpu-clock", "-F", "4000", "-o", f"{tmp}/perf.data",
                         *me, "perf"], check=True, env=env, stdout=subprocess.DEVNULL)
         samples = subprocess.run(["perf", "script", "-i", f"{tmp}/perf.data", "-F", "ip,sym,dso"], check=True,
                                  capture_output=True, text=True).stdout.splitlines()
         with open(f"{tmp}/addresses.json") as f:
             entries = sorted((a, _function_name(n)) for n, a in json.load(f).items() if a)
+        loops = hot_loops(samples, f"{tmp}/code") if args.perf == 2 else []
     starts = [a for a, _ in entries]
     count = collections.Counter()
     for line in samples:
@@ -282,6 +294,74 @@ def profile(me: list[str], args) -> None:
           f"the C math library")
     for name, n in count.most_common():
         print(f"  {100 * n / total:5.1f} %  {name}")
+    for line in loops:
+        print(line)
+
+
+def dump_code(entries: dict, folder: str) -> None:
+    """``folder/code.json``: each compiled function's entry and the file of its bytes up to the next
+    entry (the child of ``--perf 2``; read from the process's own memory, as loaded)."""
+    import ctypes
+
+    os.makedirs(folder, exist_ok=True)
+    ranked = sorted((a, n) for n, a in entries.items() if a)
+    rows = []
+    for i, (a, n) in enumerate(ranked):
+        size = min(ranked[i + 1][0] - a if i + 1 < len(ranked) else 65536, 1 << 20)
+        path = f"{folder}/f{i}.bin"
+        with open(path, "wb") as f:
+            f.write(ctypes.string_at(a, size))
+        rows.append((n, a, size, path))
+    with open(f"{folder}/code.json", "w") as f:
+        json.dump(rows, f)
+
+
+#: ``--perf 2``: how an instruction of a loop is counted in its mix (AT&T syntax, objdump's).
+_MIX = {"packed": re.compile(r"^v\w+pd\s.*%ymm"), "scalar": re.compile(r"^v(add|sub|mul|div|f\w*madd\w*)sd\s"),
+        "loads": re.compile(r"^v?mov\w*\s+[-\w]*\(.*,\s*%"), "stores": re.compile(r"^v?mov\w*\s+%\w+,\s*[-\w]*\(")}
+
+
+def hot_loops(samples: list[str], folder: str, top: int = 10) -> list[str]:
+    """The lines of ``--perf 2``: the ``top`` innermost loops of the compiled code by their samples.
+
+    A loop is the range from a backward jump's target to the jump; a sample goes to the smallest
+    range around it (the instruction itself where none is)."""
+    with open(f"{folder}/code.json") as f:
+        code = json.load(f)
+    starts = [a for _, a, _, _ in code]
+    hits = collections.Counter()
+    for line in samples:
+        if "perf-" in line:
+            ip = int(line.split()[0], 16)
+            i = bisect.bisect_right(starts, ip) - 1
+            if i >= 0 and ip < code[i][1] + code[i][2]:
+                hits[(i, ip - code[i][1])] += 1
+    total = sum(hits.values())
+    loops, shapes = collections.Counter(), {}
+    for i in sorted({i for i, _ in hits}):
+        name, _, _, path = code[i]
+        text = subprocess.run(["objdump", "-D", "-b", "binary", "-mi386:x86-64", "--no-show-raw-insn", path],
+                              capture_output=True, text=True, check=True).stdout
+        ins = [(int(m.group(1), 16), m.group(2).strip()) for m in re.finditer(r"^\s*([0-9a-f]+):\s+(.*)$", text, re.M)]
+        offsets = [o for o, _ in ins]
+        back = [(int(m.group(1), 16), o) for o, t in ins
+                if (m := re.match(r"j\w+\s+0x([0-9a-f]+)$", t)) and int(m.group(1), 16) <= o]
+        for (j, off), n in hits.items():
+            if j != i:
+                continue
+            inside = [(b - a, a, b) for a, b in back if a <= off <= b]
+            a, b = min(inside)[1:] if inside else (off, off)
+            loops[(i, a, b)] += n
+            if (i, a, b) not in shapes:
+                body = [t for _, t in ins[bisect.bisect_left(offsets, a):bisect.bisect_right(offsets, b)]]
+                shapes[(i, a, b)] = (_function_name(name), len(body),
+                                     {k: sum(bool(r.match(t)) for t in body) for k, r in _MIX.items()})
+    out = [f"the {top} hottest loops of the compiled code ({total} samples): share, function, offsets, size, mix"]
+    for key, n in loops.most_common(top):
+        fn, size, mix = shapes[key]
+        out.append(f"  {100 * n / total:5.1f} %  {fn} +{key[1]:x}..{key[2]:x}: {size} instructions, "
+                   + ", ".join(f"{v} {k}" for k, v in mix.items()))
+    return out
 
 
 if __name__ == "__main__":
