@@ -229,7 +229,14 @@ def _one_compile(decorator):
     return apply
 
 
-kernel = _one_compile(njit(cache=True, error_model="numpy"))
+# ``fastmath=False`` set, not left to the default: numba compiles a kernel that a compiled caller
+# calls for the first time with the *caller's* fastmath when the kernel sets none
+# (``CPUTargetOptions.finalize``: ``flags.inherit_if_not_set("fastmath")``) and keeps that machine
+# code for the signature, in memory and in the disk cache.  So the first contracted screening kernel
+# to call ``screen_math.exp`` decided for every later caller (and for every process reading the
+# cache) whether ``exp`` was contracted.  Set, the flag is the kernel's own whoever compiles it first
+# (``tests/test_jit_flags.py``).
+kernel = _one_compile(njit(cache=True, error_model="numpy", fastmath=False))
 inline_kernel = _one_compile(njit(cache=True, error_model="numpy", inline="always"))
 # A kernel of the control step, which makes no arrays (it only reads and
 # writes the ones it is handed), compiled without numba's reference counts:
@@ -237,7 +244,7 @@ inline_kernel = _one_compile(njit(cache=True, error_model="numpy", inline="alway
 # every array an inlined helper binds, an atomic increment and decrement
 # each, ~58 pairs in a Lb-KAN step, a quarter of the forward pass's time.
 # numba refuses to compile an allocation in such a function.
-step_kernel = _one_compile(njit(cache=True, error_model="numpy", _nrt=False))
+step_kernel = _one_compile(njit(cache=True, error_model="numpy", _nrt=False, fastmath=False))
 
 
 class _DisjointArgs(Compiler):
@@ -266,7 +273,8 @@ class _DisjointArgs(Compiler):
 # other as usual; read-only arguments may alias).  Handing it overlapping
 # arrays is undefined behaviour in LLVM's terms (accesses may be reordered),
 # so it is for internal kernels whose callers allocate every array apart.
-disjoint_step_kernel = _one_compile(njit(cache=True, error_model="numpy", _nrt=False, pipeline_class=_DisjointArgs))
+disjoint_step_kernel = _one_compile(njit(cache=True, error_model="numpy", _nrt=False, pipeline_class=_DisjointArgs,
+                                         fastmath=False))
 # The same for the search's *screening* kernels only (docs/design/search-screening.md), whose
 # numbers need not be the exact loop's: ``a·b + c`` may be contracted into one fused
 # multiply-add (one rounding instead of two), nothing else relaxed (no reassociation, so the

@@ -36,7 +36,7 @@ from plants.four_state import PlantParams, advance_known, advance_lanes, drift, 
 SYNC_EVERY = 256
 
 #: The decorator of the block loops (entry points called from worker threads: the GIL released).
-loop_kernel = njit(cache=True, error_model="numpy", nogil=True)
+loop_kernel = njit(cache=True, error_model="numpy", nogil=True, fastmath=False)       # (lbkan_fmu.jit.kernel: why set)
 
 
 class SearchLoop(NamedTuple):
