@@ -75,8 +75,8 @@ def sinusoid_at(t, a, b, c, offset, xd, xd_dot):
     generic loop): the compiled loops' kernel, so every loop gives the same doubles.
 
     The arrays and the offset come as they are and the record is built inside: numba types a named
-    tuple of arrays several times slower than its fields, and seven numpy calls with ``out=`` (what
-    this replaced) cost about 4 µs a step (measured in docs/speed/index.md, *The house*).
+    tuple of arrays several times slower than its fields.  It replaced seven numpy calls with ``out=``:
+    the generic master step went from 17.7 to 14.5 µs (docs/speed/index.md, *The house*).
     """
     sinusoid_into(t, SinusoidParams(a, b, c, offset), xd, xd_dot)
 
