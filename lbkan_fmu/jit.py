@@ -235,7 +235,8 @@ def _one_compile(decorator):
 # code for the signature, in memory and in the disk cache.  So the first contracted screening kernel
 # to call ``screen_math.exp`` decided for every later caller (and for every process reading the
 # cache) whether ``exp`` was contracted.  Set, the flag is the kernel's own whoever compiles it first
-# (``tests/test_jit_flags.py``).
+# (``tests/test_jit_flags.py``).  An inline kernel is left unset: numba copies its code into each
+# caller, which compiles it with its own flags (the screening instances rely on that).
 kernel = _one_compile(njit(cache=True, error_model="numpy", fastmath=False))
 inline_kernel = _one_compile(njit(cache=True, error_model="numpy", inline="always"))
 # A kernel of the control step, which makes no arrays (it only reads and

@@ -90,7 +90,7 @@ class Recorder:
         nq = self.n_q or n
         self.x, self.xd = np.zeros((rows, n)), np.zeros((rows, n))
         self.e, self.f, self.phi_hat = (np.zeros((rows, nq)) for _ in range(3))
-        self.r = np.zeros((rows if self.alpha.size else 0, nq))
+        self.r = np.zeros((rows if self.n_q else 0, nq))
         self.u = np.zeros((rows, n if plan.n_u is None else plan.n_u))
         self.disturbance = disturbance
         # d's channels: n, or an order-2 FMU's n_q inputs (cosim.config.disturbance.channels)
@@ -269,7 +269,7 @@ class Recorder:
                "theta_norm": self.theta_norm}
         if self.has_drift:
             out["f"] = self.f
-        if self.alpha.size:
+        if self.n_q:
             out["r"] = self.r
         if self.disturbance is not None:
             out["d"] = self.d
