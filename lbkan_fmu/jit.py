@@ -29,6 +29,8 @@ import sys
 import types
 from pathlib import Path
 
+from lbkan_fmu import lazy_linking
+
 
 def _import_numba():
     """``import numba`` without the imports of scipy and yaml it does only in case they are needed.
@@ -145,6 +147,7 @@ def _bind_libm():
 
 _import_numba()
 _bind_libm()
+lazy_linking.install()
 
 import numpy as np  # noqa: E402
 from numba import config, njit  # noqa: E402  (after _import_numba)
@@ -174,9 +177,17 @@ _held: set = set()          # the compile locks this process holds (a kernel com
 
 
 def _one_compile(decorator):
-    """``decorator`` whose kernels compile once when several processes need the same one at once.
+    """``decorator`` (built with ``cache=False``) whose kernels cache on disk and compile once across processes.
 
-    numba writes a kernel's machine code to the cache only when its compile
+    *Caching from the first compile.*  numba's ``cache=True`` sets a kernel's
+    disk cache up when the decorator runs (it finds the source file, makes
+    the cache folder and writes a probe file in it: ~55 µs of a kernel's
+    ~100 µs), and a run imports some 200 kernels of which it loads one
+    loop.  Here the cache is enabled (``enable_caching``, what ``cache=True``
+    calls) just before the kernel's first compile or cache load, the only
+    step that reads it; a kernel never compiled costs nothing more.
+
+    *Once across processes.*  numba writes a kernel's machine code to the cache only when its compile
     ends, so two processes that need the same new signature (a run's pool
     workers, a test suite's xdist workers, started on a cold cache) each
     compiled it, tens of seconds of CPU apiece for a loop.  Here a compile
@@ -191,17 +202,21 @@ def _one_compile(decorator):
     try:
         import fcntl
     except ImportError:
-        return decorator
+        fcntl = None
     from numba.core import sigutils
     from numba.core.compiler_lock import global_compiler_lock
 
     def apply(fn):
         disp = decorator(fn)
         inner = disp.compile
+        cached = []
 
         def compile(sig):
+            if not cached:
+                disp.enable_caching()
+                cached.append(True)
             args, _ = sigutils.normalize_signature(sig)
-            if tuple(args) in disp.overloads:
+            if fcntl is None or tuple(args) in disp.overloads:
                 return inner(sig)
             key = hashlib.sha1(f"{fn.__module__}.{fn.__qualname__}{tuple(args)}".encode()).hexdigest()
             # numba's lock first: the threads of this process then never hold a file lock while waiting for it
@@ -237,15 +252,15 @@ def _one_compile(decorator):
 # cache) whether ``exp`` was contracted.  Set, the flag is the kernel's own whoever compiles it first
 # (``tests/test_jit_flags.py``).  An inline kernel is left unset: numba copies its code into each
 # caller, which compiles it with its own flags (the screening instances rely on that).
-kernel = _one_compile(njit(cache=True, error_model="numpy", fastmath=False))
-inline_kernel = _one_compile(njit(cache=True, error_model="numpy", inline="always"))
+kernel = _one_compile(njit(cache=False, error_model="numpy", fastmath=False))
+inline_kernel = _one_compile(njit(cache=False, error_model="numpy", inline="always"))
 # A kernel of the control step, which makes no arrays (it only reads and
 # writes the ones it is handed), compiled without numba's reference counts:
 # a compiled function counts a reference to every array it is handed and to
 # every array an inlined helper binds, an atomic increment and decrement
 # each, ~58 pairs in a Lb-KAN step, a quarter of the forward pass's time.
 # numba refuses to compile an allocation in such a function.
-step_kernel = _one_compile(njit(cache=True, error_model="numpy", _nrt=False, fastmath=False))
+step_kernel = _one_compile(njit(cache=False, error_model="numpy", _nrt=False, fastmath=False))
 
 
 class _DisjointArgs(Compiler):
@@ -274,19 +289,19 @@ class _DisjointArgs(Compiler):
 # other as usual; read-only arguments may alias).  Handing it overlapping
 # arrays is undefined behaviour in LLVM's terms (accesses may be reordered),
 # so it is for internal kernels whose callers allocate every array apart.
-disjoint_step_kernel = _one_compile(njit(cache=True, error_model="numpy", _nrt=False, pipeline_class=_DisjointArgs,
+disjoint_step_kernel = _one_compile(njit(cache=False, error_model="numpy", _nrt=False, pipeline_class=_DisjointArgs,
                                          fastmath=False))
 # The same for the search's *screening* kernels only (docs/design/search-screening.md), whose
 # numbers need not be the exact loop's: ``a·b + c`` may be contracted into one fused
 # multiply-add (one rounding instead of two), nothing else relaxed (no reassociation, so the
 # order of every sum is the source's; NaN and infinity as in IEEE).
-screen_step_kernel = _one_compile(njit(cache=True, error_model="numpy", _nrt=False, pipeline_class=_DisjointArgs,
+screen_step_kernel = _one_compile(njit(cache=False, error_model="numpy", _nrt=False, pipeline_class=_DisjointArgs,
                                        fastmath={"contract"}))
 
 # Relaxed FP (reassociation, FMA, reciprocals) lets LLVM vectorise the
 # reductions over θ̂, the only long loops of a step; NaN and infinity
 # semantics are kept so that divergence is still seen.  No reference counts either.
-vector_kernel = _one_compile(njit(cache=True, error_model="numpy", fastmath={"reassoc", "nsz", "arcp", "contract", "afn"},
+vector_kernel = _one_compile(njit(cache=False, error_model="numpy", fastmath={"reassoc", "nsz", "arcp", "contract", "afn"},
                                   _nrt=False))
 
 
