@@ -1,12 +1,12 @@
 """Plant models behind one contract (see :mod:`plants.protocol`).
 
 ``plants`` never imports ``cosim``; the FMU adapter (and fmpy) load on first
-use of ``plants.FMUPlant``, so importing the package stays cheap.
+use of ``plants.FMUPlant``, the linear plant on first use of ``plants.LinearPlant``,
+so importing the package stays cheap.
 """
 
 from plants.protocol import Plant, check_plant
 from plants.four_state import FourStatePlant
-from plants.linear import LinearPlant
 
 __all__ = ["Plant", "check_plant", "FourStatePlant", "LinearPlant", "FMUPlant"]
 
@@ -16,4 +16,8 @@ def __getattr__(name):
         from plants.fmu.plant import FMUPlant
 
         return FMUPlant
+    if name == "LinearPlant":
+        from plants.linear import LinearPlant
+
+        return LinearPlant
     raise AttributeError(f"module 'plants' has no attribute {name!r}")

@@ -32,12 +32,18 @@ from lbkan_fmu.lyapunov import unpack
 from plants.disturbance import disturbance_into, seen
 from cosim.loop.inputs import InputsObserver
 from lbkan_fmu.actuation_kernels import ActuatedController
-from plants.arm import ArmPlant
 from plants.four_state import FourStatePlant
-from plants.linear import LinearPlant
 
-#: The plants of the fused loop (:mod:`cosim.loop.fused_plants`): any law, and the second-order law's too.
-FOUR_STATE, SECOND_ORDER = (FourStatePlant,), (LinearPlant, ArmPlant)
+
+def plants_taken(second: bool) -> tuple[type, ...]:
+    """The plants of the fused loop (:mod:`cosim.loop.fused_plants`): the four-state plant for any law,
+    for the second-order law the built-in linear plant and the arm too (imported only then)."""
+    if not second:
+        return (FourStatePlant,)
+    from plants.arm import ArmPlant
+    from plants.linear import LinearPlant
+
+    return FourStatePlant, LinearPlant, ArmPlant
 
 
 class MeasureParams(NamedTuple):
@@ -181,7 +187,7 @@ def fused_unfit(plant, controller, reference, observers) -> str:
     second = getattr(inner, "order", 1) == 2
     if inner is not controller and not (second and controller.limits_inside):
         return "input map or actuator limits ([plant] u_min, u_max, input_*): applied by the generic loop"
-    if type(plant) not in (FOUR_STATE + SECOND_ORDER if second else FOUR_STATE):
+    if type(plant) not in plants_taken(second):
         return (f"plant {type(plant).__name__} is not the built-in four_state plant"
                 + (" or, for order 2, the built-in linear plant or arm" if second else ""))
     if not callable(getattr(inner, "kernel_arrays", None)):

@@ -11,12 +11,12 @@ loop compiles to what it was.
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 from numba.extending import overload
 
-from plants.arm import ArmParams, arm_advance, arm_drift
 from plants.four_state import PlantParams, advance_known, drift, scratch
-from plants.linear import LinearParams, linear_advance, linear_drift
 
 _OPTIONS = {"error_model": "numpy"}
 
@@ -41,13 +41,30 @@ def _record(pp):
     return getattr(pp, "instance_class", None)
 
 
+def _named(where: str):
+    """The object ``where`` (``"module.name"``), its module imported here, when a loop is typed, not
+    when the four-state loop is loaded from the cache (the linear plant and the arm, which brings
+    :mod:`fmus.models`: ~7 ms of a run's start)."""
+    module, name = where.rsplit(".", 1)
+    return getattr(importlib.import_module(module), name)
+
+
+def _is(pp, where: str) -> bool:
+    return _record(pp) is _named(where)
+
+
+LINEAR, ARM = "plants.linear.LinearParams", "plants.arm.ArmParams"
+
+
 @overload(plant_drift, inline="always", jit_options=_OPTIONS)
 def _drift_of(pp, x, f):
     if _record(pp) is PlantParams:
         return lambda pp, x, f: drift(x, f)
-    if _record(pp) is LinearParams:
+    if _is(pp, LINEAR):
+        linear_drift = _named("plants.linear.linear_drift")
         return lambda pp, x, f: linear_drift(pp.a, x, f)
-    if _record(pp) is ArmParams:
+    if _is(pp, ARM):
+        arm_drift = _named("plants.arm.arm_drift")
         return lambda pp, x, f: arm_drift(pp, x, f)
     return None
 
@@ -56,9 +73,11 @@ def _drift_of(pp, x, f):
 def _advance_of(t, h, x, u, f, pp, work, pt):
     if _record(pp) is PlantParams:
         return lambda t, h, x, u, f, pp, work, pt: advance_known(t, h, x, u, f, pp, work, pt)
-    if _record(pp) is LinearParams:
+    if _is(pp, LINEAR):
+        linear_advance = _named("plants.linear.linear_advance")
         return lambda t, h, x, u, f, pp, work, pt: linear_advance(t, h, x, u, pp, work)
-    if _record(pp) is ArmParams:        # f is the drift without τ: not the first stage's slope
+    if _is(pp, ARM):        # f is the drift without τ: not the first stage's slope
+        arm_advance = _named("plants.arm.arm_advance")
         return lambda t, h, x, u, f, pp, work, pt: arm_advance(t, h, x, u, pp, work)
     return None
 
@@ -67,8 +86,8 @@ def _advance_of(t, h, x, u, f, pp, work, pt):
 def _scratch_of(pp, n):
     if _record(pp) is PlantParams:
         return lambda pp, n: scratch(1)
-    if _record(pp) is LinearParams:
+    if _is(pp, LINEAR):
         return lambda pp, n: (np.zeros((7, n)), np.zeros((4, 4)))
-    if _record(pp) is ArmParams:
+    if _is(pp, ARM):
         return lambda pp, n: (np.zeros((6, 4)), np.zeros((4, 4)))
     return None
