@@ -10,9 +10,10 @@ that warms numba's cache (a cache miss in a measured run is reported):
   numba does while it loads compiled code, which count as the next item;
 * **loading compiled code**: the time spent in numba's dispatchers fetching
   machine code from the cache (index lookup, unpickling, linking the object
-  code), including numba's one-off target set-up at the first load (the
-  registries of its lowering code: imports of numba's own modules); the
-  kernels loaded are listed;
+  code), including the set-up of numba's memory runtime at the first load
+  (:mod:`lbkan_fmu.numba_load`: a load sets up nothing more) and numba's
+  compiler set-up if anything set it up (the registries of its lowering code:
+  imports of numba's own modules; none in a warm run); the kernels loaded are listed;
 * **loop**: ``summary.json``'s ``wall_s`` (the fused loop, chunk flushes included);
 * **writing**: :func:`cosim.run.runner.write_results` (assembling the ``.npz``
   files, ``scenario.toml``, ``summary.json``);
@@ -44,7 +45,7 @@ with the cache, on the loaded VM of 2026-12-16).
 
 Usage: ``python benchmarks/bench_startup.py [--reps 7] [--duration SECONDS] [--no-bytecode] [--modules | --floor]``
 (``--modules``: what the run imports, by top-level package, with each package's own import time;
-``--floor``: the wall of a process that only imports numpy and numba and sets up numba's target.)
+``--floor``: the wall of a process that only imports numpy and numba and sets up numba's memory runtime, what a load needs.)
 (``bench_step.py`` imports :func:`cli_wall_s` from here.)
 """
 
@@ -68,14 +69,16 @@ PROBE = r"""
 import sys, time
 T0 = time.perf_counter()
 import _frozen_importlib as _bs
-acc = {"imports": 0.0, "load": 0.0, "target_init": 0.0, "writing": 0.0}
+acc = {"imports": 0.0, "load": 0.0, "runtime_init": 0.0, "target_init": 0.0, "writing": 0.0}
 kernels, misses, state = [], [], {"depth": 0, "in_load": 0, "patched": False}
 _find = _bs._find_and_load
 
 def _patch_numba():
     from numba.core import base, dispatcher
+    from numba.core.runtime import rtsys
     compile_ = dispatcher.Dispatcher.compile
     refresh = base.BaseContext.refresh
+    initialize = type(rtsys).initialize
 
     def timed_compile(self, sig):
         before = sum(self._cache_misses.values())
@@ -101,8 +104,16 @@ def _patch_numba():
             if first:
                 acc["target_init"] += time.perf_counter() - s
 
+    def timed_initialize(self, ctx):     # the memory runtime's set-up (the first call does it)
+        s = time.perf_counter()
+        try:
+            return initialize(self, ctx)
+        finally:
+            acc["runtime_init"] += time.perf_counter() - s
+
     dispatcher.Dispatcher.compile = timed_compile
     base.BaseContext.refresh = timed_refresh
+    type(rtsys).initialize = timed_initialize
 
 def _timed_find(name, import_):
     if state["depth"] or state["in_load"]:
@@ -154,14 +165,15 @@ sys.exit(cosim.cli.main())
 """
 
 
-#: ``python -c LOADER module name``: numba's target set up, then the time to load every cached signature of
+#: ``python -c LOADER module name``: numba's runtime set up, then the time to load every cached signature of
 #: the kernel ``module.name`` (one JSON line: seconds, signatures, bytes of machine code files).
 LOADER = r"""
 import json, sys, time, importlib
 from pathlib import Path
 import lbkan_fmu.jit
 from numba.core.registry import cpu_target
-cpu_target.target_context.refresh()
+from numba.core.runtime import rtsys
+rtsys.initialize(cpu_target.target_context)
 d = getattr(importlib.import_module(sys.argv[1]), sys.argv[2])
 cache = d._cache._cache_file
 index = cache._load_index()
@@ -178,7 +190,8 @@ print(json.dumps({"s": took, "sigs": len(index), "bytes": size, "misses": sum(d.
 FLOOR = r"""
 import os, numpy, lbkan_fmu.jit
 from numba.core.registry import cpu_target
-cpu_target.target_context.refresh()
+from numba.core.runtime import rtsys
+rtsys.initialize(cpu_target.target_context)     # what a load sets up (lbkan_fmu.numba_load)
 os._exit(0)         # as the console script ends (cosim.cli._exit_now): no teardown of numba's modules
 """
 
@@ -313,7 +326,7 @@ def split_medians(reps: int, extra: tuple[str, ...]) -> tuple[dict, list, list]:
         r["imports_only"] = r["imports"]
         r["rest"] = r["total"] - r["imports"] - r["load"] - r["loop"] - r["writing"]
         r["exit"] = r["wall"] - r["total"] - interp
-    for key in ("imports", "load", "target_init", "loop", "writing", "rest", "exit", "total", "wall", "modules"):
+    for key in ("imports", "load", "runtime_init", "target_init", "loop", "writing", "rest", "exit", "total", "wall", "modules"):
         items[key] = statistics.median(r[key] for r in runs)
     items["interpreter"] = interp
     misses = sorted({m for r in runs for m in r["misses"]})
@@ -339,7 +352,7 @@ def main() -> None:
         print(f"calibration  python -m timeit 'sum(range(10**7))': {calibration_ms():.0f} ms")
         floor = statistics.median(_wall([sys.executable, "-c", FLOOR]) for _ in range(args.reps))
         print(f"numba's floor (a process that imports numpy and numba as the project does and sets up numba's "
-              f"target, nothing else; median of {args.reps}): {floor:.3f} s")
+              f"memory runtime, as a load does, nothing else; median of {args.reps}): {floor:.3f} s")
         return
     if args.modules:
         extra = () if args.duration is None else ("--duration", f"{args.duration:g}")
@@ -382,7 +395,8 @@ def main() -> None:
           f"(~{QUIET_MS:.0f} ms on a quiet machine)")
     rows = [("interpreter", s["interpreter"], "python -c pass"),
             ("imports", s["imports"], f"{s['modules']:.0f} modules at the end"),
-            ("loading compiled code", s["load"], f"of which numba's target set-up {s['target_init']:.3f} s; "
+            ("loading compiled code", s["load"], f"of which numba's runtime set-up {s['runtime_init']:.3f} s, "
+                                                 f"its compiler set-up {s['target_init']:.3f} s; "
                                                  f"kernels loaded: {', '.join(kernels) or 'none'}"),
             ("loop", s["loop"], "summary.json wall_s"),
             ("writing", s["writing"], "write_results"),

@@ -29,7 +29,7 @@ import sys
 import types
 from pathlib import Path
 
-from lbkan_fmu import lazy_linking
+from lbkan_fmu import numba_load
 
 
 def _import_numba():
@@ -147,7 +147,7 @@ def _bind_libm():
 
 _import_numba()
 _bind_libm()
-lazy_linking.install()
+numba_load.install()
 
 import numpy as np  # noqa: E402
 from numba import config, njit  # noqa: E402  (after _import_numba)

@@ -199,12 +199,15 @@ THIRD_PARTY_INTERNALS = {
     ("lbkan_fmu.jit", "_do_install"): "numba.core.externals.c_math_functions: the hook where numba binds the C "
                                       "math functions; wrapped to rebind exp & co. to glibc's current versions",
     ("lbkan_fmu.jit", "_installed"): "the same numba installer's flag: whether those bindings are already made",
-    ("lbkan_fmu.lazy_linking", "_library_class"): "numba.core.codegen.JITCPUCodegen: the class numba makes its JIT "
+    ("lbkan_fmu.numba_load", "_library_class"): "numba.core.codegen.JITCPUCodegen: the class numba makes its JIT "
                                                   "libraries of; set to one that parses the linking IR of a cache "
                                                   "load only when a compile links it (35 ms of a run's start)",
-    ("lbkan_fmu.lazy_linking", "_engine"): "numba's JIT engine of a codegen, whose list of defined symbols a load fills",
-    ("lbkan_fmu.lazy_linking", "_defined_symbols"): "that list: filled from the names saved beside the entry, "
+    ("lbkan_fmu.numba_load", "_engine"): "numba's JIT engine of a codegen, whose list of defined symbols a load fills",
+    ("lbkan_fmu.numba_load", "_defined_symbols"): "that list: filled from the names saved beside the entry, "
                                                     "what numba takes from the parsed IR",
+    ("lbkan_fmu.numba_load", "_load_overload"): "numba.core.caching.Cache: the load itself, which the project's "
+                                                "load_overload calls without numba's compiler set-up before it",
+    ("lbkan_fmu.numba_load", "_guard_against_spurious_io_errors"): "the same Cache's guard around a load, kept",
     ("cosim.cli", "_run_exitfuncs"): "atexit's runner: the CLI leaves by os._exit (no interpreter shutdown, "
                                      "which can hang on Dask threads), so it runs the exit functions itself first",
 }

@@ -1,4 +1,5 @@
-"""A kernel loaded from the cache parses no LLVM IR until a compile links it (lbkan_fmu.lazy_linking).
+"""A kernel loaded from the cache sets up only numba's runtime and parses no LLVM IR until a compile links it
+(lbkan_fmu.numba_load).
 
 Each case runs in a fresh process with a cache folder of its own, since what is tested is a load
 from the disk cache, which a process that compiled the kernel itself never does.
@@ -29,9 +30,11 @@ def twice(x):
     return affine(affine(x))
 '''
 
-# Counts the IR parses (llvmlite's parse_bitcode, which numba's own load calls every time).
+# Counts the IR parses (llvmlite's parse_bitcode, which numba's own load calls every time) and
+# looks for lowering modules numba's compiler set-up imports (CPUContext.load_additional_registries).
 PROBE = '''
 import json, sys
+COMPILER_MODULES = ("numba.typed.typeddict", "numba.np.npdatetime", "numba.np.random.generator_methods")
 import llvmlite.binding as ll
 import lbkan_fmu.jit  # noqa: F401  (installs the lazy libraries)
 from numba import njit
@@ -45,9 +48,11 @@ out = {"library": codegen.JITCPUCodegen._library_class.__name__}
 out["twice"] = k.twice(3.0)
 out["hits"] = sum(k.twice.stats.cache_hits.values())
 out["parses_after_load"] = len(parses)
+out["compiler_after_load"] = [m for m in COMPILER_MODULES if m in sys.modules]
 linked = njit(lambda x: k.twice(x) - 1.0)    # a new compile that links the loaded kernel in
 out["linked"] = linked(3.0)
 out["parses_after_link"] = len(parses)
+out["compiler_after_link"] = [m for m in COMPILER_MODULES if m in sys.modules]
 print(json.dumps(out))
 '''
 
@@ -69,6 +74,8 @@ def test_a_load_parses_nothing_and_a_link_parses_once(tmp_path):
     assert second["hits"] == 1, "the kernel was not loaded from the cache"
     assert second["twice"] == 15.0
     assert second["parses_after_load"] == 0, "a load parsed the linking IR"
+    assert second["compiler_after_load"] == [], "a load set numba's compiler up"
+    assert len(second["compiler_after_link"]) == 3, "the compile after a load did not set the compiler up"
     assert second["linked"] == 14.0
     assert second["parses_after_link"] == 1, "linking the loaded kernel did not parse its IR once"
 
