@@ -107,7 +107,7 @@ def test_only_the_screening_kernels_are_compiled_with_contraction():
 @pytest.mark.parametrize("exact, screen", [(kan_batch.kan_batch_backward_add, kan_batch.kan_batch_backward_add_screen),
                                            (kan_batch.kan_batch_forward, kan_batch.kan_batch_forward_screen)])
 def test_the_screening_lane_loops_are_packed_fused_multiply_adds(exact, screen):
-    packed_fma = r"vfn?m(?:add|sub)\d{3}pd\s+%[xy]mm"
+    packed_fma = r"vfn?m(?:add|sub)\d{3}pd\s+%[xyz]mm"         # SSE/AVX2 or AVX-512 registers
     assert re.search(packed_fma, _asm(screen))
     assert not re.search(r"vfn?m(?:add|sub)\d{3}[ps]d", _asm(exact))
 

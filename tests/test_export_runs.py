@@ -3,7 +3,13 @@
 One 100-s run per required case: the built-in plant and the project's
 paper-plant FMU, each with a ``θ̄`` the run never reaches (``max |Δu|, |Δx|
 ≤ 1e-10``) and with the paper's ``θ̄ = 5`` (``rms_e``, ``rms_f`` within 1e-3
-relative, the first 10 s within 1e-8).  The reference is always the Python
+relative; within 1e-8 until the projection first acts, within 1e-4 over the first 10 s).
+On the ball the projection switches on ``‖θ̂‖² ≥ θ̄²``, which the Python step sums in the order
+the CPU's vector width gives (a reassociated reduction, :data:`lbkan_fmu.jit.vector_kernel`) and
+the FMU's C in index order: when both sums are within an ulp of ``θ̄²`` the two can switch a step
+apart, a jump of ~1e-5 in ``u`` (seen on an AVX-512 CPU at t = 0.196 s, the ball's first contact:
+6.6e-6, at most 1.6e-5 over 10 s; on the CPUs of the CI runs before, the two switched on the same
+steps and agreed within 1e-8 over 10 s).  The reference is always the Python
 controller (:class:`lbkan_fmu.controller.LyapunovController`) on the same
 plant, seed and scenario; the FMU is exported from that scenario and seed by
 :func:`cosim.run.export_controller.export_controller`, which draws ``θ̂(0)`` as ``run`` does.
@@ -71,8 +77,12 @@ def test_paper_ball_gives_the_python_metrics(plant, paper_fmu, tmp_path):
     for key in ("rms_e", "rms_f", "rms_e_ss", "rms_f_ss"):
         assert fm[key] == pytest.approx(py[key], rel=1e-3), key
     ten = round(10.0 / scen.run.step)
-    assert _max_diff(a, b, "u", ten) <= 1e-8
-    assert _max_diff(a, b, "x", ten) <= 1e-8
+    contact = int(np.argmax(a["theta_norm"] >= 5.0 * (1 - 1e-9)))      # the Python run's first step on the ball
+    assert 0 < contact < ten
+    assert _max_diff(a, b, "u", contact) <= 1e-8
+    assert _max_diff(a, b, "x", contact) <= 1e-8
+    assert _max_diff(a, b, "u", ten) <= 1e-4
+    assert _max_diff(a, b, "x", ten) <= 1e-4
 
 
 @pytest.mark.parametrize("kind", ["lbdnn", "lblstm"])

@@ -137,9 +137,12 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
 
 
 def _final_norm(sample, early: bool) -> float:
-    """``theta_norm_final``: the controller's ‖θ̂‖; for a run that ended early, the norm of the θ̂ its
-    final snapshot holds (:meth:`cosim.loop.observers.Recorder.final_snapshot`), whatever loop ran."""
-    if early and np.size(sample.theta):
+    """``theta_norm_final``: ‖θ̂‖ of the θ̂ the controller holds at the end (for a run that ended early, of
+    the one its final snapshot holds, :meth:`cosim.loop.observers.Recorder.final_snapshot`), computed here
+    whatever loop ran.  The kernels' own norms sum θ̂ in an order the CPU's vector width decides (reassociated
+    reductions, :data:`lbkan_fmu.jit.vector_kernel`), and a compiled loop leaves the controller numpy's:
+    taken from θ̂ here, the fused, FMU and generic loops give the same number on every CPU."""
+    if np.size(sample.theta):
         return float(np.linalg.norm(sample.theta))
     return float(sample.theta_norm)
 
