@@ -213,8 +213,10 @@ def _one_compile(decorator):
 
         def compile(sig):
             if not cached:
-                disp.enable_caching()
-                cached.append(True)
+                with global_compiler_lock:      # one thread sets the cache up; numba's compile holds this lock too
+                    if not cached:
+                        disp.enable_caching()
+                        cached.append(True)
             args, _ = sigutils.normalize_signature(sig)
             if fcntl is None or tuple(args) in disp.overloads:
                 return inner(sig)
