@@ -128,7 +128,8 @@ static Status get_real(ModelInstance *m, unsigned vr, double *value)
     return STATUS_OK;
 }
 
-Status core_get_reals(ModelInstance *m, unsigned vr, double *values) { return get_real(m, vr, values); }
+Status core_get_reals(ModelInstance *m, unsigned vr, double *values, size_t *count)
+{ *count = 1; return get_real(m, vr, values); }
 
 static Status set_real(ModelInstance *m, unsigned vr, double value)
 {
@@ -139,6 +140,7 @@ static Status set_real(ModelInstance *m, unsigned vr, double value)
     return STATUS_ERROR;
 }
 
-Status core_set_reals(ModelInstance *m, unsigned vr, const double *values) { return set_real(m, vr, *values); }
+Status core_set_reals(ModelInstance *m, unsigned vr, const double *values, size_t *count)
+{ *count = 1; return set_real(m, vr, *values); }
 
 /* no continuous states: cs_stubs.c */

@@ -76,12 +76,13 @@ size_t core_real_count(ModelInstance *m, unsigned vr)
     return FMI_MAJOR == 3 ? (size_t)grp->size : 1;
 }
 
-Status core_get_reals(ModelInstance *m, unsigned vr, double *values)
+Status core_get_reals(ModelInstance *m, unsigned vr, double *values, size_t *moved)
 {
     int element = 0, i;
     const Group *grp = decode(vr, &element);
     const size_t count = core_real_count(m, vr);
     const double *field;
+    *moved = count;
     if (!count) return core_unknown_vr(m, vr, "get Real/Float64");
     if (grp->kind == K_OUTPUT && grp != &GROUPS[G_THETA_NORM] && !m->s.evaluated) ctl_evaluate(m);
     field = (const double *)((const char *)&m->s + grp->offset) + element;
@@ -91,13 +92,14 @@ Status core_get_reals(ModelInstance *m, unsigned vr, double *values)
     return STATUS_OK;
 }
 
-Status core_set_reals(ModelInstance *m, unsigned vr, const double *values)
+Status core_set_reals(ModelInstance *m, unsigned vr, const double *values, size_t *moved)
 {
     int element = 0, i;
     const Group *grp = decode(vr, &element);
     const size_t count = core_real_count(m, vr);
     ModelState saved;
     double *field;
+    *moved = count;
     if (!count) return core_unknown_vr(m, vr, "set Real/Float64");
     if (grp->kind == K_INPUT) {
         if (!core_check_mode(m, MODES_SETUP | MODES_RUNNING, "set input")) return STATUS_ERROR;

@@ -162,19 +162,19 @@ Status core_reset_instance(ModelInstance *m)
 
 Status core_get_real_values(ModelInstance *m, const unsigned vr[], size_t nvr, double values[])
 {
-    size_t k, at = 0;
+    size_t k, at = 0, count;
     if (!m) return STATUS_ERROR;
-    for (k = 0; k < nvr; at += core_real_count(m, vr[k]), k++)
-        if (core_get_reals(m, vr[k], &values[at]) != STATUS_OK) return STATUS_ERROR;
+    for (k = 0; k < nvr; at += count, k++)
+        if (core_get_reals(m, vr[k], &values[at], &count) != STATUS_OK) return STATUS_ERROR;
     return STATUS_OK;
 }
 
 Status core_set_real_values(ModelInstance *m, const unsigned vr[], size_t nvr, const double values[])
 {
-    size_t k, at = 0;
+    size_t k, at = 0, count;
     if (!m) return STATUS_ERROR;
-    for (k = 0; k < nvr; at += core_real_count(m, vr[k]), k++)
-        if (core_set_reals(m, vr[k], &values[at]) != STATUS_OK) return STATUS_ERROR;
+    for (k = 0; k < nvr; at += count, k++)
+        if (core_set_reals(m, vr[k], &values[at], &count) != STATUS_OK) return STATUS_ERROR;
     return STATUS_OK;
 }
 

@@ -190,10 +190,11 @@ Status core_do_step(ModelInstance *m, double t, double h);
 
 /* Real / Float64 access: core_real_count says how many values a value reference
  * stands for (1 for a scalar, FMI 2.0 knows no other; n for an FMI 3.0 array;
- * 0 if it is no Real variable), and core_get_reals / core_set_reals move them all. */
+ * 0 if it is no Real variable), and core_get_reals / core_set_reals move them all
+ * and say in *count how many they moved (the variable is looked up once per access). */
 size_t core_real_count(ModelInstance *m, unsigned vr);
-Status core_get_reals(ModelInstance *m, unsigned vr, double *values);
-Status core_set_reals(ModelInstance *m, unsigned vr, const double *values);
+Status core_get_reals(ModelInstance *m, unsigned vr, double *values, size_t *count);
+Status core_set_reals(ModelInstance *m, unsigned vr, const double *values, size_t *count);
 Status core_get_int(ModelInstance *m, unsigned vr, int *value);
 Status core_set_int(ModelInstance *m, unsigned vr, int value);
 Status core_get_bool(ModelInstance *m, unsigned vr, int *value);

@@ -178,8 +178,11 @@ size_t core_real_count(ModelInstance *m, unsigned vr)
     return v && v->kind != VAR_INT_PARAM ? 1 : 0;
 }
 
-Status core_get_reals(ModelInstance *m, unsigned vr, double *values) { return get_real(m, vr, values); }
-Status core_set_reals(ModelInstance *m, unsigned vr, const double *values) { return set_real(m, vr, *values); }
+Status core_get_reals(ModelInstance *m, unsigned vr, double *values, size_t *count)
+{ *count = 1; return get_real(m, vr, values); }
+
+Status core_set_reals(ModelInstance *m, unsigned vr, const double *values, size_t *count)
+{ *count = 1; return set_real(m, vr, *values); }
 
 Status core_get_int(ModelInstance *m, unsigned vr, int *value)
 {
