@@ -116,7 +116,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
         "loop": GENERIC if reason else FMU_COMPILED if fmu else FUSED,
         "loop_reason": reason,
         **rec.metrics(), **step_summary(rec.step_response),
-        "theta_norm_final": _final_norm(final, outcome.steps < r.n_steps),
+        "theta_norm_final": _final_norm(final),
         "wall_s": wall,
         "compile_s": outcome.compile_s, "compiled": outcome.compiled,
         "steps_per_s": outcome.steps / wall if wall > 0 else float("inf"),
@@ -136,7 +136,7 @@ def execute(scenario: sc.Scenario, seed: int, fast: bool = True, kind: str | Non
     return summary, rec, outcome, s
 
 
-def _final_norm(sample, early: bool) -> float:
+def _final_norm(sample) -> float:
     """``theta_norm_final``: ‖θ̂‖ of the θ̂ the controller holds at the end (for a run that ended early, of
     the one its final snapshot holds, :meth:`cosim.loop.observers.Recorder.final_snapshot`), computed here
     whatever loop ran.  The kernels' own norms sum θ̂ in an order the CPU's vector width decides (reassociated
