@@ -40,7 +40,7 @@ prints the sum of its J, so that trees can be held to the same doubles:
 * with ``--perf 2`` the same samples by loop as well: the child copies out its compiled code, which
   ``objdump`` disassembles, and each sample goes to the innermost loop around it (the smallest
   range from a backward jump's target to the jump); the hottest loops with their share of the
-  samples in compiled code and their instruction mix (packed ``ymm`` against scalar ``sd``
+  samples in compiled code and their instruction mix (packed ``ymm``/``zmm`` against scalar ``sd``
   arithmetic, loads, stores): whether the time is in the SIMD loops or in scalar code.
 
 Another tree (a ``git worktree`` of an older commit, down to d0b7940, whose
@@ -317,7 +317,7 @@ def dump_code(entries: dict, folder: str) -> None:
 
 
 #: ``--perf 2``: how an instruction of a loop is counted in its mix (AT&T syntax, objdump's).
-_MIX = {"packed": re.compile(r"^v\w+pd\s.*%ymm"), "scalar": re.compile(r"^v(add|sub|mul|div|f\w*madd\w*)sd\s"),
+_MIX = {"packed": re.compile(r"^v\w+pd\s.*%[yz]mm"), "scalar": re.compile(r"^v(add|sub|mul|div|f\w*madd\w*)sd\s"),
         "loads": re.compile(r"^v?mov\w*\s+[-\w]*\(.*,\s*%"), "stores": re.compile(r"^v?mov\w*\s+%\w+,\s*[-\w]*\(")}
 
 
