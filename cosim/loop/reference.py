@@ -76,7 +76,8 @@ def sinusoid_at(t, a, b, c, offset, xd, xd_dot):
 
     The arrays and the offset come as they are and the record is built inside: numba types a named
     tuple of arrays several times slower than its fields.  It replaced seven numpy calls with ``out=``:
-    the generic master step went from 17.7 to 14.5 µs (docs/speed/index.md, *The house*).
+    the generic master step went to 0.80–0.82 of what it was (docs/speed/index.md, *The house*; the
+    sittings' log has 17.7 → 14.5 µs on the VM before).
     """
     sinusoid_into(t, SinusoidParams(a, b, c, offset), xd, xd_dot)
 
