@@ -21,6 +21,8 @@ that warms numba's cache (a cache miss in a measured run is reported):
   time in ``main`` not in the items above;
 * **exit**: what the process takes after ``main`` has finished (the
   interpreter's teardown, beyond a bare interpreter's);
+* **the cyclic garbage collector**, across all the items: its passes and their time
+  (:func:`cosim.cli.collector_paused`, where the tree has it, keeps it off while the run imports);
 * the total wall time of the command as a user runs it, with
   ``python -m cosim.cli run`` and with the installed ``lbkan-fmu`` script
   (the venv's, next to ``sys.executable``, else the one on ``PATH``).
@@ -66,10 +68,20 @@ from pathlib import Path
 #: The instrumented child: ``python -c PROBE out [run options...]``; prints one JSON line.
 #: Only built-in modules (sys, time) are imported before the timing starts.
 PROBE = r"""
-import sys, time
+import sys, time, gc
 T0 = time.perf_counter()
 import _frozen_importlib as _bs
-acc = {"imports": 0.0, "load": 0.0, "runtime_init": 0.0, "target_init": 0.0, "writing": 0.0}
+acc = {"imports": 0.0, "load": 0.0, "runtime_init": 0.0, "target_init": 0.0, "writing": 0.0, "gc": 0.0, "gc_n": 0}
+_gc_start = [0.0]
+
+def _gc_timed(phase, info):         # the cyclic collector's passes, whichever phase they fall in
+    if phase == "start":
+        _gc_start[0] = time.perf_counter()
+    else:
+        acc["gc"] += time.perf_counter() - _gc_start[0]
+        acc["gc_n"] += 1
+
+gc.callbacks.append(_gc_timed)
 kernels, misses, state = [], [], {"depth": 0, "in_load": 0, "patched": False}
 _find = _bs._find_and_load
 
@@ -132,20 +144,24 @@ def _timed_find(name, import_):
         if not state["patched"] and "numba.core.dispatcher" in sys.modules:
             state["patched"] = True
             _patch_numba()
+        if not state.get("runner") and "cosim.run.runner" in sys.modules:
+            state["runner"] = True      # as the run imports it (inside main, as the console script does)
+            _patch_runner(sys.modules["cosim.run.runner"])
+
+def _patch_runner(runner):
+    write = runner.write_results
+
+    def timed_write(*a, **k):
+        s, imported = time.perf_counter(), acc["imports"]
+        try:
+            return write(*a, **k)
+        finally:            # its lazy imports are counted once, as imports
+            acc["writing"] += time.perf_counter() - s - (acc["imports"] - imported)
+
+    runner.write_results = timed_write
 
 _bs._find_and_load = _timed_find
 import cosim.cli
-from cosim.run import runner
-_write = runner.write_results
-
-def timed_write(*a, **k):
-    s, imported = time.perf_counter(), acc["imports"]
-    try:
-        return _write(*a, **k)
-    finally:            # its lazy imports are counted once, as imports
-        acc["writing"] += time.perf_counter() - s - (acc["imports"] - imported)
-
-runner.write_results = timed_write
 out = sys.argv[1]
 
 def report():           # at exit, as the console script ends (it may skip the interpreter's teardown)
@@ -326,7 +342,8 @@ def split_medians(reps: int, extra: tuple[str, ...]) -> tuple[dict, list, list]:
         r["imports_only"] = r["imports"]
         r["rest"] = r["total"] - r["imports"] - r["load"] - r["loop"] - r["writing"]
         r["exit"] = r["wall"] - r["total"] - interp
-    for key in ("imports", "load", "runtime_init", "target_init", "loop", "writing", "rest", "exit", "total", "wall", "modules"):
+    for key in ("imports", "load", "runtime_init", "target_init", "loop", "writing", "rest", "exit", "total", "wall",
+                "modules", "gc", "gc_n"):
         items[key] = statistics.median(r[key] for r in runs)
     items["interpreter"] = interp
     misses = sorted({m for r in runs for m in r["misses"]})
@@ -405,6 +422,8 @@ def main() -> None:
     for name, value, note in rows:
         print(f"  {name:22s} {value:6.3f} s   {note}")
     print(f"  {'sum':22s} {sum(v for _, v, _ in rows):6.3f} s   (instrumented process: {s['wall']:.3f} s wall)")
+    print(f"  of all these, the cyclic garbage collector: {s['gc']:.3f} s in {s['gc_n']:.0f} collections "
+          f"(cosim.cli.collector_paused where the tree has it)")
     scale = QUIET_MS / ((calib + calib_after) / 2)
     print(f"  scaled to a quiet machine (x {QUIET_MS:.0f} ms / mean calibration, a rough guide only): "
           f"{sum(v for _, v, _ in rows) * scale:.2f} s")

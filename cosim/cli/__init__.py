@@ -12,6 +12,8 @@ The argument parser is :mod:`cosim.cli.parser`; the commands on folders and FMU 
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import sys
 import time
 from pathlib import Path
@@ -151,6 +153,28 @@ def _run_isolated(scen, seed: int, out: Path) -> dict:
     raise RunError(res.message)
 
 
+@contextlib.contextmanager
+def collector_paused():
+    """The cyclic garbage collector off while the block imports modules, then what is alive frozen.
+
+    A run's imports (numba's types and templates, the project's kernels; about 100 000 objects, 400
+    of them garbage) would otherwise run some 180 collections, 30-40 ms of the 0.4-s paper ``run``
+    (``benchmarks/bench_startup.py``, its collector line), and free nothing.  :func:`gc.freeze` then
+    moves them to the permanent generation, which no later collection scans: module objects live as
+    long as the process anyway.  The collector is as before once the block ends (on, unless the caller
+    had it off), for the run's own work and any compile (numba's make cyclic garbage: a cold compile
+    without the collector took twice the memory).
+    """
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.freeze()
+        if was:
+            gc.enable()
+
+
 def cmd_run(args) -> int:
     from cosim.loop import stop
 
@@ -159,10 +183,11 @@ def cmd_run(args) -> int:
 
 
 def _run(args) -> int:
+    with collector_paused():
+        from cosim.loop.master import Outcome
+        from cosim.storage.names import number
+        from cosim.run.runner import run_folder
     from cosim.loop import stop
-    from cosim.loop.master import Outcome
-    from cosim.storage.names import number
-    from cosim.run.runner import run_folder
 
     scen = load_scenario(args.scenario, args.duration, args.decimate, args.init or (), args.fmu_dir)
     seed = scen.run.seed if args.seed is None else args.seed
@@ -316,11 +341,19 @@ def build_parser():
 
 
 def main(argv=None) -> int:
-    """The console script (``argv`` None: ``sys.argv``)."""
+    """The console script (``argv`` None: ``sys.argv``).
+
+    Called in-process (``argv`` given), what :func:`collector_paused` froze is handed back to the
+    collector at the end: the caller's objects alive then must stay collectable.
+    """
+    frozen = gc.get_freeze_count()
     try:
         code = _main(argv)
     except BrokenPipeError:
         code = _stdout_closed()
+    finally:
+        if argv is not None and gc.get_freeze_count() > frozen:
+            gc.unfreeze()
     if argv is None:
         _exit_now(code)
     return code
