@@ -95,7 +95,7 @@ def calibration() -> float:
 
 def screen_against_exact(scen, kinds, seeds, rounds: int, candidates: int, horizon: float, workers: int) -> None:
     """Print screened and exact searches side by side (module docstring, ``--screen``)."""
-    from cosim.studies.screening import DELTA
+    from cosim.studies.screening import delta as stated
 
     print(f"screened vs --exact, {candidates} x {horizon:g} s, {workers} workers, {rounds} alternated rounds; "
           f"calibration {calibration():.0f} ms, load average {os.getloadavg()[0]:.2f}")
@@ -117,7 +117,7 @@ def screen_against_exact(scen, kinds, seeds, rounds: int, candidates: int, horiz
             delta = float(np.max(np.abs(s.costs[both] / e.costs[both] - 1.0))) if both.any() else 0.0
             deltas.append(delta)
             same = e.index == s.index and e.cost == s.cost and np.array_equal(e.costs[s.verified], s.verified_costs)
-            print(f"  {kind:7s} seed {seed}: δ observed {delta:.3g} (stated {DELTA:g}); diverged together "
+            print(f"  {kind:7s} seed {seed}: δ observed {delta:.3g} (stated {stated(kind):g}); diverged together "
                   f"{bool(np.array_equal(np.isinf(e.costs), np.isinf(s.costs)))}; winner {s.index} J {s.cost!r} "
                   f"{'= the exact search' if same else f'!= exact {e.index} J {e.cost!r}'}; "
                   f"{s.verified.size} re-scored")

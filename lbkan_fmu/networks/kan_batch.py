@@ -67,7 +67,8 @@ from lbkan_fmu.jit import disjoint_step_kernel, inline_kernel, kernel, screen_st
 from lbkan_fmu.law import GAMMA, THETA_BAR
 from lbkan_fmu.networks.kan_batch_features import node_features as _node_features, node_features_screen
 from lbkan_fmu.networks.kan_batch_norm import (V_DD, V_G2, V_T1, V_T2, V_TG, batch_law, batch_norm_finish,
-                                               block_records, kan_batch_finish, kan_batch_gather_near)
+                                               block_records, kan_batch_finish, kan_batch_gather_near,
+                                               screen_ball_finish)
 
 #: Index of ``vec`` in :class:`KanBlock` (the loops read it beside the step).
 KB_VEC = 7
@@ -316,28 +317,32 @@ def kan_batch_backward_add_screen(alpha, e, thT, ip, X, dX, span, dlt, vec):
     _backward_add(alpha, e, thT, ip, X, dX, span, dlt, vec)
 
 
-def lb_step_with(forward, backward):
-    """The body of :func:`kan_batch_lb_step` with the forward pass ``forward`` and the back-propagation
-    ``backward`` (kernels of :func:`kan_batch_forward`'s and :func:`kan_batch_backward_add`'s signatures),
-    inlined where it is called."""
-
-    @inline_kernel
-    def lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
-        act, dlt, X, dX, span, tmp, cols, vec, rows, buf = kb
-        forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi)
-        batch_law(x, xd, xd_dot, phi, gains, e, u)
-        theta_bar = gains[THETA_BAR]
-        hg = h * gains[GAMMA]
-        kan_batch_gather_near(thT, theta_bar, vec, cols)
-        backward(hg, e, thT, ip, X, dX, span, dlt, vec)
-        kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols)
-        batch_norm_finish(thT, theta_bar, hg, vec, cols)
-
-    return lb_step
+@inline_kernel
+def _lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
+    """The body of :func:`kan_batch_lb_step`: forward, law, the fused update, the exact redo near the ball."""
+    act, dlt, X, dX, span, tmp, cols, vec, rows, buf = kb
+    kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi)
+    batch_law(x, xd, xd_dot, phi, gains, e, u)
+    theta_bar = gains[THETA_BAR]
+    hg = h * gains[GAMMA]
+    kan_batch_gather_near(thT, theta_bar, vec, cols)
+    kan_batch_backward_add(hg, e, thT, ip, X, dX, span, dlt, vec)
+    kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols)
+    batch_norm_finish(thT, theta_bar, hg, vec, cols)
 
 
-_lb_step = lb_step_with(kan_batch_forward, kan_batch_backward_add)
-_lb_step_screen = lb_step_with(kan_batch_forward_screen, kan_batch_backward_add_screen)
+@inline_kernel
+def _lb_step_screen(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
+    """:func:`_lb_step` with the screening kernels, and the projection and rescale from the estimates
+    (:func:`~lbkan_fmu.networks.kan_batch_norm.screen_ball_finish`) instead of the exact redo."""
+    act, dlt, X, dX, span, tmp, cols, vec, rows, buf = kb
+    kan_batch_forward_screen(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi)
+    batch_law(x, xd, xd_dot, phi, gains, e, u)
+    theta_bar = gains[THETA_BAR]
+    hg = h * gains[GAMMA]
+    kan_batch_gather_near(thT, theta_bar, vec, cols)
+    kan_batch_backward_add_screen(hg, e, thT, ip, X, dX, span, dlt, vec)
+    screen_ball_finish(thT, theta_bar, hg, vec, cols)
 
 
 @step_kernel

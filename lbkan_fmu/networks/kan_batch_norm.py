@@ -31,7 +31,7 @@ from collections import namedtuple
 import numpy as np
 
 from lbkan_fmu.jit import inline_kernel, step_kernel
-from lbkan_fmu.law import K_E, K_S, dot, projection_coefficient, rescale_to_ball, scale
+from lbkan_fmu.law import K_E, K_S, TINY, dot, projection_coefficient, rescale_to_ball, scale
 
 #: Safety band: a candidate whose ``‖θ̂‖²`` may be above ``θ̄²(1 − NEAR)`` gets
 #: the exact reduction.  It covers the difference between the exact sum and
@@ -226,3 +226,53 @@ def batch_norm_finish(thT, theta_bar, hg, vec, cols):
         for q in range(n_copy):
             c = int(lanes[q])
             thT[r, c] = cols[c, r]
+
+
+
+@step_kernel
+def screen_ball_finish(thT, theta_bar, hg, vec, cols):
+    """The projection and the rescale of the screening step, from the estimates, in one pass over the rows.
+
+    The screening loop's replacement for :func:`kan_batch_finish` and :func:`batch_norm_finish`, which
+    redo a lane near the ball with ``lb_step``'s kernels on its copy (two sums over ``θ̂``, the scale,
+    the sparse add, the rescale's sum and scale, the copy back): about a tenth of a 60-s screening
+    block.  On entry ``thT`` holds ``θ̂' = θ̂ + hγ g`` in every lane (the fused pass),
+    ``vec[V_TG] = θ̂ᵀg``, ``vec[V_G2] = ‖g‖²``, ``vec[V_N2]`` the estimate of ``‖θ̂‖²``, and, for a lane
+    :func:`kan_batch_gather_near` flagged, ``cols[c]`` its ``θ̂``.  The projection coefficient ``c``
+    comes from the estimate; ``lb_step``'s ``rescale(s θ̂ + hγ g)`` (``s = 1 − hγc``) is
+    ``f (θ̂' − hγc θ̂)`` with ``f = min(1, θ̄ / ‖s θ̂ + hγ g‖)`` and that norm in closed form
+    (``s²‖θ̂‖² + 2s hγ θ̂ᵀg + (hγ)²‖g‖²``); a lane not flagged has ``c = 0``.  Only the lanes with
+    ``c ≠ 0`` or ``f ≠ 1`` are touched, row by row (entries below :data:`lbkan_fmu.law.TINY`
+    flushed, as :func:`lbkan_fmu.law.scale`).  The same update in other roundings, and with the
+    estimate where ``lb_step`` sums ``‖θ̂‖²``: not bit for bit (a lane on the ball may take the
+    projection a step earlier or later), within the screening tolerance
+    (:data:`cosim.studies.screening.DELTA`).  Uses ``vec[V_T1]``, ``vec[V_T2]``, ``vec[V_DD]``
+    (the lanes touched, their ``f`` and ``hγc``).
+    """
+    C, p = thT.shape[1], thT.shape[0]
+    tb2 = theta_bar * theta_bar
+    tg, n2, err, g2, flag = vec[V_TG], vec[V_N2], vec[V_ERR], vec[V_G2], vec[V_NEAR]
+    lanes, factor, shift = vec[V_T1], vec[V_T2], vec[V_DD]
+    rel = _rel_rounding(p)
+    n_touch = 0
+    for c in range(C):
+        coef = projection_coefficient(n2[c], tg[c], theta_bar) if flag[c] != 0.0 else 0.0
+        s = 1.0 - hg * coef
+        bound = s * np.sqrt(n2[c]) + hg * np.sqrt(g2[c])        # bounds every term of the sum
+        m2 = s * s * n2[c] + 2.0 * s * hg * tg[c] + hg * hg * g2[c]
+        f = theta_bar / np.sqrt(m2) if m2 > tb2 else 1.0
+        n2[c] = f * f * m2
+        err[c] = f * f * (s * s * err[c] + rel * bound * bound)
+        flag[c] = 0.0
+        if (coef != 0.0 or f != 1.0) and np.isfinite(f * coef):
+            lanes[n_touch] = c
+            factor[n_touch] = f
+            shift[n_touch] = hg * coef
+            n_touch += 1
+    if n_touch == 0:
+        return
+    for r in range(p):                                       # each row of thT touched once
+        for q in range(n_touch):
+            c = int(lanes[q])
+            v = factor[q] * (thT[r, c] - shift[q] * cols[c, r]) if shift[q] != 0.0 else factor[q] * thT[r, c]
+            thT[r, c] = v if abs(v) >= TINY else 0.0
