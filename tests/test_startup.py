@@ -65,6 +65,20 @@ def test_run_loads_the_machine_code_of_its_loop_only(run_imports):
     assert run_imports["kernels"] == ["fused_loop"]
 
 
+def test_a_paper_run_after_an_arm_run_imports_neither_the_arm_nor_the_linear_plant(tmp_path):
+    # numba's index of a kernel lists every signature compiled for it, and a load unpickles them all,
+    # importing the modules their records come from: the mechanical plants have a loop of their own.
+    from pathlib import Path
+
+    arm = Path(__file__).resolve().parents[1] / "scenarios" / "arm.toml"
+    fresh("run", arm, "--duration", "0.05", "--out", tmp_path / "arm-warm")        # (a cold cache compiles)
+    assert fresh("run", arm, "--duration", "0.05", "--out", tmp_path / "arm")["kernels"] == ["fused_loop_mechanical"]
+    fresh("run", "--duration", "0.05", "--out", tmp_path / "warm")
+    paper = fresh("run", "--duration", "0.05", "--out", tmp_path / "paper")
+    assert paper["kernels"] == ["fused_loop"]
+    assert not {"plants.arm", "plants.arm_model", "plants.linear"} & set(paper["modules"])
+
+
 @pytest.mark.parametrize("argv", [["--help"], ["run", "--help"], ["compare", "--help"], ["sweep", "--help"],
                                   ["init-search", "--help"], ["plot", "--help"]])
 def test_help_imports_neither_numpy_nor_numba_nor_any_heavy_package(argv):

@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lbkan_fmu.jit import kernel, step_kernel
+from lbkan_fmu.jit import inline_kernel, kernel, step_kernel
 
 from cosim.loop import stop
 from cosim.loop.master import FAILED, TRUNCATED, Outcome, bad_value
@@ -99,6 +99,32 @@ def fused_loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, 
         No input map, or the map and limits inside the controller's step (:mod:`cosim.loop.fused_inputs`:
         chosen at compile time, so the loop without a map is what it was).
     """
+    return _loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas, ai)
+
+
+@kernel
+def fused_loop_mechanical(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas,
+                          ai):
+    """:func:`fused_loop` for the built-in linear plant and the arm (:func:`loop_for`).
+
+    The same loop in a dispatcher of its own, so in a cache index of its own: numba's index of a
+    kernel holds every signature compiled for it, and loading the index unpickles them all, which
+    imports the modules their records are defined in.  One dispatcher for every plant made the
+    paper run import the linear plant and the arm (with :mod:`fmus.models`, 4-9 ms of its start)
+    once an arm scenario had been run.
+    """
+    return _loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas, ai)
+
+
+def loop_for(plant):
+    """The compiled loop for ``plant``: :func:`fused_loop` for the four-state plant, else
+    :func:`fused_loop_mechanical`."""
+    return fused_loop if isinstance(plant, FourStatePlant) else fused_loop_mechanical
+
+
+@inline_kernel
+def _loop(ctrl, x, t0, h, k_begin, k_end, n_steps, ref, pp, rec, row_base, snap_base, limit, meas, ai):
+    """The body of :func:`fused_loop`: its scratch, then :func:`_steps`."""
     n = x.shape[0]
     work, pt = plant_scratch(pp, n)
     marks = np.empty(2, np.int64)
@@ -223,17 +249,16 @@ def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, o
     steps, diverged, n_steps = 0, 0, int(n_steps)
     # Zero steps: numba compiles (or loads) the loop for these argument types
     # here, so that the caller can keep that time out of the run's.
-    misses, start = _cache_misses(), time.perf_counter()
-    fused_loop(ctrl, x, float(t0), float(h), 0, 0, n_steps, ref, plant.params, arrays, 0, 0, float(state_limit),
-               meas, ai)
-    compile_s, compiled = time.perf_counter() - start, _cache_misses() > misses
+    loop = loop_for(plant)
+    misses, start = _cache_misses(loop), time.perf_counter()
+    loop(ctrl, x, float(t0), float(h), 0, 0, n_steps, ref, plant.params, arrays, 0, 0, float(state_limit), meas, ai)
+    compile_s, compiled = time.perf_counter() - start, _cache_misses(loop) > misses
     # Chunks of the recorder's size (streamed to disk) or of CHUNK_STEPS: between
     # two, the rows are flushed and the stop flag is read.
     chunk = min(rec.chunk_steps, stop.CHUNK_STEPS) if rec.sink is None else rec.chunk_steps
     while steps < n_steps and not diverged and not stop.requested():
-        steps, diverged = fused_loop(ctrl, x, float(t0), float(h), steps, min(n_steps, steps + chunk), n_steps,
-                                     ref, plant.params, arrays, rec.row_base, rec.snap_base, float(state_limit),
-                                     meas, ai)
+        steps, diverged = loop(ctrl, x, float(t0), float(h), steps, min(n_steps, steps + chunk), n_steps, ref,
+                               plant.params, arrays, rec.row_base, rec.snap_base, float(state_limit), meas, ai)
         if steps < n_steps and not diverged:
             rec.flush(steps)
     plant.set_x(x)
@@ -254,7 +279,7 @@ def try_fused(plant, controller, reference, t0: float, h: float, n_steps: int, o
     return outcome
 
 
-def _cache_misses() -> int:
-    """Compilations of :func:`fused_loop` so far (numba counts a cache miss per compile)."""
-    stats = getattr(fused_loop, "stats", None)
+def _cache_misses(loop) -> int:
+    """Compilations of ``loop`` (:func:`fused_loop` or its twin) so far (numba counts a cache miss per compile)."""
+    stats = getattr(loop, "stats", None)
     return sum(stats.cache_misses.values()) if stats is not None else 0
