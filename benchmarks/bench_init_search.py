@@ -23,7 +23,8 @@ round): the median walls and their ratio (the issue's targets: 0.65 for Lb-KAN, 
 Lb-LSTM), the median CPU times of the process (every worker thread's) and their ratio (the figure a
 loaded machine hardly moves), the observed ``δ = max |J_screen / J_exact − 1|`` over the candidates (both finite; and
 whether the two diverge together), whether the winner and its ``J`` are the exact search's bit for
-bit, and the calibration (``sum(range(10**7))``, ms) before and after.
+bit, how many candidates the verification would re-score with other ``δ`` (``1 + 2δ`` of the best
+screening ``J``, at least 16), and the calibration (``sum(range(10**7))``, ms) before and after.
 
 Per-candidate-step figures compare across sittings; wall times of one
 sitting do not on a shared machine (say how busy it was: ``uptime``).
@@ -95,7 +96,7 @@ def calibration() -> float:
 
 def screen_against_exact(scen, kinds, seeds, rounds: int, candidates: int, horizon: float, workers: int) -> None:
     """Print screened and exact searches side by side (module docstring, ``--screen``)."""
-    from cosim.studies.screening import delta as stated
+    from cosim.studies.screening import DEFAULT_VERIFY, delta as stated, verify_set
 
     print(f"screened vs --exact, {candidates} x {horizon:g} s, {workers} workers, {rounds} alternated rounds; "
           f"calibration {calibration():.0f} ms, load average {os.getloadavg()[0]:.2f}")
@@ -117,10 +118,11 @@ def screen_against_exact(scen, kinds, seeds, rounds: int, candidates: int, horiz
             delta = float(np.max(np.abs(s.costs[both] / e.costs[both] - 1.0))) if both.any() else 0.0
             deltas.append(delta)
             same = e.index == s.index and e.cost == s.cost and np.array_equal(e.costs[s.verified], s.verified_costs)
+            bands = ", ".join(f"{d:g}: {verify_set(s.costs, DEFAULT_VERIFY, d).size}" for d in (1e-2, 2e-2, 5e-2, 1e-1))
             print(f"  {kind:7s} seed {seed}: δ observed {delta:.3g} (stated {stated(kind):g}); diverged together "
                   f"{bool(np.array_equal(np.isinf(e.costs), np.isinf(s.costs)))}; winner {s.index} J {s.cost!r} "
                   f"{'= the exact search' if same else f'!= exact {e.index} J {e.cost!r}'}; "
-                  f"{s.verified.size} re-scored")
+                  f"{s.verified.size} re-scored (with δ = {bands})")
         me, ms = statistics.median(walls[True]), statistics.median(walls[False])
         ce, cs = statistics.median(cpus[True]), statistics.median(cpus[False])
         print(f"  {kind:7s} seed {seeds[0]}: exact {me:.1f} s, screened {ms:.1f} s wall (medians of "

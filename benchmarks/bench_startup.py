@@ -46,6 +46,9 @@ other case (every project module compiled from source in every process;
 with the cache, on the loaded VM of 2026-12-16).
 
 Usage: ``python benchmarks/bench_startup.py [--reps 7] [--duration SECONDS] [--no-bytecode] [--modules | --floor]``
+``[--other TREE [--pairs 15] [--other-cache DIR]]``
+(``--other``: this tree's ``python -m cosim.cli run`` against another tree's, alternated run by run in
+one sitting: the medians and their ratio, the figure a VM that slows down from minute to minute moves least.)
 (``--modules``: what the run imports, by top-level package, with each package's own import time;
 ``--floor``: the wall of a process that only imports numpy and numba and sets up numba's memory runtime, what a load needs.)
 (``bench_step.py`` imports :func:`cli_wall_s` from here.)
@@ -286,6 +289,30 @@ def cli_wall_s(reps: int, extra: tuple[str, ...] = (), cmd: list[str] | None = N
         return statistics.median(_wall([*cmd, "run", "--out", f"{tmp}/{i}", *extra]) for i in range(reps))
 
 
+def paired_walls(other: str, pairs: int, extra: tuple[str, ...], other_cache: str | None) -> dict[str, list[float]]:
+    """Walls of ``python -m cosim.cli run`` in fresh processes, the ``other`` tree's and this one's alternated
+    run by run (``pairs`` of each, after one warm-up each), so that a machine slowing down from minute to
+    minute slows both alike.  Each tree runs with ``PYTHONPATH`` set to it, from a temporary folder (the
+    current folder would shadow it), and its own numba cache: this process's ``LBKAN_FMU_CACHE_DIR`` for
+    this tree, ``other_cache`` for the other."""
+    here = str(Path(__file__).resolve().parents[1])
+    envs = {}
+    for name, tree, cache in (("old", other, other_cache), ("new", here, os.environ.get("LBKAN_FMU_CACHE_DIR"))):
+        envs[name] = dict(CHILD_ENV, PYTHONPATH=str(Path(tree).resolve()))
+        if cache:
+            envs[name]["LBKAN_FMU_CACHE_DIR"] = cache
+    walls: dict[str, list[float]] = {"old": [], "new": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(-1, pairs):
+            for name, env in envs.items():
+                start = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "cosim.cli", "run", "--out", f"{tmp}/{name}{i}", *extra], cwd=tmp,
+                               env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                if i >= 0:
+                    walls[name].append(time.perf_counter() - start)
+    return walls
+
+
 def probe(out: str, extra: tuple[str, ...]) -> dict:
     """One instrumented run (:data:`PROBE`) in a fresh process: its split, and its own wall time."""
     start = time.perf_counter()
@@ -363,8 +390,28 @@ def main() -> None:
                          "numba's target (what any run whose loop is numba's pays)")
     ap.add_argument("--modules", action="store_true",
                     help="instead: the modules the run imports, by top-level package, with their import time")
+    ap.add_argument("--other", default="",
+                    help="instead: this tree's run against the tree OTHER's (a git worktree), alternated run by run")
+    ap.add_argument("--pairs", type=int, default=15, help="with --other: the runs of each tree")
+    ap.add_argument("--other-cache", default=None, help="with --other: the other tree's LBKAN_FMU_CACHE_DIR")
     args = ap.parse_args()
     set_bytecode(not args.no_bytecode)
+    if args.other:
+        extra = () if args.duration is None else ("--duration", f"{args.duration:g}")
+        calib = calibration_ms()
+        w = paired_walls(args.other, args.pairs, extra, args.other_cache)
+        calib_after = calibration_ms()
+        mo, mn = statistics.median(w["old"]), statistics.median(w["new"])
+        pair = statistics.median(n / o for o, n in zip(w["old"], w["new"]))
+        print(f"python -m cosim.cli run{' ' + ' '.join(extra) if extra else ''} (paper scenario), warm caches, "
+              f"{args.pairs} runs of each tree alternated run by run; calibration {calib:.0f} ms before, "
+              f"{calib_after:.0f} ms after")
+        print(f"  old ({args.other}): median {mo:.3f} s, quartiles {statistics.quantiles(w['old'])[0]:.3f}-"
+              f"{statistics.quantiles(w['old'])[2]:.3f} s")
+        print(f"  new: median {mn:.3f} s, quartiles {statistics.quantiles(w['new'])[0]:.3f}-"
+              f"{statistics.quantiles(w['new'])[2]:.3f} s")
+        print(f"  new / old: {mn / mo:.3f} (medians), {pair:.3f} (median of the pairs' ratios)")
+        return
     if args.floor:
         print(f"calibration  python -m timeit 'sum(range(10**7))': {calibration_ms():.0f} ms")
         floor = statistics.median(_wall([sys.executable, "-c", FLOOR]) for _ in range(args.reps))
