@@ -22,7 +22,7 @@ that warms numba's cache (a cache miss in a measured run is reported):
 * **exit**: what the process takes after ``main`` has finished (the
   interpreter's teardown, beyond a bare interpreter's);
 * **the cyclic garbage collector**, across all the items: its passes and their time
-  (:func:`cosim.cli.collector_paused`, where the tree has it, keeps it off while the run imports);
+  (:func:`cosim.cli.process.collector_paused`, where the tree has it, keeps it off while the run imports);
 * the total wall time of the command as a user runs it, with
   ``python -m cosim.cli run`` and with the installed ``lbkan-fmu`` script
   (the venv's, next to ``sys.executable``, else the one on ``PATH``).
@@ -211,7 +211,7 @@ import os, numpy, lbkan_fmu.jit
 from numba.core.registry import cpu_target
 from numba.core.runtime import rtsys
 rtsys.initialize(cpu_target.target_context)     # what a load sets up (lbkan_fmu.numba_load)
-os._exit(0)         # as the console script ends (cosim.cli._exit_now): no teardown of numba's modules
+os._exit(0)         # as the console script ends (cosim.cli.process.exit_now): no teardown of numba's modules
 """
 
 #: The fused loop and kernels linked into its machine code (each also has its own cache entry, loaded when it is
@@ -470,7 +470,7 @@ def main() -> None:
         print(f"  {name:22s} {value:6.3f} s   {note}")
     print(f"  {'sum':22s} {sum(v for _, v, _ in rows):6.3f} s   (instrumented process: {s['wall']:.3f} s wall)")
     print(f"  of all these, the cyclic garbage collector: {s['gc']:.3f} s in {s['gc_n']:.0f} collections "
-          f"(cosim.cli.collector_paused where the tree has it)")
+          f"(cosim.cli.process.collector_paused where the tree has it)")
     scale = QUIET_MS / ((calib + calib_after) / 2)
     print(f"  scaled to a quiet machine (x {QUIET_MS:.0f} ms / mean calibration, a rough guide only): "
           f"{sum(v for _, v, _ in rows) * scale:.2f} s")

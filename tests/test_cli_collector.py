@@ -1,4 +1,4 @@
-"""The console script's start with the cyclic collector paused (:func:`cosim.cli.collector_paused`)."""
+"""The console script's start with the cyclic collector paused (:func:`cosim.cli.process.collector_paused`)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,8 @@ import gc
 import subprocess
 import sys
 
-from cosim.cli import collector_paused, main
+from cosim.cli import main
+from cosim.cli.process import collector_paused
 
 
 def test_the_collector_is_off_inside_and_as_before_after_with_the_imports_frozen():

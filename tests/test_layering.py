@@ -208,7 +208,7 @@ THIRD_PARTY_INTERNALS = {
     ("lbkan_fmu.numba_load", "_load_overload"): "numba.core.caching.Cache: the load itself, which the project's "
                                                 "load_overload calls without numba's compiler set-up before it",
     ("lbkan_fmu.numba_load", "_guard_against_spurious_io_errors"): "the same Cache's guard around a load, kept",
-    ("cosim.cli", "_run_exitfuncs"): "atexit's runner: the CLI leaves by os._exit (no interpreter shutdown, "
+    ("cosim.cli.process", "_run_exitfuncs"): "atexit's runner: the CLI leaves by os._exit (no interpreter shutdown, "
                                      "which can hang on Dask threads), so it runs the exit functions itself first",
 }
 

@@ -92,7 +92,7 @@ def test_help_imports_neither_numpy_nor_numba_nor_any_heavy_package(argv):
 
 
 def test_console_script_exits_with_its_code_and_all_its_output(tmp_path):
-    # The console script ends its process without the interpreter's teardown (cosim.cli._exit_now):
+    # The console script ends its process without the interpreter's teardown (cosim.cli.process.exit_now):
     # the printed lines, the files and the exit codes are those of an ordinary exit.
     ok = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "--duration", "0.05", "--out", tmp_path / "r"],
                         capture_output=True, text=True)

@@ -12,17 +12,16 @@ The argument parser is :mod:`cosim.cli.parser`; the commands on folders and FMU 
 
 from __future__ import annotations
 
-import contextlib
 import gc
 import sys
 import time
 from pathlib import Path
 
 from cosim.cli.parser import EXIT_CONFIG, EXIT_OK, EXIT_RUN_FAILED
+from cosim.cli.process import EXIT_STDOUT_CLOSED, collector_paused, exit_now, stdout_closed
 from cosim.cli.tools import checked_out, cmd_explain, cmd_fmu_build, cmd_fmu_info, cmd_plot, usage_error
 from lbkan_fmu import registry
 
-EXIT_STDOUT_CLOSED = 141
 
 #: The commands the parser dispatches to (those of :mod:`cosim.cli.tools` re-exported), and the entry point.
 __all__ = ["main", "build_parser", "load_scenario", "check_inits", "cmd_run", "cmd_compare", "cmd_sweep",
@@ -151,28 +150,6 @@ def _run_isolated(scen, seed: int, out: Path) -> dict:
                 if is_fmu]
         raise RunError(f"{' or '.join(fmus)}: {message}; the FMU's log is in {out / 'fmu.log'}")
     raise RunError(res.message)
-
-
-@contextlib.contextmanager
-def collector_paused():
-    """The cyclic garbage collector off while the block imports modules, then what is alive frozen.
-
-    A run's imports (numba's types and templates, the project's kernels; about 100 000 objects, 400
-    of them garbage) would otherwise run some 180 collections, 30-40 ms of the 0.4-s paper ``run``
-    (``benchmarks/bench_startup.py``, its collector line), and free nothing.  :func:`gc.freeze` then
-    moves them to the permanent generation, which no later collection scans: module objects live as
-    long as the process anyway.  The collector is as before once the block ends (on, unless the caller
-    had it off), for the run's own work and any compile (numba's make cyclic garbage: a cold compile
-    without the collector took twice the memory).
-    """
-    was = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        gc.freeze()
-        if was:
-            gc.enable()
 
 
 def cmd_run(args) -> int:
@@ -350,57 +327,13 @@ def main(argv=None) -> int:
     try:
         code = _main(argv)
     except BrokenPipeError:
-        code = _stdout_closed()
+        code = stdout_closed()
     finally:
         if argv is not None and gc.get_freeze_count() > frozen:
             gc.unfreeze()
     if argv is None:
-        _exit_now(code)
+        exit_now(code)
     return code
-
-
-def _stdout_closed() -> int:
-    """Exit status 141 (128 + SIGPIPE, as ``yes | head -1``) once the reader of stdout has gone.
-
-    The Python documentation's recipe: point stdout at the null device so the
-    flush at exit cannot raise again; nothing more is said (the reader left).
-    """
-    import os
-
-    try:
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-    except (OSError, ValueError, AttributeError):  # no real stdout (in-process caller): nothing to redirect
-        pass
-    return EXIT_STDOUT_CLOSED
-
-
-def _exit_now(code: int) -> None:
-    """End the console script's process with ``code`` without the interpreter's teardown.
-
-    Freeing every module at exit (numba's and LLVM's above all) takes
-    0.1-0.7 s, up to a fifth of a warm ``run``; the results are written and
-    closed by then, so skipping it loses nothing.  The ``atexit`` handlers
-    still run (multiprocessing's, temporary folders' finalizers, logging's),
-    except after an interrupt (130), where the process must end within the
-    promised second of the signal.  While other threads run (none of ours
-    do), the ordinary exit, which waits for them, is kept.
-    """
-    import atexit
-    import logging
-    import os
-    import threading
-
-    if code != 130:
-        if threading.active_count() > 1:
-            return
-        atexit._run_exitfuncs()
-    logging.shutdown()
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):       # a closed pipe (| head): nothing more can be said
-            pass
-    os._exit(code)
 
 
 def _main(argv) -> int:
