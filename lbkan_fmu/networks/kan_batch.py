@@ -318,31 +318,40 @@ def kan_batch_backward_add_screen(alpha, e, thT, ip, X, dX, span, dlt, vec):
 
 
 @inline_kernel
-def _lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
-    """The body of :func:`kan_batch_lb_step`: forward, law, the fused update, the exact redo near the ball."""
-    act, dlt, X, dX, span, tmp, cols, vec, rows, buf = kb
-    kan_batch_forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi)
-    batch_law(x, xd, xd_dot, phi, gains, e, u)
-    theta_bar = gains[THETA_BAR]
-    hg = h * gains[GAMMA]
-    kan_batch_gather_near(thT, theta_bar, vec, cols)
-    kan_batch_backward_add(hg, e, thT, ip, X, dX, span, dlt, vec)
+def _exact_end(thT, ip, X, span, dlt, theta_bar, hg, vec, cols):
+    """The end of the exact step: the lanes near the ball redone with ``lb_step``'s kernels, the estimates."""
     kan_batch_finish(thT, ip, X, span, dlt, theta_bar, hg, vec, cols)
     batch_norm_finish(thT, theta_bar, hg, vec, cols)
 
 
 @inline_kernel
-def _lb_step_screen(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
-    """:func:`_lb_step` with the screening kernels, and the projection and rescale from the estimates
-    (:func:`~lbkan_fmu.networks.kan_batch_norm.screen_ball_finish`) instead of the exact redo."""
-    act, dlt, X, dX, span, tmp, cols, vec, rows, buf = kb
-    kan_batch_forward_screen(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi)
-    batch_law(x, xd, xd_dot, phi, gains, e, u)
-    theta_bar = gains[THETA_BAR]
-    hg = h * gains[GAMMA]
-    kan_batch_gather_near(thT, theta_bar, vec, cols)
-    kan_batch_backward_add_screen(hg, e, thT, ip, X, dX, span, dlt, vec)
+def _screen_end(thT, ip, X, span, dlt, theta_bar, hg, vec, cols):
+    """The end of the screening step: the projection and rescale from the estimates
+    (:func:`~lbkan_fmu.networks.kan_batch_norm.screen_ball_finish`)."""
     screen_ball_finish(thT, theta_bar, hg, vec, cols)
+
+
+def lb_step_with(forward, backward, end):
+    """The body of :func:`kan_batch_lb_step` with the forward pass ``forward``, the back-propagation
+    ``backward`` and the step's end at the ball ``end`` (kernels of :func:`kan_batch_forward`'s,
+    :func:`kan_batch_backward_add`'s and :func:`_exact_end`'s signatures), inlined where it is called."""
+
+    @inline_kernel
+    def lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
+        act, dlt, X, dX, span, tmp, cols, vec, rows, buf = kb
+        forward(x, thT, ip, fp, act, X, dX, span, tmp, rows, buf, phi)
+        batch_law(x, xd, xd_dot, phi, gains, e, u)
+        theta_bar = gains[THETA_BAR]
+        hg = h * gains[GAMMA]
+        kan_batch_gather_near(thT, theta_bar, vec, cols)
+        backward(hg, e, thT, ip, X, dX, span, dlt, vec)
+        end(thT, ip, X, span, dlt, theta_bar, hg, vec, cols)
+
+    return lb_step
+
+
+_lb_step = lb_step_with(kan_batch_forward, kan_batch_backward_add, _exact_end)
+_lb_step_screen = lb_step_with(kan_batch_forward_screen, kan_batch_backward_add_screen, _screen_end)
 
 
 @step_kernel
@@ -372,5 +381,6 @@ def kan_batch_lb_step(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
 
 @step_kernel
 def kan_batch_lb_step_screen(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi):
-    """:func:`kan_batch_lb_step` with :func:`kan_batch_forward_screen` (the search's screening loop)."""
+    """:func:`kan_batch_lb_step` with :func:`kan_batch_forward_screen`, :func:`kan_batch_backward_add_screen`
+    and the end at the ball from the estimates (:func:`_screen_end`): the search's screening loop."""
     _lb_step_screen(x, xd, xd_dot, thT, ip, fp, gains, h, kb, e, u, phi)
