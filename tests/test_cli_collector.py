@@ -34,13 +34,16 @@ def test_an_in_process_run_leaves_nothing_frozen(tmp_path):
 
 
 def test_the_console_script_run_collects_at_most_a_few_times_while_it_imports(tmp_path):
-    # The child counts the collector's passes until the run's modules are imported (the runner's
-    # first function called): with the collector paused, none of the ~180 of Python's defaults.
+    # The child counts the collector's passes from the console script's start (``cosim.cli``
+    # imported: its own imports are few, and compiling their bytecode in a fresh clone varies) until
+    # the run's modules are imported (the runner's first function called): with the collector
+    # paused, 6-7 here (with or without a bytecode cache), where Python's defaults run some 160.
     probe = (
         "import gc, sys\n"
         "n = [0]\n"
         "gc.callbacks.append(lambda phase, info: n.__setitem__(0, n[0] + (phase == 'start')))\n"
         "import cosim.cli\n"
+        "n[0] = 0\n"
         "def seen(*a, **k):\n"
         "    print('collections', n[0], file=sys.stderr); raise SystemExit(0)\n"
         "import builtins\n"
