@@ -96,7 +96,7 @@ def calibration() -> float:
 
 def screen_against_exact(scen, kinds, seeds, rounds: int, candidates: int, horizon: float, workers: int) -> None:
     """Print screened and exact searches side by side (module docstring, ``--screen``)."""
-    from cosim.studies.screening import DEFAULT_VERIFY, delta as stated, verify_set
+    from cosim.studies.screening import DEFAULT_VERIFY, DELTAS, verify_set
 
     print(f"screened vs --exact, {candidates} x {horizon:g} s, {workers} workers, {rounds} alternated rounds; "
           f"calibration {calibration():.0f} ms, load average {os.getloadavg()[0]:.2f}")
@@ -119,7 +119,7 @@ def screen_against_exact(scen, kinds, seeds, rounds: int, candidates: int, horiz
             deltas.append(delta)
             same = e.index == s.index and e.cost == s.cost and np.array_equal(e.costs[s.verified], s.verified_costs)
             bands = ", ".join(f"{d:g}: {verify_set(s.costs, DEFAULT_VERIFY, d).size}" for d in (1e-2, 2e-2, 5e-2, 1e-1))
-            print(f"  {kind:7s} seed {seed}: δ observed {delta:.3g} (stated {stated(kind):g}); diverged together "
+            print(f"  {kind:7s} seed {seed}: δ observed {delta:.3g} (stated {DELTAS[kind]:g}); diverged together "
                   f"{bool(np.array_equal(np.isinf(e.costs), np.isinf(s.costs)))}; winner {s.index} J {s.cost!r} "
                   f"{'= the exact search' if same else f'!= exact {e.index} J {e.cost!r}'}; "
                   f"{s.verified.size} re-scored (with δ = {bands})")

@@ -17,7 +17,7 @@ from cosim.loop.search_lanes import serial_costs
 from cosim.run.runner import execute
 from cosim.storage.init_files import read_init, save_init
 from cosim.studies.init_search import draw_candidates, evaluate, format_summary, search, search_problem
-from cosim.studies.screening import DELTAS, delta, verify_set
+from cosim.studies.screening import DELTAS, verify_set
 
 SEEDS = (1_000_000, 1_000_001, 1_000_002)
 SCEN = sc.Scenario()
@@ -37,7 +37,7 @@ def test_every_candidate_of_a_100_candidate_search_is_within_delta(kind, candida
     screen = evaluate(problem, thetas, workers=2, costs=screen_costs_of_block)
     exact = evaluate(problem, thetas, workers=2)
     rel = relative(screen, exact)
-    assert rel.size == candidates and rel.max() <= delta(kind), rel.max()
+    assert rel.size == candidates and rel.max() <= DELTAS[kind], rel.max()
     assert not np.array_equal(screen, exact)            # the screening loop is another computation
 
 
@@ -51,7 +51,7 @@ def test_the_winner_and_its_j_are_the_exact_searchs(kind, seed):
     assert np.array_equal(screened.theta0, exact.theta0)
     assert screened.verified.size >= 16 and exact.index in screened.verified
     assert np.array_equal(screened.verified_costs, exact.costs[screened.verified])     # the exact J, bit for bit
-    assert np.all(relative(screened.costs, exact.costs) <= delta(kind))
+    assert np.all(relative(screened.costs, exact.costs) <= DELTAS[kind])
 
 
 def test_verify_set_takes_the_near_ties_and_at_least_k():
@@ -66,7 +66,7 @@ def test_verify_set_takes_the_near_ties_and_at_least_k():
 def test_every_network_states_its_delta():
     from lbkan_fmu import registry
 
-    assert set(DELTAS) == set(registry.networks()) and all(0.0 < delta(k) < 0.1 for k in DELTAS)
+    assert set(DELTAS) == set(registry.networks()) and all(0.0 < DELTAS[k] < 0.1 for k in DELTAS)
 
 
 def test_the_init_file_records_the_exact_winner_and_run_gives_its_j(tmp_path):

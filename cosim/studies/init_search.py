@@ -46,7 +46,7 @@ from cosim.loop.search_lanes import BLOCK_COSTS, SearchLoop
 from cosim.storage.init_files import SearchResult
 from cosim.run.build import architecture, build_network
 from cosim.studies.actuated_search import actuated, actuated_costs
-from cosim.studies.screening import DEFAULT_VERIFY, delta, screened_costs
+from cosim.studies.screening import DEFAULT_VERIFY, DELTAS, screened_costs
 from lbkan_fmu import registry
 
 _log = logging.getLogger(__name__)
@@ -261,7 +261,7 @@ def search(scenario: sc.Scenario, kind: str, candidates: int = 1000, horizon: fl
         costs = evaluate(problem, thetas, workers, progress, block and int(block))
     else:
         costs, verified, verified_costs = screened_costs(evaluate, problem, thetas, workers, progress,
-                                                         block and int(block), int(verify), delta(kind))
+                                                         block and int(block), int(verify), DELTAS[kind])
     screened = not (fmu or limited or exact)
     if stop.requested():
         done = int(np.count_nonzero(~np.isnan(costs)))
@@ -304,6 +304,6 @@ def format_summary(result: SearchResult) -> str:
         f"  {label}  min {ok.min():.6g}, median {np.median(ok):.6g}, max {ok.max():.6g}{diverged}"]
     if result.screened:
         lines.append(f"  exact     {result.verified.size} candidates re-scored by the exact loop (screening J within "
-                     f"a relative {delta(result.kind):g} of it); the best exact J wins")
+                     f"a relative {DELTAS[result.kind]:g} of it); the best exact J wins")
     lines.append(f"  speed     {result.wall_s:.1f} s ({result.wall_s / steps * 1e6:.3f} µs per candidate-step)")
     return "\n".join(lines)

@@ -34,11 +34,6 @@ DELTAS = {"lbkan": 2e-2, "lbdnn": 1e-2, "lblstm": 1e-2}
 DEFAULT_VERIFY = 16
 
 
-def delta(kind: str) -> float:
-    """The stated ``δ`` of network ``kind``'s screening (:data:`DELTAS`)."""
-    return DELTAS[kind]
-
-
 def verify_set(screen: np.ndarray, verify: int, delta: float) -> np.ndarray:
     """Indices (ascending) of the candidates to re-score: screening ``J ≤ (1 + 2δ)·min J`` and the
     ``verify`` least screening ``J`` (diverged ones, ``inf``, only to make up ``verify``)."""

@@ -228,7 +228,6 @@ def batch_norm_finish(thT, theta_bar, hg, vec, cols):
             thT[r, c] = cols[c, r]
 
 
-
 @step_kernel
 def screen_ball_finish(thT, theta_bar, hg, vec, cols):
     """The projection and the rescale of the screening step, from the estimates, in one pass over the rows.
@@ -246,7 +245,7 @@ def screen_ball_finish(thT, theta_bar, hg, vec, cols):
     flushed, as :func:`lbkan_fmu.law.scale`).  The same update in other roundings, and with the
     estimate where ``lb_step`` sums ``‖θ̂‖²``: not bit for bit (a lane on the ball may take the
     projection a step earlier or later), within the screening tolerance
-    (:data:`cosim.studies.screening.DELTA`).  Uses ``vec[V_T1]``, ``vec[V_T2]``, ``vec[V_DD]``
+    (:data:`cosim.studies.screening.DELTAS`).  Uses ``vec[V_T1]``, ``vec[V_T2]``, ``vec[V_DD]``
     (the lanes touched, their ``f`` and ``hγc``).
     """
     C, p = thT.shape[1], thT.shape[0]
